@@ -1,0 +1,3 @@
+from hgcli.cli.app import main
+
+main()

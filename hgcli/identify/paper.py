@@ -1,0 +1,131 @@
+"""The paper's pointwise estimate: inverse of the state immersion (paper §4).
+
+The immersion (22) makes the elastic acceleration a state of a third-order chain
+(24)-(25); its inverse gives E pointwise. The motor-side variant (math note §3)
+applies the same construction to (2a), which needs only J and u:
+
+    Ê(t) = D⁻¹(q̂_e) (J q̂̈_r - u),
+
+with ``q̂̈_r`` the top state of a third-order chain on the motor angle q_r and
+``q̂_e`` the first state of a third-order chain on the deflection (25c). Ê(t) is
+singular where a deflection crosses zero, so it is aggregated robustly: the
+median over the samples whose ``|q̂_e|`` is at least a share of its 95th
+percentile. Its σ comes from the spread of medians over contiguous blocks.
+
+The paper's model has no friction; with friction in the log this estimate is
+biased, which the regression method is not.
+
+With a zero-order-held torque and the forward-backward (zero-phase) observer,
+``q̂̈_r`` at sample k averages the motor acceleration just before and just after
+the torque step there, so u is taken as ``(u[k-1] + u[k]) / 2``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy import stats
+
+from hgcli.identify.result import Excitation, JointEstimate
+from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.observer.chain import Chain, Hold, Passes, Realization
+from hgcli.signals import FloatArray, JointSignals
+
+BLOCKS = 20
+
+
+def pointwise_stiffness(
+    signals: JointSignals, rotor_inertia: FloatArray, chain: Chain, torque_hold: Hold
+) -> tuple[FloatArray, FloatArray]:
+    """``(Ê(t) [N·m/rad], q̂_e(t) [rad])``, both (T, N)."""
+    observer = Chain(
+        chain.gains, chain.epsilon_s, chain.step_s, Hold.FOH, chain.passes, Realization.OBSERVER
+    )
+    acceleration = observer(signals.motor_rad)[2]
+    deflection = observer(signals.deflection_rad)[0]
+    torque = signals.torque_nm
+    if torque_hold is Hold.ZOH and chain.passes is Passes.FORWARD_BACKWARD:
+        torque = np.concatenate([torque[:1], 0.5 * (torque[1:] + torque[:-1])])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stiffness = (rotor_inertia * acceleration - torque) / deflection
+    return np.asarray(stiffness), deflection
+
+
+def aggregate(
+    signals: JointSignals,
+    names: Sequence[str],
+    rotor_inertia: Sequence[float | None],
+    chain: Chain,
+    torque_hold: Hold,
+    trim: int,
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+) -> tuple[JointEstimate, ...]:
+    """Robust aggregate of Ê(t) per joint; joints without J get no estimate."""
+    inertia = np.array([np.nan if j is None else j for j in rotor_inertia])
+    pointwise, deflection = pointwise_stiffness(signals, inertia, chain, torque_hold)
+    keep = slice(trim, signals.samples - trim)
+    estimates = []
+    for i, name in enumerate(names):
+        e_t, q_e = pointwise[keep, i], deflection[keep, i]
+        std_q = float(np.std(q_e))
+        noise = float(deflection_noise[i])
+        threshold = limits.paper_informative_fraction * float(np.percentile(np.abs(q_e), 95))
+        informative = (np.abs(q_e) >= threshold) & np.isfinite(e_t)
+        excitation = Excitation(
+            deflection_rms_rad=float(np.sqrt(np.mean(q_e**2))),
+            deflection_std_rad=std_q,
+            deflection_noise_rad=noise,
+            snr=std_q / noise if noise > 0 else float("inf"),
+            condition=float("nan"),
+            informative_fraction=float(informative.mean()),
+        )
+        reason = None
+        if rotor_inertia[i] is None:
+            reason = "the paper method needs the rotor inertia J (rotor_inertia in the robot file)"
+        elif excitation.snr < limits.min_deflection_snr:
+            reason = (
+                f"too little excitation: deflection varies only {excitation.snr:.1f}x"
+                " its noise floor"
+            )
+        elif informative.sum() < limits.paper_min_samples:
+            reason = f"only {int(informative.sum())} samples with a usable deflection"
+        stiffness = std = None
+        interval = None
+        residual = float("nan")
+        if reason is None:
+            stiffness, std = _robust_median(e_t[informative])
+            half = float(stats.t.ppf(0.975, BLOCKS - 1)) * std
+            interval = (stiffness - half, stiffness + half)
+            # The relation's residual J q̂̈_r - u - Ê q̂_e [N·m] over the used samples.
+            misfit = (e_t[informative] - stiffness) * q_e[informative]
+            residual = float(np.sqrt(np.mean(misfit**2)))
+        estimates.append(
+            JointEstimate(
+                name=name,
+                method=Method.PAPER,
+                stiffness=stiffness,
+                stiffness_std=std,
+                viscous_friction=None,
+                viscous_friction_std=None,
+                coulomb_friction=None,
+                coulomb_friction_std=None,
+                rotor_inertia=rotor_inertia[i],
+                rotor_inertia_std=None,
+                residual_rms_nm=residual,
+                r_squared=float("nan"),
+                excitation=excitation,
+                stiffness_ci95=interval,
+                warnings=() if reason is None else (reason,),
+            )
+        )
+    return tuple(estimates)
+
+
+def _robust_median(values: FloatArray) -> tuple[float, float]:
+    """Median and its σ from the medians of contiguous blocks (values are correlated)."""
+    blocks = np.array_split(values, BLOCKS)
+    block_medians = np.array([np.median(b) for b in blocks if b.size])
+    std = float(np.std(block_medians, ddof=1) / np.sqrt(block_medians.size))
+    return float(np.median(values)), std

@@ -1,0 +1,204 @@
+"""Whole-log least squares on the motor-side relation, consistently filtered.
+
+Motor side of the reduced model (math note §1), per joint:
+
+    J θ̈ + b θ̇ + f sgn(θ̇) = u + E q_e.
+
+Every term goes through the same low-pass G(s) of the third-order chain (paper
+§4 eq. (25); math note §4, "consistent filtering"): the acceleration as the
+chain's top state ``s²G θ``, the velocity as ``s G θ``, and ``G u``, ``G q_e`` and
+``G sgn(θ̂̇)``. Because G is linear and time-invariant the filtered relation
+
+    J s²Gθ + b sGθ + f G sgn(θ̂̇) = G u + E G q_e
+
+holds exactly (up to the friction nonlinearity), whatever ε; pairing the chain's
+lagged, attenuated acceleration with raw u and q_e (the *naive* regression) does
+not, and biases E by tens of percent at practical ε. Unknowns per joint are
+``(E, b, f)`` and also J when the robot file leaves it out. The covariance is
+autocorrelation-consistent (:mod:`hgcli.identify.covariance`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from hgcli.identify.covariance import Fit, fit
+from hgcli.identify.result import Excitation, JointEstimate
+from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.epsilon import noise_level
+from hgcli.signals import FloatArray, JointSignals
+
+
+@dataclass(frozen=True)
+class MotorSideTerms:
+    """The filtered terms of the motor-side relation, (T, N) each, boundary trimmed."""
+
+    acceleration: FloatArray  # s²G θ [rad/s²]
+    velocity: FloatArray  # sG θ [rad/s]
+    coulomb_sign: FloatArray  # G sgn(θ̂̇)
+    torque: FloatArray  # G u [N·m]
+    deflection: FloatArray  # G q_e [rad]
+
+
+def filtered_terms(
+    signals: JointSignals, chain: Chain, torque_hold: Hold, trim: int
+) -> MotorSideTerms:
+    """Pass every signal of the relation through the same filter bank ``s^j G``."""
+    bank = Chain(
+        chain.gains, chain.epsilon_s, chain.step_s, Hold.FOH, chain.passes, Realization.FILTER
+    )
+    torque_bank = Chain(
+        chain.gains, chain.epsilon_s, chain.step_s, torque_hold, chain.passes, Realization.FILTER
+    )
+    motor = bank(signals.motor_rad)
+    sign = np.sign(motor[1])
+    keep = slice(trim, signals.samples - trim)
+    return MotorSideTerms(
+        acceleration=motor[2][keep],
+        velocity=motor[1][keep],
+        coulomb_sign=bank(sign)[0][keep],
+        torque=_torque(torque_bank(signals.torque_nm), chain.step_s, torque_hold)[keep],
+        deflection=bank(signals.deflection_rad)[0][keep],
+    )
+
+
+def _torque(out: FloatArray, step_s: float, hold: Hold) -> FloatArray:
+    """``G u``, matched to the hold of the position signals.
+
+    Linear interpolation (first-order hold) of a smooth signal overshoots it by
+    ``h² ÿ / 12`` on average over a step, so the first-order-hold filter computes
+    ``G (1 + h² s² / 12)`` of the positions, while the zero-order-hold filter of u is
+    exact. Adding ``(h²/12) s²G u`` gives u the same factor.
+    """
+    if hold is Hold.ZOH:
+        return np.asarray(out[0] + step_s**2 / 12.0 * out[2])
+    return np.asarray(out[0])
+
+
+def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerms:
+    """The biased pairing: observer derivatives with raw u and q_e (for comparison)."""
+    observer = Chain(
+        chain.gains, chain.epsilon_s, chain.step_s, Hold.FOH, chain.passes, Realization.OBSERVER
+    )
+    motor = observer(signals.motor_rad)
+    keep = slice(trim, signals.samples - trim)
+    return MotorSideTerms(
+        acceleration=motor[2][keep],
+        velocity=motor[1][keep],
+        coulomb_sign=np.sign(motor[1][keep]),
+        torque=signals.torque_nm[keep],
+        deflection=signals.deflection_rad[keep],
+    )
+
+
+def _excitation(deflection: FloatArray, noise: float, condition: float) -> Excitation:
+    std = float(np.std(deflection))
+    return Excitation(
+        deflection_rms_rad=float(np.sqrt(np.mean(deflection**2))),
+        deflection_std_rad=std,
+        deflection_noise_rad=noise,
+        snr=std / noise if noise > 0 else float("inf"),
+        condition=condition,
+        informative_fraction=1.0,
+    )
+
+
+def _refusal(
+    excitation: Excitation, fitted: Fit | None, limits: ExcitationLimits, estimate: float
+) -> str | None:
+    """Why this joint gets no number, or None."""
+    if excitation.snr < limits.min_deflection_snr:
+        return (
+            f"too little excitation: deflection varies by {excitation.deflection_std_rad:.2e} rad,"
+            f" only {excitation.snr:.1f}x its noise floor (need {limits.min_deflection_snr:g}x)"
+        )
+    if fitted is None or not np.isfinite(fitted.condition) or fitted.condition > limits.max_condition:
+        cond = float("inf") if fitted is None else fitted.condition
+        return f"regression is singular (condition number {cond:.2e}): excitation is not varied enough"
+    std = float(fitted.std[0])
+    if not estimate > limits.min_significance * std:
+        return (
+            f"stiffness {estimate:.4g} ± {std:.2g} N·m/rad is not significantly positive:"
+            " too little excitation"
+        )
+    return None
+
+
+def regress(
+    terms: MotorSideTerms,
+    names: Sequence[str],
+    rotor_inertia: Sequence[float | None],
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+    step_s: float,
+) -> tuple[JointEstimate, ...]:
+    """Per joint least squares of the filtered relation; columns (E, b, f[, J])."""
+    estimates = []
+    for i, name in enumerate(names):
+        known_j = rotor_inertia[i]
+        target = (known_j or 0.0) * terms.acceleration[:, i] - terms.torque[:, i]
+        columns = [terms.deflection[:, i], -terms.velocity[:, i], -terms.coulomb_sign[:, i]]
+        if known_j is None:
+            columns.append(-terms.acceleration[:, i])
+        x = np.column_stack(columns)
+        fitted: Fit | None = fit(x, target, step_s) if np.all(np.isfinite(x)) else None
+        condition = fitted.condition if fitted is not None else float("inf")
+        excitation = _excitation(terms.deflection[:, i], float(deflection_noise[i]), condition)
+        coef = fitted.coef if fitted is not None else np.full(x.shape[1], np.nan)
+        reason = _refusal(excitation, fitted, limits, float(coef[0]))
+        estimates.append(_estimate(name, fitted, excitation, target, known_j, reason))
+    return tuple(estimates)
+
+
+def _estimate(
+    name: str,
+    fitted: Fit | None,
+    excitation: Excitation,
+    target: FloatArray,
+    known_j: float | None,
+    reason: str | None,
+) -> JointEstimate:
+    if fitted is None:
+        nan = float("nan")
+        return JointEstimate(
+            name, Method.REGRESSION, None, None, None, None, None, None, known_j, None,
+            nan, nan, excitation, None, (reason or "no finite data",),
+        )  # fmt: skip
+    std = fitted.std
+    residual_rms = float(np.sqrt(np.mean(fitted.residual**2)))
+    centred = target - target.mean()
+    r2 = 1.0 - float(fitted.residual @ fitted.residual) / max(float(centred @ centred), 1e-300)
+    ok = reason is None
+    half = float(fitted.half_width(0.95)[0])
+    e_hat = float(fitted.coef[0])
+    j_est = known_j if known_j is not None else float(fitted.coef[3])
+    j_std = None if known_j is not None else float(std[3])
+    return JointEstimate(
+        name=name,
+        method=Method.REGRESSION,
+        stiffness=e_hat if ok else None,
+        stiffness_std=float(std[0]) if ok else None,
+        viscous_friction=float(fitted.coef[1]),
+        viscous_friction_std=float(std[1]),
+        coulomb_friction=float(fitted.coef[2]),
+        coulomb_friction_std=float(std[2]),
+        rotor_inertia=j_est,
+        rotor_inertia_std=j_std,
+        residual_rms_nm=residual_rms,
+        r_squared=r2,
+        excitation=excitation,
+        stiffness_ci95=(e_hat - half, e_hat + half) if ok else None,
+        stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[0, 0])) if ok else None,
+        warnings=() if ok else (str(reason),),
+    )
+
+
+def deflection_noise(signals: JointSignals) -> FloatArray:
+    """Noise floor of q_e per joint [rad] (at least one float64 ulp of its scale)."""
+    q_e = signals.deflection_rad
+    floor = np.finfo(float).eps * np.maximum(np.max(np.abs(q_e), axis=0), 1e-300)
+    return np.asarray(np.maximum(noise_level(q_e), floor))

@@ -1,0 +1,73 @@
+"""Values identification returns (pure data; exporters turn them into JSON/CSV)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hgcli.identify.settings import Method
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """How much the log excites one joint."""
+
+    deflection_rms_rad: float  # RMS of q_e
+    deflection_std_rad: float  # standard deviation of q_e (its variation)
+    deflection_noise_rad: float  # noise floor of q_e
+    snr: float  # deflection_std_rad / deflection_noise_rad
+    condition: float  # of the normalized regressor (regression), NaN for paper
+    informative_fraction: float  # share of samples used (paper), 1 for regression
+
+
+@dataclass(frozen=True)
+class JointEstimate:
+    """One method's estimate for one joint; ``stiffness`` is None when not identifiable."""
+
+    name: str
+    method: Method
+    stiffness: float | None  # E [N·m/rad]
+    stiffness_std: float | None  # 1σ [N·m/rad]
+    viscous_friction: float | None  # b [N·m·s/rad]
+    viscous_friction_std: float | None
+    coulomb_friction: float | None  # f [N·m]
+    coulomb_friction_std: float | None
+    rotor_inertia: float | None  # J [kg·m²]
+    rotor_inertia_std: float | None  # None when J came from the robot file
+    residual_rms_nm: float  # of the (filtered) motor-side relation [N·m]
+    r_squared: float
+    excitation: Excitation
+    stiffness_ci95: tuple[float, float] | None = None  # 95% interval [N·m/rad]
+    stiffness_std_textbook: float | None = None  # σ²(XᵀX)⁻¹ (regression); not calibrated
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def identified(self) -> bool:
+        return self.stiffness is not None
+
+
+@dataclass(frozen=True)
+class ObserverReport:
+    """Observer settings actually used."""
+
+    epsilon_s: float
+    epsilon_auto: bool
+    velocity_poles: tuple[complex, ...]  # normalized (× 1/ε)
+    immersion_poles: tuple[complex, ...]
+    passes: str
+    torque_hold: str
+    boundary_layer_s: float
+    sample_step_s: float
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Every method's estimates for every joint, and the settings used."""
+
+    method: Method  # the headline method
+    observer: ObserverReport
+    estimates: dict[Method, tuple[JointEstimate, ...]] = field(default_factory=dict)
+
+    @property
+    def joints(self) -> tuple[JointEstimate, ...]:
+        """The headline method's estimates, robot joint order."""
+        return self.estimates[self.method]

@@ -1,0 +1,47 @@
+"""Settings of an identification run: passed explicitly, picklable, immutable."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+from hgcli.observer.chain import Hold, Passes
+from hgcli.observer.gains import ChainGains, default_gains
+
+
+class Method(Enum):
+    """Identification methods (both always run; this picks the headline number)."""
+
+    REGRESSION = "regression"  # whole-log least squares on consistently filtered signals
+    PAPER = "paper"  # the paper's pointwise inverse of the immersion, aggregated
+
+
+@dataclass(frozen=True)
+class ObserverSettings:
+    """High-gain observer design: ε [s] (None: chosen from the data), gains, passes."""
+
+    epsilon_s: float | None = None
+    velocity_gains: ChainGains = field(default_factory=lambda: default_gains(2))
+    immersion_gains: ChainGains = field(default_factory=lambda: default_gains(3))
+    passes: Passes = Passes.FORWARD_BACKWARD
+    torque_hold: Hold = Hold.ZOH  # how the logged torque acted between samples
+
+
+@dataclass(frozen=True)
+class ExcitationLimits:
+    """When a joint's data cannot support a stiffness number."""
+
+    min_deflection_snr: float = 20.0  # std of q_e over its noise floor
+    max_condition: float = 1e6  # of the column-normalized regressor
+    min_significance: float = 3.0  # stiffness / stiffness_std
+    paper_informative_fraction: float = 0.3  # |q̂_e| above this share of its 95th pct.
+    paper_min_samples: int = 200
+
+
+@dataclass(frozen=True)
+class IdentifySettings:
+    """Everything identification depends on besides the data and the robot."""
+
+    method: Method = Method.REGRESSION
+    observer: ObserverSettings = field(default_factory=ObserverSettings)
+    limits: ExcitationLimits = field(default_factory=ExcitationLimits)

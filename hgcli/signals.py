@@ -1,0 +1,55 @@
+"""Arrays that cross module boundaries: what readers return and estimators take."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class TopicSamples:
+    """One JointState topic: stamps [ns] and one column per joint, in ``names`` order."""
+
+    topic: str
+    names: tuple[str, ...]
+    stamps_ns: IntArray  # (T,), int64 nanoseconds
+    position: FloatArray  # (T, N) [rad]
+    effort: FloatArray  # (T, N) [N·m]; NaN where the messages carry none
+
+    @property
+    def count(self) -> int:
+        return int(self.stamps_ns.shape[0])
+
+
+@dataclass(frozen=True)
+class JointSignals:
+    """Link angles, motor angles and motor torques on one time grid, robot joint order."""
+
+    names: tuple[str, ...]
+    stamps_ns: IntArray  # (T,)
+    link_rad: FloatArray  # (T, N) q, link side
+    motor_rad: FloatArray  # (T, N) θ, reflected to the link side
+    torque_nm: FloatArray  # (T, N) u, motor torque on the link side
+
+    @property
+    def samples(self) -> int:
+        return int(self.stamps_ns.shape[0])
+
+    @property
+    def step_s(self) -> float:
+        """Median sample step [s]."""
+        return float(np.median(np.diff(self.stamps_ns))) * 1e-9
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.stamps_ns[-1] - self.stamps_ns[0]) * 1e-9
+
+    @property
+    def deflection_rad(self) -> FloatArray:
+        """q_e = q_l - q_r (math note §1)."""
+        return np.asarray(self.link_rad - self.motor_rad)

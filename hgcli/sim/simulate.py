@@ -1,0 +1,156 @@
+"""Simulate an elastic-joint planar arm and the sensors that log it.
+
+Integration is classical fixed-step RK4, vectorized over a batch of runs (one per
+seed), with the controller's torque held constant over each sample period
+(zero-order hold, as a digital drive applies it). The step is a fraction of the
+fastest mode's period (``|λ| h ≤ 0.1``), so the integration error is far below
+the accuracy identification is tested to (checked by energy conservation).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hgcli.sim.elastic import ElasticArm, ElasticDynamics
+from hgcli.sim.excitation import MotorPD, MultiSine
+from hgcli.sim.planar import FloatArray
+
+DEFAULT_START_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Sensor models; ``None`` or 0 means ideal."""
+
+    link_encoder_cpr: int | None = None  # counts per revolution, link side
+    motor_encoder_cpr: int | None = None  # counts per revolution, reflected to link side
+    torque_noise_fraction: float = 0.0  # Gaussian σ as a fraction of peak |u|
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything a simulated log depends on (besides the seed)."""
+
+    model: ElasticArm
+    sample_rate_hz: float = 1000.0
+    duration_s: float = 10.0
+    excitation: MultiSine = field(default_factory=MultiSine)
+    controller: MotorPD = field(default_factory=MotorPD)
+    sensors: Sensors = field(default_factory=Sensors)
+    start_offset_rad: tuple[float, ...] | None = None  # mean link angles; default below
+    start_time_ns: int = DEFAULT_START_NS
+    max_step_rate: float = 0.1  # |λ_max| h of the integrator
+    unforced: bool = False  # no controller: free motion from a deflected start
+
+    @property
+    def samples(self) -> int:
+        return int(round(self.duration_s * self.sample_rate_hz)) + 1
+
+    def offset(self) -> FloatArray:
+        if self.start_offset_rad is not None:
+            return np.asarray(self.start_offset_rad, dtype=float)
+        # First link 60° below the horizontal, the others bent a little: gravity
+        # loads every joint, and no link is near a singular stretched pose.
+        n = self.model.dof
+        return np.array([-np.pi / 3] + [0.4] * (n - 1))
+
+
+@dataclass(frozen=True)
+class SimRun:
+    """True and measured signals of a batch of runs; arrays are ``(batch, T, N)``."""
+
+    stamps_ns: NDArray[np.int64]
+    motor_rad: FloatArray
+    link_rad: FloatArray
+    motor_velocity: FloatArray  # rad/s
+    link_velocity: FloatArray  # rad/s
+    torque_nm: FloatArray  # applied over [t_k, t_k+1)
+    measured_motor_rad: FloatArray
+    measured_link_rad: FloatArray
+    measured_torque_nm: FloatArray
+    energy_j: FloatArray  # (batch, T)
+    substeps: int
+
+    @property
+    def t_s(self) -> FloatArray:
+        return np.asarray((self.stamps_ns - self.stamps_ns[0]) * 1e-9)
+
+
+
+
+
+def _rk4(dyn: ElasticDynamics, x: FloatArray, u: FloatArray, h: float) -> FloatArray:
+    k1 = dyn.derivative(x, u)
+    k2 = dyn.derivative(x + 0.5 * h * k1, u)
+    k3 = dyn.derivative(x + 0.5 * h * k2, u)
+    k4 = dyn.derivative(x + h * k3, u)
+    return np.asarray(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+
+
+def _quantize(x: FloatArray, cpr: int | None) -> FloatArray:
+    if not cpr:
+        return x.copy()
+    step = 2.0 * np.pi / cpr
+    return np.asarray(np.round(x / step) * step)
+
+
+def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
+    """Run one simulation per seed (vectorized); seeds set phases and sensor noise."""
+    dyn = ElasticDynamics.of(config.model)
+    n, batch, samples = config.model.dof, len(seeds), config.samples
+    h = 1.0 / config.sample_rate_hz
+    t = np.arange(samples) * h
+    rngs = [np.random.default_rng(seed) for seed in seeds]
+    offset = config.offset()
+    q_ref = np.stack([config.excitation.reference(t, offset, rng) for rng in rngs])
+    g_ref = dyn.links.gravity_torque(q_ref)
+    theta_ref = q_ref + g_ref / dyn.E
+    inertia0 = np.diag(dyn.links.mass_matrix(offset)) + dyn.J
+    kp, kd = config.controller.gains(inertia0)
+
+    start_q = q_ref[:, 0, :]
+    start_theta = theta_ref[:, 0, :]
+    if config.unforced:
+        start_theta = start_q + 0.02  # deflected springs, released at rest
+    state = np.concatenate([start_theta, start_q, np.zeros((batch, 2 * n))], axis=-1)
+    rate = dyn.fastest_rate(offset)
+    substeps = max(1, math.ceil(rate * h / config.max_step_rate))
+    hs = h / substeps
+
+    states = np.empty((batch, samples, 4 * n))
+    torque = np.zeros((batch, samples, n))
+    for k in range(samples):
+        states[:, k] = state
+        if not config.unforced:
+            theta, dtheta = state[:, :n], state[:, 2 * n : 3 * n]
+            torque[:, k] = kp * (theta_ref[:, k] - theta) - kd * dtheta + g_ref[:, k]
+        if k + 1 < samples:
+            for _ in range(substeps):
+                state = _rk4(dyn, state, torque[:, k], hs)
+
+    theta, q, dtheta, dq = (states[..., i * n : (i + 1) * n] for i in range(4))
+    sensors = config.sensors
+    noisy_torque = torque.copy()
+    if sensors.torque_noise_fraction > 0:
+        for b, rng in enumerate(rngs):
+            sigma = sensors.torque_noise_fraction * np.abs(torque[b]).max()
+            noisy_torque[b] += rng.normal(0.0, sigma, size=torque[b].shape)
+    stamps = config.start_time_ns + np.round(t * 1e9).astype(np.int64)
+    return SimRun(
+        stamps_ns=stamps,
+        motor_rad=theta,
+        link_rad=q,
+        motor_velocity=dtheta,
+        link_velocity=dq,
+        torque_nm=torque,
+        measured_motor_rad=_quantize(theta, sensors.motor_encoder_cpr),
+        measured_link_rad=_quantize(q, sensors.link_encoder_cpr),
+        measured_torque_nm=noisy_torque,
+        energy_j=dyn.energy(states),
+        substeps=substeps,
+    )
