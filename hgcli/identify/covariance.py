@@ -45,7 +45,7 @@ class Fit:
 
     @property
     def std(self) -> FloatArray:
-        return np.asarray(np.sqrt(np.diag(self.cov)))
+        return np.asarray(np.sqrt(np.maximum(np.diag(self.cov), 0.0)))
 
     def half_width(self, level: float = 0.95) -> FloatArray:
         """Half-width of the two-sided ``level`` confidence interval of each coefficient."""

@@ -198,7 +198,9 @@ def _estimate(
 
 
 def deflection_noise(signals: JointSignals) -> FloatArray:
-    """Noise floor of q_e per joint [rad] (at least one float64 ulp of its scale)."""
+    """Noise floor of q_e per joint [rad]."""
     q_e = signals.deflection_rad
-    floor = np.finfo(float).eps * np.maximum(np.max(np.abs(q_e), axis=0), 1e-300)
+    # No sensor resolves 1e-9 of its range: a floor that keeps round-off from
+    # passing for excitation in noise-free data.
+    floor = np.maximum(1e-9 * np.max(np.abs(q_e), axis=0), 1e-12)
     return np.asarray(np.maximum(noise_level(q_e), floor))

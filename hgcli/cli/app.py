@@ -1,0 +1,214 @@
+"""The ``hgobs`` command line: parse, build settings, call the library, export.
+
+Errors of the :class:`~hgcli.errors.HgobsError` family are caught here and only
+here: one line on stderr, exit code 1 (2 for usage errors), no traceback.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Iterator
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from hgcli import __version__
+from hgcli.errors import HgobsError, UsageError
+
+app = typer.Typer(
+    name="hgobs",
+    help="Identify the joint stiffness of elastic-joint robots from their logs "
+    "with high-gain observers (Nicosia & Tornambè 1989).",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+
+class MethodChoice(str, Enum):
+    regression = "regression"
+    paper = "paper"
+
+
+class PassesChoice(str, Enum):
+    forward = "forward"
+    forward_backward = "forward-backward"
+
+
+class HoldChoice(str, Enum):
+    zoh = "zoh"
+    foh = "foh"
+
+
+class TimeChoice(str, Enum):
+    header = "header"
+    log = "log"
+
+
+def _error(message: str) -> None:
+    sys.stderr.write(f"hgobs: error: {message}\n")
+
+
+def _warn(message: str) -> None:
+    sys.stderr.write(f"hgobs: warning: {message}\n")
+
+
+@contextlib.contextmanager
+def _reporting_errors() -> Iterator[None]:
+    try:
+        yield
+    except HgobsError as err:
+        _error(err.message)
+        raise typer.Exit(err.exit_code) from None
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"hgobs {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version.")
+    ] = False,
+) -> None:
+    """hgobs: elastic-joint calibration from robot logs."""
+
+
+def _existing_file(path: Path, what: str) -> Path:
+    if not path.exists():
+        raise UsageError(path, f"no such {what}")
+    if path.is_dir():
+        raise UsageError(path, f"is a directory, not a {what}")
+    return path
+
+
+@app.command()
+def identify(
+    log: Annotated[Path, typer.Argument(help="The log (.mcap).", show_default=False)],
+    robot: Annotated[Path, typer.Option("--robot", "-r", help="Robot description (TOML).")],
+    out: Annotated[Path | None, typer.Option(help="Write results as JSON here.")] = None,
+    csv: Annotated[Path | None, typer.Option(help="Write one CSV row per joint here.")] = None,
+    method: Annotated[
+        MethodChoice, typer.Option(help="Headline method (both are always reported).")
+    ] = MethodChoice.regression,
+    epsilon: Annotated[
+        float | None,
+        typer.Option(help="Observer high gain ε [s]; default: robot file, else chosen from data."),
+    ] = None,
+    passes: Annotated[
+        PassesChoice, typer.Option(help="Causal (forward) or zero-phase (forward-backward).")
+    ] = PassesChoice.forward_backward,
+    torque_hold: Annotated[
+        HoldChoice | None,
+        typer.Option(help="How logged torque acted between samples; default: robot file, else zoh."),
+    ] = None,
+    link_topic: Annotated[str | None, typer.Option(help="Link-angle JointState topic.")] = None,
+    motor_topic: Annotated[
+        str | None, typer.Option(help="Motor angle/torque JointState topic.")
+    ] = None,
+    time_source: Annotated[
+        TimeChoice | None, typer.Option(help="Sample time: header.stamp or MCAP log time.")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table, no progress.")] = False,
+) -> None:
+    """Estimate every joint's stiffness [N·m/rad] with its uncertainty from a log."""
+    from dataclasses import replace
+
+    from rich.console import Console
+
+    from hgcli.export import write_csv, write_json
+    from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings
+    from hgcli.logs.contract import TimeSource
+    from hgcli.observer.chain import Hold, Passes
+    from hgcli.robot import load_robot
+    from hgcli.workflow import identify_log
+
+    from .progress import reading_progress
+    from .render import print_report
+
+    with _reporting_errors():
+        if epsilon is not None and not epsilon > 0:
+            raise UsageError(None, f"--epsilon must be positive, not {epsilon}")
+        _existing_file(log, "log file")
+        spec = load_robot(_existing_file(robot, "robot file"))
+        contract = replace(
+            spec.topics,
+            link=link_topic or spec.topics.link,
+            motor=motor_topic or spec.topics.motor,
+            time_source=TimeSource(time_source.value) if time_source else spec.topics.time_source,
+        )
+        settings = IdentifySettings(
+            method=Method(method.value),
+            observer=ObserverSettings(
+                epsilon_s=epsilon if epsilon is not None else spec.epsilon_s,
+                passes=Passes(passes.value),
+                torque_hold=Hold(torque_hold.value) if torque_hold else spec.torque_hold,
+            ),
+        )
+        with reading_progress(enabled=not quiet) as progress:
+            report = identify_log(log, spec, settings, contract, progress)
+        for warning in report.warnings:
+            _warn(warning)
+        if out is not None:
+            write_json(report, out)
+        if csv is not None:
+            write_csv(report, csv)
+        if not quiet:
+            print_report(report, Console(highlight=False))
+
+
+@app.command()
+def simulate(
+    out_dir: Annotated[Path, typer.Argument(help="Folder to write into.", show_default=False)],
+    links: Annotated[int, typer.Option(min=1, max=7, help="Number of links N.")] = 2,
+    duration: Annotated[float, typer.Option(help="Log duration [s].")] = 10.0,
+    rate: Annotated[float, typer.Option(help="Sample rate [Hz].")] = 1000.0,
+    seed: Annotated[int, typer.Option(help="Seed of phases and sensor noise.")] = 0,
+    name: Annotated[str | None, typer.Option(help="Robot name; default planar<N>.")] = None,
+    stiffness: Annotated[str | None, typer.Option(help="E per joint [N·m/rad], comma-separated.")] = None,
+    rotor_inertia: Annotated[
+        str | None, typer.Option(help="J per joint [kg·m²], link side, comma-separated.")
+    ] = None,
+    link_mass: Annotated[str | None, typer.Option(help="Link masses [kg], comma-separated.")] = None,
+    link_length: Annotated[str | None, typer.Option(help="Link lengths [m], comma-separated.")] = None,
+    viscous: Annotated[
+        str | None, typer.Option(help="Motor viscous friction b [N·m·s/rad] per joint.")
+    ] = None,
+    coulomb: Annotated[str | None, typer.Option(help="Motor Coulomb friction f [N·m] per joint.")] = None,
+    link_cpr: Annotated[int, typer.Option(help="Link encoder counts/rev (0: ideal).")] = 0,
+    motor_cpr: Annotated[int, typer.Option(help="Motor encoder counts/rev, link side (0: ideal).")] = 0,
+    torque_noise: Annotated[
+        float, typer.Option(help="Torque noise σ as a fraction of peak |u|.")
+    ] = 0.0,
+    amplitude: Annotated[float, typer.Option(help="Multi-sine amplitude per joint [rad].")] = 0.5,
+    omit_rotor_inertia: Annotated[
+        bool, typer.Option(help="Leave rotor_inertia out of robot.toml (J is then identified).")
+    ] = False,
+) -> None:
+    """Simulate an N-link planar elastic-joint arm and write log.mcap, robot.toml, URDF, truth.json."""
+    from hgcli.sim.presets import build_config
+
+    from hgcli.sim.output import write_simulation
+
+    with _reporting_errors():
+        config = build_config(
+            links=links, duration_s=duration, rate_hz=rate, stiffness=stiffness,
+            rotor_inertia=rotor_inertia, link_mass=link_mass, link_length=link_length,
+            viscous=viscous, coulomb=coulomb, link_cpr=link_cpr, motor_cpr=motor_cpr,
+            torque_noise=torque_noise, amplitude=amplitude,
+        )  # fmt: skip
+        files = write_simulation(
+            out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia
+        )
+        typer.echo(f"wrote {files.log}, {files.robot}, {files.urdf}, {files.truth}")
+
+
+def main() -> None:
+    """Console entry point."""
+    app()

@@ -1,0 +1,1 @@
+"""Log ingestion and writing: files in, arrays out (and back)."""

@@ -1,0 +1,182 @@
+"""The robot description file (TOML); schema in docs/robot-file.md.
+
+    name = "planar2"
+    urdf = "planar2.urdf"        # optional, relative to this file
+    [joints.joint1]
+    rotor_inertia = 0.8          # J [kg·m²], reflected to the link side; optional
+    [joints.joint2]
+    rotor_inertia = 0.3
+    [topics]                     # optional; defaults shown
+    link = "/joint_states"
+    motor = "/motor_states"
+    time_source = "header"       # or "log"
+    [observer]                   # optional
+    epsilon_s = 0.005            # high gain ε [s]; default: chosen from the data
+    torque_hold = "zoh"          # or "foh"
+
+Joint order is the file's order. Unknown keys are errors (they are usually typos).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hgcli.errors import RobotFileError
+from hgcli.logs.contract import TimeSource, TopicContract
+from hgcli.observer.chain import Hold
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One joint: its name in the log and, if known, its rotor inertia J [kg·m²]."""
+
+    name: str
+    rotor_inertia: float | None = None
+
+
+@dataclass(frozen=True)
+class Robot:
+    """A parsed robot file."""
+
+    name: str
+    path: Path
+    joints: tuple[JointSpec, ...]
+    urdf: Path | None = None
+    topics: TopicContract = field(default_factory=TopicContract)
+    epsilon_s: float | None = None
+    torque_hold: Hold = Hold.ZOH
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def rotor_inertia(self) -> tuple[float | None, ...]:
+        return tuple(j.rotor_inertia for j in self.joints)
+
+
+_TOP_KEYS = {"name", "urdf", "joints", "topics", "observer"}
+_JOINT_KEYS = {"rotor_inertia"}
+_TOPIC_KEYS = {"link", "motor", "time_source"}
+_OBSERVER_KEYS = {"epsilon_s", "torque_hold"}
+
+
+def _table(value: Any, where: str, path: Path) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise RobotFileError(path, f"{where} must be a table")
+    return value
+
+
+def _check_keys(table: dict[str, Any], allowed: set[str], where: str, path: Path) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise RobotFileError(
+            path, f"unknown key {', '.join(unknown)} in {where} (allowed: {', '.join(sorted(allowed))})"
+        )
+
+
+def _positive(value: Any, where: str, path: Path) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise RobotFileError(path, f"{where} must be a positive number, not {value!r}")
+    if value == float("inf"):
+        raise RobotFileError(path, f"{where} must be finite")
+    return float(value)
+
+
+def _string(value: Any, where: str, path: Path) -> str:
+    if not isinstance(value, str) or not value:
+        raise RobotFileError(path, f"{where} must be a non-empty string, not {value!r}")
+    return value
+
+
+def _choice(value: Any, enum: type[Hold] | type[TimeSource], where: str, path: Path) -> Any:
+    options = [m.value for m in enum]
+    if value not in options:
+        raise RobotFileError(path, f"{where} must be one of {', '.join(options)}, not {value!r}")
+    return enum(value)
+
+
+def load_robot(path: Path) -> Robot:
+    """Parse and validate a robot file; every problem is a one-line RobotFileError."""
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as err:
+        raise RobotFileError(path, "no such robot file") from err
+    except IsADirectoryError as err:
+        raise RobotFileError(path, "is a directory, not a robot file") from err
+    except UnicodeDecodeError as err:
+        raise RobotFileError(path, "is not UTF-8 text") from err
+    except tomllib.TOMLDecodeError as err:
+        raise RobotFileError(path, f"malformed TOML: {err}") from err
+    _check_keys(raw, _TOP_KEYS, "the top level", path)
+    if "name" not in raw:
+        raise RobotFileError(path, 'missing "name" (the robot\'s name)')
+    name = _string(raw["name"], "name", path)
+    if "joints" not in raw:
+        raise RobotFileError(path, "missing [joints.<name>] tables: the robot has no joints")
+    joint_tables = _table(raw["joints"], "joints", path)
+    if not joint_tables:
+        raise RobotFileError(path, "[joints] is empty: the robot has no joints")
+    joints = []
+    for joint_name, spec in joint_tables.items():
+        where = f"[joints.{joint_name}]"
+        spec = _table(spec, where, path)
+        _check_keys(spec, _JOINT_KEYS, where, path)
+        inertia = spec.get("rotor_inertia")
+        joints.append(
+            JointSpec(
+                joint_name,
+                None if inertia is None else _positive(inertia, f"{where} rotor_inertia", path),
+            )
+        )
+    urdf = None
+    if "urdf" in raw:
+        urdf = (path.parent / _string(raw["urdf"], "urdf", path)).resolve()
+        if not urdf.is_file():
+            raise RobotFileError(path, f"urdf {raw['urdf']!r} does not exist (looked for {urdf})")
+    topics_raw = _table(raw.get("topics", {}), "[topics]", path)
+    _check_keys(topics_raw, _TOPIC_KEYS, "[topics]", path)
+    defaults = TopicContract()
+    topics = TopicContract(
+        link=_string(topics_raw.get("link", defaults.link), "[topics] link", path),
+        motor=_string(topics_raw.get("motor", defaults.motor), "[topics] motor", path),
+        time_source=_choice(
+            topics_raw.get("time_source", defaults.time_source.value),
+            TimeSource, "[topics] time_source", path,
+        ),
+    )  # fmt: skip
+    observer = _table(raw.get("observer", {}), "[observer]", path)
+    _check_keys(observer, _OBSERVER_KEYS, "[observer]", path)
+    epsilon = observer.get("epsilon_s")
+    return Robot(
+        name=name,
+        path=path,
+        joints=tuple(joints),
+        urdf=urdf,
+        topics=topics,
+        epsilon_s=None if epsilon is None else _positive(epsilon, "[observer] epsilon_s", path),
+        torque_hold=_choice(
+            observer.get("torque_hold", Hold.ZOH.value), Hold, "[observer] torque_hold", path
+        ),
+    )
+
+
+def robot_toml(name: str, joints: tuple[JointSpec, ...], urdf: str | None = None) -> str:
+    """The text of a robot file (written by ``hgobs simulate``)."""
+    lines = [f'name = "{name}"']
+    if urdf:
+        lines.append(f'urdf = "{urdf}"')
+    for joint in joints:
+        lines += ["", f"[joints.{joint.name}]"]
+        if joint.rotor_inertia is not None:
+            lines.append(f"rotor_inertia = {joint.rotor_inertia!r}  # kg*m^2, link side")
+    return "\n".join(lines) + "\n"

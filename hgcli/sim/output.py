@@ -1,0 +1,121 @@
+"""Write a simulated run as a user would have it: MCAP log, robot file, URDF, truth."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hgcli import __version__
+from hgcli.atomic import write_text
+from hgcli.logs.contract import TopicContract
+from hgcli.logs.mcap_writer import write_joint_states
+from hgcli.robot import JointSpec, robot_toml
+from hgcli.signals import TopicSamples
+from hgcli.sim.simulate import SimConfig, SimRun, simulate
+from hgcli.sim.urdf import planar_urdf
+
+
+@dataclass(frozen=True)
+class SimFiles:
+    """Paths written by :func:`write_simulation`."""
+
+    log: Path
+    robot: Path
+    urdf: Path
+    truth: Path
+
+
+def joint_names(dof: int) -> tuple[str, ...]:
+    return tuple(f"joint{i + 1}" for i in range(dof))
+
+
+def topics_of(run: SimRun, index: int, names: tuple[str, ...], contract: TopicContract) -> list[TopicSamples]:
+    """The link and motor JointState topics of run ``index``.
+
+    The motor topic lists its joints in reverse order and the link topic carries an
+    extra joint (a gripper), as real drives do: readers must match joints by name.
+    """
+    n = len(names)
+    link_position = np.column_stack([run.measured_link_rad[index], np.zeros(run.stamps_ns.size)])
+    link = TopicSamples(
+        topic=contract.link,
+        names=(*names, "gripper"),
+        stamps_ns=run.stamps_ns,
+        position=link_position,
+        effort=np.full((run.stamps_ns.size, n + 1), np.nan),
+    )
+    motor = TopicSamples(
+        topic=contract.motor,
+        names=tuple(reversed(names)),
+        stamps_ns=run.stamps_ns,
+        position=run.measured_motor_rad[index][:, ::-1],
+        effort=run.measured_torque_nm[index][:, ::-1],
+    )
+    return [link, motor]
+
+
+def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[str, object]:
+    """Everything about the simulation, true parameters first, with units in the keys."""
+    model, arm = config.model, config.model.arm
+    joints = [
+        {
+            "name": joint,
+            "stiffness": model.stiffness[i],
+            "rotor_inertia": model.rotor_inertia[i],
+            "viscous_friction": model.viscous_friction[i],
+            "coulomb_friction": model.coulomb_friction[i],
+            "link_mass_kg": arm.link_mass_kg[i],
+            "link_length_m": arm.link_length_m[i],
+        }
+        for i, joint in enumerate(joint_names(model.dof))
+    ]
+    return {
+        "robot": name,
+        "units": {
+            "stiffness": "N*m/rad",
+            "rotor_inertia": "kg*m^2 (link side)",
+            "viscous_friction": "N*m*s/rad",
+            "coulomb_friction": "N*m",
+        },
+        "joints": joints,
+        "seed": seed,
+        "sample_rate_hz": config.sample_rate_hz,
+        "duration_s": config.duration_s,
+        "samples": int(run.stamps_ns.size),
+        "gravity_mps2": arm.gravity_mps2,
+        "coulomb_velocity_scale_rad_s": model.coulomb_velocity_scale,
+        "sensors": asdict(config.sensors),
+        "excitation": asdict(config.excitation),
+        "controller": asdict(config.controller),
+        "integrator": {"method": "rk4", "substeps_per_sample": run.substeps},
+        "hgobs_version": __version__,
+    }
+
+
+def write_simulation(
+    out_dir: Path,
+    config: SimConfig,
+    seed: int,
+    name: str,
+    include_rotor_inertia: bool = True,
+) -> SimFiles:
+    """Simulate once and write ``log.mcap``, ``robot.toml``, ``<name>.urdf``, ``truth.json``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    run = simulate(config, [seed])
+    names = joint_names(config.model.dof)
+    files = SimFiles(
+        out_dir / "log.mcap", out_dir / "robot.toml", out_dir / f"{name}.urdf", out_dir / "truth.json"
+    )
+    write_joint_states(files.log, topics_of(run, 0, names, TopicContract()))
+    write_text(files.urdf, planar_urdf(name, config.model.arm, names))
+    specs = tuple(
+        JointSpec(j, config.model.rotor_inertia[i] if include_rotor_inertia else None)
+        for i, j in enumerate(names)
+    )
+    write_text(files.robot, robot_toml(name, specs, files.urdf.name))
+    record = truth_record(config, seed, name, run)
+    write_text(files.truth, json.dumps(record, indent=2) + "\n")
+    return files

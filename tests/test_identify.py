@@ -1,0 +1,139 @@
+"""Identification accuracy against simulation ground truth, and calibration of σ."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hgcli.errors import BadSamplesError
+from hgcli.identify.pipeline import identify
+from hgcli.identify.regression import filtered_terms, naive_terms, regress
+from hgcli.identify.settings import ExcitationLimits, IdentifySettings, Method, ObserverSettings
+from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.gains import default_gains
+from hgcli.sim.presets import build_config
+from hgcli.sim.simulate import simulate
+
+from .conftest import arm_config, measured, simulated
+
+
+def _relative_errors(links: int, noisy: bool, method: Method, rotor_inertia: bool = True) -> np.ndarray:
+    config = arm_config(links, noisy)
+    signals = measured(simulated(links, noisy))
+    inertia = config.model.rotor_inertia if rotor_inertia else (None,) * links
+    result = identify(signals, inertia, IdentifySettings())
+    estimates = result.estimates[method]
+    assert all(e.identified for e in estimates), [e.warnings for e in estimates]
+    return np.array([e.stiffness / t - 1.0 for e, t in zip(estimates, config.model.stiffness)])
+
+
+@pytest.mark.parametrize("links", [1, 2, 3])
+def test_regression_within_0p1_percent_noise_free(links: int) -> None:
+    assert np.max(np.abs(_relative_errors(links, noisy=False, method=Method.REGRESSION))) < 1e-3
+
+
+@pytest.mark.parametrize("links", [1, 2, 3])
+def test_paper_within_2_percent_noise_free(links: int) -> None:
+    assert np.max(np.abs(_relative_errors(links, noisy=False, method=Method.PAPER))) < 0.02
+
+
+@pytest.mark.parametrize("links", [1, 2, 3])
+def test_regression_within_1_percent_with_encoders_torque_noise_and_friction(links: int) -> None:
+    assert np.max(np.abs(_relative_errors(links, noisy=True, method=Method.REGRESSION))) < 0.01
+
+
+def test_regression_identifies_rotor_inertia_when_the_robot_file_leaves_it_out() -> None:
+    config = arm_config(2, noisy=True)
+    signals = measured(simulated(2, True))
+    result = identify(signals, (None, None), IdentifySettings())
+    for e, e_true, j_true in zip(result.joints, config.model.stiffness, config.model.rotor_inertia):
+        assert e.stiffness == pytest.approx(e_true, rel=0.01)
+        assert e.rotor_inertia == pytest.approx(j_true, rel=0.01)
+        assert e.rotor_inertia_std is not None and e.rotor_inertia_std > 0
+    # The paper method needs J: it says so instead of guessing.
+    assert not any(e.identified for e in result.estimates[Method.PAPER])
+
+
+def test_friction_estimates_are_close_to_the_truth() -> None:
+    config = arm_config(2, noisy=True)
+    result = identify(measured(simulated(2, True)), config.model.rotor_inertia, IdentifySettings())
+    for e, b, f in zip(result.joints, config.model.viscous_friction, config.model.coulomb_friction):
+        assert e.viscous_friction == pytest.approx(b, rel=0.05)
+        assert e.coulomb_friction == pytest.approx(f, rel=0.05)
+
+
+def test_naive_regression_is_biased_and_consistent_filtering_is_not() -> None:
+    # Math note §4: observer derivatives paired with raw u and q_e are biased by the
+    # chain's lag and attenuation at practical ε; the consistent relation is not.
+    config = arm_config(1, noisy=True)
+    signals = measured(simulated(1, True))
+    limits = ExcitationLimits()
+    truth = config.model.stiffness[0]
+    for eps, least_bias in ((0.01, 0.02), (0.02, 0.05)):  # ε [s], naive bias at least
+        chain = Chain(default_gains(3), eps, signals.step_s, realization=Realization.FILTER)
+        trim = math.ceil(chain.boundary_layer_s() / signals.step_s)
+        noise = np.array([1e-6])
+        args = (signals.names, config.model.rotor_inertia, noise, limits, signals.step_s)
+        naive = regress(naive_terms(signals, chain, trim), *args)[0]
+        consistent = regress(filtered_terms(signals, chain, Hold.ZOH, trim), *args)[0]
+        assert naive.stiffness is not None and consistent.stiffness is not None
+        assert consistent.stiffness_std is not None
+        assert abs(naive.stiffness / truth - 1.0) > least_bias
+        # Consistent: within the acceptance 1%, and within 3σ of its own uncertainty.
+        assert abs(consistent.stiffness / truth - 1.0) < 0.01
+        assert abs(consistent.stiffness - truth) < 3.0 * consistent.stiffness_std
+
+
+def test_stiffness_std_is_calibrated_over_many_noisy_seeds() -> None:
+    # 60 seeds x 2 joints = 120 intervals. A calibrated 95% interval covers the truth
+    # 90-99% of the time; the textbook least-squares σ does not come close.
+    config = arm_config(2, noisy=True, duration_s=6.0)
+    seeds = tuple(range(100, 160))
+    run = simulated(2, True, seeds, 6.0)
+    covered, textbook_covered, total = 0, 0, 0
+    for b in range(len(seeds)):
+        result = identify(measured(run, b), config.model.rotor_inertia, IdentifySettings())
+        for e, truth in zip(result.joints, config.model.stiffness):
+            assert e.stiffness_ci95 is not None and e.stiffness_std_textbook is not None
+            low, high = e.stiffness_ci95
+            covered += low <= truth <= high
+            textbook_covered += abs(e.stiffness - truth) <= 1.96 * e.stiffness_std_textbook
+            total += 1
+    assert 0.90 <= covered / total <= 0.99
+    assert textbook_covered / total < 0.7
+
+
+def test_no_excitation_gives_a_warning_and_no_number() -> None:
+    # The arm holds still against gravity: one static deflection per joint, which a
+    # torque offset would fake as well as a spring does.
+    base = build_config(2, 4.0, 1000.0)
+    config = replace(base, excitation=replace(base.excitation, amplitude_rad=0.0))
+    run = simulate(config, [0])
+    result = identify(measured(run), config.model.rotor_inertia, IdentifySettings())
+    for method in Method:
+        for e in result.estimates[method]:
+            assert e.stiffness is None and e.stiffness_std is None
+            assert e.warnings and "excitation" in e.warnings[0]
+
+
+def test_nan_samples_are_refused_with_their_time_range() -> None:
+    signals = measured(simulated(1, False))
+    torque = signals.torque_nm.copy()
+    torque[2000:2003] = np.nan
+    with pytest.raises(BadSamplesError, match=r"3 non-finite motor torque samples .*t = 2\.000 s"):
+        identify(replace(signals, torque_nm=torque), (0.8,), IdentifySettings())
+
+
+def test_explicit_epsilon_and_forward_pass_are_used() -> None:
+    from hgcli.observer.chain import Passes
+
+    config = arm_config(1, noisy=False)
+    settings = IdentifySettings(observer=ObserverSettings(epsilon_s=0.006, passes=Passes.FORWARD))
+    result = identify(measured(simulated(1, False)), config.model.rotor_inertia, settings)
+    assert result.observer.epsilon_s == 0.006 and not result.observer.epsilon_auto
+    assert result.observer.passes == "forward"
+    # Consistent filtering does not need zero phase: the causal chain is accurate too.
+    assert result.joints[0].stiffness == pytest.approx(config.model.stiffness[0], rel=1e-3)
