@@ -1,0 +1,146 @@
+"""The hgobs command: CliRunner for behaviour, one real subprocess for the console script."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from hgcli.cli.app import app
+from hgcli.logs.mcap_reader import read_mcap
+from hgcli.logs.mcap_writer import write_joint_states
+
+runner = CliRunner()
+
+
+def _assert_one_line_error(result, *fragments: str) -> None:  # type: ignore[no-untyped-def]
+    assert result.exit_code != 0
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("hgobs: error: ")
+    for fragment in fragments:
+        assert fragment in lines[0]
+    assert "Traceback" not in result.stderr + result.stdout
+
+
+def test_simulate_then_identify_writes_json_and_csv(tmp_path: Path) -> None:
+    sim = runner.invoke(
+        app,
+        ["simulate", str(tmp_path / "sim"), "--links", "2", "--duration", "5", "--seed", "2",
+         "--link-cpr", "524288", "--motor-cpr", "1048576", "--torque-noise", "0.003",
+         "--viscous", "0.5,0.3", "--coulomb", "0.4,0.2"],
+    )  # fmt: skip
+    assert sim.exit_code == 0, sim.stderr
+    files = {p.name for p in (tmp_path / "sim").iterdir()}
+    assert files == {"log.mcap", "robot.toml", "planar2.urdf", "truth.json"}
+    truth = json.loads((tmp_path / "sim" / "truth.json").read_text())
+    out, table = tmp_path / "result.json", tmp_path / "result.csv"
+    result = runner.invoke(
+        app,
+        ["identify", str(tmp_path / "sim" / "log.mcap"), "--robot", str(tmp_path / "sim" / "robot.toml"),
+         "--out", str(out), "--csv", str(table)],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    assert "joint1" in result.stdout and "N·m/rad" in result.stdout
+    document = json.loads(out.read_text())
+    assert document["method"] == "regression" and document["robot"] == "planar2"
+    assert document["observer"]["epsilon_s"] > 0 and document["observer"]["immersion_poles"]
+    assert document["log"]["samples"] == {"/joint_states": 5001, "/motor_states": 5001}
+    for joint, true in zip(document["joints"], truth["joints"]):
+        assert joint["name"] == true["name"]
+        assert joint["stiffness"] == pytest.approx(true["stiffness"], rel=0.01)
+        assert joint["stiffness_std"] > 0
+        assert set(joint["methods"]) == {"regression", "paper"}
+        assert joint["excitation"]["snr"] > 20
+    rows = list(csv.DictReader(table.open()))
+    assert [r["joint"] for r in rows] == ["joint1", "joint2"]
+    assert float(rows[0]["stiffness_nm_per_rad"]) == pytest.approx(document["joints"][0]["stiffness"])
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave nothing behind
+
+
+def test_paper_method_as_headline(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    result = runner.invoke(
+        app, ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "--method", "paper"]
+    )
+    assert result.exit_code == 0, result.stderr
+    assert "method: paper" in result.stdout
+
+
+def test_missing_topic(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    result = runner.invoke(
+        app, ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "--motor-topic", "/drive"]
+    )
+    _assert_one_line_error(result, str(planar2_files.log), "/drive", "topics in the log: /joint_states, /motor_states")
+
+
+def test_robot_joint_absent_from_the_log(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    robot = tmp_path / "r.toml"
+    robot.write_text('name = "x"\n[joints.joint1]\nrotor_inertia = 0.8\n[joints.wrist]\nrotor_inertia = 0.1\n')
+    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(robot)])
+    _assert_one_line_error(result, "wrist", "/joint_states")
+
+
+@pytest.mark.parametrize(
+    "text", ["name = [", 'name = "x"\n', '[joints.joint1]\nrotor_inertia = 0.8\n']
+)
+def test_malformed_or_incomplete_robot_file(planar2_files, tmp_path: Path, text: str) -> None:  # type: ignore[no-untyped-def]
+    robot = tmp_path / "bad.toml"
+    robot.write_text(text)
+    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(robot)])
+    _assert_one_line_error(result, str(robot))
+
+
+@pytest.mark.parametrize("which", ["log", "robot"])
+def test_nonexistent_file(planar2_files, tmp_path: Path, which: str) -> None:  # type: ignore[no-untyped-def]
+    log = tmp_path / "none.mcap" if which == "log" else planar2_files.log
+    robot = tmp_path / "none.toml" if which == "robot" else planar2_files.robot
+    result = runner.invoke(app, ["identify", str(log), "--robot", str(robot)])
+    _assert_one_line_error(result, "none.", "no such")
+
+
+def test_nan_samples(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    topics = read_mcap(planar2_files.log, ["/joint_states", "/motor_states"])
+    motor = topics["/motor_states"]
+    motor.position[1000:1010, 0] = np.nan
+    bad = tmp_path / "nan.mcap"
+    write_joint_states(bad, [topics["/joint_states"], motor])
+    result = runner.invoke(app, ["identify", str(bad), "--robot", str(planar2_files.robot)])
+    _assert_one_line_error(result, str(bad), "10 non-finite motor angle samples", "joint2")
+
+
+def test_inputs_are_never_modified(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    before = planar2_files.log.read_bytes(), planar2_files.robot.read_bytes()
+    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "-q"])
+    assert result.exit_code == 0
+    assert (planar2_files.log.read_bytes(), planar2_files.robot.read_bytes()) == before
+
+
+def test_bad_simulate_option_is_one_line(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["simulate", str(tmp_path / "s"), "--links", "2", "--stiffness", "1,2,3"])
+    _assert_one_line_error(result, "--stiffness has 3 values for 2 joints")
+
+
+def test_real_console_script(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    exe = Path(sys.executable).with_name("hgobs")
+    command = [str(exe)] if exe.exists() else [sys.executable, "-m", "hgcli"]
+    out = tmp_path / "r.json"
+    done = subprocess.run(
+        [*command, "identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "--out", str(out)],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert json.loads(out.read_text())["joints"][0]["name"] == "joint1"
+    missing = subprocess.run(
+        [*command, "identify", str(tmp_path / "nope.mcap"), "--robot", str(planar2_files.robot)],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert missing.returncode == 2
+    assert missing.stderr.count("\n") == 1 and "Traceback" not in missing.stderr
+    help_run = subprocess.run([*command, "--help"], capture_output=True, text=True, timeout=60, check=False)
+    assert help_run.returncode == 0 and "identify" in help_run.stdout
