@@ -118,7 +118,9 @@ def csv_text(report: Report) -> str:
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
             paper[i].stiffness, paper[i].stiffness_std, "; ".join(e.warnings),
         ]  # fmt: skip
-        writer.writerow(["" if v is None else _clean(v) if isinstance(v, float) else v for v in row])
+        writer.writerow(
+            ["" if v is None else _clean(v) if isinstance(v, float) else v for v in row]
+        )
     return out.getvalue()
 
 

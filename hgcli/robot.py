@@ -31,7 +31,7 @@ from hgcli.observer.chain import Hold
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
-    import tomli as tomllib
+    import tomli as tomllib  # type: ignore[import-not-found]
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,8 @@ def _check_keys(table: dict[str, Any], allowed: set[str], where: str, path: Path
     unknown = sorted(set(table) - allowed)
     if unknown:
         raise RobotFileError(
-            path, f"unknown key {', '.join(unknown)} in {where} (allowed: {', '.join(sorted(allowed))})"
+            path,
+            f"unknown key {', '.join(unknown)} in {where} (allowed: {', '.join(sorted(allowed))})",
         )
 
 

@@ -71,4 +71,3 @@ def identify_log(
         unmatched=dict(joined.unmatched),
     )
     return Report(robot, summary, result, tuple(warnings))
-

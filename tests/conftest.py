@@ -14,7 +14,9 @@ from hgcli.sim.simulate import Sensors, SimConfig, SimRun, simulate
 
 # The acceptance noise: link/motor encoders of 2^19/2^20 counts/rev, torque noise
 # 0.3% of peak, viscous and Coulomb motor friction.
-NOISY_SENSORS = Sensors(link_encoder_cpr=2**19, motor_encoder_cpr=2**20, torque_noise_fraction=0.003)
+NOISY_SENSORS = Sensors(
+    link_encoder_cpr=2**19, motor_encoder_cpr=2**20, torque_noise_fraction=0.003
+)
 VISCOUS = (0.5, 0.3, 0.1)  # N·m·s/rad
 COULOMB = (0.4, 0.2, 0.1)  # N·m
 
@@ -30,7 +32,9 @@ def arm_config(links: int, noisy: bool, duration_s: float = 8.0) -> SimConfig:
 
 
 @cache
-def simulated(links: int, noisy: bool, seeds: tuple[int, ...] = (1,), duration_s: float = 8.0) -> SimRun:
+def simulated(
+    links: int, noisy: bool, seeds: tuple[int, ...] = (1,), duration_s: float = 8.0
+) -> SimRun:
     return simulate(arm_config(links, noisy, duration_s), list(seeds))
 
 

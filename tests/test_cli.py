@@ -43,16 +43,19 @@ def test_simulate_then_identify_writes_json_and_csv(tmp_path: Path) -> None:
     out, table = tmp_path / "result.json", tmp_path / "result.csv"
     result = runner.invoke(
         app,
-        ["identify", str(tmp_path / "sim" / "log.mcap"), "--robot", str(tmp_path / "sim" / "robot.toml"),
-         "--out", str(out), "--csv", str(table)],
+        ["identify", str(tmp_path / "sim" / "log.mcap"),
+         "--robot", str(tmp_path / "sim" / "robot.toml"), "--out", str(out), "--csv", str(table)],
     )  # fmt: skip
     assert result.exit_code == 0, result.stderr
-    assert "joint1" in result.stdout and "N·m/rad" in result.stdout
+    assert "joint1" in result.stdout
+    assert "N·m/rad" in result.stdout
     document = json.loads(out.read_text())
-    assert document["method"] == "regression" and document["robot"] == "planar2"
-    assert document["observer"]["epsilon_s"] > 0 and document["observer"]["immersion_poles"]
+    assert document["method"] == "regression"
+    assert document["robot"] == "planar2"
+    assert document["observer"]["epsilon_s"] > 0
+    assert document["observer"]["immersion_poles"]
     assert document["log"]["samples"] == {"/joint_states": 5001, "/motor_states": 5001}
-    for joint, true in zip(document["joints"], truth["joints"]):
+    for joint, true in zip(document["joints"], truth["joints"], strict=True):
         assert joint["name"] == true["name"]
         assert joint["stiffness"] == pytest.approx(true["stiffness"], rel=0.01)
         assert joint["stiffness_std"] > 0
@@ -60,13 +63,23 @@ def test_simulate_then_identify_writes_json_and_csv(tmp_path: Path) -> None:
         assert joint["excitation"]["snr"] > 20
     rows = list(csv.DictReader(table.open()))
     assert [r["joint"] for r in rows] == ["joint1", "joint2"]
-    assert float(rows[0]["stiffness_nm_per_rad"]) == pytest.approx(document["joints"][0]["stiffness"])
+    assert float(rows[0]["stiffness_nm_per_rad"]) == pytest.approx(
+        document["joints"][0]["stiffness"]
+    )
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave nothing behind
 
 
 def test_paper_method_as_headline(planar2_files) -> None:  # type: ignore[no-untyped-def]
     result = runner.invoke(
-        app, ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "--method", "paper"]
+        app,
+        [
+            "identify",
+            str(planar2_files.log),
+            "--robot",
+            str(planar2_files.robot),
+            "--method",
+            "paper",
+        ],
     )
     assert result.exit_code == 0, result.stderr
     assert "method: paper" in result.stdout
@@ -74,20 +87,32 @@ def test_paper_method_as_headline(planar2_files) -> None:  # type: ignore[no-unt
 
 def test_missing_topic(planar2_files) -> None:  # type: ignore[no-untyped-def]
     result = runner.invoke(
-        app, ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "--motor-topic", "/drive"]
+        app,
+        [
+            "identify",
+            str(planar2_files.log),
+            "--robot",
+            str(planar2_files.robot),
+            "--motor-topic",
+            "/drive",
+        ],
     )
-    _assert_one_line_error(result, str(planar2_files.log), "/drive", "topics in the log: /joint_states, /motor_states")
+    _assert_one_line_error(
+        result, str(planar2_files.log), "/drive", "topics in the log: /joint_states, /motor_states"
+    )
 
 
 def test_robot_joint_absent_from_the_log(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     robot = tmp_path / "r.toml"
-    robot.write_text('name = "x"\n[joints.joint1]\nrotor_inertia = 0.8\n[joints.wrist]\nrotor_inertia = 0.1\n')
+    robot.write_text(
+        'name = "x"\n[joints.joint1]\nrotor_inertia = 0.8\n[joints.wrist]\nrotor_inertia = 0.1\n'
+    )
     result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(robot)])
     _assert_one_line_error(result, "wrist", "/joint_states")
 
 
 @pytest.mark.parametrize(
-    "text", ["name = [", 'name = "x"\n', '[joints.joint1]\nrotor_inertia = 0.8\n']
+    "text", ["name = [", 'name = "x"\n', "[joints.joint1]\nrotor_inertia = 0.8\n"]
 )
 def test_malformed_or_incomplete_robot_file(planar2_files, tmp_path: Path, text: str) -> None:  # type: ignore[no-untyped-def]
     robot = tmp_path / "bad.toml"
@@ -116,13 +141,17 @@ def test_nan_samples(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-
 
 def test_inputs_are_never_modified(planar2_files) -> None:  # type: ignore[no-untyped-def]
     before = planar2_files.log.read_bytes(), planar2_files.robot.read_bytes()
-    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "-q"])
+    result = runner.invoke(
+        app, ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "-q"]
+    )
     assert result.exit_code == 0
     assert (planar2_files.log.read_bytes(), planar2_files.robot.read_bytes()) == before
 
 
 def test_bad_simulate_option_is_one_line(tmp_path: Path) -> None:
-    result = runner.invoke(app, ["simulate", str(tmp_path / "s"), "--links", "2", "--stiffness", "1,2,3"])
+    result = runner.invoke(
+        app, ["simulate", str(tmp_path / "s"), "--links", "2", "--stiffness", "1,2,3"]
+    )
     _assert_one_line_error(result, "--stiffness has 3 values for 2 joints")
 
 
@@ -131,7 +160,8 @@ def test_real_console_script(planar2_files, tmp_path: Path) -> None:  # type: ig
     command = [str(exe)] if exe.exists() else [sys.executable, "-m", "hgcli"]
     out = tmp_path / "r.json"
     done = subprocess.run(
-        [*command, "identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "--out", str(out)],
+        [*command, "identify", str(planar2_files.log), "--robot", str(planar2_files.robot),
+         "--out", str(out)],
         capture_output=True, text=True, timeout=120, check=False,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
@@ -141,6 +171,10 @@ def test_real_console_script(planar2_files, tmp_path: Path) -> None:  # type: ig
         capture_output=True, text=True, timeout=60, check=False,
     )  # fmt: skip
     assert missing.returncode == 2
-    assert missing.stderr.count("\n") == 1 and "Traceback" not in missing.stderr
-    help_run = subprocess.run([*command, "--help"], capture_output=True, text=True, timeout=60, check=False)
-    assert help_run.returncode == 0 and "identify" in help_run.stdout
+    assert missing.stderr.count("\n") == 1
+    assert "Traceback" not in missing.stderr
+    help_run = subprocess.run(
+        [*command, "--help"], capture_output=True, text=True, timeout=60, check=False
+    )
+    assert help_run.returncode == 0
+    assert "identify" in help_run.stdout

@@ -20,14 +20,17 @@ from hgcli.sim.simulate import simulate
 from .conftest import arm_config, measured, simulated
 
 
-def _relative_errors(links: int, noisy: bool, method: Method, rotor_inertia: bool = True) -> np.ndarray:
+def _relative_errors(
+    links: int, noisy: bool, method: Method, rotor_inertia: bool = True
+) -> np.ndarray:
     config = arm_config(links, noisy)
     signals = measured(simulated(links, noisy))
     inertia = config.model.rotor_inertia if rotor_inertia else (None,) * links
     result = identify(signals, inertia, IdentifySettings())
     estimates = result.estimates[method]
     assert all(e.identified for e in estimates), [e.warnings for e in estimates]
-    return np.array([e.stiffness / t - 1.0 for e, t in zip(estimates, config.model.stiffness)])
+    truth = config.model.stiffness
+    return np.array([e.stiffness / t - 1.0 for e, t in zip(estimates, truth, strict=True)])
 
 
 @pytest.mark.parametrize("links", [1, 2, 3])
@@ -49,10 +52,12 @@ def test_regression_identifies_rotor_inertia_when_the_robot_file_leaves_it_out()
     config = arm_config(2, noisy=True)
     signals = measured(simulated(2, True))
     result = identify(signals, (None, None), IdentifySettings())
-    for e, e_true, j_true in zip(result.joints, config.model.stiffness, config.model.rotor_inertia):
+    model = config.model
+    for e, e_true, j_true in zip(result.joints, model.stiffness, model.rotor_inertia, strict=True):
         assert e.stiffness == pytest.approx(e_true, rel=0.01)
         assert e.rotor_inertia == pytest.approx(j_true, rel=0.01)
-        assert e.rotor_inertia_std is not None and e.rotor_inertia_std > 0
+        assert e.rotor_inertia_std is not None
+        assert e.rotor_inertia_std > 0
     # The paper method needs J: it says so instead of guessing.
     assert not any(e.identified for e in result.estimates[Method.PAPER])
 
@@ -60,7 +65,8 @@ def test_regression_identifies_rotor_inertia_when_the_robot_file_leaves_it_out()
 def test_friction_estimates_are_close_to_the_truth() -> None:
     config = arm_config(2, noisy=True)
     result = identify(measured(simulated(2, True)), config.model.rotor_inertia, IdentifySettings())
-    for e, b, f in zip(result.joints, config.model.viscous_friction, config.model.coulomb_friction):
+    model = config.model
+    for e, b, f in zip(result.joints, model.viscous_friction, model.coulomb_friction, strict=True):
         assert e.viscous_friction == pytest.approx(b, rel=0.05)
         assert e.coulomb_friction == pytest.approx(f, rel=0.05)
 
@@ -79,7 +85,8 @@ def test_naive_regression_is_biased_and_consistent_filtering_is_not() -> None:
         args = (signals.names, config.model.rotor_inertia, noise, limits, signals.step_s)
         naive = regress(naive_terms(signals, chain, trim), *args)[0]
         consistent = regress(filtered_terms(signals, chain, Hold.ZOH, trim), *args)[0]
-        assert naive.stiffness is not None and consistent.stiffness is not None
+        assert naive.stiffness is not None
+        assert consistent.stiffness is not None
         assert consistent.stiffness_std is not None
         assert abs(naive.stiffness / truth - 1.0) > least_bias
         # Consistent: within the acceptance 1%, and within 3σ of its own uncertainty.
@@ -96,8 +103,9 @@ def test_stiffness_std_is_calibrated_over_many_noisy_seeds() -> None:
     covered, textbook_covered, total = 0, 0, 0
     for b in range(len(seeds)):
         result = identify(measured(run, b), config.model.rotor_inertia, IdentifySettings())
-        for e, truth in zip(result.joints, config.model.stiffness):
-            assert e.stiffness_ci95 is not None and e.stiffness_std_textbook is not None
+        for e, truth in zip(result.joints, config.model.stiffness, strict=True):
+            assert e.stiffness_ci95 is not None
+            assert e.stiffness_std_textbook is not None
             low, high = e.stiffness_ci95
             covered += low <= truth <= high
             textbook_covered += abs(e.stiffness - truth) <= 1.96 * e.stiffness_std_textbook
@@ -115,8 +123,10 @@ def test_no_excitation_gives_a_warning_and_no_number() -> None:
     result = identify(measured(run), config.model.rotor_inertia, IdentifySettings())
     for method in Method:
         for e in result.estimates[method]:
-            assert e.stiffness is None and e.stiffness_std is None
-            assert e.warnings and "excitation" in e.warnings[0]
+            assert e.stiffness is None
+            assert e.stiffness_std is None
+            assert e.warnings
+            assert "excitation" in e.warnings[0]
 
 
 def test_nan_samples_are_refused_with_their_time_range() -> None:
@@ -133,7 +143,8 @@ def test_explicit_epsilon_and_forward_pass_are_used() -> None:
     config = arm_config(1, noisy=False)
     settings = IdentifySettings(observer=ObserverSettings(epsilon_s=0.006, passes=Passes.FORWARD))
     result = identify(measured(simulated(1, False)), config.model.rotor_inertia, settings)
-    assert result.observer.epsilon_s == 0.006 and not result.observer.epsilon_auto
+    assert result.observer.epsilon_s == 0.006
+    assert not result.observer.epsilon_auto
     assert result.observer.passes == "forward"
     # Consistent filtering does not need zero phase: the causal chain is accurate too.
     assert result.joints[0].stiffness == pytest.approx(config.model.stiffness[0], rel=1e-3)

@@ -25,22 +25,27 @@ def test_written_file_has_the_rosbag2_layout(planar2_files) -> None:  # type: ig
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         header, summary = reader.get_header(), reader.get_summary()
         assert header.profile == "ros2"
-        assert summary is not None and summary.statistics is not None
+        assert summary is not None
+        assert summary.statistics is not None
         (schema,) = summary.schemas.values()
-        assert schema.name == JOINT_STATE and schema.encoding == "ros2msg"
+        assert schema.name == JOINT_STATE
+        assert schema.encoding == "ros2msg"
         text = schema.data.decode()
-        assert "MSG: std_msgs/Header" in text and "MSG: builtin_interfaces/Time" in text
+        assert "MSG: std_msgs/Header" in text
+        assert "MSG: builtin_interfaces/Time" in text
         assert {c.topic for c in summary.channels.values()} == set(TOPICS)
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
             assert "offered_qos_profiles" in channel.metadata
-        assert summary.chunk_indexes and all(c.compression == "zstd" for c in summary.chunk_indexes)
+        assert summary.chunk_indexes
+        assert all(c.compression == "zstd" for c in summary.chunk_indexes)
         assert summary.statistics.message_count == 2 * 6001
         # Decodes with the standard ROS 2 decoder, header stamp and names as written.
         _, channel, message, decoded = next(reader.iter_decoded_messages(topics=["/motor_states"]))
         assert decoded.name == ["joint2", "joint1"]
         stamp = decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
-        assert message.log_time > stamp and message.publish_time == stamp
+        assert message.log_time > stamp
+        assert message.publish_time == stamp
 
 
 def test_round_trip_is_exact(tmp_path: Path) -> None:
@@ -70,18 +75,22 @@ def test_round_trip_is_exact(tmp_path: Path) -> None:
 
 
 def test_missing_topic_lists_the_topics_present(planar2_files) -> None:  # type: ignore[no-untyped-def]
-    with pytest.raises(MissingTopicError, match=r"/nope .*topics in the log: /joint_states, /motor_states"):
+    with pytest.raises(
+        MissingTopicError, match=r"/nope .*topics in the log: /joint_states, /motor_states"
+    ):
         read_mcap(planar2_files.log, ["/joint_states", "/nope"])
 
 
 def test_robot_joint_missing_from_the_log_is_named(planar2_files) -> None:  # type: ignore[no-untyped-def]
     topics = read_mcap(planar2_files.log, TOPICS)
     with pytest.raises(MissingJointError, match=r"joint elbow .* /joint_states"):
-        assemble(topics["/joint_states"], topics["/motor_states"], ("joint1", "elbow"), planar2_files.log)
+        assemble(
+            topics["/joint_states"], topics["/motor_states"], ("joint1", "elbow"), planar2_files.log
+        )
 
 
 def test_not_an_mcap_file(tmp_path: Path) -> None:
     path = tmp_path / "junk.mcap"
     path.write_bytes(b"this is not an mcap file at all" * 10)
-    with pytest.raises(LogError, match="junk.mcap"):
+    with pytest.raises(LogError, match=r"junk\.mcap"):
         read_mcap(path, TOPICS)

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy import integrate, signal
 
 from hgcli.errors import UsageError
-from hgcli.observer.chain import Chain, DiscreteChain, Hold, Passes, Realization, continuous_matrices
+from hgcli.observer.chain import (
+    Chain,
+    DiscreteChain,
+    Hold,
+    Passes,
+    Realization,
+    continuous_matrices,
+)
 from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon
 from hgcli.observer.gains import default_gains, gains_from_poles
 
@@ -28,7 +37,9 @@ def test_designed_poles_match(poles: tuple[complex, ...], realization: Realizati
     gains = gains_from_poles(poles)
     eps = 0.004
     a, _ = continuous_matrices(gains, eps, realization)
-    assert np.sort_complex(np.linalg.eigvals(a) * eps) == pytest.approx(np.sort_complex(poles), abs=1e-6)
+    assert np.sort_complex(np.linalg.eigvals(a) * eps) == pytest.approx(
+        np.sort_complex(poles), abs=1e-6
+    )
     # Exact discretization maps each pole p/ε to exp(p h / ε).
     chain = DiscreteChain.design(gains, eps, H, Hold.FOH, realization)
     expected = np.sort_complex(np.exp(np.asarray(poles) * H / eps))
@@ -61,7 +72,7 @@ def test_estimates_converge_as_epsilon_shrinks(passes: Passes, order: int) -> No
         est = Chain(default_gains(order), eps, H, passes=passes)(y[:, None])[:, :, 0]
         truth = [y, dy, ddy][order - 1]
         errors.append(np.max(np.abs(est[order - 1][inner] - truth[inner])))
-    assert all(b < 0.8 * a for a, b in zip(errors, errors[1:]))
+    assert all(b < 0.8 * a for a, b in itertools.pairwise(errors))
     # Error O(ε) at least (paper eq. (21)): halving ε at least nearly halves it.
     rate = np.log2(errors[-2] / errors[-1])
     assert rate > 0.8
@@ -113,19 +124,24 @@ def test_discrete_chain_agrees_with_solve_ivp(hold: Hold, realization: Realizati
 def test_exact_discretization_is_stable_where_euler_is_not() -> None:
     # ε = h / 2: forward Euler's poles 1 - h/ε·(...) leave the unit circle.
     gains, eps = default_gains(3), H / 2
-    a, b = continuous_matrices(gains, eps, Realization.OBSERVER)
+    a, _b = continuous_matrices(gains, eps, Realization.OBSERVER)
     assert np.max(np.abs(np.linalg.eigvals(np.eye(3) + H * a))) > 1.0
     t = np.arange(0.0, 1.0, H)
     est = Chain(gains, eps, H, passes=Passes.FORWARD)(np.sin(t)[:, None])
-    assert np.all(np.isfinite(est)) and np.max(np.abs(est[0, :, 0] - np.sin(t))) < 1e-2
+    assert np.all(np.isfinite(est))
+    assert np.max(np.abs(est[0, :, 0] - np.sin(t))) < 1e-2
 
 
 def test_filter_bank_is_the_observer_top_state() -> None:
     # The observer's top state and the filter bank's last output are both s^{n-1} G(s) y.
     t = np.arange(0.0, 2.0, H)
     y = np.sin(2 * np.pi * 2 * t)[:, None]
-    obs = Chain(default_gains(3), 0.005, H, realization=Realization.OBSERVER, passes=Passes.FORWARD)(y)
-    bank = Chain(default_gains(3), 0.005, H, realization=Realization.FILTER, passes=Passes.FORWARD)(y)
+    obs = Chain(
+        default_gains(3), 0.005, H, realization=Realization.OBSERVER, passes=Passes.FORWARD
+    )(y)
+    bank = Chain(default_gains(3), 0.005, H, realization=Realization.FILTER, passes=Passes.FORWARD)(
+        y
+    )
     assert obs[2] == pytest.approx(bank[2], rel=1e-9, abs=1e-9)
 
 
@@ -134,9 +150,11 @@ def test_lfilter_matches_scipy_lsim_on_the_filter_bank() -> None:
     a, b = continuous_matrices(gains, eps, Realization.FILTER)
     t = np.arange(0.0, 0.5, H)
     u = np.cos(2 * np.pi * 5 * t)
-    _, yout, _ = signal.lsim((a, b, np.eye(3), np.zeros((3, 1))), u, t, X0=[u[0], 0, 0], interp=True)
+    _, yout, _ = signal.lsim(
+        (a, b, np.eye(3), np.zeros((3, 1))), u, t, X0=[u[0], 0, 0], interp=True
+    )
     est = Chain(gains, eps, H, Hold.FOH, Passes.FORWARD, Realization.FILTER)(u[:, None])[:, :, 0]
-    assert est.T == pytest.approx(yout, rel=1e-6, abs=1e-6 * np.max(np.abs(yout)))
+    assert pytest.approx(yout, rel=1e-6, abs=1e-6 * np.max(np.abs(yout))) == est.T
 
 
 def test_automatic_epsilon_follows_the_noise() -> None:
@@ -153,5 +171,6 @@ def test_automatic_epsilon_follows_the_noise() -> None:
         choice = choose_epsilon(noisy[:, None], H, gains)
         assert choice.noise_rad[0] == pytest.approx(delta, rel=0.1)
         chosen.append(choice.epsilon_s)
-    assert chosen[0] > clean and chosen[1] > chosen[0]
+    assert chosen[0] > clean
+    assert chosen[1] > chosen[0]
     assert chosen[1] / chosen[0] == pytest.approx(10 ** (1 / 3), rel=0.15)

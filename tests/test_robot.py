@@ -32,9 +32,11 @@ def test_good_file(tmp_path: Path) -> None:
     assert robot.name == "planar2"
     assert robot.joint_names == ("joint1", "joint2")  # the file's order
     assert robot.rotor_inertia == (0.8, None)
-    assert robot.topics.link == "/joint_states" and robot.topics.motor == "/drive/state"
+    assert robot.topics.link == "/joint_states"
+    assert robot.topics.motor == "/drive/state"
     assert robot.topics.time_source is TimeSource.LOG
-    assert robot.epsilon_s == 0.005 and robot.torque_hold is Hold.FOH
+    assert robot.epsilon_s == 0.005
+    assert robot.torque_hold is Hold.FOH
 
 
 def test_written_file_reads_back(tmp_path: Path) -> None:
@@ -51,11 +53,17 @@ def test_written_file_reads_back(tmp_path: Path) -> None:
         ('name = "x"\n', "no joints"),
         ('name = "x"\n[joints]\n', "no joints"),
         ('name = "x"\n[joints.a]\nrotor_inertia = -1\n', "rotor_inertia must be a positive number"),
-        ('name = "x"\n[joints.a]\nrotor_inertia = "big"\n', "rotor_inertia must be a positive number"),
+        (
+            'name = "x"\n[joints.a]\nrotor_inertia = "big"\n',
+            "rotor_inertia must be a positive number",
+        ),
         ('name = "x"\n[joints.a]\nrotor_inertial = 1.0\n', "unknown key rotor_inertial"),
         ('name = "x"\nurdf = "nope.urdf"\n[joints.a]\n', "urdf 'nope.urdf' does not exist"),
-        ('name = "x"\n[joints.a]\n[observer]\ntorque_hold = "cubic"\n', "torque_hold must be one of"),
-        ('name = 3\n[joints.a]\n', "name must be a non-empty string"),
+        (
+            'name = "x"\n[joints.a]\n[observer]\ntorque_hold = "cubic"\n',
+            "torque_hold must be one of",
+        ),
+        ("name = 3\n[joints.a]\n", "name must be a non-empty string"),
     ],
 )
 def test_bad_files_say_what_is_wrong(tmp_path: Path, text: str, message: str) -> None:
@@ -63,7 +71,8 @@ def test_bad_files_say_what_is_wrong(tmp_path: Path, text: str, message: str) ->
     path.write_text(text)
     with pytest.raises(RobotFileError, match=message) as info:
         load_robot(path)
-    assert str(path) in info.value.message and "\n" not in info.value.message
+    assert str(path) in info.value.message
+    assert "\n" not in info.value.message
 
 
 def test_missing_file(tmp_path: Path) -> None:

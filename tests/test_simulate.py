@@ -39,10 +39,10 @@ def test_gravity_torque_is_the_gradient_of_the_potential() -> None:
 
 def test_one_link_is_a_pendulum() -> None:
     # A uniform rod about its end: (m l²/3) q̈ = τ - m g (l/2) cos q.
-    m, l = 2.0, 0.6
-    dyn = PlanarDynamics.of(PlanarArm((m,), (l,)))
+    m, length = 2.0, 0.6
+    dyn = PlanarDynamics.of(PlanarArm((m,), (length,)))
     q, tau = np.array([[0.3]]), np.array([[1.5]])
-    expected = (tau - m * 9.81 * l / 2 * np.cos(q)) / (m * l * l / 3)
+    expected = (tau - m * 9.81 * length / 2 * np.cos(q)) / (m * length**2 / 3)
     assert dyn.link_acceleration(q, np.zeros((1, 1)), tau) == pytest.approx(expected)
 
 
@@ -52,7 +52,8 @@ def test_link_acceleration_inverts_the_mass_matrix() -> None:
     ddq = dyn.link_acceleration(q, np.zeros((1, 2)), tau)
     mass = dyn.mass_matrix(q)[0]
     assert mass @ ddq[0] == pytest.approx(tau[0] - dyn.gravity_torque(q)[0])
-    assert np.all(np.linalg.eigvalsh(mass) > 0) and mass == pytest.approx(mass.T)
+    assert np.all(np.linalg.eigvalsh(mass) > 0)
+    assert mass == pytest.approx(mass.T)
 
 
 def test_excitation_gives_clearly_nonzero_varied_deflections() -> None:

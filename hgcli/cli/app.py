@@ -106,7 +106,9 @@ def identify(
     ] = PassesChoice.forward_backward,
     torque_hold: Annotated[
         HoldChoice | None,
-        typer.Option(help="How logged torque acted between samples; default: robot file, else zoh."),
+        typer.Option(
+            help="How logged torque acted between samples; default: robot file, else zoh."
+        ),
     ] = None,
     link_topic: Annotated[str | None, typer.Option(help="Link-angle JointState topic.")] = None,
     motor_topic: Annotated[
@@ -171,18 +173,28 @@ def simulate(
     rate: Annotated[float, typer.Option(help="Sample rate [Hz].")] = 1000.0,
     seed: Annotated[int, typer.Option(help="Seed of phases and sensor noise.")] = 0,
     name: Annotated[str | None, typer.Option(help="Robot name; default planar<N>.")] = None,
-    stiffness: Annotated[str | None, typer.Option(help="E per joint [N·m/rad], comma-separated.")] = None,
+    stiffness: Annotated[
+        str | None, typer.Option(help="E per joint [N·m/rad], comma-separated.")
+    ] = None,
     rotor_inertia: Annotated[
         str | None, typer.Option(help="J per joint [kg·m²], link side, comma-separated.")
     ] = None,
-    link_mass: Annotated[str | None, typer.Option(help="Link masses [kg], comma-separated.")] = None,
-    link_length: Annotated[str | None, typer.Option(help="Link lengths [m], comma-separated.")] = None,
+    link_mass: Annotated[
+        str | None, typer.Option(help="Link masses [kg], comma-separated.")
+    ] = None,
+    link_length: Annotated[
+        str | None, typer.Option(help="Link lengths [m], comma-separated.")
+    ] = None,
     viscous: Annotated[
         str | None, typer.Option(help="Motor viscous friction b [N·m·s/rad] per joint.")
     ] = None,
-    coulomb: Annotated[str | None, typer.Option(help="Motor Coulomb friction f [N·m] per joint.")] = None,
+    coulomb: Annotated[
+        str | None, typer.Option(help="Motor Coulomb friction f [N·m] per joint.")
+    ] = None,
     link_cpr: Annotated[int, typer.Option(help="Link encoder counts/rev (0: ideal).")] = 0,
-    motor_cpr: Annotated[int, typer.Option(help="Motor encoder counts/rev, link side (0: ideal).")] = 0,
+    motor_cpr: Annotated[
+        int, typer.Option(help="Motor encoder counts/rev, link side (0: ideal).")
+    ] = 0,
     torque_noise: Annotated[
         float, typer.Option(help="Torque noise σ as a fraction of peak |u|.")
     ] = 0.0,
@@ -191,10 +203,9 @@ def simulate(
         bool, typer.Option(help="Leave rotor_inertia out of robot.toml (J is then identified).")
     ] = False,
 ) -> None:
-    """Simulate an N-link planar elastic-joint arm and write log.mcap, robot.toml, URDF, truth.json."""
-    from hgcli.sim.presets import build_config
-
+    """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from hgcli.sim.output import write_simulation
+    from hgcli.sim.presets import build_config
 
     with _reporting_errors():
         config = build_config(

@@ -54,7 +54,7 @@ class Fit:
 
 def frequencies_for(samples: int, step_s: float) -> int:
     """How many Fourier frequencies cover ``BAND_HZ`` for a log of this length."""
-    k = int(round(BAND_HZ * samples * step_s))
+    k = round(BAND_HZ * samples * step_s)
     return int(min(max(k, MIN_FREQUENCIES), samples // 4))
 
 

@@ -116,9 +116,15 @@ def _refusal(
             f"too little excitation: deflection varies by {excitation.deflection_std_rad:.2e} rad,"
             f" only {excitation.snr:.1f}x its noise floor (need {limits.min_deflection_snr:g}x)"
         )
-    if fitted is None or not np.isfinite(fitted.condition) or fitted.condition > limits.max_condition:
+    if (
+        fitted is None
+        or not np.isfinite(fitted.condition)
+        or fitted.condition > limits.max_condition
+    ):
         cond = float("inf") if fitted is None else fitted.condition
-        return f"regression is singular (condition number {cond:.2e}): excitation is not varied enough"
+        return (
+            f"regression is singular (condition number {cond:.2e}): excitation is not varied enough"
+        )
     std = float(fitted.std[0])
     if not estimate > limits.min_significance * std:
         return (
@@ -163,11 +169,9 @@ def _estimate(
     reason: str | None,
 ) -> JointEstimate:
     if fitted is None:
-        nan = float("nan")
-        return JointEstimate(
-            name, Method.REGRESSION, None, None, None, None, None, None, known_j, None,
-            nan, nan, excitation, None, (reason or "no finite data",),
-        )  # fmt: skip
+        return JointEstimate.refused(
+            name, Method.REGRESSION, excitation, reason or "no finite data", known_j
+        )
     std = fitted.std
     residual_rms = float(np.sqrt(np.mean(fitted.residual**2)))
     centred = target - target.mean()

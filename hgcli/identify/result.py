@@ -44,6 +44,34 @@ class JointEstimate:
     def identified(self) -> bool:
         return self.stiffness is not None
 
+    @classmethod
+    def refused(
+        cls,
+        name: str,
+        method: Method,
+        excitation: Excitation,
+        reason: str,
+        rotor_inertia: float | None,
+    ) -> JointEstimate:
+        """No number for this joint, and why."""
+        nan = float("nan")
+        return cls(
+            name=name,
+            method=method,
+            stiffness=None,
+            stiffness_std=None,
+            viscous_friction=None,
+            viscous_friction_std=None,
+            coulomb_friction=None,
+            coulomb_friction_std=None,
+            rotor_inertia=rotor_inertia,
+            rotor_inertia_std=None,
+            residual_rms_nm=nan,
+            r_squared=nan,
+            excitation=excitation,
+            warnings=(reason,),
+        )
+
 
 @dataclass(frozen=True)
 class ObserverReport:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from hgcli.errors import BadSamplesError, MissingJointError
-from hgcli.signals import JointSignals, TopicSamples
+from hgcli.signals import IntArray, JointSignals, TopicSamples
 
 MIN_MATCHED_FRACTION = 0.9
 
@@ -22,7 +22,7 @@ class Assembly:
     unmatched: dict[str, int]
 
 
-def _columns(samples: TopicSamples, joints: Sequence[str], path: Path) -> list[int]:
+def _columns(samples: TopicSamples, joints: Sequence[str], path: Path) -> IntArray:
     missing = [j for j in joints if j not in samples.names]
     if missing:
         raise MissingJointError(
@@ -30,7 +30,7 @@ def _columns(samples: TopicSamples, joints: Sequence[str], path: Path) -> list[i
             f"joint {', '.join(missing)} of the robot file is not on topic {samples.topic}"
             f" (it carries {', '.join(samples.names) or 'no joints'})",
         )
-    return [samples.names.index(j) for j in joints]
+    return np.array([samples.names.index(j) for j in joints], dtype=np.int64)
 
 
 def assemble(

@@ -92,8 +92,7 @@ def read_mcap(
             total = 0
             if summary is not None:
                 present = {
-                    ch.topic: summary.schemas.get(ch.schema_id)
-                    for ch in summary.channels.values()
+                    ch.topic: summary.schemas.get(ch.schema_id) for ch in summary.channels.values()
                 }
                 counts = summary.statistics.channel_message_counts if summary.statistics else {}
                 total = sum(

@@ -41,7 +41,9 @@ def write_joint_states(
             )
             for topic in topics
         ]
-        events = [(int(t), i, k) for i, topic in enumerate(topics) for k, t in enumerate(topic.stamps_ns)]
+        events = [
+            (int(t), i, k) for i, topic in enumerate(topics) for k, t in enumerate(topic.stamps_ns)
+        ]
         events.sort()
         sequence = [0] * len(topics)
         for stamp, i, k in events:
@@ -49,7 +51,9 @@ def write_joint_states(
             effort = topic.effort[k]
             message = SimpleNamespace(
                 header=SimpleNamespace(
-                    stamp=SimpleNamespace(sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
+                    stamp=SimpleNamespace(
+                        sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000
+                    ),
                     frame_id="",
                 ),
                 name=list(topic.names),
@@ -60,4 +64,4 @@ def write_joint_states(
             log_time = stamp + receive_delay_ns
             sequence[i] += 1
             writer.add_message(channels[i], log_time, encode(message), stamp, sequence[i])
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]

@@ -32,7 +32,9 @@ def joint_names(dof: int) -> tuple[str, ...]:
     return tuple(f"joint{i + 1}" for i in range(dof))
 
 
-def topics_of(run: SimRun, index: int, names: tuple[str, ...], contract: TopicContract) -> list[TopicSamples]:
+def topics_of(
+    run: SimRun, index: int, names: tuple[str, ...], contract: TopicContract
+) -> list[TopicSamples]:
     """The link and motor JointState topics of run ``index``.
 
     The motor topic lists its joints in reverse order and the link topic carries an
@@ -107,7 +109,10 @@ def write_simulation(
     run = simulate(config, [seed])
     names = joint_names(config.model.dof)
     files = SimFiles(
-        out_dir / "log.mcap", out_dir / "robot.toml", out_dir / f"{name}.urdf", out_dir / "truth.json"
+        out_dir / "log.mcap",
+        out_dir / "robot.toml",
+        out_dir / f"{name}.urdf",
+        out_dir / "truth.json",
     )
     write_joint_states(files.log, topics_of(run, 0, names, TopicContract()))
     write_text(files.urdf, planar_urdf(name, config.model.arm, names))

@@ -61,7 +61,7 @@ class PlanarArm:
         length = np.asarray(self.link_length_m)
         lever = np.tril(np.broadcast_to(length, (n, n)), k=-1).copy()
         lever[np.arange(n), np.arange(n)] = length / 2.0
-        return lever
+        return np.asarray(lever, dtype=float)
 
     def inertia_weights(self) -> FloatArray:
         """The constant matrix ``W`` [kg·m²] of the kinetic energy."""
@@ -69,7 +69,7 @@ class PlanarArm:
         length = np.asarray(self.link_length_m)
         lever = self.lever_arms()
         weights = np.einsum("k,ka,kb->ab", mass, lever, lever)
-        return weights + np.diag(mass * length**2 / 12.0)
+        return np.asarray(weights + np.diag(mass * length**2 / 12.0))
 
     def gravity_weights(self) -> FloatArray:
         """``G_a = Σ_{k≥a} m_k L_ka`` [kg·m]."""
@@ -101,25 +101,27 @@ class PlanarDynamics:
         bias += self.gravity_torque_scale * np.cos(phi)
         tau_phi = tau - np.concatenate([tau[..., 1:], np.zeros_like(tau[..., :1])], axis=-1)
         ddphi = np.linalg.solve(mass_phi, (tau_phi - bias)[..., None])[..., 0]
-        return np.diff(ddphi, axis=-1, prepend=0.0)
+        return np.asarray(np.diff(ddphi, axis=-1, prepend=0.0))
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """``M(q)`` [kg·m²], shape ``(..., N, N)``."""
         phi = np.cumsum(q, axis=-1)
         mass_phi = self.weights * np.cos(phi[..., :, None] - phi[..., None, :])
         lower = np.tril(np.ones((self.dof, self.dof)))
-        return lower.T @ mass_phi @ lower
+        return np.asarray(lower.T @ mass_phi @ lower)
 
     def gravity_torque(self, q: FloatArray) -> FloatArray:
         """``g(q)`` [N·m]: the joint torques that hold the arm still at ``q``."""
         phi = np.cumsum(q, axis=-1)
         g_phi = self.gravity_torque_scale * np.cos(phi)
-        return np.flip(np.cumsum(np.flip(g_phi, axis=-1), axis=-1), axis=-1)
+        return np.asarray(np.flip(np.cumsum(np.flip(g_phi, axis=-1), axis=-1), axis=-1))
 
     def kinetic_energy(self, q: FloatArray, dq: FloatArray) -> FloatArray:
         """``½ q̇ᵀ M(q) q̇`` [J]."""
-        return 0.5 * np.einsum("...a,...ab,...b->...", dq, self.mass_matrix(q), dq)
+        return np.asarray(0.5 * np.einsum("...a,...ab,...b->...", dq, self.mass_matrix(q), dq))
 
     def potential_energy(self, q: FloatArray) -> FloatArray:
         """Gravity potential [J], zero with every link horizontal."""
-        return np.sum(self.gravity_torque_scale * np.sin(np.cumsum(q, axis=-1)), axis=-1)
+        return np.asarray(
+            np.sum(self.gravity_torque_scale * np.sin(np.cumsum(q, axis=-1)), axis=-1)
+        )

@@ -17,7 +17,9 @@ DEFAULT_ROTOR_INERTIA = (0.8, 0.3, 0.1, 0.05, 0.03, 0.02, 0.01)  # kg·m², link
 DEFAULT_STIFFNESS = (900.0, 500.0, 300.0, 200.0, 120.0, 80.0, 50.0)  # N·m/rad
 
 
-def parse_values(text: str | None, n: int, default: tuple[float, ...], option: str) -> tuple[float, ...]:
+def parse_values(
+    text: str | None, n: int, default: tuple[float, ...], option: str
+) -> tuple[float, ...]:
     """``"1,2,3"`` → (1.0, 2.0, 3.0); one value is repeated for every joint."""
     if text is None:
         return default[:n]
@@ -63,7 +65,9 @@ def build_config(
                 parse_values(link_mass, links, DEFAULT_LINK_MASS_KG, "link-mass"),
                 parse_values(link_length, links, DEFAULT_LINK_LENGTH_M, "link-length"),
             ),
-            rotor_inertia=parse_values(rotor_inertia, links, DEFAULT_ROTOR_INERTIA, "rotor-inertia"),
+            rotor_inertia=parse_values(
+                rotor_inertia, links, DEFAULT_ROTOR_INERTIA, "rotor-inertia"
+            ),
             stiffness=parse_values(stiffness, links, DEFAULT_STIFFNESS, "stiffness"),
             viscous_friction=parse_values(viscous, links, zeros, "viscous"),
             coulomb_friction=parse_values(coulomb, links, zeros, "coulomb"),

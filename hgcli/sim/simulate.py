@@ -49,7 +49,7 @@ class SimConfig:
 
     @property
     def samples(self) -> int:
-        return int(round(self.duration_s * self.sample_rate_hz)) + 1
+        return round(self.duration_s * self.sample_rate_hz) + 1
 
     def offset(self) -> FloatArray:
         if self.start_offset_rad is not None:
@@ -81,9 +81,6 @@ class SimRun:
         return np.asarray((self.stamps_ns - self.stamps_ns[0]) * 1e-9)
 
 
-
-
-
 def _rk4(dyn: ElasticDynamics, x: FloatArray, u: FloatArray, h: float) -> FloatArray:
     k1 = dyn.derivative(x, u)
     k2 = dyn.derivative(x + 0.5 * h * k1, u)
@@ -94,7 +91,7 @@ def _rk4(dyn: ElasticDynamics, x: FloatArray, u: FloatArray, h: float) -> FloatA
 
 def _quantize(x: FloatArray, cpr: int | None) -> FloatArray:
     if not cpr:
-        return x.copy()
+        return np.array(x, copy=True)
     step = 2.0 * np.pi / cpr
     return np.asarray(np.round(x / step) * step)
 
@@ -104,7 +101,7 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
     dyn = ElasticDynamics.of(config.model)
     n, batch, samples = config.model.dof, len(seeds), config.samples
     h = 1.0 / config.sample_rate_hz
-    t = np.arange(samples) * h
+    t = np.arange(samples, dtype=float) * h
     rngs = [np.random.default_rng(seed) for seed in seeds]
     offset = config.offset()
     q_ref = np.stack([config.excitation.reference(t, offset, rng) for rng in rngs])

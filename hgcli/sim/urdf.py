@@ -22,7 +22,8 @@ def _link(name: str, mass: float, length: float) -> str:
     <inertial>
       <origin xyz="{length / 2:.9g} 0 0" rpy="0 0 0"/>
       <mass value="{mass:.9g}"/>
-      <inertia ixx="{axial:.9g}" ixy="0" ixz="0" iyy="{transverse:.9g}" iyz="0" izz="{transverse:.9g}"/>
+      <inertia ixx="{axial:.9g}" ixy="0" ixz="0"
+               iyy="{transverse:.9g}" iyz="0" izz="{transverse:.9g}"/>
     </inertial>
     <visual>
       <origin xyz="{length / 2:.9g} 0 0" rpy="0 1.5707963267948966 0"/>
