@@ -19,6 +19,10 @@ from hgcli.logs.mcap_writer import write_joint_states
 runner = CliRunner()
 
 
+def _identify(log: Path, robot: Path, *options: str):  # type: ignore[no-untyped-def]
+    return runner.invoke(app, ["identify", str(log), "--robot", str(robot), *options])
+
+
 def _assert_one_line_error(result, *fragments: str) -> None:  # type: ignore[no-untyped-def]
     assert result.exit_code != 0
     lines = result.stderr.strip().splitlines()
@@ -70,33 +74,13 @@ def test_simulate_then_identify_writes_json_and_csv(tmp_path: Path) -> None:
 
 
 def test_paper_method_as_headline(planar2_files) -> None:  # type: ignore[no-untyped-def]
-    result = runner.invoke(
-        app,
-        [
-            "identify",
-            str(planar2_files.log),
-            "--robot",
-            str(planar2_files.robot),
-            "--method",
-            "paper",
-        ],
-    )
+    result = _identify(planar2_files.log, planar2_files.robot, "--method", "paper")
     assert result.exit_code == 0, result.stderr
     assert "method: paper" in result.stdout
 
 
 def test_missing_topic(planar2_files) -> None:  # type: ignore[no-untyped-def]
-    result = runner.invoke(
-        app,
-        [
-            "identify",
-            str(planar2_files.log),
-            "--robot",
-            str(planar2_files.robot),
-            "--motor-topic",
-            "/drive",
-        ],
-    )
+    result = _identify(planar2_files.log, planar2_files.robot, "--motor-topic", "/drive")
     _assert_one_line_error(
         result, str(planar2_files.log), "/drive", "topics in the log: /joint_states, /motor_states"
     )
@@ -107,7 +91,7 @@ def test_robot_joint_absent_from_the_log(planar2_files, tmp_path: Path) -> None:
     robot.write_text(
         'name = "x"\n[joints.joint1]\nrotor_inertia = 0.8\n[joints.wrist]\nrotor_inertia = 0.1\n'
     )
-    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(robot)])
+    result = _identify(planar2_files.log, robot)
     _assert_one_line_error(result, "wrist", "/joint_states")
 
 
@@ -117,7 +101,7 @@ def test_robot_joint_absent_from_the_log(planar2_files, tmp_path: Path) -> None:
 def test_malformed_or_incomplete_robot_file(planar2_files, tmp_path: Path, text: str) -> None:  # type: ignore[no-untyped-def]
     robot = tmp_path / "bad.toml"
     robot.write_text(text)
-    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(robot)])
+    result = _identify(planar2_files.log, robot)
     _assert_one_line_error(result, str(robot))
 
 
@@ -125,7 +109,7 @@ def test_malformed_or_incomplete_robot_file(planar2_files, tmp_path: Path, text:
 def test_nonexistent_file(planar2_files, tmp_path: Path, which: str) -> None:  # type: ignore[no-untyped-def]
     log = tmp_path / "none.mcap" if which == "log" else planar2_files.log
     robot = tmp_path / "none.toml" if which == "robot" else planar2_files.robot
-    result = runner.invoke(app, ["identify", str(log), "--robot", str(robot)])
+    result = _identify(log, robot)
     _assert_one_line_error(result, "none.", "no such")
 
 
@@ -135,15 +119,13 @@ def test_nan_samples(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-
     motor.position[1000:1010, 0] = np.nan
     bad = tmp_path / "nan.mcap"
     write_joint_states(bad, [topics["/joint_states"], motor])
-    result = runner.invoke(app, ["identify", str(bad), "--robot", str(planar2_files.robot)])
+    result = _identify(bad, planar2_files.robot)
     _assert_one_line_error(result, str(bad), "10 non-finite motor angle samples", "joint2")
 
 
 def test_inputs_are_never_modified(planar2_files) -> None:  # type: ignore[no-untyped-def]
     before = planar2_files.log.read_bytes(), planar2_files.robot.read_bytes()
-    result = runner.invoke(
-        app, ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "-q"]
-    )
+    result = _identify(planar2_files.log, planar2_files.robot, "-q")
     assert result.exit_code == 0
     assert (planar2_files.log.read_bytes(), planar2_files.robot.read_bytes()) == before
 

@@ -23,6 +23,7 @@ the torque step there, so u is taken as ``(u[k-1] + u[k]) / 2``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from scipy import stats
@@ -39,9 +40,7 @@ def pointwise_stiffness(
     signals: JointSignals, rotor_inertia: FloatArray, chain: Chain, torque_hold: Hold
 ) -> tuple[FloatArray, FloatArray]:
     """``(Ê(t) [N·m/rad], q̂_e(t) [rad])``, both (T, N)."""
-    observer = Chain(
-        chain.gains, chain.epsilon_s, chain.step_s, Hold.FOH, chain.passes, Realization.OBSERVER
-    )
+    observer = replace(chain, hold=Hold.FOH, realization=Realization.OBSERVER)
     acceleration = observer(signals.motor_rad)[2]
     deflection = observer(signals.deflection_rad)[0]
     torque = signals.torque_nm
@@ -69,17 +68,10 @@ def aggregate(
     estimates = []
     for i, name in enumerate(names):
         e_t, q_e = pointwise[keep, i], deflection[keep, i]
-        std_q = float(np.std(q_e))
-        noise = float(deflection_noise[i])
         threshold = limits.paper_informative_fraction * float(np.percentile(np.abs(q_e), 95))
         informative = (np.abs(q_e) >= threshold) & np.isfinite(e_t)
-        excitation = Excitation(
-            deflection_rms_rad=float(np.sqrt(np.mean(q_e**2))),
-            deflection_std_rad=std_q,
-            deflection_noise_rad=noise,
-            snr=std_q / noise if noise > 0 else float("inf"),
-            condition=float("nan"),
-            informative_fraction=float(informative.mean()),
+        excitation = Excitation.of(
+            q_e, float(deflection_noise[i]), informative_fraction=float(informative.mean())
         )
         reason = None
         if rotor_inertia[i] is None:

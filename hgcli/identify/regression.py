@@ -21,7 +21,7 @@ autocorrelation-consistent (:mod:`hgcli.identify.covariance`).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -48,12 +48,8 @@ def filtered_terms(
     signals: JointSignals, chain: Chain, torque_hold: Hold, trim: int
 ) -> MotorSideTerms:
     """Pass every signal of the relation through the same filter bank ``s^j G``."""
-    bank = Chain(
-        chain.gains, chain.epsilon_s, chain.step_s, Hold.FOH, chain.passes, Realization.FILTER
-    )
-    torque_bank = Chain(
-        chain.gains, chain.epsilon_s, chain.step_s, torque_hold, chain.passes, Realization.FILTER
-    )
+    bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
+    torque_bank = replace(chain, hold=torque_hold, realization=Realization.FILTER)
     motor = bank(signals.motor_rad)
     sign = np.sign(motor[1])
     keep = slice(trim, signals.samples - trim)
@@ -81,9 +77,7 @@ def _torque(out: FloatArray, step_s: float, hold: Hold) -> FloatArray:
 
 def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerms:
     """The biased pairing: observer derivatives with raw u and q_e (for comparison)."""
-    observer = Chain(
-        chain.gains, chain.epsilon_s, chain.step_s, Hold.FOH, chain.passes, Realization.OBSERVER
-    )
+    observer = replace(chain, hold=Hold.FOH, realization=Realization.OBSERVER)
     motor = observer(signals.motor_rad)
     keep = slice(trim, signals.samples - trim)
     return MotorSideTerms(
@@ -92,18 +86,6 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
         coulomb_sign=np.sign(motor[1][keep]),
         torque=signals.torque_nm[keep],
         deflection=signals.deflection_rad[keep],
-    )
-
-
-def _excitation(deflection: FloatArray, noise: float, condition: float) -> Excitation:
-    std = float(np.std(deflection))
-    return Excitation(
-        deflection_rms_rad=float(np.sqrt(np.mean(deflection**2))),
-        deflection_std_rad=std,
-        deflection_noise_rad=noise,
-        snr=std / noise if noise > 0 else float("inf"),
-        condition=condition,
-        informative_fraction=1.0,
     )
 
 
@@ -153,7 +135,7 @@ def regress(
         x = np.column_stack(columns)
         fitted: Fit | None = fit(x, target, step_s) if np.all(np.isfinite(x)) else None
         condition = fitted.condition if fitted is not None else float("inf")
-        excitation = _excitation(terms.deflection[:, i], float(deflection_noise[i]), condition)
+        excitation = Excitation.of(terms.deflection[:, i], float(deflection_noise[i]), condition)
         coef = fitted.coef if fitted is not None else np.full(x.shape[1], np.nan)
         reason = _refusal(excitation, fitted, limits, float(coef[0]))
         estimates.append(_estimate(name, fitted, excitation, target, known_j, reason))

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+from numpy.typing import NDArray
+
 from hgcli.identify.settings import Method
 
 
@@ -17,6 +20,25 @@ class Excitation:
     snr: float  # deflection_std_rad / deflection_noise_rad
     condition: float  # of the normalized regressor (regression), NaN for paper
     informative_fraction: float  # share of samples used (paper), 1 for regression
+
+    @classmethod
+    def of(
+        cls,
+        deflection_rad: NDArray[np.float64],
+        noise_rad: float,
+        condition: float = float("nan"),
+        informative_fraction: float = 1.0,
+    ) -> Excitation:
+        """Measures of one joint's deflection signal against its noise floor."""
+        std = float(np.std(deflection_rad))
+        return cls(
+            deflection_rms_rad=float(np.sqrt(np.mean(deflection_rad**2))),
+            deflection_std_rad=std,
+            deflection_noise_rad=noise_rad,
+            snr=std / noise_rad if noise_rad > 0 else float("inf"),
+            condition=condition,
+            informative_fraction=informative_fraction,
+        )
 
 
 @dataclass(frozen=True)
