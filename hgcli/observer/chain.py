@@ -35,12 +35,10 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy import linalg, signal
 
 from hgcli.observer.gains import ChainGains
-
-FloatArray = NDArray[np.float64]
+from hgcli.signals import FloatArray
 
 
 class Hold(Enum):

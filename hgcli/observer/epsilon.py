@@ -30,8 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hgcli.observer.chain import Chain, FloatArray, Realization
+from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.gains import ChainGains
+from hgcli.signals import FloatArray
 
 EPSILON_MAX_S = 0.02
 EPSILON_MIN_STEPS = 4.0

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hgcli.sim.planar import FloatArray, PlanarArm, PlanarDynamics
+from hgcli.signals import FloatArray
+from hgcli.sim.planar import PlanarArm, PlanarDynamics
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hgcli.sim.planar import FloatArray
+from hgcli.signals import FloatArray
 
 
 @dataclass(frozen=True)

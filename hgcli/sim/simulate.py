@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from hgcli.signals import FloatArray
 from hgcli.sim.elastic import ElasticArm, ElasticDynamics
 from hgcli.sim.excitation import MotorPD, MultiSine
-from hgcli.sim.planar import FloatArray
 
 DEFAULT_START_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z
 
