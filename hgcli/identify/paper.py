@@ -53,7 +53,6 @@ def pointwise_stiffness(
 
 def aggregate(
     signals: JointSignals,
-    names: Sequence[str],
     rotor_inertia: Sequence[float | None],
     chain: Chain,
     torque_hold: Hold,
@@ -66,7 +65,7 @@ def aggregate(
     pointwise, deflection = pointwise_stiffness(signals, inertia, chain, torque_hold)
     keep = slice(trim, signals.samples - trim)
     estimates = []
-    for i, name in enumerate(names):
+    for i, name in enumerate(signals.names):
         e_t, q_e = pointwise[keep, i], deflection[keep, i]
         threshold = limits.paper_informative_fraction * float(np.percentile(np.abs(q_e), 95))
         informative = (np.abs(q_e) >= threshold) & np.isfinite(e_t)
@@ -83,16 +82,16 @@ def aggregate(
             )
         elif informative.sum() < limits.paper_min_samples:
             reason = f"only {int(informative.sum())} samples with a usable deflection"
-        stiffness = std = None
-        interval = None
-        residual = float("nan")
-        if reason is None:
-            stiffness, std = _robust_median(e_t[informative])
-            half = float(stats.t.ppf(0.975, BLOCKS - 1)) * std
-            interval = (stiffness - half, stiffness + half)
-            # The relation's residual J q̂̈_r - u - Ê q̂_e [N·m] over the used samples.
-            misfit = (e_t[informative] - stiffness) * q_e[informative]
-            residual = float(np.sqrt(np.mean(misfit**2)))
+        if reason is not None:
+            refusal = JointEstimate.refused(
+                name, Method.PAPER, excitation, reason, rotor_inertia[i]
+            )
+            estimates.append(refusal)
+            continue
+        stiffness, std = _robust_median(e_t[informative])
+        half = float(stats.t.ppf(0.975, BLOCKS - 1)) * std
+        # The relation's residual J q̂̈_r - u - Ê q̂_e [N·m] over the used samples.
+        misfit = (e_t[informative] - stiffness) * q_e[informative]
         estimates.append(
             JointEstimate(
                 name=name,
@@ -105,11 +104,10 @@ def aggregate(
                 coulomb_friction_std=None,
                 rotor_inertia=rotor_inertia[i],
                 rotor_inertia_std=None,
-                residual_rms_nm=residual,
+                residual_rms_nm=float(np.sqrt(np.mean(misfit**2))),
                 r_squared=float("nan"),
                 excitation=excitation,
-                stiffness_ci95=interval,
-                warnings=() if reason is None else (reason,),
+                stiffness_ci95=(stiffness - half, stiffness + half),
             )
         )
     return tuple(estimates)

@@ -80,7 +80,7 @@ def identify(
             terms, signals.names, rotor_inertia, noise, settings.limits, step
         ),
         Method.PAPER: paper.aggregate(
-            signals, signals.names, rotor_inertia, chain, obs.torque_hold, trim, noise,
+            signals, rotor_inertia, chain, obs.torque_hold, trim, noise,
             settings.limits,
         ),
     }  # fmt: skip
