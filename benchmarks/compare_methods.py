@@ -63,7 +63,7 @@ def run_configuration(
         signals = JointSignals(names, run.stamps_ns, run.measured_link_rad[b],
                                run.measured_motor_rad[b], run.measured_torque_nm[b])  # fmt: skip
         t0 = time.perf_counter()
-        result = identify(signals, tuple(inertia), IdentifySettings())
+        result = identify([signals], tuple(inertia), IdentifySettings())
         seconds["regression"] += time.perf_counter() - t0
         seconds["paper"] += time.perf_counter() - t0  # both methods come from one run
         for method, key in ((Method.REGRESSION, "regression"), (Method.PAPER, "paper")):

@@ -171,11 +171,18 @@ def load_robot(path: Path) -> Robot:
     )
 
 
-def robot_toml(name: str, joints: tuple[JointSpec, ...], urdf: str | None = None) -> str:
+def robot_toml(
+    name: str,
+    joints: tuple[JointSpec, ...],
+    urdf: str | None = None,
+    torque_hold: Hold | None = None,
+) -> str:
     """The text of a robot file (written by ``hgobs simulate``)."""
     lines = [f'name = "{name}"']
     if urdf:
         lines.append(f'urdf = "{urdf}"')
+    if torque_hold is not None:
+        lines += ["", "[observer]", f'torque_hold = "{torque_hold.value}"']
     for joint in joints:
         lines += ["", f"[joints.{joint.name}]"]
         if joint.rotor_inertia is not None:

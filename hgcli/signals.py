@@ -10,6 +10,8 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+UNIFORM_STEP_TOLERANCE = 0.01  # largest relative deviation of a step from the median step
+
 
 @dataclass(frozen=True)
 class TopicSamples:

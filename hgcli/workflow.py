@@ -1,4 +1,4 @@
-"""One log, one robot: read, assemble, identify. The CLI and batch runner call this."""
+"""One log, one robot: read, align, identify. The CLI and batch runner call this."""
 
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ from hgcli.errors import HgobsError
 from hgcli.identify.pipeline import identify
 from hgcli.identify.result import Identification
 from hgcli.identify.settings import IdentifySettings
-from hgcli.logs.assemble import assemble
+from hgcli.logs.align import align
 from hgcli.logs.contract import TopicContract
-from hgcli.logs.mcap_reader import ProgressFn, read_mcap
+from hgcli.logs.reader import ProgressFn, read_joint_states
+from hgcli.observer.chain import Hold
 from hgcli.robot import Robot
 
 
@@ -20,11 +21,14 @@ class LogSummary:
     """What was read from the log."""
 
     path: Path
-    duration_s: float
+    container: str  # e.g. "MCAP", "ROS 2 bag (sqlite3)", "ROS 1 bag"
+    duration_s: float  # first to last used sample
     start_ns: int
     samples: dict[str, int]  # per topic, as read
-    used_samples: int  # on the common grid
-    unmatched: dict[str, int]  # samples with no partner on the other topic
+    used_samples: int  # on the observer's grid, all segments
+    segments: int  # gap-free stretches
+    gaps: tuple[tuple[int, int], ...]  # unused spans between segments [ns]
+    data_loss: tuple[str, ...]  # what the container reader could not read
 
 
 @dataclass(frozen=True)
@@ -36,6 +40,11 @@ class Report:
     result: Identification
     warnings: tuple[str, ...]
 
+    @property
+    def lost_data(self) -> bool:
+        """True when part of the log was unreadable (the CLI then exits with 3)."""
+        return bool(self.log.data_loss)
+
 
 def identify_log(
     log_path: Path,
@@ -46,28 +55,39 @@ def identify_log(
 ) -> Report:
     """Identify every joint of ``robot`` from the log at ``log_path``."""
     contract = contract or robot.topics
-    topics = read_mcap(log_path, [contract.link, contract.motor], contract.time_source, progress)
-    joined = assemble(topics[contract.link], topics[contract.motor], robot.joint_names, log_path)
-    signals = joined.signals
+    read = read_joint_states(
+        log_path, [contract.link, contract.motor], contract.time_source, progress
+    )
+    topics, scan = read.topics, read.scan
+    origin = int(min(t.stamps_ns.min() for t in topics.values()))
+    losses = tuple(loss.describe(origin) for loss in scan.losses)
+    zoh = settings.observer.torque_hold is Hold.ZOH
     try:
-        result = identify(signals, robot.rotor_inertia, settings)
+        aligned = align(topics[contract.link], topics[contract.motor], robot.joint_names,
+                        log_path, torque_zoh=zoh)  # fmt: skip
+        result = identify(aligned.segments, robot.rotor_inertia, settings, aligned.resampled)
     except HgobsError as err:
         if err.path is None:
             raise type(err)(log_path, err.problem) from err
         raise
-    warnings = [
-        f"{count} samples of {topic} have no partner on the other topic and were dropped"
-        for topic, count in joined.unmatched.items()
-        if count
-    ]
+    warnings = [f"data loss: {loss}" for loss in losses]
+    warnings += scan.notes
+    warnings += aligned.warnings
+    if result.observer.segments_used < result.observer.segments:
+        dropped = result.observer.segments - result.observer.segments_used
+        warnings.append(f"{dropped} segments too short for the observer were not used")
     for estimates in result.estimates.values():
         warnings += [f"{e.method.value}: {e.name}: {w}" for e in estimates for w in e.warnings]
+    first, last = aligned.segments[0], aligned.segments[-1]
     summary = LogSummary(
         path=log_path,
-        duration_s=signals.duration_s,
-        start_ns=int(signals.stamps_ns[0]),
-        samples={t: s.count for t, s in topics.items()},
-        used_samples=signals.samples,
-        unmatched=dict(joined.unmatched),
+        container=scan.container,
+        duration_s=float(last.stamps_ns[-1] - first.stamps_ns[0]) * 1e-9,
+        start_ns=int(first.stamps_ns[0]),
+        samples=aligned.samples,
+        used_samples=aligned.used_samples,
+        segments=len(aligned.segments),
+        gaps=aligned.gaps,
+        data_loss=losses,
     )
     return Report(robot, summary, result, tuple(warnings))

@@ -13,8 +13,8 @@ import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
-from hgcli.logs.mcap_reader import read_mcap
-from hgcli.logs.mcap_writer import write_joint_states
+from hgcli.logs.reader import read_joint_states
+from hgcli.logs.writers import write_log
 
 runner = CliRunner()
 
@@ -113,14 +113,23 @@ def test_nonexistent_file(planar2_files, tmp_path: Path, which: str) -> None:  #
     _assert_one_line_error(result, "none.", "no such")
 
 
-def test_nan_samples(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    topics = read_mcap(planar2_files.log, ["/joint_states", "/motor_states"])
+def test_nan_samples_are_dropped_and_reported(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    topics = read_joint_states(planar2_files.log, ["/joint_states", "/motor_states"]).topics
     motor = topics["/motor_states"]
-    motor.position[1000:1010, 0] = np.nan
+    motor.position[3000:3010, 0] = np.nan
+    motor.effort[3005, 1] = np.inf
     bad = tmp_path / "nan.mcap"
-    write_joint_states(bad, [topics["/joint_states"], motor])
-    result = _identify(bad, planar2_files.robot)
-    _assert_one_line_error(result, str(bad), "10 non-finite motor angle samples", "joint2")
+    write_log(bad, [topics["/joint_states"], motor])
+    result = _identify(bad, planar2_files.robot, "--out", str(tmp_path / "r.json"))
+    assert result.exit_code == 0, result.stderr
+    assert "/motor_states: dropped 10 samples with NaN/Inf values (t = 3.000-3.009 s)" in result.stderr
+    assert "1 gaps split the log into 2 segments" in result.stderr
+    document = json.loads((tmp_path / "r.json").read_text())
+    assert document["observer"]["segments"] == 2
+    truth = json.loads(planar2_files.truth.read_text())
+    for joint, true in zip(document["joints"], truth["joints"], strict=True):
+        assert abs(joint["stiffness"] - true["stiffness"]) < 4 * joint["stiffness_std"]
+    assert "Traceback" not in result.stderr
 
 
 def test_inputs_are_never_modified(planar2_files) -> None:  # type: ignore[no-untyped-def]

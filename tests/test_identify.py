@@ -26,7 +26,7 @@ def _relative_errors(
     config = arm_config(links, noisy)
     signals = measured(simulated(links, noisy))
     inertia = config.model.rotor_inertia if rotor_inertia else (None,) * links
-    result = identify(signals, inertia, IdentifySettings())
+    result = identify([signals], inertia, IdentifySettings())
     estimates = result.estimates[method]
     assert all(e.identified for e in estimates), [e.warnings for e in estimates]
     truth = config.model.stiffness
@@ -51,7 +51,7 @@ def test_regression_within_1_percent_with_encoders_torque_noise_and_friction(lin
 def test_regression_identifies_rotor_inertia_when_the_robot_file_leaves_it_out() -> None:
     config = arm_config(2, noisy=True)
     signals = measured(simulated(2, True))
-    result = identify(signals, (None, None), IdentifySettings())
+    result = identify([signals], (None, None), IdentifySettings())
     model = config.model
     for e, e_true, j_true in zip(result.joints, model.stiffness, model.rotor_inertia, strict=True):
         assert e.stiffness == pytest.approx(e_true, rel=0.01)
@@ -64,7 +64,7 @@ def test_regression_identifies_rotor_inertia_when_the_robot_file_leaves_it_out()
 
 def test_friction_estimates_are_close_to_the_truth() -> None:
     config = arm_config(2, noisy=True)
-    result = identify(measured(simulated(2, True)), config.model.rotor_inertia, IdentifySettings())
+    result = identify([measured(simulated(2, True))], config.model.rotor_inertia, IdentifySettings())
     model = config.model
     for e, b, f in zip(result.joints, model.viscous_friction, model.coulomb_friction, strict=True):
         assert e.viscous_friction == pytest.approx(b, rel=0.05)
@@ -102,7 +102,7 @@ def test_stiffness_std_is_calibrated_over_many_noisy_seeds() -> None:
     run = simulated(2, True, seeds, 6.0)
     covered, textbook_covered, total = 0, 0, 0
     for b in range(len(seeds)):
-        result = identify(measured(run, b), config.model.rotor_inertia, IdentifySettings())
+        result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings())
         for e, truth in zip(result.joints, config.model.stiffness, strict=True):
             assert e.stiffness_ci95 is not None
             assert e.stiffness_std_textbook is not None
@@ -120,7 +120,7 @@ def test_no_excitation_gives_a_warning_and_no_number() -> None:
     base = build_config(2, 4.0, 1000.0)
     config = replace(base, excitation=replace(base.excitation, amplitude_rad=0.0))
     run = simulate(config, [0])
-    result = identify(measured(run), config.model.rotor_inertia, IdentifySettings())
+    result = identify([measured(run)], config.model.rotor_inertia, IdentifySettings())
     for method in Method:
         for e in result.estimates[method]:
             assert e.stiffness is None
@@ -134,7 +134,7 @@ def test_nan_samples_are_refused_with_their_time_range() -> None:
     torque = signals.torque_nm.copy()
     torque[2000:2003] = np.nan
     with pytest.raises(BadSamplesError, match=r"3 non-finite motor torque samples .*t = 2\.000 s"):
-        identify(replace(signals, torque_nm=torque), (0.8,), IdentifySettings())
+        identify([replace(signals, torque_nm=torque)], (0.8,), IdentifySettings())
 
 
 def test_explicit_epsilon_and_forward_pass_are_used() -> None:
@@ -142,7 +142,7 @@ def test_explicit_epsilon_and_forward_pass_are_used() -> None:
 
     config = arm_config(1, noisy=False)
     settings = IdentifySettings(observer=ObserverSettings(epsilon_s=0.006, passes=Passes.FORWARD))
-    result = identify(measured(simulated(1, False)), config.model.rotor_inertia, settings)
+    result = identify([measured(simulated(1, False))], config.model.rotor_inertia, settings)
     assert result.observer.epsilon_s == 0.006
     assert not result.observer.epsilon_auto
     assert result.observer.passes == "forward"

@@ -18,6 +18,8 @@ import typer
 from hgcli import __version__
 from hgcli.errors import HgobsError, UsageError
 
+EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
+
 app = typer.Typer(
     name="hgobs",
     help="Identify the joint stiffness of elastic-joint robots from their logs "
@@ -41,6 +43,17 @@ class PassesChoice(str, Enum):
 class HoldChoice(str, Enum):
     zoh = "zoh"
     foh = "foh"
+
+
+class FormatChoice(str, Enum):
+    mcap = "mcap"
+    mcap_json = "mcap-json"
+    mcap_ros1 = "mcap-ros1"
+    ros2_sqlite3 = "ros2-sqlite3"
+    ros2_mcap = "ros2-mcap"
+    ros1 = "ros1"
+    ros1_bz2 = "ros1-bz2"
+    ros1_lz4 = "ros1-lz4"
 
 
 class TimeChoice(str, Enum):
@@ -90,7 +103,13 @@ def _existing_file(path: Path, what: str) -> Path:
 
 @app.command()
 def identify(
-    log: Annotated[Path, typer.Argument(help="The log (.mcap).", show_default=False)],
+    log: Annotated[
+        Path,
+        typer.Argument(
+            help="The log: MCAP file, ROS 2 bag directory (or its .db3/.mcap), ROS 1 .bag.",
+            show_default=False,
+        ),
+    ],
     robot: Annotated[Path, typer.Option("--robot", "-r", help="Robot description (TOML).")],
     out: Annotated[Path | None, typer.Option(help="Write results as JSON here.")] = None,
     csv: Annotated[Path | None, typer.Option(help="Write one CSV row per joint here.")] = None,
@@ -137,7 +156,8 @@ def identify(
     with _reporting_errors():
         if epsilon is not None and not epsilon > 0:
             raise UsageError(None, f"--epsilon must be positive, not {epsilon}")
-        _existing_file(log, "log file")
+        if not log.exists():
+            raise UsageError(log, "no such log file or directory")
         spec = load_robot(_existing_file(robot, "robot file"))
         contract = replace(
             spec.topics,
@@ -163,6 +183,39 @@ def identify(
             write_csv(report, csv)
         if not quiet:
             print_report(report, Console(highlight=False))
+        if report.lost_data:
+            raise typer.Exit(EXIT_DATA_LOSS)
+
+
+@app.command()
+def inspect(
+    log: Annotated[
+        Path, typer.Argument(help="The log (any container hgobs reads).", show_default=False)
+    ],
+    as_json: Annotated[bool, typer.Option("--json", help="Machine-readable JSON.")] = False,
+) -> None:
+    """List a log's topics: types, encodings, counts, rates, jitter, gaps, order, joints."""
+    from rich.console import Console
+
+    from hgcli.logs.inventory import inventory
+
+    from .progress import reading_progress
+    from .render import inventory_json, print_inventory
+
+    with _reporting_errors():
+        if not log.exists():
+            raise UsageError(log, "no such log file or directory")
+        with reading_progress(enabled=not as_json) as progress:
+            found = inventory(log, progress)
+        if as_json:
+            typer.echo(inventory_json(found))
+        else:
+            wide = None if sys.stdout.isatty() else 140
+            print_inventory(found, Console(highlight=False, width=wide))
+        for loss in found.data_loss:
+            _warn(f"{log}: data loss: {loss}")
+        if found.data_loss:
+            raise typer.Exit(EXIT_DATA_LOSS)
 
 
 @app.command()
@@ -202,12 +255,38 @@ def simulate(
     omit_rotor_inertia: Annotated[
         bool, typer.Option(help="Leave rotor_inertia out of robot.toml (J is then identified).")
     ] = False,
+    log_format: Annotated[
+        FormatChoice, typer.Option("--format", help="Container and encoding of the log.")
+    ] = FormatChoice.mcap,
+    link_rate: Annotated[
+        float | None, typer.Option(help="Publish the link topic at this rate [Hz] instead.")
+    ] = None,
+    motor_rate: Annotated[
+        float | None, typer.Option(help="Publish the motor topic at this rate [Hz] instead.")
+    ] = None,
+    jitter: Annotated[
+        float, typer.Option(help="Stamp jitter, uniform ± this fraction of each topic's period.")
+    ] = 0.0,
+    drop_bursts: Annotated[
+        int, typer.Option(help="Bursts of dropped messages per topic (50 ms each).")
+    ] = 0,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
+    from hgcli.logs.writers import LogFormat
     from hgcli.sim.output import write_simulation
     from hgcli.sim.presets import build_config
+    from hgcli.sim.timing import LogTiming, TopicTiming
 
     with _reporting_errors():
+        timing = None
+        if link_rate or motor_rate or jitter or drop_bursts:
+            if not 0.0 <= jitter < 0.5:
+                raise UsageError(None, f"--jitter must be in [0, 0.5), not {jitter}")
+            timing = LogTiming(
+                TopicTiming(link_rate or rate, jitter),
+                TopicTiming(motor_rate or rate, jitter),
+                drop_bursts=drop_bursts,
+            )
         config = build_config(
             links=links, duration_s=duration, rate_hz=rate, stiffness=stiffness,
             rotor_inertia=rotor_inertia, link_mass=link_mass, link_length=link_length,
@@ -215,8 +294,9 @@ def simulate(
             torque_noise=torque_noise, amplitude=amplitude,
         )  # fmt: skip
         files = write_simulation(
-            out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia
-        )
+            out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
+            LogFormat(log_format.value), timing,
+        )  # fmt: skip
         typer.echo(f"wrote {files.log}, {files.robot}, {files.urdf}, {files.truth}")
 
 

@@ -6,7 +6,7 @@ import contextlib
 import sys
 from collections.abc import Iterator
 
-from hgcli.logs.mcap_reader import ProgressFn
+from hgcli.logs.reader import ProgressFn
 
 
 @contextlib.contextmanager
@@ -16,10 +16,10 @@ def reading_progress(enabled: bool = True) -> Iterator[ProgressFn | None]:
         yield None
         return
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+    from rich.progress import BarColumn, DownloadColumn, Progress, TimeRemainingColumn
 
     with Progress(
-        "reading log", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+        "reading log", BarColumn(), DownloadColumn(), TimeRemainingColumn(),
         console=Console(stderr=True), transient=True,
     ) as bar:  # fmt: skip
         task = bar.add_task("read", total=None)

@@ -6,6 +6,8 @@ from rich.console import Console
 from rich.table import Table
 
 from hgcli.identify.settings import Method
+from hgcli.logs.align import TopicTiming
+from hgcli.logs.inventory import Inventory
 from hgcli.workflow import Report
 
 
@@ -16,9 +18,12 @@ def _num(value: float | None, fmt: str = ".5g") -> str:
 def print_report(report: Report, console: Console) -> None:
     """Header lines, one row per joint, then the warnings."""
     result, obs, log = report.result, report.result.observer, report.log
+    pieces = f", {log.segments} segments" if log.segments > 1 else ""
+    grid = ", resampled" if obs.resampled else ""
     console.print(
-        f"[bold]{report.robot.name}[/bold]  {log.path}  "
+        f"[bold]{report.robot.name}[/bold]  {log.path} ({log.container})  "
         f"{log.duration_s:.3f} s, {log.used_samples} samples at {1.0 / obs.sample_step_s:.6g} Hz"
+        f"{grid}{pieces}"
     )
     auto = "auto" if obs.epsilon_auto else "set"
     console.print(
@@ -42,3 +47,111 @@ def print_report(report: Report, console: Console) -> None:
         )
     console.print(table)
     console.print("σ: autocorrelation-consistent 1σ; 95% intervals in the JSON/CSV output")
+
+
+def _rate(timing: TopicTiming | None) -> tuple[str, str]:
+    if timing is None or not timing.period_s == timing.period_s:  # NaN: under 2 samples
+        return "—", "—"
+    return f"{1.0 / timing.period_s:.6g}", f"{100 * timing.jitter:.2g}%"
+
+
+def _order(timing: TopicTiming | None) -> str:
+    if timing is None:
+        return "—"
+    problems = []
+    if timing.out_of_order:
+        problems.append(f"{timing.out_of_order} out of order")
+    if timing.duplicates:
+        problems.append(f"{timing.duplicates} duplicated")
+    return ", ".join(problems) or "ok"
+
+
+def print_inventory(found: Inventory, console: Console) -> None:
+    """One row per topic, then the joint names and gaps of JointState topics."""
+    starts = [t.start_ns for t in found.topics if t.start_ns is not None]
+    ends = [t.end_ns for t in found.topics if t.end_ns is not None]
+    total = sum(t.count for t in found.topics)
+    span = f", {(max(ends) - min(starts)) * 1e-9:.3f} s" if starts else ""
+    console.print(
+        f"[bold]{found.path}[/bold]  {found.container}, {len(found.topics)} topics,"
+        f" {total} messages{span}"
+    )
+    if starts:
+        console.print(f"log time {_iso(min(starts))} to {_iso(max(ends))}")
+    table = Table()
+    for column in ("topic", "type", "encoding", "messages", "rate Hz", "jitter", "gaps", "order"):
+        table.add_column(column, justify="right" if column in ("messages", "rate Hz") else "left")
+    for t in found.topics:
+        timing = t.header_timing or t.log_timing
+        rate, jitter = _rate(timing)
+        table.add_row(
+            t.topic, t.msgtype or "(no schema)", t.encoding, str(t.count), rate, jitter,
+            str(len(timing.gaps)), _order(timing),
+        )  # fmt: skip
+    console.print(table)
+    origin = min(starts) if starts else 0
+    for t in found.topics:
+        if t.joint_names:
+            console.print(f"{t.topic} joints: {', '.join(t.joint_names)}")
+        timing = t.header_timing or t.log_timing
+        for a, b in timing.gaps[:5]:
+            console.print(
+                f"{t.topic} gap: {(b - a) * 1e-9:.3f} s after t = {(a - origin) * 1e-9:.3f} s"
+            )
+        if len(timing.gaps) > 5:
+            console.print(f"{t.topic}: {len(timing.gaps) - 5} more gaps (see --json)")
+        if t.undecodable:
+            console.print(f"{t.topic}: {t.undecodable} messages do not decode as JointState")
+    for note in found.notes:
+        console.print(f"note: {note}")
+    if any(t.header_timing is not None for t in found.topics):
+        console.print("rates, jitter, gaps and order of JointState topics are from header.stamp")
+
+
+def _iso(stamp_ns: int) -> str:
+    from datetime import UTC, datetime
+
+    moment = datetime.fromtimestamp(stamp_ns // 1_000_000_000, tz=UTC)
+    return f"{moment:%Y-%m-%dT%H:%M:%S}.{stamp_ns % 1_000_000_000:09d}Z"
+
+
+def inventory_json(found: Inventory) -> str:
+    """The inventory as a JSON document (units in the keys)."""
+    import json
+
+    def timing(t: TopicTiming | None) -> dict[str, object] | None:
+        if t is None:
+            return None
+        finite = t.period_s == t.period_s
+        return {
+            "period_s": t.period_s if finite else None,
+            "rate_hz": 1.0 / t.period_s if finite else None,
+            "jitter_fraction": t.jitter if finite else None,
+            "out_of_order": t.out_of_order,
+            "duplicates": t.duplicates,
+            "gaps_ns": [list(g) for g in t.gaps],
+        }
+
+    document = {
+        "path": str(found.path),
+        "container": found.container,
+        "topics": [
+            {
+                "topic": t.topic,
+                "type": t.msgtype,
+                "encoding": t.encoding,
+                "definition_format": t.definition_format,
+                "messages": t.count,
+                "start_log_time_ns": t.start_ns,
+                "end_log_time_ns": t.end_ns,
+                "log_time": timing(t.log_timing),
+                "header_stamp": timing(t.header_timing),
+                "joint_names": list(t.joint_names),
+                "undecodable": t.undecodable,
+            }
+            for t in found.topics
+        ],
+        "data_loss": list(found.data_loss),
+        "notes": list(found.notes),
+    }
+    return json.dumps(document, indent=2)

@@ -52,7 +52,7 @@ def pointwise_stiffness(
 
 
 def aggregate(
-    signals: JointSignals,
+    segments: Sequence[JointSignals],
     rotor_inertia: Sequence[float | None],
     chain: Chain,
     torque_hold: Hold,
@@ -62,11 +62,13 @@ def aggregate(
 ) -> tuple[JointEstimate, ...]:
     """Robust aggregate of Ê(t) per joint; joints without J get no estimate."""
     inertia = np.array([np.nan if j is None else j for j in rotor_inertia])
-    pointwise, deflection = pointwise_stiffness(signals, inertia, chain, torque_hold)
-    keep = slice(trim, signals.samples - trim)
+    parts = [pointwise_stiffness(s, inertia, chain, torque_hold) for s in segments]
+    keeps = [slice(trim, s.samples - trim) for s in segments]
+    pointwise = np.concatenate([p[0][k] for p, k in zip(parts, keeps, strict=True)])
+    deflection = np.concatenate([p[1][k] for p, k in zip(parts, keeps, strict=True)])
     estimates = []
-    for i, name in enumerate(signals.names):
-        e_t, q_e = pointwise[keep, i], deflection[keep, i]
+    for i, name in enumerate(segments[0].names):
+        e_t, q_e = pointwise[:, i], deflection[:, i]
         threshold = limits.paper_informative_fraction * float(np.percentile(np.abs(q_e), 95))
         informative = (np.abs(q_e) >= threshold) & np.isfinite(e_t)
         excitation = Excitation.of(

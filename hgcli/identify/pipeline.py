@@ -1,4 +1,4 @@
-"""Run the observer and both identification methods on one log's signals."""
+"""Run the observer and both identification methods on one log's segments."""
 
 from __future__ import annotations
 
@@ -11,11 +11,9 @@ from hgcli.errors import BadSamplesError, IdentificationError
 from hgcli.identify import paper, regression
 from hgcli.identify.result import Identification, ObserverReport
 from hgcli.identify.settings import IdentifySettings, Method
-from hgcli.observer.chain import Chain, Realization
+from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.epsilon import choose_epsilon
-from hgcli.signals import JointSignals
-
-MAX_STEP_JITTER = 0.01  # relative deviation of any step from the median step
+from hgcli.signals import UNIFORM_STEP_TOLERANCE, JointSignals
 
 
 def check_grid(signals: JointSignals) -> float:
@@ -27,7 +25,7 @@ def check_grid(signals: JointSignals) -> float:
         raise BadSamplesError(None, "sample stamps are not strictly increasing")
     median = float(np.median(steps))
     jitter = float(np.max(np.abs(steps - median)) / median)
-    if jitter > MAX_STEP_JITTER:
+    if jitter > UNIFORM_STEP_TOLERANCE:
         raise BadSamplesError(
             None,
             f"sample steps vary by up to {100 * jitter:.1f}% of the median"
@@ -53,45 +51,66 @@ def check_grid(signals: JointSignals) -> float:
 
 
 def identify(
-    signals: JointSignals,
+    segments: Sequence[JointSignals],
     rotor_inertia: Sequence[float | None],
     settings: IdentifySettings,
+    resampled: bool = False,
 ) -> Identification:
-    """Estimate every joint's stiffness with every method; see the method modules."""
-    step = check_grid(signals)
+    """Estimate every joint's stiffness with every method over gap-free ``segments``.
+
+    The observer runs separately over each segment (never across a gap) and the
+    start-up transient at each end is trimmed; the methods then use the trimmed
+    samples of all segments together. ``resampled`` signals come from
+    :mod:`hgcli.logs.align`'s resampling, whose torque is smooth (first-order hold).
+    """
+    if not segments:
+        raise IdentificationError(None, "no samples to identify from")
+    steps = [check_grid(s) for s in segments]
+    step = steps[0]
+    if any(abs(h - step) > 1e-6 * step for h in steps):
+        raise BadSamplesError(None, "segments have different sample steps")
     obs = settings.observer
+    hold = Hold.FOH if resampled else obs.torque_hold
     gains = obs.immersion_gains
     auto = obs.epsilon_s is None
-    epsilon = choose_epsilon(signals.motor_rad, step, gains).epsilon_s if auto else obs.epsilon_s
+    longest = max(segments, key=lambda s: s.samples)
+    epsilon = choose_epsilon(longest.motor_rad, step, gains).epsilon_s if auto else obs.epsilon_s
     assert epsilon is not None
     chain = Chain(gains, epsilon, step, passes=obs.passes, realization=Realization.FILTER)
     boundary = chain.boundary_layer_s()
     trim = math.ceil(boundary / step)
-    if signals.samples <= 4 * trim:
+    usable = [s for s in segments if s.samples > 4 * trim]
+    if not usable:
         raise IdentificationError(
             None,
-            f"log of {signals.duration_s:.3f} s is too short for ε = {epsilon * 1e3:.2f} ms"
-            f" (the observer's start-up transients take {boundary:.3f} s at each end)",
+            f"the longest gap-free stretch ({longest.duration_s:.3f} s) is too short for"
+            f" ε = {epsilon * 1e3:.2f} ms (the observer's start-up transients take"
+            f" {boundary:.3f} s at each end)",
         )
-    noise = regression.deflection_noise(signals)
-    terms = regression.filtered_terms(signals, chain, obs.torque_hold, trim)
+    noise = np.median([regression.deflection_noise(s) for s in usable], axis=0)
+    terms = regression.MotorSideTerms.concatenate(
+        [regression.filtered_terms(s, chain, hold, trim) for s in usable]
+    )
+    names = segments[0].names
     estimates = {
         Method.REGRESSION: regression.regress(
-            terms, signals.names, rotor_inertia, noise, settings.limits, step
+            terms, names, rotor_inertia, noise, settings.limits, step
         ),
         Method.PAPER: paper.aggregate(
-            signals, rotor_inertia, chain, obs.torque_hold, trim, noise,
-            settings.limits,
+            usable, rotor_inertia, chain, hold, trim, noise, settings.limits
         ),
-    }  # fmt: skip
+    }
     report = ObserverReport(
         epsilon_s=float(epsilon),
         epsilon_auto=auto,
         velocity_poles=obs.velocity_gains.poles,
         immersion_poles=gains.poles,
         passes=obs.passes.value,
-        torque_hold=obs.torque_hold.value,
+        torque_hold=hold.value,
         boundary_layer_s=boundary,
         sample_step_s=step,
+        segments=len(segments),
+        segments_used=len(usable),
+        resampled=resampled,
     )
     return Identification(settings.method, report, estimates)

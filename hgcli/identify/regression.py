@@ -21,7 +21,7 @@ autocorrelation-consistent (:mod:`hgcli.identify.covariance`).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -42,6 +42,13 @@ class MotorSideTerms:
     coulomb_sign: FloatArray  # G sgn(θ̂̇)
     torque: FloatArray  # G u [N·m]
     deflection: FloatArray  # G q_e [rad]
+
+    @staticmethod
+    def concatenate(parts: Sequence[MotorSideTerms]) -> MotorSideTerms:
+        """The terms of several segments, one after the other."""
+        return MotorSideTerms(
+            *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(MotorSideTerms))
+        )
 
 
 def filtered_terms(

@@ -107,6 +107,9 @@ class ObserverReport:
     torque_hold: str
     boundary_layer_s: float
     sample_step_s: float
+    segments: int = 1  # gap-free stretches the observer ran over
+    segments_used: int = 1  # long enough to outlast the boundary layer
+    resampled: bool = False  # signals were brought onto a common grid (torque then FOH)
 
 
 @dataclass(frozen=True)

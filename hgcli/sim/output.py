@@ -11,10 +11,12 @@ import numpy as np
 from hgcli import __version__
 from hgcli.atomic import write_text
 from hgcli.logs.contract import TopicContract
-from hgcli.logs.mcap_writer import write_joint_states
+from hgcli.logs.writers import LogFormat, write_log
+from hgcli.observer.chain import Hold
 from hgcli.robot import JointSpec, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.simulate import SimConfig, SimRun, simulate
+from hgcli.sim.timing import LogTiming, sampled_topics
 from hgcli.sim.urdf import planar_urdf
 
 
@@ -103,24 +105,51 @@ def write_simulation(
     seed: int,
     name: str,
     include_rotor_inertia: bool = True,
+    fmt: LogFormat = LogFormat.MCAP,
+    timing: LogTiming | None = None,
 ) -> SimFiles:
-    """Simulate once and write ``log.mcap``, ``robot.toml``, ``<name>.urdf``, ``truth.json``."""
+    """Simulate once and write the log, ``robot.toml``, ``<name>.urdf``, ``truth.json``.
+
+    The log is ``log.mcap``, ``log.bag`` or the rosbag2 directory ``log``, as ``fmt``
+    says. Without ``timing`` both topics carry the integrator's samples, stamped
+    alike, and the torque is held between them (robot file: zero-order hold);
+    with it, each topic is sampled at its own jittered instants (robot file:
+    first-order hold when a topic's instants leave the integrator's grid, since the
+    torque it reports then changes between its samples).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     run = simulate(config, [seed])
     names = joint_names(config.model.dof)
     files = SimFiles(
-        out_dir / "log.mcap",
+        out_dir / f"log{fmt.suffix}",
         out_dir / "robot.toml",
         out_dir / f"{name}.urdf",
         out_dir / "truth.json",
     )
-    write_joint_states(files.log, topics_of(run, 0, names, TopicContract()))
+    if timing is None:
+        topics = topics_of(run, 0, names, TopicContract())
+    else:
+        sensors = config.sensors
+        topics = sampled_topics(
+            run, 0, names, TopicContract(), timing,
+            (sensors.link_encoder_cpr, sensors.motor_encoder_cpr),
+            sensors.torque_noise_fraction, seed,
+        )  # fmt: skip
+    write_log(files.log, topics, fmt)
     write_text(files.urdf, planar_urdf(name, config.model.arm, names))
     specs = tuple(
         JointSpec(j, config.model.rotor_inertia[i] if include_rotor_inertia else None)
         for i, j in enumerate(names)
     )
-    write_text(files.robot, robot_toml(name, specs, files.urdf.name))
+    on_grid = timing is None or (
+        timing.link.jitter == timing.motor.jitter == 0.0
+        and timing.link.rate_hz == timing.motor.rate_hz == config.sample_rate_hz
+    )
+    hold = None if on_grid else Hold.FOH
+    write_text(files.robot, robot_toml(name, specs, files.urdf.name, hold))
     record = truth_record(config, seed, name, run)
+    if timing is not None:
+        record["timing"] = asdict(timing)
+    record["log_format"] = fmt.value
     write_text(files.truth, json.dumps(record, indent=2) + "\n")
     return files

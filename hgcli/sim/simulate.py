@@ -89,7 +89,7 @@ def _rk4(dyn: ElasticDynamics, x: FloatArray, u: FloatArray, h: float) -> FloatA
     return np.asarray(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
 
 
-def _quantize(x: FloatArray, cpr: int | None) -> FloatArray:
+def quantize(x: FloatArray, cpr: int | None) -> FloatArray:
     if not cpr:
         return np.array(x, copy=True)
     step = 2.0 * np.pi / cpr
@@ -145,8 +145,8 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
         motor_velocity=dtheta,
         link_velocity=dq,
         torque_nm=torque,
-        measured_motor_rad=_quantize(theta, sensors.motor_encoder_cpr),
-        measured_link_rad=_quantize(q, sensors.link_encoder_cpr),
+        measured_motor_rad=quantize(theta, sensors.motor_encoder_cpr),
+        measured_link_rad=quantize(q, sensors.link_encoder_cpr),
         measured_torque_nm=noisy_torque,
         energy_j=dyn.energy(states),
         substeps=substeps,

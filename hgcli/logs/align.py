@@ -1,0 +1,358 @@
+"""Bring a log's link and motor topics onto the observer's uniform grid, segment by segment.
+
+Rules, in order (each counted and reported):
+
+1. **Order and duplicates.** Samples are stably sorted by stamp; of samples with
+   the same stamp the first in file order is kept (a re-sent message), and
+   duplicates whose values differ are counted separately. Steps are then
+   strictly positive, so no step is ever zero.
+2. **Non-finite values.** A sample with a NaN/Inf in any used joint is dropped;
+   the hole it leaves is a gap (rule 3), so the observer restarts after it and
+   its start-up transient (the "neighbourhood" it needs) is trimmed.
+3. **Gaps.** A step longer than ``GAP_FACTOR`` times the topic's median period
+   splits the topic into segments; nothing is interpolated across a gap.
+4. **Synchronous topics.** When at least 90% of both topics' stamps coincide
+   (one driver publishing both), the common stamps are used as they are, the
+   rest dropped and counted; a segment whose steps are uniform to 1% goes to
+   the observer untouched.
+5. **Different rates, jitter, unshared stamps.** Otherwise each segment common
+   to both topics gets a uniform grid with the *slowest* topic's median period
+   h, so every grid point is bracketed by real samples of every signal (no
+   samples are invented beyond interpolation inside one period). A topic
+   sampled faster than the grid is first anti-alias filtered: interpolated
+   onto its own uniform grid, convolved with a zero-phase Kaiser-window FIR
+   (passband to 0.5 of the grid's Nyquist frequency with ripple below 1e-6, stop
+   band from the Nyquist frequency at -120 dB; only its fully valid output is
+   kept). Each signal is then evaluated at the grid by a cubic spline through
+   its samples. A zero-order-held torque acts, to first order, half a period
+   later than its stamp (the centre of its hold interval), so its samples are
+   placed there before the spline, and the resampled torque is treated as a
+   smooth (first-order-hold) signal by the observer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hgcli.errors import BadSamplesError, MissingJointError
+from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, IntArray, JointSignals, TopicSamples
+
+GAP_FACTOR = 1.75  # a step longer than this many median periods is a gap
+SYNC_FRACTION = 0.9  # shared stamps needed to treat the topics as synchronous
+MIN_SEGMENT_SAMPLES = 100
+FAST_RATIO = 1.25  # a topic this much faster than the grid is anti-alias filtered
+FIR_RIPPLE_DB = 120.0
+
+
+@dataclass(frozen=True)
+class TopicTiming:
+    """Time statistics of one topic's stamps (as read, before cleaning)."""
+
+    count: int
+    period_s: float  # median step
+    jitter: float  # MAD of steps / median step
+    out_of_order: int  # samples stamped earlier than one before them in the file
+    duplicates: int  # samples whose stamp equals another's
+    gaps: tuple[tuple[int, int], ...]  # (last stamp before, first stamp after) [ns]
+
+    @staticmethod
+    def of(stamps_ns: IntArray) -> TopicTiming:
+        count = int(stamps_ns.size)
+        if count < 2:
+            return TopicTiming(count, float("nan"), float("nan"), 0, 0, ())
+        running = np.maximum.accumulate(stamps_ns)
+        out_of_order = int(np.sum(stamps_ns[1:] < running[:-1]))
+        ordered = np.sort(stamps_ns, kind="stable")
+        steps = np.diff(ordered)
+        duplicates = int(np.sum(steps == 0))
+        positive = steps[steps > 0]
+        if positive.size == 0:
+            return TopicTiming(count, float("nan"), float("nan"), out_of_order, duplicates, ())
+        median = float(np.median(positive))
+        jitter = float(np.median(np.abs(positive - median)) / median)
+        at = np.flatnonzero(steps > GAP_FACTOR * median)
+        gaps = tuple((int(ordered[i]), int(ordered[i + 1])) for i in at)
+        return TopicTiming(count, median * 1e-9, jitter, out_of_order, duplicates, gaps)
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """Segments ready for the observer and what it took to make them."""
+
+    segments: tuple[JointSignals, ...]
+    resampled: bool  # True: grid made by rule 5 (torque then treated as first-order hold)
+    step_s: float
+    gaps: tuple[tuple[int, int], ...]  # time spans [ns] not used between segments
+    warnings: tuple[str, ...]
+    samples: dict[str, int]  # per topic, as read
+    used_samples: int
+
+
+@dataclass(frozen=True)
+class _Series:
+    """One topic's cleaned samples: strictly increasing stamps, finite values."""
+
+    topic: str
+    stamps_ns: IntArray
+    values: FloatArray  # (T, K)
+    period_ns: float
+
+
+def _columns(samples: TopicSamples, joints: Sequence[str], path: Path) -> IntArray:
+    missing = [j for j in joints if j not in samples.names]
+    if missing:
+        raise MissingJointError(
+            path,
+            f"joint {', '.join(missing)} of the robot file is not on topic {samples.topic}"
+            f" (it carries {', '.join(samples.names) or 'no joints'})",
+        )
+    return np.array([samples.names.index(j) for j in joints], dtype=np.int64)
+
+
+def _ranges(stamps_ns: IntArray, origin_ns: int, limit: int = 3) -> str:
+    """'t = a-b s, ...' for runs of consecutive dropped stamps (the first ``limit``)."""
+    if stamps_ns.size == 0:
+        return ""
+    t = (stamps_ns - origin_ns) * 1e-9
+    runs: list[tuple[float, float]] = []
+    start = prev = float(t[0])
+    for value in t[1:].tolist():
+        if value - prev > 0.05:
+            runs.append((start, prev))
+            start = value
+        prev = value
+    runs.append((start, prev))
+    shown = ", ".join(f"{a:.3f}-{b:.3f} s" if b > a else f"{a:.3f} s" for a, b in runs[:limit])
+    more = f" and {len(runs) - limit} more" if len(runs) > limit else ""
+    return f"t = {shown}{more}"
+
+
+def _clean(topic: str, stamps: IntArray, values: FloatArray, origin_ns: int,
+           warnings: list[str]) -> _Series:  # fmt: skip
+    timing = TopicTiming.of(stamps)
+    if timing.out_of_order:
+        warnings.append(f"{topic}: {timing.out_of_order} samples out of stamp order; sorted")
+    order = np.argsort(stamps, kind="stable")
+    stamps, values = stamps[order], values[order]
+    first = np.concatenate([[True], np.diff(stamps) != 0])
+    if not first.all():
+        dup_rows = np.flatnonzero(~first)
+        differing = int(np.sum(np.any(values[dup_rows] != values[dup_rows - 1], axis=1)))
+        note = f", {differing} of them with different values" if differing else ""
+        warnings.append(
+            f"{topic}: {dup_rows.size} samples repeat an earlier stamp{note};"
+            " kept the first of each"
+        )
+        stamps, values = stamps[first], values[first]
+    finite = np.all(np.isfinite(values), axis=1)
+    if not finite.all():
+        warnings.append(
+            f"{topic}: dropped {int((~finite).sum())} samples with NaN/Inf values"
+            f" ({_ranges(stamps[~finite], origin_ns)}); the observer restarts after each"
+        )
+        stamps, values = stamps[finite], values[finite]
+    steps = np.diff(stamps)
+    period = float(np.median(steps)) if steps.size else float("nan")
+    return _Series(topic, stamps, values, period)
+
+
+def _splits(stamps: IntArray, period_ns: float) -> list[tuple[int, int]]:
+    """Index ranges [i, j) of gap-free runs."""
+    cuts = np.flatnonzero(np.diff(stamps) > GAP_FACTOR * period_ns) + 1
+    edges = [0, *cuts.tolist(), stamps.size]
+    return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def align(
+    link: TopicSamples,
+    motor: TopicSamples,
+    joints: Sequence[str],
+    path: Path,
+    torque_zoh: bool = True,
+) -> Alignment:
+    """Segments of link angle, motor angle and torque on uniform grids, robot joint order."""
+    link_cols, motor_cols = _columns(link, joints, path), _columns(motor, joints, path)
+    effort = motor.effort[:, motor_cols]
+    if effort.size and np.all(np.isnan(effort)):
+        raise BadSamplesError(path, f"topic {motor.topic} carries no effort (motor torque)")
+    n = len(joints)
+    origin = int(min(link.stamps_ns.min(), motor.stamps_ns.min()))
+    warnings: list[str] = []
+    q = _clean(link.topic, link.stamps_ns, link.position[:, link_cols], origin, warnings)
+    m = _clean(motor.topic, motor.stamps_ns, np.hstack([motor.position[:, motor_cols], effort]),
+               origin, warnings)  # fmt: skip
+    for series in (q, m):
+        if series.stamps_ns.size < MIN_SEGMENT_SAMPLES:
+            raise BadSamplesError(
+                path, f"topic {series.topic} has only {series.stamps_ns.size} usable samples"
+            )
+    common, li, mi = np.intersect1d(q.stamps_ns, m.stamps_ns, return_indices=True)
+    sync = common.size >= SYNC_FRACTION * max(q.stamps_ns.size, m.stamps_ns.size)
+    counts = {link.topic: link.count, motor.topic: motor.count}
+    if sync:
+        unmatched = {
+            q.topic: q.stamps_ns.size - common.size,
+            m.topic: m.stamps_ns.size - common.size,
+        }
+        warnings += [
+            f"{count} samples of {topic} have no partner on the other topic and were dropped"
+            for topic, count in unmatched.items()
+            if count
+        ]
+        period = float(np.median(np.diff(common)))
+        pieces = _splits(common, period)
+        segments: list[JointSignals] = []
+        uniform = True
+        for a, b in pieces:
+            steps = np.diff(common[a:b])
+            if steps.size and np.max(np.abs(steps - period)) > UNIFORM_STEP_TOLERANCE * period:
+                uniform = False
+        if uniform:
+            for a, b in pieces:
+                if b - a < MIN_SEGMENT_SAMPLES:
+                    continue
+                segments.append(
+                    JointSignals(
+                        names=tuple(joints),
+                        stamps_ns=common[a:b],
+                        link_rad=q.values[li[a:b]],
+                        motor_rad=m.values[mi[a:b], :n],
+                        torque_nm=m.values[mi[a:b], n:],
+                    )
+                )
+            gaps = _between(segments)
+            return _finish(segments, False, period, gaps, warnings, counts, path)
+    return _resample(q, m, tuple(joints), torque_zoh, warnings, counts, path)
+
+
+def _between(segments: Sequence[JointSignals]) -> tuple[tuple[int, int], ...]:
+    return tuple(
+        (int(a.stamps_ns[-1]), int(b.stamps_ns[0]))
+        for a, b in zip(segments[:-1], segments[1:], strict=True)
+    )
+
+
+def _finish(
+    segments: list[JointSignals],
+    resampled: bool,
+    period_ns: float,
+    gaps: tuple[tuple[int, int], ...],
+    warnings: list[str],
+    counts: dict[str, int],
+    path: Path,
+) -> Alignment:
+    if not segments:
+        raise BadSamplesError(
+            path,
+            f"no stretch of at least {MIN_SEGMENT_SAMPLES} samples without a gap on both topics",
+        )
+    if gaps:
+        longest = max(b - a for a, b in gaps) * 1e-9
+        warnings.append(
+            f"{len(gaps)} gaps split the log into {len(segments)} segments (longest gap"
+            f" {longest:.3f} s); the observer restarts in each, nothing is interpolated across"
+        )
+    used = sum(s.samples for s in segments)
+    return Alignment(tuple(segments), resampled, period_ns * 1e-9, gaps, tuple(warnings),
+                     counts, used)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """A gap-free run of one signal, ready to be evaluated anywhere in [start, end] [ns]."""
+
+    start_ns: int
+    end_ns: int
+    origin_ns: int
+    spline: object  # scipy CubicSpline over seconds since origin_ns
+
+
+def _pieces(stamps: IntArray, values: FloatArray, period_ns: float, grid_ns: float,
+            shift_ns: float) -> list[_Piece]:  # fmt: skip
+    from scipy.interpolate import CubicSpline
+    from scipy.signal import firwin, kaiserord
+
+    taps = None
+    if period_ns * FAST_RATIO < grid_ns:
+        nyquist_grid = 0.5 / grid_ns  # [1/ns]
+        fs = 1.0 / period_ns
+        width = 0.5 * nyquist_grid / (0.5 * fs)  # transition 0.5..1.0 Nyquist, normalized
+        numtaps, beta = kaiserord(FIR_RIPPLE_DB, width)
+        numtaps |= 1  # odd: symmetric, zero phase about its centre
+        taps = firwin(numtaps, 0.75 * nyquist_grid, window=("kaiser", beta), fs=fs)
+    out = []
+    for a, b in _splits(stamps, period_ns):
+        if b - a < 4:
+            continue
+        origin = int(stamps[a])
+        t = (stamps[a:b] - origin) * 1e-9
+        y = values[a:b]
+        if taps is not None:
+            fine_n = int((stamps[b - 1] - origin) // period_ns) + 1
+            if fine_n <= taps.size:
+                continue
+            fine_t = np.arange(fine_n) * period_ns * 1e-9
+            fine_y = CubicSpline(t, y, axis=0)(fine_t)
+            y = np.apply_along_axis(lambda c: np.convolve(c, taps, mode="valid"), 0, fine_y)
+            half = taps.size // 2
+            t = fine_t[half : half + y.shape[0]]
+        spline = CubicSpline(t, y, axis=0)
+        shift = int(round(shift_ns))
+        out.append(_Piece(origin + int(round(t[0] * 1e9)) + shift,
+                          origin + int(round(t[-1] * 1e9)) + shift, origin + shift, spline))  # fmt: skip
+    return out
+
+
+def _intersect(lists: Sequence[list[_Piece]]) -> list[tuple[int, int, tuple[_Piece, ...]]]:
+    """Time spans covered by one piece of every list, with those pieces."""
+    spans: list[tuple[int, int, tuple[_Piece, ...]]] = [(-(2**62), 2**62, ())]
+    for pieces in lists:
+        nxt = []
+        for lo, hi, held in spans:
+            for p in pieces:
+                a, b = max(lo, p.start_ns), min(hi, p.end_ns)
+                if a < b:
+                    nxt.append((a, b, (*held, p)))
+        spans = nxt
+    return spans
+
+
+def _resample(
+    q: _Series,
+    m: _Series,
+    joints: tuple[str, ...],
+    torque_zoh: bool,
+    warnings: list[str],
+    counts: dict[str, int],
+    path: Path,
+) -> Alignment:
+    n = len(joints)
+    grid = max(q.period_ns, m.period_ns)
+    step = int(round(grid))
+    shift = 0.5 * m.period_ns if torque_zoh else 0.0
+    lists = [
+        _pieces(q.stamps_ns, q.values, q.period_ns, grid, 0.0),
+        _pieces(m.stamps_ns, m.values[:, :n], m.period_ns, grid, 0.0),
+        _pieces(m.stamps_ns, m.values[:, n:], m.period_ns, grid, shift),
+    ]
+    segments = []
+    for lo, hi, (pq, pm, pu) in _intersect(lists):
+        count = (hi - lo) // step + 1
+        if count < MIN_SEGMENT_SAMPLES:
+            continue
+        stamps = lo + np.arange(count, dtype=np.int64) * step
+
+        def at(piece: _Piece, stamps: IntArray = stamps) -> FloatArray:
+            return np.asarray(piece.spline((stamps - piece.origin_ns) * 1e-9))  # type: ignore[operator]
+
+        segments.append(JointSignals(joints, stamps, at(pq), at(pm), at(pu)))
+    rates = f"{1e9 / q.period_ns:.1f} Hz and {1e9 / m.period_ns:.1f} Hz"
+    warnings.append(
+        f"topics {q.topic} and {m.topic} ({rates}) do not share uniform stamps;"
+        f" resampled onto a {step * 1e-6:.3f} ms grid (anti-aliased, cubic spline)"
+    )
+    return _finish(segments, True, float(step), _between(segments), warnings, counts, path)

@@ -1,0 +1,76 @@
+"""What every container reader (MCAP, ROS 2 bag, ROS 1 bag) reports besides messages.
+
+A reader is a generator of ``(Connection, RawBatch)`` pairs; while it runs it
+fills a :class:`Scan` with the connections it found, every loss of data (with
+the time range lost where known) and notes for the user. Readers never raise
+for damage they can step over; they raise :class:`~hgcli.errors.LogError` for
+files they cannot read at all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hgcli.errors import LogError
+
+MAX_RECORD_BYTES = 1 << 30  # refuse to allocate more than this for one record or chunk [bytes]
+
+
+@dataclass(frozen=True)
+class Connection:
+    """One topic of a container as its reader sees it."""
+
+    key: str  # unique within the container (topics may repeat with other types)
+    topic: str
+    msgtype: str  # e.g. sensor_msgs/msg/JointState ("" if the file does not say)
+    encoding: str  # message encoding: cdr, ros1, json, ...
+    definition: str = ""  # message definition stored in the file, "" if none
+    definition_format: str = ""  # ros2msg, ros1msg, ros2idl, jsonschema, ...
+
+
+@dataclass(frozen=True)
+class DataLoss:
+    """Data a reader had to skip: what and, where known, the log-time range [ns]."""
+
+    problem: str
+    start_ns: int | None = None
+    end_ns: int | None = None
+
+    def describe(self, origin_ns: int | None = None) -> str:
+        if self.start_ns is None or self.end_ns is None:
+            return self.problem
+        if origin_ns is None:
+            return f"{self.problem} (log time {self.start_ns} to {self.end_ns} ns)"
+        t0, t1 = (self.start_ns - origin_ns) * 1e-9, (self.end_ns - origin_ns) * 1e-9
+        return f"{self.problem} (t = {t0:.3f} s to {t1:.3f} s lost)"
+
+
+@dataclass
+class Scan:
+    """Findings of one reader run (filled while its generator is consumed)."""
+
+    path: Path
+    container: str
+    connections: dict[str, Connection] = field(default_factory=dict)
+    losses: list[DataLoss] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    remedy: str = ""  # the tool that repairs this kind of file
+    bytes_done: int = 0  # progress of the read [bytes]
+    bytes_total: int = 0
+
+    def lose(self, problem: str, start_ns: int | None = None, end_ns: int | None = None) -> None:
+        self.losses.append(DataLoss(problem, start_ns, end_ns))
+
+    def fail(self, problem: str) -> LogError:
+        """An error for a file that cannot be read at all, with the remedy."""
+        hint = f"; {self.remedy}" if self.remedy else ""
+        return LogError(self.path, problem + hint)
+
+
+def gather_u64(data: np.ndarray, at: np.ndarray) -> np.ndarray:  # type: ignore[type-arg]
+    """Little-endian uint64 at each byte offset ``at`` of the uint8 array ``data``."""
+    windows = np.lib.stride_tricks.sliding_window_view(data, 8)
+    return np.ascontiguousarray(windows[at]).view("<u8")[:, 0]

@@ -1,0 +1,127 @@
+"""Which decoder fits a connection: check its stored definition against the standard one.
+
+The fast decoder (:mod:`hgcli.logs.jointstate`) knows the standard
+sensor_msgs/JointState layout. A connection whose stored definition (MCAP
+schema, rosbag2 message_definitions, ROS 1 connection header) parses (rosbags
+typesys) to the same fields as the standard ROS 2 Humble or ROS 1 Noetic type
+uses it; a different stored definition is decoded message by message with
+rosbags from that definition; no stored definition falls back to the standard
+type, and says so.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hgcli.logs.container import Connection
+from hgcli.logs.jointstate import Encoding, JointStateBlock, MalformedMessageError, RawBatch
+
+JOINT_STATE_TYPES = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
+_STANDARD = {Encoding.CDR: "ros2_humble", Encoding.ROS1: "ros1_noetic"}
+_ENCODINGS = {"cdr": Encoding.CDR, "ros1": Encoding.ROS1, "json": Encoding.JSON}
+TYPENAME = "sensor_msgs/msg/JointState"
+
+
+def is_joint_state(conn: Connection) -> bool:
+    return conn.msgtype in JOINT_STATE_TYPES
+
+
+def encoding_of(conn: Connection) -> Encoding | None:
+    return _ENCODINGS.get(conn.encoding)
+
+
+@dataclass(frozen=True)
+class Decoder:
+    """How to decode one connection's JointState messages, and what the user should know."""
+
+    encoding: Encoding
+    note: str  # "" when the stored definition is the standard one
+    custom: Callable[[bytes], Any] | None = None  # per-message deserializer for others
+
+    def decode(self, batch: RawBatch) -> list[JointStateBlock]:
+        from hgcli.logs.jointstate import decode
+
+        if self.custom is None:
+            return decode(batch, self.encoding)
+        return _decode_custom(batch, self.custom)
+
+
+def decoder_for(conn: Connection) -> Decoder:
+    """The decoder for a JointState connection (raises MalformedMessageError if none fits)."""
+    encoding = encoding_of(conn)
+    if encoding is None:
+        raise MalformedMessageError(f"message encoding {conn.encoding!r} is not cdr, ros1 or json")
+    if encoding is Encoding.JSON:
+        return Decoder(encoding, "")
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores(_STANDARD[encoding]))
+    if not conn.definition.strip():
+        return Decoder(
+            encoding,
+            f"topic {conn.topic}: no message definition stored; decoded as the standard"
+            f" {TYPENAME} of the rosbags {_STANDARD[encoding]} typestore",
+        )
+    parsed = _parse(conn)
+    standard = {name: store.fielddefs[name] for name in parsed if name in store.fielddefs}
+    if TYPENAME in parsed and all(parsed[name] == standard.get(name) for name in parsed):
+        return Decoder(encoding, "")
+    custom = get_typestore(Stores.EMPTY)
+    custom.register(parsed)
+    if encoding is Encoding.CDR:
+
+        def deserialize(raw: bytes) -> Any:
+            return custom.deserialize_cdr(raw, TYPENAME)
+    else:
+
+        def deserialize(raw: bytes) -> Any:
+            return custom.deserialize_ros1(raw, TYPENAME)
+
+    return Decoder(
+        encoding,
+        f"topic {conn.topic}: stored {TYPENAME} definition differs from the standard one;"
+        " decoded message by message from the stored definition (slower)",
+        deserialize,
+    )
+
+
+def _parse(conn: Connection) -> dict[str, Any]:
+    from rosbags.typesys import TypesysError, get_types_from_idl, get_types_from_msg
+
+    try:
+        if conn.definition_format == "ros2idl":
+            types = get_types_from_idl(conn.definition)
+        else:
+            types = get_types_from_msg(conn.definition, TYPENAME)
+    except TypesysError as err:
+        raise MalformedMessageError(f"stored message definition does not parse: {err}") from err
+    return dict(types)
+
+
+def _decode_custom(batch: RawBatch, deserialize: Callable[[bytes], Any]) -> list[JointStateBlock]:
+    groups: dict[tuple[str, ...], list[tuple[int, int, list[float], list[float]]]] = {}
+    for i in range(batch.count):
+        try:
+            m = deserialize(batch.payload(i))
+            stamp = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+            names = tuple(str(n) for n in m.name)
+            position, effort = list(m.position), list(m.effort)
+        except Exception as err:  # noqa: BLE001 - rosbags raises many kinds for bad bytes
+            raise MalformedMessageError(f"cannot deserialize: {err}") from err
+        if len(position) != len(names) or len(effort) not in (0, len(names)):
+            raise MalformedMessageError(f"{len(names)} names, {len(position)} positions")
+        groups.setdefault(names, []).append((i, stamp, position, effort or [np.nan] * len(names)))
+    return [
+        JointStateBlock(
+            names=names,
+            rows=np.array([r[0] for r in rows], dtype=np.int64),
+            header_ns=np.array([r[1] for r in rows], dtype=np.int64),
+            position=np.array([r[2] for r in rows], dtype=float).reshape(len(rows), len(names)),
+            effort=np.array([r[3] for r in rows], dtype=float).reshape(len(rows), len(names)),
+        )
+        for names, rows in groups.items()
+    ]

@@ -1,0 +1,198 @@
+"""The one reader interface: any log in, JointState topics out as arrays.
+
+:func:`read_joint_states` recognises the container (MCAP file, ROS 2 bag
+directory or its sqlite3 / MCAP storage file, ROS 1 bag) by its magic bytes,
+streams the wanted topics' messages through the batch decoder and returns one
+:class:`~hgcli.signals.TopicSamples` per topic, in the order the file holds
+them (sorting, de-duplication and gaps are :mod:`hgcli.logs.align`'s job), with
+the container's :class:`~hgcli.logs.container.Scan` (data loss, notes).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hgcli.errors import LogError, MissingTopicError
+from hgcli.logs.container import Connection, Scan
+from hgcli.logs.contract import TimeSource
+from hgcli.logs.definitions import Decoder, decoder_for, is_joint_state
+from hgcli.logs.jointstate import JointStateBlock, MalformedMessageError, RawBatch
+from hgcli.signals import FloatArray, IntArray, TopicSamples
+
+ProgressFn = Callable[[int, int], None]  # (bytes read, bytes in total)
+
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_ROS1_MAGIC = b"#ROSBAG V2.0\n"
+_SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+@dataclass(frozen=True)
+class LogRead:
+    """JointState topics of one log, and what reading it found."""
+
+    topics: dict[str, TopicSamples]
+    scan: Scan
+
+
+def open_log(
+    path: Path, scan: Scan, want: Callable[[Connection], bool]
+) -> Iterator[tuple[Connection, RawBatch]]:
+    """Batches of the wanted connections' messages from whatever container ``path`` is."""
+    from hgcli.logs import mcap_file, ros1_bag, ros2_bag
+
+    if path.is_dir():
+        return ros2_bag.read_directory(path, scan, want)
+    if not path.exists():
+        raise LogError(path, "no such file or directory")
+    try:
+        with open(path, "rb") as stream:
+            head = stream.read(16)
+    except OSError as err:
+        raise LogError(path, f"cannot open: {err.strerror or err}") from err
+    if not head:
+        raise LogError(path, "is empty (0 bytes); not a log")
+    if head.startswith(_MCAP_MAGIC):
+        return ros2_bag.read_storage_file(path, scan, want, mcap_file.read)
+    if head.startswith(_ROS1_MAGIC):
+        return ros1_bag.read(path, scan, want)
+    if head.startswith(_SQLITE_MAGIC):
+        return ros2_bag.read_storage_file(path, scan, want, ros2_bag.read_sqlite)
+    if head.startswith(_MCAP_MAGIC[:5]) or head.startswith(b"#ROSBAG"):
+        raise LogError(path, f"unsupported format version {head[:13]!r}")
+    raise LogError(
+        path,
+        "not a log hgobs can read: no MCAP, ROS 1 bag or ROS 2 sqlite3 magic bytes"
+        " (random bytes or a different file type)",
+    )
+
+
+class _Accumulator:
+    """One topic's decoded blocks in file order; joint columns are the union of names."""
+
+    def __init__(self, topic: str, time_source: TimeSource) -> None:
+        self.topic = topic
+        self.time_source = time_source
+        self.names: list[str] = []
+        self.parts: list[tuple[IntArray, list[int], FloatArray, FloatArray]] = []
+        self.malformed = 0
+
+    def add(self, batch: RawBatch, blocks: list[JointStateBlock]) -> None:
+        if len(blocks) == 1 and blocks[0].rows.size == batch.count:
+            order = np.argsort(blocks[0].rows, kind="stable")
+            self._add_block(batch, blocks[0], order)
+            return
+        for block in blocks:  # several name orders in one batch: keep file order per block
+            self._add_block(batch, block, np.argsort(block.rows, kind="stable"))
+
+    def _add_block(self, batch: RawBatch, block: JointStateBlock, order: IntArray) -> None:
+        for name in block.names:
+            if name not in self.names:
+                self.names.append(name)
+        columns = [self.names.index(n) for n in block.names]
+        if self.time_source is TimeSource.HEADER:
+            stamps = block.header_ns[order]
+        else:
+            stamps = batch.log_time_ns[block.rows[order]]
+        self.parts.append((stamps, columns, block.position[order], block.effort[order]))
+
+    def samples(self) -> TopicSamples:
+        width = len(self.names)
+        total = sum(p[0].size for p in self.parts)
+        stamps = np.empty(total, dtype=np.int64)
+        position = np.full((total, width), np.nan)
+        effort = np.full((total, width), np.nan)
+        row = 0
+        for part_stamps, columns, part_position, part_effort in self.parts:
+            n = part_stamps.size
+            stamps[row : row + n] = part_stamps
+            position[row : row + n, columns] = part_position
+            effort[row : row + n, columns] = part_effort
+            row += n
+        return TopicSamples(self.topic, tuple(self.names), stamps, position, effort)
+
+
+def _decode_isolating(decoder: Decoder, batch: RawBatch) -> tuple[list[JointStateBlock], int]:
+    """Decode a batch; on a malformed message decode one by one and drop the bad ones."""
+    try:
+        return decoder.decode(batch), 0
+    except MalformedMessageError:
+        pass
+    blocks: list[JointStateBlock] = []
+    bad = 0
+    for i in range(batch.count):
+        one = RawBatch(batch.data, batch.offsets[i : i + 1], batch.lengths[i : i + 1],
+                       batch.log_time_ns[i : i + 1])  # fmt: skip
+        try:
+            for block in decoder.decode(one):
+                blocks.append(
+                    JointStateBlock(
+                        block.names, np.array([i]), block.header_ns, block.position, block.effort
+                    )  # fmt: skip
+                )
+        except MalformedMessageError:
+            bad += 1
+    return blocks, bad
+
+
+def read_joint_states(
+    path: Path,
+    topics: Sequence[str],
+    time_source: TimeSource = TimeSource.HEADER,
+    progress: ProgressFn | None = None,
+) -> LogRead:
+    """Every message of the JointState ``topics`` in the log at ``path``."""
+    scan = Scan(path, "")
+    wanted = set(topics)
+    accumulators = {t: _Accumulator(t, time_source) for t in topics}
+    decoders: dict[str, Decoder] = {}
+    for conn, batch in open_log(path, scan, lambda c: c.topic in wanted):
+        decoder = decoders.get(conn.key)
+        if decoder is None:
+            decoder = decoders[conn.key] = _decoder(path, conn, scan)
+        blocks, bad = _decode_isolating(decoder, batch)
+        accumulators[conn.topic].add(batch, blocks)
+        accumulators[conn.topic].malformed += bad
+        if progress is not None:
+            progress(scan.bytes_done, scan.bytes_total)
+    for acc in accumulators.values():
+        if acc.malformed:
+            scan.lose(f"{acc.malformed} malformed messages on {acc.topic} dropped")
+    present = sorted({c.topic for c in scan.connections.values()})
+    missing = [t for t in topics if t not in present]
+    if missing:
+        raise MissingTopicError(path, _missing_message(missing, present))
+    empty = [t for t, acc in accumulators.items() if not acc.parts]
+    if empty:
+        raise MissingTopicError(path, _missing_message(empty, present, "no readable messages"))
+    return LogRead({t: acc.samples() for t, acc in accumulators.items()}, scan)
+
+
+def _decoder(path: Path, conn: Connection, scan: Scan) -> Decoder:
+    if not conn.msgtype and conn.encoding != "json":
+        raise LogError(
+            path,
+            f"topic {conn.topic} has no schema, so its message type is unknown;"
+            " record it with a schema (sensor_msgs/msg/JointState)",
+        )
+    if conn.msgtype and not is_joint_state(conn):
+        raise LogError(
+            path, f"topic {conn.topic} has type {conn.msgtype}, not sensor_msgs/msg/JointState"
+        )
+    try:
+        decoder = decoder_for(conn)
+    except MalformedMessageError as err:
+        raise LogError(path, f"topic {conn.topic}: {err}") from err
+    if decoder.note:
+        scan.notes.append(decoder.note)
+    return decoder
+
+
+def _missing_message(missing: Sequence[str], present: Sequence[str], what: str = "no topic") -> str:
+    listed = ", ".join(present) if present else "none"
+    return f"{what} {', '.join(missing)} (topics in the log: {listed})"

@@ -1,0 +1,223 @@
+"""ROS 2 bags: a directory with metadata.yaml and sqlite3 (.db3) or MCAP storage files.
+
+The storage files are read directly (sqlite3 from the standard library, MCAP by
+:mod:`hgcli.logs.mcap_file`) rather than through rosbags' reader, which yields
+one message at a time. sqlite3 files are opened read-only and immutable, so
+nothing is ever written next to the input; a ``-wal`` journal left by a crash
+is applied by copying the database and journal to a temporary directory first.
+A corrupt page costs only the rows stored on it: reading resumes after them and
+the loss is reported.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sqlite3
+import tempfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from hgcli.logs.container import Connection, Scan
+from hgcli.logs.jointstate import RawBatch
+
+Wanted = Callable[[Connection], bool]
+FileReader = Callable[[Path, Scan, Wanted], Iterator[tuple[Connection, RawBatch]]]
+REINDEX = "`ros2 bag reindex` recreates metadata.yaml"
+FETCH_ROWS = 20_000  # rows per sqlite fetch; bounds memory
+
+
+def _metadata(directory: Path, scan: Scan) -> dict[str, object] | None:
+    meta = directory / "metadata.yaml"
+    if not meta.is_file():
+        return None
+    import yaml
+
+    try:
+        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+    except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as err:
+        scan.notes.append(f"{meta} is unreadable ({type(err).__name__}); read the storage files")
+        return None
+    return info if isinstance(info, dict) else None
+
+
+def _storage_files(directory: Path) -> list[Path]:
+    return sorted(p for p in directory.iterdir() if p.suffix in (".db3", ".mcap") and p.is_file())
+
+
+def read_directory(
+    directory: Path, scan: Scan, want: Wanted
+) -> Iterator[tuple[Connection, RawBatch]]:
+    """Every storage file of the bag in ``directory``, in the order metadata.yaml lists them."""
+    from hgcli.logs import mcap_file
+
+    scan.container = "ROS 2 bag"
+    info = _metadata(directory, scan)
+    if info is None:
+        files = _storage_files(directory)
+        if not files:
+            if not any(directory.iterdir()):
+                raise scan.fail("is an empty directory, not a ROS 2 bag")
+            raise scan.fail("is not a ROS 2 bag (no metadata.yaml, no .db3 or .mcap files)")
+        scan.notes.append(
+            f"no metadata.yaml; read the storage files {', '.join(f.name for f in files)}"
+            f" ({REINDEX})"
+        )
+    else:
+        compression = str(info.get("compression_format") or "")
+        if compression:
+            raise scan.fail(
+                f"is a {compression}-compressed rosbag2 bag (mode"
+                f" {info.get('compression_mode')}), which hgobs does not read; decompress it"
+                " with `ros2 bag decompress` or `ros2 bag convert`"
+            )
+        names = info.get("relative_file_paths") or []
+        files = [directory / str(n) for n in names] if isinstance(names, list) else []
+        absent = [f for f in files if not f.is_file()]
+        if absent:
+            scan.lose(
+                f"storage files listed in metadata.yaml are missing: {', '.join(f.name for f in absent)}"
+            )
+        files = [f for f in files if f.is_file()] or _storage_files(directory)
+        if not files:
+            raise scan.fail("metadata.yaml lists no storage file that exists")
+    for file in files:
+        reader: FileReader = mcap_file.read if file.suffix == ".mcap" else read_sqlite
+        yield from reader(file, scan, want)
+    scan.container = f"ROS 2 bag ({len(files)} {'file' if len(files) == 1 else 'files'})"
+
+
+def read_storage_file(
+    path: Path, scan: Scan, want: Wanted, reader: FileReader
+) -> Iterator[tuple[Connection, RawBatch]]:
+    """One storage file given directly; notes when it is part of a larger bag."""
+    info = _metadata(path.parent, scan)
+    if info is not None:
+        names = info.get("relative_file_paths") or []
+        if isinstance(names, list) and len(names) > 1 and path.name in map(str, names):
+            scan.notes.append(
+                f"{path.name} is 1 of {len(names)} files of the bag {path.parent};"
+                " pass the directory to read them all"
+            )
+    yield from reader(path, scan, want)
+
+
+def read_sqlite(path: Path, scan: Scan, want: Wanted) -> Iterator[tuple[Connection, RawBatch]]:
+    """Messages of the wanted topics from a rosbag2 sqlite3 storage file."""
+    scan.container = "ROS 2 bag (sqlite3)"
+    scan.remedy = "the sqlite3 file is damaged; `sqlite3 FILE .recover` salvages its rows"
+    wal = path.with_name(path.name + "-wal")
+    size = path.stat().st_size
+    scan.bytes_total += size
+    base = scan.bytes_done
+    with tempfile.TemporaryDirectory(prefix="hgobs-") as tmp:
+        if wal.is_file() and wal.stat().st_size > 0:
+            copy = Path(tmp) / path.name
+            shutil.copyfile(path, copy)
+            shutil.copyfile(wal, Path(tmp) / wal.name)
+            db = sqlite3.connect(copy)
+            scan.notes.append(
+                f"applied the write-ahead journal {wal.name} left by an unclean stop"
+                " (read from a copy; the input is untouched)"
+            )
+        else:
+            db = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro&immutable=1", uri=True)
+        try:
+            yield from _sqlite_messages(db, scan, want, base, size)
+        except sqlite3.DatabaseError as err:
+            raise scan.fail(f"is not a readable rosbag2 sqlite3 database ({err})") from err
+        finally:
+            db.close()
+    scan.bytes_done = base + size
+
+
+def _connections(db: sqlite3.Connection, scan: Scan) -> dict[int, Connection]:
+    tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+    if not {"topics", "messages"} <= tables:
+        raise scan.fail("is an sqlite3 database but not a rosbag2 bag (no topics/messages tables)")
+    definitions: dict[str, tuple[str, str]] = {}
+    if "message_definitions" in tables:
+        for msgtype, fmt, text in db.execute(
+            "SELECT topic_type, encoding, encoded_message_definition FROM message_definitions"
+        ):
+            definitions[msgtype] = (str(text), str(fmt))
+    out = {}
+    for tid, name, msgtype, fmt in db.execute(
+        "SELECT id, name, type, serialization_format FROM topics ORDER BY id"
+    ):
+        text, def_format = definitions.get(msgtype, ("", ""))
+        conn = Connection(f"{scan.path.name}:{tid}", name, msgtype, fmt, text, def_format)
+        scan.connections[f"{name} {msgtype}"] = conn
+        out[int(tid)] = conn
+    return out
+
+
+def _sqlite_messages(
+    db: sqlite3.Connection, scan: Scan, want: Wanted, base: int, size: int
+) -> Iterator[tuple[Connection, RawBatch]]:
+    connections = _connections(db, scan)
+    wanted = {tid: c for tid, c in connections.items() if want(c)}
+    if not wanted:
+        return
+    (last_id,) = db.execute("SELECT max(id) FROM messages").fetchone()
+    if last_id is None:
+        return
+    marks = ",".join("?" * len(wanted))
+    query = (
+        f"SELECT id, topic_id, timestamp, data FROM messages"  # noqa: S608 - placeholders only
+        f" WHERE id > ? AND topic_id IN ({marks}) ORDER BY id"
+    )
+    after, last_stamp = 0, None
+    while after < last_id:
+        try:
+            cursor = db.execute(query, (after, *wanted))
+            while rows := cursor.fetchmany(FETCH_ROWS):
+                after, last_stamp = int(rows[-1][0]), int(rows[-1][2])
+                yield from _batches(rows, wanted)
+                scan.bytes_done = base + int(size * after / last_id)
+            return
+        except sqlite3.DatabaseError as err:
+            resume = _next_readable(db, after, int(last_id))
+            scan.lose(
+                f"{scan.path.name}: rows {after + 1} to {resume - 1 if resume else last_id} are"
+                f" unreadable ({err})",
+                last_stamp,
+                None,
+            )
+            if resume is None:
+                return
+            after = resume - 1
+
+
+def _next_readable(db: sqlite3.Connection, after: int, last_id: int) -> int | None:
+    """The first row id past ``after`` that can be read again (rows are skipped exponentially)."""
+    jump = 1
+    while after + jump <= last_id:
+        try:
+            row = db.execute(
+                "SELECT id, length(data) FROM messages WHERE id >= ? ORDER BY id LIMIT 64",
+                (after + jump,),
+            ).fetchall()
+            if row:
+                return int(row[0][0])
+            return None
+        except sqlite3.DatabaseError:
+            jump *= 2
+    return None
+
+
+def _batches(
+    rows: list[tuple[int, int, int, bytes]], wanted: dict[int, Connection]
+) -> Iterator[tuple[Connection, RawBatch]]:
+    topic_ids = np.fromiter((r[1] for r in rows), dtype=np.int64, count=len(rows))
+    for tid, conn in wanted.items():
+        pick = np.flatnonzero(topic_ids == tid)
+        if pick.size == 0:
+            continue
+        payloads = [rows[i][3] for i in pick.tolist()]
+        lengths = np.fromiter(map(len, payloads), dtype=np.int64, count=len(payloads))
+        offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        stamps = np.fromiter((rows[i][2] for i in pick.tolist()), dtype=np.int64, count=pick.size)
+        data = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+        yield conn, RawBatch(data, offsets, lengths, stamps)

@@ -1,0 +1,106 @@
+"""Sample a simulated run the way real drivers publish: own rates, jitter, dropped bursts.
+
+The integrator's states at its sample instants carry angles and velocities, so
+the true angle at any instant inside a step is the cubic Hermite interpolant of
+the two bracketing states (error O(h⁴), about 1e-9 rad here; within a step the
+torque is constant, so the motion there is smooth). The torque a topic reports
+at an instant is the held value of the step containing it. Sensor models
+(encoder quantization, torque noise) are applied at the topic's instants.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hgcli.logs.contract import TopicContract
+from hgcli.signals import FloatArray, IntArray, TopicSamples
+from hgcli.sim.simulate import SimRun, quantize
+
+
+@dataclass(frozen=True)
+class TopicTiming:
+    """When one topic's messages are stamped."""
+
+    rate_hz: float
+    jitter: float = 0.0  # uniform ± this fraction of the period around each nominal instant
+
+
+@dataclass(frozen=True)
+class LogTiming:
+    """Timing of both topics, and bursts of dropped messages in each."""
+
+    link: TopicTiming
+    motor: TopicTiming
+    drop_bursts: int = 0  # per topic, at random instants
+    drop_burst_s: float = 0.05  # length of each burst [s]
+
+
+def _instants(rate_hz: float, jitter: float, t_end: float, rng: np.random.Generator) -> FloatArray:
+    period = 1.0 / rate_hz
+    nominal = np.arange(int(t_end / period) + 1) * period
+    t = nominal + rng.uniform(-jitter, jitter, nominal.size) * period
+    return np.asarray(t[(t >= 0.0) & (t <= t_end)])
+
+
+def _hermite(t: FloatArray, grid_t: FloatArray, x: FloatArray, v: FloatArray) -> FloatArray:
+    """Cubic Hermite interpolation of x (with derivative v), both (T, N), at times t."""
+    h = grid_t[1] - grid_t[0]
+    k = np.clip(np.floor(t / h).astype(np.int64), 0, grid_t.size - 2)
+    s = ((t - grid_t[k]) / h)[:, None]
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    return np.asarray(h00 * x[k] + h10 * h * v[k] + h01 * x[k + 1] + h11 * h * v[k + 1])
+
+
+def _drop(
+    t: FloatArray, bursts: int, length: float, t_end: float, rng: np.random.Generator
+) -> FloatArray:
+    keep = np.ones(t.size, dtype=bool)
+    for start in rng.uniform(0.1 * t_end, 0.9 * t_end - length, bursts):
+        keep &= ~((t >= start) & (t < start + length))
+    return t[keep]
+
+
+def sampled_topics(
+    run: SimRun,
+    index: int,
+    names: tuple[str, ...],
+    contract: TopicContract,
+    timing: LogTiming,
+    sensors_cpr: tuple[int | None, int | None],
+    torque_noise_fraction: float,
+    seed: int,
+) -> list[TopicSamples]:
+    """Link and motor topics of run ``index`` sampled at their own jittered instants."""
+    rng = np.random.default_rng([seed, 0x5EED])
+    grid_t = run.t_s
+    t_end = float(grid_t[-1])
+    start_ns = int(run.stamps_ns[0])
+    link_t = _drop(_instants(timing.link.rate_hz, timing.link.jitter, t_end, rng),
+                   timing.drop_bursts, timing.drop_burst_s, t_end, rng)  # fmt: skip
+    motor_t = _drop(_instants(timing.motor.rate_hz, timing.motor.jitter, t_end, rng),
+                    timing.drop_bursts, timing.drop_burst_s, t_end, rng)  # fmt: skip
+    link_cpr, motor_cpr = sensors_cpr
+    q = quantize(_hermite(link_t, grid_t, run.link_rad[index], run.link_velocity[index]), link_cpr)
+    theta = quantize(
+        _hermite(motor_t, grid_t, run.motor_rad[index], run.motor_velocity[index]), motor_cpr
+    )
+    h = grid_t[1] - grid_t[0]
+    step = np.clip(np.floor(motor_t / h + 1e-9).astype(np.int64), 0, grid_t.size - 1)
+    torque = run.torque_nm[index][step]
+    if torque_noise_fraction > 0:
+        sigma = torque_noise_fraction * np.abs(run.torque_nm[index]).max()
+        torque = torque + rng.normal(0.0, sigma, torque.shape)
+
+    def stamps(t: FloatArray) -> IntArray:
+        return start_ns + np.round(t * 1e9).astype(np.int64)
+
+    n = len(names)
+    link = TopicSamples(contract.link, (*names, "gripper"), stamps(link_t),
+                        np.column_stack([q, np.zeros(link_t.size)]),
+                        np.full((link_t.size, n + 1), np.nan))  # fmt: skip
+    motor = TopicSamples(contract.motor, tuple(reversed(names)), stamps(motor_t),
+                         theta[:, ::-1], torque[:, ::-1])  # fmt: skip
+    return [link, motor]
