@@ -67,10 +67,21 @@ def identify_log(
                         log_path, torque_zoh=zoh)  # fmt: skip
         result = identify(aligned.segments, robot.rotor_inertia, settings, aligned.resampled)
     except HgobsError as err:
-        if err.path is None:
-            raise type(err)(log_path, err.problem) from err
+        problem = err.problem
+        if losses:
+            problem += f" (after data loss: {'; '.join(losses)})"
+        if err.path is None or losses:
+            raise type(err)(err.path or log_path, problem) from err
         raise
     warnings = [f"data loss: {loss}" for loss in losses]
+    if losses:
+        last = int(max(t.stamps_ns.max() for t in topics.values()))
+        warnings.append(
+            f"data loss: recovered t = 0.000 s to {(last - origin) * 1e-9:.3f} s of the log"
+            f" ({sum(t.count for t in topics.values())} messages)"
+        )
+        if scan.remedy:
+            warnings.append(f"to repair the file: {scan.remedy}")
     warnings += scan.notes
     warnings += aligned.warnings
     if result.observer.segments_used < result.observer.segments:

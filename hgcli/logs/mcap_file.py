@@ -35,7 +35,7 @@ from hgcli.logs.jointstate import RawBatch, UInt8Array
 from hgcli.signals import IntArray
 
 MAGIC = b"\x89MCAP0\r\n"
-REMEDY = "try `mcap recover` (mcap CLI) to rewrite what is readable"
+REMEDY = "`mcap recover FILE -o OUT.mcap` (mcap CLI) rewrites what is readable"
 
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 7, 8, 0x0B, 0x0F
@@ -240,6 +240,14 @@ def _linear(
     while pos < size:
         record = _record_at(stream, pos, size)
         if record is None:
+            stream.seek(pos)
+            head = stream.read(9)
+            if len(head) == 9:
+                claimed = _RECORD.unpack(head)[1]
+                state.scan.lose(
+                    f"record at byte {pos} claims {claimed} bytes but only {size - pos - 9}"
+                    " remain (truncated or corrupt); the rest of the file is unreadable"
+                )
             break
         op, length = record
         if op == OP_MESSAGE_INDEX:
@@ -272,7 +280,7 @@ def _linear(
         pos += 9 + length
     if pending is not None:
         yield from _chunk(pending[0], pending_index, state, pending[1])
-    if not ended:
+    if not ended and not state.scan.losses:
         state.scan.lose(f"file is truncated at byte {size} (no footer); read what precedes it")
     state.scan.notes.append("no usable summary index: the whole file was scanned")
     yield from _loose_batches(loose, state)

@@ -165,11 +165,15 @@ def read_joint_states(
             scan.lose(f"{acc.malformed} malformed messages on {acc.topic} dropped")
     present = sorted({c.topic for c in scan.connections.values()})
     missing = [t for t in topics if t not in present]
-    if missing:
-        raise MissingTopicError(path, _missing_message(missing, present))
-    empty = [t for t, acc in accumulators.items() if not acc.parts]
-    if empty:
-        raise MissingTopicError(path, _missing_message(empty, present, "no readable messages"))
+    empty = [t for t, acc in accumulators.items() if not acc.parts and t not in missing]
+    if missing or empty:
+        problem = _missing_message(missing, present) if missing else ""
+        if empty:
+            problem = _missing_message(empty, present, "no readable messages on")
+        if scan.losses:
+            lost = "; ".join(loss.problem for loss in scan.losses[:3])
+            problem += f" after data loss: {lost}; {scan.remedy}"
+        raise MissingTopicError(path, problem)
     return LogRead({t: acc.samples() for t, acc in accumulators.items()}, scan)
 
 

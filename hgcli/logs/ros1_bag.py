@@ -27,7 +27,7 @@ from hgcli.logs.jointstate import RawBatch, UInt8Array
 from hgcli.signals import IntArray
 
 MAGIC = b"#ROSBAG V2.0\n"
-REMEDY = "`rosbag reindex` repairs an unindexed bag"
+REMEDY = "`rosbag reindex FILE` repairs a truncated or unindexed bag"
 OP_MESSAGE, OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 2, 3, 4, 5, 6, 7
 
 Wanted = Callable[[Connection], bool]
@@ -131,6 +131,12 @@ def _scan(
             break
         if record is None:
             scan.lose(f"file is truncated: it ends inside the record at byte {pos}")
+            partial = _partial_chunk(stream, pos, size, state)
+            if partial is not None:
+                if pending is not None:
+                    yield from _chunk(pending[0], index, state, pending[1])
+                    pending, index = None, {}
+                yield from _chunk(partial, {}, state, f"truncated chunk at byte {pos}")
             break
         fields, data_at, data_len = record
         op = fields.get("op", b"\0")[0]
@@ -160,6 +166,43 @@ def _scan(
         yield from _chunk(pending[0], index, state, pending[1])
     if not indexed:
         scan.notes.append(f"the bag is unindexed (its recording was not closed); {REMEDY}")
+
+
+def _partial_chunk(stream: BinaryIO, pos: int, size: int, state: _State) -> bytes | None:
+    """The whole records at the start of a chunk cut off by the end of the file.
+
+    ROS 1 bags carry no checksums, so these records are as trustworthy as any
+    other (this is what ``rosbag reindex`` recovers); the walk stops at the cut.
+    """
+    stream.seek(pos)
+    raw = stream.read(4)
+    if len(raw) < 4:
+        return None
+    (header_len,) = struct.unpack("<I", raw)
+    if pos + 8 + header_len > size or header_len > MAX_RECORD_BYTES:
+        return None
+    try:
+        fields = _fields(stream.read(header_len))
+    except _MalformedRecordError:
+        return None
+    if fields.get("op", b"\0")[0] != OP_CHUNK:
+        return None
+    stream.read(4)
+    data = stream.read(MAX_RECORD_BYTES)
+    compression = fields.get("compression", b"").decode("ascii", errors="replace")
+    claimed = min(_u32(fields, "size"), MAX_RECORD_BYTES)
+    try:
+        if compression == "none":
+            return data[:claimed]
+        if compression == "bz2":
+            return bytes(bz2.BZ2Decompressor().decompress(data, max_length=claimed))
+        if compression == "lz4":
+            import lz4.frame
+
+            return bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=claimed))
+    except (OSError, RuntimeError, ValueError, EOFError):
+        return None
+    return None
 
 
 def _read_chunk(

@@ -24,8 +24,9 @@ from hgcli.logs.jointstate import RawBatch
 
 Wanted = Callable[[Connection], bool]
 FileReader = Callable[[Path, Scan, Wanted], Iterator[tuple[Connection, RawBatch]]]
-REINDEX = "`ros2 bag reindex` recreates metadata.yaml"
+REINDEX = "`ros2 bag reindex DIR` recreates metadata.yaml"
 FETCH_ROWS = 20_000  # rows per sqlite fetch; bounds memory
+RECOVERED_RUN = 1_000  # readable rows in a row after which scanning resumes
 
 
 def _metadata(directory: Path, scan: Scan) -> dict[str, object] | None:
@@ -106,7 +107,7 @@ def read_storage_file(
 def read_sqlite(path: Path, scan: Scan, want: Wanted) -> Iterator[tuple[Connection, RawBatch]]:
     """Messages of the wanted topics from a rosbag2 sqlite3 storage file."""
     scan.container = "ROS 2 bag (sqlite3)"
-    scan.remedy = "the sqlite3 file is damaged; `sqlite3 FILE .recover` salvages its rows"
+    scan.remedy = "`sqlite3 FILE .recover | sqlite3 NEW.db3` salvages the readable rows"
     wal = path.with_name(path.name + "-wal")
     size = path.stat().st_size
     scan.bytes_total += size
@@ -168,43 +169,66 @@ def _sqlite_messages(
         f"SELECT id, topic_id, timestamp, data FROM messages"  # noqa: S608 - placeholders only
         f" WHERE id > ? AND topic_id IN ({marks}) ORDER BY id"
     )
-    after, last_stamp = 0, None
+    after = 0
     while after < last_id:
         try:
             cursor = db.execute(query, (after, *wanted))
             while rows := cursor.fetchmany(FETCH_ROWS):
-                after, last_stamp = int(rows[-1][0]), int(rows[-1][2])
+                after = int(rows[-1][0])
                 yield from _batches(rows, wanted)
                 scan.bytes_done = base + int(size * after / last_id)
             return
         except sqlite3.DatabaseError as err:
-            resume = _next_readable(db, after, int(last_id))
+            salvaged, after = _salvage(db, after, int(last_id), wanted, scan, err)
+            yield from _batches(salvaged, wanted)
+
+
+def _salvage(
+    db: sqlite3.Connection,
+    after: int,
+    last_id: int,
+    wanted: dict[int, Connection],
+    scan: Scan,
+    err: sqlite3.DatabaseError,
+) -> tuple[list[tuple[int, int, int, bytes]], int]:
+    """Rows past ``after`` read one by one until reading works again; unreadable ones reported.
+
+    A corrupt page makes a scan fail somewhere inside the block it was fetching,
+    so the rows from ``after`` on are looked up singly by id (a b-tree lookup);
+    after ``RECOVERED_RUN`` good rows in a row the caller resumes scanning. Long
+    unreadable runs (a corrupt interior page) are skipped with growing strides.
+    """
+    rows: list[tuple[int, int, int, bytes]] = []
+    probe, good, stride = after + 1, 0, 1
+    bad_from: int | None = None
+    lookup = "SELECT id, topic_id, timestamp, data FROM messages WHERE id = ?"
+
+    def report(upto: int) -> None:
+        if bad_from is not None:
+            near = [r[2] for r in rows[-1:]]
             scan.lose(
-                f"{scan.path.name}: rows {after + 1} to {resume - 1 if resume else last_id} are"
-                f" unreadable ({err})",
-                last_stamp,
+                f"{scan.path.name}: rows {bad_from} to {upto} are unreadable ({err})",
+                near[0] if near else None,
                 None,
             )
-            if resume is None:
-                return
-            after = resume - 1
 
-
-def _next_readable(db: sqlite3.Connection, after: int, last_id: int) -> int | None:
-    """The first row id past ``after`` that can be read again (rows are skipped exponentially)."""
-    jump = 1
-    while after + jump <= last_id:
+    while probe <= last_id and good < RECOVERED_RUN:
         try:
-            row = db.execute(
-                "SELECT id, length(data) FROM messages WHERE id >= ? ORDER BY id LIMIT 64",
-                (after + jump,),
-            ).fetchall()
-            if row:
-                return int(row[0][0])
-            return None
+            row = db.execute(lookup, (probe,)).fetchone()
         except sqlite3.DatabaseError:
-            jump *= 2
-    return None
+            bad_from = probe if bad_from is None else bad_from
+            good = 0
+            stride = min(stride * 2, 4096) if probe - bad_from > 10_000 else 1
+            probe += stride
+            continue
+        report(probe - 1)
+        bad_from, stride = None, 1
+        good += 1
+        if row is not None and int(row[1]) in wanted:
+            rows.append(row)
+        probe += 1
+    report(min(probe, last_id))
+    return rows, probe - 1
 
 
 def _batches(

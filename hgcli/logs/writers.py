@@ -163,6 +163,8 @@ def write_log(
     topics: Sequence[TopicSamples],
     fmt: LogFormat = LogFormat.MCAP,
     receive_delay_ns: int = 200_000,
+    chunk_size: int = CHUNK_SIZE,
+    compressed: bool = True,
 ) -> None:
     """Write ``topics`` to ``path`` in ``fmt``; log (receive) time = stamp + ``receive_delay_ns``."""
     if fmt.is_directory:
@@ -170,17 +172,25 @@ def write_log(
     elif fmt in (LogFormat.ROS1, LogFormat.ROS1_BZ2, LogFormat.ROS1_LZ4):
         _write_ros1(path, topics, fmt, receive_delay_ns)
     else:
-        _write_mcap(path, topics, fmt, receive_delay_ns)
+        _write_mcap(path, topics, fmt, receive_delay_ns, chunk_size, compressed)
 
 
-def _write_mcap(path: Path, topics: Sequence[TopicSamples], fmt: LogFormat, delay: int) -> None:
+def _write_mcap(
+    path: Path,
+    topics: Sequence[TopicSamples],
+    fmt: LogFormat,
+    delay: int,
+    chunk_size: int,
+    compressed: bool,
+) -> None:
     from mcap.writer import CompressionType, Writer
 
     encoding = {LogFormat.MCAP: Encoding.CDR, LogFormat.MCAP_JSON: Encoding.JSON,
                 LogFormat.MCAP_ROS1: Encoding.ROS1}[fmt]  # fmt: skip
     data = [payloads(t, encoding) for t in topics]
     with atomic_output(path) as handle:
-        writer = Writer(handle, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        compression = CompressionType.ZSTD if compressed else CompressionType.NONE
+        writer = Writer(handle, chunk_size=chunk_size, compression=compression)
         if encoding is Encoding.CDR:
             writer.start(profile="ros2", library=f"hgobs {__version__} (rosbag2 layout)")
             schema = writer.register_schema(JOINT_STATE, "ros2msg", joint_state_schema().encode())
