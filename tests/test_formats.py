@@ -116,7 +116,7 @@ def test_messages_with_other_layouts_fall_back_to_the_scalar_parser() -> None:
     assert set(by_names) == {motor.names, link.names}
     assert np.array_equal(by_names[motor.names].position, motor.position[:5])
     assert np.array_equal(by_names[link.names].position, link.position[5:])
-    assert np.all(np.isnan(by_names[link.names].effort))
+    assert by_names[link.names].effort is None  # no effort in those messages
 
 
 def test_a_custom_stored_definition_is_decoded_from_the_file(tmp_path: Path) -> None:

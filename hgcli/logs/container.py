@@ -72,5 +72,10 @@ class Scan:
 
 def gather_u64(data: np.ndarray, at: np.ndarray) -> np.ndarray:  # type: ignore[type-arg]
     """Little-endian uint64 at each byte offset ``at`` of the uint8 array ``data``."""
+    if at.size > 1:
+        step = int(at[1] - at[0])
+        if step > 0 and np.all(np.diff(at) == step):  # regular: a strided view, no gather
+            view = np.ndarray((at.size,), "<u8", buffer=data, offset=int(at[0]), strides=(step,))
+            return view.copy()
     windows = np.lib.stride_tricks.sliding_window_view(data, 8)
     return np.ascontiguousarray(windows[at]).view("<u8")[:, 0]

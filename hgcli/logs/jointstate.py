@@ -71,7 +71,7 @@ class JointStateBlock:
     rows: IntArray  # indices into the batch
     header_ns: IntArray  # header.stamp [ns]
     position: FloatArray  # (n, len(names))
-    effort: FloatArray  # (n, len(names)); NaN where a message carries no effort
+    effort: FloatArray | None  # (n, len(names)); None: no message carries effort
 
 
 class MalformedMessageError(ValueError):
@@ -92,11 +92,12 @@ class _Layout:
     position_count: int
     effort_at: int
     effort_count: int
-    structure: tuple[tuple[int, int], ...]  # byte ranges that must equal the template's
+    float_arrays: tuple[tuple[int, int], ...]  # (offset, count) of position, velocity, effort
+    seq_at: int | None  # ROS 1 header.seq (varies per message)
 
 
 class _Cursor:
-    """Scalar reader over one payload; records the non-data byte ranges it reads."""
+    """Scalar reader over one payload (bounds-checked, alignment per encoding)."""
 
     def __init__(self, payload: bytes, base: int, endian: str, aligned: bool) -> None:
         self.payload = payload
@@ -104,7 +105,6 @@ class _Cursor:
         self.base = base
         self.endian = endian
         self.aligned = aligned
-        self.structure: list[tuple[int, int]] = []
 
     def align(self, size: int) -> None:
         if self.aligned:
@@ -120,7 +120,6 @@ class _Cursor:
     def count(self, limit: int) -> int:
         self.align(4)
         at = self.take(4)
-        self.structure.append((at, at + 4))
         (value,) = struct.unpack_from(self.endian + "I", self.payload, at)
         if value > limit:
             raise MalformedMessageError(
@@ -131,7 +130,6 @@ class _Cursor:
     def string(self, nul_terminated: bool) -> str:
         size = self.count(len(self.payload))
         at = self.take(size)
-        self.structure.append((at, at + size))
         raw = self.payload[at : at + size]
         if nul_terminated:
             raw = raw[:-1] if raw.endswith(b"\0") else raw
@@ -151,20 +149,19 @@ def _layout(payload: bytes, encoding: Encoding) -> _Layout:
             raise MalformedMessageError("not a CDR payload (bad encapsulation header)")
         endian = "<" if payload[1] == 1 else ">"
         cur = _Cursor(payload, 4, endian, aligned=True)
-        cur.structure.append((0, 2))
         sec_at = cur.take(4)
         nsec_at = cur.take(4)
-        signed, nul = True, True
+        signed, nul, seq_at = True, True, None
     else:
         cur = _Cursor(payload, 0, "<", aligned=False)
-        cur.take(4)  # seq
+        seq_at = cur.take(4)
         sec_at = cur.take(4)
         nsec_at = cur.take(4)
         signed, nul = False, False
     cur.string(nul)  # frame_id
     names = tuple(cur.string(nul) for _ in range(cur.count(len(payload) // 4)))
     position_at, position_count = cur.float64s()
-    cur.float64s()  # velocity
+    velocity_at, velocity_count = cur.float64s()
     effort_at, effort_count = cur.float64s()
     if position_count != len(names):
         raise MalformedMessageError(f"{len(names)} joint names but {position_count} positions")
@@ -174,56 +171,142 @@ def _layout(payload: bytes, encoding: Encoding) -> _Layout:
         length=len(payload), endian=cur.endian, sec_at=sec_at, nsec_at=nsec_at,
         sec_signed=signed, names=names, position_at=position_at,
         position_count=position_count, effort_at=effort_at, effort_count=effort_count,
-        structure=tuple(cur.structure),
+        float_arrays=((position_at, position_count), (velocity_at, velocity_count),
+                      (effort_at, effort_count)),
+        seq_at=seq_at,
     )  # fmt: skip
 
 
-def _column(rows: UInt8Array, at: int, dtype: str) -> NDArray[np.generic]:
-    size = np.dtype(dtype).itemsize
-    return np.ascontiguousarray(rows[:, at : at + size]).view(dtype)[:, 0]
+@dataclass(frozen=True)
+class _Rows:
+    """``n`` payloads of equal length laid out at a fixed stride in ``buffer``.
+
+    Either a view into the batch's data (messages at a regular stride, as in an
+    MCAP chunk holding two topics in turn: no copy at all) or a gathered copy.
+    """
+
+    buffer: UInt8Array
+    base: int  # byte offset of the first payload in buffer
+    stride: int
+    n: int
+    length: int
+
+    @property
+    def bytes2d(self) -> UInt8Array:
+        view = self.buffer[self.base :]
+        return np.lib.stride_tricks.as_strided(
+            view, shape=(self.n, self.length), strides=(self.stride, 1), writeable=False
+        )
+
+    def field(self, at: int, dtype: str, count: int = 1) -> NDArray[np.generic]:
+        """Column(s) of ``dtype`` at byte ``at`` of every payload, as a strided view."""
+        itemsize = np.dtype(dtype).itemsize
+        return np.ndarray(
+            shape=(self.n, count), dtype=dtype, buffer=self.buffer,
+            offset=self.base + at, strides=(self.stride, itemsize),
+        )  # fmt: skip
+
+    def select(self, which: BoolArray) -> _Rows:
+        if which.all():
+            return self
+        gathered = np.ascontiguousarray(self.bytes2d[which]).reshape(-1)
+        return _Rows(gathered, 0, self.length, int(which.sum()), self.length)
 
 
-def _matrix(rows: UInt8Array, at: int, count: int, dtype: str) -> FloatArray:
-    block = np.ascontiguousarray(rows[:, at : at + 8 * count]).view(dtype)
-    return np.asarray(block, dtype=np.float64)
+def _rows(data: UInt8Array, offsets: IntArray, length: int) -> _Rows:
+    n = int(offsets.size)
+    steps = np.diff(offsets)
+    if n > 1 and steps[0] >= length and np.all(steps == steps[0]):
+        return _Rows(data, int(offsets[0]), int(steps[0]), n, length)
+    if n == 1:
+        return _Rows(data, int(offsets[0]), length, 1, length)
+    windows = np.lib.stride_tricks.sliding_window_view(data, length)
+    gathered = np.ascontiguousarray(windows[offsets]).reshape(-1)
+    return _Rows(gathered, 0, length, n, length)
 
 
-def _decode_rows(rows: UInt8Array, layout: _Layout) -> tuple[IntArray, FloatArray, FloatArray]:
+def _decode_rows(
+    rows: _Rows, layout: _Layout
+) -> tuple[IntArray, FloatArray, FloatArray | None]:
     e = layout.endian
-    sec = _column(rows, layout.sec_at, e + ("i4" if layout.sec_signed else "u4"))
-    nsec = _column(rows, layout.nsec_at, e + "u4")
+    sec = rows.field(layout.sec_at, e + ("i4" if layout.sec_signed else "u4"))[:, 0]
+    nsec = rows.field(layout.nsec_at, e + "u4")[:, 0]
     stamps = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
-    position = _matrix(rows, layout.position_at, layout.position_count, e + "f8")
+    position = np.array(rows.field(layout.position_at, e + "f8", layout.position_count), dtype=np.float64)
+    effort = None
     if layout.effort_count:
-        effort = _matrix(rows, layout.effort_at, layout.effort_count, e + "f8")
-    else:
-        effort = np.full(position.shape, np.nan)
+        effort = np.array(rows.field(layout.effort_at, e + "f8", layout.effort_count), dtype=np.float64)
     return stamps, position, effort
 
 
-def _structure_mask(layout: _Layout) -> BoolArray:
-    mask = np.zeros(layout.length, dtype=bool)
-    for start, stop in layout.structure:
-        mask[start:stop] = True
-    return mask
+def _structure_ranges(layout: _Layout) -> list[tuple[int, int]]:
+    """Byte ranges to compare with the template: all but the stamp and float64 data.
+
+    Alignment padding inside a range is compared too (serializers write zeros);
+    a message whose padding differs only takes the slower per-layout path.
+    """
+    data = [(layout.sec_at, layout.nsec_at + 4)]
+    data += [(at, at + 8 * n) for at, n in layout.float_arrays]
+    if layout.seq_at is not None:
+        data.append((layout.seq_at, layout.seq_at + 4))
+    ranges, pos = [], 0
+    for start, stop in sorted(data):
+        if start > pos:
+            ranges.append((pos, start))
+        pos = max(pos, stop)
+    if pos < layout.length:
+        ranges.append((pos, layout.length))
+    return ranges
+
+
+MAX_TEMPLATES = 8  # layouts tried per payload length before decoding one by one
+
+
+def _matches(rows: _Rows, template: UInt8Array, ranges: list[tuple[int, int]]) -> BoolArray:
+    """Rows equal to ``template`` on ``ranges``, compared as 8/4/2/1-byte integers."""
+    same = np.ones(rows.n, dtype=bool)
+    for start, stop in ranges:
+        at = start
+        for size, code in ((8, "<u8"), (4, "<u4"), (2, "<u2"), (1, "u1")):
+            count = (stop - at) // size
+            if not count:
+                continue
+            got = rows.field(at, code, count)
+            want = template[at : at + size * count].copy().view(code)
+            equal = got == want
+            if not equal.all():  # the usual case skips the slower per-row reduction
+                same &= equal.all(axis=1)
+            at += size * count
+    return same
 
 
 def _binary_blocks(
     batch: RawBatch, encoding: Encoding
-) -> Iterator[tuple[_Layout, IntArray, UInt8Array]]:
+) -> Iterator[tuple[_Layout, IntArray, _Rows]]:
     """(layout, batch rows, their bytes) for every group of identically laid out messages."""
-    lengths, inverse = np.unique(batch.lengths, return_inverse=True)
+    if batch.lengths.min() == batch.lengths.max():
+        lengths, inverse = batch.lengths[:1], np.zeros(batch.count, dtype=np.int64)
+    else:
+        lengths, inverse = np.unique(batch.lengths, return_inverse=True)
     for k, length in enumerate(lengths.tolist()):
-        idx = np.flatnonzero(inverse == k).astype(np.int64)
-        rows = batch.data[batch.offsets[idx, None] + np.arange(length, dtype=np.int64)]
+        idx = np.flatnonzero(inverse == k).astype(np.int64) if lengths.size > 1 else (
+            np.arange(batch.count, dtype=np.int64))  # fmt: skip
+        rows = _rows(batch.data, batch.offsets[idx], length)
+        table = rows.bytes2d
         pending = np.ones(idx.size, dtype=bool)
+        templates = 0
         while pending.any():
             first = int(np.flatnonzero(pending)[0])
-            layout = _layout(rows[first].tobytes(), encoding)
-            mask = _structure_mask(layout)
-            same = pending & np.all(rows[:, mask] == rows[first, mask], axis=1)
+            template = table[first]
+            layout = _layout(template.tobytes(), encoding)
+            templates += 1
+            if templates > MAX_TEMPLATES:  # every message different: one by one
+                same = np.zeros(idx.size, dtype=bool)
+                same[first] = True
+            else:
+                same = pending & _matches(rows, template, _structure_ranges(layout))
             pending &= ~same
-            yield layout, idx[same], rows[same]
+            yield layout, idx[same], rows.select(same)
 
 
 def _json_blocks(
@@ -268,18 +351,31 @@ def decode(batch: RawBatch, encoding: Encoding) -> list[JointStateBlock]:
         return []
     if encoding is Encoding.JSON:
         return [JointStateBlock(n, r, s, p, e) for n, r, s, p, e in _json_blocks(batch)]
-    by_names: dict[tuple[str, ...], list[tuple[IntArray, IntArray, FloatArray, FloatArray]]] = {}
+    by_names: dict[tuple[str, ...], list[tuple[IntArray, IntArray, FloatArray, FloatArray | None]]]
+    by_names = {}
     for layout, idx, rows in _binary_blocks(batch, encoding):
         by_names.setdefault(layout.names, []).append((idx, *_decode_rows(rows, layout)))
     blocks = []
     for names, parts in by_names.items():
+        if len(parts) == 1:  # the usual case: no copies
+            rows, stamps, position, effort = parts[0]
+            blocks.append(JointStateBlock(names, rows, stamps, position, effort))
+            continue
+        efforts = [p[3] for p in parts]
+        if all(e is None for e in efforts):
+            effort = None
+        else:
+            effort = np.concatenate(
+                [np.full(p[2].shape, np.nan) if e is None else e
+                 for p, e in zip(parts, efforts, strict=True)]
+            )  # fmt: skip
         blocks.append(
             JointStateBlock(
                 names=names,
                 rows=np.concatenate([p[0] for p in parts]),
                 header_ns=np.concatenate([p[1] for p in parts]),
                 position=np.concatenate([p[2] for p in parts]),
-                effort=np.concatenate([p[3] for p in parts]),
+                effort=effort,
             )
         )
     return blocks

@@ -19,18 +19,17 @@ benchmarks/ingest.py) and for hostile input:
 
 from __future__ import annotations
 
-import io
 import os
 import struct
 import zlib
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 
-from hgcli.logs.container import MAX_RECORD_BYTES, Connection, Scan, gather_u64
+from hgcli.logs.container import MAX_RECORD_BYTES, Connection, DataLoss, Scan, gather_u64
 from hgcli.logs.jointstate import RawBatch, UInt8Array
 from hgcli.signals import IntArray
 
@@ -43,6 +42,7 @@ _NAMES = {1: "header", 2: "footer", 3: "schema", 4: "channel", 5: "message", 6: 
           7: "message index", 8: "chunk index", 9: "attachment", 0x0F: "data end"}  # fmt: skip
 _RECORD = struct.Struct("<BQ")
 _MESSAGE_HEAD = 22  # channel u16, sequence u32, log_time u64, publish_time u64
+BATCH_BYTES = 8 << 20  # decompressed chunk bytes decoded together (bounds memory, amortizes)
 
 Wanted = Callable[[Connection], bool]
 
@@ -97,6 +97,7 @@ class _ChunkIndex:
     length: int
     channels: frozenset[int]
     index_length: int
+    uncompressed: int
 
 
 @dataclass
@@ -108,6 +109,24 @@ class _State:
     schemas: dict[int, tuple[str, str, str]] = field(default_factory=dict)  # name, enc, text
     channels: dict[int, Connection] = field(default_factory=dict)
     wanted_ids: set[int] = field(default_factory=set)
+    # Message heads per channel of the chunks waiting to be decoded together.
+    held: dict[int, list[_Heads]] = field(default_factory=dict)
+    buffer: UInt8Array = field(default_factory=lambda: np.empty(0, dtype=np.uint8))
+    used: int = 0
+
+    def reserve(self, size: int) -> memoryview:
+        """Room for ``size`` bytes after the held chunks, or a buffer of its own if full."""
+        if self.used + size <= self.buffer.size:
+            return memoryview(self.buffer)[self.used : self.used + size]
+        if self.used == 0:
+            self.buffer = np.empty(max(BATCH_BYTES, size), dtype=np.uint8)
+            return memoryview(self.buffer)[:size]
+        return memoryview(np.empty(size, dtype=np.uint8))
+
+    def commit(self, content: memoryview) -> None:
+        """Count ``content`` as held (its own buffer, if it got one, becomes the next one)."""
+        if content.obj is self.buffer:
+            self.used += len(content)
 
     def schema(self, content: bytes) -> None:
         f = _Fields(content)
@@ -144,7 +163,8 @@ def read(path: Path, scan: Scan, want: Wanted) -> Iterator[tuple[Connection, Raw
         if indexes is None:
             yield from _linear(stream, size, state, base)
         else:
-            yield from _indexed(stream, size, state, indexes, base)
+            yield from _indexed(path, size, state, indexes, base)
+        yield from _flush(state)
     scan.bytes_done = base + size
 
 
@@ -194,7 +214,11 @@ def _summary(stream: BinaryIO, size: int, state: _State) -> list[_ChunkIndex] | 
                 f = _Fields(content)
                 start, end, offset, length_ = f.u64(), f.u64(), f.u64(), f.u64()
                 channels = frozenset(f.map_u16_u64())
-                indexes.append(_ChunkIndex(start, end, offset, length_, channels, f.u64()))
+                index_length = f.u64()
+                f.string(), f.u64()  # compression, compressed size
+                indexes.append(
+                    _ChunkIndex(start, end, offset, length_, channels, index_length, f.u64())
+                )
             elif op == OP_STATISTICS:
                 f = _Fields(content)
                 f.u64(), f.u16(), f.u32(), f.u32(), f.u32()
@@ -208,25 +232,109 @@ def _summary(stream: BinaryIO, size: int, state: _State) -> list[_ChunkIndex] | 
     return sorted(indexes, key=lambda c: c.offset)
 
 
+@dataclass(frozen=True)
+class _Loaded:
+    """Chunks decompressed into one batch buffer by the loader thread."""
+
+    buffer: UInt8Array
+    used: int
+    chunks: list[tuple[int, int, dict[int, tuple[IntArray, IntArray]], str]]  # start, size, ...
+    losses: list[DataLoss]
+    done: int  # file offset read up to
+
+
+class _Loader:
+    """Reads, decompresses and CRC-checks the indexed chunks, a batch buffer at a time.
+
+    Runs in a worker thread so that zstd and CRC-32 (which release the GIL) overlap
+    with the NumPy decoding of the previous batch on the main thread; it opens its
+    own file handle and touches nothing shared.
+    """
+
+    def __init__(self, path: Path, size: int, indexes: list[_ChunkIndex]) -> None:
+        self.stream = open(path, "rb")  # noqa: SIM115 - closed by close()
+        self.size = size
+        self.indexes = indexes
+        self.next_index = 0
+
+    def close(self) -> None:
+        self.stream.close()
+
+    def load(self) -> _Loaded | None:
+        if self.next_index >= len(self.indexes):
+            return None
+        buffer = np.empty(0, dtype=np.uint8)
+        used, chunks, losses = 0, [], []  # type: ignore[var-annotated]
+        done = 0
+        while self.next_index < len(self.indexes):
+            index = self.indexes[self.next_index]
+            need = min(index.uncompressed, MAX_RECORD_BYTES)
+            if used and used + need > buffer.size:
+                break  # next batch
+            if not used:
+                buffer = np.empty(max(BATCH_BYTES, need), dtype=np.uint8)
+            self.next_index += 1
+            done = index.offset + index.length
+            where = f"chunk at byte {index.offset}"
+            record = _record_at(self.stream, index.offset, self.size)
+            if record is None or record[0] != OP_CHUNK or 9 + record[1] != index.length:
+                losses.append(
+                    DataLoss(f"{where} is not where the index says", index.start_ns, index.end_ns)
+                )
+                continue
+            at = used
+
+            def reserve(n: int, at: int = at, buffer: UInt8Array = buffer) -> memoryview:
+                if at + n > buffer.size:  # the record claims more than its index
+                    return memoryview(np.empty(n, dtype=np.uint8))
+                return memoryview(buffer)[at : at + n]
+
+            content = _read_content(
+                self.stream, index.offset, record[1], reserve, losses.append, where
+            )
+            if content is None:
+                continue
+            if content.obj is not buffer:
+                losses.append(
+                    DataLoss(f"{where} is larger than its index says", index.start_ns, index.end_ns)
+                )
+                continue
+            self.stream.seek(index.offset + index.length)
+            limit = min(
+                index.index_length, self.size - index.offset - index.length, MAX_RECORD_BYTES
+            )
+            message_index = _message_indexes(self.stream.read(limit))
+            chunks.append((at, len(content), message_index, where))
+            used += len(content)
+        return _Loaded(buffer, used, chunks, losses, done)
+
+
 def _indexed(
-    stream: BinaryIO, size: int, state: _State, indexes: list[_ChunkIndex], base: int
+    path: Path, size: int, state: _State, indexes: list[_ChunkIndex], base: int
 ) -> Iterator[tuple[Connection, RawBatch]]:
-    for index in indexes:
-        if index.channels and not index.channels & state.wanted_ids:
-            continue
-        where = f"chunk at byte {index.offset}"
-        record = _record_at(stream, index.offset, size)
-        if record is None or record[0] != OP_CHUNK or 9 + record[1] != index.length:
-            state.scan.lose(f"{where} is not where the index says", index.start_ns, index.end_ns)
-            continue
-        content = _read_content(stream, index.offset, record[1], state, where)
-        if content is None:
-            continue
-        stream.seek(index.offset + index.length)
-        limit = min(index.index_length, size - index.offset - index.length, MAX_RECORD_BYTES)
-        message_index = _message_indexes(stream.read(limit))
-        state.scan.bytes_done = base + index.offset + index.length
-        yield from _chunk(content, message_index, state, where)
+    from concurrent.futures import ThreadPoolExecutor
+
+    wanted = [i for i in indexes if not i.channels or i.channels & state.wanted_ids]
+    loader = _Loader(path, size, wanted)
+    try:
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="hgobs-mcap") as pool:
+            future = pool.submit(loader.load)
+            while (loaded := future.result()) is not None:
+                future = pool.submit(loader.load)  # the next batch loads while this decodes
+                state.scan.losses.extend(loaded.losses)
+                state.buffer, state.used = loaded.buffer, 0
+                for start, length, message_index, where in loaded.chunks:
+                    content = memoryview(loaded.buffer)[start : start + length]
+                    data = np.frombuffer(content, dtype=np.uint8)
+                    located = _from_index(content, data, message_index, state)
+                    if located is None:
+                        located = _walk(content, state, where)
+                    _hold(located, start, state)
+                state.used = loaded.used
+                state.scan.bytes_done = base + loaded.done
+                yield from _flush(state)
+    finally:
+        loader.close()
 
 
 def _linear(
@@ -261,7 +369,9 @@ def _linear(
             pending, pending_index = None, {}
         if op == OP_CHUNK:
             where = f"chunk at byte {pos}"
-            content = _read_content(stream, pos, length, state, where)
+            content = _read_content(
+                stream, pos, length, state.reserve, state.scan.losses.append, where
+            )
             pending = None if content is None else (content, where)
         elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE) and length <= MAX_RECORD_BYTES:
             content = _read(stream, pos, length)[9:]
@@ -291,62 +401,84 @@ def _read(stream: BinaryIO, pos: int, length: int) -> bytes:
     return stream.read(9 + length)
 
 
+Lose = Callable[[DataLoss], None]
+
+
 def _read_content(
-    stream: BinaryIO, pos: int, length: int, state: _State, where: str
-) -> bytes | None:
-    """The decompressed, CRC-checked records of the chunk at ``pos``, or None (data loss)."""
+    stream: BinaryIO,
+    pos: int,
+    length: int,
+    reserve: Callable[[int], memoryview],
+    lose: Lose,
+    where: str,
+) -> memoryview | None:
+    """The decompressed, CRC-checked records of the chunk at ``pos``, or None (data loss).
+
+    They are decompressed straight into a batch buffer (``reserve``), so batching
+    chunks costs no extra copy. Touches no shared state (runs in the loader thread).
+    """
     if length > MAX_RECORD_BYTES:
-        state.scan.lose(f"{where} claims {length} bytes, over the {MAX_RECORD_BYTES} byte cap")
+        lose(DataLoss(f"{where} claims {length} bytes, over the {MAX_RECORD_BYTES} byte cap"))
         return None
     record = _read(stream, pos, length)
     f = _Fields(record, 9)
     try:
         start, end, uncompressed, crc = f.u64(), f.u64(), f.u64(), f.u32()
         compression = f.string()
-        data = f.raw(f.u64())
+        size = f.u64()
+        data = memoryview(record)[f.pos : f.pos + size]
+        f.raw(size)
     except _MalformedRecordError:
-        state.scan.lose(f"{where} is malformed")
+        lose(DataLoss(f"{where} is malformed"))
         return None
     if uncompressed > MAX_RECORD_BYTES:
-        state.scan.lose(
-            f"{where} claims {uncompressed} uncompressed bytes, over the cap", start, end
+        lose(
+            DataLoss(f"{where} claims {uncompressed} uncompressed bytes, over the cap", start, end)
         )
         return None
+    out = reserve(uncompressed)
     try:
-        content = _decompress(compression, data, uncompressed)
+        written = _decompress(compression, data, out)
     except ValueError as err:
-        state.scan.lose(f"{where}: {err}", start, end)
+        lose(DataLoss(f"{where}: {err}", start, end))
         return None
-    if len(content) != uncompressed:
-        state.scan.lose(
-            f"{where} decompresses to {len(content)} bytes, not {uncompressed}", start, end
-        )
+    if written != uncompressed:
+        lose(DataLoss(f"{where} decompresses to {written} bytes, not {uncompressed}", start, end))
         return None
-    if crc and zlib.crc32(content) != crc:
-        state.scan.lose(f"{where} fails its CRC", start, end)
+    if crc and zlib.crc32(out) != crc:
+        lose(DataLoss(f"{where} fails its CRC", start, end))
         return None
-    return content
+    return out
 
 
-def _decompress(compression: str, data: bytes, limit: int) -> bytes:
-    """Decompress at most ``limit`` + 1 bytes (raises ValueError)."""
+def _decompress(compression: str, data: memoryview, out: memoryview) -> int:
+    """Decompress into ``out``; the bytes the data holds (len(out) + 1 if more, raises ValueError)."""
+    limit = len(out)
     if compression == "":
-        return data
+        if len(data) > limit:
+            return len(data)
+        out[: len(data)] = data
+        return len(data)
     if compression == "zstd":
         import zstandard
 
         try:
-            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(data)) as reader:
-                return bytes(reader.read(limit + 1))
+            with zstandard.ZstdDecompressor().stream_reader(data) as reader:
+                written = 0
+                while written < limit and (n := reader.readinto(out[written:])):
+                    written += n
+                return written + len(reader.read(1))
         except zstandard.ZstdError as err:
             raise ValueError(f"zstd data is corrupt ({err})") from err
     if compression == "lz4":
         import lz4.frame
 
         try:
-            return bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=limit + 1))
+            raw = lz4.frame.LZ4FrameDecompressor().decompress(bytes(data), max_length=limit + 1)
         except RuntimeError as err:
             raise ValueError(f"lz4 data is corrupt ({err})") from err
+        out[: min(len(raw), limit)] = raw[:limit]
+        return len(raw)
     raise ValueError(f"unknown compression {compression!r}")
 
 
@@ -366,58 +498,88 @@ def _message_indexes(data: bytes) -> dict[int, tuple[IntArray, IntArray]]:
 
 
 def _chunk(
-    content: bytes,
+    content: memoryview,
     message_index: dict[int, tuple[IntArray, IntArray]],
     state: _State,
     where: str,
 ) -> Iterator[tuple[Connection, RawBatch]]:
+    """Locate the chunk's messages; emit batches once ``BATCH_BYTES`` of chunks are held."""
+    if content.obj is not state.buffer:  # no room left: decode what is held first
+        yield from _flush(state)
+        state.buffer = content.obj  # type: ignore[assignment]
     data = np.frombuffer(content, dtype=np.uint8)
     located = _from_index(content, data, message_index, state)
     if located is None:
         located = _walk(content, state, where)
-    offsets, channels = located
-    for cid in sorted(state.wanted_ids & set(np.unique(channels).tolist())):
-        at = offsets[channels == cid]
-        lengths = gather_u64(data, at + 1).astype(np.int64) - _MESSAGE_HEAD
-        log_time = gather_u64(data, at + 15).astype(np.int64)
-        yield state.channels[cid], RawBatch(data, at + 9 + _MESSAGE_HEAD, lengths, log_time)
+    start = state.used
+    state.commit(content)
+    _hold(located, start, state)
+    if state.used + len(content) > state.buffer.size:  # the next chunk would not fit
+        yield from _flush(state)
+
+
+def _hold(located: dict[int, _Heads], start: int, state: _State) -> None:
+    """Keep the wanted channels' messages of a chunk that starts at ``start`` in the buffer."""
+    for cid, heads in located.items():
+        if cid in state.wanted_ids:
+            state.held.setdefault(cid, []).append(heads.shifted(start))
+
+
+def _flush(state: _State) -> Iterator[tuple[Connection, RawBatch]]:
+    """One batch per wanted channel from the held chunks (no copy, then vectorized)."""
+    held, used, buffer = state.held, state.used, state.buffer
+    state.held, state.used = {}, 0
+    state.buffer = np.empty(BATCH_BYTES, dtype=np.uint8)  # batches keep the old one
+    data = buffer[:used]
+    for cid in sorted(held):
+        mine = _Heads.concatenate(held[cid])
+        yield (
+            state.channels[cid],
+            RawBatch(
+                data, mine.offsets + 9 + _MESSAGE_HEAD, mine.length - _MESSAGE_HEAD, mine.log_time
+            ),
+        )
 
 
 def _from_index(
-    content: bytes,
+    content: bytes | memoryview,
     data: UInt8Array,
     message_index: dict[int, tuple[IntArray, IntArray]],
     state: _State,
-) -> tuple[IntArray, IntArray] | None:
-    """(record offsets, channel ids) of every message, from a consistent index only."""
+) -> dict[int, _Heads] | None:
+    """Each channel's message heads, from a consistent message index only.
+
+    Checked: every indexed record is a message of its channel, the records do not
+    overlap and fit the chunk, and the gaps between them hold only non-message
+    records (which are registered).
+    """
     if not message_index:
         return None
-    offsets = np.concatenate([o for _, o in message_index.values()])
-    claimed = np.concatenate(
-        [np.full(o.size, c, dtype=np.int64) for c, (_, o) in message_index.items()]
-    )
-    order = np.argsort(offsets, kind="stable")
-    offsets, claimed = offsets[order], claimed[order]
     n = len(content)
-    if offsets.size == 0 or offsets[0] < 0 or offsets[-1] + 9 + _MESSAGE_HEAD > n:
+    heads: dict[int, _Heads] = {}
+    for cid, (_, offsets) in message_index.items():
+        if offsets.size == 0:
+            continue
+        if offsets.min() < 0 or offsets.max() + 9 + _MESSAGE_HEAD > n:
+            return None
+        order = np.argsort(offsets, kind="stable") if np.any(np.diff(offsets) < 0) else None
+        head = _heads(data, offsets if order is None else offsets[order])
+        if np.any(head.opcode != OP_MESSAGE) or np.any(head.channel != cid):
+            return None
+        heads[cid] = head
+    if not heads:
         return None
-    ends = offsets + 9 + gather_u64(data, offsets + 1).astype(np.int64)
-    channel = data[offsets + 9].astype(np.int64) | data[offsets + 10].astype(np.int64) << 8
-    if (
-        np.any(data[offsets] != OP_MESSAGE)
-        or np.any(channel != claimed)
-        or np.any(ends[:-1] > offsets[1:])
-        or ends[-1] > n
-    ):
+    starts = np.concatenate([h.offsets for h in heads.values()])
+    ends = np.concatenate([h.offsets + 9 + h.length for h in heads.values()])
+    order = np.argsort(starts, kind="stable")
+    starts, ends = starts[order], ends[order]
+    if np.any(ends[:-1] > starts[1:]) or ends[-1] > n:
         return None
     # Non-message records (schemas, channels) fill the gaps between messages.
     gap_starts = np.concatenate([[0], ends])
-    gap_ends = np.concatenate([offsets, [n]])
-    for lo, hi in zip(
-        gap_starts[gap_starts < gap_ends].tolist(),
-        gap_ends[gap_starts < gap_ends].tolist(),
-        strict=True,
-    ):
+    gap_ends = np.concatenate([starts, [n]])
+    open_ = gap_starts < gap_ends
+    for lo, hi in zip(gap_starts[open_].tolist(), gap_ends[open_].tolist(), strict=True):
         pos = lo
         while pos < hi:
             if pos + 9 > hi:
@@ -427,15 +589,62 @@ def _from_index(
                 return None
             _register(op, content[pos + 9 : pos + 9 + length], state)
             pos += 9 + length
-    if any(cid not in state.channels for cid in message_index):
+    if any(cid not in state.channels for cid in heads):
         return None
-    return offsets, channel
+    return heads
 
 
-def _walk(content: bytes, state: _State, where: str) -> tuple[IntArray, IntArray]:
+@dataclass(frozen=True)
+class _Heads:
+    """The fixed head of each message record of one channel, in record order."""
+
+    offsets: IntArray  # of the record (its opcode byte)
+    opcode: IntArray
+    length: IntArray  # record content length
+    channel: IntArray
+    log_time: IntArray
+
+    def shifted(self, by: int) -> _Heads:
+        return replace(self, offsets=self.offsets + by)
+
+    @staticmethod
+    def concatenate(parts: list[_Heads]) -> _Heads:
+        if len(parts) == 1:
+            return parts[0]
+        return _Heads(*(np.concatenate([getattr(p, f) for p in parts])
+                        for f in ("offsets", "opcode", "length", "channel", "log_time")))  # fmt: skip
+
+
+def _heads(data: UInt8Array, offsets: IntArray) -> _Heads:
+    """Opcode u8, length u64, channel u16, (sequence u32), log time u64 at each offset.
+
+    Records of one channel usually lie at a regular stride (topics take turns), so
+    the fields are read as strided views with no gather.
+    """
+    steps = np.diff(offsets)
+    if offsets.size > 1 and steps[0] > 0 and np.all(steps == steps[0]):
+        base, stride = int(offsets[0]), int(steps[0])
+
+        def col(at: int, dtype: str) -> IntArray:
+            return np.ndarray((offsets.size,), dtype, buffer=data, offset=base + at,
+                              strides=(stride,))  # fmt: skip
+
+        # opcode and channel stay views (only compared); length and log time are kept.
+        return _Heads(offsets, col(0, "u1"), col(1, "<u8").astype(np.int64), col(9, "<u2"),
+                      col(15, "<u8").astype(np.int64))  # fmt: skip
+    rows = np.ascontiguousarray(np.lib.stride_tricks.sliding_window_view(data, 23)[offsets])
+    return _Heads(
+        offsets=offsets,
+        opcode=rows[:, 0].astype(np.int64),
+        length=rows[:, 1:9].copy().view("<u8")[:, 0].astype(np.int64),
+        channel=rows[:, 9:11].copy().view("<u2")[:, 0].astype(np.int64),
+        log_time=rows[:, 15:23].copy().view("<u8")[:, 0].astype(np.int64),
+    )
+
+
+def _walk(content: bytes | memoryview, state: _State, where: str) -> dict[int, _Heads]:
     """Record offsets and channel ids of every message, walking the chunk record by record."""
     offsets: list[int] = []
-    channels: list[int] = []
     pos, n = 0, len(content)
     unpack = _RECORD.unpack_from
     while pos + 9 <= n:
@@ -447,14 +656,19 @@ def _walk(content: bytes, state: _State, where: str) -> tuple[IntArray, IntArray
         if op == OP_MESSAGE:
             if length >= _MESSAGE_HEAD:
                 offsets.append(pos)
-                channels.append(content[body] | content[body + 1] << 8)
         else:
             _register(op, content[body : body + length], state)
         pos = body + length
-    return np.asarray(offsets, dtype=np.int64), np.asarray(channels, dtype=np.int64)
+    data = np.frombuffer(content, dtype=np.uint8)
+    every = _heads(data, np.asarray(offsets, dtype=np.int64))
+    return {
+        int(cid): _heads(data, every.offsets[every.channel == cid])
+        for cid in np.unique(every.channel).tolist()
+    }
 
 
-def _register(op: int, content: bytes, state: _State) -> None:
+def _register(op: int, content: bytes | memoryview, state: _State) -> None:
+    content = bytes(content)
     try:
         if op == OP_SCHEMA:
             state.schema(content)

@@ -79,42 +79,58 @@ class _Accumulator:
         self.topic = topic
         self.time_source = time_source
         self.names: list[str] = []
-        self.parts: list[tuple[IntArray, list[int], FloatArray, FloatArray]] = []
+        self.parts: list[tuple[IntArray, list[int], FloatArray, FloatArray | None]] = []
         self.malformed = 0
 
     def add(self, batch: RawBatch, blocks: list[JointStateBlock]) -> None:
-        if len(blocks) == 1 and blocks[0].rows.size == batch.count:
-            order = np.argsort(blocks[0].rows, kind="stable")
-            self._add_block(batch, blocks[0], order)
-            return
-        for block in blocks:  # several name orders in one batch: keep file order per block
-            self._add_block(batch, block, np.argsort(block.rows, kind="stable"))
+        for block in blocks:  # keep file order within each block
+            rows = block.rows
+            ordered = rows.size < 2 or bool(np.all(rows[1:] > rows[:-1]))
+            self._add_block(batch, block, None if ordered else np.argsort(rows, kind="stable"))
 
-    def _add_block(self, batch: RawBatch, block: JointStateBlock, order: IntArray) -> None:
+    def _add_block(self, batch: RawBatch, block: JointStateBlock, order: IntArray | None) -> None:
         for name in block.names:
             if name not in self.names:
                 self.names.append(name)
         columns = [self.names.index(n) for n in block.names]
         if self.time_source is TimeSource.HEADER:
-            stamps = block.header_ns[order]
+            stamps = block.header_ns
         else:
-            stamps = batch.log_time_ns[block.rows[order]]
-        self.parts.append((stamps, columns, block.position[order], block.effort[order]))
+            stamps = batch.log_time_ns[block.rows]
+        position, effort = block.position, block.effort
+        if order is not None:
+            stamps, position = stamps[order], position[order]
+            effort = None if effort is None else effort[order]
+        self.parts.append((stamps, columns, position, effort))
 
     def samples(self) -> TopicSamples:
+        """One array per field; a single concatenation when every part has every column."""
         width = len(self.names)
-        total = sum(p[0].size for p in self.parts)
-        stamps = np.empty(total, dtype=np.int64)
-        position = np.full((total, width), np.nan)
-        effort = np.full((total, width), np.nan)
-        row = 0
-        for part_stamps, columns, part_position, part_effort in self.parts:
-            n = part_stamps.size
-            stamps[row : row + n] = part_stamps
-            position[row : row + n, columns] = part_position
-            effort[row : row + n, columns] = part_effort
-            row += n
+        stamps = np.concatenate([p[0] for p in self.parts])
+        whole = list(range(width))
+        uniform = all(p[1] == whole for p in self.parts)
+        if uniform:
+            position = np.concatenate([p[2] for p in self.parts])
+        else:
+            position = self._scatter(width, [(p[1], p[2]) for p in self.parts])
+        if uniform and all(p[3] is not None for p in self.parts):
+            effort = np.concatenate([p[3] for p in self.parts])  # type: ignore[misc]
+        else:
+            effort = self._scatter(width, [(p[1], p[3]) for p in self.parts])
         return TopicSamples(self.topic, tuple(self.names), stamps, position, effort)
+
+    def _scatter(
+        self, width: int, parts: list[tuple[list[int], FloatArray | None]]
+    ) -> FloatArray:
+        """NaN-filled (T, width) with each part's columns written into its rows."""
+        sizes = [p[0].size for p in self.parts]
+        out = np.full((sum(sizes), width), np.nan)
+        row = 0
+        for (columns, values), n in zip(parts, sizes, strict=True):
+            if values is not None:
+                out[row : row + n, columns] = values
+            row += n
+        return out
 
 
 def _decode_isolating(decoder: Decoder, batch: RawBatch) -> tuple[list[JointStateBlock], int]:

@@ -1,0 +1,244 @@
+"""Ingestion speed: hgobs' readers against the per-message decoders, in one run.
+
+A synthetic log (default 10 minutes, 7 joints, 1 kHz, link and motor
+JointState topics: 1.2 M messages) is written once as MCAP (zstd chunks of
+768 KiB, what ros2 bag record writes), as a rosbag2 sqlite3 bag and as a ROS 1
+bag, into benchmarks/.data/ (kept between runs, not committed). Then, each timed
+in this run (best of ``--repeat``):
+
+* floor: read and zstd-decompress every chunk of the MCAP (nothing decoded);
+* hgobs: ``read_joint_states`` on each container (arrays out);
+* mcap-ros2-support: ``iter_decoded_messages`` plus collecting the arrays;
+* rosbags: its reader plus ``deserialize_cdr`` / ``deserialize_ros1`` per message;
+* memory: peak RSS of a fresh process that only runs hgobs' MCAP ingestion,
+  against the bytes of the arrays it returns.
+
+Prints a Markdown table of times and ratios; ``--write-docs`` puts it into
+docs/ingestion.md between the benchmark markers.
+
+    python benchmarks/ingest.py [--minutes 10] [--repeat 2] [--write-docs]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from hgcli.logs.reader import read_joint_states
+from hgcli.logs.writers import LogFormat, write_log
+from hgcli.signals import TopicSamples
+
+DATA = Path(__file__).parent / ".data"
+TOPICS = ["/joint_states", "/motor_states"]
+JOINTS = tuple(f"joint{i + 1}" for i in range(7))
+
+
+def synthetic(minutes: float) -> list[TopicSamples]:
+    n = int(minutes * 60 * 1000)
+    t = np.arange(n) * 1e-3
+    rng = np.random.default_rng(0)
+    freq = rng.uniform(0.2, 3.0, (1, 7))
+    q = 0.5 * np.sin(2 * np.pi * freq * t[:, None]) + 1e-6 * rng.standard_normal((n, 7))
+    theta = q + 0.01 * np.cos(2 * np.pi * freq * t[:, None])
+    u = 20.0 * np.sin(2 * np.pi * 1.7 * freq * t[:, None]) + 0.05 * rng.standard_normal((n, 7))
+    stamps = 1_767_225_600_000_000_000 + np.arange(n, dtype=np.int64) * 1_000_000
+    return [
+        TopicSamples(TOPICS[0], JOINTS, stamps, q, np.full((n, 7), np.nan)),
+        TopicSamples(TOPICS[1], JOINTS, stamps, theta, u),
+    ]
+
+
+def files(minutes: float) -> dict[str, Path]:
+    DATA.mkdir(exist_ok=True)
+    paths = {
+        "mcap": DATA / f"bench-{minutes:g}min.mcap",
+        "sqlite": DATA / f"bench-{minutes:g}min-sqlite",
+        "ros1": DATA / f"bench-{minutes:g}min.bag",
+    }
+    formats = {"mcap": LogFormat.MCAP, "sqlite": LogFormat.ROS2_SQLITE, "ros1": LogFormat.ROS1}
+    topics = None
+    for key, path in paths.items():
+        if not path.exists():
+            topics = topics or synthetic(minutes)
+            start = time.perf_counter()
+            write_log(path, topics, formats[key])
+            print(f"wrote {path} in {time.perf_counter() - start:.1f} s", file=sys.stderr)
+    return paths
+
+
+def floor(path: Path) -> int:
+    """Read and decompress every chunk; returns the decompressed bytes."""
+    import zstandard
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+        total = 0
+        decompressor = zstandard.ZstdDecompressor()
+        for index in summary.chunk_indexes:
+            stream.seek(index.chunk_start_offset + 9 + 8 + 8 + 8 + 4 + 4 + len(index.compression) + 8)
+            data = stream.read(index.compressed_size)
+            total += len(decompressor.decompress(data, max_output_size=index.uncompressed_size))
+    return total
+
+
+def hgobs(path: Path) -> int:
+    read = read_joint_states(path, TOPICS)
+    return sum(t.count for t in read.topics.values())
+
+
+def mcap_ros2(path: Path) -> int:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out: dict[str, list[tuple[int, list[float], list[float]]]] = {t: [] for t in TOPICS}
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _, channel, _, m in reader.iter_decoded_messages(topics=TOPICS, log_time_order=False):
+            stamp = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            out[channel.topic].append((stamp, m.position, m.effort))
+    arrays = {t: np.array([r[1] for r in rows]) for t, rows in out.items()}
+    return sum(a.shape[0] for a in arrays.values())
+
+
+def _collect(messages: Callable[[], object]) -> int:
+    rows: list[tuple[int, object, object]] = []
+    for stamp, m in messages():  # type: ignore[attr-defined]
+        rows.append((stamp, m.position, m.effort))
+    return len(np.array([r[1] for r in rows]))
+
+
+def rosbags_mcap(path: Path) -> int:
+    from mcap.reader import make_reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+
+    def messages():  # type: ignore[no-untyped-def]
+        with open(path, "rb") as stream:
+            for _, _, message in make_reader(stream).iter_messages(topics=TOPICS, log_time_order=False):
+                yield message.log_time, store.deserialize_cdr(message.data, "sensor_msgs/msg/JointState")
+
+    return _collect(messages)
+
+
+def rosbags_rosbag2(path: Path) -> int:
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+
+    def messages():  # type: ignore[no-untyped-def]
+        with Reader(path) as reader:
+            conns = [c for c in reader.connections if c.topic in TOPICS]
+            for conn, stamp, raw in reader.messages(connections=conns):
+                yield stamp, store.deserialize_cdr(raw, conn.msgtype)
+
+    return _collect(messages)
+
+
+def rosbags_rosbag1(path: Path) -> int:
+    from rosbags.rosbag1 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+
+    def messages():  # type: ignore[no-untyped-def]
+        with Reader(path) as reader:
+            conns = [c for c in reader.connections if c.topic in TOPICS]
+            for conn, stamp, raw in reader.messages(connections=conns):
+                yield stamp, store.deserialize_ros1(raw, conn.msgtype)
+
+    return _collect(messages)
+
+
+def best(fn: Callable[[Path], int], path: Path, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn(path)
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def peak_rss(path: Path) -> tuple[int, int]:
+    """(peak RSS growth of a fresh process while ingesting ``path``, bytes of its arrays)."""
+    code = (
+        "import resource, pathlib\n"
+        "from hgcli.logs.reader import read_joint_states\n"
+        "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        f"r = read_joint_states(pathlib.Path({str(path)!r}), {TOPICS!r})\n"
+        "after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "out = sum(t.stamps_ns.nbytes + t.position.nbytes + t.effort.nbytes"
+        " for t in r.topics.values())\n"
+        "print(out, (after - before) * 1024)\n"
+    )
+    out, rss = map(int, subprocess.check_output([sys.executable, "-c", code]).split())
+    return rss, out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--slow-repeat", type=int, default=1, help="repeats of per-message decoders")
+    parser.add_argument("--write-docs", action="store_true")
+    args = parser.parse_args()
+    paths = files(args.minutes)
+    messages = hgobs(paths["mcap"])
+    size_mb = paths["mcap"].stat().st_size / 1e6
+    t_floor = best(floor, paths["mcap"], args.repeat)
+    rows = [
+        ("MCAP: read + zstd-decompress all chunks (floor)", t_floor, None),
+        ("MCAP: hgobs", best(hgobs, paths["mcap"], args.repeat), "floor"),
+        ("MCAP: mcap-ros2-support per message", best(mcap_ros2, paths["mcap"], args.slow_repeat), None),
+        ("MCAP: rosbags deserialize_cdr per message", best(rosbags_mcap, paths["mcap"], args.slow_repeat), None),
+        ("ROS 2 sqlite3: hgobs", best(hgobs, paths["sqlite"], args.repeat), None),
+        ("ROS 2 sqlite3: rosbags reader + deserialize_cdr", best(rosbags_rosbag2, paths["sqlite"], args.slow_repeat), None),
+        ("ROS 1 bag: hgobs", best(hgobs, paths["ros1"], args.repeat), None),
+        ("ROS 1 bag: rosbags reader + deserialize_ros1", best(rosbags_rosbag1, paths["ros1"], args.slow_repeat), None),
+    ]  # fmt: skip
+    times = {name: t for name, t, _ in rows}
+    rss, arrays = peak_rss(paths["mcap"])
+    t_hg = times["MCAP: hgobs"]
+    lines = [
+        f"{args.minutes:g}-minute log, 7 joints, 1 kHz, 2 topics: {messages} messages;"
+        f" MCAP {size_mb:.0f} MB (zstd), sqlite3 {sum(p.stat().st_size for p in paths['sqlite'].rglob('*')) / 1e6:.0f} MB,"
+        f" ROS 1 {paths['ros1'].stat().st_size / 1e6:.0f} MB.",
+        "",
+        "| reader | time [s] | messages/s | ratio |",
+        "|---|---:|---:|---:|",
+    ]
+    ratio = {
+        "MCAP: hgobs": f"{t_hg / t_floor:.2f}x the floor",
+        "MCAP: mcap-ros2-support per message": f"{times['MCAP: mcap-ros2-support per message'] / t_hg:.1f}x slower than hgobs",
+        "MCAP: rosbags deserialize_cdr per message": f"{times['MCAP: rosbags deserialize_cdr per message'] / t_hg:.1f}x slower than hgobs",
+        "ROS 2 sqlite3: rosbags reader + deserialize_cdr": f"{times['ROS 2 sqlite3: rosbags reader + deserialize_cdr'] / times['ROS 2 sqlite3: hgobs']:.1f}x slower than hgobs",
+        "ROS 1 bag: rosbags reader + deserialize_ros1": f"{times['ROS 1 bag: rosbags reader + deserialize_ros1'] / times['ROS 1 bag: hgobs']:.1f}x slower than hgobs",
+    }  # fmt: skip
+    for name, t, _ in rows:
+        lines.append(f"| {name} | {t:.2f} | {messages / t / 1e3:.0f} k | {ratio.get(name, '')} |")
+    lines += [
+        "",
+        f"Peak RSS growth of a process during hgobs' MCAP ingestion: {rss / 1e6:.0f} MB for"
+        f" {arrays / 1e6:.0f} MB of output arrays ({rss / arrays:.2f}x).",
+    ]
+    table = "\n".join(lines)
+    print(table)
+    if args.write_docs:
+        doc = Path(__file__).parents[1] / "docs" / "ingestion.md"
+        text = doc.read_text()
+        begin, end = "<!-- benchmark:begin -->", "<!-- benchmark:end -->"
+        head, rest = text.split(begin)
+        _, tail = rest.split(end)
+        doc.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
+
+
+if __name__ == "__main__":
+    main()
