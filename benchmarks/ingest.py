@@ -82,7 +82,9 @@ def floor(path: Path) -> int:
         total = 0
         decompressor = zstandard.ZstdDecompressor()
         for index in summary.chunk_indexes:
-            stream.seek(index.chunk_start_offset + 9 + 8 + 8 + 8 + 4 + 4 + len(index.compression) + 8)
+            stream.seek(
+                index.chunk_start_offset + 9 + 8 + 8 + 8 + 4 + 4 + len(index.compression) + 8
+            )
             data = stream.read(index.compressed_size)
             total += len(decompressor.decompress(data, max_output_size=index.uncompressed_size))
     return total
@@ -122,8 +124,13 @@ def rosbags_mcap(path: Path) -> int:
 
     def messages():  # type: ignore[no-untyped-def]
         with open(path, "rb") as stream:
-            for _, _, message in make_reader(stream).iter_messages(topics=TOPICS, log_time_order=False):
-                yield message.log_time, store.deserialize_cdr(message.data, "sensor_msgs/msg/JointState")
+            for _, _, message in make_reader(stream).iter_messages(
+                topics=TOPICS, log_time_order=False
+            ):
+                yield (
+                    message.log_time,
+                    store.deserialize_cdr(message.data, "sensor_msgs/msg/JointState"),
+                )
 
     return _collect(messages)
 
@@ -187,43 +194,48 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=2)
-    parser.add_argument("--slow-repeat", type=int, default=1, help="repeats of per-message decoders")
+    parser.add_argument(
+        "--slow-repeat", type=int, default=1, help="repeats of per-message decoders"
+    )
     parser.add_argument("--write-docs", action="store_true")
     args = parser.parse_args()
     paths = files(args.minutes)
     messages = hgobs(paths["mcap"])
     size_mb = paths["mcap"].stat().st_size / 1e6
-    t_floor = best(floor, paths["mcap"], args.repeat)
-    rows = [
-        ("MCAP: read + zstd-decompress all chunks (floor)", t_floor, None),
-        ("MCAP: hgobs", best(hgobs, paths["mcap"], args.repeat), "floor"),
-        ("MCAP: mcap-ros2-support per message", best(mcap_ros2, paths["mcap"], args.slow_repeat), None),
-        ("MCAP: rosbags deserialize_cdr per message", best(rosbags_mcap, paths["mcap"], args.slow_repeat), None),
-        ("ROS 2 sqlite3: hgobs", best(hgobs, paths["sqlite"], args.repeat), None),
-        ("ROS 2 sqlite3: rosbags reader + deserialize_cdr", best(rosbags_rosbag2, paths["sqlite"], args.slow_repeat), None),
-        ("ROS 1 bag: hgobs", best(hgobs, paths["ros1"], args.repeat), None),
-        ("ROS 1 bag: rosbags reader + deserialize_ros1", best(rosbags_rosbag1, paths["ros1"], args.slow_repeat), None),
+    fast, slow = args.repeat, args.slow_repeat
+    # (label, reader, container, repeats, compared with)
+    plan = [
+        ("MCAP: read + zstd-decompress all chunks (floor)", floor, "mcap", fast, None),
+        ("MCAP: hgobs", hgobs, "mcap", fast, "floor"),
+        ("MCAP: mcap-ros2-support per message", mcap_ros2, "mcap", slow, "MCAP: hgobs"),
+        ("MCAP: rosbags deserialize_cdr per message", rosbags_mcap, "mcap", slow, "MCAP: hgobs"),
+        ("ROS 2 sqlite3: hgobs", hgobs, "sqlite", fast, None),
+        ("ROS 2 sqlite3: rosbags reader + deserialize_cdr", rosbags_rosbag2, "sqlite", slow,
+         "ROS 2 sqlite3: hgobs"),
+        ("ROS 1 bag: hgobs", hgobs, "ros1", fast, None),
+        ("ROS 1 bag: rosbags reader + deserialize_ros1", rosbags_rosbag1, "ros1", slow,
+         "ROS 1 bag: hgobs"),
     ]  # fmt: skip
-    times = {name: t for name, t, _ in rows}
+    times = {label: best(fn, paths[key], n) for label, fn, key, n, _ in plan}
     rss, arrays = peak_rss(paths["mcap"])
-    t_hg = times["MCAP: hgobs"]
+    sqlite_mb = sum(p.stat().st_size for p in paths["sqlite"].rglob("*")) / 1e6
     lines = [
         f"{args.minutes:g}-minute log, 7 joints, 1 kHz, 2 topics: {messages} messages;"
-        f" MCAP {size_mb:.0f} MB (zstd), sqlite3 {sum(p.stat().st_size for p in paths['sqlite'].rglob('*')) / 1e6:.0f} MB,"
+        f" MCAP {size_mb:.0f} MB (zstd), sqlite3 {sqlite_mb:.0f} MB,"
         f" ROS 1 {paths['ros1'].stat().st_size / 1e6:.0f} MB.",
         "",
         "| reader | time [s] | messages/s | ratio |",
         "|---|---:|---:|---:|",
     ]
-    ratio = {
-        "MCAP: hgobs": f"{t_hg / t_floor:.2f}x the floor",
-        "MCAP: mcap-ros2-support per message": f"{times['MCAP: mcap-ros2-support per message'] / t_hg:.1f}x slower than hgobs",
-        "MCAP: rosbags deserialize_cdr per message": f"{times['MCAP: rosbags deserialize_cdr per message'] / t_hg:.1f}x slower than hgobs",
-        "ROS 2 sqlite3: rosbags reader + deserialize_cdr": f"{times['ROS 2 sqlite3: rosbags reader + deserialize_cdr'] / times['ROS 2 sqlite3: hgobs']:.1f}x slower than hgobs",
-        "ROS 1 bag: rosbags reader + deserialize_ros1": f"{times['ROS 1 bag: rosbags reader + deserialize_ros1'] / times['ROS 1 bag: hgobs']:.1f}x slower than hgobs",
-    }  # fmt: skip
-    for name, t, _ in rows:
-        lines.append(f"| {name} | {t:.2f} | {messages / t / 1e3:.0f} k | {ratio.get(name, '')} |")
+    for label, _, _, _, against in plan:
+        t = times[label]
+        if against == "floor":
+            ratio = f"{t / times[plan[0][0]]:.2f}x the floor"
+        elif against is not None:
+            ratio = f"{t / times[against]:.1f}x slower than hgobs"
+        else:
+            ratio = ""
+        lines.append(f"| {label} | {t:.2f} | {messages / t / 1e3:.0f} k | {ratio} |")
     lines += [
         "",
         f"Peak RSS growth of a process during hgobs' MCAP ingestion: {rss / 1e6:.0f} MB for"

@@ -75,9 +75,9 @@ def identify_log(
         raise
     warnings = [f"data loss: {loss}" for loss in losses]
     if losses:
-        last = int(max(t.stamps_ns.max() for t in topics.values()))
+        latest = int(max(t.stamps_ns.max() for t in topics.values()))
         warnings.append(
-            f"data loss: recovered t = 0.000 s to {(last - origin) * 1e-9:.3f} s of the log"
+            f"data loss: recovered t = 0.000 s to {(latest - origin) * 1e-9:.3f} s of the log"
             f" ({sum(t.count for t in topics.values())} messages)"
         )
         if scan.remedy:

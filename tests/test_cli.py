@@ -122,7 +122,9 @@ def test_nan_samples_are_dropped_and_reported(planar2_files, tmp_path: Path) -> 
     write_log(bad, [topics["/joint_states"], motor])
     result = _identify(bad, planar2_files.robot, "--out", str(tmp_path / "r.json"))
     assert result.exit_code == 0, result.stderr
-    assert "/motor_states: dropped 10 samples with NaN/Inf values (t = 3.000-3.009 s)" in result.stderr
+    assert (
+        "/motor_states: dropped 10 samples with NaN/Inf values (t = 3.000-3.009 s)" in result.stderr
+    )
     assert "1 gaps split the log into 2 segments" in result.stderr
     document = json.loads((tmp_path / "r.json").read_text())
     assert document["observer"]["segments"] == 2
@@ -169,3 +171,36 @@ def test_real_console_script(planar2_files, tmp_path: Path) -> None:  # type: ig
     )
     assert help_run.returncode == 0
     assert "identify" in help_run.stdout
+
+
+def test_simulate_any_format_and_rates_then_identify(tmp_path: Path) -> None:
+    out = tmp_path / "sim"
+    sim = runner.invoke(
+        app,
+        ["simulate", str(out), "--links", "1", "--duration", "4", "--format", "ros2-sqlite3",
+         "--link-rate", "1000", "--motor-rate", "500", "--jitter", "0.1"],
+    )  # fmt: skip
+    assert sim.exit_code == 0, sim.stderr
+    assert (out / "log" / "metadata.yaml").is_file()
+    assert 'torque_hold = "foh"' in (out / "robot.toml").read_text()
+    truth = json.loads((out / "truth.json").read_text())
+    assert truth["log_format"] == "ros2-sqlite3"
+    assert truth["timing"]["motor"]["rate_hz"] == 500.0
+    report = tmp_path / "r.json"
+    result = _identify(out / "log", out / "robot.toml", "--out", str(report), "-q")
+    assert result.exit_code == 0, result.stderr
+    document = json.loads(report.read_text())
+    assert document["log"]["container"].startswith("ROS 2 bag")
+    assert document["observer"]["resampled"] is True
+    (joint,) = document["joints"]
+    assert abs(joint["stiffness"] - truth["joints"][0]["stiffness"]) < 0.01 * joint["stiffness"]
+
+
+def test_inspect_reports_data_loss_with_exit_code_3(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    data = planar2_files.log.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    result = runner.invoke(app, ["inspect", str(cut)])
+    assert result.exit_code == 3
+    assert "data loss" in result.stderr
+    assert "Traceback" not in result.stderr

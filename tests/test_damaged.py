@@ -60,10 +60,14 @@ def _cut(t: TopicSamples, n: int) -> TopicSamples:
 @pytest.fixture(scope="module")
 def base(tmp_path_factory: pytest.TempPathFactory) -> Base:
     out = tmp_path_factory.mktemp("corpus")
-    link, motor = (_cut(t, SECONDS) for t in topics_of(simulated(2, True), 0, NAMES, TopicContract()))
+    link, motor = (
+        _cut(t, SECONDS) for t in topics_of(simulated(2, True), 0, NAMES, TopicContract())
+    )
     inertia = arm_config(2, True).model.rotor_inertia
     robot = out / "robot.toml"
-    robot.write_text(robot_toml("planar2", tuple(JointSpec(n, j) for n, j in zip(NAMES, inertia, strict=True))))
+    robot.write_text(
+        robot_toml("planar2", tuple(JointSpec(n, j) for n, j in zip(NAMES, inertia, strict=True)))
+    )
     paths = {}
     for name, fmt in (("ros1", LogFormat.ROS1), ("sqlite", LogFormat.ROS2_SQLITE)):
         paths[name] = out / f"base-{fmt.value}{fmt.suffix}"
@@ -111,7 +115,9 @@ def _chunk_data_offset(base: Base, path: Path, k: int) -> tuple[int, int]:
     """(offset of chunk k's record, offset of its compressed data)."""
     index = base.chunks(path)[k]
     fixed = 9 + 8 + 8 + 8 + 4
-    return index.chunk_start_offset, index.chunk_start_offset + fixed + 4 + len(index.compression) + 8
+    return index.chunk_start_offset, index.chunk_start_offset + fixed + 4 + len(
+        index.compression
+    ) + 8
 
 
 # --- the cases: each makes a file and says what hgobs must do with it ---------------------------
@@ -164,7 +170,7 @@ def flip_uncompressed(base: Base) -> Path:
 
 def unknown_compression(base: Base) -> Path:
     path = _copy(base, base.mcap, "zstx.mcap")
-    start, data_at = _chunk_data_offset(base, path, 3)
+    _start, data_at = _chunk_data_offset(base, path, 3)
     _patch(path, data_at - 8 - 4, b"zstx")
     return path
 
@@ -212,7 +218,9 @@ def huge_record_no_summary(base: Base) -> Path:
     return path
 
 
-def _rewritten(base: Base, name: str, edit: Callable[[TopicSamples, TopicSamples], list[TopicSamples]]) -> Path:
+def _rewritten(
+    base: Base, name: str, edit: Callable[[TopicSamples, TopicSamples], list[TopicSamples]]
+) -> Path:
     path = base.dir / name
     write_log(path, edit(*base.topics))
     return path
@@ -242,7 +250,9 @@ def _write_as_received(path: Path, topics: list[TopicSamples]) -> None:
         schema = writer.register_schema(JOINT_STATE, "ros2msg", joint_state_schema().encode())
         channels: dict[str, int] = {}
         for topic in topics:
-            cid = channels.setdefault(topic.topic, writer.register_channel(topic.topic, "cdr", schema))
+            cid = channels.setdefault(
+                topic.topic, writer.register_channel(topic.topic, "cdr", schema)
+            )
             start = int(topics[0].stamps_ns[0])
             for k, p in enumerate(payloads(topic, Encoding.CDR)):
                 writer.add_message(cid, start + k * 1_000_000, p, int(topic.stamps_ns[k]))
@@ -363,8 +373,12 @@ CASES: list[tuple[Callable[[Base], Path], int, tuple[str, ...], tuple[str, ...]]
     (empty, 1, ("empty.mcap", "is empty"), ()),
     (random_bytes, 1, ("random.mcap", "not a log hgobs can read"), ()),
     (wrong_magic, 1, ("magic.mcap", "not a log hgobs can read"), ()),
-    (truncated(0.01), 1, ("truncated1.mcap", "no topic /joint_states", "after data loss",
-                          "mcap recover"), ()),  # fmt: skip
+    (
+        truncated(0.01),
+        1,
+        ("truncated1.mcap", "no topic /joint_states", "after data loss", "mcap recover"),
+        (),
+    ),
     (truncated(0.10), 3, ("data loss", "truncated or corrupt", "recovered t = 0.000 s to 0.3"), ()),
     (truncated(0.50), 3, ("data loss", "truncated", "mcap recover", "recovered t = 0.000 s"), ()),
     (truncated(0.99), 3, ("data loss", "truncated", "recovered t = 0.000 s to 3.9"), ()),
@@ -376,11 +390,22 @@ CASES: list[tuple[Callable[[Base], Path], int, tuple[str, ...], tuple[str, ...]]
     (huge_uncompressed_size, 3, ("data loss", "over the cap"), ()),
     (bomb, 3, ("data loss", "decompresses to 1001 bytes, not 1000"), ()),
     (huge_record_no_summary, 3, ("data loss", "claims 4611686018427387904 bytes"), ()),
-    (missing_topic, 1, ("no topic /drive", "topics in the log: /joint_states, /motor_states"),
-     ("--motor-topic", "/drive")),  # fmt: skip
+    (
+        missing_topic,
+        1,
+        ("no topic /drive", "topics in the log: /joint_states, /motor_states"),
+        ("--motor-topic", "/drive"),
+    ),
     (non_finite, 0, ("dropped 6 samples with NaN/Inf", "t = 1.500-1.504 s, 2.500 s"), ()),
-    (duplicated_and_out_of_order, 0, ("/motor_states: 149 samples out of stamp order; sorted",
-                                      "50 samples repeat an earlier stamp"), ()),  # fmt: skip
+    (
+        duplicated_and_out_of_order,
+        0,
+        (
+            "/motor_states: 149 samples out of stamp order; sorted",
+            "50 samples repeat an earlier stamp",
+        ),
+        (),
+    ),
     (reordered_names, 0, (), ()),
     (no_schema, 1, ("noschema.mcap", "has no schema"), ()),
     (ros1_truncated, 3, ("data loss", "truncated", "rosbag reindex"), ()),
@@ -409,7 +434,8 @@ def test_damaged_file(base: Base, make, code: int, fragments: tuple[str, ...], e
         assert fragment in output, output
     if code == 1:
         errors = [line for line in output.splitlines() if line.startswith("hgobs: error:")]
-        assert len(errors) == 1 and errors == output.strip().splitlines()[-1:], output
+        assert len(errors) == 1, output
+        assert errors == output.strip().splitlines()[-1:], output
     assert seconds < MAX_SECONDS
     assert _snapshot(path) == before  # inputs are never modified, nothing written beside them
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)

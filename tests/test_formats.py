@@ -44,9 +44,11 @@ def test_written_mcap_has_the_rosbag2_layout(planar2_files) -> None:  # type: ig
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         header, summary = reader.get_header(), reader.get_summary()
         assert header.profile == "ros2"
-        assert summary is not None and summary.statistics is not None
+        assert summary is not None
+        assert summary.statistics is not None
         (schema,) = summary.schemas.values()
-        assert schema.name == JOINT_STATE and schema.encoding == "ros2msg"
+        assert schema.name == JOINT_STATE
+        assert schema.encoding == "ros2msg"
         assert "MSG: std_msgs/Header" in schema.data.decode()
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
@@ -55,7 +57,9 @@ def test_written_mcap_has_the_rosbag2_layout(planar2_files) -> None:  # type: ig
         # The standard ROS 2 decoder reads what the vectorized writer made.
         _, _, message, decoded = next(reader.iter_decoded_messages(topics=["/motor_states"]))
         assert decoded.name == ["joint2", "joint1"]
-        assert message.publish_time == decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
+        assert (
+            message.publish_time == decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
+        )
 
 
 @pytest.mark.parametrize("fmt", list(LogFormat), ids=lambda f: f.value)
@@ -84,7 +88,7 @@ def test_vectorized_payloads_equal_the_libraries_serializers() -> None:
 
     from hgcli.logs.ros2_msgs import joint_state_schema
 
-    link, motor = _topics(20)
+    _link, motor = _topics(20)
     cdr = payloads(motor, Encoding.CDR)
     ros1 = payloads(motor, Encoding.ROS1)
     encode = serialize_dynamic(JOINT_STATE, joint_state_schema())[JOINT_STATE]
@@ -100,7 +104,8 @@ def test_vectorized_payloads_equal_the_libraries_serializers() -> None:
         assert cdr[k] == bytes(encode(message))
         decoded = store.deserialize_ros1(ros1[k], JOINT_STATE)
         assert decoded.header.seq == k
-        assert decoded.header.stamp.sec == sec and decoded.header.stamp.nanosec == nsec
+        assert decoded.header.stamp.sec == sec
+        assert decoded.header.stamp.nanosec == nsec
         assert np.array_equal(decoded.position, motor.position[k])
 
 
@@ -133,7 +138,10 @@ def test_a_custom_stored_definition_is_decoded_from_the_file(tmp_path: Path) -> 
     store = get_typestore(Stores.EMPTY)
     store.register(get_types_from_msg(text, JOINT_STATE))
     humble = get_typestore(Stores.ROS2_HUMBLE)
-    header_t, time_t = humble.types["std_msgs/msg/Header"], humble.types["builtin_interfaces/msg/Time"]
+    header_t, time_t = (
+        humble.types["std_msgs/msg/Header"],
+        humble.types["builtin_interfaces/msg/Time"],
+    )
     message_t = store.types[JOINT_STATE]
     path = tmp_path / "custom.mcap"
     with open(path, "wb") as handle:
@@ -184,7 +192,9 @@ def test_split_bag_and_storage_file_given_directly(tmp_path: Path) -> None:
     def part(t: TopicSamples, s: slice) -> TopicSamples:
         return TopicSamples(t.topic, t.names, t.stamps_ns[s], t.position[s], t.effort[s])
 
-    write_log(first, [part(link, slice(0, half)), part(motor, slice(0, half))], LogFormat.ROS2_SQLITE)
+    write_log(
+        first, [part(link, slice(0, half)), part(motor, slice(0, half))], LogFormat.ROS2_SQLITE
+    )
     write_log(second, [part(link, slice(half, None)), part(motor, slice(half, None))],
               LogFormat.ROS2_SQLITE)  # fmt: skip
     bag = tmp_path / "split"

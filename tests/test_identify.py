@@ -64,7 +64,9 @@ def test_regression_identifies_rotor_inertia_when_the_robot_file_leaves_it_out()
 
 def test_friction_estimates_are_close_to_the_truth() -> None:
     config = arm_config(2, noisy=True)
-    result = identify([measured(simulated(2, True))], config.model.rotor_inertia, IdentifySettings())
+    result = identify(
+        [measured(simulated(2, True))], config.model.rotor_inertia, IdentifySettings()
+    )
     model = config.model
     for e, b, f in zip(result.joints, model.viscous_friction, model.coulomb_friction, strict=True):
         assert e.viscous_friction == pytest.approx(b, rel=0.05)

@@ -46,7 +46,8 @@ def test_reordered_and_duplicated_samples_give_the_clean_result() -> None:
         assert np.array_equal(a.stamps_ns, b.stamps_ns)
         assert np.array_equal(a.link_rad, b.link_rad)
     text = " ".join(messy.warnings)
-    assert "/joint_states: " in text and "out of stamp order; sorted" in text
+    assert "/joint_states: " in text
+    assert "out of stamp order; sorted" in text
     assert "4 samples repeat an earlier stamp; kept the first of each" in text
     assert np.all(np.diff(messy.segments[0].stamps_ns) > 0)
 
@@ -85,7 +86,8 @@ def test_non_finite_samples_are_dropped_with_their_time_range() -> None:
     assert "t = 2.500-2.501 s, 4.000 s, 6.000 s" in warning
     assert len(result.segments) == 4
     for segment in result.segments:
-        assert np.all(np.isfinite(segment.torque_nm)) and np.all(np.isfinite(segment.motor_rad))
+        assert np.all(np.isfinite(segment.torque_nm))
+        assert np.all(np.isfinite(segment.motor_rad))
 
 
 def _smooth(t: np.ndarray) -> np.ndarray:  # type: ignore[type-arg]
@@ -127,9 +129,10 @@ def _identify_topics(tmp_path: Path, name: str, topics: list[TopicSamples], hold
     path = tmp_path / f"{name}.mcap"
     write_log(path, topics)
     config = arm_config(2, noisy=True)
+    inertia = config.model.rotor_inertia
     robot = Robot(
         name="planar2", path=str(path),
-        joints=tuple(JointSpec(n, j) for n, j in zip(NAMES, config.model.rotor_inertia, strict=True)),
+        joints=tuple(JointSpec(n, j) for n, j in zip(NAMES, inertia, strict=True)),
         urdf=None, topics=TopicContract(), epsilon_s=None, torque_hold=hold,
     )  # fmt: skip
     return identify_log(path, robot, IdentifySettings(), robot.topics)
@@ -144,10 +147,16 @@ def _sampled(timing: LogTiming) -> list[TopicSamples]:
 def _assert_same_within_sigma(report, reference) -> None:  # type: ignore[no-untyped-def]
     for got, ref in zip(report.result.joints, reference.result.joints, strict=True):
         sigma = np.hypot(got.stiffness_std, ref.stiffness_std)
-        assert abs(got.stiffness - ref.stiffness) < 3 * sigma, (got.name, got.stiffness, ref.stiffness)
+        assert abs(got.stiffness - ref.stiffness) < 3 * sigma, (
+            got.name,
+            got.stiffness,
+            ref.stiffness,
+        )
 
 
-def test_identify_at_1000_and_400_hz_with_jitter_matches_the_synchronous_log(tmp_path: Path) -> None:
+def test_identify_at_1000_and_400_hz_with_jitter_matches_the_synchronous_log(
+    tmp_path: Path,
+) -> None:
     reference = _identify_topics(tmp_path, "sync", _sync_topics(), Hold.ZOH)
     timing = LogTiming(TopicTiming(1000.0, 0.2), TopicTiming(400.0, 0.2))
     report = _identify_topics(tmp_path, "async", _sampled(timing), Hold.FOH)

@@ -50,7 +50,7 @@ def print_report(report: Report, console: Console) -> None:
 
 
 def _rate(timing: TopicTiming | None) -> tuple[str, str]:
-    if timing is None or not timing.period_s == timing.period_s:  # NaN: under 2 samples
+    if timing is None or timing.period_s != timing.period_s:  # NaN: under 2 samples
         return "—", "—"
     return f"{1.0 / timing.period_s:.6g}", f"{100 * timing.jitter:.2g}%"
 
@@ -89,11 +89,14 @@ def print_inventory(found: Inventory, console: Console) -> None:
             str(len(timing.gaps)), _order(timing),
         )  # fmt: skip
     console.print(table)
-    origin = min(starts) if starts else 0
+    log_origin = min(starts) if starts else 0
+    headers = [t.header_start_ns for t in found.topics if t.header_start_ns is not None]
+    header_origin = min(headers) if headers else 0
     for t in found.topics:
         if t.joint_names:
             console.print(f"{t.topic} joints: {', '.join(t.joint_names)}")
         timing = t.header_timing or t.log_timing
+        origin = header_origin if t.header_timing is not None else log_origin
         for a, b in timing.gaps[:5]:
             console.print(
                 f"{t.topic} gap: {(b - a) * 1e-9:.3f} s after t = {(a - origin) * 1e-9:.3f} s"
@@ -109,9 +112,9 @@ def print_inventory(found: Inventory, console: Console) -> None:
 
 
 def _iso(stamp_ns: int) -> str:
-    from datetime import UTC, datetime
+    from datetime import datetime, timezone
 
-    moment = datetime.fromtimestamp(stamp_ns // 1_000_000_000, tz=UTC)
+    moment = datetime.fromtimestamp(stamp_ns // 1_000_000_000, tz=timezone.utc)
     return f"{moment:%Y-%m-%dT%H:%M:%S}.{stamp_ns % 1_000_000_000:09d}Z"
 
 

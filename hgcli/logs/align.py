@@ -32,6 +32,7 @@ Rules, in order (each counted and reported):
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -164,7 +165,7 @@ def _splits(stamps: IntArray, period_ns: float) -> list[tuple[int, int]]:
     """Index ranges [i, j) of gap-free runs."""
     cuts = np.flatnonzero(np.diff(stamps) > GAP_FACTOR * period_ns) + 1
     edges = [0, *cuts.tolist(), stamps.size]
-    return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+    return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
 
 
 def align(
@@ -231,8 +232,7 @@ def align(
 
 def _between(segments: Sequence[JointSignals]) -> tuple[tuple[int, int], ...]:
     return tuple(
-        (int(a.stamps_ns[-1]), int(b.stamps_ns[0]))
-        for a, b in zip(segments[:-1], segments[1:], strict=True)
+        (int(a.stamps_ns[-1]), int(b.stamps_ns[0])) for a, b in itertools.pairwise(segments)
     )
 
 
@@ -301,9 +301,9 @@ def _pieces(stamps: IntArray, values: FloatArray, period_ns: float, grid_ns: flo
             half = taps.size // 2
             t = fine_t[half : half + y.shape[0]]
         spline = CubicSpline(t, y, axis=0)
-        shift = int(round(shift_ns))
-        out.append(_Piece(origin + int(round(t[0] * 1e9)) + shift,
-                          origin + int(round(t[-1] * 1e9)) + shift, origin + shift, spline))  # fmt: skip
+        shift = round(shift_ns)
+        out.append(_Piece(origin + round(t[0] * 1e9) + shift,
+                          origin + round(t[-1] * 1e9) + shift, origin + shift, spline))  # fmt: skip
     return out
 
 
@@ -332,7 +332,7 @@ def _resample(
 ) -> Alignment:
     n = len(joints)
     grid = max(q.period_ns, m.period_ns)
-    step = int(round(grid))
+    step = round(grid)
     shift = 0.5 * m.period_ns if torque_zoh else 0.0
     lists = [
         _pieces(q.stamps_ns, q.values, q.period_ns, grid, 0.0),

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hgcli.errors import LogError
 
@@ -70,12 +71,16 @@ class Scan:
         return LogError(self.path, problem + hint)
 
 
-def gather_u64(data: np.ndarray, at: np.ndarray) -> np.ndarray:  # type: ignore[type-arg]
+def gather_u64(data: NDArray[np.uint8], at: NDArray[np.int64]) -> NDArray[np.uint64]:
     """Little-endian uint64 at each byte offset ``at`` of the uint8 array ``data``."""
     if at.size > 1:
         step = int(at[1] - at[0])
         if step > 0 and np.all(np.diff(at) == step):  # regular: a strided view, no gather
-            view = np.ndarray((at.size,), "<u8", buffer=data, offset=int(at[0]), strides=(step,))
-            return view.copy()
+            view: NDArray[np.uint64] = np.ndarray(
+                (at.size,), "<u8", buffer=data, offset=int(at[0]), strides=(step,)
+            )
+            copied: NDArray[np.uint64] = view.copy()
+            return copied
     windows = np.lib.stride_tricks.sliding_window_view(data, 8)
-    return np.ascontiguousarray(windows[at]).view("<u8")[:, 0]
+    gathered: NDArray[np.uint64] = np.ascontiguousarray(windows[at]).view("<u8")[:, 0]
+    return gathered

@@ -110,7 +110,7 @@ def _decode_custom(batch: RawBatch, deserialize: Callable[[bytes], Any]) -> list
             stamp = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
             names = tuple(str(n) for n in m.name)
             position, effort = list(m.position), list(m.effort)
-        except Exception as err:  # noqa: BLE001 - rosbags raises many kinds for bad bytes
+        except Exception as err:
             raise MalformedMessageError(f"cannot deserialize: {err}") from err
         if len(position) != len(names) or len(effort) not in (0, len(names)):
             raise MalformedMessageError(f"{len(names)} names, {len(position)} positions")

@@ -28,6 +28,7 @@ class TopicInventory:
     end_ns: int | None
     log_timing: TopicTiming  # from log (receive) times
     header_timing: TopicTiming | None  # from header.stamp (JointState only)
+    header_start_ns: int | None  # earliest header.stamp
     joint_names: tuple[str, ...]  # JointState only: names of the first message
     undecodable: int  # JointState messages that did not decode
 
@@ -90,6 +91,7 @@ def inventory(path: Path, progress: ProgressFn | None = None) -> Inventory:
                 end_ns=int(log_times.max()) if log_times.size else None,
                 log_timing=TopicTiming.of(log_times),
                 header_timing=None if header is None else TopicTiming.of(header),
+                header_start_ns=int(header.min()) if header is not None and header.size else None,
                 joint_names=entry.names,
                 undecodable=entry.undecodable,
             )

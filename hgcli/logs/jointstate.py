@@ -201,10 +201,11 @@ class _Rows:
     def field(self, at: int, dtype: str, count: int = 1) -> NDArray[np.generic]:
         """Column(s) of ``dtype`` at byte ``at`` of every payload, as a strided view."""
         itemsize = np.dtype(dtype).itemsize
-        return np.ndarray(
+        view: NDArray[np.generic] = np.ndarray(
             shape=(self.n, count), dtype=dtype, buffer=self.buffer,
             offset=self.base + at, strides=(self.stride, itemsize),
         )  # fmt: skip
+        return view
 
     def select(self, which: BoolArray) -> _Rows:
         if which.all():
@@ -225,17 +226,19 @@ def _rows(data: UInt8Array, offsets: IntArray, length: int) -> _Rows:
     return _Rows(gathered, 0, length, n, length)
 
 
-def _decode_rows(
-    rows: _Rows, layout: _Layout
-) -> tuple[IntArray, FloatArray, FloatArray | None]:
+def _decode_rows(rows: _Rows, layout: _Layout) -> tuple[IntArray, FloatArray, FloatArray | None]:
     e = layout.endian
     sec = rows.field(layout.sec_at, e + ("i4" if layout.sec_signed else "u4"))[:, 0]
     nsec = rows.field(layout.nsec_at, e + "u4")[:, 0]
     stamps = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
-    position = np.array(rows.field(layout.position_at, e + "f8", layout.position_count), dtype=np.float64)
+    position = np.array(
+        rows.field(layout.position_at, e + "f8", layout.position_count), dtype=np.float64
+    )
     effort = None
     if layout.effort_count:
-        effort = np.array(rows.field(layout.effort_at, e + "f8", layout.effort_count), dtype=np.float64)
+        effort = np.array(
+            rows.field(layout.effort_at, e + "f8", layout.effort_count), dtype=np.float64
+        )
     return stamps, position, effort
 
 
@@ -346,7 +349,10 @@ def _json_blocks(
 
 
 def decode(batch: RawBatch, encoding: Encoding) -> list[JointStateBlock]:
-    """Every message of ``batch``, grouped by joint names (raises :class:`MalformedMessageError`)."""
+    """Every message of ``batch``, grouped by joint names.
+
+    Raises :class:`MalformedMessageError` when a payload is not a JointState.
+    """
     if batch.count == 0:
         return []
     if encoding is Encoding.JSON:
@@ -358,8 +364,8 @@ def decode(batch: RawBatch, encoding: Encoding) -> list[JointStateBlock]:
     blocks = []
     for names, parts in by_names.items():
         if len(parts) == 1:  # the usual case: no copies
-            rows, stamps, position, effort = parts[0]
-            blocks.append(JointStateBlock(names, rows, stamps, position, effort))
+            which, stamps, position, effort = parts[0]
+            blocks.append(JointStateBlock(names, which, stamps, position, effort))
             continue
         efforts = [p[3] for p in parts]
         if all(e is None for e in efforts):

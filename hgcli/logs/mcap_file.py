@@ -117,15 +117,15 @@ class _State:
     def reserve(self, size: int) -> memoryview:
         """Room for ``size`` bytes after the held chunks, or a buffer of its own if full."""
         if self.used + size <= self.buffer.size:
-            return memoryview(self.buffer)[self.used : self.used + size]
+            return self.buffer.data[self.used : self.used + size]
         if self.used == 0:
             self.buffer = np.empty(max(BATCH_BYTES, size), dtype=np.uint8)
-            return memoryview(self.buffer)[:size]
-        return memoryview(np.empty(size, dtype=np.uint8))
+            return self.buffer.data[:size]
+        return np.empty(size, dtype=np.uint8).data
 
     def commit(self, content: memoryview) -> None:
         """Count ``content`` as held (its own buffer, if it got one, becomes the next one)."""
-        if content.obj is self.buffer:
+        if content.obj is self.buffer:  # type: ignore[comparison-overlap]
             self.used += len(content)
 
     def schema(self, content: bytes) -> None:
@@ -264,7 +264,9 @@ class _Loader:
         if self.next_index >= len(self.indexes):
             return None
         buffer = np.empty(0, dtype=np.uint8)
-        used, chunks, losses = 0, [], []  # type: ignore[var-annotated]
+        used = 0
+        chunks: list[tuple[int, int, dict[int, tuple[IntArray, IntArray]], str]] = []
+        losses: list[DataLoss] = []
         done = 0
         while self.next_index < len(self.indexes):
             index = self.indexes[self.next_index]
@@ -286,15 +288,15 @@ class _Loader:
 
             def reserve(n: int, at: int = at, buffer: UInt8Array = buffer) -> memoryview:
                 if at + n > buffer.size:  # the record claims more than its index
-                    return memoryview(np.empty(n, dtype=np.uint8))
-                return memoryview(buffer)[at : at + n]
+                    return np.empty(n, dtype=np.uint8).data
+                return buffer.data[at : at + n]
 
             content = _read_content(
                 self.stream, index.offset, record[1], reserve, losses.append, where
             )
             if content is None:
                 continue
-            if content.obj is not buffer:
+            if content.obj is not buffer:  # type: ignore[comparison-overlap]
                 losses.append(
                     DataLoss(f"{where} is larger than its index says", index.start_ns, index.end_ns)
                 )
@@ -324,7 +326,7 @@ def _indexed(
                 state.scan.losses.extend(loaded.losses)
                 state.buffer, state.used = loaded.buffer, 0
                 for start, length, message_index, where in loaded.chunks:
-                    content = memoryview(loaded.buffer)[start : start + length]
+                    content = loaded.buffer.data[start : start + length]
                     data = np.frombuffer(content, dtype=np.uint8)
                     located = _from_index(content, data, message_index, state)
                     if located is None:
@@ -341,7 +343,7 @@ def _linear(
     stream: BinaryIO, size: int, state: _State, base: int
 ) -> Iterator[tuple[Connection, RawBatch]]:
     pos = len(MAGIC)
-    pending: tuple[bytes, str] | None = None
+    pending: tuple[memoryview, str] | None = None
     pending_index: dict[int, tuple[IntArray, IntArray]] = {}
     loose: list[tuple[int, bytes]] = []  # top-level message records: (channel, content)
     ended = False
@@ -374,14 +376,14 @@ def _linear(
             )
             pending = None if content is None else (content, where)
         elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE) and length <= MAX_RECORD_BYTES:
-            content = _read(stream, pos, length)[9:]
+            body = _read(stream, pos, length)[9:]
             try:
                 if op == OP_SCHEMA:
-                    state.schema(content)
+                    state.schema(body)
                 elif op == OP_CHANNEL:
-                    state.channel(content)
-                elif len(content) >= _MESSAGE_HEAD:
-                    loose.append((content[0] | content[1] << 8, content))
+                    state.channel(body)
+                elif len(body) >= _MESSAGE_HEAD:
+                    loose.append((body[0] | body[1] << 8, body))
             except _MalformedRecordError:
                 state.scan.lose(f"malformed {_NAMES[op]} record at byte {pos} skipped")
         elif op == OP_FOOTER:
@@ -452,7 +454,10 @@ def _read_content(
 
 
 def _decompress(compression: str, data: memoryview, out: memoryview) -> int:
-    """Decompress into ``out``; the bytes the data holds (len(out) + 1 if more, raises ValueError)."""
+    """Decompress into ``out``; returns the bytes written, ``len(out) + 1`` if there are more.
+
+    Raises ValueError for corrupt data or an unknown compression.
+    """
     limit = len(out)
     if compression == "":
         if len(data) > limit:
@@ -504,7 +509,7 @@ def _chunk(
     where: str,
 ) -> Iterator[tuple[Connection, RawBatch]]:
     """Locate the chunk's messages; emit batches once ``BATCH_BYTES`` of chunks are held."""
-    if content.obj is not state.buffer:  # no room left: decode what is held first
+    if content.obj is not state.buffer:  # type: ignore[comparison-overlap]  # held first
         yield from _flush(state)
         state.buffer = content.obj  # type: ignore[assignment]
     data = np.frombuffer(content, dtype=np.uint8)
@@ -611,8 +616,8 @@ class _Heads:
     def concatenate(parts: list[_Heads]) -> _Heads:
         if len(parts) == 1:
             return parts[0]
-        return _Heads(*(np.concatenate([getattr(p, f) for p in parts])
-                        for f in ("offsets", "opcode", "length", "channel", "log_time")))  # fmt: skip
+        names = ("offsets", "opcode", "length", "channel", "log_time")
+        return _Heads(*(np.concatenate([getattr(p, f) for p in parts]) for f in names))
 
 
 def _heads(data: UInt8Array, offsets: IntArray) -> _Heads:
@@ -626,8 +631,10 @@ def _heads(data: UInt8Array, offsets: IntArray) -> _Heads:
         base, stride = int(offsets[0]), int(steps[0])
 
         def col(at: int, dtype: str) -> IntArray:
-            return np.ndarray((offsets.size,), dtype, buffer=data, offset=base + at,
-                              strides=(stride,))  # fmt: skip
+            view: IntArray = np.ndarray(
+                (offsets.size,), dtype, buffer=data, offset=base + at, strides=(stride,)
+            )
+            return view
 
         # opcode and channel stay views (only compared); length and log time are kept.
         return _Heads(offsets, col(0, "u1"), col(1, "<u8").astype(np.int64), col(9, "<u2"),

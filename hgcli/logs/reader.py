@@ -10,8 +10,6 @@ the container's :class:`~hgcli.logs.container.Scan` (data loss, notes).
 
 from __future__ import annotations
 
-import sqlite3
-import struct
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -114,14 +112,12 @@ class _Accumulator:
         else:
             position = self._scatter(width, [(p[1], p[2]) for p in self.parts])
         if uniform and all(p[3] is not None for p in self.parts):
-            effort = np.concatenate([p[3] for p in self.parts])  # type: ignore[misc]
+            effort = np.concatenate([p[3] for p in self.parts if p[3] is not None])
         else:
             effort = self._scatter(width, [(p[1], p[3]) for p in self.parts])
         return TopicSamples(self.topic, tuple(self.names), stamps, position, effort)
 
-    def _scatter(
-        self, width: int, parts: list[tuple[list[int], FloatArray | None]]
-    ) -> FloatArray:
+    def _scatter(self, width: int, parts: list[tuple[list[int], FloatArray | None]]) -> FloatArray:
         """NaN-filled (T, width) with each part's columns written into its rows."""
         sizes = [p[0].size for p in self.parts]
         out = np.full((sum(sizes), width), np.nan)
@@ -149,7 +145,7 @@ def _decode_isolating(decoder: Decoder, batch: RawBatch) -> tuple[list[JointStat
                 blocks.append(
                     JointStateBlock(
                         block.names, np.array([i]), block.header_ns, block.position, block.effort
-                    )  # fmt: skip
+                    )
                 )
         except MalformedMessageError:
             bad += 1

@@ -77,9 +77,8 @@ def read_directory(
         files = [directory / str(n) for n in names] if isinstance(names, list) else []
         absent = [f for f in files if not f.is_file()]
         if absent:
-            scan.lose(
-                f"storage files listed in metadata.yaml are missing: {', '.join(f.name for f in absent)}"
-            )
+            names = ", ".join(f.name for f in absent)
+            scan.lose(f"storage files listed in metadata.yaml are missing: {names}")
         files = [f for f in files if f.is_file()] or _storage_files(directory)
         if not files:
             raise scan.fail("metadata.yaml lists no storage file that exists")
@@ -166,7 +165,7 @@ def _sqlite_messages(
         return
     marks = ",".join("?" * len(wanted))
     query = (
-        f"SELECT id, topic_id, timestamp, data FROM messages"  # noqa: S608 - placeholders only
+        f"SELECT id, topic_id, timestamp, data FROM messages"
         f" WHERE id > ? AND topic_id IN ({marks}) ORDER BY id"
     )
     after = 0

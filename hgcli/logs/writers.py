@@ -1,4 +1,4 @@
-"""Write JointState topics in every container hgobs reads (for ``hgobs simulate``, tests, benchmarks).
+"""Write JointState topics in every container hgobs reads (``hgobs simulate``, tests, benchmarks).
 
 The first message of each topic is serialized by the ecosystem's own library
 (mcap-ros2-support for CDR, rosbags for ROS 1, :mod:`json`); the rest are made
@@ -15,10 +15,11 @@ from __future__ import annotations
 import json
 import shutil
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from enum import Enum
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from hgcli import __version__
 from hgcli.atomic import atomic_output
 from hgcli.logs.jointstate import Encoding, _layout
 from hgcli.logs.ros2_msgs import DEFAULT_QOS_YAML, JOINT_STATE, joint_state_schema
-from hgcli.signals import TopicSamples
+from hgcli.signals import FloatArray, TopicSamples
 
 CHUNK_SIZE = 768 * 1024  # rosbag2's default MCAP chunk size [bytes]
 
@@ -70,7 +71,7 @@ def _message(topic: TopicSamples, k: int) -> SimpleNamespace:
     )
 
 
-def _ros1_serializer():  # type: ignore[no-untyped-def]
+def _ros1_serializer() -> tuple[Any, Callable[[SimpleNamespace], bytes]]:
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS1_NOETIC)
@@ -131,7 +132,7 @@ def payloads(topic: TopicSamples, encoding: Encoding) -> list[bytes]:
 def _json(topic: TopicSamples, k: int) -> bytes:
     stamp = int(topic.stamps_ns[k])
 
-    def finite(values: np.ndarray) -> list[float | None]:  # type: ignore[type-arg]
+    def finite(values: FloatArray) -> list[float | None]:
         return [float(v) if np.isfinite(v) else None for v in values]
 
     effort = [] if np.all(np.isnan(topic.effort)) else finite(topic.effort[k])
@@ -166,7 +167,7 @@ def write_log(
     chunk_size: int = CHUNK_SIZE,
     compressed: bool = True,
 ) -> None:
-    """Write ``topics`` to ``path`` in ``fmt``; log (receive) time = stamp + ``receive_delay_ns``."""
+    """Write ``topics`` to ``path`` in ``fmt``; log time = stamp + ``receive_delay_ns``."""
     if fmt.is_directory:
         _write_rosbag2(path, topics, fmt, receive_delay_ns)
     elif fmt in (LogFormat.ROS1, LogFormat.ROS1_BZ2, LogFormat.ROS1_LZ4):
