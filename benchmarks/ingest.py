@@ -135,34 +135,30 @@ def rosbags_mcap(path: Path) -> int:
     return _collect(messages)
 
 
-def rosbags_rosbag2(path: Path) -> int:
-    from rosbags.rosbag2 import Reader
+def _rosbags_bag(path: Path, version: int) -> int:
+    """rosbags' own bag reader (rosbag2 or rosbag1) and its deserializer, per message."""
+    from rosbags.rosbag1 import Reader as Reader1
+    from rosbags.rosbag2 import Reader as Reader2
     from rosbags.typesys import Stores, get_typestore
 
-    store = get_typestore(Stores.ROS2_HUMBLE)
+    store = get_typestore(Stores.ROS2_HUMBLE if version == 2 else Stores.ROS1_NOETIC)
+    deserialize = store.deserialize_cdr if version == 2 else store.deserialize_ros1
 
     def messages():  # type: ignore[no-untyped-def]
-        with Reader(path) as reader:
+        with (Reader2 if version == 2 else Reader1)(path) as reader:
             conns = [c for c in reader.connections if c.topic in TOPICS]
             for conn, stamp, raw in reader.messages(connections=conns):
-                yield stamp, store.deserialize_cdr(raw, conn.msgtype)
+                yield stamp, deserialize(raw, conn.msgtype)
 
     return _collect(messages)
+
+
+def rosbags_rosbag2(path: Path) -> int:
+    return _rosbags_bag(path, 2)
 
 
 def rosbags_rosbag1(path: Path) -> int:
-    from rosbags.rosbag1 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS1_NOETIC)
-
-    def messages():  # type: ignore[no-untyped-def]
-        with Reader(path) as reader:
-            conns = [c for c in reader.connections if c.topic in TOPICS]
-            for conn, stamp, raw in reader.messages(connections=conns):
-                yield stamp, store.deserialize_ros1(raw, conn.msgtype)
-
-    return _collect(messages)
+    return _rosbags_bag(path, 1)
 
 
 def best(fn: Callable[[Path], int], path: Path, repeat: int) -> float:
@@ -175,16 +171,23 @@ def best(fn: Callable[[Path], int], path: Path, repeat: int) -> float:
 
 
 def peak_rss(path: Path) -> tuple[int, int]:
-    """(peak RSS growth of a fresh process while ingesting ``path``, bytes of its arrays)."""
+    """(peak RSS growth of a fresh process while ingesting ``path``, bytes of its arrays).
+
+    From VmHWM in /proc/self/status (per address space; ``ru_maxrss`` would be
+    inherited from this parent process across fork and exec on Linux).
+    """
     code = (
-        "import resource, pathlib\n"
+        "import pathlib\n"
         "from hgcli.logs.reader import read_joint_states\n"
-        "before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "def hwm():\n"
+        "    for line in open('/proc/self/status'):\n"
+        "        if line.startswith('VmHWM:'):\n"
+        "            return int(line.split()[1]) * 1024\n"
+        "before = hwm()\n"
         f"r = read_joint_states(pathlib.Path({str(path)!r}), {TOPICS!r})\n"
-        "after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
         "out = sum(t.stamps_ns.nbytes + t.position.nbytes + t.effort.nbytes"
         " for t in r.topics.values())\n"
-        "print(out, (after - before) * 1024)\n"
+        "print(out, hwm() - before)\n"
     )
     out, rss = map(int, subprocess.check_output([sys.executable, "-c", code]).split())
     return rss, out
@@ -217,7 +220,7 @@ def main() -> None:
          "ROS 1 bag: hgobs"),
     ]  # fmt: skip
     times = {label: best(fn, paths[key], n) for label, fn, key, n, _ in plan}
-    rss, arrays = peak_rss(paths["mcap"])
+    memory = {key: peak_rss(paths[key]) for key in ("mcap", "sqlite", "ros1")}
     sqlite_mb = sum(p.stat().st_size for p in paths["sqlite"].rglob("*")) / 1e6
     lines = [
         f"{args.minutes:g}-minute log, 7 joints, 1 kHz, 2 topics: {messages} messages;"
@@ -236,11 +239,13 @@ def main() -> None:
         else:
             ratio = ""
         lines.append(f"| {label} | {t:.2f} | {messages / t / 1e3:.0f} k | {ratio} |")
-    lines += [
-        "",
-        f"Peak RSS growth of a process during hgobs' MCAP ingestion: {rss / 1e6:.0f} MB for"
-        f" {arrays / 1e6:.0f} MB of output arrays ({rss / arrays:.2f}x).",
-    ]
+    lines += ["", "Peak RSS growth of a fresh process during hgobs' ingestion (VmHWM):", ""]
+    for key, name in (("mcap", "MCAP"), ("sqlite", "ROS 2 sqlite3"), ("ros1", "ROS 1 bag")):
+        rss, arrays = memory[key]
+        lines.append(
+            f"- {name}: {rss / 1e6:.0f} MB for {arrays / 1e6:.0f} MB of output arrays"
+            f" ({rss / arrays:.2f}x)"
+        )
     table = "\n".join(lines)
     print(table)
     if args.write_docs:

@@ -168,6 +168,30 @@ def flip_uncompressed(base: Base) -> Path:
     return path
 
 
+def flip_unchunked(base: Base) -> Path:
+    """Messages outside chunks are covered only by the data section's CRC."""
+    from mcap.writer import Writer
+
+    from hgcli.logs.jointstate import Encoding
+    from hgcli.logs.ros2_msgs import JOINT_STATE, joint_state_schema
+    from hgcli.logs.writers import payloads
+
+    path = _fresh(base.dir / "flip-unchunked.mcap")
+    with open(path, "wb") as handle:
+        writer = Writer(handle, use_chunking=False, enable_data_crcs=True)
+        writer.start(profile="ros2")
+        schema = writer.register_schema(JOINT_STATE, "ros2msg", joint_state_schema().encode())
+        for topic in base.topics:
+            cid = writer.register_channel(topic.topic, "cdr", schema)
+            for k, p in enumerate(payloads(topic, Encoding.CDR)):
+                writer.add_message(cid, int(topic.stamps_ns[k]), p, int(topic.stamps_ns[k]))
+        writer.finish()
+    middle = path.stat().st_size // 3
+    byte = path.read_bytes()[middle]
+    _patch(path, middle, bytes([byte ^ 0x04]))
+    return path
+
+
 def unknown_compression(base: Base) -> Path:
     path = _copy(base, base.mcap, "zstx.mcap")
     _start, data_at = _chunk_data_offset(base, path, 3)
@@ -384,6 +408,7 @@ CASES: list[tuple[Callable[[Base], Path], int, tuple[str, ...], tuple[str, ...]]
     (truncated(0.99), 3, ("data loss", "truncated", "recovered t = 0.000 s to 3.9"), ()),
     (flip_compressed, 3, ("data loss", "chunk at byte", "lost)"), ()),
     (flip_uncompressed, 3, ("data loss", "fails its CRC", "lost)"), ()),
+    (flip_unchunked, 1, ("data section fails its CRC", "messages outside chunks are not used"), ()),
     (unknown_compression, 3, ("data loss", "unknown compression 'zstx'"), ()),
     (summary_removed, 0, (), ()),
     (huge_chunk_length, 3, ("data loss", "not where the index says"), ()),

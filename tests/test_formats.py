@@ -252,3 +252,36 @@ def test_not_a_log(tmp_path: Path) -> None:
     path.write_bytes(b"this is not an mcap file at all" * 10)
     with pytest.raises(LogError, match=r"junk\.mcap.*not a log"):
         read_joint_states(path, TOPICS)
+
+
+def test_names_that_change_order_or_grow_midway_are_matched_by_name(tmp_path: Path) -> None:
+    """The reader's preallocated arrays give way when a message's names differ."""
+    from mcap.writer import Writer
+
+    from hgcli.logs.ros2_msgs import joint_state_schema
+
+    link, motor = _topics(400)
+    first = TopicSamples(motor.topic, motor.names, motor.stamps_ns[:150], motor.position[:150],
+                         motor.effort[:150])  # fmt: skip
+    swapped = TopicSamples(motor.topic, motor.names[::-1], motor.stamps_ns[150:300],
+                           motor.position[150:300, ::-1], motor.effort[150:300, ::-1])  # fmt: skip
+    grown = TopicSamples(motor.topic, (*motor.names, "extra"), motor.stamps_ns[300:],
+                         np.column_stack([motor.position[300:], np.ones(100)]),
+                         np.column_stack([motor.effort[300:], np.ones(100)]))  # fmt: skip
+    path = tmp_path / "names.mcap"
+    with open(path, "wb") as handle:
+        writer = Writer(handle, chunk_size=4096)
+        writer.start(profile="ros2")
+        schema = writer.register_schema(JOINT_STATE, "ros2msg", joint_state_schema().encode())
+        channel = writer.register_channel(motor.topic, "cdr", schema)
+        for part in (first, swapped, grown):
+            for k, payload in enumerate(payloads(part, Encoding.CDR)):
+                stamp = int(part.stamps_ns[k])
+                writer.add_message(channel, stamp, payload, stamp)
+        writer.finish()
+    got = read_joint_states(path, [motor.topic]).topics[motor.topic]
+    assert got.names == (*motor.names, "extra")
+    assert np.array_equal(got.position[:, :3], motor.position)
+    assert np.array_equal(got.effort[:, :3], motor.effort)
+    assert np.all(np.isnan(got.position[:300, 3]))
+    assert np.all(got.position[300:, 3] == 1.0)

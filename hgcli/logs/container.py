@@ -9,6 +9,7 @@ files they cannot read at all.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -59,8 +60,21 @@ class Scan:
     losses: list[DataLoss] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     remedy: str = ""  # the tool that repairs this kind of file
+    expected: dict[str, int] = field(default_factory=dict)  # messages per topic, if known
     bytes_done: int = 0  # progress of the read [bytes]
     bytes_total: int = 0
+
+    def start(self, container: str, remedy: str, path: Path) -> tuple[int, int]:
+        """Begin one file: (its size [bytes], the progress count before it [bytes])."""
+        self.container, self.remedy = container, remedy
+        size, base = path.stat().st_size, self.bytes_done
+        self.bytes_total += size
+        return size, base
+
+    def register(self, conn: Connection, want: Callable[[Connection], bool]) -> bool:
+        """Record a connection; True if the caller wants its messages."""
+        self.connections[conn.key] = conn
+        return want(conn)
 
     def lose(self, problem: str, start_ns: int | None = None, end_ns: int | None = None) -> None:
         self.losses.append(DataLoss(problem, start_ns, end_ns))

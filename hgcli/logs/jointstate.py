@@ -70,8 +70,8 @@ class JointStateBlock:
     names: tuple[str, ...]
     rows: IntArray  # indices into the batch
     header_ns: IntArray  # header.stamp [ns]
-    position: FloatArray  # (n, len(names))
-    effort: FloatArray | None  # (n, len(names)); None: no message carries effort
+    position: FloatArray  # (n, len(names)); may be a view into the batch (copy to keep)
+    effort: FloatArray | None  # likewise; None: no message carries effort
 
 
 class MalformedMessageError(ValueError):
@@ -231,15 +231,12 @@ def _decode_rows(rows: _Rows, layout: _Layout) -> tuple[IntArray, FloatArray, Fl
     sec = rows.field(layout.sec_at, e + ("i4" if layout.sec_signed else "u4"))[:, 0]
     nsec = rows.field(layout.nsec_at, e + "u4")[:, 0]
     stamps = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
-    position = np.array(
-        rows.field(layout.position_at, e + "f8", layout.position_count), dtype=np.float64
-    )
+    # Views into the batch's data: the reader copies them once, where they belong.
+    position = rows.field(layout.position_at, e + "f8", layout.position_count)
     effort = None
     if layout.effort_count:
-        effort = np.array(
-            rows.field(layout.effort_at, e + "f8", layout.effort_count), dtype=np.float64
-        )
-    return stamps, position, effort
+        effort = rows.field(layout.effort_at, e + "f8", layout.effort_count)
+    return stamps, position, effort  # type: ignore[return-value]
 
 
 def _structure_ranges(layout: _Layout) -> list[tuple[int, int]]:

@@ -19,7 +19,6 @@ benchmarks/ingest.py) and for hostile input:
 
 from __future__ import annotations
 
-import os
 import struct
 import zlib
 from collections.abc import Callable, Iterator
@@ -142,18 +141,13 @@ class _State:
         name, fmt, text = self.schemas.get(sid, ("", "", ""))
         conn = Connection(f"{cid}", topic, name, encoding, text, fmt)
         self.channels[cid] = conn
-        self.scan.connections[conn.key] = conn
-        if self.want(conn):
+        if self.scan.register(conn, self.want):
             self.wanted_ids.add(cid)
 
 
 def read(path: Path, scan: Scan, want: Wanted) -> Iterator[tuple[Connection, RawBatch]]:
     """Batches of the wanted channels' messages, in file order."""
-    scan.container = "MCAP"
-    scan.remedy = REMEDY
-    size = os.path.getsize(path)
-    scan.bytes_total += size
-    base = scan.bytes_done
+    size, base = scan.start("MCAP", REMEDY, path)
     with open(path, "rb") as stream:
         head = stream.read(len(MAGIC))
         if head != MAGIC:
@@ -199,6 +193,7 @@ def _summary(stream: BinaryIO, size: int, state: _State) -> list[_ChunkIndex] | 
         return None
     indexes: list[_ChunkIndex] = []
     chunk_count: int | None = None
+    counts: dict[int, int] = {}
     try:
         pos = 0
         while pos < len(section):
@@ -223,12 +218,18 @@ def _summary(stream: BinaryIO, size: int, state: _State) -> list[_ChunkIndex] | 
                 f = _Fields(content)
                 f.u64(), f.u16(), f.u32(), f.u32(), f.u32()
                 chunk_count = f.u32()
+                f.u64(), f.u64()
+                counts = f.map_u16_u64()
             pos += 9 + length
     except (_MalformedRecordError, struct.error):
         state.scan.notes.append("summary section is malformed; scanned the file instead")
         return None
     if not indexes or (chunk_count is not None and chunk_count != len(indexes)):
         return None  # messages outside chunks, or an incomplete index: scan
+    for cid, count in counts.items():
+        if cid in state.channels:
+            topic = state.channels[cid].topic
+            state.scan.expected[topic] = state.scan.expected.get(topic, 0) + count
     return sorted(indexes, key=lambda c: c.offset)
 
 
@@ -386,6 +387,19 @@ def _linear(
                     loose.append((body[0] | body[1] << 8, body))
             except _MalformedRecordError:
                 state.scan.lose(f"malformed {_NAMES[op]} record at byte {pos} skipped")
+        elif op == OP_DATA_END and loose and length >= 4:
+            (crc,) = struct.unpack("<I", _read(stream, pos, length)[9:13])
+            if not crc:
+                state.scan.notes.append(
+                    f"{len(loose)} messages outside chunks carry no CRC (data section CRC"
+                    " disabled by the writer); they could not be verified"
+                )
+            elif _crc_of(stream, pos) != crc:
+                state.scan.lose(
+                    f"the data section fails its CRC; its {len(loose)} messages outside"
+                    " chunks are not used"
+                )
+                loose = []
         elif op == OP_FOOTER:
             ended = True
             break
@@ -396,6 +410,19 @@ def _linear(
         state.scan.lose(f"file is truncated at byte {size} (no footer); read what precedes it")
     state.scan.notes.append("no usable summary index: the whole file was scanned")
     yield from _loose_batches(loose, state)
+
+
+def _crc_of(stream: BinaryIO, end: int) -> int:
+    """CRC-32 of the file's first ``end`` bytes, read in bounded blocks."""
+    crc, pos = 0, 0
+    stream.seek(0)
+    while pos < end:
+        block = stream.read(min(8 << 20, end - pos))
+        if not block:
+            break
+        crc = zlib.crc32(block, crc)
+        pos += len(block)
+    return crc
 
 
 def _read(stream: BinaryIO, pos: int, length: int) -> bytes:

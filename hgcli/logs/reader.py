@@ -10,6 +10,8 @@ the container's :class:`~hgcli.logs.container.Scan` (data loss, notes).
 
 from __future__ import annotations
 
+import sqlite3
+import struct
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +43,23 @@ class LogRead:
 def open_log(
     path: Path, scan: Scan, want: Callable[[Connection], bool]
 ) -> Iterator[tuple[Connection, RawBatch]]:
-    """Batches of the wanted connections' messages from whatever container ``path`` is."""
+    """Batches of the wanted connections' messages from whatever container ``path`` is.
+
+    Damage a reader did not anticipate (an exception from parsing hostile bytes)
+    still ends as one :class:`~hgcli.errors.LogError` naming the file.
+    """
+    batches = _container(path, scan, want)
+    try:
+        yield from batches
+    except (ValueError, IndexError, KeyError, OverflowError, MemoryError, OSError, EOFError,
+            UnicodeError, sqlite3.Error, struct.error) as err:  # fmt: skip
+        hint = f"; {scan.remedy}" if scan.remedy else ""
+        raise LogError(path, f"cannot read ({type(err).__name__}: {err}){hint}") from err
+
+
+def _container(
+    path: Path, scan: Scan, want: Callable[[Connection], bool]
+) -> Iterator[tuple[Connection, RawBatch]]:
     from hgcli.logs import mcap_file, ros1_bag, ros2_bag
 
     if path.is_dir():
@@ -79,6 +97,11 @@ class _Accumulator:
         self.names: list[str] = []
         self.parts: list[tuple[IntArray, list[int], FloatArray, FloatArray | None]] = []
         self.malformed = 0
+        # Preallocated output while every block has the first block's names (its size is
+        # the container's message count; see _fill): one copy from the batch, none after.
+        self.expected = 0
+        self.filled: tuple[IntArray, FloatArray, FloatArray | None] | None = None
+        self.count = 0
 
     def add(self, batch: RawBatch, blocks: list[JointStateBlock]) -> None:
         for block in blocks:  # keep file order within each block
@@ -99,10 +122,59 @@ class _Accumulator:
         if order is not None:
             stamps, position = stamps[order], position[order]
             effort = None if effort is None else effort[order]
-        self.parts.append((stamps, columns, position, effort))
+        if self._fill(block.names, stamps, position, effort):
+            return
+        position = np.asarray(position, dtype=np.float64)
+        effort = None if effort is None else np.asarray(effort, dtype=np.float64)
+        self.parts.append(
+            (stamps, columns, position.copy(), None if effort is None else effort.copy())
+        )
+
+    def _fill(self, names: tuple[str, ...], stamps: IntArray, position: FloatArray,
+              effort: FloatArray | None) -> bool:  # fmt: skip
+        """Copy a block into the preallocated arrays; False (and spill them) when it cannot."""
+        n = stamps.size
+        if not self.expected or self.parts:
+            return False
+        if self.filled is None:
+            width = len(names)
+            has_effort = np.full((self.expected, width), np.nan) if effort is not None else None
+            self.filled = (np.empty(self.expected, np.int64), np.empty((self.expected, width)),
+                           has_effort)  # fmt: skip
+        out_stamps, out_position, out_effort = self.filled
+        if (
+            list(names) != self.names
+            or self.count + n > self.expected
+            or (effort is not None and out_effort is None)
+        ):
+            self._spill()
+            return False
+        rows = slice(self.count, self.count + n)
+        out_stamps[rows], out_position[rows] = stamps, position
+        if out_effort is not None and effort is not None:
+            out_effort[rows] = effort
+        self.count += n
+        return True
+
+    def _spill(self) -> None:
+        """Turn what is preallocated into an ordinary part (names changed or count was off)."""
+        if self.filled is not None and self.count:
+            s, p, e = self.filled
+            k = self.count
+            whole = list(range(p.shape[1]))
+            self.parts.append(
+                (s[:k].copy(), whole, p[:k].copy(), None if e is None else e[:k].copy())
+            )
+        self.filled, self.expected, self.count = None, 0, 0
 
     def samples(self) -> TopicSamples:
         """One array per field; a single concatenation when every part has every column."""
+        if self.filled is not None and not self.parts:
+            stamps_all, position_all, effort_all = self.filled
+            k = self.count
+            position = position_all[:k]
+            effort = np.full(position.shape, np.nan) if effort_all is None else effort_all[:k]
+            return TopicSamples(self.topic, tuple(self.names), stamps_all[:k], position, effort)
         width = len(self.names)
         stamps = np.concatenate([p[0] for p in self.parts])
         whole = list(range(width))
@@ -164,6 +236,9 @@ def read_joint_states(
     accumulators = {t: _Accumulator(t, time_source) for t in topics}
     decoders: dict[str, Decoder] = {}
     for conn, batch in open_log(path, scan, lambda c: c.topic in wanted):
+        accumulator = accumulators[conn.topic]
+        if not accumulator.parts and accumulator.filled is None:
+            accumulator.expected = scan.expected.get(conn.topic, 0)
         decoder = decoders.get(conn.key)
         if decoder is None:
             decoder = decoders[conn.key] = _decoder(path, conn, scan)
@@ -177,7 +252,8 @@ def read_joint_states(
             scan.lose(f"{acc.malformed} malformed messages on {acc.topic} dropped")
     present = sorted({c.topic for c in scan.connections.values()})
     missing = [t for t in topics if t not in present]
-    empty = [t for t, acc in accumulators.items() if not acc.parts and t not in missing]
+    empty = [t for t, acc in accumulators.items() if not acc.parts and not acc.count
+             and t not in missing]  # fmt: skip
     if missing or empty:
         problem = _missing_message(missing, present) if missing else ""
         if empty:

@@ -13,7 +13,6 @@ and noted; a truncated one yields what precedes the cut, reported as data loss.
 from __future__ import annotations
 
 import bz2
-import os
 import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -78,18 +77,13 @@ class _State:
         text = info.get("message_definition", b"").decode("utf-8", errors="replace")
         conn = Connection(str(cid), topic, msgtype, "ros1", text, "ros1msg" if text else "")
         self.connections[cid] = conn
-        self.scan.connections[conn.key] = conn
-        if self.want(conn):
+        if self.scan.register(conn, self.want):
             self.wanted_ids.add(cid)
 
 
 def read(path: Path, scan: Scan, want: Wanted) -> Iterator[tuple[Connection, RawBatch]]:
     """Batches of the wanted connections' messages, in file order."""
-    scan.container = "ROS 1 bag"
-    scan.remedy = REMEDY
-    size = os.path.getsize(path)
-    scan.bytes_total += size
-    base = scan.bytes_done
+    size, base = scan.start("ROS 1 bag", REMEDY, path)
     state = _State(scan, want)
     with open(path, "rb") as stream:
         if stream.read(len(MAGIC)) != MAGIC:
@@ -98,8 +92,8 @@ def read(path: Path, scan: Scan, want: Wanted) -> Iterator[tuple[Connection, Raw
     scan.bytes_done = base + size
 
 
-def _record(stream: BinaryIO, pos: int, size: int) -> tuple[dict[str, bytes], int, int] | None:
-    """(header fields, data offset, data length) of the record at ``pos`` if it is whole."""
+def _header_at(stream: BinaryIO, pos: int, size: int) -> dict[str, bytes] | None:
+    """The header fields of the record at ``pos`` if its header lies inside the file."""
     stream.seek(pos)
     raw = stream.read(4)
     if len(raw) < 4:
@@ -107,12 +101,19 @@ def _record(stream: BinaryIO, pos: int, size: int) -> tuple[dict[str, bytes], in
     (header_len,) = struct.unpack("<I", raw)
     if pos + 8 + header_len > size or header_len > MAX_RECORD_BYTES:
         return None
-    header = stream.read(header_len)
+    return _fields(stream.read(header_len))
+
+
+def _record(stream: BinaryIO, pos: int, size: int) -> tuple[dict[str, bytes], int, int] | None:
+    """(header fields, data offset, data length) of the record at ``pos`` if it is whole."""
+    fields = _header_at(stream, pos, size)
+    if fields is None:
+        return None
     (data_len,) = struct.unpack("<I", stream.read(4))
-    data_at = pos + 8 + header_len
+    data_at = stream.tell()
     if data_at + data_len > size:
         return None
-    return _fields(header), data_at, data_len
+    return fields, data_at, data_len
 
 
 def _scan(
@@ -174,35 +175,35 @@ def _partial_chunk(stream: BinaryIO, pos: int, size: int, state: _State) -> byte
     ROS 1 bags carry no checksums, so these records are as trustworthy as any
     other (this is what ``rosbag reindex`` recovers); the walk stops at the cut.
     """
-    stream.seek(pos)
-    raw = stream.read(4)
-    if len(raw) < 4:
-        return None
-    (header_len,) = struct.unpack("<I", raw)
-    if pos + 8 + header_len > size or header_len > MAX_RECORD_BYTES:
-        return None
     try:
-        fields = _fields(stream.read(header_len))
+        fields = _header_at(stream, pos, size)
     except _MalformedRecordError:
         return None
-    if fields.get("op", b"\0")[0] != OP_CHUNK:
+    if fields is None or fields.get("op", b"\0")[0] != OP_CHUNK:
         return None
     stream.read(4)
     data = stream.read(MAX_RECORD_BYTES)
     compression = fields.get("compression", b"").decode("ascii", errors="replace")
-    claimed = min(_u32(fields, "size"), MAX_RECORD_BYTES)
+    try:
+        return _decompress(compression, data, min(_u32(fields, "size"), MAX_RECORD_BYTES) - 1)
+    except ValueError:
+        return None
+
+
+def _decompress(compression: str, data: bytes, limit: int) -> bytes:
+    """At most ``limit`` + 1 bytes of a chunk's records (raises ValueError)."""
     try:
         if compression == "none":
-            return data[:claimed]
+            return data[: limit + 1]
         if compression == "bz2":
-            return bytes(bz2.BZ2Decompressor().decompress(data, max_length=claimed))
+            return bytes(bz2.BZ2Decompressor().decompress(data, max_length=limit + 1))
         if compression == "lz4":
             import lz4.frame
 
-            return bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=claimed))
-    except (OSError, RuntimeError, ValueError, EOFError):
-        return None
-    return None
+            return bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=limit + 1))
+    except (OSError, RuntimeError, EOFError) as err:
+        raise ValueError(f"holds corrupt {compression} data ({err})") from err
+    raise ValueError(f"uses unknown compression {compression!r}")
 
 
 def _read_chunk(
@@ -215,21 +216,10 @@ def _read_chunk(
         state.scan.lose(f"{where} claims {max(claimed, data_len)} bytes, over the cap")
         return None
     stream.seek(data_at)
-    data = stream.read(data_len)
     try:
-        if compression == "none":
-            content = data
-        elif compression == "bz2":
-            content = bz2.BZ2Decompressor().decompress(data, max_length=claimed + 1)
-        elif compression == "lz4":
-            import lz4.frame
-
-            content = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=claimed + 1)
-        else:
-            state.scan.lose(f"{where} uses unknown compression {compression!r}")
-            return None
-    except (OSError, RuntimeError, ValueError, EOFError) as err:
-        state.scan.lose(f"{where}: {compression} data is corrupt ({err})")
+        content = _decompress(compression, stream.read(data_len), claimed)
+    except ValueError as err:
+        state.scan.lose(f"{where} {err}")
         return None
     if len(content) != claimed:
         state.scan.lose(f"{where} decompresses to {len(content)} bytes, not {claimed}")

@@ -24,6 +24,7 @@ from hgcli.logs.jointstate import RawBatch
 
 Wanted = Callable[[Connection], bool]
 FileReader = Callable[[Path, Scan, Wanted], Iterator[tuple[Connection, RawBatch]]]
+SQLITE_REMEDY = "`sqlite3 FILE .recover | sqlite3 NEW.db3` salvages the readable rows"
 REINDEX = "`ros2 bag reindex DIR` recreates metadata.yaml"
 FETCH_ROWS = 20_000  # rows per sqlite fetch; bounds memory
 RECOVERED_RUN = 1_000  # readable rows in a row after which scanning resumes
@@ -105,12 +106,8 @@ def read_storage_file(
 
 def read_sqlite(path: Path, scan: Scan, want: Wanted) -> Iterator[tuple[Connection, RawBatch]]:
     """Messages of the wanted topics from a rosbag2 sqlite3 storage file."""
-    scan.container = "ROS 2 bag (sqlite3)"
-    scan.remedy = "`sqlite3 FILE .recover | sqlite3 NEW.db3` salvages the readable rows"
+    size, base = scan.start("ROS 2 bag (sqlite3)", SQLITE_REMEDY, path)
     wal = path.with_name(path.name + "-wal")
-    size = path.stat().st_size
-    scan.bytes_total += size
-    base = scan.bytes_done
     with tempfile.TemporaryDirectory(prefix="hgobs-") as tmp:
         if wal.is_file() and wal.stat().st_size > 0:
             copy = Path(tmp) / path.name
