@@ -14,8 +14,9 @@ from hgcli.logs.writers import LogFormat, write_log
 from hgcli.signals import TopicSamples
 
 runner = CliRunner()
-CONFORMANCE = Path(__file__).parents[1] / ".." / "shared" / "conformance" / "mcap"
+CONFORMANCE = Path(__file__).parent / "conformance" / "mcap"
 CONFORMANCE_FILES = sorted(CONFORMANCE.glob("*.mcap"))
+assert len(CONFORMANCE_FILES) == 12, f"conformance files missing from {CONFORMANCE}"
 
 
 def _inspect(path: Path) -> dict:  # type: ignore[type-arg]
