@@ -9,11 +9,12 @@ from hgcli.errors import HgobsError
 from hgcli.identify.pipeline import identify
 from hgcli.identify.result import Identification
 from hgcli.identify.settings import IdentifySettings
-from hgcli.logs.align import align
+from hgcli.logs.align import Event, align
 from hgcli.logs.contract import TopicContract
 from hgcli.logs.reader import ProgressFn, read_joint_states
 from hgcli.observer.chain import Hold
 from hgcli.robot import Robot
+from hgcli.signals import JointSignals
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,8 @@ class Report:
     log: LogSummary
     result: Identification
     warnings: tuple[str, ...]
+    segments: tuple[JointSignals, ...]  # what the observer ran over (for the recording)
+    events: tuple[Event, ...]  # gaps, dropped samples and data loss on the time axis
 
     @property
     def lost_data(self) -> bool:
@@ -101,4 +104,10 @@ def identify_log(
         gaps=aligned.gaps,
         data_loss=losses,
     )
-    return Report(robot, summary, result, tuple(warnings))
+    lost = [
+        Event(loss.start_ns, loss.end_ns, f"data loss: {loss.problem}")
+        for loss in scan.losses
+        if loss.start_ns is not None and loss.end_ns is not None
+    ]
+    events = tuple(sorted([*aligned.events, *lost], key=lambda e: e.start_ns))
+    return Report(robot, summary, result, tuple(warnings), aligned.segments, events)

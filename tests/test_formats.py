@@ -260,7 +260,7 @@ def test_names_that_change_order_or_grow_midway_are_matched_by_name(tmp_path: Pa
 
     from hgcli.logs.ros2_msgs import joint_state_schema
 
-    link, motor = _topics(400)
+    _link, motor = _topics(400)
     first = TopicSamples(motor.topic, motor.names, motor.stamps_ns[:150], motor.position[:150],
                          motor.effort[:150])  # fmt: skip
     swapped = TopicSamples(motor.topic, motor.names[::-1], motor.stamps_ns[150:300],

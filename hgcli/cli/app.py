@@ -137,6 +137,12 @@ def identify(
         TimeChoice | None, typer.Option(help="Sample time: header.stamp or MCAP log time.")
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table, no progress.")] = False,
+    rrd: Annotated[
+        Path | None, typer.Option(help="Write a Rerun recording (.rrd) to review the fit.")
+    ] = None,
+    spawn: Annotated[
+        bool, typer.Option(help="Open the recording in the Rerun viewer, if one can run here.")
+    ] = False,
 ) -> None:
     """Estimate every joint's stiffness [N·m/rad] with its uncertainty from a log."""
     from dataclasses import replace
@@ -181,10 +187,35 @@ def identify(
             write_json(report, out)
         if csv is not None:
             write_csv(report, csv)
+        if spawn and rrd is None:
+            raise UsageError(None, "--spawn needs --rrd PATH (the recording to open)")
+        if rrd is not None:
+            from hgcli.review.recording import write_recording
+
+            write_recording(rrd, report, settings)
+            if spawn:
+                _open_viewer(rrd)
         if not quiet:
             print_report(report, Console(highlight=False))
         if report.lost_data:
             raise typer.Exit(EXIT_DATA_LOSS)
+
+
+def _open_viewer(recording: Path) -> None:
+    """Start the Rerun viewer on ``recording``, or say why not (never an error)."""
+    import os
+    import shutil
+    import subprocess
+
+    viewer = shutil.which("rerun")
+    if viewer is None:
+        _warn("no Rerun viewer installed; open the recording elsewhere with `rerun FILE.rrd`")
+    elif not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ) and sys.platform.startswith("linux"):
+        _warn(f"no display here; open the recording on a desktop with `rerun {recording}`")
+    else:
+        subprocess.Popen([viewer, str(recording)], start_new_session=True)
 
 
 @app.command()

@@ -37,12 +37,25 @@ BLOCKS = 20
 
 
 def pointwise_stiffness(
-    signals: JointSignals, rotor_inertia: FloatArray, chain: Chain, torque_hold: Hold
+    signals: JointSignals,
+    rotor_inertia: FloatArray,
+    chain: Chain,
+    torque_hold: Hold,
+    motor_estimates: FloatArray | None = None,
+    link_estimates: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
-    """``(Ê(t) [N·m/rad], q̂_e(t) [rad])``, both (T, N)."""
+    """``(Ê(t) [N·m/rad], q̂_e(t) [rad])``, both (T, N).
+
+    ``motor_estimates``, ``link_estimates``: the observer's outputs on the motor and link
+    angles, if already computed; the chain is linear, so then q̂_e = q̂ − θ̂.
+    """
     observer = replace(chain, hold=Hold.FOH, realization=Realization.OBSERVER)
-    acceleration = observer(signals.motor_rad)[2]
-    deflection = observer(signals.deflection_rad)[0]
+    motor = observer(signals.motor_rad) if motor_estimates is None else motor_estimates
+    acceleration = motor[2]
+    if link_estimates is not None:
+        deflection = np.asarray(link_estimates[0] - motor[0])
+    else:
+        deflection = observer(signals.deflection_rad)[0]
     torque = signals.torque_nm
     if torque_hold is Hold.ZOH and chain.passes is Passes.FORWARD_BACKWARD:
         torque = np.concatenate([torque[:1], 0.5 * (torque[1:] + torque[:-1])])

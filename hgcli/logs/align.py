@@ -81,6 +81,15 @@ class TopicTiming:
 
 
 @dataclass(frozen=True)
+class Event:
+    """Something a reviewer should see on the time axis: a gap, dropped samples [ns]."""
+
+    start_ns: int
+    end_ns: int
+    text: str
+
+
+@dataclass(frozen=True)
 class Alignment:
     """Segments ready for the observer and what it took to make them."""
 
@@ -89,6 +98,7 @@ class Alignment:
     step_s: float
     gaps: tuple[tuple[int, int], ...]  # time spans [ns] not used between segments
     warnings: tuple[str, ...]
+    events: tuple[Event, ...]  # gaps and dropped samples, in time order
     samples: dict[str, int]  # per topic, as read
     used_samples: int
 
@@ -114,26 +124,28 @@ def _columns(samples: TopicSamples, joints: Sequence[str], path: Path) -> IntArr
     return np.array([samples.names.index(j) for j in joints], dtype=np.int64)
 
 
+def _runs(stamps_ns: IntArray, join_ns: int = 50_000_000) -> list[tuple[int, int]]:
+    """(first, last) stamps of runs of stamps no more than ``join_ns`` apart."""
+    if stamps_ns.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(stamps_ns) > join_ns)
+    starts = np.concatenate([[0], breaks + 1])
+    ends = np.concatenate([breaks, [stamps_ns.size - 1]])
+    return [(int(stamps_ns[a]), int(stamps_ns[b])) for a, b in zip(starts, ends, strict=True)]
+
+
 def _ranges(stamps_ns: IntArray, origin_ns: int, limit: int = 3) -> str:
     """'t = a-b s, ...' for runs of consecutive dropped stamps (the first ``limit``)."""
     if stamps_ns.size == 0:
         return ""
-    t = (stamps_ns - origin_ns) * 1e-9
-    runs: list[tuple[float, float]] = []
-    start = prev = float(t[0])
-    for value in t[1:].tolist():
-        if value - prev > 0.05:
-            runs.append((start, prev))
-            start = value
-        prev = value
-    runs.append((start, prev))
+    runs = [((a - origin_ns) * 1e-9, (b - origin_ns) * 1e-9) for a, b in _runs(stamps_ns)]
     shown = ", ".join(f"{a:.3f}-{b:.3f} s" if b > a else f"{a:.3f} s" for a, b in runs[:limit])
     more = f" and {len(runs) - limit} more" if len(runs) > limit else ""
     return f"t = {shown}{more}"
 
 
 def _clean(topic: str, stamps: IntArray, values: FloatArray, origin_ns: int,
-           warnings: list[str]) -> _Series:  # fmt: skip
+           warnings: list[str], events: list[Event]) -> _Series:  # fmt: skip
     timing = TopicTiming.of(stamps)
     if timing.out_of_order:
         warnings.append(f"{topic}: {timing.out_of_order} samples out of stamp order; sorted")
@@ -155,6 +167,9 @@ def _clean(topic: str, stamps: IntArray, values: FloatArray, origin_ns: int,
             f"{topic}: dropped {int((~finite).sum())} samples with NaN/Inf values"
             f" ({_ranges(stamps[~finite], origin_ns)}); the observer restarts after each"
         )
+        events += [
+            Event(a, b, f"{topic}: samples with NaN/Inf dropped") for a, b in _runs(stamps[~finite])
+        ]
         stamps, values = stamps[finite], values[finite]
     steps = np.diff(stamps)
     period = float(np.median(steps)) if steps.size else float("nan")
@@ -183,9 +198,10 @@ def align(
     n = len(joints)
     origin = int(min(link.stamps_ns.min(), motor.stamps_ns.min()))
     warnings: list[str] = []
-    q = _clean(link.topic, link.stamps_ns, link.position[:, link_cols], origin, warnings)
+    events: list[Event] = []
+    q = _clean(link.topic, link.stamps_ns, link.position[:, link_cols], origin, warnings, events)
     m = _clean(motor.topic, motor.stamps_ns, np.hstack([motor.position[:, motor_cols], effort]),
-               origin, warnings)  # fmt: skip
+               origin, warnings, events)  # fmt: skip
     for series in (q, m):
         if series.stamps_ns.size < MIN_SEGMENT_SAMPLES:
             raise BadSamplesError(
@@ -226,8 +242,8 @@ def align(
                     )
                 )
             gaps = _between(segments)
-            return _finish(segments, False, period, gaps, warnings, counts, path)
-    return _resample(q, m, tuple(joints), torque_zoh, warnings, counts, path)
+            return _finish(segments, False, period, gaps, warnings, events, counts, path)
+    return _resample(q, m, tuple(joints), torque_zoh, warnings, events, counts, path)
 
 
 def _between(segments: Sequence[JointSignals]) -> tuple[tuple[int, int], ...]:
@@ -242,6 +258,7 @@ def _finish(
     period_ns: float,
     gaps: tuple[tuple[int, int], ...],
     warnings: list[str],
+    events: list[Event],
     counts: dict[str, int],
     path: Path,
 ) -> Alignment:
@@ -257,8 +274,9 @@ def _finish(
             f" {longest:.3f} s); the observer restarts in each, nothing is interpolated across"
         )
     used = sum(s.samples for s in segments)
+    events = events + [Event(a, b, f"gap of {(b - a) * 1e-9:.3f} s: no data") for a, b in gaps]
     return Alignment(tuple(segments), resampled, period_ns * 1e-9, gaps, tuple(warnings),
-                     counts, used)  # fmt: skip
+                     tuple(sorted(events, key=lambda e: e.start_ns)), counts, used)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -327,6 +345,7 @@ def _resample(
     joints: tuple[str, ...],
     torque_zoh: bool,
     warnings: list[str],
+    events: list[Event],
     counts: dict[str, int],
     path: Path,
 ) -> Alignment:
@@ -355,4 +374,5 @@ def _resample(
         f"topics {q.topic} and {m.topic} ({rates}) do not share uniform stamps;"
         f" resampled onto a {step * 1e-6:.3f} ms grid (anti-aliased, cubic spline)"
     )
-    return _finish(segments, True, float(step), _between(segments), warnings, counts, path)
+    gaps = _between(segments)
+    return _finish(segments, True, float(step), gaps, warnings, events, counts, path)

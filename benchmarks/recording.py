@@ -1,0 +1,122 @@
+"""Cost of the Rerun recording relative to the identification it reviews, in one run.
+
+A 10-minute, 7-joint, 1 kHz log is made analytically (multi-sine motor angles and
+deflections, torque from the motor-side relation u = J θ̈ + b θ̇ − E q_e, so every
+joint identifies), written as MCAP with a 7-link URDF. Timed, best of ``--repeat``:
+
+* identify: ``identify_log`` (read, align, observer, both methods);
+* recording: building the review series and writing the .rrd (send_columns, URDF,
+  per-sample joint transforms, blueprint) — what ``--rrd`` adds.
+
+    python benchmarks/recording.py [--minutes 10] [--repeat 2] [--write-docs]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hgcli.identify.settings import IdentifySettings
+from hgcli.logs.writers import write_log
+from hgcli.review.recording import write_recording
+from hgcli.robot import JointSpec, load_robot, robot_toml
+from hgcli.signals import TopicSamples
+from hgcli.sim.presets import build_config
+from hgcli.sim.urdf import planar_urdf
+from hgcli.workflow import identify_log
+
+DATA = Path(__file__).parent / ".data"
+JOINTS = tuple(f"joint{i + 1}" for i in range(7))
+STIFFNESS = np.linspace(400.0, 1600.0, 7)  # N·m/rad
+INERTIA = np.linspace(0.9, 0.3, 7)  # kg·m², link side
+VISCOUS = 0.2  # N·m·s/rad
+
+
+def make_log(minutes: float, out: Path) -> tuple[Path, Path]:
+    """(log, robot file) of an analytic 7-joint log."""
+    n = int(minutes * 60 * 1000)
+    t = np.arange(n) * 1e-3
+    rng = np.random.default_rng(0)
+    theta = np.zeros((n, 7))
+    d_theta, dd_theta, q_e = (np.zeros((n, 7)) for _ in range(3))
+    for _ in range(4):
+        w = 2 * np.pi * rng.uniform(0.2, 4.0, 7)
+        phase = rng.uniform(0, 2 * np.pi, 7)
+        a = rng.uniform(0.05, 0.3, 7)
+        theta += a * np.sin(w * t[:, None] + phase)
+        d_theta += a * w * np.cos(w * t[:, None] + phase)
+        dd_theta -= a * w**2 * np.sin(w * t[:, None] + phase)
+        q_e += 0.002 * np.sin(1.3 * w * t[:, None] + 2 * phase)
+    u = INERTIA * dd_theta + VISCOUS * d_theta - STIFFNESS * q_e
+    stamps = 1_767_225_600_000_000_000 + np.arange(n, dtype=np.int64) * 1_000_000
+    link = TopicSamples("/joint_states", JOINTS, stamps, theta + q_e, np.full((n, 7), np.nan))
+    motor = TopicSamples("/motor_states", JOINTS, stamps, theta, u)
+    log = out / "log.mcap"
+    write_log(log, [link, motor])
+    arm = build_config(7, 2.0, 1000.0).model.arm
+    (out / "arm7.urdf").write_text(planar_urdf("arm7", arm, JOINTS))
+    specs = tuple(JointSpec(j, float(i)) for j, i in zip(JOINTS, INERTIA, strict=True))
+    from hgcli.observer.chain import Hold
+
+    robot = out / "robot.toml"
+    robot.write_text(robot_toml("arm7", specs, "arm7.urdf", Hold.FOH))
+    return log, robot
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--write-docs", action="store_true")
+    args = parser.parse_args()
+    out = DATA / f"recording-{args.minutes:g}min"
+    out.mkdir(parents=True, exist_ok=True)
+    log, robot_path = (out / "log.mcap", out / "robot.toml")
+    if not log.exists():
+        make_log(args.minutes, out)
+    robot = load_robot(robot_path)
+    settings = IdentifySettings()
+    t_identify, t_record, size = [], [], 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(args.repeat):
+            start = time.perf_counter()
+            report = identify_log(log, robot, settings)
+            t_identify.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            write_recording(Path(tmp) / "fit.rrd", report, settings)
+            t_record.append(time.perf_counter() - start)
+            size = (Path(tmp) / "fit.rrd").stat().st_size
+    errors = [abs(e.stiffness - s) / s for e, s in zip(report.result.joints, STIFFNESS, strict=True)
+              if e.stiffness is not None]  # fmt: skip
+    a, b = min(t_identify), min(t_record)
+    table = "\n".join(
+        [
+            f"{args.minutes:g}-minute log, 7 joints, 1 kHz ({report.log.used_samples} samples per"
+            f" joint), with a 7-link URDF; recording {size / 1e6:.0f} MB.",
+            "",
+            "| step | time [s] | ratio to identify |",
+            "|---|---:|---:|",
+            f"| identify (read, align, observer, both methods) | {a:.2f} | 1 |",
+            f"| `--rrd`: review series + recording | {b:.2f} | {b / a:.2f}x |",
+            "",
+            f"(identification of this analytic log: worst stiffness error {max(errors):.1e})",
+        ]
+    )
+    print(table)
+    if args.write_docs:
+        doc = Path(__file__).parents[1] / "docs" / "review.md"
+        text = doc.read_text()
+        begin, end = "<!-- benchmark:begin -->", "<!-- benchmark:end -->"
+        head, rest = text.split(begin)
+        _, tail = rest.split(end)
+        doc.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
+    sys.exit(0)
+
+
+if __name__ == "__main__":
+    main()

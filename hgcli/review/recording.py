@@ -1,0 +1,299 @@
+"""Write a fit's review series as a Rerun recording (.rrd) with a default blueprint.
+
+Every series is sent whole with ``send_columns`` (one Arrow chunk per entity, no
+per-sample ``log`` calls) on the timeline ``stamp``: the samples' own integer
+nanosecond stamps, exactly. Entity paths (docs/review.md):
+
+    /summary                                  results and settings (Markdown)
+    /events                                   gaps, dropped samples, data loss
+    /joints/<joint>/angle_rad                 link, motor
+    /joints/<joint>/deflection_rad            q_e = q − θ
+    /joints/<joint>/velocity_rad_per_s        motor, link (observer estimates)
+    /joints/<joint>/acceleration_rad_per_s2   motor, link (observer estimates)
+    /joints/<joint>/torque_nm                 measured, predicted by the model, residual
+    /joints/<joint>/stiffness_nm_per_rad      paper Ê(t) (pointwise)
+    /joints/<joint>/stiffness_band_nm_per_rad estimate, −2σ, +2σ (headline method)
+    /robot/...                                the URDF (rerun's URDF support), when given
+    /robot/joint_transforms/<joint>           per-sample joint transforms from the link angles
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hgcli import __version__
+from hgcli.atomic import atomic_path
+from hgcli.errors import HgobsError
+from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.review.series import JointSeries, ReviewSeries, build, recording_id
+from hgcli.signals import FloatArray, IntArray
+from hgcli.workflow import Report
+
+TIMELINE = "stamp"
+APPLICATION_ID = "hgobs"
+
+
+class RecordingError(HgobsError):
+    """The recording cannot be written (e.g. the URDF does not match the robot file)."""
+
+
+def _summary_markdown(report: Report) -> str:
+    obs = report.result.observer
+    lines = [
+        f"# {report.robot.name}: {report.log.path.name}",
+        "",
+        f"{report.log.container}, {report.log.duration_s:.3f} s, {report.log.used_samples}"
+        f" samples at {1.0 / obs.sample_step_s:.6g} Hz, {report.log.segments} segment(s)",
+        "",
+        f"Observer: ε = {obs.epsilon_s * 1e3:.3g} ms ({'auto' if obs.epsilon_auto else 'set'}),"
+        f" {obs.passes}, torque hold {obs.torque_hold}. Headline method:"
+        f" `{report.result.method.value}`.",
+        "",
+        "| joint | E [N·m/rad] | ±1σ | b [N·m·s/rad] | f [N·m] | paper E [N·m/rad] |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    paper = {e.name: e for e in report.result.estimates[Method.PAPER]}
+
+    def num(value: float | None, fmt: str) -> str:
+        return "—" if value is None else format(value, fmt)
+
+    for e in report.result.joints:
+        lines.append(
+            f"| {e.name} | {num(e.stiffness, '.7g')} | {num(e.stiffness_std, '.2g')}"
+            f" | {num(e.viscous_friction, '.3g')} | {num(e.coulomb_friction, '.3g')}"
+            f" | {num(paper[e.name].stiffness, '.5g')} |"
+        )
+    if report.warnings:
+        lines += ["", "## Warnings", "", *[f"- {w}" for w in report.warnings]]
+    return "\n".join(lines) + "\n"
+
+
+def _properties(report: Report) -> dict[str, Any]:
+    obs = report.result.observer
+    joints = report.result.joints
+    return {
+        "robot": report.robot.name,
+        "log_path": str(report.log.path),
+        "hgobs_version": __version__,
+        "method": report.result.method.value,
+        "epsilon_s": obs.epsilon_s,
+        "passes": obs.passes,
+        "torque_hold": obs.torque_hold,
+        "sample_step_s": obs.sample_step_s,
+        "joint": [e.name for e in joints],
+        "stiffness_nm_per_rad": [np.nan if e.stiffness is None else e.stiffness for e in joints],
+        "stiffness_std_nm_per_rad": [
+            np.nan if e.stiffness_std is None else e.stiffness_std for e in joints
+        ],
+        "results_json": json.dumps(
+            [
+                {
+                    "joint": e.name,
+                    "stiffness_nm_per_rad": e.stiffness,
+                    "stiffness_std_nm_per_rad": e.stiffness_std,
+                }
+                for e in joints
+            ]
+        ),
+    }
+
+
+def _band(joint: JointSeries, series: ReviewSeries) -> tuple[IntArray, FloatArray] | None:
+    """(stamps, values (k, 3)) of the estimate and its ±2σ at each segment's ends."""
+    if joint.stiffness is None or joint.stiffness_std is None:
+        return None
+    ends = [series.stamps_ns[i] for a, b in series.segments for i in (a, b - 1)]
+    row = [joint.stiffness, joint.stiffness - 2 * joint.stiffness_std,
+           joint.stiffness + 2 * joint.stiffness_std]  # fmt: skip
+    return np.asarray(ends, dtype=np.int64), np.tile(row, (len(ends), 1))
+
+
+def _blueprint(joints: Sequence[str], with_robot: bool) -> Any:
+    import rerun.blueprint as rrb
+
+    tabs = []
+    for name in joints:
+        base = f"/joints/{name}"
+        tabs.append(
+            rrb.Vertical(
+                rrb.TimeSeriesView(
+                    name=f"{name}: torque measured, predicted, residual [N·m]",
+                    origin=base,
+                    contents=[f"{base}/torque_nm"],
+                ),
+                rrb.TimeSeriesView(
+                    name=f"{name}: deflection [rad]",
+                    origin=base,
+                    contents=[f"{base}/deflection_rad"],
+                ),
+                name=name,
+            )
+        )
+    stiffness = rrb.TimeSeriesView(
+        name="stiffness [N·m/rad]: pointwise Ê(t), estimate ± 2σ",
+        origin="/joints",
+        contents=["/joints/*/stiffness_nm_per_rad", "/joints/*/stiffness_band_nm_per_rad"],
+    )
+    side: list[Any] = [stiffness]
+    if with_robot:
+        side.append(rrb.Spatial3DView(name="robot", origin="/", contents=["/robot/**"]))
+    side.append(rrb.TextDocumentView(name="summary", origin="/summary"))
+    side.append(rrb.TextLogView(name="events", origin="/events"))
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Tabs(*tabs), rrb.Vertical(*side), column_shares=[3, 2]),
+        collapse_panels=False,
+    )
+
+
+def write_recording(path: Path, report: Report, settings: IdentifySettings) -> str:
+    """Write the review recording of ``report`` to ``path`` atomically; returns its id.
+
+    The observer-based series are computed in a worker thread while the robot's joint
+    transforms go out, so rerun's encoder (a native thread) works while NumPy does.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    import rerun as rr
+
+    identifier = recording_id(report.segments)
+    urdf = report.robot.urdf
+    names = report.robot.joint_names
+    stamps = np.concatenate([s.stamps_ns for s in report.segments])
+    with atomic_path(path) as temporary, ThreadPoolExecutor(max_workers=1) as pool:
+        pending = pool.submit(build, report, settings)
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=identifier, send_properties=True)
+        rec.save(temporary, default_blueprint=_blueprint(names, urdf is not None))
+        rec.send_recording_name(f"{report.robot.name}: {report.log.path.name}")
+        rec.send_recording_start_time_nanos(int(stamps[0]))
+        rec.send_property("hgobs", rr.AnyValues(**_properties(report)))
+        rec.log(
+            "summary",
+            rr.TextDocument(_summary_markdown(report), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
+        time = rr.TimeColumn(TIMELINE, timestamp=stamps.astype("datetime64[ns]"))
+        if urdf is not None:
+            link = np.concatenate([s.link_rad for s in report.segments])
+            _send_robot(rec, urdf, names, link, time)
+        series = pending.result()
+
+        def send(entity: str, values: FloatArray, names: list[str]) -> None:
+            rec.log(entity, rr.SeriesLines(names=names), static=True)
+            column = values.reshape(values.shape[0], -1)
+            rec.send_columns(entity, indexes=[time], columns=rr.Scalars.columns(scalars=column))
+
+        for joint in series.joints:
+            base = f"joints/{joint.name}"
+            send(f"{base}/angle_rad", np.column_stack([joint.link_rad, joint.motor_rad]),
+                 ["link", "motor"])  # fmt: skip
+            send(f"{base}/deflection_rad", joint.deflection_rad, ["q_e = q − θ"])
+            send(f"{base}/velocity_rad_per_s",
+                 np.column_stack([joint.motor_velocity, joint.link_velocity]),
+                 ["motor (observer)", "link (observer)"])  # fmt: skip
+            send(f"{base}/acceleration_rad_per_s2",
+                 np.column_stack([joint.motor_acceleration, joint.link_acceleration]),
+                 ["motor (observer)", "link (observer)"])  # fmt: skip
+            if joint.predicted_torque_nm is None or joint.residual_nm is None:
+                send(f"{base}/torque_nm", joint.torque_nm, ["measured"])
+            else:
+                send(f"{base}/torque_nm",
+                     np.column_stack([joint.torque_nm, joint.predicted_torque_nm,
+                                      joint.residual_nm]),
+                     ["measured", "predicted (identified model)", "residual"])  # fmt: skip
+            send(f"{base}/stiffness_nm_per_rad", joint.pointwise_stiffness, ["paper Ê(t)"])
+            band = _band(joint, series)
+            if band is not None:
+                band_time = rr.TimeColumn(TIMELINE, timestamp=band[0].astype("datetime64[ns]"))
+                rec.log(f"{base}/stiffness_band_nm_per_rad",
+                        rr.SeriesLines(names=["estimate", "−2σ", "+2σ"]), static=True)  # fmt: skip
+                rec.send_columns(
+                    f"{base}/stiffness_band_nm_per_rad", indexes=[band_time],
+                    columns=rr.Scalars.columns(scalars=band[1]),
+                )  # fmt: skip
+        _send_events(rec, series)
+        rec.flush()
+        rec.disconnect()
+    return identifier
+
+
+def _send_events(rec: Any, series: ReviewSeries) -> None:
+    import rerun as rr
+
+    if not series.events:
+        return
+    stamps = np.array([e.start_ns for e in series.events], dtype=np.int64)
+    time = rr.TimeColumn(TIMELINE, timestamp=stamps.astype("datetime64[ns]"))
+    texts = [
+        f"{e.text} (until {(e.end_ns - e.start_ns) * 1e-9:.3f} s later)" for e in series.events
+    ]
+    rec.send_columns(
+        "events", indexes=[time],
+        columns=rr.TextLog.columns(text=texts, level=["WARN"] * len(texts)),
+    )  # fmt: skip
+
+
+def joint_quaternions(
+    axis: tuple[float, float, float], origin_rpy: tuple[float, float, float], angle: FloatArray
+) -> FloatArray:
+    """Quaternions (x, y, z, w), (T, 4), of a revolute joint at ``angle`` [rad]: the joint
+    origin's roll-pitch-yaw rotation followed by the rotation about ``axis`` (URDF).
+
+    Vectorized here because rerun's ``compute_transform_columns`` takes 10 µs a sample.
+    """
+    roll, pitch, yaw = (0.5 * v for v in origin_rpy)
+    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
+                              np.cos(yaw), np.sin(yaw))  # fmt: skip
+    origin = np.array(
+        [  # R = Rz(yaw) Ry(pitch) Rx(roll)
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy,
+        ]
+    )
+    unit = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    half = 0.5 * np.asarray(angle, dtype=float)
+    spin = np.column_stack([np.outer(np.sin(half), unit), np.cos(half)])
+    x1, y1, z1, w1 = origin
+    x2, y2, z2, w2 = spin.T
+    return np.column_stack(
+        [  # Hamilton product origin ⊗ spin
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        ]
+    )
+
+
+def _send_robot(
+    rec: Any, urdf: Path, names: Sequence[str], link_rad: FloatArray, time: Any
+) -> None:
+    """The URDF's links and, per sample, each joint's transform from the link angle [rad]."""
+    import pyarrow as pa
+    import rerun as rr
+
+    tree = rr.urdf.UrdfTree.from_file_path(urdf, entity_path_prefix="robot")
+    missing = [name for name in names if tree.get_joint_by_name(name) is None]
+    if missing:
+        listed = ", ".join(missing)
+        raise RecordingError(urdf, f"joints {listed} of the robot file are not in the URDF")
+    tree.log_urdf_to_recording(rec)
+    n = link_rad.shape[0]
+    for i, name in enumerate(names):
+        urdf_joint = tree.get_joint_by_name(name)
+        assert urdf_joint is not None  # checked above
+        if urdf_joint.joint_type not in ("revolute", "continuous"):
+            raise RecordingError(urdf, f"joint {name} is {urdf_joint.joint_type}, not revolute")
+        columns = rr.Transform3D.columns(
+            translation=np.tile(np.asarray(urdf_joint.origin_xyz, dtype=np.float32), (n, 1)),
+            quaternion=joint_quaternions(urdf_joint.axis, urdf_joint.origin_rpy, link_rad[:, i]),
+            parent_frame=pa.repeat(pa.scalar(urdf_joint.parent_link), n),
+            child_frame=pa.repeat(pa.scalar(urdf_joint.child_link), n),
+        )
+        rec.send_columns(f"robot/joint_transforms/{name}", indexes=[time], columns=columns)

@@ -1,0 +1,155 @@
+"""The time series a reviewer needs to trust each stiffness, from a finished identification.
+
+Per joint and sample (all gap-free segments, in order):
+
+- link angle q, motor angle θ and deflection q_e = q − θ [rad], as the observer saw them;
+- the observer's velocity and acceleration estimates of θ and q (third-order chains,
+  the passes and ε that identification used) [rad/s, rad/s²];
+- measured motor torque u and the torque the identified motor-side model predicts,
+
+      û = J θ̂̈ + b θ̂̇ + f sgn(θ̂̇) − E q_e        (math note §1, motor side)
+
+  with the headline estimates of E, b, f and J, and the residual u − û [N·m];
+- the paper method's pointwise Ê(t) = (J θ̂̈ − u) / q̂_e (paper §4; NaN where the
+  deflection is too small to be informative) beside its whole-log estimate ± 2σ.
+
+Pure NumPy: knows nothing of rerun or files.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from hgcli.identify.paper import pointwise_stiffness
+from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.logs.align import Event
+from hgcli.observer.chain import Chain, Hold, Passes, Realization
+from hgcli.signals import FloatArray, IntArray, JointSignals
+from hgcli.workflow import Report
+
+
+@dataclass(frozen=True)
+class JointSeries:
+    """Everything shown for one joint; arrays (T,) over all segments."""
+
+    name: str
+    link_rad: FloatArray
+    motor_rad: FloatArray
+    deflection_rad: FloatArray
+    motor_velocity: FloatArray  # rad/s
+    link_velocity: FloatArray
+    motor_acceleration: FloatArray  # rad/s²
+    link_acceleration: FloatArray
+    torque_nm: FloatArray  # measured
+    predicted_torque_nm: FloatArray | None  # None when no headline estimate
+    pointwise_stiffness: FloatArray  # paper Ê(t) [N·m/rad]; NaN where not informative
+    stiffness: float | None  # headline [N·m/rad]
+    stiffness_std: float | None
+    paper_stiffness: float | None
+    paper_stiffness_std: float | None
+
+    @property
+    def residual_nm(self) -> FloatArray | None:
+        if self.predicted_torque_nm is None:
+            return None
+        return np.asarray(self.torque_nm - self.predicted_torque_nm)
+
+
+@dataclass(frozen=True)
+class ReviewSeries:
+    """A log's review data: one stamp axis, the joints, the events."""
+
+    stamps_ns: IntArray  # (T,) the samples the observer ran over
+    segments: tuple[tuple[int, int], ...]  # [start, stop) sample ranges of gap-free stretches
+    joints: tuple[JointSeries, ...]
+    events: tuple[Event, ...]
+
+
+def recording_id(segments: Sequence[JointSignals]) -> str:
+    """A UUID derived from the log's samples: the same log gives the same id."""
+    digest = hashlib.blake2b(digest_size=16)
+    for segment in segments:
+        digest.update("\0".join(segment.names).encode())
+        for values in (segment.stamps_ns, segment.link_rad, segment.motor_rad, segment.torque_nm):
+            digest.update(np.ascontiguousarray(values).tobytes())
+    return str(uuid.UUID(bytes=digest.digest()))
+
+
+def _estimates(report: Report, method: Method, index: int) -> tuple[float | None, float | None]:
+    estimate = report.result.estimates[method][index]
+    return estimate.stiffness, estimate.stiffness_std
+
+
+def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
+    """The review series of a finished :func:`~hgcli.workflow.identify_log` run."""
+    obs = report.result.observer
+    chain = Chain(
+        gains=settings.observer.immersion_gains,
+        epsilon_s=obs.epsilon_s,
+        step_s=obs.sample_step_s,
+        passes=Passes(obs.passes),
+        realization=Realization.OBSERVER,
+    )
+    informative_share = settings.limits.paper_informative_fraction
+    hold = Hold(obs.torque_hold)
+    headline = report.result.joints
+    inertia = np.array([np.nan if e.rotor_inertia is None else e.rotor_inertia for e in headline])
+    parts: list[dict[str, FloatArray]] = []
+    bounds, start = [], 0
+    for segment in report.segments:
+        motor = replace(chain, hold=Hold.FOH)(segment.motor_rad)
+        link = replace(chain, hold=Hold.FOH)(segment.link_rad)
+        pointwise, q_hat = pointwise_stiffness(segment, inertia, chain, hold, motor, link)
+        parts.append(
+            {
+                "link": segment.link_rad, "motor": segment.motor_rad,
+                "deflection": segment.deflection_rad, "motor_velocity": motor[1],
+                "link_velocity": link[1], "motor_acceleration": motor[2],
+                "link_acceleration": link[2], "torque": segment.torque_nm,
+                "pointwise": pointwise, "q_hat": q_hat,
+            }
+        )  # fmt: skip
+        bounds.append((start, start + segment.samples))
+        start += segment.samples
+    joined = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    joints = []
+    for i, estimate in enumerate(headline):
+        q_hat = joined["q_hat"][:, i]
+        informative = np.abs(q_hat) >= informative_share * np.percentile(np.abs(q_hat), 95)
+        pointwise = np.where(informative, joined["pointwise"][:, i], np.nan)
+        predicted = None
+        if estimate.stiffness is not None and estimate.rotor_inertia is not None:
+            velocity = joined["motor_velocity"][:, i]
+            predicted = (
+                estimate.rotor_inertia * joined["motor_acceleration"][:, i]
+                + (estimate.viscous_friction or 0.0) * velocity
+                + (estimate.coulomb_friction or 0.0) * np.sign(velocity)
+                - estimate.stiffness * joined["deflection"][:, i]
+            )
+        paper = _estimates(report, Method.PAPER, i)
+        joints.append(
+            JointSeries(
+                name=estimate.name,
+                link_rad=joined["link"][:, i],
+                motor_rad=joined["motor"][:, i],
+                deflection_rad=joined["deflection"][:, i],
+                motor_velocity=joined["motor_velocity"][:, i],
+                link_velocity=joined["link_velocity"][:, i],
+                motor_acceleration=joined["motor_acceleration"][:, i],
+                link_acceleration=joined["link_acceleration"][:, i],
+                torque_nm=joined["torque"][:, i],
+                predicted_torque_nm=predicted,
+                pointwise_stiffness=pointwise,
+                stiffness=estimate.stiffness,
+                stiffness_std=estimate.stiffness_std,
+                paper_stiffness=paper[0],
+                paper_stiffness_std=paper[1],
+            )
+        )
+    stamps = np.concatenate([s.stamps_ns for s in report.segments])
+    return ReviewSeries(stamps, tuple(bounds), tuple(joints), report.events)

@@ -1,0 +1,199 @@
+"""Rerun recordings of a fit, checked with rerun's own tools: ``rerun rrd verify`` and its
+chunk API reading the file back."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+import rerun as rr
+from typer.testing import CliRunner
+
+from hgcli.cli.app import app
+from hgcli.logs.reader import read_joint_states
+from hgcli.logs.writers import write_log
+from hgcli.signals import TopicSamples
+
+runner = CliRunner()
+JOINTS = ("joint1", "joint2")
+
+
+def _record(log: Path, robot: Path, out: Path, *extra: str) -> None:
+    result = runner.invoke(
+        app, ["identify", str(log), "--robot", str(robot), "--rrd", str(out), "-q", *extra]
+    )
+    assert result.exit_code == 0, result.stderr
+
+
+def _chunks(path: Path) -> dict[str, list[pa.RecordBatch]]:
+    by_entity: dict[str, list[pa.RecordBatch]] = {}
+    for chunk in rr.chunk.RrdReader(path).store().stream().to_chunks():
+        by_entity.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
+    return by_entity
+
+
+def _timed(batches: list[pa.RecordBatch], column: str) -> tuple[np.ndarray, list]:  # type: ignore[type-arg]
+    """Stamps [ns] and values of ``column`` over the chunks that carry the ``stamp`` index."""
+    stamps, values = [], []
+    for batch in batches:
+        if "stamp" in batch.schema.names and column in batch.schema.names:
+            stamps.append(batch.column("stamp").cast(pa.int64()).to_numpy())
+            values += batch.column(column).to_pylist()
+    return np.concatenate(stamps) if stamps else np.array([], np.int64), values
+
+
+@pytest.fixture(scope="module")
+def recording(planar2_files, tmp_path_factory: pytest.TempPathFactory) -> Path:  # type: ignore[no-untyped-def]
+    out = tmp_path_factory.mktemp("rrd") / "fit.rrd"
+    _record(planar2_files.log, planar2_files.robot, out)
+    return out
+
+
+def test_rerun_verifies_the_recording(recording: Path) -> None:
+    rerun_cli = shutil.which("rerun")
+    assert rerun_cli is not None, "the rerun-sdk wheel installs the rerun CLI"
+    proc = subprocess.run([rerun_cli, "rrd", "verify", str(recording)], capture_output=True,
+                          text=True, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "verified without error" in proc.stderr + proc.stdout
+
+
+def test_series_cover_every_sample_with_the_logs_exact_stamps(
+    recording: Path, planar2_files
+) -> None:  # type: ignore[no-untyped-def]
+    stamps = (
+        read_joint_states(planar2_files.log, ["/motor_states"]).topics["/motor_states"].stamps_ns
+    )
+    chunks = _chunks(recording)
+    for joint in JOINTS:
+        for entity, width in (("angle_rad", 2), ("deflection_rad", 1), ("velocity_rad_per_s", 2),
+                              ("acceleration_rad_per_s2", 2), ("torque_nm", 3),
+                              ("stiffness_nm_per_rad", 1)):  # fmt: skip
+            got, values = _timed(chunks[f"/joints/{joint}/{entity}"], "Scalars:scalars")
+            assert np.array_equal(got, stamps), entity  # integer ns, no float round-off
+            assert len(values) == stamps.size
+            assert all(len(v) == width for v in values[:10])
+        _band, values = _timed(
+            chunks[f"/joints/{joint}/stiffness_band_nm_per_rad"], "Scalars:scalars"
+        )
+        estimate, low, high = values[0]
+        assert low < estimate < high
+
+
+def test_recorded_torque_is_the_logged_torque_and_the_model_fits_it(
+    recording: Path, planar2_files
+) -> None:  # type: ignore[no-untyped-def]
+    motor = read_joint_states(planar2_files.log, ["/motor_states"]).topics["/motor_states"]
+    chunks = _chunks(recording)
+    for joint in JOINTS:
+        _, values = _timed(chunks[f"/joints/{joint}/torque_nm"], "Scalars:scalars")
+        measured, predicted, residual = (np.array([v[k] for v in values]) for k in range(3))
+        assert np.array_equal(measured, motor.effort[:, motor.names.index(joint)])
+        assert np.allclose(residual, measured - predicted)
+        inner = slice(500, -500)  # away from the observer's start-up transients
+        assert np.std(residual[inner]) < 0.05 * np.std(measured[inner])
+
+
+def test_properties_summary_blueprint_and_id(
+    recording: Path, planar2_files, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
+    from hgcli import __version__
+
+    reader = rr.chunk.RrdReader(recording)
+    assert reader.blueprints(), "a default blueprint is stored with the recording"
+    (store,) = reader.recordings()
+    chunks = _chunks(recording)
+    (props,) = chunks["/__properties/hgobs"]
+    row = {name: props.column(name).to_pylist()[0] for name in props.schema.names}
+    assert row["robot"] == ["planar2"]
+    assert row["hgobs_version"] == [__version__]
+    assert row["method"] == ["regression"]
+    assert row["joint"] == list(JOINTS)
+    (summary,) = chunks["/summary"]
+    text = summary.column("TextDocument:text").to_pylist()[0][0]
+    assert "| joint1 |" in text
+    # Same log, same recording id; another log, another id.
+    again = tmp_path / "again.rrd"
+    _record(planar2_files.log, planar2_files.robot, again)
+    assert rr.chunk.RrdReader(again).recordings()[0].recording_id == store.recording_id
+    topics = read_joint_states(planar2_files.log, ["/joint_states", "/motor_states"]).topics
+    link, motor = topics["/joint_states"], topics["/motor_states"]
+    other = tmp_path / "other.mcap"
+    half = motor.count // 2
+    write_log(other, [link, TopicSamples(motor.topic, motor.names, motor.stamps_ns[:half],
+                                         motor.position[:half], motor.effort[:half])])  # fmt: skip
+    other_rrd = tmp_path / "other.rrd"
+    _record(other, planar2_files.robot, other_rrd)
+    assert rr.chunk.RrdReader(other_rrd).recordings()[0].recording_id != store.recording_id
+
+
+def test_the_urdf_robot_is_replayed(recording: Path, planar2_files) -> None:  # type: ignore[no-untyped-def]
+    chunks = _chunks(recording)
+    link = read_joint_states(planar2_files.log, ["/joint_states"]).topics["/joint_states"]
+    geometry = [e for e in chunks if e.startswith("/robot/") and "visual_geometries" in e]
+    assert {"link1", "link2"} <= {part for e in geometry for part in e.split("/")}
+    for joint in JOINTS:
+        batches = chunks[f"/robot/joint_transforms/{joint}"]
+        stamps, rotations = _timed(batches, "Transform3D:quaternion")
+        assert np.array_equal(stamps, link.stamps_ns)
+        # Revolute joint about the URDF axis (0, -1, 0): the rotation angle is the link angle.
+        q = np.array(rotations[1000], dtype=float).reshape(-1)
+        angle = 2 * np.arctan2(np.linalg.norm(q[:3]), q[3]) * np.sign(-q[1])
+        assert angle == pytest.approx(link.position[1000, link.names.index(joint)], abs=1e-6)
+
+
+def test_gaps_are_marked(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    topics = read_joint_states(planar2_files.log, ["/joint_states", "/motor_states"]).topics
+    link, motor = topics["/joint_states"], topics["/motor_states"]
+    keep = np.ones(motor.count, dtype=bool)
+    keep[2000:2300] = False
+    gappy = tmp_path / "gap.mcap"
+    write_log(gappy, [link, TopicSamples(motor.topic, motor.names, motor.stamps_ns[keep],
+                                         motor.position[keep], motor.effort[keep])])  # fmt: skip
+    out = tmp_path / "gap.rrd"
+    _record(gappy, planar2_files.robot, out)
+    stamps, texts = _timed(_chunks(out)["/events"], "TextLog:text")
+    assert stamps.tolist() == [int(motor.stamps_ns[1999])]
+    assert "gap of 0.301 s" in texts[0][0]
+
+
+def test_spawn_without_a_display_only_says_so(planar2_files, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    out = tmp_path / "s.rrd"
+    args = ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot),
+            "--rrd", str(out), "--spawn", "-q"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0
+    assert "no display here" in result.stderr
+    assert out.is_file()
+
+
+def test_pointwise_stiffness_from_shared_observer_runs_is_the_same(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    """The review reuses the motor and link observer runs (the chain is linear)."""
+    from dataclasses import replace
+
+    from hgcli.identify.paper import pointwise_stiffness
+    from hgcli.identify.settings import IdentifySettings
+    from hgcli.observer.chain import Chain, Hold, Realization
+    from hgcli.robot import load_robot
+    from hgcli.workflow import identify_log
+
+    robot = load_robot(planar2_files.robot)
+    report = identify_log(planar2_files.log, robot, IdentifySettings())
+    (segment,) = report.segments
+    obs = report.result.observer
+    gains = IdentifySettings().observer.immersion_gains
+    chain = Chain(gains, obs.epsilon_s, obs.sample_step_s, realization=Realization.OBSERVER)
+    inertia = np.array(robot.rotor_inertia, dtype=float)
+    direct, q_direct = pointwise_stiffness(segment, inertia, chain, Hold.ZOH)
+    observer = replace(chain, hold=Hold.FOH)
+    motor, link = observer(segment.motor_rad), observer(segment.link_rad)
+    shared, q_shared = pointwise_stiffness(segment, inertia, chain, Hold.ZOH, motor, link)
+    assert np.allclose(q_shared, q_direct, rtol=0, atol=1e-12)
+    informative = np.abs(q_direct) > 1e-3
+    assert np.allclose(shared[informative], direct[informative], rtol=1e-6)
