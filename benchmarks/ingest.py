@@ -29,6 +29,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from docs_table import write_table
 
 from hgcli.logs.reader import read_joint_states
 from hgcli.logs.writers import LogFormat, write_log
@@ -249,12 +250,7 @@ def main() -> None:
     table = "\n".join(lines)
     print(table)
     if args.write_docs:
-        doc = Path(__file__).parents[1] / "docs" / "ingestion.md"
-        text = doc.read_text()
-        begin, end = "<!-- benchmark:begin -->", "<!-- benchmark:end -->"
-        head, rest = text.split(begin)
-        _, tail = rest.split(end)
-        doc.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
+        write_table("ingestion.md", table)
 
 
 if __name__ == "__main__":

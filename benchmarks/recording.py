@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from docs_table import write_table
 
 from hgcli.identify.settings import IdentifySettings
 from hgcli.logs.writers import write_log
@@ -109,12 +110,7 @@ def main() -> None:
     )
     print(table)
     if args.write_docs:
-        doc = Path(__file__).parents[1] / "docs" / "review.md"
-        text = doc.read_text()
-        begin, end = "<!-- benchmark:begin -->", "<!-- benchmark:end -->"
-        head, rest = text.split(begin)
-        _, tail = rest.split(end)
-        doc.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
+        write_table("review.md", table)
     sys.exit(0)
 
 

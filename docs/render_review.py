@@ -55,6 +55,9 @@ def main() -> None:
             ax.axhline(e, color="k", lw=1.0, label=f"estimate {e:.2f} ± {s:.2f} (1σ)")
             ax.axhspan(e - 2 * s, e + 2 * s, color="0.6", alpha=0.4, label="± 2σ")
             ax.set_ylim(e * 0.9, e * 1.1)
+        if joint.paper_stiffness is not None and joint.paper_stiffness_std is not None:
+            ax.axhline(joint.paper_stiffness, color="tab:purple", lw=1.0, ls="--",
+                       label=f"paper estimate {joint.paper_stiffness:.1f}")  # fmt: skip
         ax.set_title(f"{joint.name}: stiffness [N·m/rad]")
         ax.set_xlabel("t [s]")
         ax.legend(loc="upper right", fontsize=7)

@@ -82,6 +82,10 @@ def test_series_cover_every_sample_with_the_logs_exact_stamps(
         )
         estimate, low, high = values[0]
         assert low < estimate < high
+        _, paper = _timed(
+            chunks[f"/joints/{joint}/stiffness_paper_band_nm_per_rad"], "Scalars:scalars"
+        )
+        assert paper[0][1] < paper[0][0] < paper[0][2]
 
 
 def test_recorded_torque_is_the_logged_torque_and_the_model_fits_it(

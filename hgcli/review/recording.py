@@ -13,6 +13,7 @@ nanosecond stamps, exactly. Entity paths (docs/review.md):
     /joints/<joint>/torque_nm                 measured, predicted by the model, residual
     /joints/<joint>/stiffness_nm_per_rad      paper Ê(t) (pointwise)
     /joints/<joint>/stiffness_band_nm_per_rad estimate, −2σ, +2σ (headline method)
+    /joints/<joint>/stiffness_paper_band_nm_per_rad   the same for the paper method
     /robot/...                                the URDF (rerun's URDF support), when given
     /robot/joint_transforms/<joint>           per-sample joint transforms from the link angles
 """
@@ -30,7 +31,7 @@ from hgcli import __version__
 from hgcli.atomic import atomic_path
 from hgcli.errors import HgobsError
 from hgcli.identify.settings import IdentifySettings, Method
-from hgcli.review.series import JointSeries, ReviewSeries, build, recording_id
+from hgcli.review.series import ReviewSeries, build, recording_id
 from hgcli.signals import FloatArray, IntArray
 from hgcli.workflow import Report
 
@@ -103,13 +104,14 @@ def _properties(report: Report) -> dict[str, Any]:
     }
 
 
-def _band(joint: JointSeries, series: ReviewSeries) -> tuple[IntArray, FloatArray] | None:
-    """(stamps, values (k, 3)) of the estimate and its ±2σ at each segment's ends."""
-    if joint.stiffness is None or joint.stiffness_std is None:
+def _band(
+    estimate: float | None, std: float | None, series: ReviewSeries
+) -> tuple[IntArray, FloatArray] | None:
+    """(stamps, values (k, 3)) of an estimate and its ±2σ at each segment's ends."""
+    if estimate is None or std is None:
         return None
     ends = [series.stamps_ns[i] for a, b in series.segments for i in (a, b - 1)]
-    row = [joint.stiffness, joint.stiffness - 2 * joint.stiffness_std,
-           joint.stiffness + 2 * joint.stiffness_std]  # fmt: skip
+    row = [estimate, estimate - 2 * std, estimate + 2 * std]
     return np.asarray(ends, dtype=np.int64), np.tile(row, (len(ends), 1))
 
 
@@ -137,7 +139,11 @@ def _blueprint(joints: Sequence[str], with_robot: bool) -> Any:
     stiffness = rrb.TimeSeriesView(
         name="stiffness [N·m/rad]: pointwise Ê(t), estimate ± 2σ",
         origin="/joints",
-        contents=["/joints/*/stiffness_nm_per_rad", "/joints/*/stiffness_band_nm_per_rad"],
+        contents=[
+            "/joints/*/stiffness_nm_per_rad",
+            "/joints/*/stiffness_band_nm_per_rad",
+            "/joints/*/stiffness_paper_band_nm_per_rad",
+        ],
     )
     side: list[Any] = [stiffness]
     if with_robot:
@@ -206,15 +212,20 @@ def write_recording(path: Path, report: Report, settings: IdentifySettings) -> s
                                       joint.residual_nm]),
                      ["measured", "predicted (identified model)", "residual"])  # fmt: skip
             send(f"{base}/stiffness_nm_per_rad", joint.pointwise_stiffness, ["paper Ê(t)"])
-            band = _band(joint, series)
-            if band is not None:
+            for entity, label, estimate, std in (
+                ("stiffness_band_nm_per_rad", report.result.method.value,
+                 joint.stiffness, joint.stiffness_std),
+                ("stiffness_paper_band_nm_per_rad", "paper",
+                 joint.paper_stiffness, joint.paper_stiffness_std),
+            ):  # fmt: skip
+                band = _band(estimate, std, series)
+                if band is None:
+                    continue
                 band_time = rr.TimeColumn(TIMELINE, timestamp=band[0].astype("datetime64[ns]"))
-                rec.log(f"{base}/stiffness_band_nm_per_rad",
-                        rr.SeriesLines(names=["estimate", "−2σ", "+2σ"]), static=True)  # fmt: skip
-                rec.send_columns(
-                    f"{base}/stiffness_band_nm_per_rad", indexes=[band_time],
-                    columns=rr.Scalars.columns(scalars=band[1]),
-                )  # fmt: skip
+                lines = [f"{label} estimate", f"{label} −2σ", f"{label} +2σ"]
+                rec.log(f"{base}/{entity}", rr.SeriesLines(names=lines), static=True)
+                rec.send_columns(f"{base}/{entity}", indexes=[band_time],
+                                 columns=rr.Scalars.columns(scalars=band[1]))  # fmt: skip
         _send_events(rec, series)
         rec.flush()
         rec.disconnect()
