@@ -211,15 +211,6 @@ def align(
     sync = common.size >= SYNC_FRACTION * max(q.stamps_ns.size, m.stamps_ns.size)
     counts = {link.topic: link.count, motor.topic: motor.count}
     if sync:
-        unmatched = {
-            q.topic: q.stamps_ns.size - common.size,
-            m.topic: m.stamps_ns.size - common.size,
-        }
-        warnings += [
-            f"{count} samples of {topic} have no partner on the other topic and were dropped"
-            for topic, count in unmatched.items()
-            if count
-        ]
         period = float(np.median(np.diff(common)))
         pieces = _splits(common, period)
         segments: list[JointSignals] = []
@@ -229,6 +220,15 @@ def align(
             if steps.size and np.max(np.abs(steps - period)) > UNIFORM_STEP_TOLERANCE * period:
                 uniform = False
         if uniform:
+            unmatched = {
+                q.topic: q.stamps_ns.size - common.size,
+                m.topic: m.stamps_ns.size - common.size,
+            }
+            warnings += [
+                f"{count} samples of {topic} have no partner on the other topic and were dropped"
+                for topic, count in unmatched.items()
+                if count
+            ]
             for a, b in pieces:
                 if b - a < MIN_SEGMENT_SAMPLES:
                     continue
