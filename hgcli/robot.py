@@ -53,6 +53,7 @@ class Robot:
     topics: TopicContract = field(default_factory=TopicContract)
     epsilon_s: float | None = None
     torque_hold: Hold = Hold.ZOH
+    gravity_mps2: tuple[float, float, float] = (0.0, 0.0, -9.81)  # in the URDF's base frame
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -63,7 +64,7 @@ class Robot:
         return tuple(j.rotor_inertia for j in self.joints)
 
 
-_TOP_KEYS = {"name", "urdf", "joints", "topics", "observer"}
+_TOP_KEYS = {"name", "urdf", "gravity", "joints", "topics", "observer"}
 _JOINT_KEYS = {"rotor_inertia"}
 _TOPIC_KEYS = {"link", "motor", "time_source"}
 _OBSERVER_KEYS = {"epsilon_s", "torque_hold"}
@@ -144,6 +145,13 @@ def load_robot(path: Path) -> Robot:
         urdf = (path.parent / _string(raw["urdf"], "urdf", path)).resolve()
         if not urdf.is_file():
             raise RobotFileError(path, f"urdf {raw['urdf']!r} does not exist (looked for {urdf})")
+    gravity = raw.get("gravity", [0.0, 0.0, -9.81])
+    if (
+        not isinstance(gravity, list)
+        or len(gravity) != 3
+        or not all(isinstance(g, int | float) and not isinstance(g, bool) for g in gravity)
+    ):
+        raise RobotFileError(path, f"gravity must be 3 numbers [m/s²], not {gravity!r}")
     topics_raw = _table(raw.get("topics", {}), "[topics]", path)
     _check_keys(topics_raw, _TOPIC_KEYS, "[topics]", path)
     defaults = TopicContract()
@@ -168,6 +176,7 @@ def load_robot(path: Path) -> Robot:
         torque_hold=_choice(
             observer.get("torque_hold", Hold.ZOH.value), Hold, "[observer] torque_hold", path
         ),
+        gravity_mps2=(float(gravity[0]), float(gravity[1]), float(gravity[2])),
     )
 
 

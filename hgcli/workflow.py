@@ -65,10 +65,17 @@ def identify_log(
     origin = int(min(t.stamps_ns.min() for t in topics.values()))
     losses = tuple(loss.describe(origin) for loss in scan.losses)
     zoh = settings.observer.torque_hold is Hold.ZOH
+    dynamics = None
+    if robot.urdf is not None:
+        from hgcli.model.dynamics import load_link_dynamics
+
+        dynamics = load_link_dynamics(robot.urdf, robot.joint_names, robot.gravity_mps2)
     try:
         aligned = align(topics[contract.link], topics[contract.motor], robot.joint_names,
                         log_path, torque_zoh=zoh)  # fmt: skip
-        result = identify(aligned.segments, robot.rotor_inertia, settings, aligned.resampled)
+        result = identify(
+            aligned.segments, robot.rotor_inertia, settings, aligned.resampled, dynamics
+        )
     except HgobsError as err:
         problem = err.problem
         if losses:

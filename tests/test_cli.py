@@ -63,7 +63,7 @@ def test_simulate_then_identify_writes_json_and_csv(tmp_path: Path) -> None:
         assert joint["name"] == true["name"]
         assert joint["stiffness"] == pytest.approx(true["stiffness"], rel=0.01)
         assert joint["stiffness_std"] > 0
-        assert set(joint["methods"]) == {"regression", "paper"}
+        assert set(joint["methods"]) == {"regression", "paper", "link-side"}  # URDF given
         assert joint["excitation"]["snr"] > 20
     rows = list(csv.DictReader(table.open()))
     assert [r["joint"] for r in rows] == ["joint1", "joint2"]

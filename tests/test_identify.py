@@ -123,8 +123,9 @@ def test_no_excitation_gives_a_warning_and_no_number() -> None:
     config = replace(base, excitation=replace(base.excitation, amplitude_rad=0.0))
     run = simulate(config, [0])
     result = identify([measured(run)], config.model.rotor_inertia, IdentifySettings())
-    for method in Method:
-        for e in result.estimates[method]:
+    assert set(result.estimates) == {Method.REGRESSION, Method.PAPER}  # no URDF given
+    for estimates in result.estimates.values():
+        for e in estimates:
             assert e.stiffness is None
             assert e.stiffness_std is None
             assert e.warnings

@@ -33,6 +33,7 @@ app = typer.Typer(
 class MethodChoice(str, Enum):
     regression = "regression"
     paper = "paper"
+    link_side = "link-side"
 
 
 class PassesChoice(str, Enum):
@@ -114,7 +115,8 @@ def identify(
     out: Annotated[Path | None, typer.Option(help="Write results as JSON here.")] = None,
     csv: Annotated[Path | None, typer.Option(help="Write one CSV row per joint here.")] = None,
     method: Annotated[
-        MethodChoice, typer.Option(help="Headline method (both are always reported).")
+        MethodChoice,
+        typer.Option(help="Headline method (all that the robot file allows are reported)."),
     ] = MethodChoice.regression,
     epsilon: Annotated[
         float | None,

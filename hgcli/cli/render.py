@@ -30,11 +30,15 @@ def print_report(report: Report, console: Console) -> None:
         f"observer: ε = {obs.epsilon_s * 1e3:.3g} ms ({auto}), poles at "
         f"{-1.0 / obs.epsilon_s:.4g} 1/s, {obs.passes}, torque hold {obs.torque_hold}"
     )
-    paper = result.estimates[Method.PAPER]
+    others = [m for m in (Method.REGRESSION, Method.PAPER, Method.LINK)
+              if m in result.estimates and m is not result.method]  # fmt: skip
     table = Table(title=f"joint stiffness — method: {result.method.value}")
     table.add_column("joint")
-    for column in ("E N·m/rad", "±1σ", "b N·m·s/rad", "f N·m", "R²", "paper E"):
+    for column in ("E N·m/rad", "±1σ", "b N·m·s/rad", "f N·m", "R²"):
         table.add_column(column, justify="right")
+    short = {Method.REGRESSION: "regr. E", Method.PAPER: "paper E", Method.LINK: "link E"}
+    for method in others:
+        table.add_column(short[method], justify="right")
     for i, e in enumerate(result.joints):
         table.add_row(
             e.name,
@@ -43,7 +47,7 @@ def print_report(report: Report, console: Console) -> None:
             _num(e.viscous_friction, ".3g"),
             _num(e.coulomb_friction, ".3g"),
             _num(e.r_squared, ".5f"),
-            _num(paper[i].stiffness, ".5g"),
+            *[_num(result.estimates[m][i].stiffness, ".5g") for m in others],
         )
     console.print(table)
     console.print("σ: autocorrelation-consistent 1σ; 95% intervals in the JSON/CSV output")

@@ -8,9 +8,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from hgcli.errors import BadSamplesError, IdentificationError
-from hgcli.identify import paper, regression
+from hgcli.identify import link_side, paper, regression
 from hgcli.identify.result import Identification, ObserverReport
 from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.epsilon import choose_epsilon
 from hgcli.signals import UNIFORM_STEP_TOLERANCE, JointSignals
@@ -55,6 +56,7 @@ def identify(
     rotor_inertia: Sequence[float | None],
     settings: IdentifySettings,
     resampled: bool = False,
+    dynamics: LinkDynamics | None = None,
 ) -> Identification:
     """Estimate every joint's stiffness with every method over gap-free ``segments``.
 
@@ -62,6 +64,8 @@ def identify(
     start-up transient at each end is trimmed; the methods then use the trimmed
     samples of all segments together. ``resampled`` signals come from
     :mod:`hgcli.logs.align`'s resampling, whose torque is smooth (first-order hold).
+    With link ``dynamics`` (from the robot file's URDF) the link-side relation is
+    identified too (:mod:`hgcli.identify.link_side`).
     """
     if not segments:
         raise IdentificationError(None, "no samples to identify from")
@@ -100,6 +104,14 @@ def identify(
             usable, rotor_inertia, chain, hold, trim, noise, settings.limits
         ),
     }
+    if dynamics is not None:
+        estimates[Method.LINK] = link_side.regress(
+            usable, dynamics, chain, trim, rotor_inertia, noise, settings.limits
+        )
+    if settings.method not in estimates:
+        raise IdentificationError(
+            None, f"method {settings.method.value} needs a URDF in the robot file"
+        )
     report = ObserverReport(
         epsilon_s=float(epsilon),
         epsilon_auto=auto,

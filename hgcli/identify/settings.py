@@ -14,6 +14,7 @@ class Method(Enum):
 
     REGRESSION = "regression"  # whole-log least squares on consistently filtered signals
     PAPER = "paper"  # the paper's pointwise inverse of the immersion, aggregated
+    LINK = "link-side"  # least squares on the link-side relation (needs a URDF, no torque)
 
 
 @dataclass(frozen=True)

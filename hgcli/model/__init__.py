@@ -1,0 +1,1 @@
+"""Robot models: link-side rigid-body dynamics from a URDF."""

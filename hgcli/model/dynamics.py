@@ -1,0 +1,114 @@
+"""Link-side rigid-body dynamics from a URDF, with pinocchio (PyPI ``pin``).
+
+The link side of the reduced elastic-joint model (paper eq. (2b); math note §1):
+
+    M(q) q̈ + c(q, q̇) + g(q) = −D(q_e) E,
+
+with M the joint-space inertia matrix (pinocchio's CRBA), c the Coriolis and
+centrifugal torques and g the gravity torques (pinocchio's RNEA). The URDF holds
+the links only; springs and rotors are the robot file's. Gravity points along the
+robot file's ``gravity`` vector [m/s²] (default (0, 0, −9.81): −z).
+
+Validated at load: every robot-file joint must be a revolute joint of the URDF,
+and every movable URDF joint must be a robot-file joint (an unlisted one would be
+held at zero and silently bias the model).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hgcli.errors import RobotFileError
+from hgcli.signals import FloatArray, IntArray
+
+DEFAULT_GRAVITY_MPS2 = (0.0, 0.0, -9.81)
+_REVOLUTE = ("JointModelR", "JointModelRevoluteUnaligned", "JointModelRUB")
+
+
+@dataclass(frozen=True)
+class LinkDynamics:
+    """A pinocchio model of the links, columns in robot-file joint order."""
+
+    urdf: Path
+    joints: tuple[str, ...]
+    model: Any  # pinocchio.Model
+    order: IntArray  # configuration index of each robot-file joint
+
+    @property
+    def dof(self) -> int:
+        return len(self.joints)
+
+    def _configuration(self, values: FloatArray) -> FloatArray:
+        out = np.zeros(self.model.nq)
+        out[self.order] = values
+        return out
+
+    def inverse_dynamics(self, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
+        """τ = M(q) q̈ + c(q, q̇) + g(q) [N·m] for every row of (T, N) arrays."""
+        import pinocchio as pin
+
+        data = self.model.createData()
+        out = np.empty((len(q), self.dof))
+        for t in range(len(q)):
+            tau = pin.rnea(self.model, data, self._configuration(q[t]),
+                           self._configuration(dq[t]), self._configuration(ddq[t]))  # fmt: skip
+            out[t] = tau[self.order]
+        return out
+
+    def mass_matrix(self, q: FloatArray) -> FloatArray:
+        """M(q) [kg·m²], (T, N, N)."""
+        import pinocchio as pin
+
+        data = self.model.createData()
+        out = np.empty((len(q), self.dof, self.dof))
+        for t in range(out.shape[0]):
+            full = pin.crba(self.model, data, self._configuration(q[t]))
+            full = np.triu(full) + np.triu(full, 1).T  # CRBA fills the upper triangle
+            out[t] = full[np.ix_(self.order, self.order)]
+        return out
+
+    def gravity_torque(self, q: FloatArray) -> FloatArray:
+        """g(q) [N·m], (T, N)."""
+        zero = np.zeros((len(q), self.dof))
+        return self.inverse_dynamics(q, zero, zero)
+
+
+def load_link_dynamics(
+    urdf: Path, joints: Sequence[str], gravity_mps2: Sequence[float] = DEFAULT_GRAVITY_MPS2
+) -> LinkDynamics:
+    """The link dynamics of ``urdf`` for the robot file's ``joints`` (raises RobotFileError)."""
+    import pinocchio as pin
+
+    try:
+        model = pin.buildModelFromUrdf(str(urdf))
+    except (RuntimeError, ValueError) as err:
+        raise RobotFileError(urdf, f"pinocchio cannot read the URDF: {err}") from err
+    names = [model.names[i] for i in range(1, model.njoints)]
+    missing = [j for j in joints if j not in names]
+    if missing:
+        raise RobotFileError(
+            urdf, f"joints {', '.join(missing)} of the robot file are not in the URDF"
+            f" (its movable joints: {', '.join(names) or 'none'})",
+        )  # fmt: skip
+    unlisted = [n for n in names if n not in joints]
+    if unlisted:
+        raise RobotFileError(
+            urdf, f"URDF joints {', '.join(unlisted)} move but are not in the robot file;"
+            " hgobs would hold them at zero and bias the model",
+        )  # fmt: skip
+    order = []
+    for joint in joints:
+        index = model.getJointId(joint)
+        kind = model.joints[index].shortname()
+        if not kind.startswith(_REVOLUTE) or model.joints[index].nq != 1:
+            raise RobotFileError(urdf, f"joint {joint} is {kind}, not a revolute joint")
+        order.append(model.joints[index].idx_q)
+    if len(gravity_mps2) != 3:
+        raise RobotFileError(urdf, f"gravity must have 3 components, not {len(gravity_mps2)}")
+    model.gravity.linear = np.asarray(gravity_mps2, dtype=float)
+    return LinkDynamics(Path(urdf), tuple(joints), model, np.asarray(order, dtype=np.int64))

@@ -1,0 +1,75 @@
+"""The link-side relation M q̈ + c + g = −E q_e from the URDF: needs no torque."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hgcli.identify.pipeline import identify
+from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.model.dynamics import load_link_dynamics
+from hgcli.sim.urdf import planar_urdf
+
+from .conftest import arm_config, measured, simulated
+
+
+def _dynamics(tmp_path: Path, links: int):  # type: ignore[no-untyped-def]
+    names = tuple(f"joint{i + 1}" for i in range(links))
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(planar_urdf("arm", arm_config(links, False).model.arm, names))
+    return load_link_dynamics(urdf, names)
+
+
+@pytest.mark.parametrize("links", [2, 3])
+def test_noise_free_link_side_is_within_half_a_percent(tmp_path: Path, links: int) -> None:
+    config = arm_config(links, noisy=False)
+    result = identify([measured(simulated(links, False))], config.model.rotor_inertia,
+                      IdentifySettings(), dynamics=_dynamics(tmp_path, links))  # fmt: skip
+    for estimate, truth in zip(result.estimates[Method.LINK], config.model.stiffness, strict=True):
+        assert estimate.stiffness is not None
+        assert abs(estimate.stiffness - truth) / truth < 5e-3
+        assert abs(estimate.stiffness - truth) / truth < 1e-4  # what it achieves
+
+
+def test_link_side_ignores_the_torque_signal(tmp_path: Path) -> None:
+    """A torque sensor off by 15% biases the motor side, not the link side."""
+    config = arm_config(2, noisy=True)
+    signals = measured(simulated(2, True))
+    scaled = replace(signals, torque_nm=0.85 * signals.torque_nm)
+    result = identify([scaled], config.model.rotor_inertia, IdentifySettings(),
+                      dynamics=_dynamics(tmp_path, 2))  # fmt: skip
+    pairs = zip(result.estimates[Method.LINK], result.estimates[Method.REGRESSION],
+                config.model.stiffness, strict=True)  # fmt: skip
+    for link, motor, truth in pairs:
+        assert link.stiffness is not None
+        assert link.stiffness_std is not None
+        assert abs(link.stiffness - truth) < 4 * link.stiffness_std
+        assert motor.stiffness is not None
+        assert abs(motor.stiffness - truth) > 0.05 * truth
+
+
+def test_link_side_without_a_urdf_is_a_clear_error() -> None:
+    from hgcli.errors import IdentificationError
+
+    config = arm_config(1, noisy=False)
+    settings = IdentifySettings(method=Method.LINK)
+    with pytest.raises(IdentificationError, match="link-side needs a URDF"):
+        identify([measured(simulated(1, False))], config.model.rotor_inertia, settings)
+
+
+def test_link_side_errors_are_within_a_few_sigma_on_noisy_logs(tmp_path: Path) -> None:
+    config = arm_config(2, noisy=True)
+    run = simulated(2, True, seeds=(11, 12, 13, 14))
+    dynamics = _dynamics(tmp_path, 2)
+    normalized = []
+    for b in range(4):
+        result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings(),
+                          dynamics=dynamics)  # fmt: skip
+        for e, truth in zip(result.estimates[Method.LINK], config.model.stiffness, strict=True):
+            assert e.stiffness is not None
+            assert e.stiffness_std is not None
+            normalized.append((e.stiffness - truth) / e.stiffness_std)
+    assert np.max(np.abs(normalized)) < 4.0
