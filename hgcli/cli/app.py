@@ -198,7 +198,9 @@ def identify(
             if spawn:
                 _open_viewer(rrd)
         if not quiet:
-            print_report(report, Console(highlight=False))
+            print_report(
+                report, Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+            )
         if report.lost_data:
             raise typer.Exit(EXIT_DATA_LOSS)
 

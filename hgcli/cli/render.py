@@ -15,6 +15,12 @@ def _num(value: float | None, fmt: str = ".5g") -> str:
     return "—" if value is None else format(value, fmt)
 
 
+def _inertia(value: float | None, std: float | None) -> str:
+    if value is None or std is None:
+        return "—" if value is None else format(value, ".4g")
+    return f"{value:.4g} ± {std:.1g}"
+
+
 def print_report(report: Report, console: Console) -> None:
     """Header lines, one row per joint, then the warnings."""
     result, obs, log = report.result, report.result.observer, report.log
@@ -34,7 +40,11 @@ def print_report(report: Report, console: Console) -> None:
               if m in result.estimates and m is not result.method]  # fmt: skip
     table = Table(title=f"joint stiffness — method: {result.method.value}")
     table.add_column("joint")
-    for column in ("E N·m/rad", "±1σ", "b N·m·s/rad", "f N·m", "R²"):
+    estimated_j = any(e.rotor_inertia_std is not None for e in result.joints)
+    columns = ["E N·m/rad", "±1σ", "b N·m·s/rad", "f N·m", "R²"]
+    if estimated_j:
+        columns.append("J kg·m²")
+    for column in columns:
         table.add_column(column, justify="right")
     short = {Method.REGRESSION: "regr. E", Method.PAPER: "paper E", Method.LINK: "link E"}
     for method in others:
@@ -47,6 +57,7 @@ def print_report(report: Report, console: Console) -> None:
             _num(e.viscous_friction, ".3g"),
             _num(e.coulomb_friction, ".3g"),
             _num(e.r_squared, ".5f"),
+            *([_inertia(e.rotor_inertia, e.rotor_inertia_std)] if estimated_j else []),
             *[_num(result.estimates[m][i].stiffness, ".5g") for m in others],
         )
     console.print(table)
