@@ -4,7 +4,8 @@ A 10-minute, 7-joint, 1 kHz log is made analytically (multi-sine motor angles an
 deflections, torque from the motor-side relation u = J θ̈ + b θ̇ − E q_e, so every
 joint identifies), written as MCAP with a 7-link URDF. Timed, best of ``--repeat``:
 
-* identify: ``identify_log`` (read, align, observer, both methods);
+* identify: ``identify_log`` (read, align, observer, every method; the URDF brings in
+  the link side);
 * recording: building the review series and writing the .rrd (send_columns, URDF,
   per-sample joint transforms, blueprint) — what ``--rrd`` adds.
 
@@ -102,7 +103,7 @@ def main() -> None:
             "",
             "| step | time [s] | ratio to identify |",
             "|---|---:|---:|",
-            f"| identify (read, align, observer, both methods) | {a:.2f} | 1 |",
+            f"| identify (read, align, observer; regression, paper, link-side) | {a:.2f} | 1 |",
             f"| `--rrd`: review series + recording | {b:.2f} | {b / a:.2f}x |",
             "",
             f"(identification of this analytic log: worst stiffness error {max(errors):.1e})",

@@ -36,18 +36,34 @@ from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.signals import FloatArray, JointSignals
 
 
+def stride(chain: Chain) -> int:
+    """Every how many samples the filtered relation is evaluated.
+
+    After G (bandwidth about 1/ε) the terms vary on the scale of ε, so rows ε/2
+    apart carry nearly all the information; the model is evaluated there only
+    (pinocchio's RNEA is a Python-level call per row, about 10 µs).
+    """
+    return max(1, int(chain.epsilon_s / (2.0 * chain.step_s)))
+
+
 def terms(
-    segments: Sequence[JointSignals], dynamics: LinkDynamics, chain: Chain, trim: int
+    segments: Sequence[JointSignals],
+    dynamics: LinkDynamics,
+    chain: Chain,
+    trim: int,
+    every: int,
+    gravity: Sequence[FloatArray],
 ) -> tuple[FloatArray, FloatArray]:
-    """(G τ_link [N·m], G q_e [rad]), (T, N), boundary layers trimmed, segments stacked."""
+    """(G τ_link [N·m], G q_e [rad]) on every ``every``-th row, trimmed, segments stacked.
+
+    ``gravity``: g(q) of each segment's measured link angles, (T, N).
+    """
     bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
     torques, deflections = [], []
-    for segment in segments:
-        keep = slice(trim, segment.samples - trim)
+    for segment, g in zip(segments, gravity, strict=True):
+        keep = slice(trim, segment.samples - trim, every)
         q, dq, ddq = (x[keep] for x in bank(segment.link_rad))
-        gravity = bank(dynamics.gravity_torque(segment.link_rad))[0][keep]
-        inertial = dynamics.inverse_dynamics(q, dq, ddq) - dynamics.gravity_torque(q)
-        torques.append(inertial + gravity)
+        torques.append(dynamics.inertial_torque(q, dq, ddq) + bank(g)[0][keep])
         deflections.append(bank(segment.deflection_rad)[0][keep])
     return np.concatenate(torques), np.concatenate(deflections)
 
@@ -65,12 +81,15 @@ def regress(
     coarse = replace(chain, epsilon_s=2 * chain.epsilon_s)
     trim = max(trim, 2 * trim)  # the samples the 2ε chain has settled on, for both fits
     usable = [s for s in segments if s.samples > 2 * trim]
-    torque, deflection = terms(usable, dynamics, chain, trim)
-    torque_2, deflection_2 = terms(usable, dynamics, coarse, trim)
+    every = stride(chain)
+    gravity = [dynamics.gravity_torque(s.link_rad) for s in usable]
+    torque, deflection = terms(usable, dynamics, chain, trim, every, gravity)
+    torque_2, deflection_2 = terms(usable, dynamics, coarse, trim, every, gravity)
+    step = every * chain.step_s
     estimates = []
     for i, name in enumerate(dynamics.joints):
-        fitted = fit(-deflection[:, i : i + 1], torque[:, i], chain.step_s)
-        fitted_2 = fit(-deflection_2[:, i : i + 1], torque_2[:, i], chain.step_s)
+        fitted = fit(-deflection[:, i : i + 1], torque[:, i], step)
+        fitted_2 = fit(-deflection_2[:, i : i + 1], torque_2[:, i], step)
         excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
         fine, rough = float(fitted.coef[0]), float(fitted_2.coef[0])
         correction = (fine - rough) / 3.0

@@ -38,6 +38,7 @@ class LinkDynamics:
     joints: tuple[str, ...]
     model: Any  # pinocchio.Model
     order: IntArray  # configuration index of each robot-file joint
+    weightless: Any  # the same model without gravity: RNEA gives M q̈ + c
 
     @property
     def dof(self) -> int:
@@ -50,14 +51,22 @@ class LinkDynamics:
 
     def inverse_dynamics(self, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
         """τ = M(q) q̈ + c(q, q̇) + g(q) [N·m] for every row of (T, N) arrays."""
+        return self._rnea(self.model, q, dq, ddq)
+
+    def inertial_torque(self, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
+        """M(q) q̈ + c(q, q̇) [N·m] (no gravity), (T, N)."""
+        return self._rnea(self.weightless, q, dq, ddq)
+
+    def _rnea(self, model: Any, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
         import pinocchio as pin
 
-        data = self.model.createData()
+        data = model.createData()
         out = np.empty((len(q), self.dof))
+        full = np.zeros((3, len(q), model.nq))
+        for k, values in enumerate((q, dq, ddq)):
+            full[k][:, self.order] = values
         for t in range(len(q)):
-            tau = pin.rnea(self.model, data, self._configuration(q[t]),
-                           self._configuration(dq[t]), self._configuration(ddq[t]))  # fmt: skip
-            out[t] = tau[self.order]
+            out[t] = pin.rnea(model, data, full[0, t], full[1, t], full[2, t])[self.order]
         return out
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
@@ -111,4 +120,7 @@ def load_link_dynamics(
     if len(gravity_mps2) != 3:
         raise RobotFileError(urdf, f"gravity must have 3 components, not {len(gravity_mps2)}")
     model.gravity.linear = np.asarray(gravity_mps2, dtype=float)
-    return LinkDynamics(Path(urdf), tuple(joints), model, np.asarray(order, dtype=np.int64))
+    weightless = pin.Model(model)
+    weightless.gravity.linear = np.zeros(3)
+    order_array = np.asarray(order, dtype=np.int64)
+    return LinkDynamics(Path(urdf), tuple(joints), model, order_array, weightless)
