@@ -37,3 +37,21 @@ def test_200_hz_logs_are_within_two_percent() -> None:
         assert abs(estimate.stiffness - truth) < 0.02 * truth
         assert abs(estimate.stiffness - truth) < 4 * estimate.stiffness_std
     assert np.isclose(result.observer.epsilon_s, 0.02)  # ε at its upper clamp (4h = 20 ms)
+
+
+def test_heavy_noise_is_within_three_percent_and_sigma_stays_honest() -> None:
+    """Encoders of 2^16 / 2^18 counts per revolution and torque noise 2% of peak."""
+    from hgcli.sim.simulate import Sensors
+
+    sensors = Sensors(link_encoder_cpr=2**16, motor_encoder_cpr=2**18, torque_noise_fraction=0.02)
+    config = replace(arm_config(2, noisy=True), sensors=sensors)
+    run = simulate(config, [1, 2, 3, 4, 5, 6])
+    normalized = []
+    for b in range(6):
+        result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings())
+        for estimate, truth in zip(result.joints, config.model.stiffness, strict=True):
+            assert estimate.stiffness is not None
+            assert estimate.stiffness_std is not None
+            assert abs(estimate.stiffness - truth) < 0.03 * truth
+            normalized.append((estimate.stiffness - truth) / estimate.stiffness_std)
+    assert np.max(np.abs(normalized)) < 3.0  # 12 intervals, none off by 3σ
