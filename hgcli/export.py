@@ -23,6 +23,7 @@ UNITS = {
     "viscous_friction": "N*m*s/rad",
     "coulomb_friction": "N*m",
     "rotor_inertia": "kg*m^2 (link side)",
+    "torque_delay_s": "s (the logged torque acts this much later)",
     "residual_rms_nm": "N*m",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",
@@ -94,29 +95,37 @@ CSV_COLUMNS = (
     "viscous_friction_nms_per_rad",
     "coulomb_friction_nm",
     "rotor_inertia_kgm2",
+    "rotor_inertia_std_kgm2",
+    "torque_delay_s",
+    "torque_delay_std_s",
     "residual_rms_nm",
     "r_squared",
     "deflection_std_rad",
     "excitation_snr",
     "paper_stiffness_nm_per_rad",
     "paper_stiffness_std_nm_per_rad",
+    "link_side_stiffness_nm_per_rad",
+    "link_side_stiffness_std_nm_per_rad",
     "warnings",
 )
 
 
 def csv_text(report: Report) -> str:
-    """One row per joint (the headline method, plus the paper method's estimate)."""
+    """One row per joint (the headline method, plus the paper and link-side estimates)."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
     paper = report.result.estimates[Method.PAPER]
+    link = report.result.estimates.get(Method.LINK)
     for i, e in enumerate(report.result.joints):
         ci = e.stiffness_ci95 or (None, None)
+        side = (link[i].stiffness, link[i].stiffness_std) if link else (None, None)
         row = [
             e.name, e.method.value, e.stiffness, e.stiffness_std, ci[0], ci[1],
-            e.viscous_friction, e.coulomb_friction, e.rotor_inertia, e.residual_rms_nm,
+            e.viscous_friction, e.coulomb_friction, e.rotor_inertia, e.rotor_inertia_std,
+            e.torque_delay_s, e.torque_delay_std_s, e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
-            paper[i].stiffness, paper[i].stiffness_std, "; ".join(e.warnings),
+            paper[i].stiffness, paper[i].stiffness_std, *side, "; ".join(e.warnings),
         ]  # fmt: skip
         writer.writerow(
             ["" if v is None else _clean(v) if isinstance(v, float) else v for v in row]

@@ -55,3 +55,26 @@ def test_heavy_noise_is_within_three_percent_and_sigma_stays_honest() -> None:
             assert abs(estimate.stiffness - truth) < 0.03 * truth
             normalized.append((estimate.stiffness - truth) / estimate.stiffness_std)
     assert np.max(np.abs(normalized)) < 3.0  # 12 intervals, none off by 3σ
+
+
+def test_torque_transport_delay_is_estimated_and_corrected() -> None:
+    """The drive applies the logged torque 3 ms late; E within 1%, the delay within 3σ."""
+    config = replace(arm_config(2, noisy=True), torque_delay_s=0.003)
+    run = simulate(config, [3])
+    result = identify([measured(run)], config.model.rotor_inertia, IdentifySettings())
+    for estimate, truth in zip(result.joints, config.model.stiffness, strict=True):
+        assert estimate.stiffness is not None
+        assert abs(estimate.stiffness - truth) < 0.01 * truth
+        assert estimate.torque_delay_s is not None
+        assert estimate.torque_delay_std_s is not None
+        assert abs(estimate.torque_delay_s - 0.003) < 3 * estimate.torque_delay_std_s
+
+
+def test_no_delay_is_found_where_there_is_none() -> None:
+    result = identify([measured(simulated(2, True))], arm_config(2, True).model.rotor_inertia,
+                      IdentifySettings())  # fmt: skip
+    for estimate in result.joints:
+        assert estimate.torque_delay_s is not None
+        assert estimate.torque_delay_std_s is not None
+        assert abs(estimate.torque_delay_s) < 3 * estimate.torque_delay_std_s
+        assert abs(estimate.torque_delay_s) < 1e-4

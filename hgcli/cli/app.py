@@ -305,8 +305,13 @@ def simulate(
     drop_bursts: Annotated[
         int, typer.Option(help="Bursts of dropped messages per topic (50 ms each).")
     ] = 0,
+    torque_delay: Annotated[
+        float, typer.Option(help="The drive applies the logged torque this much later [s].")
+    ] = 0.0,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
+    from dataclasses import replace
+
     from hgcli.logs.writers import LogFormat
     from hgcli.sim.output import write_simulation
     from hgcli.sim.presets import build_config
@@ -328,6 +333,9 @@ def simulate(
             viscous=viscous, coulomb=coulomb, link_cpr=link_cpr, motor_cpr=motor_cpr,
             torque_noise=torque_noise, amplitude=amplitude,
         )  # fmt: skip
+        if torque_delay < 0:
+            raise UsageError(None, f"--torque-delay must not be negative, not {torque_delay}")
+        config = replace(config, torque_delay_s=torque_delay)
         files = write_simulation(
             out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
             LogFormat(log_format.value), timing,

@@ -15,6 +15,12 @@ def _num(value: float | None, fmt: str = ".5g") -> str:
     return "—" if value is None else format(value, fmt)
 
 
+def _delay(value: float | None, std: float | None) -> str:
+    if value is None or std is None:
+        return "—"
+    return f"{round(value * 1e3, 2) + 0.0:.2f} ± {std * 1e3:.2f}"
+
+
 def _inertia(value: float | None, std: float | None) -> str:
     if value is None or std is None:
         return "—" if value is None else format(value, ".4g")
@@ -41,7 +47,10 @@ def print_report(report: Report, console: Console) -> None:
     table = Table(title=f"joint stiffness — method: {result.method.value}")
     table.add_column("joint")
     estimated_j = any(e.rotor_inertia_std is not None for e in result.joints)
+    delays = any(e.torque_delay_s is not None for e in result.joints)
     columns = ["E N·m/rad", "±1σ", "b N·m·s/rad", "f N·m", "R²"]
+    if delays:
+        columns.append("delay ms")
     if estimated_j:
         columns.append("J kg·m²")
     for column in columns:
@@ -57,6 +66,7 @@ def print_report(report: Report, console: Console) -> None:
             _num(e.viscous_friction, ".3g"),
             _num(e.coulomb_friction, ".3g"),
             _num(e.r_squared, ".5f"),
+            *([_delay(e.torque_delay_s, e.torque_delay_std_s)] if delays else []),
             *([_inertia(e.rotor_inertia, e.rotor_inertia_std)] if estimated_j else []),
             *[_num(result.estimates[m][i].stiffness, ".5g") for m in others],
         )

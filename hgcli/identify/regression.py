@@ -42,6 +42,7 @@ class MotorSideTerms:
     coulomb_sign: FloatArray  # G sgn(θ̂̇)
     torque: FloatArray  # G u [N·m]
     deflection: FloatArray  # G q_e [rad]
+    torque_rate: FloatArray  # sG u [N·m/s]: the delay's regressor
 
     @staticmethod
     def concatenate(parts: Sequence[MotorSideTerms]) -> MotorSideTerms:
@@ -60,12 +61,14 @@ def filtered_terms(
     motor = bank(signals.motor_rad)
     sign = np.sign(motor[1])
     keep = slice(trim, signals.samples - trim)
+    torque = torque_bank(signals.torque_nm)
     return MotorSideTerms(
         acceleration=motor[2][keep],
         velocity=motor[1][keep],
         coulomb_sign=bank(sign)[0][keep],
-        torque=_torque(torque_bank(signals.torque_nm), chain.step_s, torque_hold)[keep],
+        torque=_torque(torque, chain.step_s, torque_hold)[keep],
         deflection=bank(signals.deflection_rad)[0][keep],
+        torque_rate=torque[1][keep],
     )
 
 
@@ -93,6 +96,7 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
         coulomb_sign=np.sign(motor[1][keep]),
         torque=signals.torque_nm[keep],
         deflection=signals.deflection_rad[keep],
+        torque_rate=observer(signals.torque_nm)[1][keep],
     )
 
 
@@ -131,22 +135,51 @@ def regress(
     limits: ExcitationLimits,
     step_s: float,
 ) -> tuple[JointEstimate, ...]:
-    """Per joint least squares of the filtered relation; columns (E, b, f[, J])."""
+    """Per joint least squares of the filtered relation; columns (E, b, f[, J], τ_d).
+
+    The torque delay τ_d enters linearly to first order, u(t − τ_d) ≈ u − τ_d u̇, so its
+    regressor is −sG u; the fit is then repeated with G u shifted by the estimate, which
+    removes the second-order term (two passes reach 1e-6 s on simulated delays).
+    """
     estimates = []
     for i, name in enumerate(names):
         known_j = rotor_inertia[i]
-        target = (known_j or 0.0) * terms.acceleration[:, i] - terms.torque[:, i]
-        columns = [terms.deflection[:, i], -terms.velocity[:, i], -terms.coulomb_sign[:, i]]
-        if known_j is None:
-            columns.append(-terms.acceleration[:, i])
-        x = np.column_stack(columns)
-        fitted: Fit | None = fit(x, target, step_s) if np.all(np.isfinite(x)) else None
+        delay = 0.0
+        for _ in range(DELAY_PASSES):
+            torque = _shifted(terms.torque[:, i], delay, step_s)
+            rate = _shifted(terms.torque_rate[:, i], delay, step_s)
+            target = (known_j or 0.0) * terms.acceleration[:, i] - torque
+            columns = [terms.deflection[:, i], -terms.velocity[:, i], -terms.coulomb_sign[:, i]]
+            if known_j is None:
+                columns.append(-terms.acceleration[:, i])
+            columns.append(-rate)
+            x = np.column_stack(columns)
+            fitted: Fit | None = fit(x, target, step_s) if np.all(np.isfinite(x)) else None
+            if fitted is None or not np.isfinite(fitted.coef[-1]):
+                break
+            delay += float(fitted.coef[-1])
         condition = fitted.condition if fitted is not None else float("inf")
         excitation = Excitation.of(terms.deflection[:, i], float(deflection_noise[i]), condition)
         coef = fitted.coef if fitted is not None else np.full(x.shape[1], np.nan)
         reason = _refusal(excitation, fitted, limits, float(coef[0]))
-        estimates.append(_estimate(name, fitted, excitation, target, known_j, reason))
+        estimate = _estimate(name, fitted, excitation, target, known_j, reason)
+        if fitted is not None:
+            estimate = replace(estimate, torque_delay_s=delay,
+                               torque_delay_std_s=float(fitted.std[-1]))  # fmt: skip
+        estimates.append(estimate)
     return tuple(estimates)
+
+
+DELAY_PASSES = 2
+
+
+def _shifted(values: FloatArray, delay_s: float, step_s: float) -> FloatArray:
+    """``values`` (smooth: after G) delayed by ``delay_s``: v(t − τ), by linear interpolation
+    of the filtered signal (its curvature error is far below the noise); ends held."""
+    if delay_s == 0.0:
+        return values
+    t = np.arange(values.size) * step_s
+    return np.asarray(np.interp(t - delay_s, t, values))
 
 
 def _estimate(

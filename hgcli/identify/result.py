@@ -60,6 +60,8 @@ class JointEstimate:
     excitation: Excitation
     stiffness_ci95: tuple[float, float] | None = None  # 95% interval [N·m/rad]
     stiffness_std_textbook: float | None = None  # σ²(XᵀX)⁻¹ (regression); not calibrated
+    torque_delay_s: float | None = None  # logged torque acts this much later [s] (regression)
+    torque_delay_std_s: float | None = None
     warnings: tuple[str, ...] = ()
 
     @property

@@ -46,6 +46,7 @@ class SimConfig:
     start_time_ns: int = DEFAULT_START_NS
     max_step_rate: float = 0.1  # |λ_max| h of the integrator
     unforced: bool = False  # no controller: free motion from a deflected start
+    torque_delay_s: float = 0.0  # the logged torque acts this much later (whole samples) [s]
 
     @property
     def samples(self) -> int:
@@ -69,7 +70,7 @@ class SimRun:
     link_rad: FloatArray
     motor_velocity: FloatArray  # rad/s
     link_velocity: FloatArray  # rad/s
-    torque_nm: FloatArray  # applied over [t_k, t_k+1)
+    torque_nm: FloatArray  # commanded at t_k; applied over [t_k+d, t_k+1+d), d the delay
     measured_motor_rad: FloatArray
     measured_link_rad: FloatArray
     measured_torque_nm: FloatArray
@@ -121,14 +122,16 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
 
     states = np.empty((batch, samples, 4 * n))
     torque = np.zeros((batch, samples, n))
+    lag = round(config.torque_delay_s * config.sample_rate_hz)  # transport delay [samples]
     for k in range(samples):
         states[:, k] = state
         if not config.unforced:
             theta, dtheta = state[:, :n], state[:, 2 * n : 3 * n]
             torque[:, k] = kp * (theta_ref[:, k] - theta) - kd * dtheta + g_ref[:, k]
         if k + 1 < samples:
+            applied = torque[:, max(k - lag, 0)]
             for _ in range(substeps):
-                state = _rk4(dyn, state, torque[:, k], hs)
+                state = _rk4(dyn, state, applied, hs)
 
     theta, q, dtheta, dq = (states[..., i * n : (i + 1) * n] for i in range(4))
     sensors = config.sensors
