@@ -24,6 +24,7 @@ UNITS = {
     "coulomb_friction": "N*m",
     "rotor_inertia": "kg*m^2 (link side)",
     "torque_delay_s": "s (the logged torque acts this much later)",
+    "link_clock_offset_s": "s (link stamps minus motor stamps of one instant)",
     "residual_rms_nm": "N*m",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",
@@ -98,6 +99,8 @@ CSV_COLUMNS = (
     "rotor_inertia_std_kgm2",
     "torque_delay_s",
     "torque_delay_std_s",
+    "link_clock_offset_s",
+    "link_clock_offset_std_s",
     "residual_rms_nm",
     "r_squared",
     "deflection_std_rad",
@@ -123,7 +126,8 @@ def csv_text(report: Report) -> str:
         row = [
             e.name, e.method.value, e.stiffness, e.stiffness_std, ci[0], ci[1],
             e.viscous_friction, e.coulomb_friction, e.rotor_inertia, e.rotor_inertia_std,
-            e.torque_delay_s, e.torque_delay_std_s, e.residual_rms_nm,
+            e.torque_delay_s, e.torque_delay_std_s, e.link_clock_offset_s,
+            e.link_clock_offset_std_s, e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
             paper[i].stiffness, paper[i].stiffness_std, *side, "; ".join(e.warnings),
         ]  # fmt: skip

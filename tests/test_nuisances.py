@@ -78,3 +78,30 @@ def test_no_delay_is_found_where_there_is_none() -> None:
         assert estimate.torque_delay_std_s is not None
         assert abs(estimate.torque_delay_s) < 3 * estimate.torque_delay_std_s
         assert abs(estimate.torque_delay_s) < 1e-4
+
+
+def test_clock_offset_between_the_topics_is_estimated(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The link driver's clock runs 1.5 ms ahead: E within 1%, the offset within 3σ."""
+    from hgcli.robot import load_robot
+    from hgcli.sim.output import write_simulation
+    from hgcli.workflow import identify_log
+
+    config = arm_config(2, noisy=True)
+    files = write_simulation(tmp_path, config, 3, "planar2", clock_offset_s=0.0015)
+    report = identify_log(files.log, load_robot(files.robot), IdentifySettings())
+    assert report.result.observer.resampled  # the stamps no longer coincide
+    for estimate, truth in zip(report.result.joints, config.model.stiffness, strict=True):
+        assert estimate.stiffness is not None
+        assert abs(estimate.stiffness - truth) < 0.01 * truth
+        assert estimate.link_clock_offset_s is not None
+        assert estimate.link_clock_offset_std_s is not None
+        assert abs(estimate.link_clock_offset_s - 0.0015) < 3 * estimate.link_clock_offset_std_s
+
+
+def test_no_clock_offset_is_found_where_there_is_none() -> None:
+    result = identify([measured(simulated(2, True))], arm_config(2, True).model.rotor_inertia,
+                      IdentifySettings())  # fmt: skip
+    for estimate in result.joints:
+        assert estimate.link_clock_offset_s is not None
+        assert estimate.link_clock_offset_std_s is not None
+        assert abs(estimate.link_clock_offset_s) < 3 * estimate.link_clock_offset_std_s

@@ -308,6 +308,9 @@ def simulate(
     torque_delay: Annotated[
         float, typer.Option(help="The drive applies the logged torque this much later [s].")
     ] = 0.0,
+    clock_offset: Annotated[
+        float, typer.Option(help="The link topic's clock runs this much ahead [s].")
+    ] = 0.0,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from dataclasses import replace
@@ -338,7 +341,7 @@ def simulate(
         config = replace(config, torque_delay_s=torque_delay)
         files = write_simulation(
             out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
-            LogFormat(log_format.value), timing,
+            LogFormat(log_format.value), timing, clock_offset,
         )  # fmt: skip
         typer.echo(f"wrote {files.log}, {files.robot}, {files.urdf}, {files.truth}")
 

@@ -50,7 +50,7 @@ def print_report(report: Report, console: Console) -> None:
     delays = any(e.torque_delay_s is not None for e in result.joints)
     columns = ["E N·m/rad", "±1σ", "b N·m·s/rad", "f N·m", "R²"]
     if delays:
-        columns.append("delay ms")
+        columns += ["delay ms", "link clock ms"]
     if estimated_j:
         columns.append("J kg·m²")
     for column in columns:
@@ -66,7 +66,14 @@ def print_report(report: Report, console: Console) -> None:
             _num(e.viscous_friction, ".3g"),
             _num(e.coulomb_friction, ".3g"),
             _num(e.r_squared, ".5f"),
-            *([_delay(e.torque_delay_s, e.torque_delay_std_s)] if delays else []),
+            *(
+                [
+                    _delay(e.torque_delay_s, e.torque_delay_std_s),
+                    _delay(e.link_clock_offset_s, e.link_clock_offset_std_s),
+                ]
+                if delays
+                else []
+            ),
             *([_inertia(e.rotor_inertia, e.rotor_inertia_std)] if estimated_j else []),
             *[_num(result.estimates[m][i].stiffness, ".5g") for m in others],
         )

@@ -43,6 +43,7 @@ class MotorSideTerms:
     torque: FloatArray  # G u [N·m]
     deflection: FloatArray  # G q_e [rad]
     torque_rate: FloatArray  # sG u [N·m/s]: the delay's regressor
+    deflection_rate: FloatArray  # sG q_e [rad/s]: the clock offset's regressor
 
     @staticmethod
     def concatenate(parts: Sequence[MotorSideTerms]) -> MotorSideTerms:
@@ -62,13 +63,15 @@ def filtered_terms(
     sign = np.sign(motor[1])
     keep = slice(trim, signals.samples - trim)
     torque = torque_bank(signals.torque_nm)
+    deflection = bank(signals.deflection_rad)
     return MotorSideTerms(
         acceleration=motor[2][keep],
         velocity=motor[1][keep],
         coulomb_sign=bank(sign)[0][keep],
         torque=_torque(torque, chain.step_s, torque_hold)[keep],
-        deflection=bank(signals.deflection_rad)[0][keep],
+        deflection=deflection[0][keep],
         torque_rate=torque[1][keep],
+        deflection_rate=deflection[1][keep],
     )
 
 
@@ -97,6 +100,7 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
         torque=signals.torque_nm[keep],
         deflection=signals.deflection_rad[keep],
         torque_rate=observer(signals.torque_nm)[1][keep],
+        deflection_rate=observer(signals.deflection_rad)[1][keep],
     )
 
 
@@ -135,42 +139,97 @@ def regress(
     limits: ExcitationLimits,
     step_s: float,
 ) -> tuple[JointEstimate, ...]:
-    """Per joint least squares of the filtered relation; columns (E, b, f[, J], τ_d).
+    """Per joint least squares of the filtered relation; columns (E, b', f[, J], τ_d, c).
 
     The torque delay τ_d enters linearly to first order, u(t − τ_d) ≈ u − τ_d u̇, so its
     regressor is −sG u; the fit is then repeated with G u shifted by the estimate, which
     removes the second-order term (two passes reach 1e-6 s on simulated delays).
+
+    A clock offset δ of the link topic (its stamps minus the motor topic's for one
+    instant) makes the measured deflection q_e − δ q̇ = q_e − δ (θ̇ + q̇_e); the relation
+    then reads ... = u + E q_e,m + Eδ θ̇ + Eδ q̇_e,m, so the column sG q_e carries
+    c = Eδ (δ = c/E, first order; the second-order term is below 1e-3 of E at 1.5 ms)
+    and the viscous column b' = b − Eδ, corrected back after the fit. The offset is
+    applied only when c is 3σ from zero; otherwise the joint is refitted without its
+    column (b and δ share the θ̇ direction, so a free δ costs b its precision) and δ is
+    reported with its σ as not detected.
     """
     estimates = []
     for i, name in enumerate(names):
         known_j = rotor_inertia[i]
-        delay = 0.0
-        for _ in range(DELAY_PASSES):
-            torque = _shifted(terms.torque[:, i], delay, step_s)
-            rate = _shifted(terms.torque_rate[:, i], delay, step_s)
-            target = (known_j or 0.0) * terms.acceleration[:, i] - torque
-            columns = [terms.deflection[:, i], -terms.velocity[:, i], -terms.coulomb_sign[:, i]]
-            if known_j is None:
-                columns.append(-terms.acceleration[:, i])
-            columns.append(-rate)
-            x = np.column_stack(columns)
-            fitted: Fit | None = fit(x, target, step_s) if np.all(np.isfinite(x)) else None
-            if fitted is None or not np.isfinite(fitted.coef[-1]):
-                break
-            delay += float(fitted.coef[-1])
+        fitted, delay, target = _fit_joint(terms, i, known_j, step_s, with_offset=True)
+        offset_fit = fitted
+        if fitted is not None and not (
+            abs(fitted.coef[OFFSET]) >= OFFSET_SIGNIFICANCE * fitted.std[OFFSET]
+        ):
+            # No clock offset to speak of: fit without its column, which otherwise costs
+            # the viscous friction its precision (b and δ share the θ̇ direction).
+            fitted, delay, target = _fit_joint(terms, i, known_j, step_s, with_offset=False)
         condition = fitted.condition if fitted is not None else float("inf")
         excitation = Excitation.of(terms.deflection[:, i], float(deflection_noise[i]), condition)
-        coef = fitted.coef if fitted is not None else np.full(x.shape[1], np.nan)
-        reason = _refusal(excitation, fitted, limits, float(coef[0]))
+        e_hat = float(fitted.coef[0]) if fitted is not None else float("nan")
+        reason = _refusal(excitation, fitted, limits, e_hat)
         estimate = _estimate(name, fitted, excitation, target, known_j, reason)
-        if fitted is not None:
-            estimate = replace(estimate, torque_delay_s=delay,
-                               torque_delay_std_s=float(fitted.std[-1]))  # fmt: skip
+        if fitted is not None and offset_fit is not None:
+            estimate = _with_timing(estimate, fitted, offset_fit, delay)
         estimates.append(estimate)
     return tuple(estimates)
 
 
+def _fit_joint(
+    terms: MotorSideTerms, i: int, known_j: float | None, step_s: float, with_offset: bool
+) -> tuple[Fit | None, float, FloatArray]:
+    """(fit, torque delay [s], target) of joint ``i``, delay refined over DELAY_PASSES."""
+    delay = 0.0
+    fitted: Fit | None = None
+    target = terms.torque[:, i]
+    delay_column = -1 - int(with_offset)
+    for _ in range(DELAY_PASSES):
+        torque = _shifted(terms.torque[:, i], delay, step_s)
+        rate = _shifted(terms.torque_rate[:, i], delay, step_s)
+        target = (known_j or 0.0) * terms.acceleration[:, i] - torque
+        columns = [terms.deflection[:, i], -terms.velocity[:, i], -terms.coulomb_sign[:, i]]
+        if known_j is None:
+            columns.append(-terms.acceleration[:, i])
+        columns.append(-rate)
+        if with_offset:
+            columns.append(terms.deflection_rate[:, i])
+        x = np.column_stack(columns)
+        fitted = fit(x, target, step_s) if np.all(np.isfinite(x)) else None
+        if fitted is None or not np.isfinite(fitted.coef[delay_column]):
+            break
+        delay += float(fitted.coef[delay_column])
+    return fitted, delay, target
+
+
+OFFSET_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
+
+
 DELAY_PASSES = 2
+OFFSET = -1  # column of the clock offset's c = Eδ (last, when fitted)
+
+
+def _with_timing(
+    estimate: JointEstimate, fitted: Fit, offset_fit: Fit, delay: float
+) -> JointEstimate:
+    """Delay and clock offset estimates; b corrected for the offset's share when applied."""
+    c, c_std = float(offset_fit.coef[OFFSET]), float(offset_fit.std[OFFSET])
+    e = float(offset_fit.coef[0])
+    offset = c / e if e else float("nan")
+    offset_std = float(np.hypot(c_std / e, offset * offset_fit.std[0] / e)) if e else float("nan")
+    applied = fitted is offset_fit
+    viscous = estimate.viscous_friction
+    if applied and viscous is not None:
+        viscous += c
+    delay_column = -2 if applied else -1
+    return replace(
+        estimate,
+        torque_delay_s=delay,
+        torque_delay_std_s=float(fitted.std[delay_column]),
+        link_clock_offset_s=offset,
+        link_clock_offset_std_s=offset_std,
+        viscous_friction=viscous,
+    )
 
 
 def _shifted(values: FloatArray, delay_s: float, step_s: float) -> FloatArray:

@@ -62,6 +62,8 @@ class JointEstimate:
     stiffness_std_textbook: float | None = None  # σ²(XᵀX)⁻¹ (regression); not calibrated
     torque_delay_s: float | None = None  # logged torque acts this much later [s] (regression)
     torque_delay_std_s: float | None = None
+    link_clock_offset_s: float | None = None  # link stamps minus motor stamps of one instant [s]
+    link_clock_offset_std_s: float | None = None
     warnings: tuple[str, ...] = ()
 
     @property

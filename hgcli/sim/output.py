@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -107,6 +107,7 @@ def write_simulation(
     include_rotor_inertia: bool = True,
     fmt: LogFormat = LogFormat.MCAP,
     timing: LogTiming | None = None,
+    clock_offset_s: float = 0.0,
 ) -> SimFiles:
     """Simulate once and write the log, ``robot.toml``, ``<name>.urdf``, ``truth.json``.
 
@@ -135,6 +136,10 @@ def write_simulation(
             (sensors.link_encoder_cpr, sensors.motor_encoder_cpr),
             sensors.torque_noise_fraction, seed,
         )  # fmt: skip
+    if clock_offset_s:  # the link driver's clock runs ahead of the motor driver's
+        link = topics[0]
+        offset = round(clock_offset_s * 1e9)
+        topics[0] = replace(link, stamps_ns=link.stamps_ns + offset)
     write_log(files.log, topics, fmt)
     write_text(files.urdf, planar_urdf(name, config.model.arm, names))
     specs = tuple(
@@ -151,5 +156,6 @@ def write_simulation(
     if timing is not None:
         record["timing"] = asdict(timing)
     record["log_format"] = fmt.value
+    record["link_clock_offset_s"] = clock_offset_s
     write_text(files.truth, json.dumps(record, indent=2) + "\n")
     return files
