@@ -110,22 +110,9 @@ def regress(
         centred = torque[:, i] - torque[:, i].mean()
         r2 = 1.0 - float(fitted.residual @ fitted.residual) / max(float(centred @ centred), 1e-300)
         estimates.append(
-            JointEstimate(
-                name=name,
-                method=Method.LINK,
-                stiffness=e_hat,
-                stiffness_std=std,
-                viscous_friction=None,
-                viscous_friction_std=None,
-                coulomb_friction=None,
-                coulomb_friction_std=None,
-                rotor_inertia=rotor_inertia[i],
-                rotor_inertia_std=None,
-                residual_rms_nm=residual_rms,
-                r_squared=r2,
-                excitation=excitation,
-                stiffness_ci95=(e_hat - half, e_hat + half),
-                stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[0, 0])),
+            JointEstimate.stiffness_only(
+                name, Method.LINK, e_hat, std, half, rotor_inertia[i], residual_rms, r2,
+                excitation, float(np.sqrt(fitted.cov_textbook[0, 0])),
             )
-        )
+        )  # fmt: skip
     return tuple(estimates)

@@ -108,23 +108,11 @@ def aggregate(
         # The relation's residual J q̂̈_r - u - Ê q̂_e [N·m] over the used samples.
         misfit = (e_t[informative] - stiffness) * q_e[informative]
         estimates.append(
-            JointEstimate(
-                name=name,
-                method=Method.PAPER,
-                stiffness=stiffness,
-                stiffness_std=std,
-                viscous_friction=None,
-                viscous_friction_std=None,
-                coulomb_friction=None,
-                coulomb_friction_std=None,
-                rotor_inertia=rotor_inertia[i],
-                rotor_inertia_std=None,
-                residual_rms_nm=float(np.sqrt(np.mean(misfit**2))),
-                r_squared=float("nan"),
-                excitation=excitation,
-                stiffness_ci95=(stiffness - half, stiffness + half),
+            JointEstimate.stiffness_only(
+                name, Method.PAPER, stiffness, std, half, rotor_inertia[i],
+                float(np.sqrt(np.mean(misfit**2))), float("nan"), excitation,
             )
-        )
+        )  # fmt: skip
     return tuple(estimates)
 
 

@@ -71,6 +71,30 @@ class JointEstimate:
         return self.stiffness is not None
 
     @classmethod
+    def stiffness_only(
+        cls,
+        name: str,
+        method: Method,
+        stiffness: float,
+        std: float,
+        half_width_95: float,
+        rotor_inertia: float | None,
+        residual_rms_nm: float,
+        r_squared: float,
+        excitation: Excitation,
+        std_textbook: float | None = None,
+    ) -> JointEstimate:
+        """An estimate of E alone (no friction or J estimated): the paper and link-side methods."""
+        return cls(
+            name=name, method=method, stiffness=stiffness, stiffness_std=std,
+            viscous_friction=None, viscous_friction_std=None, coulomb_friction=None,
+            coulomb_friction_std=None, rotor_inertia=rotor_inertia, rotor_inertia_std=None,
+            residual_rms_nm=residual_rms_nm, r_squared=r_squared, excitation=excitation,
+            stiffness_ci95=(stiffness - half_width_95, stiffness + half_width_95),
+            stiffness_std_textbook=std_textbook,
+        )  # fmt: skip
+
+    @classmethod
     def refused(
         cls,
         name: str,
