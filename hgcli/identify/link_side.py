@@ -79,7 +79,7 @@ def regress(
 ) -> tuple[JointEstimate, ...]:
     """Per joint E from G τ_link,i = −E_i G q_e,i, extrapolated to ε → 0."""
     coarse = replace(chain, epsilon_s=2 * chain.epsilon_s)
-    trim = max(trim, 2 * trim)  # the samples the 2ε chain has settled on, for both fits
+    trim = 2 * trim  # the samples the 2ε chain has settled on, for both fits
     usable = [s for s in segments if s.samples > 2 * trim]
     every = stride(chain)
     gravity = [dynamics.gravity_torque(s.link_rad) for s in usable]

@@ -18,7 +18,13 @@ from typing import Any
 import numpy as np
 
 from hgcli.logs.container import Connection
-from hgcli.logs.jointstate import Encoding, JointStateBlock, MalformedMessageError, RawBatch
+from hgcli.logs.jointstate import (
+    Encoding,
+    JointStateBlock,
+    MalformedMessageError,
+    RawBatch,
+    decode,
+)
 
 JOINT_STATE_TYPES = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
 _STANDARD = {Encoding.CDR: "ros2_humble", Encoding.ROS1: "ros1_noetic"}
@@ -43,8 +49,6 @@ class Decoder:
     custom: Callable[[bytes], Any] | None = None  # per-message deserializer for others
 
     def decode(self, batch: RawBatch) -> list[JointStateBlock]:
-        from hgcli.logs.jointstate import decode
-
         if self.custom is None:
             return decode(batch, self.encoding)
         return _decode_custom(batch, self.custom)

@@ -9,7 +9,7 @@ import numpy as np
 
 from hgcli.logs.align import TopicTiming
 from hgcli.logs.container import Connection, Scan
-from hgcli.logs.definitions import decoder_for, is_joint_state
+from hgcli.logs.definitions import Decoder, decoder_for, is_joint_state
 from hgcli.logs.jointstate import MalformedMessageError
 from hgcli.logs.reader import ProgressFn, open_log
 from hgcli.signals import IntArray
@@ -57,12 +57,15 @@ def inventory(path: Path, progress: ProgressFn | None = None) -> Inventory:
     """Read every message of the log at ``path`` once and summarize each topic."""
     scan = Scan(path, "")
     topics: dict[str, _Topic] = {}
+    decoders: dict[str, Decoder] = {}
     for conn, batch in open_log(path, scan, lambda c: True):
         entry = topics.setdefault(conn.topic, _Topic(conn))
         entry.log_times.append(batch.log_time_ns)
         if is_joint_state(conn) or (conn.encoding == "json" and not conn.msgtype):
             try:
-                blocks = decoder_for(conn).decode(batch)
+                if conn.key not in decoders:  # parsing a stored definition costs ~5 ms
+                    decoders[conn.key] = decoder_for(conn)
+                blocks = decoders[conn.key].decode(batch)
             except MalformedMessageError:
                 entry.undecodable += batch.count
                 continue

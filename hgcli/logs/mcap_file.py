@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hgcli.logs.container import MAX_RECORD_BYTES, Connection, DataLoss, Scan, gather_u64
 from hgcli.logs.jointstate import RawBatch, UInt8Array
@@ -636,6 +637,11 @@ class _Heads:
     channel: IntArray
     log_time: IntArray
 
+    def where(self, which: NDArray[np.bool_]) -> _Heads:
+        """The heads of the records ``which`` selects."""
+        return _Heads(self.offsets[which], self.opcode[which], self.length[which],
+                      self.channel[which], self.log_time[which])  # fmt: skip
+
     def shifted(self, by: int) -> _Heads:
         return replace(self, offsets=self.offsets + by)
 
@@ -693,12 +699,8 @@ def _walk(content: bytes | memoryview, state: _State, where: str) -> dict[int, _
         else:
             _register(op, content[body : body + length], state)
         pos = body + length
-    data = np.frombuffer(content, dtype=np.uint8)
-    every = _heads(data, np.asarray(offsets, dtype=np.int64))
-    return {
-        int(cid): _heads(data, every.offsets[every.channel == cid])
-        for cid in np.unique(every.channel).tolist()
-    }
+    every = _heads(np.frombuffer(content, dtype=np.uint8), np.asarray(offsets, dtype=np.int64))
+    return {int(cid): every.where(every.channel == cid) for cid in np.unique(every.channel)}
 
 
 def _register(op: int, content: bytes | memoryview, state: _State) -> None:
@@ -722,5 +724,5 @@ def _loose_batches(
         lengths = np.array([len(c) - _MESSAGE_HEAD for c in contents], dtype=np.int64)
         starts = np.concatenate([[0], np.cumsum(lengths + _MESSAGE_HEAD)[:-1]]).astype(np.int64)
         data = np.frombuffer(joined, dtype=np.uint8)
-        log_time = gather_u64(data, starts + 6).astype(np.int64) if contents else starts
+        log_time = gather_u64(data, starts + 6).astype(np.int64)
         yield state.channels[cid], RawBatch(data, starts + _MESSAGE_HEAD, lengths, log_time)
