@@ -25,6 +25,10 @@ UNITS = {
     "rotor_inertia": "kg*m^2 (link side)",
     "torque_delay_s": "s (the logged torque acts this much later)",
     "link_clock_offset_s": "s (link stamps minus motor stamps of one instant)",
+    "torque_scale": "1 (logged torque / acting torque)",
+    "torque_offset_nm": "N*m (logged torque minus scale x acting torque)",
+    "side_disagreement_sigma": "1 (|torque_scale - 1| / its sigma)",
+    "cubic_stiffness": "N*m/rad^3 (k3 of tau = E q_e + k3 q_e^3)",
     "residual_rms_nm": "N*m",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",
@@ -101,6 +105,13 @@ CSV_COLUMNS = (
     "torque_delay_std_s",
     "link_clock_offset_s",
     "link_clock_offset_std_s",
+    "torque_scale",
+    "torque_scale_std",
+    "torque_offset_nm",
+    "torque_offset_std_nm",
+    "side_disagreement_sigma",
+    "cubic_stiffness_nm_per_rad3",
+    "cubic_stiffness_std_nm_per_rad3",
     "residual_rms_nm",
     "r_squared",
     "deflection_std_rad",
@@ -109,27 +120,35 @@ CSV_COLUMNS = (
     "paper_stiffness_std_nm_per_rad",
     "link_side_stiffness_nm_per_rad",
     "link_side_stiffness_std_nm_per_rad",
+    "paper_full_stiffness_nm_per_rad",
+    "paper_full_stiffness_std_nm_per_rad",
     "warnings",
 )
 
 
 def csv_text(report: Report) -> str:
-    """One row per joint (the headline method, plus the paper and link-side estimates)."""
+    """One row per joint (the headline method, plus the paper, link-side and paper-full E)."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
-    paper = report.result.estimates[Method.PAPER]
-    link = report.result.estimates.get(Method.LINK)
+    estimates = report.result.estimates
+
+    def other(method: Method, i: int) -> tuple[float | None, float | None]:
+        found = estimates.get(method)
+        return (found[i].stiffness, found[i].stiffness_std) if found else (None, None)
+
     for i, e in enumerate(report.result.joints):
         ci = e.stiffness_ci95 or (None, None)
-        side = (link[i].stiffness, link[i].stiffness_std) if link else (None, None)
         row = [
             e.name, e.method.value, e.stiffness, e.stiffness_std, ci[0], ci[1],
             e.viscous_friction, e.coulomb_friction, e.rotor_inertia, e.rotor_inertia_std,
             e.torque_delay_s, e.torque_delay_std_s, e.link_clock_offset_s,
-            e.link_clock_offset_std_s, e.residual_rms_nm,
+            e.link_clock_offset_std_s, e.torque_scale, e.torque_scale_std, e.torque_offset_nm,
+            e.torque_offset_std_nm, e.side_disagreement_sigma, e.cubic_stiffness,
+            e.cubic_stiffness_std, e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
-            paper[i].stiffness, paper[i].stiffness_std, *side, "; ".join(e.warnings),
+            *other(Method.PAPER, i), *other(Method.LINK, i), *other(Method.PAPER_FULL, i),
+            "; ".join(e.warnings),
         ]  # fmt: skip
         writer.writerow(
             ["" if v is None else _clean(v) if isinstance(v, float) else v for v in row]

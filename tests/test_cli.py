@@ -54,7 +54,7 @@ def test_simulate_then_identify_writes_json_and_csv(tmp_path: Path) -> None:
     assert "joint1" in result.stdout
     assert "N·m/rad" in result.stdout
     document = json.loads(out.read_text())
-    assert document["method"] == "regression"
+    assert document["method"] == "joint"  # the default, with a URDF
     assert document["robot"] == "planar2"
     assert document["observer"]["epsilon_s"] > 0
     assert document["observer"]["immersion_poles"]
@@ -63,7 +63,7 @@ def test_simulate_then_identify_writes_json_and_csv(tmp_path: Path) -> None:
         assert joint["name"] == true["name"]
         assert joint["stiffness"] == pytest.approx(true["stiffness"], rel=0.01)
         assert joint["stiffness_std"] > 0
-        assert set(joint["methods"]) == {"regression", "paper", "link-side"}  # URDF given
+        assert set(joint["methods"]) == {"joint", "regression", "paper", "link-side", "paper-full"}
         assert joint["excitation"]["snr"] > 20
     rows = list(csv.DictReader(table.open()))
     assert [r["joint"] for r in rows] == ["joint1", "joint2"]

@@ -24,14 +24,22 @@ def _dynamics(tmp_path: Path, links: int):  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.parametrize("links", [2, 3])
-def test_noise_free_link_side_is_within_half_a_percent(tmp_path: Path, links: int) -> None:
+def test_noise_free_full_model_methods_meet_their_accuracy(tmp_path: Path, links: int) -> None:
+    """Acceptance: paper-full within 2%, link-side within 0.5%, the joint default 0.1%."""
     config = arm_config(links, noisy=False)
     result = identify([measured(simulated(links, False))], config.model.rotor_inertia,
                       IdentifySettings(), dynamics=_dynamics(tmp_path, links))  # fmt: skip
-    for estimate, truth in zip(result.estimates[Method.LINK], config.model.stiffness, strict=True):
-        assert estimate.stiffness is not None
-        assert abs(estimate.stiffness - truth) / truth < 5e-3
-        assert abs(estimate.stiffness - truth) / truth < 1e-4  # what it achieves
+    assert result.method is Method.JOINT
+    # (method, acceptance, what it achieves here)
+    for method, accepted, achieved in (
+        (Method.PAPER_FULL, 2e-2, 5e-3),
+        (Method.LINK, 5e-3, 1e-4),
+        (Method.JOINT, 1e-3, 2e-5),
+    ):
+        for estimate, truth in zip(result.estimates[method], config.model.stiffness, strict=True):
+            assert estimate.stiffness is not None
+            assert abs(estimate.stiffness - truth) / truth < accepted
+            assert abs(estimate.stiffness - truth) / truth < achieved, method
 
 
 def test_link_side_ignores_the_torque_signal(tmp_path: Path) -> None:

@@ -96,6 +96,13 @@ def test_clock_offset_between_the_topics_is_estimated(tmp_path) -> None:  # type
         assert estimate.link_clock_offset_s is not None
         assert estimate.link_clock_offset_std_s is not None
         assert abs(estimate.link_clock_offset_s - 0.0015) < 3 * estimate.link_clock_offset_std_s
+    # The link side re-samples the motor angle by its own estimate of the offset.
+    pairs = zip(report.result.estimates[Method.LINK], config.model.stiffness, strict=True)
+    for estimate, truth in pairs:
+        assert estimate.stiffness is not None
+        assert abs(estimate.stiffness - truth) < 1e-3 * truth
+        assert estimate.link_clock_offset_s is not None
+        assert abs(estimate.link_clock_offset_s - 0.0015) < 1e-5
 
 
 def test_no_clock_offset_is_found_where_there_is_none() -> None:

@@ -115,7 +115,7 @@ def test_properties_summary_blueprint_and_id(
     row = {name: props.column(name).to_pylist()[0] for name in props.schema.names}
     assert row["robot"] == ["planar2"]
     assert row["hgobs_version"] == [__version__]
-    assert row["method"] == ["regression"]
+    assert row["method"] == ["joint"]
     assert row["joint"] == list(JOINTS)
     (summary,) = chunks["/summary"]
     text = summary.column("TextDocument:text").to_pylist()[0][0]

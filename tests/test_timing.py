@@ -139,9 +139,8 @@ def _identify_topics(tmp_path: Path, name: str, topics: list[TopicSamples], hold
 
 
 def _sampled(timing: LogTiming) -> list[TopicSamples]:
-    cpr = (NOISY_SENSORS.link_encoder_cpr, NOISY_SENSORS.motor_encoder_cpr)
-    return sampled_topics(simulated(2, True), 0, joint_names(2), TopicContract(), timing, cpr,
-                          NOISY_SENSORS.torque_noise_fraction, seed=11)  # fmt: skip
+    return sampled_topics(simulated(2, True), 0, joint_names(2), TopicContract(), timing,
+                          NOISY_SENSORS, seed=11)  # fmt: skip
 
 
 def _assert_same_within_sigma(report, reference) -> None:  # type: ignore[no-untyped-def]

@@ -31,9 +31,16 @@ app = typer.Typer(
 
 
 class MethodChoice(str, Enum):
+    joint = "joint"
     regression = "regression"
     paper = "paper"
     link_side = "link-side"
+    paper_full = "paper-full"
+
+
+class SpringChoice(str, Enum):
+    linear = "linear"
+    cubic = "cubic"
 
 
 class PassesChoice(str, Enum):
@@ -116,8 +123,14 @@ def identify(
     csv: Annotated[Path | None, typer.Option(help="Write one CSV row per joint here.")] = None,
     method: Annotated[
         MethodChoice,
-        typer.Option(help="Headline method (all that the robot file allows are reported)."),
-    ] = MethodChoice.regression,
+        typer.Option(
+            help="Headline method (all that the robot file allows are reported); joint:"
+            " motor and link side together (with a URDF; else the motor-side regression)."
+        ),
+    ] = MethodChoice.joint,
+    spring: Annotated[
+        SpringChoice, typer.Option(help="Spring law: linear, or cubic τ = k1 q_e + k3 q_e³.")
+    ] = SpringChoice.linear,
     epsilon: Annotated[
         float | None,
         typer.Option(help="Observer high gain ε [s]; default: robot file, else chosen from data."),
@@ -152,7 +165,7 @@ def identify(
     from rich.console import Console
 
     from hgcli.export import write_csv, write_json
-    from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings
+    from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, Spring
     from hgcli.logs.contract import TimeSource
     from hgcli.observer.chain import Hold, Passes
     from hgcli.robot import load_robot
@@ -175,6 +188,7 @@ def identify(
         )
         settings = IdentifySettings(
             method=Method(method.value),
+            spring=Spring(spring.value),
             observer=ObserverSettings(
                 epsilon_s=epsilon if epsilon is not None else spec.epsilon_s,
                 passes=Passes(passes.value),
@@ -311,6 +325,16 @@ def simulate(
     clock_offset: Annotated[
         float, typer.Option(help="The link topic's clock runs this much ahead [s].")
     ] = 0.0,
+    torque_scale: Annotated[
+        float, typer.Option(help="Logged / acting torque (a torque-constant error).")
+    ] = 1.0,
+    torque_offset: Annotated[
+        float, typer.Option(help="Added to the logged torque (a sensor offset) [N·m].")
+    ] = 0.0,
+    cubic_stiffness: Annotated[
+        str | None,
+        typer.Option(help="k3 of a stiffening spring τ = E q_e + k3 q_e³ [N·m/rad³], per joint."),
+    ] = None,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from dataclasses import replace
@@ -334,11 +358,15 @@ def simulate(
             links=links, duration_s=duration, rate_hz=rate, stiffness=stiffness,
             rotor_inertia=rotor_inertia, link_mass=link_mass, link_length=link_length,
             viscous=viscous, coulomb=coulomb, link_cpr=link_cpr, motor_cpr=motor_cpr,
-            torque_noise=torque_noise, amplitude=amplitude,
+            torque_noise=torque_noise, amplitude=amplitude, cubic_stiffness=cubic_stiffness,
         )  # fmt: skip
+        if not torque_scale > 0:
+            raise UsageError(None, f"--torque-scale must be positive, not {torque_scale}")
         if torque_delay < 0:
             raise UsageError(None, f"--torque-delay must not be negative, not {torque_delay}")
-        config = replace(config, torque_delay_s=torque_delay)
+        sensors = replace(config.sensors, torque_scale=torque_scale,
+                          torque_offset_nm=torque_offset)  # fmt: skip
+        config = replace(config, torque_delay_s=torque_delay, sensors=sensors)
         files = write_simulation(
             out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
             LogFormat(log_format.value), timing, clock_offset,

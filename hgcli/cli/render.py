@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from rich.console import Console
 from rich.table import Table
 
+from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import Method
 from hgcli.logs.align import TopicTiming
 from hgcli.logs.inventory import Inventory
@@ -19,6 +22,30 @@ def _delay(value: float | None, std: float | None) -> str:
     if value is None or std is None:
         return "—"
     return f"{round(value * 1e3, 2) + 0.0:.2f} ± {std * 1e3:.2f}"
+
+
+def _pm(value: float | None, std: float | None, fmt: str) -> str:
+    if value is None:
+        return "—"
+    return format(value, fmt) if std is None else f"{value:{fmt}} ± {std:.2g}"
+
+
+Cell = tuple[str, Callable[[JointEstimate], str], bool]  # header, value, shown
+
+
+def _other(estimates: tuple[JointEstimate, ...]) -> Callable[[JointEstimate], str]:
+    """Another method's E for the same joint."""
+    by_name = {e.name: e.stiffness for e in estimates}
+    return lambda e: _num(by_name[e.name], ".5g")
+
+
+SHORT = {
+    Method.JOINT: "joint E",
+    Method.REGRESSION: "regr. E",
+    Method.PAPER: "paper E",
+    Method.LINK: "link E",
+    Method.PAPER_FULL: "paper-full E",
+}
 
 
 def _inertia(value: float | None, std: float | None) -> str:
@@ -42,42 +69,42 @@ def print_report(report: Report, console: Console) -> None:
         f"observer: ε = {obs.epsilon_s * 1e3:.3g} ms ({auto}), poles at "
         f"{-1.0 / obs.epsilon_s:.4g} 1/s, {obs.passes}, torque hold {obs.torque_hold}"
     )
-    others = [m for m in (Method.REGRESSION, Method.PAPER, Method.LINK)
-              if m in result.estimates and m is not result.method]  # fmt: skip
-    table = Table(title=f"joint stiffness — method: {result.method.value}")
-    table.add_column("joint")
-    estimated_j = any(e.rotor_inertia_std is not None for e in result.joints)
-    delays = any(e.torque_delay_s is not None for e in result.joints)
-    columns = ["E N·m/rad", "±1σ", "b N·m·s/rad", "f N·m", "R²"]
-    if delays:
-        columns += ["delay ms", "link clock ms"]
-    if estimated_j:
-        columns.append("J kg·m²")
-    for column in columns:
-        table.add_column(column, justify="right")
-    short = {Method.REGRESSION: "regr. E", Method.PAPER: "paper E", Method.LINK: "link E"}
-    for method in others:
-        table.add_column(short[method], justify="right")
-    for i, e in enumerate(result.joints):
-        table.add_row(
-            e.name,
-            _num(e.stiffness, ".7g"),
-            _num(e.stiffness_std, ".2g"),
-            _num(e.viscous_friction, ".3g"),
-            _num(e.coulomb_friction, ".3g"),
-            _num(e.r_squared, ".5f"),
-            *(
-                [
-                    _delay(e.torque_delay_s, e.torque_delay_std_s),
-                    _delay(e.link_clock_offset_s, e.link_clock_offset_std_s),
-                ]
-                if delays
-                else []
-            ),
-            *([_inertia(e.rotor_inertia, e.rotor_inertia_std)] if estimated_j else []),
-            *[_num(result.estimates[m][i].stiffness, ".5g") for m in others],
-        )
-    console.print(table)
+    others = [m for m in Method if m in result.estimates and m is not result.method]
+    joints = result.joints
+    stiffness: list[Cell] = [
+        ("E N·m/rad", lambda e: _num(e.stiffness, ".7g"), True),
+        ("±1σ", lambda e: _num(e.stiffness_std, ".2g"), True),
+        ("k3 N·m/rad³", lambda e: _pm(e.cubic_stiffness, e.cubic_stiffness_std, ".4g"),
+         any(e.cubic_stiffness is not None for e in joints)),
+        *((SHORT[m], _other(result.estimates[m]), True) for m in others),
+    ]  # fmt: skip
+    nuisances: list[Cell] = [
+        ("b N·m·s/rad", lambda e: _num(e.viscous_friction, ".3g"), True),
+        ("f N·m", lambda e: _num(e.coulomb_friction, ".3g"), True),
+        ("J kg·m²", lambda e: _inertia(e.rotor_inertia, e.rotor_inertia_std),
+         any(e.rotor_inertia_std is not None for e in joints)),
+        ("delay ms", lambda e: _delay(e.torque_delay_s, e.torque_delay_std_s),
+         any(e.torque_delay_s is not None for e in joints)),
+        ("link clock ms", lambda e: _delay(e.link_clock_offset_s, e.link_clock_offset_std_s),
+         any(e.link_clock_offset_s is not None for e in joints)),
+        ("torque scale", lambda e: _pm(e.torque_scale, e.torque_scale_std, ".4f"),
+         any(e.torque_scale is not None for e in joints)),
+        ("torque offset N·m", lambda e: _pm(e.torque_offset_nm, e.torque_offset_std_nm, ".3f"),
+         any(e.torque_offset_nm is not None for e in joints)),
+        ("R²", lambda e: _num(e.r_squared, ".5f"), True),
+    ]  # fmt: skip
+    for title, cells in (
+        (f"joint stiffness — method: {result.method.value}", stiffness),
+        (f"friction, inertia and log nuisances — method: {result.method.value}", nuisances),
+    ):
+        table = Table(title=title)
+        shown = [(header, cell) for header, cell, show in cells if show]
+        table.add_column("joint")
+        for header, _ in shown:
+            table.add_column(header, justify="right")
+        for e in joints:
+            table.add_row(e.name, *(cell(e) for _, cell in shown))
+        console.print(table)
     console.print("σ: autocorrelation-consistent 1σ; 95% intervals in the JSON/CSV output")
 
 

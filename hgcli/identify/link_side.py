@@ -24,11 +24,13 @@ may leave.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from hgcli.identify.covariance import fit
+from hgcli.identify.regression import OFFSET_SIGNIFICANCE
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.model.dynamics import LinkDynamics
@@ -46,26 +48,77 @@ def stride(chain: Chain) -> int:
     return max(1, int(chain.epsilon_s / (2.0 * chain.step_s)))
 
 
-def terms(
+def torque_terms(
     segments: Sequence[JointSignals],
     dynamics: LinkDynamics,
     chain: Chain,
     trim: int,
     every: int,
     gravity: Sequence[FloatArray],
-) -> tuple[FloatArray, FloatArray]:
-    """(G τ_link [N·m], G q_e [rad]) on every ``every``-th row, trimmed, segments stacked.
+) -> FloatArray:
+    """G[M q̈ + c + g] [N·m] on every ``every``-th row, trimmed, segments stacked.
 
     ``gravity``: g(q) of each segment's measured link angles, (T, N).
     """
     bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
-    torques, deflections = [], []
+    parts = []
     for segment, g in zip(segments, gravity, strict=True):
         keep = slice(trim, segment.samples - trim, every)
         q, dq, ddq = (x[keep] for x in bank(segment.link_rad))
-        torques.append(dynamics.inertial_torque(q, dq, ddq) + bank(g)[0][keep])
-        deflections.append(bank(segment.deflection_rad)[0][keep])
-    return np.concatenate(torques), np.concatenate(deflections)
+        parts.append(dynamics.inertial_torque(q, dq, ddq) + bank(g)[0][keep])
+    return np.concatenate(parts)
+
+
+@dataclass(frozen=True)
+class DeflectionTerms:
+    """Filtered deflection terms of the link-side relation, (rows, N) each."""
+
+    deflection: FloatArray  # G q_e [rad]
+    motor_velocity: FloatArray  # sG θ [rad/s]: the clock offset's regressor
+    deflection_cubed: FloatArray  # G q_e³ [rad³]
+
+    def columns(self, i: int, clock: bool, cubic: bool) -> FloatArray:
+        """Regressors of joint ``i``: −G q_e [, −G q_e³] [, −sG θ]."""
+        named = [-self.deflection[:, i]]
+        if cubic:
+            named.append(-self.deflection_cubed[:, i])
+        if clock:
+            named.append(-self.motor_velocity[:, i])
+        return np.column_stack(named)
+
+
+def deflection_terms(
+    segments: Sequence[JointSignals],
+    chain: Chain,
+    trim: int,
+    every: int,
+    clock_offset_s: FloatArray,
+) -> DeflectionTerms:
+    """The deflection terms, each joint's motor angle taken ``clock_offset_s`` earlier.
+
+    At grid time t the link topic shows q(t − δ); the deflection that goes with it is
+    q(t − δ) − θ(t − δ), so θ is interpolated (cubic spline) at t − δ per joint.
+    """
+    bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
+    parts = []
+    for segment in segments:
+        keep = slice(trim, segment.samples - trim, every)
+        motor = segment.motor_rad
+        if np.any(clock_offset_s):
+            t = (segment.stamps_ns - segment.stamps_ns[0]) * 1e-9
+            spline = CubicSpline(t, motor, axis=0)
+            motor = np.column_stack([spline(t - d)[:, i] for i, d in enumerate(clock_offset_s)])
+        q_e = segment.link_rad - motor
+        parts.append(
+            DeflectionTerms(
+                deflection=bank(q_e)[0][keep],
+                motor_velocity=bank(motor)[1][keep],
+                deflection_cubed=bank(q_e**3)[0][keep],
+            )
+        )
+    return DeflectionTerms(
+        *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(DeflectionTerms))
+    )
 
 
 def regress(
@@ -76,24 +129,46 @@ def regress(
     rotor_inertia: Sequence[float | None],
     deflection_noise: FloatArray,
     limits: ExcitationLimits,
+    cubic: bool = False,
 ) -> tuple[JointEstimate, ...]:
-    """Per joint E from G τ_link,i = −E_i G q_e,i, extrapolated to ε → 0."""
+    """Per joint E from G τ_link,i = −E_i G q_e,i, extrapolated to ε → 0.
+
+    A clock offset δ of the link topic makes the measured deflection q_e − δ θ̇ (to
+    first order, at the link signals' own instants), so the relation gains the column
+    −sG θ with coefficient c = Eδ. As on the motor side it is kept only when 3σ from
+    zero; then the motor angle is re-sampled δ earlier (:func:`deflection_terms`) and
+    the fit repeated, the column taking the rest (a first-order δ alone left E biased
+    by 2e-4 at 1.5 ms). With ``cubic`` the spring is k1 q_e + k3 q_e³ (E = k1).
+    """
     coarse = replace(chain, epsilon_s=2 * chain.epsilon_s)
     trim = 2 * trim  # the samples the 2ε chain has settled on, for both fits
     usable = [s for s in segments if s.samples > 2 * trim]
     every = stride(chain)
-    gravity = [dynamics.gravity_torque(s.link_rad) for s in usable]
-    torque, deflection = terms(usable, dynamics, chain, trim, every, gravity)
-    torque_2, deflection_2 = terms(usable, dynamics, coarse, trim, every, gravity)
     step = every * chain.step_s
+    gravity = [dynamics.gravity_torque(s.link_rad) for s in usable]
+    torque = torque_terms(usable, dynamics, chain, trim, every, gravity)
+    torque_2 = torque_terms(usable, dynamics, coarse, trim, every, gravity)
+    n = dynamics.dof
+    shift = np.zeros(n)
+    fine = deflection_terms(usable, chain, trim, every, shift)
+    trial = [fit(fine.columns(i, True, cubic), torque[:, i], step) for i in range(n)]
+    clock = [abs(f.coef[-1]) >= OFFSET_SIGNIFICANCE * f.std[-1] for f in trial]
+    for i, f in enumerate(trial):
+        if clock[i]:
+            shift[i] = f.coef[-1] / f.coef[0]
+    if np.any(shift):
+        fine = deflection_terms(usable, chain, trim, every, shift)
+    coarse_terms = deflection_terms(usable, coarse, trim, every, shift)
     estimates = []
     for i, name in enumerate(dynamics.joints):
-        fitted = fit(-deflection[:, i : i + 1], torque[:, i], step)
-        fitted_2 = fit(-deflection_2[:, i : i + 1], torque_2[:, i], step)
-        excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
-        fine, rough = float(fitted.coef[0]), float(fitted_2.coef[0])
-        correction = (fine - rough) / 3.0
-        e_hat = fine + correction
+        fitted = fit(fine.columns(i, clock[i], cubic), torque[:, i], step)
+        fitted_2 = fit(coarse_terms.columns(i, clock[i], cubic), torque_2[:, i], step)
+        excitation = Excitation.of(
+            fine.deflection[:, i], float(deflection_noise[i]), fitted.condition
+        )
+        e_fine, e_rough = float(fitted.coef[0]), float(fitted_2.coef[0])
+        correction = (e_fine - e_rough) / 3.0
+        e_hat = e_fine + correction
         std = float(np.hypot(fitted.std[0], correction))
         reason = None
         if excitation.snr < limits.min_deflection_snr:
@@ -109,10 +184,25 @@ def regress(
         residual_rms = float(np.sqrt(np.mean(fitted.residual**2)))
         centred = torque[:, i] - torque[:, i].mean()
         r2 = 1.0 - float(fitted.residual @ fitted.residual) / max(float(centred @ centred), 1e-300)
-        estimates.append(
-            JointEstimate.stiffness_only(
-                name, Method.LINK, e_hat, std, half, rotor_inertia[i], residual_rms, r2,
-                excitation, float(np.sqrt(fitted.cov_textbook[0, 0])),
-            )
+        estimate = JointEstimate.stiffness_only(
+            name, Method.LINK, e_hat, std, half, rotor_inertia[i], residual_rms, r2,
+            excitation, float(np.sqrt(fitted.cov_textbook[0, 0])), fitted.dof,
         )  # fmt: skip
+        carrier = fitted if clock[i] else trial[i]  # the fit with the clock column
+        c, c_std = float(carrier.coef[-1]), float(carrier.std[-1])
+        offset = shift[i] + c / e_hat
+        offset_std = float(np.hypot(c_std / e_hat, c * std / e_hat**2))
+        k3: tuple[float | None, float | None] = (None, None)
+        if cubic:  # extrapolated to ε → 0 as E is
+            k3_fix = float(fitted.coef[1] - fitted_2.coef[1]) / 3.0
+            k3 = (float(fitted.coef[1]) + k3_fix, float(np.hypot(fitted.std[1], k3_fix)))
+        estimates.append(
+            replace(
+                estimate,
+                link_clock_offset_s=offset,
+                link_clock_offset_std_s=offset_std,
+                cubic_stiffness=k3[0],
+                cubic_stiffness_std=k3[1],
+            )
+        )
     return tuple(estimates)

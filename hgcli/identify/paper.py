@@ -7,7 +7,13 @@ applies the same construction to (2a), which needs only J and u:
     Ê(t) = D⁻¹(q̂_e) (J q̂̈_r - u),
 
 with ``q̂̈_r`` the top state of a third-order chain on the motor angle q_r and
-``q̂_e`` the first state of a third-order chain on the deflection (25c). Ê(t) is
+``q̂_e`` the first state of a third-order chain on the deflection (25c). The full
+variant (``paper-full``, needs a URDF) is the paper's own inverse of (22), with the
+reduced-model blocks of the math note §1:
+
+    Ê(t) = D⁻¹(ξ̂21) H22⁻¹(ξ̂11) (φ2(ξ̂11, ξ̂12) + H21(ξ̂11) u − ξ̂23).
+
+Ê(t) is
 singular where a deflection crosses zero, so it is aggregated robustly: the
 median over the samples whose ``|q̂_e|`` is at least a share of its 95th
 percentile. Its σ comes from the spread of medians over contiguous blocks.
@@ -30,10 +36,19 @@ from scipy import stats
 
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Passes, Realization
+from hgcli.observer.gains import ChainGains
 from hgcli.signals import FloatArray, JointSignals
 
 BLOCKS = 20
+
+
+def _acting_torque(torque: FloatArray, chain: Chain, torque_hold: Hold) -> FloatArray:
+    """u matched to the zero-phase observer's instants (module docstring)."""
+    if torque_hold is Hold.ZOH and chain.passes is Passes.FORWARD_BACKWARD:
+        return np.concatenate([torque[:1], 0.5 * (torque[1:] + torque[:-1])])
+    return torque
 
 
 def pointwise_stiffness(
@@ -56,9 +71,7 @@ def pointwise_stiffness(
         deflection = np.asarray(link_estimates[0] - motor[0])
     else:
         deflection = observer(signals.deflection_rad)[0]
-    torque = signals.torque_nm
-    if torque_hold is Hold.ZOH and chain.passes is Passes.FORWARD_BACKWARD:
-        torque = np.concatenate([torque[:1], 0.5 * (torque[1:] + torque[:-1])])
+    torque = _acting_torque(signals.torque_nm, chain, torque_hold)
     with np.errstate(divide="ignore", invalid="ignore"):
         stiffness = (rotor_inertia * acceleration - torque) / deflection
     return np.asarray(stiffness), deflection
@@ -73,14 +86,30 @@ def aggregate(
     deflection_noise: FloatArray,
     limits: ExcitationLimits,
 ) -> tuple[JointEstimate, ...]:
-    """Robust aggregate of Ê(t) per joint; joints without J get no estimate."""
+    """Robust aggregate of the motor-side Ê(t) per joint; joints without J get no estimate."""
     inertia = np.array([np.nan if j is None else j for j in rotor_inertia])
     parts = [pointwise_stiffness(s, inertia, chain, torque_hold) for s in segments]
     keeps = [slice(trim, s.samples - trim) for s in segments]
     pointwise = np.concatenate([p[0][k] for p, k in zip(parts, keeps, strict=True)])
     deflection = np.concatenate([p[1][k] for p, k in zip(parts, keeps, strict=True)])
+    return _aggregate(
+        Method.PAPER, segments[0].names, pointwise, deflection, rotor_inertia,
+        deflection_noise, limits,
+    )  # fmt: skip
+
+
+def _aggregate(
+    method: Method,
+    names: Sequence[str],
+    pointwise: FloatArray,
+    deflection: FloatArray,
+    rotor_inertia: Sequence[float | None],
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+) -> tuple[JointEstimate, ...]:
+    """Per joint, the median of Ê(t) over the samples with an informative |q̂_e|."""
     estimates = []
-    for i, name in enumerate(segments[0].names):
+    for i, name in enumerate(names):
         e_t, q_e = pointwise[:, i], deflection[:, i]
         threshold = limits.paper_informative_fraction * float(np.percentile(np.abs(q_e), 95))
         informative = (np.abs(q_e) >= threshold) & np.isfinite(e_t)
@@ -89,7 +118,10 @@ def aggregate(
         )
         reason = None
         if rotor_inertia[i] is None:
-            reason = "the paper method needs the rotor inertia J (rotor_inertia in the robot file)"
+            reason = (
+                f"the {method.value} method needs the rotor inertia J"
+                " (rotor_inertia in the robot file)"
+            )
         elif excitation.snr < limits.min_deflection_snr:
             reason = (
                 f"too little excitation: deflection varies only {excitation.snr:.1f}x"
@@ -98,22 +130,95 @@ def aggregate(
         elif informative.sum() < limits.paper_min_samples:
             reason = f"only {int(informative.sum())} samples with a usable deflection"
         if reason is not None:
-            refusal = JointEstimate.refused(
-                name, Method.PAPER, excitation, reason, rotor_inertia[i]
+            estimates.append(
+                JointEstimate.refused(name, method, excitation, reason, rotor_inertia[i])
             )
-            estimates.append(refusal)
             continue
         stiffness, std = _robust_median(e_t[informative])
         half = float(stats.t.ppf(0.975, BLOCKS - 1)) * std
-        # The relation's residual J q̂̈_r - u - Ê q̂_e [N·m] over the used samples.
+        # The relation's residual (Ê(t) − Ê) q̂_e [N·m] over the used samples.
         misfit = (e_t[informative] - stiffness) * q_e[informative]
         estimates.append(
             JointEstimate.stiffness_only(
-                name, Method.PAPER, stiffness, std, half, rotor_inertia[i],
-                float(np.sqrt(np.mean(misfit**2))), float("nan"), excitation,
+                name, method, stiffness, std, half, rotor_inertia[i],
+                float(np.sqrt(np.mean(misfit**2))), float("nan"), excitation, dof=BLOCKS - 1,
             )
         )  # fmt: skip
     return tuple(estimates)
+
+
+MAX_FULL_ROWS = 50_000  # rows of the full-model inverse evaluated per log (see below)
+
+
+def full_pointwise_stiffness(
+    signals: JointSignals,
+    rotor_inertia: FloatArray,
+    dynamics: LinkDynamics,
+    chain: Chain,
+    velocity_gains: ChainGains,
+    torque_hold: Hold,
+    rows: slice,
+) -> tuple[FloatArray, FloatArray]:
+    """``(Ê(t) [N·m/rad], q̂_e(t) [rad])`` of the paper's §4 inverse, on ``rows``.
+
+        Ê = D⁻¹(ξ̂21) H22⁻¹(ξ̂11) (φ2(ξ̂11, ξ̂12) + H21(ξ̂11) u − ξ̂23)
+
+    with the reduced-model blocks (math note §1): φ2 = −M⁻¹(c + g), H21 = −J⁻¹,
+    H22 = M⁻¹ + J⁻¹; ξ̂11, ξ̂12 from the second-order chain on q_l (25a-b) and
+    ξ̂21..ξ̂23 from the third-order chain on q_e (25c-e).
+    """
+    observer = replace(chain, hold=Hold.FOH, realization=Realization.OBSERVER)
+    link = replace(observer, gains=velocity_gains)(signals.link_rad)
+    xi2 = observer(signals.deflection_rad)
+    q, dq = link[0][rows], link[1][rows]
+    q_e, ddq_e = xi2[0][rows], xi2[2][rows]
+    torque = _acting_torque(signals.torque_nm, chain, torque_hold)[rows]
+    bias = dynamics.inverse_dynamics(q, dq, np.zeros_like(q))  # c + g [N·m]
+    mass = dynamics.mass_matrix(q)
+    inverse_mass = np.linalg.inv(mass)
+    inverse_j = 1.0 / rotor_inertia
+    # w = φ2 + H21 u − ξ̂23
+    w = -np.einsum("tij,tj->ti", inverse_mass, bias) - inverse_j * torque - ddq_e
+    h22 = inverse_mass + inverse_j[:, None] * np.eye(len(rotor_inertia))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        stiffness = np.linalg.solve(h22, w[..., None])[..., 0] / q_e
+    return np.asarray(stiffness), np.asarray(q_e)
+
+
+def aggregate_full(
+    segments: Sequence[JointSignals],
+    rotor_inertia: Sequence[float | None],
+    dynamics: LinkDynamics,
+    chain: Chain,
+    velocity_gains: ChainGains,
+    torque_hold: Hold,
+    trim: int,
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+) -> tuple[JointEstimate, ...]:
+    """Robust aggregate of the full-model Ê(t) (``paper-full``); needs every joint's J.
+
+    M(q) and c + g are pinocchio calls per row (about 30 µs together), so on long
+    logs the inverse is evaluated on at most MAX_FULL_ROWS evenly spaced rows: the
+    median over 50 000 correlated samples is as good as over all of them.
+    """
+    names = segments[0].names
+    if any(j is None for j in rotor_inertia):
+        nan = np.full((1, len(names)), np.nan)
+        return _aggregate(Method.PAPER_FULL, names, nan, nan, rotor_inertia,
+                          deflection_noise, limits)  # fmt: skip
+    inertia = np.array(rotor_inertia, dtype=float)
+    total = sum(s.samples - 2 * trim for s in segments)
+    every = max(1, -(-total // MAX_FULL_ROWS))
+    parts = [
+        full_pointwise_stiffness(s, inertia, dynamics, chain, velocity_gains, torque_hold,
+                                 slice(trim, s.samples - trim, every))
+        for s in segments
+    ]  # fmt: skip
+    pointwise = np.concatenate([p[0] for p in parts])
+    deflection = np.concatenate([p[1] for p in parts])
+    return _aggregate(Method.PAPER_FULL, names, pointwise, deflection, rotor_inertia,
+                      deflection_noise, limits)  # fmt: skip
 
 
 def _robust_median(values: FloatArray) -> tuple[float, float]:

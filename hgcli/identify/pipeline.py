@@ -8,9 +8,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from hgcli.errors import BadSamplesError, IdentificationError
-from hgcli.identify import link_side, paper, regression
-from hgcli.identify.result import Identification, ObserverReport
-from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.identify import joint, link_side, paper, regression
+from hgcli.identify.result import Identification, JointEstimate, ObserverReport
+from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.epsilon import choose_epsilon
@@ -96,22 +96,33 @@ def identify(
         [regression.filtered_terms(s, chain, hold, trim) for s in usable]
     )
     names = segments[0].names
+    cubic = settings.spring is Spring.CUBIC
+    limits = settings.limits
+
+    def motor_side(options: regression.FitOptions) -> tuple[JointEstimate, ...]:
+        return regression.regress(terms, names, rotor_inertia, noise, limits, step, options)
+
     estimates = {
-        Method.REGRESSION: regression.regress(
-            terms, names, rotor_inertia, noise, settings.limits, step
-        ),
-        Method.PAPER: paper.aggregate(
-            usable, rotor_inertia, chain, hold, trim, noise, settings.limits
-        ),
+        Method.REGRESSION: motor_side(regression.FitOptions(cubic=cubic)),
+        Method.PAPER: paper.aggregate(usable, rotor_inertia, chain, hold, trim, noise, limits),
     }
     if dynamics is not None:
         estimates[Method.LINK] = link_side.regress(
-            usable, dynamics, chain, trim, rotor_inertia, noise, settings.limits
+            usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic
         )
-    if settings.method not in estimates:
-        raise IdentificationError(
-            None, f"method {settings.method.value} needs a URDF in the robot file"
+        estimates[Method.JOINT] = joint.combine(
+            motor_side(regression.FitOptions(cubic=cubic, torque_offset=True)),
+            motor_side(regression.FitOptions(cubic, True, True, check_linearity=False)),
+            estimates[Method.LINK],
         )
+        estimates[Method.PAPER_FULL] = paper.aggregate_full(
+            usable, rotor_inertia, dynamics, chain, obs.velocity_gains, hold, trim, noise, limits
+        )
+    method = settings.method
+    if method is Method.JOINT and dynamics is None:
+        method = Method.REGRESSION  # the motor side is all the robot file supports
+    if method not in estimates:
+        raise IdentificationError(None, f"method {method.value} needs a URDF in the robot file")
     report = ObserverReport(
         epsilon_s=float(epsilon),
         epsilon_auto=auto,
@@ -125,4 +136,4 @@ def identify(
         segments_used=len(usable),
         resampled=resampled,
     )
-    return Identification(settings.method, report, estimates)
+    return Identification(method, report, estimates)

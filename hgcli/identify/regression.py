@@ -44,6 +44,7 @@ class MotorSideTerms:
     deflection: FloatArray  # G q_e [rad]
     torque_rate: FloatArray  # sG u [N·m/s]: the delay's regressor
     deflection_rate: FloatArray  # sG q_e [rad/s]: the clock offset's regressor
+    deflection_cubed: FloatArray  # G q_e³ [rad³]: the cubic spring's regressor
 
     @staticmethod
     def concatenate(parts: Sequence[MotorSideTerms]) -> MotorSideTerms:
@@ -72,6 +73,7 @@ def filtered_terms(
         deflection=deflection[0][keep],
         torque_rate=torque[1][keep],
         deflection_rate=deflection[1][keep],
+        deflection_cubed=bank(signals.deflection_rad**3)[0][keep],
     )
 
 
@@ -101,34 +103,42 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
         deflection=signals.deflection_rad[keep],
         torque_rate=observer(signals.torque_nm)[1][keep],
         deflection_rate=observer(signals.deflection_rad)[1][keep],
+        deflection_cubed=signals.deflection_rad[keep] ** 3,
     )
 
 
-def _refusal(
-    excitation: Excitation, fitted: Fit | None, limits: ExcitationLimits, estimate: float
-) -> str | None:
-    """Why this joint gets no number, or None."""
-    if excitation.snr < limits.min_deflection_snr:
-        return (
-            f"too little excitation: deflection varies by {excitation.deflection_std_rad:.2e} rad,"
-            f" only {excitation.snr:.1f}x its noise floor (need {limits.min_deflection_snr:g}x)"
-        )
-    if (
-        fitted is None
-        or not np.isfinite(fitted.condition)
-        or fitted.condition > limits.max_condition
-    ):
-        cond = float("inf") if fitted is None else fitted.condition
-        return (
-            f"regression is singular (condition number {cond:.2e}): excitation is not varied enough"
-        )
-    std = float(fitted.std[0])
-    if not estimate > limits.min_significance * std:
-        return (
-            f"stiffness {estimate:.4g} ± {std:.2g} N·m/rad is not significantly positive:"
-            " too little excitation"
-        )
-    return None
+@dataclass(frozen=True)
+class FitOptions:
+    """Which optional unknowns the motor-side fit carries."""
+
+    cubic: bool = False  # k3 of τ = k1 q_e + k3 q_e³ (``--spring cubic``)
+    torque_offset: bool = False  # o of u_logged = u + o [N·m] (with a URDF)
+    free_inertia: bool = False  # J fitted even when the robot file gives it (scale check)
+    check_linearity: bool = True  # a linear fit warns when a cubic term is significant
+
+
+@dataclass(frozen=True)
+class JointFit:
+    """One joint's fit: the least squares, the refined delay [s], target and columns."""
+
+    fit: Fit
+    delay_s: float
+    target: FloatArray
+    columns: dict[str, int]  # unknown -> column of fit.coef
+
+    def coef(self, name: str) -> float | None:
+        index = self.columns.get(name)
+        return None if index is None else float(self.fit.coef[index])
+
+    def std(self, name: str) -> float | None:
+        index = self.columns.get(name)
+        return None if index is None else float(self.fit.std[index])
+
+
+OFFSET_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
+DELAY_PASSES = 2
+NONLINEARITY_SIGNIFICANCE = 5.0  # |k3| / σ above which a linear fit warns
+NONLINEARITY_MIN_STIFFENING = 0.02  # ... and the spring stiffens by this much at the largest q_e
 
 
 def regress(
@@ -138,8 +148,9 @@ def regress(
     deflection_noise: FloatArray,
     limits: ExcitationLimits,
     step_s: float,
+    options: FitOptions = FitOptions(),
 ) -> tuple[JointEstimate, ...]:
-    """Per joint least squares of the filtered relation; columns (E, b', f[, J], τ_d, c).
+    """Per joint least squares of the filtered relation; columns (E, b', f[, J, k3, o], τ_d, c).
 
     The torque delay τ_d enters linearly to first order, u(t − τ_d) ≈ u − τ_d u̇, so its
     regressor is −sG u; the fit is then repeated with G u shifted by the estimate, which
@@ -153,83 +164,202 @@ def regress(
     applied only when c is 3σ from zero; otherwise the joint is refitted without its
     column (b and δ share the θ̇ direction, so a free δ costs b its precision) and δ is
     reported with its σ as not detected.
+
+    With ``options.cubic`` the spring torque is k1 q_e + k3 q_e³ (column G q_e³; E = k1).
+    Without it, a significant k3 in a trial fit is reported as a warning.
     """
     estimates = []
     for i, name in enumerate(names):
         known_j = rotor_inertia[i]
-        fitted, delay, target = _fit_joint(terms, i, known_j, step_s, with_offset=True)
-        offset_fit = fitted
-        if fitted is not None and not (
-            abs(fitted.coef[OFFSET]) >= OFFSET_SIGNIFICANCE * fitted.std[OFFSET]
+        joint = _fit_joint(terms, i, known_j, step_s, options, clock=True)
+        clock_fit = joint
+        if joint is not None and not (
+            abs(joint.fit.coef[joint.columns["clock"]])
+            >= OFFSET_SIGNIFICANCE * joint.fit.std[joint.columns["clock"]]
         ):
             # No clock offset to speak of: fit without its column, which otherwise costs
             # the viscous friction its precision (b and δ share the θ̇ direction).
-            fitted, delay, target = _fit_joint(terms, i, known_j, step_s, with_offset=False)
-        condition = fitted.condition if fitted is not None else float("inf")
+            joint = _fit_joint(terms, i, known_j, step_s, options, clock=False)
+        condition = joint.fit.condition if joint is not None else float("inf")
         excitation = Excitation.of(terms.deflection[:, i], float(deflection_noise[i]), condition)
-        e_hat = float(fitted.coef[0]) if fitted is not None else float("nan")
-        reason = _refusal(excitation, fitted, limits, e_hat)
-        estimate = _estimate(name, fitted, excitation, target, known_j, reason)
-        if fitted is not None and offset_fit is not None:
-            estimate = _with_timing(estimate, fitted, offset_fit, delay)
+        e_hat = joint.coef("stiffness") if joint is not None else None
+        reason = _refusal(excitation, joint, limits, float("nan") if e_hat is None else e_hat)
+        if joint is None or clock_fit is None:
+            estimates.append(
+                JointEstimate.refused(
+                    name, Method.REGRESSION, excitation, reason or "no finite data", known_j
+                )
+            )
+            continue
+        estimate = _estimate(name, joint, clock_fit, excitation, known_j, reason)
+        if options.check_linearity and not options.cubic and estimate.identified:
+            estimate = _check_linearity(estimate, terms, i, known_j, step_s, options)
         estimates.append(estimate)
     return tuple(estimates)
 
 
 def _fit_joint(
-    terms: MotorSideTerms, i: int, known_j: float | None, step_s: float, with_offset: bool
-) -> tuple[Fit | None, float, FloatArray]:
-    """(fit, torque delay [s], target) of joint ``i``, delay refined over DELAY_PASSES."""
+    terms: MotorSideTerms,
+    i: int,
+    known_j: float | None,
+    step_s: float,
+    options: FitOptions,
+    clock: bool,
+) -> JointFit | None:
+    """Joint ``i``'s fit, the torque delay refined over DELAY_PASSES; None if not finite.
+
+    The relation J s²Gθ + b sGθ + f G sgn = G u + E G q_e (+ k3 G q_e³), with a known J
+    moved to the target ``J s²Gθ − G u`` and the optional unknowns as further columns.
+    """
+    fit_j = known_j is None or options.free_inertia
     delay = 0.0
-    fitted: Fit | None = None
-    target = terms.torque[:, i]
-    delay_column = -1 - int(with_offset)
+    joint: JointFit | None = None
     for _ in range(DELAY_PASSES):
         torque = _shifted(terms.torque[:, i], delay, step_s)
         rate = _shifted(terms.torque_rate[:, i], delay, step_s)
-        target = (known_j or 0.0) * terms.acceleration[:, i] - torque
-        columns = [terms.deflection[:, i], -terms.velocity[:, i], -terms.coulomb_sign[:, i]]
-        if known_j is None:
-            columns.append(-terms.acceleration[:, i])
-        columns.append(-rate)
-        if with_offset:
-            columns.append(terms.deflection_rate[:, i])
-        x = np.column_stack(columns)
-        fitted = fit(x, target, step_s) if np.all(np.isfinite(x)) else None
-        if fitted is None or not np.isfinite(fitted.coef[delay_column]):
+        target = (0.0 if fit_j else known_j or 0.0) * terms.acceleration[:, i] - torque
+        named = [
+            ("stiffness", terms.deflection[:, i]),
+            ("viscous", -terms.velocity[:, i]),
+            ("coulomb", -terms.coulomb_sign[:, i]),
+        ]
+        if fit_j:
+            named.append(("inertia", -terms.acceleration[:, i]))
+        if options.cubic:
+            named.append(("cubic", terms.deflection_cubed[:, i]))
+        if options.torque_offset:
+            named.append(("torque_offset", -np.ones(target.size)))
+        named.append(("delay", -rate))
+        if clock:
+            named.append(("clock", terms.deflection_rate[:, i]))
+        x = np.column_stack([column for _, column in named])
+        if not np.all(np.isfinite(x)):
+            return None
+        columns = {name: k for k, (name, _) in enumerate(named)}
+        joint = JointFit(fit(x, target, step_s), delay, target, columns)
+        step = joint.coef("delay")
+        if step is None or not np.isfinite(step):
             break
-        delay += float(fitted.coef[delay_column])
-    return fitted, delay, target
+        delay += step
+    return joint
 
 
-OFFSET_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
+def _refusal(
+    excitation: Excitation, joint: JointFit | None, limits: ExcitationLimits, estimate: float
+) -> str | None:
+    """Why this joint gets no number, or None."""
+    if excitation.snr < limits.min_deflection_snr:
+        return (
+            f"too little excitation: deflection varies by {excitation.deflection_std_rad:.2e} rad,"
+            f" only {excitation.snr:.1f}x its noise floor (need {limits.min_deflection_snr:g}x)"
+        )
+    if (
+        joint is None
+        or not np.isfinite(joint.fit.condition)
+        or joint.fit.condition > limits.max_condition
+    ):
+        cond = float("inf") if joint is None else joint.fit.condition
+        return (
+            f"regression is singular (condition number {cond:.2e}): excitation is not varied enough"
+        )
+    std = joint.std("stiffness") or float("nan")
+    if not estimate > limits.min_significance * std:
+        return (
+            f"stiffness {estimate:.4g} ± {std:.2g} N·m/rad is not significantly positive:"
+            " too little excitation"
+        )
+    return None
 
 
-DELAY_PASSES = 2
-OFFSET = -1  # column of the clock offset's c = Eδ (last, when fitted)
-
-
-def _with_timing(
-    estimate: JointEstimate, fitted: Fit, offset_fit: Fit, delay: float
+def _estimate(
+    name: str,
+    joint: JointFit,
+    clock_fit: JointFit,
+    excitation: Excitation,
+    known_j: float | None,
+    reason: str | None,
 ) -> JointEstimate:
-    """Delay and clock offset estimates; b corrected for the offset's share when applied."""
-    c, c_std = float(offset_fit.coef[OFFSET]), float(offset_fit.std[OFFSET])
-    e = float(offset_fit.coef[0])
-    offset = c / e if e else float("nan")
-    offset_std = float(np.hypot(c_std / e, offset * offset_fit.std[0] / e)) if e else float("nan")
-    applied = fitted is offset_fit
-    viscous = estimate.viscous_friction
-    if applied and viscous is not None:
-        viscous += c
-    delay_column = -2 if applied else -1
-    return replace(
-        estimate,
-        torque_delay_s=delay,
-        torque_delay_std_s=float(fitted.std[delay_column]),
+    """The estimate from the final fit; the clock offset from the fit that carried it."""
+    fitted = joint.fit
+    residual_rms = float(np.sqrt(np.mean(fitted.residual**2)))
+    centred = joint.target - joint.target.mean()
+    r2 = 1.0 - float(fitted.residual @ fitted.residual) / max(float(centred @ centred), 1e-300)
+    ok = reason is None
+    k = joint.columns["stiffness"]
+    half = float(fitted.half_width(0.95)[k])
+    e_hat, e_std = float(fitted.coef[k]), float(fitted.std[k])
+    c, c_std = clock_fit.coef("clock") or 0.0, clock_fit.std("clock") or 0.0
+    e_clock, e_clock_std = clock_fit.coef("stiffness") or 0.0, clock_fit.std("stiffness") or 0.0
+    offset = c / e_clock if e_clock else float("nan")
+    offset_std = (
+        float(np.hypot(c_std / e_clock, offset * e_clock_std / e_clock))
+        if e_clock
+        else float("nan")
+    )
+    viscous = float(fitted.coef[joint.columns["viscous"]])
+    if "clock" in joint.columns:  # applied: b' = b − Eδ
+        viscous += float(fitted.coef[joint.columns["clock"]])
+    inertia = joint.coef("inertia")
+    return JointEstimate(
+        name=name,
+        method=Method.REGRESSION,
+        stiffness=e_hat if ok else None,
+        stiffness_std=e_std if ok else None,
+        viscous_friction=viscous,
+        viscous_friction_std=joint.std("viscous"),
+        coulomb_friction=joint.coef("coulomb"),
+        coulomb_friction_std=joint.std("coulomb"),
+        rotor_inertia=inertia if inertia is not None else known_j,
+        rotor_inertia_std=joint.std("inertia"),
+        residual_rms_nm=residual_rms,
+        r_squared=r2,
+        excitation=excitation,
+        stiffness_ci95=(e_hat - half, e_hat + half) if ok else None,
+        stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[k, k])) if ok else None,
+        stiffness_dof=fitted.dof if ok else None,
+        torque_delay_s=joint.delay_s,
+        torque_delay_std_s=joint.std("delay"),
         link_clock_offset_s=offset,
         link_clock_offset_std_s=offset_std,
-        viscous_friction=viscous,
+        torque_offset_nm=joint.coef("torque_offset"),
+        torque_offset_std_nm=joint.std("torque_offset"),
+        cubic_stiffness=joint.coef("cubic"),
+        cubic_stiffness_std=joint.std("cubic"),
+        warnings=() if ok else (str(reason),),
     )
+
+
+def stiffening(terms: MotorSideTerms, i: int, k1: float, k3: float) -> float:
+    """How much stiffer (tangent, 3 k3 q_e² / k1) the spring is at the largest deflection."""
+    largest = float(np.percentile(np.abs(terms.deflection[:, i]), 99.5))
+    return 3.0 * k3 * largest**2 / k1
+
+
+def _check_linearity(
+    estimate: JointEstimate,
+    terms: MotorSideTerms,
+    i: int,
+    known_j: float | None,
+    step_s: float,
+    options: FitOptions,
+) -> JointEstimate:
+    """Warn when a trial fit with a cubic term finds the spring clearly nonlinear."""
+    trial = _fit_joint(terms, i, known_j, step_s, replace(options, cubic=True), clock=False)
+    if trial is None:
+        return estimate
+    columns = trial.columns
+    k1, k3 = (float(trial.fit.coef[columns[c]]) for c in ("stiffness", "cubic"))
+    k3_std = float(trial.fit.std[columns["cubic"]])
+    change = stiffening(terms, i, k1, k3) if k1 > 0 else 0.0
+    if abs(k3) < NONLINEARITY_SIGNIFICANCE * k3_std or abs(change) < NONLINEARITY_MIN_STIFFENING:
+        return estimate
+    kind = "stiffer" if change > 0 else "softer"
+    warning = (
+        f"the residual shows a nonlinear spring: a cubic term k3 = {k3:.4g} ± {k3_std:.2g}"
+        f" N·m/rad³ makes it {100 * abs(change):.0f}% {kind} at the largest deflection;"
+        " fit it with --spring cubic"
+    )
+    return replace(estimate, warnings=(*estimate.warnings, warning))
 
 
 def _shifted(values: FloatArray, delay_s: float, step_s: float) -> FloatArray:
@@ -239,47 +369,6 @@ def _shifted(values: FloatArray, delay_s: float, step_s: float) -> FloatArray:
         return values
     t = np.arange(values.size) * step_s
     return np.asarray(np.interp(t - delay_s, t, values))
-
-
-def _estimate(
-    name: str,
-    fitted: Fit | None,
-    excitation: Excitation,
-    target: FloatArray,
-    known_j: float | None,
-    reason: str | None,
-) -> JointEstimate:
-    if fitted is None:
-        return JointEstimate.refused(
-            name, Method.REGRESSION, excitation, reason or "no finite data", known_j
-        )
-    std = fitted.std
-    residual_rms = float(np.sqrt(np.mean(fitted.residual**2)))
-    centred = target - target.mean()
-    r2 = 1.0 - float(fitted.residual @ fitted.residual) / max(float(centred @ centred), 1e-300)
-    ok = reason is None
-    half = float(fitted.half_width(0.95)[0])
-    e_hat = float(fitted.coef[0])
-    j_est = known_j if known_j is not None else float(fitted.coef[3])
-    j_std = None if known_j is not None else float(std[3])
-    return JointEstimate(
-        name=name,
-        method=Method.REGRESSION,
-        stiffness=e_hat if ok else None,
-        stiffness_std=float(std[0]) if ok else None,
-        viscous_friction=float(fitted.coef[1]),
-        viscous_friction_std=float(std[1]),
-        coulomb_friction=float(fitted.coef[2]),
-        coulomb_friction_std=float(std[2]),
-        rotor_inertia=j_est,
-        rotor_inertia_std=j_std,
-        residual_rms_nm=residual_rms,
-        r_squared=r2,
-        excitation=excitation,
-        stiffness_ci95=(e_hat - half, e_hat + half) if ok else None,
-        stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[0, 0])) if ok else None,
-        warnings=() if ok else (str(reason),),
-    )
 
 
 def deflection_noise(signals: JointSignals) -> FloatArray:

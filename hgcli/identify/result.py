@@ -60,10 +60,18 @@ class JointEstimate:
     excitation: Excitation
     stiffness_ci95: tuple[float, float] | None = None  # 95% interval [N·m/rad]
     stiffness_std_textbook: float | None = None  # σ²(XᵀX)⁻¹ (regression); not calibrated
+    stiffness_dof: int | None = None  # degrees of freedom of stiffness_std (Student's t)
     torque_delay_s: float | None = None  # logged torque acts this much later [s] (regression)
     torque_delay_std_s: float | None = None
     link_clock_offset_s: float | None = None  # link stamps minus motor stamps of one instant [s]
     link_clock_offset_std_s: float | None = None
+    torque_offset_nm: float | None = None  # logged torque minus scale × acting torque [N·m]
+    torque_offset_std_nm: float | None = None
+    torque_scale: float | None = None  # logged / acting torque (torque-constant error) (joint)
+    torque_scale_std: float | None = None
+    side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
+    cubic_stiffness: float | None = None  # k3 of τ = E q_e + k3 q_e³ [N·m/rad³] (--spring cubic)
+    cubic_stiffness_std: float | None = None
     warnings: tuple[str, ...] = ()
 
     @property
@@ -83,6 +91,7 @@ class JointEstimate:
         r_squared: float,
         excitation: Excitation,
         std_textbook: float | None = None,
+        dof: int | None = None,
     ) -> JointEstimate:
         """An estimate of E alone (no friction or J estimated): the paper and link-side methods."""
         return cls(
@@ -91,7 +100,7 @@ class JointEstimate:
             coulomb_friction_std=None, rotor_inertia=rotor_inertia, rotor_inertia_std=None,
             residual_rms_nm=residual_rms_nm, r_squared=r_squared, excitation=excitation,
             stiffness_ci95=(stiffness - half_width_95, stiffness + half_width_95),
-            stiffness_std_textbook=std_textbook,
+            stiffness_std_textbook=std_textbook, stiffness_dof=dof,
         )  # fmt: skip
 
     @classmethod

@@ -10,11 +10,20 @@ from hgcli.observer.gains import ChainGains, default_gains
 
 
 class Method(Enum):
-    """Identification methods (both always run; this picks the headline number)."""
+    """Identification methods (all the robot file allows run; this picks the headline)."""
 
+    JOINT = "joint"  # motor and link side together (with a URDF; else the regression)
     REGRESSION = "regression"  # whole-log least squares on consistently filtered signals
     PAPER = "paper"  # the paper's pointwise inverse of the immersion, aggregated
     LINK = "link-side"  # least squares on the link-side relation (needs a URDF, no torque)
+    PAPER_FULL = "paper-full"  # the paper's §4 inverse with the full model (needs a URDF and J)
+
+
+class Spring(Enum):
+    """The spring law fitted: τ = E q_e, or τ = k1 q_e + k3 q_e³ (E = k1)."""
+
+    LINEAR = "linear"
+    CUBIC = "cubic"
 
 
 @dataclass(frozen=True)
@@ -43,6 +52,7 @@ class ExcitationLimits:
 class IdentifySettings:
     """Everything identification depends on besides the data and the robot."""
 
-    method: Method = Method.REGRESSION
+    method: Method = Method.JOINT
+    spring: Spring = Spring.LINEAR
     observer: ObserverSettings = field(default_factory=ObserverSettings)
     limits: ExcitationLimits = field(default_factory=ExcitationLimits)

@@ -71,6 +71,7 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
             "rotor_inertia": model.rotor_inertia[i],
             "viscous_friction": model.viscous_friction[i],
             "coulomb_friction": model.coulomb_friction[i],
+            "cubic_stiffness": model.cubic_stiffness[i] if model.cubic_stiffness else 0.0,
             "link_mass_kg": arm.link_mass_kg[i],
             "link_length_m": arm.link_length_m[i],
         }
@@ -83,6 +84,7 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
             "rotor_inertia": "kg*m^2 (link side)",
             "viscous_friction": "N*m*s/rad",
             "coulomb_friction": "N*m",
+            "cubic_stiffness": "N*m/rad^3",
         },
         "joints": joints,
         "seed": seed,
@@ -130,12 +132,7 @@ def write_simulation(
     if timing is None:
         topics = topics_of(run, 0, names, TopicContract())
     else:
-        sensors = config.sensors
-        topics = sampled_topics(
-            run, 0, names, TopicContract(), timing,
-            (sensors.link_encoder_cpr, sensors.motor_encoder_cpr),
-            sensors.torque_noise_fraction, seed,
-        )  # fmt: skip
+        topics = sampled_topics(run, 0, names, TopicContract(), timing, config.sensors, seed)
     if clock_offset_s:  # the link driver's clock runs ahead of the motor driver's
         link = topics[0]
         offset = round(clock_offset_s * 1e9)

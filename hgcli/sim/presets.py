@@ -48,6 +48,7 @@ def build_config(
     motor_cpr: int = 0,
     torque_noise: float = 0.0,
     amplitude: float = 0.5,
+    cubic_stiffness: str | None = None,
 ) -> SimConfig:
     """A SimConfig from command-line values (lists as comma-separated text)."""
     if not 1 <= links <= 7:
@@ -71,6 +72,7 @@ def build_config(
             stiffness=parse_values(stiffness, links, DEFAULT_STIFFNESS, "stiffness"),
             viscous_friction=parse_values(viscous, links, zeros, "viscous"),
             coulomb_friction=parse_values(coulomb, links, zeros, "coulomb"),
+            cubic_stiffness=parse_values(cubic_stiffness, links, zeros, "cubic-stiffness"),
         )
     except ValueError as err:
         raise UsageError(None, str(err)) from None

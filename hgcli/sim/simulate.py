@@ -30,6 +30,8 @@ class Sensors:
     link_encoder_cpr: int | None = None  # counts per revolution, link side
     motor_encoder_cpr: int | None = None  # counts per revolution, reflected to link side
     torque_noise_fraction: float = 0.0  # Gaussian σ as a fraction of peak |u|
+    torque_scale: float = 1.0  # logged / acting torque (a torque-constant error)
+    torque_offset_nm: float = 0.0  # added to the logged torque (a current-sensor offset) [N·m]
 
 
 @dataclass(frozen=True)
@@ -135,7 +137,7 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
 
     theta, q, dtheta, dq = (states[..., i * n : (i + 1) * n] for i in range(4))
     sensors = config.sensors
-    noisy_torque = torque.copy()
+    noisy_torque = sensors.torque_scale * torque + sensors.torque_offset_nm
     if sensors.torque_noise_fraction > 0:
         for b, rng in enumerate(rngs):
             sigma = sensors.torque_noise_fraction * np.abs(torque[b]).max()

@@ -16,7 +16,7 @@ import numpy as np
 
 from hgcli.logs.contract import TopicContract
 from hgcli.signals import FloatArray, IntArray, TopicSamples
-from hgcli.sim.simulate import SimRun, quantize
+from hgcli.sim.simulate import Sensors, SimRun, quantize
 
 
 @dataclass(frozen=True)
@@ -69,8 +69,7 @@ def sampled_topics(
     names: tuple[str, ...],
     contract: TopicContract,
     timing: LogTiming,
-    sensors_cpr: tuple[int | None, int | None],
-    torque_noise_fraction: float,
+    sensors: Sensors,
     seed: int,
 ) -> list[TopicSamples]:
     """Link and motor topics of run ``index`` sampled at their own jittered instants."""
@@ -82,16 +81,16 @@ def sampled_topics(
                    timing.drop_bursts, timing.drop_burst_s, t_end, rng)  # fmt: skip
     motor_t = _drop(_instants(timing.motor.rate_hz, timing.motor.jitter, t_end, rng),
                     timing.drop_bursts, timing.drop_burst_s, t_end, rng)  # fmt: skip
-    link_cpr, motor_cpr = sensors_cpr
+    link_cpr, motor_cpr = sensors.link_encoder_cpr, sensors.motor_encoder_cpr
     q = quantize(_hermite(link_t, grid_t, run.link_rad[index], run.link_velocity[index]), link_cpr)
     theta = quantize(
         _hermite(motor_t, grid_t, run.motor_rad[index], run.motor_velocity[index]), motor_cpr
     )
     h = grid_t[1] - grid_t[0]
     step = np.clip(np.floor(motor_t / h + 1e-9).astype(np.int64), 0, grid_t.size - 1)
-    torque = run.torque_nm[index][step]
-    if torque_noise_fraction > 0:
-        sigma = torque_noise_fraction * np.abs(run.torque_nm[index]).max()
+    torque = sensors.torque_scale * run.torque_nm[index][step] + sensors.torque_offset_nm
+    if sensors.torque_noise_fraction > 0:
+        sigma = sensors.torque_noise_fraction * np.abs(run.torque_nm[index]).max()
         torque = torque + rng.normal(0.0, sigma, torque.shape)
 
     def stamps(t: FloatArray) -> IntArray:

@@ -1,0 +1,116 @@
+"""The full model (issue 5 §1, §2): the joint motor+link solution, torque scale and
+offset, the nonlinear spring; through the real ``hgobs`` command where it matters."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from hgcli.cli.app import app
+from hgcli.identify.joint import MIN_SCALE_ERROR
+from hgcli.identify.pipeline import identify
+from hgcli.identify.settings import IdentifySettings, Method, Spring
+from hgcli.robot import load_robot
+from hgcli.sim.simulate import simulate
+from hgcli.workflow import identify_log
+
+from .conftest import arm_config, measured
+from .test_link_side import _dynamics
+
+runner = CliRunner()
+
+
+def test_torque_scale_and_offset_are_found_and_the_sides_disagree(tmp_path: Path) -> None:
+    """The logged torque is 0.85 of the acting one plus 0.4 N·m: E within 1% (default)."""
+    sim = runner.invoke(
+        app,
+        ["simulate", str(tmp_path), "--links", "2", "--duration", "6",
+         "--link-cpr", "524288", "--motor-cpr", "1048576", "--torque-noise", "0.003",
+         "--viscous", "0.5,0.3", "--coulomb", "0.4,0.2", "--seed", "4",
+         "--torque-scale", "0.85", "--torque-offset", "0.4"],
+    )  # fmt: skip
+    assert sim.exit_code == 0, sim.stderr
+    out = tmp_path / "result.json"
+    result = runner.invoke(
+        app,
+        ["identify", str(tmp_path / "log.mcap"), "--robot", str(tmp_path / "robot.toml"),
+         "--out", str(out)],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    assert "torque scale" in result.stdout
+    document = json.loads(out.read_text())
+    assert document["method"] == "joint"
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    assert truth["sensors"]["torque_scale"] == 0.85
+    for joint, true in zip(document["joints"], truth["joints"], strict=True):
+        assert abs(joint["stiffness"] - true["stiffness"]) < 0.01 * true["stiffness"]
+        assert abs(joint["torque_scale"] - 0.85) < 3 * joint["torque_scale_std"]
+        assert abs(joint["torque_offset_nm"] - 0.4) < 3 * joint["torque_offset_std_nm"]
+        assert joint["side_disagreement_sigma"] > 10
+        assert abs(joint["viscous_friction"] - true["viscous_friction"]) < 0.05
+        assert abs(joint["rotor_inertia"] - true["rotor_inertia"]) < 0.01 * true["rotor_inertia"]
+        motor_only = joint["methods"]["regression"]["stiffness"]
+        assert abs(motor_only - true["stiffness"]) > 0.05 * true["stiffness"]
+        assert any("disagree" in w for w in joint["warnings"])
+    assert "motor and link sides disagree" in result.stderr
+
+
+def test_the_sides_agree_on_a_log_without_torque_errors(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    report = identify_log(planar2_files.log, load_robot(planar2_files.robot), IdentifySettings())
+    truth = json.loads(planar2_files.truth.read_text())
+    assert report.result.method is Method.JOINT
+    for joint, true in zip(report.result.joints, truth["joints"], strict=True):
+        assert joint.torque_scale is not None
+        assert joint.torque_scale_std is not None
+        assert joint.torque_offset_nm is not None
+        assert joint.torque_offset_std_nm is not None
+        assert abs(joint.torque_scale - 1.0) < MIN_SCALE_ERROR
+        assert abs(joint.torque_offset_nm) < 3 * joint.torque_offset_std_nm
+        assert not any("disagree" in w for w in joint.warnings)
+        assert joint.stiffness is not None
+        assert joint.stiffness_std is not None
+        assert abs(joint.stiffness - true["stiffness"]) < 4 * joint.stiffness_std
+        # Pooling both sides is at least as precise as either alone.
+        for method in (Method.REGRESSION, Method.LINK):
+            alone = next(e for e in report.result.estimates[method] if e.name == joint.name)
+            assert alone.stiffness_std is not None
+            assert joint.stiffness_std <= alone.stiffness_std
+
+
+# A spring 41% stiffer (tangent, k1 + 3 k3 q_e²) at the largest deflection of this run.
+CUBIC = (8.0e4, 2.1e5)  # k3 [N·m/rad³]
+
+
+def test_cubic_spring_is_fitted_and_the_linear_fit_warns(tmp_path: Path) -> None:
+    config = arm_config(2, noisy=True)
+    config = replace(config, model=replace(config.model, cubic_stiffness=CUBIC))
+    run = simulate(config, [1])
+    k1, k3 = np.array(config.model.stiffness), np.array(CUBIC)
+    largest = np.abs(run.link_rad[0] - run.motor_rad[0]).max(axis=0)
+    assert np.all(3 * k3 * largest**2 / k1 >= 0.40)  # the premise: 40% stiffer
+    dynamics = _dynamics(tmp_path, 2)
+    cubic = identify([measured(run)], config.model.rotor_inertia,
+                     IdentifySettings(spring=Spring.CUBIC), dynamics=dynamics)  # fmt: skip
+    for method in (Method.JOINT, Method.REGRESSION, Method.LINK):
+        for estimate, true_k1, true_k3 in zip(cubic.estimates[method], k1, k3, strict=True):
+            assert estimate.stiffness is not None
+            assert abs(estimate.stiffness - true_k1) < 0.02 * true_k1
+            assert estimate.cubic_stiffness is not None
+            assert estimate.cubic_stiffness_std is not None
+            assert abs(estimate.cubic_stiffness - true_k3) < 0.05 * true_k3
+            assert abs(estimate.cubic_stiffness - true_k3) < 4 * estimate.cubic_stiffness_std
+            assert not any("nonlinear" in w for w in estimate.warnings)
+    linear = identify([measured(run)], config.model.rotor_inertia, IdentifySettings(),
+                      dynamics=dynamics)  # fmt: skip
+    for estimate in linear.joints:
+        assert any("nonlinear spring" in w and "--spring cubic" in w for w in estimate.warnings)
+        assert estimate.cubic_stiffness is None
+
+
+def test_linear_springs_raise_no_nonlinearity_warning(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    report = identify_log(planar2_files.log, load_robot(planar2_files.robot), IdentifySettings())
+    assert not any("nonlinear" in w for w in report.warnings)
