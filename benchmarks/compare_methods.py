@@ -28,7 +28,7 @@ from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.signals import JointSignals
 from hgcli.sim.presets import build_config
-from hgcli.sim.simulate import Sensors, SimConfig, simulate
+from hgcli.sim.simulate import Sensors, SimConfig, SimRun, simulate
 
 METHODS = ("regression", "paper", "savitzky-golay", "ekf")
 
@@ -45,6 +45,13 @@ def configuration(links: int, noisy: bool, duration_s: float) -> SimConfig:
     return replace(config, model=model, sensors=Sensors(2**19, 2**20, 0.003))
 
 
+def signals_of(run: SimRun, b: int) -> JointSignals:
+    """Run ``b`` of a batch as the measured signals a log would give."""
+    names = tuple(f"joint{i + 1}" for i in range(run.link_rad.shape[-1]))
+    return JointSignals(names, run.stamps_ns, run.measured_link_rad[b],
+                        run.measured_motor_rad[b], run.measured_torque_nm[b])  # fmt: skip
+
+
 def run_configuration(
     links: int, noisy: bool, seeds: int, duration_s: float
 ) -> dict[str, dict[str, float]]:
@@ -52,7 +59,6 @@ def run_configuration(
     run = simulate(config, list(range(1000, 1000 + seeds)))
     truth = np.asarray(config.model.stiffness)
     inertia = np.asarray(config.model.rotor_inertia)
-    names = tuple(f"joint{i + 1}" for i in range(links))
     errors: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
     sigmas: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
     covered: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
@@ -60,8 +66,7 @@ def run_configuration(
     torque_sigma = 0.003 * float(np.max(np.abs(run.torque_nm))) if noisy else 1e-6
     angle_sigma = 2 * np.pi / 2**20 / np.sqrt(12) if noisy else 1e-9
     for b in range(seeds):
-        signals = JointSignals(names, run.stamps_ns, run.measured_link_rad[b],
-                               run.measured_motor_rad[b], run.measured_torque_nm[b])  # fmt: skip
+        signals = signals_of(run, b)
         t0 = time.perf_counter()
         result = identify([signals], tuple(inertia), IdentifySettings())
         seconds["regression"] += time.perf_counter() - t0

@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 DOCS = Path(__file__).parents[1] / "docs"
-BEGIN, END = "<!-- benchmark:begin -->", "<!-- benchmark:end -->"
 
 
-def write_table(page: str, table: str) -> None:
-    """Replace what stands between the markers of ``docs/<page>`` with ``table``."""
+def write_table(page: str, table: str, marker: str = "benchmark") -> None:
+    """Replace what stands between ``<!-- marker:begin/end -->`` of ``docs/<page>``."""
+    begin, end = f"<!-- {marker}:begin -->", f"<!-- {marker}:end -->"
     doc = DOCS / page
-    head, rest = doc.read_text().split(BEGIN)
-    _, tail = rest.split(END)
-    doc.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}")
+    head, rest = doc.read_text().split(begin)
+    _, tail = rest.split(end)
+    doc.write_text(f"{head}{begin}\n{table}\n{end}{tail}")

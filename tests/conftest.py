@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from dataclasses import replace
 from functools import cache
+from pathlib import Path
 
 import pytest
 
+from hgcli.model.dynamics import LinkDynamics, load_link_dynamics
 from hgcli.signals import JointSignals
 from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.presets import build_config
 from hgcli.sim.simulate import Sensors, SimConfig, SimRun, simulate
+from hgcli.sim.urdf import planar_urdf
 
 # The acceptance noise: link/motor encoders of 2^19/2^20 counts/rev, torque noise
 # 0.3% of peak, viscous and Coulomb motor friction.
@@ -47,6 +50,14 @@ def measured(run: SimRun, index: int = 0) -> JointSignals:
         run.measured_motor_rad[index],
         run.measured_torque_nm[index],
     )
+
+
+def planar_dynamics(tmp_path: Path, links: int) -> LinkDynamics:
+    """The link dynamics of the simulated planar arm, from its URDF (written to tmp_path)."""
+    names = tuple(f"joint{i + 1}" for i in range(links))
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(planar_urdf("arm", arm_config(links, False).model.arm, names))
+    return load_link_dynamics(urdf, names)
 
 
 @pytest.fixture(scope="session")

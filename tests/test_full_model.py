@@ -18,8 +18,7 @@ from hgcli.robot import load_robot
 from hgcli.sim.simulate import simulate
 from hgcli.workflow import identify_log
 
-from .conftest import arm_config, measured
-from .test_link_side import _dynamics
+from .conftest import arm_config, measured, planar_dynamics
 
 runner = CliRunner()
 
@@ -92,7 +91,7 @@ def test_cubic_spring_is_fitted_and_the_linear_fit_warns(tmp_path: Path) -> None
     k1, k3 = np.array(config.model.stiffness), np.array(CUBIC)
     largest = np.abs(run.link_rad[0] - run.motor_rad[0]).max(axis=0)
     assert np.all(3 * k3 * largest**2 / k1 >= 0.40)  # the premise: 40% stiffer
-    dynamics = _dynamics(tmp_path, 2)
+    dynamics = planar_dynamics(tmp_path, 2)
     cubic = identify([measured(run)], config.model.rotor_inertia,
                      IdentifySettings(spring=Spring.CUBIC), dynamics=dynamics)  # fmt: skip
     for method in (Method.JOINT, Method.REGRESSION, Method.LINK):

@@ -10,17 +10,8 @@ import pytest
 
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
-from hgcli.model.dynamics import load_link_dynamics
-from hgcli.sim.urdf import planar_urdf
 
-from .conftest import arm_config, measured, simulated
-
-
-def _dynamics(tmp_path: Path, links: int):  # type: ignore[no-untyped-def]
-    names = tuple(f"joint{i + 1}" for i in range(links))
-    urdf = tmp_path / "arm.urdf"
-    urdf.write_text(planar_urdf("arm", arm_config(links, False).model.arm, names))
-    return load_link_dynamics(urdf, names)
+from .conftest import arm_config, measured, planar_dynamics, simulated
 
 
 @pytest.mark.parametrize("links", [2, 3])
@@ -28,7 +19,7 @@ def test_noise_free_full_model_methods_meet_their_accuracy(tmp_path: Path, links
     """Acceptance: paper-full within 2%, link-side within 0.5%, the joint default 0.1%."""
     config = arm_config(links, noisy=False)
     result = identify([measured(simulated(links, False))], config.model.rotor_inertia,
-                      IdentifySettings(), dynamics=_dynamics(tmp_path, links))  # fmt: skip
+                      IdentifySettings(), dynamics=planar_dynamics(tmp_path, links))  # fmt: skip
     assert result.method is Method.JOINT
     # (method, acceptance, what it achieves here)
     for method, accepted, achieved in (
@@ -48,7 +39,7 @@ def test_link_side_ignores_the_torque_signal(tmp_path: Path) -> None:
     signals = measured(simulated(2, True))
     scaled = replace(signals, torque_nm=0.85 * signals.torque_nm)
     result = identify([scaled], config.model.rotor_inertia, IdentifySettings(),
-                      dynamics=_dynamics(tmp_path, 2))  # fmt: skip
+                      dynamics=planar_dynamics(tmp_path, 2))  # fmt: skip
     pairs = zip(result.estimates[Method.LINK], result.estimates[Method.REGRESSION],
                 config.model.stiffness, strict=True)  # fmt: skip
     for link, motor, truth in pairs:
@@ -71,7 +62,7 @@ def test_link_side_without_a_urdf_is_a_clear_error() -> None:
 def test_link_side_errors_are_within_a_few_sigma_on_noisy_logs(tmp_path: Path) -> None:
     config = arm_config(2, noisy=True)
     run = simulated(2, True, seeds=(11, 12, 13, 14))
-    dynamics = _dynamics(tmp_path, 2)
+    dynamics = planar_dynamics(tmp_path, 2)
     normalized = []
     for b in range(4):
         result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings(),

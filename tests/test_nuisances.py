@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -10,7 +11,7 @@ from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.sim.simulate import simulate
 
-from .conftest import arm_config, measured, simulated
+from .conftest import arm_config, measured, planar_dynamics, simulated
 
 
 def test_unknown_rotor_inertia_is_estimated_with_its_sigma() -> None:
@@ -39,22 +40,27 @@ def test_200_hz_logs_are_within_two_percent() -> None:
     assert np.isclose(result.observer.epsilon_s, 0.02)  # ε at its upper clamp (4h = 20 ms)
 
 
-def test_heavy_noise_is_within_three_percent_and_sigma_stays_honest() -> None:
+def test_heavy_noise_is_within_three_percent_and_sigma_stays_honest(tmp_path: Path) -> None:
     """Encoders of 2^16 / 2^18 counts per revolution and torque noise 2% of peak."""
     from hgcli.sim.simulate import Sensors
 
     sensors = Sensors(link_encoder_cpr=2**16, motor_encoder_cpr=2**18, torque_noise_fraction=0.02)
     config = replace(arm_config(2, noisy=True), sensors=sensors)
     run = simulate(config, [1, 2, 3, 4, 5, 6])
-    normalized = []
+    dynamics = planar_dynamics(tmp_path, 2)
+    normalized: dict[Method, list[float]] = {Method.JOINT: [], Method.REGRESSION: []}
     for b in range(6):
-        result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings())
-        for estimate, truth in zip(result.joints, config.model.stiffness, strict=True):
-            assert estimate.stiffness is not None
-            assert estimate.stiffness_std is not None
-            assert abs(estimate.stiffness - truth) < 0.03 * truth
-            normalized.append((estimate.stiffness - truth) / estimate.stiffness_std)
-    assert np.max(np.abs(normalized)) < 3.0  # 12 intervals, none off by 3σ
+        result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings(),
+                          dynamics=dynamics)  # fmt: skip
+        for method, found in normalized.items():
+            for estimate, truth in zip(result.estimates[method], config.model.stiffness,
+                                       strict=True):  # fmt: skip
+                assert estimate.stiffness is not None
+                assert estimate.stiffness_std is not None
+                assert abs(estimate.stiffness - truth) < 0.03 * truth
+                found.append((estimate.stiffness - truth) / estimate.stiffness_std)
+    for method, found in normalized.items():
+        assert np.max(np.abs(found)) < 3.0, method  # 12 intervals each, none off by 3σ
 
 
 def test_torque_transport_delay_is_estimated_and_corrected() -> None:

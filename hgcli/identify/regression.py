@@ -37,6 +37,7 @@ from hgcli.signals import FloatArray, JointSignals
 class MotorSideTerms:
     """The filtered terms of the motor-side relation, (T, N) each, boundary trimmed."""
 
+    motor_angle: FloatArray  # G θ [rad]
     acceleration: FloatArray  # s²G θ [rad/s²]
     velocity: FloatArray  # sG θ [rad/s]
     coulomb_sign: FloatArray  # G sgn(θ̂̇)
@@ -53,6 +54,35 @@ class MotorSideTerms:
             *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(MotorSideTerms))
         )
 
+    def joint(self, i: int) -> MotorSideTerms:
+        """Joint ``i``'s terms alone, (T, 1) each."""
+        return MotorSideTerms(*(getattr(self, f.name)[:, i : i + 1] for f in fields(self)))
+
+    def clock_shifted(self, offset_s: float, step_s: float) -> MotorSideTerms:
+        """The terms of the instants the link topic shows when its clock is ``offset_s`` ahead.
+
+        At grid time t the link angle is q(t − δ) while θ and u are of t; taking θ and u
+        at t − δ too (shifting the smooth filtered signals) and the deflection as
+        G q_e + Gθ − Gθ(t − δ) makes every term of the relation refer to t − δ. The
+        cubic term is corrected to first order (3 (Gq_e)² Δ, Δ the deflection change).
+        """
+
+        def late(x: FloatArray) -> FloatArray:
+            return np.column_stack([_shifted(x[:, k], offset_s, step_s) for k in range(x.shape[1])])
+
+        change = self.motor_angle - late(self.motor_angle)
+        return MotorSideTerms(
+            motor_angle=late(self.motor_angle),
+            acceleration=late(self.acceleration),
+            velocity=late(self.velocity),
+            coulomb_sign=late(self.coulomb_sign),
+            torque=late(self.torque),
+            deflection=self.deflection + change,
+            torque_rate=late(self.torque_rate),
+            deflection_rate=self.deflection_rate + self.velocity - late(self.velocity),
+            deflection_cubed=self.deflection_cubed + 3.0 * self.deflection**2 * change,
+        )
+
 
 def filtered_terms(
     signals: JointSignals, chain: Chain, torque_hold: Hold, trim: int
@@ -66,6 +96,7 @@ def filtered_terms(
     torque = torque_bank(signals.torque_nm)
     deflection = bank(signals.deflection_rad)
     return MotorSideTerms(
+        motor_angle=motor[0][keep],
         acceleration=motor[2][keep],
         velocity=motor[1][keep],
         coulomb_sign=bank(sign)[0][keep],
@@ -96,6 +127,7 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
     motor = observer(signals.motor_rad)
     keep = slice(trim, signals.samples - trim)
     return MotorSideTerms(
+        motor_angle=motor[0][keep],
         acceleration=motor[2][keep],
         velocity=motor[1][keep],
         coulomb_sign=np.sign(motor[1][keep]),
@@ -125,6 +157,7 @@ class JointFit:
     delay_s: float
     target: FloatArray
     columns: dict[str, int]  # unknown -> column of fit.coef
+    clock_shift_s: float = 0.0  # the motor-side terms were taken this much earlier
 
     def coef(self, name: str) -> float | None:
         index = self.columns.get(name)
@@ -136,6 +169,7 @@ class JointFit:
 
 
 OFFSET_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
+MAX_CLOCK_SHIFT_S = 0.01  # larger first-order offsets are not re-sampled by
 DELAY_PASSES = 2
 NONLINEARITY_SIGNIFICANCE = 5.0  # |k3| / σ above which a linear fit warns
 NONLINEARITY_MIN_STIFFENING = 0.02  # ... and the spring stiffens by this much at the largest q_e
@@ -161,9 +195,11 @@ def regress(
     then reads ... = u + E q_e,m + Eδ θ̇ + Eδ q̇_e,m, so the column sG q_e carries
     c = Eδ (δ = c/E, first order; the second-order term is below 1e-3 of E at 1.5 ms)
     and the viscous column b' = b − Eδ, corrected back after the fit. The offset is
-    applied only when c is 3σ from zero; otherwise the joint is refitted without its
-    column (b and δ share the θ̇ direction, so a free δ costs b its precision) and δ is
-    reported with its σ as not detected.
+    applied only when c is 3σ from zero: the motor-side terms are then re-taken δ̂
+    earlier (:meth:`MotorSideTerms.clock_shifted`) and refitted, the column keeping the
+    rest (the first-order model alone left E biased by several σ at 2 ms). Otherwise the
+    joint is refitted without the column (b and δ share the θ̇ direction, so a free δ
+    costs b its precision) and δ is reported with its σ as not detected.
 
     With ``options.cubic`` the spring torque is k1 q_e + k3 q_e³ (column G q_e³; E = k1).
     Without it, a significant k3 in a trial fit is reported as a warning.
@@ -173,10 +209,14 @@ def regress(
         known_j = rotor_inertia[i]
         joint = _fit_joint(terms, i, known_j, step_s, options, clock=True)
         clock_fit = joint
-        if joint is not None and not (
-            abs(joint.fit.coef[joint.columns["clock"]])
-            >= OFFSET_SIGNIFICANCE * joint.fit.std[joint.columns["clock"]]
-        ):
+        shift = _clock_offset(joint)
+        if joint is not None and shift is not None:
+            # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
+            shifted = terms.joint(i).clock_shifted(shift, step_s)
+            refit = _fit_joint(shifted, 0, known_j, step_s, options, clock=True)
+            if refit is not None:
+                joint = clock_fit = replace(refit, clock_shift_s=shift)
+        elif joint is not None and not _clock_significant(joint):
             # No clock offset to speak of: fit without its column, which otherwise costs
             # the viscous friction its precision (b and δ share the θ̇ direction).
             joint = _fit_joint(terms, i, known_j, step_s, options, clock=False)
@@ -196,6 +236,25 @@ def regress(
             estimate = _check_linearity(estimate, terms, i, known_j, step_s, options)
         estimates.append(estimate)
     return tuple(estimates)
+
+
+def _clock_significant(joint: JointFit) -> bool:
+    k = joint.columns["clock"]
+    return bool(abs(joint.fit.coef[k]) >= OFFSET_SIGNIFICANCE * joint.fit.std[k])
+
+
+def _clock_offset(joint: JointFit | None) -> float | None:
+    """The first-order clock offset δ̂ = c/E [s] to re-take the terms by, or None.
+
+    None when not significant, or when larger than MAX_CLOCK_SHIFT_S: the column then
+    soaks up a model mismatch rather than a clock offset (seen on inconsistently
+    filtered terms), and only its first-order correction is applied.
+    """
+    if joint is None or not _clock_significant(joint):
+        return None
+    stiffness = joint.coef("stiffness") or 0.0
+    shift = (joint.coef("clock") or 0.0) / stiffness if stiffness > 0 else float("inf")
+    return shift if abs(shift) <= MAX_CLOCK_SHIFT_S else None
 
 
 def _fit_joint(
@@ -290,7 +349,7 @@ def _estimate(
     e_hat, e_std = float(fitted.coef[k]), float(fitted.std[k])
     c, c_std = clock_fit.coef("clock") or 0.0, clock_fit.std("clock") or 0.0
     e_clock, e_clock_std = clock_fit.coef("stiffness") or 0.0, clock_fit.std("stiffness") or 0.0
-    offset = c / e_clock if e_clock else float("nan")
+    offset = clock_fit.clock_shift_s + c / e_clock if e_clock else float("nan")
     offset_std = (
         float(np.hypot(c_std / e_clock, offset * e_clock_std / e_clock))
         if e_clock

@@ -44,11 +44,6 @@ class LinkDynamics:
     def dof(self) -> int:
         return len(self.joints)
 
-    def _configuration(self, values: FloatArray) -> FloatArray:
-        out = np.zeros(self.model.nq)
-        out[self.order] = values
-        return out
-
     def inverse_dynamics(self, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
         """τ = M(q) q̈ + c(q, q̇) + g(q) [N·m] for every row of (T, N) arrays."""
         return self._rnea(self.model, q, dq, ddq)
@@ -74,12 +69,14 @@ class LinkDynamics:
         import pinocchio as pin
 
         data = self.model.createData()
-        out = np.empty((len(q), self.dof, self.dof))
-        for t in range(out.shape[0]):
-            full = pin.crba(self.model, data, self._configuration(q[t]))
-            full = np.triu(full) + np.triu(full, 1).T  # CRBA fills the upper triangle
-            out[t] = full[np.ix_(self.order, self.order)]
-        return out
+        full = np.empty((len(q), self.model.nv, self.model.nv))
+        configurations = np.zeros((len(q), self.model.nq))
+        configurations[:, self.order] = q
+        for t in range(len(q)):
+            full[t] = pin.crba(self.model, data, configurations[t])
+        upper = np.triu(np.ones((self.model.nv, self.model.nv), dtype=bool))
+        full = np.where(upper, full, full.swapaxes(1, 2))  # CRBA fills the upper triangle
+        return np.asarray(full[:, self.order][:, :, self.order])
 
     def gravity_torque(self, q: FloatArray) -> FloatArray:
         """g(q) [N·m], (T, N)."""
