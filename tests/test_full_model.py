@@ -55,7 +55,23 @@ def test_torque_scale_and_offset_are_found_and_the_sides_disagree(tmp_path: Path
         motor_only = joint["methods"]["regression"]["stiffness"]
         assert abs(motor_only - true["stiffness"]) > 0.05 * true["stiffness"]
         assert any("disagree" in w for w in joint["warnings"])
+        assert joint["sides_agree"] is False
     assert "motor and link sides disagree" in result.stderr
+    # The review's predicted torque is in logged units, s·û + o: its residual keeps no
+    # share of the prediction (with s taken as 1 it would keep −15%; the unfiltered
+    # observer estimates the review shows leave +0.7% on logs without a scale error)
+    # and no offset.
+    from hgcli.review.series import build
+
+    settings = IdentifySettings()
+    report = identify_log(tmp_path / "log.mcap", load_robot(tmp_path / "robot.toml"), settings)
+    for series in build(report, settings).joints:
+        assert series.residual_nm is not None
+        inner = slice(500, -500)  # the observer's start-up transients
+        assert series.predicted_torque_nm is not None
+        residual, predicted = series.residual_nm[inner], series.predicted_torque_nm[inner]
+        assert abs(np.polyfit(predicted, residual, 1)[0]) < 0.02
+        assert abs(np.mean(residual)) < 0.01
 
 
 def test_the_sides_agree_on_a_log_without_torque_errors(planar2_files) -> None:  # type: ignore[no-untyped-def]
@@ -70,6 +86,7 @@ def test_the_sides_agree_on_a_log_without_torque_errors(planar2_files) -> None: 
         assert abs(joint.torque_scale - 1.0) < MIN_SCALE_ERROR
         assert abs(joint.torque_offset_nm) < 3 * joint.torque_offset_std_nm
         assert not any("disagree" in w for w in joint.warnings)
+        assert joint.sides_agree is True
         assert joint.stiffness is not None
         assert joint.stiffness_std is not None
         assert abs(joint.stiffness - true["stiffness"]) < 4 * joint.stiffness_std

@@ -73,12 +73,16 @@ def _combine(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate
             torque_scale=scale,
             torque_scale_std=scale_std,
             side_disagreement_sigma=sigmas,
+            sides_agree=True,
         )
     note = (
         f"the motor and link sides disagree by {sigmas:.1f}σ: the logged torque is"
         f" {scale:.4f} ± {scale_std:.2g} times the acting torque (a torque-constant error,"
         " or a wrong URDF or rotor inertia); stiffness from the link side, friction and"
         " J rescaled"
+        if not agree
+        else "the motor side with the robot file's J gave no estimate"
+        f" ({'; '.join(anchored.warnings)}); stiffness from the link side"
     )
     return replace(
         scaled,
@@ -86,6 +90,7 @@ def _combine(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate
         torque_scale=scale,
         torque_scale_std=scale_std,
         side_disagreement_sigma=sigmas,
+        sides_agree=agree,
         stiffness=link.stiffness,
         stiffness_std=link.stiffness_std,
         stiffness_ci95=link.stiffness_ci95,
@@ -99,7 +104,6 @@ def _combine(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate
         rotor_inertia_std=_over(scaled.rotor_inertia_std, scale),
         cubic_stiffness=_over(scaled.cubic_stiffness, scale),
         cubic_stiffness_std=_over(scaled.cubic_stiffness_std, scale),
-        link_clock_offset_s=scaled.link_clock_offset_s,
         warnings=(*scaled.warnings, note),
     )
 

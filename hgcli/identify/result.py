@@ -70,6 +70,7 @@ class JointEstimate:
     torque_scale: float | None = None  # logged / acting torque (torque-constant error) (joint)
     torque_scale_std: float | None = None
     side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
+    sides_agree: bool | None = None  # joint: within uncertainty (else E from the link side)
     cubic_stiffness: float | None = None  # k3 of τ = E q_e + k3 q_e³ [N·m/rad³] (--spring cubic)
     cubic_stiffness_std: float | None = None
     warnings: tuple[str, ...] = ()

@@ -7,9 +7,11 @@ Per joint and sample (all gap-free segments, in order):
   the passes and ε that identification used) [rad/s, rad/s²];
 - measured motor torque u and the torque the identified motor-side model predicts,
 
-      û = J θ̂̈ + b θ̂̇ + f sgn(θ̂̇) − E q_e        (math note §1, motor side)
+      û = J θ̂̈ + b θ̂̇ + f sgn(θ̂̇) − E q_e [− k3 q_e³]   (math note §1, motor side)
 
-  with the headline estimates of E, b, f and J, and the residual u − û [N·m];
+  with the headline estimates of E, b, f and J, logged as s·û(t + τ_d) + o with the
+  estimated torque delay, offset and (where the sides disagree) scale, and the
+  residual u − that [N·m];
 - the paper method's pointwise Ê(t) = (J θ̂̈ − u) / q̂_e (paper §4; NaN where the
   deflection is too small to be informative) beside its whole-log estimate ± 2σ.
 
@@ -26,6 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hgcli.identify.paper import pointwise_stiffness
+from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.logs.align import Event
 from hgcli.observer.chain import Chain, Hold, Passes, Realization
@@ -80,6 +83,30 @@ def recording_id(segments: Sequence[JointSignals]) -> str:
     return str(uuid.UUID(bytes=digest.digest()))
 
 
+def _predicted_torque(
+    estimate: JointEstimate,
+    acceleration: FloatArray,
+    velocity: FloatArray,
+    deflection: FloatArray,
+    stamps_s: FloatArray,
+) -> FloatArray | None:
+    """The logged torque the model predicts [N·m], with the estimated nuisances:
+    s·û(t + τ_d) + o, s only where the sides disagree (else 1 was assumed)."""
+    if estimate.stiffness is None or estimate.rotor_inertia is None:
+        return None
+    acting = (
+        estimate.rotor_inertia * acceleration
+        + (estimate.viscous_friction or 0.0) * velocity
+        + (estimate.coulomb_friction or 0.0) * np.sign(velocity)
+        - estimate.stiffness * deflection
+        - (estimate.cubic_stiffness or 0.0) * deflection**3
+    )
+    if estimate.torque_delay_s:  # logged at t, acting at t + τ_d
+        acting = np.interp(stamps_s + estimate.torque_delay_s, stamps_s, acting)
+    scale = estimate.torque_scale if estimate.sides_agree is False else None
+    return np.asarray((scale or 1.0) * acting + (estimate.torque_offset_nm or 0.0))
+
+
 def _estimates(report: Report, method: Method, index: int) -> tuple[float | None, float | None]:
     estimate = report.result.estimates[method][index]
     return estimate.stiffness, estimate.stiffness_std
@@ -117,20 +144,16 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
         bounds.append((start, start + segment.samples))
         start += segment.samples
     joined = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    stamps_s = np.concatenate([s.stamps_ns for s in report.segments]) * 1e-9
     joints = []
     for i, estimate in enumerate(headline):
         q_hat = joined["q_hat"][:, i]
         informative = np.abs(q_hat) >= informative_share * np.percentile(np.abs(q_hat), 95)
         pointwise = np.where(informative, joined["pointwise"][:, i], np.nan)
-        predicted = None
-        if estimate.stiffness is not None and estimate.rotor_inertia is not None:
-            velocity = joined["motor_velocity"][:, i]
-            predicted = (
-                estimate.rotor_inertia * joined["motor_acceleration"][:, i]
-                + (estimate.viscous_friction or 0.0) * velocity
-                + (estimate.coulomb_friction or 0.0) * np.sign(velocity)
-                - estimate.stiffness * joined["deflection"][:, i]
-            )
+        predicted = _predicted_torque(
+            estimate, joined["motor_acceleration"][:, i], joined["motor_velocity"][:, i],
+            joined["deflection"][:, i], stamps_s,
+        )  # fmt: skip
         paper = _estimates(report, Method.PAPER, i)
         joints.append(
             JointSeries(
