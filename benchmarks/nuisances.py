@@ -146,6 +146,7 @@ def markdown(results: dict[str, dict[str, dict[str, float]]], seeds: int, durati
         " --docs`. Each row pools",
         f"{seeds} logs × 2 joints ({duration_s:g} s, 1 kHz unless stated, acceptance noise plus",
         "the one nuisance). Coverage: how often the method's own 95% interval holds the truth.",
+        "Time: relative to one `hgobs` identification (all its methods come from that run).",
         "",
         "| nuisance | method | RMS error | worst error | no estimate | 95% coverage | time |",
         "|---|---|---|---|---|---|---|",
