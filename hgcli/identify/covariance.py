@@ -30,6 +30,7 @@ from hgcli.signals import FloatArray
 
 BAND_HZ = 1.0
 MIN_FREQUENCIES = 8
+BLOCK_S = 0.01  # scores are summed over blocks this long before their periodogram [s]
 
 
 @dataclass(frozen=True)
@@ -58,10 +59,29 @@ def frequencies_for(samples: int, step_s: float) -> int:
     return int(min(max(k, MIN_FREQUENCIES), samples // 4))
 
 
-def long_run_covariance(scores: FloatArray, frequencies: int) -> FloatArray:
-    """``S`` of the module docstring: mean periodogram over the lowest frequencies."""
+def long_run_covariance(scores: FloatArray, frequencies: int, block: int = 1) -> FloatArray:
+    """``S`` of the module docstring: mean periodogram over the lowest frequencies.
+
+    Only frequencies up to ``BAND_HZ`` are needed, so the scores are first summed over
+    blocks of ``block`` consecutive samples (at most ``BLOCK_S`` long): at frequency ω
+    the block sum is the samples' DFT times a common phase and sinc(ωL/2), which is
+    above 0.9998 up to 1 Hz for L = 10 ms. The FFT then runs on 1/block of the rows
+    (measured: a 10-minute 1 kHz fit went from 0.1-0.75 s, depending on how the length
+    factors, to 0.01 s). The last ``len % block`` rows are left out of S.
+    """
+    if block > 1:
+        whole = scores.shape[0] // block * block
+        scores = scores[:whole].reshape(-1, block, scores.shape[1]).sum(axis=1)
     spectrum = np.fft.rfft(scores, axis=0)[1 : frequencies + 1]
     return np.asarray(np.real(spectrum.T @ np.conj(spectrum)) / frequencies)
+
+
+def solve(x: FloatArray, y: FloatArray) -> FloatArray:
+    """Plain least-squares coefficients of ``y`` on the columns of ``x`` (no covariance)."""
+    scale = np.sqrt(np.sum(x**2, axis=0))
+    scale = np.where(scale > 0, scale, 1.0)
+    coef, *_ = np.linalg.lstsq(x / scale, y, rcond=None)
+    return np.asarray(coef / scale)
 
 
 def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
@@ -75,7 +95,8 @@ def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
     gram_inv = np.linalg.pinv(xs.T @ xs)
     frequencies = frequencies_for(x.shape[0], step_s)
-    meat = long_run_covariance(xs * residual[:, None], frequencies)
+    block = max(1, min(int(BLOCK_S / step_s), x.shape[0] // (4 * frequencies)))
+    meat = long_run_covariance(xs * residual[:, None], frequencies, block)
     textbook = gram_inv * float(residual @ residual) / max(x.shape[0] - x.shape[1], 1)
     unscale = np.outer(1.0 / scale, 1.0 / scale)
     return Fit(

@@ -25,7 +25,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit, fit
+from hgcli.identify.covariance import Fit, fit, solve
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.observer.chain import Chain, Hold, Realization
@@ -213,13 +213,13 @@ def regress(
         if joint is not None and shift is not None:
             # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
             shifted = terms.joint(i).clock_shifted(shift, step_s)
-            refit = _fit_joint(shifted, 0, known_j, step_s, options, clock=True)
+            refit = _fit_joint(shifted, 0, known_j, step_s, options, True, joint.delay_s, 1)
             if refit is not None:
                 joint = clock_fit = replace(refit, clock_shift_s=shift)
         elif joint is not None and not _clock_significant(joint):
             # No clock offset to speak of: fit without its column, which otherwise costs
             # the viscous friction its precision (b and δ share the θ̇ direction).
-            joint = _fit_joint(terms, i, known_j, step_s, options, clock=False)
+            joint = _fit_joint(terms, i, known_j, step_s, options, False, joint.delay_s, 1)
         condition = joint.fit.condition if joint is not None else float("inf")
         excitation = Excitation.of(terms.deflection[:, i], float(deflection_noise[i]), condition)
         e_hat = joint.coef("stiffness") if joint is not None else None
@@ -264,43 +264,47 @@ def _fit_joint(
     step_s: float,
     options: FitOptions,
     clock: bool,
+    delay_s: float = 0.0,
+    passes: int = DELAY_PASSES,
 ) -> JointFit | None:
-    """Joint ``i``'s fit, the torque delay refined over DELAY_PASSES; None if not finite.
+    """Joint ``i``'s fit, the torque delay refined from ``delay_s`` over ``passes``.
 
     The relation J s²Gθ + b sGθ + f G sgn = G u + E G q_e (+ k3 G q_e³), with a known J
     moved to the target ``J s²Gθ − G u`` and the optional unknowns as further columns.
+    Passes before the last only move the delay (plain least squares, no covariance).
+    None when the terms are not finite.
     """
     fit_j = known_j is None or options.free_inertia
-    delay = 0.0
-    joint: JointFit | None = None
-    for _ in range(DELAY_PASSES):
+    names = ["stiffness", "viscous", "coulomb"]
+    names += ["inertia"] * fit_j + ["cubic"] * options.cubic
+    names += ["torque_offset"] * options.torque_offset + ["delay"] + ["clock"] * clock
+    columns = {name: k for k, name in enumerate(names)}
+    delay = delay_s
+    for k in range(passes):
         torque = _shifted(terms.torque[:, i], delay, step_s)
-        rate = _shifted(terms.torque_rate[:, i], delay, step_s)
         target = (0.0 if fit_j else known_j or 0.0) * terms.acceleration[:, i] - torque
-        named = [
-            ("stiffness", terms.deflection[:, i]),
-            ("viscous", -terms.velocity[:, i]),
-            ("coulomb", -terms.coulomb_sign[:, i]),
-        ]
-        if fit_j:
-            named.append(("inertia", -terms.acceleration[:, i]))
-        if options.cubic:
-            named.append(("cubic", terms.deflection_cubed[:, i]))
-        if options.torque_offset:
-            named.append(("torque_offset", -np.ones(target.size)))
-        named.append(("delay", -rate))
-        if clock:
-            named.append(("clock", terms.deflection_rate[:, i]))
-        x = np.column_stack([column for _, column in named])
+        regressors = {
+            "stiffness": terms.deflection[:, i],
+            "viscous": -terms.velocity[:, i],
+            "coulomb": -terms.coulomb_sign[:, i],
+            "inertia": -terms.acceleration[:, i],
+            "cubic": terms.deflection_cubed[:, i],
+            "torque_offset": -np.ones(target.size),
+            "delay": -_shifted(terms.torque_rate[:, i], delay, step_s),
+            "clock": terms.deflection_rate[:, i],
+        }
+        x = np.column_stack([regressors[name] for name in names])
         if not np.all(np.isfinite(x)):
             return None
-        columns = {name: k for k, (name, _) in enumerate(named)}
+        if k + 1 < passes:
+            step = float(solve(x, target)[columns["delay"]])
+            if not np.isfinite(step):
+                break
+            delay += step
+            continue
         joint = JointFit(fit(x, target, step_s), delay, target, columns)
-        step = joint.coef("delay")
-        if step is None or not np.isfinite(step):
-            break
-        delay += step
-    return joint
+        return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
+    return _fit_joint(terms, i, known_j, step_s, options, clock, delay, passes=1)
 
 
 def _refusal(
@@ -403,7 +407,8 @@ def _check_linearity(
     options: FitOptions,
 ) -> JointEstimate:
     """Warn when a trial fit with a cubic term finds the spring clearly nonlinear."""
-    trial = _fit_joint(terms, i, known_j, step_s, replace(options, cubic=True), clock=False)
+    cubic = replace(options, cubic=True)
+    trial = _fit_joint(terms, i, known_j, step_s, cubic, False, estimate.torque_delay_s or 0.0, 1)
     if trial is None:
         return estimate
     columns = trial.columns
