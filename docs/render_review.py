@@ -4,7 +4,7 @@ The fixture's fit, as the recording's default blueprint lays it out: per joint t
 measured vs predicted torque with the residual, the deflection, and the paper
 method's pointwise stiffness beside the whole-log estimate ± 2σ.
 
-    pip install '.[docs]' && python docs/render_review.py
+    pip install . && python docs/render_review.py
 """
 
 from __future__ import annotations

@@ -41,6 +41,10 @@ class LogError(HgobsError):
     """The log cannot be read or does not hold what identification needs."""
 
 
+class DamagedLogError(LogError):
+    """Part of the log is unreadable and what survived does not suffice."""
+
+
 class MissingTopicError(LogError):
     """A topic the log contract asks for is not in the log."""
 
@@ -55,3 +59,7 @@ class BadSamplesError(LogError):
 
 class IdentificationError(HgobsError):
     """The data cannot support an estimate at all (e.g. far too short a log)."""
+
+
+class ClusterError(HgobsError):
+    """The Dask cluster a batch was pointed at cannot be used."""

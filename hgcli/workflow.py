@@ -2,18 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from hgcli.errors import HgobsError
+from hgcli.errors import DamagedLogError, HgobsError, UsageError
 from hgcli.identify.pipeline import identify
 from hgcli.identify.result import Identification
-from hgcli.identify.settings import IdentifySettings
+from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, Spring
 from hgcli.logs.align import Event, align
-from hgcli.logs.contract import TopicContract
+from hgcli.logs.contract import TimeSource, TopicContract
 from hgcli.logs.reader import ProgressFn, read_joint_states
-from hgcli.observer.chain import Hold
-from hgcli.robot import Robot
+from hgcli.observer.chain import Hold, Passes
+from hgcli.robot import Robot, load_robot
 from hgcli.signals import JointSignals
 
 
@@ -80,8 +80,10 @@ def identify_log(
         problem = err.problem
         if losses:
             problem += f" (after data loss: {'; '.join(losses)})"
-        if err.path is None or losses:
-            raise type(err)(err.path or log_path, problem) from err
+        if losses:
+            raise DamagedLogError(err.path or log_path, problem) from err
+        if err.path is None:
+            raise type(err)(log_path, problem) from err
         raise
     warnings = [f"data loss: {loss}" for loss in losses]
     if losses:
@@ -118,3 +120,57 @@ def identify_log(
     ]
     events = tuple(sorted([*aligned.events, *lost], key=lambda e: e.start_ns))
     return Report(robot, summary, result, tuple(warnings), aligned.segments, events)
+
+
+@dataclass(frozen=True)
+class IdentifyOptions:
+    """What a user can set for one identification besides the log and the robot file;
+    ``None`` means the robot file's value (else the default). Picklable (batch tasks)."""
+
+    method: Method = Method.JOINT
+    spring: Spring = Spring.LINEAR
+    passes: Passes = Passes.FORWARD_BACKWARD
+    epsilon_s: float | None = None
+    torque_hold: Hold | None = None
+    link_topic: str | None = None
+    motor_topic: str | None = None
+    time_source: TimeSource | None = None
+
+    def settings(self, robot: Robot) -> IdentifySettings:
+        """The identification settings for ``robot``: these options over its file."""
+        if self.epsilon_s is not None and not self.epsilon_s > 0:
+            raise UsageError(None, f"--epsilon must be positive, not {self.epsilon_s}")
+        return IdentifySettings(
+            method=self.method,
+            spring=self.spring,
+            observer=ObserverSettings(
+                epsilon_s=self.epsilon_s if self.epsilon_s is not None else robot.epsilon_s,
+                passes=self.passes,
+                torque_hold=self.torque_hold or robot.torque_hold,
+            ),
+        )
+
+    def contract(self, robot: Robot) -> TopicContract:
+        """The topics to read: these options over the robot file's."""
+        return replace(
+            robot.topics,
+            link=self.link_topic or robot.topics.link,
+            motor=self.motor_topic or robot.topics.motor,
+            time_source=self.time_source or robot.topics.time_source,
+        )
+
+
+def identify_file(
+    log_path: Path,
+    robot_path: Path,
+    options: IdentifyOptions,
+    progress: ProgressFn | None = None,
+) -> tuple[Report, IdentifySettings]:
+    """``hgobs identify`` up to the results: the one path of the CLI and the batch runner."""
+    if not Path(log_path).exists():
+        raise UsageError(log_path, "no such log file or directory")
+    if not Path(robot_path).is_file():
+        raise UsageError(robot_path, "no such robot file")
+    robot = load_robot(robot_path)
+    settings = options.settings(robot)
+    return identify_log(log_path, robot, settings, options.contract(robot), progress), settings

@@ -101,14 +101,6 @@ def _main(
     """hgobs: elastic-joint calibration from robot logs."""
 
 
-def _existing_file(path: Path, what: str) -> Path:
-    if not path.exists():
-        raise UsageError(path, f"no such {what}")
-    if path.is_dir():
-        raise UsageError(path, f"is a directory, not a {what}")
-    return path
-
-
 @app.command()
 def identify(
     log: Annotated[
@@ -160,43 +152,32 @@ def identify(
     ] = False,
 ) -> None:
     """Estimate every joint's stiffness [N·m/rad] with its uncertainty from a log."""
-    from dataclasses import replace
-
     from rich.console import Console
 
     from hgcli.export import write_csv, write_json
-    from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, Spring
+    from hgcli.identify.settings import Method, Spring
     from hgcli.logs.contract import TimeSource
     from hgcli.observer.chain import Hold, Passes
-    from hgcli.robot import load_robot
-    from hgcli.workflow import identify_log
+    from hgcli.workflow import IdentifyOptions, identify_file
 
     from .progress import reading_progress
     from .render import print_report
 
     with _reporting_errors():
-        if epsilon is not None and not epsilon > 0:
-            raise UsageError(None, f"--epsilon must be positive, not {epsilon}")
-        if not log.exists():
-            raise UsageError(log, "no such log file or directory")
-        spec = load_robot(_existing_file(robot, "robot file"))
-        contract = replace(
-            spec.topics,
-            link=link_topic or spec.topics.link,
-            motor=motor_topic or spec.topics.motor,
-            time_source=TimeSource(time_source.value) if time_source else spec.topics.time_source,
-        )
-        settings = IdentifySettings(
+        if robot.is_dir():
+            raise UsageError(robot, "is a directory, not a robot file")
+        options = IdentifyOptions(
             method=Method(method.value),
             spring=Spring(spring.value),
-            observer=ObserverSettings(
-                epsilon_s=epsilon if epsilon is not None else spec.epsilon_s,
-                passes=Passes(passes.value),
-                torque_hold=Hold(torque_hold.value) if torque_hold else spec.torque_hold,
-            ),
+            passes=Passes(passes.value),
+            epsilon_s=epsilon,
+            torque_hold=Hold(torque_hold.value) if torque_hold else None,
+            link_topic=link_topic,
+            motor_topic=motor_topic,
+            time_source=TimeSource(time_source.value) if time_source else None,
         )
         with reading_progress(enabled=not quiet) as progress:
-            report = identify_log(log, spec, settings, contract, progress)
+            report, settings = identify_file(log, robot, options, progress)
         for warning in report.warnings:
             _warn(warning)
         if out is not None:
@@ -372,6 +353,128 @@ def simulate(
             LogFormat(log_format.value), timing, clock_offset,
         )  # fmt: skip
         typer.echo(f"wrote {files.log}, {files.robot}, {files.urdf}, {files.truth}")
+
+
+EXIT_INTERRUPTED = 130
+EXIT_FLAGGED = 4  # hgobs fleet report --fail-on: a flag was raised
+
+
+@app.command()
+def batch(
+    out_dir: Annotated[
+        Path, typer.Option("--out-dir", help="Results, fleet tables and failures go here.")
+    ],
+    logs: Annotated[
+        list[Path] | None,
+        typer.Argument(help="Logs to identify (or give --manifest).", show_default=False),
+    ] = None,
+    manifest: Annotated[
+        Path | None,
+        typer.Option(help="CSV with columns log, robot_id[, robot, recorded_at]."),
+    ] = None,
+    robot: Annotated[
+        Path | None,
+        typer.Option("--robot", "-r", help="Robot file (for logs / rows without one)."),
+    ] = None,
+    workers: Annotated[int, typer.Option(help="Worker processes of the local Dask cluster.")] = 2,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Submit to this Dask scheduler (tcp://host:8786) instead."),
+    ] = None,
+    method: Annotated[MethodChoice, typer.Option(help="Headline method, as for identify.")] = (
+        MethodChoice.joint
+    ),
+    spring: Annotated[SpringChoice, typer.Option(help="Spring law.")] = SpringChoice.linear,
+    rrd: Annotated[bool, typer.Option(help="Also write each log's Rerun recording.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
+) -> None:
+    """Identify a fleet's logs on Dask; write per-log results and fleet tables to --out-dir.
+
+    Exit code 3 when any log failed (see failures.csv), 0 when none did.
+    """
+    from hgcli.fleet.manifest import from_paths, read_manifest
+    from hgcli.fleet.runner import BatchConfig, run_batch
+    from hgcli.identify.settings import Method, Spring
+    from hgcli.workflow import IdentifyOptions
+
+    from .progress import batch_progress
+
+    with _reporting_errors():
+        if manifest is not None and logs:
+            raise UsageError(None, "give logs or --manifest, not both")
+        if manifest is None and not logs:
+            raise UsageError(None, "no logs: give LOG ... or --manifest fleet.csv")
+        if workers < 1:
+            raise UsageError(None, f"--workers must be at least 1, not {workers}")
+        entries = read_manifest(manifest, robot) if manifest else from_paths(logs or [], robot)
+        options = IdentifyOptions(method=Method(method.value), spring=Spring(spring.value))
+        config = BatchConfig(out_dir, options, workers, scheduler, rrd)
+        with batch_progress(enabled=not quiet) as (on_plan, on_result):
+            summary = run_batch(entries, config, on_plan, on_result)
+        line = (
+            f"{summary.total} logs: {summary.skipped} already done, {summary.done} identified"
+            f" now, {summary.failed} failed; results in {out_dir}"
+        )
+        typer.echo(line, err=True)
+        if summary.interrupted:
+            _error(f"interrupted: the {summary.done} logs finished are kept; run again to resume")
+            raise typer.Exit(EXIT_INTERRUPTED)
+        if summary.failed:
+            raise typer.Exit(EXIT_DATA_LOSS)
+
+
+fleet_app = typer.Typer(help="Fleet-wide analysis of batch results.", no_args_is_help=True)
+app.add_typer(fleet_app, name="fleet")
+
+
+@fleet_app.command("report")
+def fleet_report(
+    out_dir: Annotated[
+        Path, typer.Argument(help="The --out-dir of hgobs batch.", show_default=False)
+    ],
+    fail_on: Annotated[
+        str | None,
+        typer.Option(help="Exit 4 when any of these flags is raised: outlier,drift."),
+    ] = None,
+    outlier_sigma: Annotated[
+        float, typer.Option(help="Outlier: deviation beyond this many combined σ ...")
+    ] = 4.0,
+    min_deviation: Annotated[
+        float, typer.Option(help="... and beyond this fraction of the fleet's centre.")
+    ] = 0.03,
+    min_drift: Annotated[
+        float, typer.Option(help="Drift: significant and faster than this fraction per week.")
+    ] = 0.0025,
+) -> None:
+    """Flag outlier robots/joints and stiffness drift; write report.html and verdict.json."""
+    from hgcli.fleet.analysis import Thresholds, analyse
+    from hgcli.fleet.report import write_report
+    from hgcli.fleet.store import read_fleet
+
+    with _reporting_errors():
+        flags = {f.strip() for f in (fail_on or "").split(",") if f.strip()}
+        unknown = flags - {"outlier", "drift"}
+        if unknown:
+            raise UsageError(
+                None, f"--fail-on takes outlier and/or drift, not {', '.join(unknown)}"
+            )
+        thresholds = Thresholds(outlier_sigma, min_deviation, min_drift)
+        verdict = analyse(read_fleet(out_dir), thresholds)
+        write_report(out_dir, verdict)
+        for o in verdict.outliers:
+            _warn(f"outlier: {o.robot_id} {o.joint}: {o.level:.6g} N·m/rad vs fleet"
+                  f" {o.centre:.6g} ({100 * o.deviation:+.1f}%, {o.z:+.1f}σ)")  # fmt: skip
+        for d in verdict.drifts:
+            if d.flagged:
+                rate = f"{d.slope_per_week:+.4g} ± {d.slope_std_per_week:.2g} N·m/rad per week"
+                _warn(f"drift: {d.robot_id} {d.joint}:"
+                      f" {100 * d.relative_per_week:+.2f}%/week ({rate})")  # fmt: skip
+        typer.echo(f"wrote {out_dir / 'report.html'} and {out_dir / 'verdict.json'}")
+        raised = ("outlier" in flags and verdict.outliers) or (
+            "drift" in flags and any(d.flagged for d in verdict.drifts)
+        )
+        if raised:
+            raise typer.Exit(EXIT_FLAGGED)
 
 
 def main() -> None:

@@ -1,12 +1,16 @@
-"""Progress display while a log is read (stderr, only on a terminal)."""
+"""Progress display on stderr: while a log is read, and while a batch runs."""
 
 from __future__ import annotations
 
 import contextlib
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
 
 from hgcli.logs.reader import ProgressFn
+
+if TYPE_CHECKING:
+    from hgcli.fleet.task import Outcome
 
 
 @contextlib.contextmanager
@@ -28,3 +32,44 @@ def reading_progress(enabled: bool = True) -> Iterator[ProgressFn | None]:
             bar.update(task, completed=done, total=total or None)
 
         yield update
+
+
+@contextlib.contextmanager
+def batch_progress(
+    enabled: bool = True,
+) -> Iterator[tuple[Callable[[int, int], None], Callable[[Outcome], None]]]:
+    """``(on_plan, on_result)`` for the batch runner: a bar with logs done, failed and
+    remaining and the ETA on a terminal; else one line per finished log on stderr."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    state = {"total": 0, "done": 0, "failed": 0}
+    console = Console(stderr=True, highlight=False)
+    tty = enabled and sys.stderr.isatty()
+    bar = Progress(
+        "batch", BarColumn(), TextColumn("{task.fields[counts]}"), TimeRemainingColumn(),
+        console=console, transient=False, disable=not tty,
+    )  # fmt: skip
+    task = bar.add_task("batch", total=None, counts="")
+
+    def counts() -> str:
+        remaining = state["total"] - state["done"]
+        return f"{state['done']} done, {state['failed']} failed, {remaining} remaining"
+
+    def on_plan(total: int, skipped: int) -> None:
+        state["total"], state["done"] = total, skipped
+        bar.update(task, total=total, completed=skipped, counts=counts())
+        if enabled and not tty and skipped:
+            console.print(f"{skipped} of {total} logs already done with these inputs")
+
+    def on_result(outcome: Outcome) -> None:
+        state["done"] += 1
+        state["failed"] += outcome.failure is not None
+        bar.update(task, completed=state["done"], counts=counts())
+        if enabled and not tty:
+            what = "ok" if outcome.failure is None else outcome.failure[0].value
+            console.print(f"[{counts()}] {outcome.entry.robot_id} {outcome.entry.log}: {what}"
+                          f" ({outcome.seconds:.1f} s)")  # fmt: skip
+
+    with bar:
+        yield on_plan, on_result

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hgcli.errors import LogError, MissingTopicError
+from hgcli.errors import DamagedLogError, LogError, MissingTopicError
 from hgcli.logs.container import Connection, Scan
 from hgcli.logs.contract import TimeSource
 from hgcli.logs.definitions import Decoder, decoder_for, is_joint_state
@@ -261,6 +261,7 @@ def read_joint_states(
         if scan.losses:
             lost = "; ".join(loss.problem for loss in scan.losses[:3])
             problem += f" after data loss: {lost}; {scan.remedy}"
+            raise DamagedLogError(path, problem)
         raise MissingTopicError(path, problem)
     return LogRead({t: acc.samples() for t, acc in accumulators.items()}, scan)
 

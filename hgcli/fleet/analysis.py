@@ -1,0 +1,204 @@
+"""Fleet statistics: robust per-joint centre and spread, outliers, drift (pure NumPy).
+
+Per robot and joint the logs give E_k ± σ_k at times t_k [weeks since the robot's
+first log]. **Drift** is the least-squares line E = a + b t over at least
+``min_logs_for_drift`` logs; σ_b is the larger of the residual-based
+√(SSR / (n − 2) / Sxx) and the logs' own √(Σ (t_k − t̄)² σ_k²) / Sxx, and the drift is
+flagged when |b| / σ_b exceeds Student's t at ``drift_level`` (two-sided, n − 2
+degrees of freedom) and |b| / a exceeds ``min_drift_per_week``.
+
+A robot's **level** for a joint is the mean of its logs (σ: the larger of the
+scatter's standard error and the logs' own), or a for a flagged drift (the stiffness
+at its first log: a wearing joint is not an outlier for having worn). Per joint the
+fleet's **centre** is the median of the robots' levels and its **spread**
+1.4826 × their median absolute deviation. A level is an **outlier** when
+|level − centre| > ``outlier_sigma`` · √(spread² + σ_level²) (its own σ counts) and
+|level − centre| > ``min_deviation`` · centre (a fleet built alike can have a spread
+far below what matters). Outliers need at least ``min_robots`` robots.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+SECONDS_PER_WEEK = 7 * 24 * 3600.0
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    outlier_sigma: float = 4.0
+    min_deviation: float = 0.03  # fraction of the fleet's centre
+    min_drift_per_week: float = 0.0025  # fraction of the stiffness per week
+    drift_level: float = 0.999  # two-sided confidence of a flagged drift
+    min_logs_for_drift: int = 3
+    min_robots: int = 3
+
+
+@dataclass(frozen=True)
+class Series:
+    """One robot's joint over time."""
+
+    robot_id: str
+    joint: str
+    recorded_at: tuple[str, ...]  # ISO 8601, sorted
+    weeks: tuple[float, ...]  # since the first log
+    stiffness: tuple[float, ...]  # N·m/rad
+    stiffness_std: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Drift:
+    robot_id: str
+    joint: str
+    logs: int
+    intercept: float  # N·m/rad at the robot's first log
+    slope_per_week: float  # N·m/rad per week
+    slope_std_per_week: float
+    relative_per_week: float  # slope / intercept
+    t: float  # slope / its σ
+    flagged: bool
+
+
+@dataclass(frozen=True)
+class Level:
+    robot_id: str
+    joint: str
+    level: float  # N·m/rad
+    level_std: float
+    logs: int
+    from_trend: bool  # the drift line's value at the first log
+
+
+@dataclass(frozen=True)
+class JointFleet:
+    joint: str
+    robots: int
+    centre: float  # N·m/rad: median of the levels
+    spread: float  # N·m/rad: 1.4826 MAD of the levels
+
+
+@dataclass(frozen=True)
+class Outlier:
+    robot_id: str
+    joint: str
+    level: float
+    level_std: float
+    centre: float
+    spread: float
+    z: float  # (level − centre) / √(spread² + level_std²)
+    deviation: float  # (level − centre) / centre
+
+
+@dataclass(frozen=True)
+class Verdict:
+    thresholds: Thresholds
+    joints: tuple[JointFleet, ...]
+    levels: tuple[Level, ...]
+    outliers: tuple[Outlier, ...]
+    drifts: tuple[Drift, ...]
+    series: tuple[Series, ...]
+    rows_used: int
+    rows_excluded: int  # rows without a usable stiffness (status not ok)
+    notes: tuple[str, ...]
+
+
+def _time(text: str) -> datetime:
+    moment = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    return moment if moment.tzinfo else moment.replace(tzinfo=timezone.utc)
+
+
+def collect(rows: Iterable[dict[str, Any]]) -> tuple[list[Series], int, int]:
+    """Usable rows grouped per robot and joint, sorted by time; (series, used, excluded)."""
+    groups: dict[tuple[str, str], list[tuple[datetime, str, float, float]]] = {}
+    used = excluded = 0
+    for row in rows:
+        e, s, when = row.get("stiffness"), row.get("stiffness_std"), row.get("recorded_at")
+        if row.get("status") != "ok" or e is None or s is None or not when:
+            excluded += 1
+            continue
+        used += 1
+        groups.setdefault((row["robot_id"], row["joint"]), []).append((_time(when), when, e, s))
+    series = []
+    for (robot, joint), points in sorted(groups.items()):
+        points.sort()
+        t0 = points[0][0]
+        series.append(
+            Series(
+                robot, joint, tuple(p[1] for p in points),
+                tuple((p[0] - t0).total_seconds() / SECONDS_PER_WEEK for p in points),
+                tuple(p[2] for p in points), tuple(p[3] for p in points),
+            )
+        )  # fmt: skip
+    return series, used, excluded
+
+
+def drift(series: Series, thresholds: Thresholds) -> Drift | None:
+    """The stiffness trend of one robot's joint, or None with too few logs or no span."""
+    n = len(series.weeks)
+    t, e, s = (np.asarray(v, dtype=float) for v in (series.weeks, series.stiffness,
+                                                   series.stiffness_std))  # fmt: skip
+    if n < thresholds.min_logs_for_drift or np.ptp(t) <= 0:
+        return None
+    centred = t - t.mean()
+    sxx = float(centred @ centred)
+    slope = float(centred @ (e - e.mean()) / sxx)
+    intercept = float(e.mean() - slope * t.mean())
+    residual = e - (intercept + slope * t)
+    scatter = math.sqrt(float(residual @ residual) / (n - 2) / sxx)
+    own = math.sqrt(float(np.sum(centred**2 * s**2))) / sxx
+    std = max(scatter, own)
+    t_stat = slope / std if std > 0 else math.copysign(math.inf, slope)
+    limit = float(stats.t.ppf(0.5 + thresholds.drift_level / 2.0, n - 2))
+    relative = slope / intercept if intercept else math.nan
+    flagged = abs(t_stat) > limit and abs(relative) > thresholds.min_drift_per_week
+    return Drift(series.robot_id, series.joint, n, intercept, slope, std, relative,
+                 t_stat, flagged)  # fmt: skip
+
+
+def level(series: Series, trend: Drift | None) -> Level:
+    e, s = np.asarray(series.stiffness), np.asarray(series.stiffness_std)
+    n = e.size
+    if trend is not None and trend.flagged:
+        t = np.asarray(series.weeks)
+        centred = t - t.mean()
+        scale = trend.slope_std_per_week * math.sqrt(float(centred @ centred))  # residual σ
+        std = math.hypot(scale * math.sqrt(1.0 / n + t.mean() ** 2 / float(centred @ centred)),
+                         float(s[0]))  # fmt: skip
+        return Level(series.robot_id, series.joint, trend.intercept, std, n, True)
+    scatter = float(np.std(e, ddof=1)) / math.sqrt(n) if n > 1 else 0.0
+    own = float(np.sqrt(np.mean(s**2))) / math.sqrt(n)
+    return Level(series.robot_id, series.joint, float(e.mean()), max(scatter, own), n, False)
+
+
+def analyse(rows: Sequence[dict[str, Any]], thresholds: Thresholds = Thresholds()) -> Verdict:
+    """Every robot's level and drift per joint, the fleet's centre, and the flags."""
+    series, used, excluded = collect(rows)
+    drifts = [d for d in (drift(s, thresholds) for s in series) if d is not None]
+    by_key = {(d.robot_id, d.joint): d for d in drifts}
+    levels = [level(s, by_key.get((s.robot_id, s.joint))) for s in series]
+    joints, outliers, notes = [], [], []
+    for joint in sorted({lv.joint for lv in levels}):
+        group = [lv for lv in levels if lv.joint == joint]
+        values = np.array([lv.level for lv in group])
+        centre = float(np.median(values))
+        spread = 1.4826 * float(np.median(np.abs(values - centre)))
+        joints.append(JointFleet(joint, len(group), centre, spread))
+        if len(group) < thresholds.min_robots:
+            notes.append(f"{joint}: only {len(group)} robots; no outlier test")
+            continue
+        for lv in group:
+            deviation = lv.level - centre
+            z = deviation / math.hypot(spread, lv.level_std)
+            relative = deviation / centre
+            if abs(z) > thresholds.outlier_sigma and abs(relative) > thresholds.min_deviation:
+                outliers.append(Outlier(lv.robot_id, joint, lv.level, lv.level_std, centre,
+                                        spread, z, relative))  # fmt: skip
+    return Verdict(thresholds, tuple(joints), tuple(levels), tuple(outliers), tuple(drifts),
+                   tuple(series), used, excluded, tuple(notes))  # fmt: skip

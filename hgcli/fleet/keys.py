@@ -1,0 +1,59 @@
+"""Which results are done: a content hash per (log, robot, settings), and file stats.
+
+A result is keyed by a BLAKE2b hash of the log's bytes (every file of a ROS 2 bag
+directory, by relative path), the robot file and its URDF, the identification options
+and the hgobs version: change any of them and the log is identified again. Hashing a
+fleet of large logs each run would be slow, so the last key of every log is kept with
+its files' sizes and modification times; an unchanged stat reuses the key. As with
+``make``, a log whose modification time changed (``touch``) is identified again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+from hgcli import __version__
+
+CHUNK = 1 << 20
+
+
+def _files(path: Path) -> list[Path]:
+    if path.is_dir():
+        return sorted(p for p in path.rglob("*") if p.is_file())
+    return [path]
+
+
+def stat_signature(path: Path) -> str:
+    """Sizes and modification times [ns] of the log's files, as one string."""
+    parts = []
+    for file in _files(path):
+        info = file.stat()
+        parts.append(f"{file.relative_to(path) if path.is_dir() else file.name}"
+                     f":{info.st_size}:{info.st_mtime_ns}")  # fmt: skip
+    return "|".join(parts)
+
+
+def content_key(log: Path, robot: Path, urdf: Path | None, options: str) -> str:
+    """32 hex digits naming the result of identifying ``log`` with these inputs."""
+    digest = hashlib.blake2b(digest_size=16)
+    digest.update(f"hgobs {__version__}\n{options}\n".encode())
+    inputs = [("log", log, f) for f in _files(log)] + [("robot", robot, robot)]
+    if urdf is not None:
+        inputs.append(("urdf", urdf, urdf))
+    for role, root, file in inputs:
+        name = file.relative_to(root) if root.is_dir() else Path(file.name)
+        digest.update(f"\n{role}:{name}\n".encode())
+        with open(file, "rb") as handle:
+            while block := handle.read(CHUNK):
+                digest.update(block)
+    return digest.hexdigest()
+
+
+@dataclass(frozen=True)
+class Known:
+    """What the index remembers of one log: its stat signature and key."""
+
+    signature: str
+    key: str

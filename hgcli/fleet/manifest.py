@@ -1,0 +1,100 @@
+"""Which logs a batch runs: a manifest CSV, or log paths on the command line.
+
+A manifest has a header row with at least ``log`` and ``robot_id``; optional columns
+``robot`` (robot file for that row) and ``recorded_at`` (ISO 8601 date or date-time,
+UTC unless it says otherwise). Relative paths are relative to the manifest's folder.
+Without a manifest, a log's robot id is its file name up to the first ``_`` (or the
+whole stem: ``r07_2026-03-02.mcap`` → ``r07``) and ``recorded_at`` is the log's first
+sample, filled in once the log has been read.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from hgcli.errors import UsageError
+
+REQUIRED = ("log", "robot_id")
+OPTIONAL = ("robot", "recorded_at")
+
+
+@dataclass(frozen=True)
+class FleetEntry:
+    """One log of the fleet and what identifies it."""
+
+    log: Path
+    robot_id: str
+    robot: Path  # robot file
+    recorded_at: datetime | None  # None: the log's start time, once read
+
+
+def robot_id_from_name(log: Path) -> str:
+    """``r07_2026-03-02.mcap`` → ``r07``; a ROS 2 bag directory by its own name."""
+    stem = log.name if log.is_dir() else log.stem
+    return stem.split("_", 1)[0] or stem
+
+
+def parse_time(text: str, where: str) -> datetime:
+    """An ISO 8601 date or date-time; naive ones are UTC."""
+    try:
+        moment = datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
+    except ValueError:
+        raise UsageError(None, f"{where}: recorded_at {text!r} is not an ISO 8601 date") from None
+    return moment if moment.tzinfo else moment.replace(tzinfo=timezone.utc)
+
+
+def from_paths(logs: Sequence[Path], robot: Path | None) -> list[FleetEntry]:
+    """Entries for logs named on the command line (all with the one ``--robot``)."""
+    if robot is None:
+        raise UsageError(None, "logs given without a manifest need --robot ROBOT.toml")
+    return [FleetEntry(Path(log), robot_id_from_name(Path(log)), robot, None) for log in logs]
+
+
+def read_manifest(path: Path, robot: Path | None) -> list[FleetEntry]:
+    """The manifest's rows; ``robot`` is the default robot file for rows without one."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise UsageError(path, "no such manifest") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise UsageError(path, f"cannot read the manifest: {err}") from None
+    rows = list(csv.DictReader(text.splitlines()))
+    header = [h.strip() for h in (csv.DictReader(text.splitlines()).fieldnames or [])]
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise UsageError(path, f"manifest lacks the column(s) {', '.join(missing)}"
+                         f" (has: {', '.join(header) or 'none'})")  # fmt: skip
+    unknown = [c for c in header if c not in REQUIRED + OPTIONAL]
+    if unknown:
+        raise UsageError(path, f"manifest has unknown column(s) {', '.join(unknown)}")
+    base = path.parent
+    entries = []
+    for number, row in enumerate(rows, start=2):
+        row = {k.strip(): (v or "").strip() for k, v in row.items() if k}
+        where = f"{path}: row {number}"
+        if not row.get("log") or not row.get("robot_id"):
+            raise UsageError(None, f"{where}: log and robot_id must not be empty")
+        robot_file = Path(row["robot"]) if row.get("robot") else robot
+        if robot_file is None:
+            raise UsageError(None, f"{where}: no robot file (a robot column or --robot)")
+        stamp = row.get("recorded_at")
+        entries.append(
+            FleetEntry(
+                log=_resolve(base, row["log"]),
+                robot_id=row["robot_id"],
+                robot=_resolve(base, str(robot_file)) if row.get("robot") else robot_file,
+                recorded_at=parse_time(stamp, where) if stamp else None,
+            )
+        )
+    if not entries:
+        raise UsageError(path, "manifest has no rows")
+    return entries
+
+
+def _resolve(base: Path, text: str) -> Path:
+    path = Path(text)
+    return path if path.is_absolute() else base / path

@@ -1,0 +1,152 @@
+"""``hgobs fleet report``: report.html (self-contained, matplotlib) and verdict.json."""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from dataclasses import asdict
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from hgcli import __version__
+from hgcli.atomic import write_text
+from hgcli.fleet.analysis import Verdict
+
+
+def verdict_dict(verdict: Verdict) -> dict[str, Any]:
+    """The machine-readable verdict; units: N·m/rad, per week, fractions."""
+    return {
+        "hgobs_version": __version__,
+        "units": {
+            "stiffness": "N*m/rad",
+            "slope_per_week": "N*m/rad per week",
+            "relative_per_week": "fraction of the stiffness per week",
+            "deviation": "fraction of the fleet's centre",
+        },
+        "thresholds": asdict(verdict.thresholds),
+        "flags": {
+            "outlier": [{"robot_id": o.robot_id, "joint": o.joint} for o in verdict.outliers],
+            "drift": [
+                {"robot_id": d.robot_id, "joint": d.joint} for d in verdict.drifts if d.flagged
+            ],
+        },
+        "joints": [asdict(j) for j in verdict.joints],
+        "outliers": [asdict(o) for o in verdict.outliers],
+        "drift": [asdict(d) for d in verdict.drifts],
+        "levels": [asdict(lv) for lv in verdict.levels],
+        "rows_used": verdict.rows_used,
+        "rows_excluded": verdict.rows_excluded,
+        "notes": list(verdict.notes),
+    }
+
+
+def _png(figure: Any) -> str:
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=90, bbox_inches="tight")
+    return base64.b64encode(buffer.getvalue()).decode("ascii")
+
+
+def _figures(verdict: Verdict) -> list[tuple[str, str]]:
+    """(title, base64 PNG) per joint: the fleet's levels, and the stiffness over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    flagged_out = {(o.robot_id, o.joint) for o in verdict.outliers}
+    drifting = {(d.robot_id, d.joint): d for d in verdict.drifts if d.flagged}
+    th = verdict.thresholds
+    images = []
+    for fleet in verdict.joints:
+        levels = [lv for lv in verdict.levels if lv.joint == fleet.joint]
+        fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4))
+        for x, lv in enumerate(levels):
+            bad = (lv.robot_id, lv.joint) in flagged_out
+            left.errorbar(x, lv.level, yerr=2 * lv.level_std, fmt="o",
+                          color="tab:red" if bad else "tab:blue")  # fmt: skip
+        left.axhline(fleet.centre, color="k", lw=1, label="fleet median")
+        for sign in (-1, 1):
+            left.axhline(fleet.centre * (1 + sign * th.min_deviation), color="grey", ls=":",
+                         lw=1, label="± min deviation" if sign > 0 else None)  # fmt: skip
+        left.set_xticks(range(len(levels)), [lv.robot_id for lv in levels], rotation=45)
+        left.set_ylabel("stiffness [N·m/rad]")
+        left.set_title(f"{fleet.joint}: robots (±2σ); outliers red")
+        left.legend(fontsize=8)
+        for series in (s for s in verdict.series if s.joint == fleet.joint):
+            when = [datetime.fromisoformat(t) for t in series.recorded_at]
+            trend = drifting.get((series.robot_id, series.joint))
+            style = {"color": "tab:red", "lw": 2} if trend else {"color": "tab:blue", "alpha": 0.4}
+            right.plot(when, series.stiffness, marker=".", label=series.robot_id if trend else None,
+                       **style)  # fmt: skip
+        right.set_ylabel("stiffness [N·m/rad]")
+        right.set_title(f"{fleet.joint}: stiffness over time; flagged drift red")
+        if drifting:
+            right.legend(fontsize=8)
+        fig.autofmt_xdate()
+        images.append((fleet.joint, _png(fig)))
+        plt.close(fig)
+    return images
+
+
+def _table(headers: list[str], rows: list[list[str]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in rows
+    )
+    return f"<table><tr>{head}</tr>{body}</table>" if rows else "<p>none</p>"
+
+
+def report_html(verdict: Verdict) -> str:
+    th = verdict.thresholds
+    outliers = _table(
+        ["robot", "joint", "level N·m/rad", "±σ", "fleet centre", "deviation", "z"],
+        [[o.robot_id, o.joint, f"{o.level:.6g}", f"{o.level_std:.2g}", f"{o.centre:.6g}",
+          f"{100 * o.deviation:+.1f}%", f"{o.z:+.1f}"] for o in verdict.outliers],
+    )  # fmt: skip
+    drifts = _table(
+        ["robot", "joint", "logs", "per week", "±σ", "%/week", "t", "flagged"],
+        [[d.robot_id, d.joint, str(d.logs), f"{d.slope_per_week:+.4g}",
+          f"{d.slope_std_per_week:.2g}", f"{100 * d.relative_per_week:+.3f}", f"{d.t:+.1f}",
+          "DRIFT" if d.flagged else ""] for d in verdict.drifts],
+    )  # fmt: skip
+    joints = _table(
+        ["joint", "robots", "centre N·m/rad", "spread N·m/rad"],
+        [[j.joint, str(j.robots), f"{j.centre:.6g}", f"{j.spread:.3g}"] for j in verdict.joints],
+    )
+    figures = "".join(
+        f"<h3>{html.escape(title)}</h3><img alt='{html.escape(title)}'"
+        f" src='data:image/png;base64,{data}'>"
+        for title, data in _figures(verdict)
+    )
+    notes = "".join(f"<li>{html.escape(n)}</li>" for n in verdict.notes)
+    flagged = sum(d.flagged for d in verdict.drifts)
+    return f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>hgobs fleet report</title>
+<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}img{{max-width:100%}}</style>
+</head><body>
+<h1>Fleet stiffness report</h1>
+<p>hgobs {__version__}. {verdict.rows_used} joint estimates used, {verdict.rows_excluded}
+without a usable stiffness left out. <b>{len(verdict.outliers)} outliers, {flagged}
+drifting joints.</b></p>
+<p>Outlier: |level − median| &gt; {th.outlier_sigma:g}·√(spread² + σ²) and &gt;
+{100 * th.min_deviation:g}% of the median. Drift: slope significant at
+{100 * th.drift_level:g}% (two-sided t) and faster than
+{100 * th.min_drift_per_week:g}%/week.</p>
+<h2>Per joint</h2>{joints}
+<h2>Outliers</h2>{outliers}
+<h2>Drift</h2>{drifts}
+<ul>{notes}</ul>
+<h2>Plots</h2>{figures}
+</body></html>
+"""
+
+
+def write_report(out_dir: Path, verdict: Verdict) -> None:
+    """report.html and verdict.json into ``out_dir`` (atomically)."""
+    write_text(out_dir / "verdict.json",
+               json.dumps(verdict_dict(verdict), indent=2, allow_nan=False) + "\n")  # fmt: skip
+    write_text(out_dir / "report.html", report_html(verdict))

@@ -1,0 +1,194 @@
+"""``hgobs batch``: every log of a fleet through the one identify pipeline, on Dask.
+
+By default a ``LocalCluster`` of worker processes (one thread each: the numerical
+work is NumPy/SciPy, which holds the GIL between calls); with ``scheduler`` the tasks
+go to an existing cluster unchanged (its workers must see the same paths: logs,
+robot files and the output folder, e.g. on a shared file system). Each task is
+:func:`hgcli.fleet.task.run_entry`; its outcome is written into the output folder as
+soon as it arrives, so an interrupted batch keeps everything finished, and a re-run
+skips what is done (:mod:`hgcli.fleet.keys`).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hgcli.errors import ClusterError, HgobsError, LogError
+from hgcli.fleet import keys, store
+from hgcli.fleet.manifest import FleetEntry
+from hgcli.fleet.task import FailureKind, Outcome, kind_of, run_entry
+from hgcli.robot import load_robot
+from hgcli.workflow import IdentifyOptions
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    """Everything a batch depends on besides its entries."""
+
+    out_dir: Path
+    options: IdentifyOptions
+    workers: int = 2  # LocalCluster worker processes (ignored with a scheduler)
+    scheduler: str | None = None  # e.g. tcp://host:8786
+    rrd: bool = False  # also write each log's Rerun recording
+
+
+@dataclass(frozen=True)
+class BatchSummary:
+    total: int
+    skipped: int  # already done with these inputs
+    done: int  # identified in this run (with or without a failure)
+    failed: int  # entries with a failure row (this run's and skipped ones)
+    interrupted: bool = False
+
+
+ProgressFn = Callable[[Outcome], None]  # called once per finished task
+
+
+@dataclass(frozen=True)
+class _Planned:
+    entry: FleetEntry
+    slot: str  # index entry: log, robot file and options
+    signature: str
+    key: str
+
+
+def _slot(entry: FleetEntry, options: IdentifyOptions) -> str:
+    return f"{entry.log.resolve()}\n{entry.robot.resolve()}\n{options!r}"
+
+
+def _signature(entry: FleetEntry, urdf: Path | None) -> str:
+    parts = [keys.stat_signature(entry.log), keys.stat_signature(entry.robot)]
+    if urdf is not None:
+        parts.append(keys.stat_signature(urdf))
+    return "||".join(parts)
+
+
+def plan(
+    entries: Sequence[FleetEntry], config: BatchConfig
+) -> tuple[list[_Planned], list[dict[str, Any]], list[Outcome]]:
+    """(to run, results already done, entries that fail before any task: missing files)."""
+    index = store.load_index(config.out_dir)
+    pending, done, failed = [], [], []
+    for entry in entries:
+        try:
+            if not entry.log.exists():
+                raise LogError(entry.log, "no such log file or directory")
+            robot = load_robot(entry.robot)
+        except HgobsError as err:  # before any task: this entry fails, the fleet goes on
+            failed.append(Outcome(entry, "", None, (kind_of(err), err.message), 0.0))
+            continue
+        slot = _slot(entry, config.options)
+        signature = _signature(entry, robot.urdf)
+        known = index.get(slot)
+        if known is not None and known.get("signature") == signature:
+            key = known["key"]
+        else:
+            key = keys.content_key(entry.log, entry.robot, robot.urdf, repr(config.options))
+        stored = store.load_result(store.result_path(config.out_dir, entry, key))
+        if stored is not None and stored["batch"].get("signature") == signature:
+            done.append(stored)
+        else:
+            pending.append(_Planned(entry, slot, signature, key))
+    return pending, done, failed
+
+
+def run_batch(
+    entries: Sequence[FleetEntry],
+    config: BatchConfig,
+    on_plan: Callable[[int, int], None] | None = None,
+    on_result: ProgressFn | None = None,
+) -> BatchSummary:
+    """Identify every entry not done yet; write results, index and fleet tables.
+
+    ``on_plan(total, skipped)`` is called once the work is known, ``on_result`` per
+    finished task. Ctrl-C stops the batch after writing what is finished.
+    """
+    config.out_dir.mkdir(parents=True, exist_ok=True)
+    pending, documents, failed = plan(entries, config)
+    if on_plan is not None:
+        on_plan(len(entries), len(documents))
+    index = store.load_index(config.out_dir)
+    finished: list[Outcome] = []
+    interrupted = False
+
+    def record(planned: _Planned, outcome: Outcome) -> None:
+        path = store.save(config.out_dir, outcome, planned.signature)
+        index[planned.slot] = {"signature": planned.signature, "key": planned.key,
+                               "result": str(path.relative_to(config.out_dir))}  # fmt: skip
+        store.save_index(config.out_dir, index)
+        stored = store.load_result(path)
+        if stored is not None:
+            documents.append(stored)
+        finished.append(outcome)
+        if on_result is not None:
+            on_result(outcome)
+
+    if pending:
+        try:
+            _run_on_dask(pending, config, record)
+        except KeyboardInterrupt:
+            interrupted = True
+    documents.extend(_failure_documents(failed))
+    store.write_tables(config.out_dir, documents)
+    failures = sum(1 for d in documents if d["batch"].get("failure"))
+    return BatchSummary(len(entries), len(entries) - len(pending) - len(failed),
+                        len(finished), failures, interrupted)  # fmt: skip
+
+
+def _failure_documents(failed: Sequence[Outcome]) -> list[dict[str, Any]]:
+    """Result-shaped records of entries that failed before a task (not stored)."""
+    return [
+        {"batch": {"robot_id": o.entry.robot_id, "log": str(o.entry.log), "key": "",
+                   "recorded_at": o.entry.recorded_at.isoformat() if o.entry.recorded_at
+                   else None,
+                   "failure": {"kind": o.failure[0].value, "message": o.failure[1]}}}
+        for o in failed
+        if o.failure is not None
+    ]  # fmt: skip
+
+
+def _run_on_dask(
+    pending: Sequence[_Planned],
+    config: BatchConfig,
+    record: Callable[[_Planned, Outcome], None],
+) -> None:
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if config.scheduler is None:
+        cluster = LocalCluster(
+            n_workers=config.workers, threads_per_worker=1, processes=True,
+            dashboard_address=None, silence_logs=logging.ERROR,
+        )  # fmt: skip
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(config.scheduler, timeout="20s")
+        except OSError as err:
+            problem = f"cannot reach the Dask scheduler {config.scheduler}: {err}"
+            raise ClusterError(None, problem) from None
+    try:
+        futures = {}
+        for planned in pending:
+            result = store.result_path(config.out_dir, planned.entry, planned.key)
+            rrd = result.with_suffix(".rrd") if config.rrd else None
+            future = client.submit(run_entry, planned.entry, planned.key, config.options, rrd,
+                                   pure=False)  # fmt: skip
+            futures[future] = planned
+        for future in as_completed(list(futures)):
+            planned = futures[future]
+            try:
+                outcome = future.result()
+            except Exception as err:  # the worker died (e.g. out of memory): one failed log
+                outcome = Outcome(planned.entry, planned.key, None,
+                                  (FailureKind.INTERNAL, f"the task failed on its worker: {err!r}"),
+                                  0.0)  # fmt: skip
+            record(planned, outcome)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()

@@ -1,0 +1,206 @@
+"""The batch output folder: per-log results, the index of what is done, fleet tables.
+
+    DIR/results/<robot_id>/<log name>-<key[:12]>.json   one per log (+ .rrd with --rrd)
+    DIR/index.json                                      log -> stat signature, key, result
+    DIR/fleet.csv, DIR/fleet.parquet                    one row per robot × log × joint
+    DIR/failures.csv                                    robot_id, log, kind, message
+
+A per-log result is the document ``hgobs identify --out`` writes, plus a ``batch``
+section (robot id, recorded_at, key, the log's stat signature, and the failure if
+any); a log that failed outright has only the ``batch`` section. Everything is
+written atomically, each result as soon as its task finishes.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import re
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from hgcli.atomic import atomic_path, write_text
+from hgcli.fleet.manifest import FleetEntry
+from hgcli.fleet.task import Outcome
+
+INDEX = "index.json"
+
+FLEET_COLUMNS: tuple[tuple[str, str], ...] = (  # (column, pyarrow type)
+    ("robot_id", "string"),
+    ("log", "string"),
+    ("recorded_at", "string"),
+    ("joint", "string"),
+    ("method", "string"),
+    ("status", "string"),
+    ("stiffness", "float64"),  # N·m/rad
+    ("stiffness_std", "float64"),
+    ("stiffness_ci95_low", "float64"),
+    ("stiffness_ci95_high", "float64"),
+    ("viscous_friction", "float64"),  # N·m·s/rad
+    ("coulomb_friction", "float64"),  # N·m
+    ("rotor_inertia", "float64"),  # kg·m²
+    ("torque_delay_s", "float64"),
+    ("link_clock_offset_s", "float64"),
+    ("torque_scale", "float64"),
+    ("torque_offset_nm", "float64"),
+    ("sides_agree", "bool_"),
+    ("residual_rms_nm", "float64"),
+    ("r_squared", "float64"),
+    ("excitation_snr", "float64"),
+    ("epsilon_s", "float64"),
+    ("key", "string"),
+    ("warnings", "string"),
+)
+FAILURE_COLUMNS = ("robot_id", "log", "kind", "message")
+_FROM_ESTIMATE = (  # fleet columns copied from the estimate under the same name
+    "viscous_friction", "coulomb_friction", "rotor_inertia", "torque_delay_s",
+    "link_clock_offset_s", "torque_scale", "torque_offset_nm", "sides_agree",
+)  # fmt: skip
+
+
+def result_path(out_dir: Path, entry: FleetEntry, key: str) -> Path:
+    """Where the result of ``entry`` under ``key`` lives."""
+    robot = re.sub(r"[^A-Za-z0-9._-]", "_", entry.robot_id) or "_"
+    return out_dir / "results" / robot / f"{entry.log.name}-{key[:12]}.json"
+
+
+def save(out_dir: Path, outcome: Outcome, signature: str) -> Path:
+    """Write one task's outcome (atomically); returns its path."""
+    document = dict(outcome.document or {})
+    batch = dict(document.get("batch", {}))
+    batch.update(
+        robot_id=outcome.entry.robot_id,
+        log=str(outcome.entry.log),
+        key=outcome.key,
+        signature=signature,
+        seconds=outcome.seconds,
+        failure=None
+        if outcome.failure is None
+        else {"kind": outcome.failure[0].value, "message": outcome.failure[1]},
+    )
+    batch.setdefault(
+        "recorded_at", outcome.entry.recorded_at.isoformat() if outcome.entry.recorded_at else None
+    )
+    document["batch"] = batch
+    path = result_path(out_dir, outcome.entry, outcome.key)
+    write_text(path, json.dumps(document, indent=2, allow_nan=False) + "\n")
+    return path
+
+
+def load_index(out_dir: Path) -> dict[str, dict[str, str]]:
+    """log path -> {"signature", "key", "result"}; empty when absent or unreadable."""
+    try:
+        index = json.loads((out_dir / INDEX).read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return {}
+    return index if isinstance(index, dict) else {}
+
+
+def save_index(out_dir: Path, index: dict[str, dict[str, str]]) -> None:
+    write_text(out_dir / INDEX, json.dumps(index, indent=1, sort_keys=True) + "\n")
+
+
+def load_result(path: Path) -> dict[str, Any] | None:
+    """A stored result, or None when missing or damaged (it is then re-done)."""
+    try:
+        document = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+    return document if isinstance(document, dict) and "batch" in document else None
+
+
+def fleet_rows(documents: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per robot × log × joint (logs that failed outright have none)."""
+    rows = []
+    for document in documents:
+        batch = document["batch"]
+        failure = batch.get("failure")
+        for joint in document.get("joints", []):
+            ci = joint.get("stiffness_ci95") or (None, None)
+            if joint.get("stiffness") is None:
+                status = "no-estimate"
+            elif failure is not None:
+                status = failure["kind"]
+            else:
+                status = "ok"
+            rows.append(
+                {
+                    "robot_id": batch["robot_id"],
+                    "log": batch["log"],
+                    "recorded_at": batch.get("recorded_at"),
+                    "joint": joint["name"],
+                    "method": joint["method"],
+                    "status": status,
+                    "stiffness": joint.get("stiffness"),
+                    "stiffness_std": joint.get("stiffness_std"),
+                    "stiffness_ci95_low": ci[0],
+                    "stiffness_ci95_high": ci[1],
+                    **{c: joint.get(c) for c in _FROM_ESTIMATE},
+                    "residual_rms_nm": joint.get("residual_rms_nm"),
+                    "r_squared": joint.get("r_squared"),
+                    "excitation_snr": (joint.get("excitation") or {}).get("snr"),
+                    "epsilon_s": document.get("observer", {}).get("epsilon_s"),
+                    "key": batch["key"],
+                    "warnings": "; ".join(joint.get("warnings", [])),
+                }
+            )
+    return rows
+
+
+def failure_rows(documents: Iterable[dict[str, Any]]) -> list[dict[str, str]]:
+    rows = []
+    for document in documents:
+        batch = document["batch"]
+        if batch.get("failure"):
+            rows.append({"robot_id": batch["robot_id"], "log": batch["log"],
+                         "kind": batch["failure"]["kind"],
+                         "message": batch["failure"]["message"]})  # fmt: skip
+    return rows
+
+
+def _csv(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=list(columns), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({c: _cell(row.get(c)) for c in columns})
+    return out.getvalue()
+
+
+def _cell(value: Any) -> Any:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    return value
+
+
+def write_tables(out_dir: Path, documents: Sequence[dict[str, Any]]) -> None:
+    """fleet.csv, fleet.parquet and failures.csv from the current entries' results."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = fleet_rows(documents)
+    names = [c for c, _ in FLEET_COLUMNS]
+    write_text(out_dir / "fleet.csv", _csv(rows, names))
+    schema = pa.schema([(c, getattr(pa, t)()) for c, t in FLEET_COLUMNS])
+    table = pa.Table.from_pylist(rows, schema=schema)
+    with atomic_path(out_dir / "fleet.parquet") as tmp:
+        pq.write_table(table, tmp)
+    write_text(out_dir / "failures.csv", _csv(failure_rows(documents), FAILURE_COLUMNS))
+
+
+def read_fleet(out_dir: Path) -> list[dict[str, Any]]:
+    """The rows of DIR/fleet.parquet (written by ``hgobs batch``)."""
+    import pyarrow.parquet as pq
+
+    from hgcli.errors import UsageError
+
+    path = out_dir / "fleet.parquet"
+    if not path.is_file():
+        raise UsageError(out_dir, "no fleet.parquet here: run `hgobs batch --out-dir` first")
+    try:
+        return list(pq.read_table(path).to_pylist())
+    except (OSError, ValueError) as err:  # pyarrow's ArrowIOError / ArrowInvalid
+        raise UsageError(path, f"cannot read the fleet table: {err}") from None

@@ -1,0 +1,108 @@
+"""One batch task: identify one log exactly as ``hgobs identify`` does, on a worker.
+
+The task returns plain data (picklable, JSON-able): the result document of
+``hgobs identify --out`` (:func:`hgcli.export.report_dict`) or the failure, never an
+exception. This and the batch runner are the only places that catch errors besides
+the CLI: a damaged log must not stop the fleet.
+"""
+
+from __future__ import annotations
+
+import traceback
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+from hgcli.errors import (
+    BadSamplesError,
+    DamagedLogError,
+    HgobsError,
+    IdentificationError,
+    LogError,
+    MissingJointError,
+    MissingTopicError,
+    RobotFileError,
+    UsageError,
+)
+from hgcli.fleet.manifest import FleetEntry
+from hgcli.workflow import IdentifyOptions, identify_file
+
+
+class FailureKind(Enum):
+    """Why a log has no (complete) result; the ``kind`` column of failures.csv."""
+
+    UNREADABLE_LOG = "unreadable-log"  # not a log, or no usable messages
+    DAMAGED_LOG = "damaged-log"  # part unreadable, and too little left to identify
+    MISSING_TOPIC = "missing-topic"
+    MISSING_JOINT = "missing-joint"
+    BAD_SAMPLES = "bad-samples"
+    ROBOT_FILE = "robot-file"
+    UNIDENTIFIABLE = "unidentifiable"  # read fine, but no joint got a stiffness
+    DATA_LOSS = "data-loss"  # identified from what was readable; part of the log lost
+    USAGE = "usage"
+    INTERNAL = "internal"  # a bug: the message holds the traceback's last line
+
+
+_KINDS: tuple[tuple[type[HgobsError], FailureKind], ...] = (
+    (DamagedLogError, FailureKind.DAMAGED_LOG),
+    (MissingTopicError, FailureKind.MISSING_TOPIC),
+    (MissingJointError, FailureKind.MISSING_JOINT),
+    (BadSamplesError, FailureKind.BAD_SAMPLES),
+    (LogError, FailureKind.UNREADABLE_LOG),
+    (RobotFileError, FailureKind.ROBOT_FILE),
+    (IdentificationError, FailureKind.UNIDENTIFIABLE),
+    (UsageError, FailureKind.USAGE),
+)
+
+
+def kind_of(error: HgobsError) -> FailureKind:
+    return next((kind for cls, kind in _KINDS if isinstance(error, cls)), FailureKind.INTERNAL)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a task returns: the result document and/or the failure."""
+
+    entry: FleetEntry
+    key: str
+    document: dict[str, Any] | None  # the identify JSON (None when nothing was identified)
+    failure: tuple[FailureKind, str] | None
+    seconds: float
+
+
+def run_entry(entry: FleetEntry, key: str, options: IdentifyOptions, rrd: Path | None) -> Outcome:
+    """Identify ``entry``'s log (and write its recording to ``rrd``), catching every error."""
+    import time
+
+    from hgcli.export import report_dict
+
+    start = time.perf_counter()
+    try:
+        report, settings = identify_file(entry.log, entry.robot, options)
+        document = report_dict(report)
+        recorded = entry.recorded_at or datetime.fromtimestamp(
+            report.log.start_ns * 1e-9, tz=timezone.utc
+        )
+        document["batch"] = {
+            "robot_id": entry.robot_id,
+            "recorded_at": recorded.isoformat(),
+            "key": key,
+        }
+        if rrd is not None:
+            from hgcli.review.recording import write_recording
+
+            write_recording(rrd, report, settings)
+        failure = None
+        if not any(j.identified for j in report.result.joints):
+            reasons = sorted({w for j in report.result.joints for w in j.warnings})
+            failure = (FailureKind.UNIDENTIFIABLE, "; ".join(reasons) or "no estimate")
+        elif report.lost_data:
+            failure = (FailureKind.DATA_LOSS, "; ".join(report.log.data_loss))
+        return Outcome(entry, key, document, failure, time.perf_counter() - start)
+    except HgobsError as err:
+        return Outcome(entry, key, None, (kind_of(err), err.message), time.perf_counter() - start)
+    except Exception as err:  # a bug must not stop the fleet; it is reported as one
+        last = traceback.format_exception_only(type(err), err)[-1].strip()
+        return Outcome(entry, key, None, (FailureKind.INTERNAL, last), time.perf_counter() - start)
