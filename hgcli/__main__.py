@@ -1,3 +1,4 @@
 from hgcli.cli.app import main
 
-main()
+if __name__ == "__main__":  # not when multiprocessing (Dask workers) re-imports it
+    main()

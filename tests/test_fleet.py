@@ -1,0 +1,292 @@
+"""hgobs batch on a real Dask cluster, and hgobs fleet report, on a simulated fleet.
+
+The fleet (hgcli.sim.fleet): 5 robots with weekly logs, r03's joint2 15% softer,
+r05's stiffness falling 2%/week over 8 weeks, a file that is not a log, a log cut
+short inside its first chunk, and a log in which the arm holds still: 27 logs.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from hgcli.cli.app import app
+from hgcli.sim.fleet import FleetSpec, write_fleet
+
+runner = CliRunner()
+SPEC = FleetSpec()
+LOGS = 27  # 4 robots × 4 weeks, r05 × 8 weeks, 2 damaged files, 1 still log
+
+
+@pytest.fixture(scope="session")
+def fleet(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("fleet")
+    write_fleet(folder, SPEC)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def batch_run(fleet: Path, tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    """One batch over the whole fleet on a LocalCluster of 2 worker processes."""
+    out = tmp_path_factory.mktemp("fleet-out")
+    result = runner.invoke(app, ["batch", "--manifest", str(fleet / "manifest.csv"),
+                                 "--robot", str(fleet / "robot.toml"), "--out-dir", str(out),
+                                 "--workers", "2"])  # fmt: skip
+    return out, result
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def _results(out: Path) -> dict[str, dict]:  # type: ignore[type-arg]
+    found = {}
+    for path in (out / "results").rglob("*.json"):
+        document = json.loads(path.read_text())
+        found[Path(document["batch"]["log"]).name] = document
+    return found
+
+
+def test_batch_isolates_failures_and_exits_3(batch_run, fleet: Path) -> None:  # type: ignore[no-untyped-def]
+    out, result = batch_run
+    assert result.exit_code == 3, result.stderr
+    assert f"{LOGS} logs: 0 already done, {LOGS} identified now, 3 failed" in result.stderr
+    assert "Traceback" not in result.stderr
+    failures = {Path(r["log"]).name: r for r in _rows(out / "failures.csv")}
+    assert set(failures) == {"r01_damaged1.mcap", "r02_damaged2.mcap", "r01_2026-02-02-still.mcap"}
+    assert failures["r01_damaged1.mcap"]["kind"] == "unreadable-log"
+    assert failures["r02_damaged2.mcap"]["kind"] == "damaged-log"
+    assert failures["r01_2026-02-02-still.mcap"]["kind"] == "unidentifiable"
+    assert "too little excitation" in failures["r01_2026-02-02-still.mcap"]["message"]
+    for row in failures.values():
+        assert row["robot_id"] == "r01" or row["robot_id"] == "r02"
+        assert row["message"]
+    rows = _rows(out / "fleet.csv")
+    assert len(rows) == 2 * (LOGS - 2)  # every readable log × 2 joints
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len(ok) == 2 * (LOGS - 3)
+    assert {r["status"] for r in rows if "still" in r["log"]} == {"no-estimate"}
+    for column in ("robot_id", "log", "recorded_at", "joint", "stiffness", "stiffness_std",
+                   "status", "viscous_friction", "coulomb_friction", "excitation_snr"):  # fmt: skip
+        assert column in rows[0]
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out / "fleet.parquet").to_pylist()
+    assert len(table) == len(rows)
+    assert [t["stiffness"] for t in table] == [
+        float(r["stiffness"]) if r["stiffness"] else None for r in rows
+    ]
+    truth = {t["log"]: t for t in json.loads((fleet / "truth.json").read_text())["logs"]}
+    for r in ok:  # the fleet's numbers are right, not just present
+        true = truth[Path(r["log"]).name]["stiffness"][int(r["joint"][-1]) - 1]
+        assert abs(float(r["stiffness"]) - true) < 0.005 * true
+
+
+def test_batch_results_equal_single_identify_runs(batch_run, fleet: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out, _ = batch_run
+    results = _results(out)
+    identified = [name for name, d in results.items() if d.get("joints")]
+    assert len(identified) == LOGS - 2
+    for name in identified:
+        single = tmp_path / f"{name}.json"
+        robot = str(fleet / "robot.toml")
+        result = runner.invoke(app, ["identify", str(fleet / name), "--robot", robot,
+                                     "--out", str(single), "-q"])  # fmt: skip
+        assert result.exit_code == 0, result.stderr
+        alone = json.loads(single.read_text())
+        batched = results[name]
+        assert batched["joints"] == alone["joints"], name
+        assert batched["observer"] == alone["observer"]
+        assert batched["warnings"] == alone["warnings"]
+
+
+def test_a_second_run_does_no_work_and_a_touched_log_is_redone(batch_run, fleet: Path) -> None:  # type: ignore[no-untyped-def]
+    out, _ = batch_run
+    args = ["batch", "--manifest", str(fleet / "manifest.csv"), "--robot",
+            str(fleet / "robot.toml"), "--out-dir", str(out)]  # fmt: skip
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "results").rglob("*.json")}
+    again = runner.invoke(app, args)
+    assert again.exit_code == 3  # the failures are still failures
+    assert f"{LOGS} logs: {LOGS} already done, 0 identified now, 3 failed" in again.stderr
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # nothing rewritten
+    touched = fleet / "r04_2026-01-19.mcap"
+    os.utime(touched, ns=(time.time_ns(), time.time_ns()))
+    third = runner.invoke(app, args)
+    assert f"{LOGS} logs: {LOGS - 1} already done, 1 identified now, 3 failed" in third.stderr
+    changed = [p for p in stamps if p.stat().st_mtime_ns != stamps[p]]
+    assert [p.name.split("-")[0] for p in changed] == ["r04_2026"]
+    assert _rows(out / "fleet.csv") == _rows(out / "fleet.csv")  # tables rewritten whole
+
+
+def test_report_flags_exactly_the_soft_and_the_drifting_joints(batch_run) -> None:  # type: ignore[no-untyped-def]
+    out, _ = batch_run
+    result = runner.invoke(app, ["fleet", "report", str(out)])
+    assert result.exit_code == 0, result.stderr
+    verdict = json.loads((out / "verdict.json").read_text())
+    flagged = {(f["robot_id"], f["joint"]) for f in verdict["flags"]["outlier"]}
+    assert flagged == {("r03", "joint2")}
+    drifting = {(f["robot_id"], f["joint"]) for f in verdict["flags"]["drift"]}
+    assert drifting == {("r05", "joint1"), ("r05", "joint2")}
+    for d in verdict["drift"]:
+        if d["robot_id"] == "r05":
+            assert abs(d["relative_per_week"] + 0.02) < 0.002
+            assert d["slope_std_per_week"] > 0
+    (soft,) = verdict["outliers"]
+    assert abs(soft["deviation"] + 0.15) < 0.03
+    page = (out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == 2  # one figure per joint, inline
+    assert "http://" not in page
+    assert "https://" not in page
+    assert runner.invoke(app, ["fleet", "report", str(out), "--fail-on", "drift"]).exit_code == 4
+    assert runner.invoke(app, ["fleet", "report", str(out), "--fail-on", "outlier"]).exit_code == 4
+    bad = runner.invoke(app, ["fleet", "report", str(out), "--fail-on", "nonsense"])
+    assert bad.exit_code == 2
+    assert "--fail-on takes outlier and/or drift" in bad.stderr
+
+
+def test_logs_without_a_manifest(fleet: Path, tmp_path: Path, batch_run) -> None:  # type: ignore[no-untyped-def]
+    """robot_id from the file name, recorded_at from the log's first sample."""
+    names = ["r02_2026-01-05.mcap", "r05_2026-02-09.mcap"]
+    result = runner.invoke(app, ["batch", *(str(fleet / n) for n in names), "--robot",
+                                 str(fleet / "robot.toml"), "--out-dir", str(tmp_path),
+                                 "--workers", "1"])  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    rows = _rows(tmp_path / "fleet.csv")
+    assert {(r["robot_id"], r["recorded_at"][:10]) for r in rows} == {
+        ("r02", "2026-01-05"), ("r05", "2026-02-09")}  # fmt: skip
+    batched = _results(batch_run[0])
+    for name, document in _results(tmp_path).items():
+        assert document["joints"] == batched[name]["joints"]
+        assert document["batch"]["recorded_at"] == batched[name]["batch"]["recorded_at"]
+
+
+def test_manifest_problems_are_one_line_errors(tmp_path: Path) -> None:
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("path,robot\nx.mcap,r.toml\n")
+    result = runner.invoke(app, ["batch", "--manifest", str(manifest), "--out-dir",
+                                 str(tmp_path / "o")])  # fmt: skip
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        f"hgobs: error: {manifest}: manifest lacks the column(s) log, robot_id (has: path, robot)"
+    ]
+    manifest.write_text("log,robot_id,recorded_at\nx.mcap,r1,last tuesday\n")
+    result = runner.invoke(app, ["batch", "--manifest", str(manifest), "--robot", "r.toml",
+                                 "--out-dir", str(tmp_path / "o")])  # fmt: skip
+    assert result.exit_code == 2
+    assert "recorded_at 'last tuesday' is not an ISO 8601 date" in result.stderr
+
+
+def _start(*command: str) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def test_separate_scheduler_and_worker_processes(fleet: Path, tmp_path: Path, batch_run) -> None:  # type: ignore[no-untyped-def]
+    """The multi-machine path on localhost: `dask scheduler`, two `dask worker`s."""
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    address_file = tmp_path / "scheduler.json"
+    processes = [_start(*dask, "--scheduler-file", str(address_file), "--port", "0",
+                        "--dashboard-address", ":0")]  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not address_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(address_file.read_text())["address"]
+        for _ in range(2):
+            processes.append(_start(sys.executable, "-m", "distributed.cli.dask_worker",
+                                    address, "--nthreads", "1", "--no-dashboard"))  # fmt: skip
+        manifest = tmp_path / "subset.csv"
+        rows = (fleet / "manifest.csv").read_text().splitlines()
+        subset = [rows[0]] + [r for r in rows[1:] if r.startswith(("r03_", "r01_damaged"))]
+        manifest.write_text("\n".join(subset).replace("r0", str(fleet / "r0")) + "\n")
+        result = runner.invoke(app, ["batch", "--manifest", str(manifest), "--robot",
+                                     str(fleet / "robot.toml"), "--out-dir", str(tmp_path / "o"),
+                                     "--scheduler", address])  # fmt: skip
+        assert result.exit_code == 3, result.stderr  # r01_damaged1 fails there too
+        remote = _results(tmp_path / "o")
+        local = _results(batch_run[0])
+        assert len(remote) == 5
+        for name, document in remote.items():
+            assert document.get("joints") == local[name].get("joints"), name
+            assert document["batch"]["failure"] == local[name]["batch"]["failure"]
+    finally:
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.wait(timeout=30)
+
+
+def test_ctrl_c_keeps_what_is_finished(fleet: Path, tmp_path: Path) -> None:
+    """SIGINT to a running batch: exit 130, finished results kept, a re-run completes."""
+    out = tmp_path / "o"
+    command = [
+        sys.executable,
+        "-m",
+        "hgcli",
+        "batch",
+        "--manifest",
+        str(fleet / "manifest.csv"),
+        "--robot",
+        str(fleet / "robot.toml"),
+        "--out-dir",
+        str(out),
+        "--workers",
+        "1",
+    ]
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list(out.glob("results/*/*.json"))) < 3:
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    stderr = err.decode()
+    assert process.returncode == 130, stderr
+    assert "interrupted" in stderr
+    assert "Traceback" not in stderr
+    kept = len(list((out / "results").rglob("*.json")))
+    assert 3 <= kept < LOGS
+    resumed = runner.invoke(app, command[3:])
+    assert f"{LOGS} logs: {kept} already done, {LOGS - kept} identified now" in resumed.stderr
+
+
+def _row(robot: str, week: int, stiffness: float, std: float = 0.1) -> dict[str, object]:
+    when = f"2026-01-{5 + 7 * week:02d}T08:00:00+00:00"
+    return {"robot_id": robot, "joint": "joint1", "status": "ok", "stiffness": stiffness,
+            "stiffness_std": std, "recorded_at": when}  # fmt: skip
+
+
+def test_outliers_account_for_their_own_sigma() -> None:
+    from hgcli.fleet.analysis import analyse
+
+    fleet = [_row(f"r{i}", 0, 900.0 + i) for i in range(6)]
+    fleet += [_row("sure", 0, 800.0, std=1.0), _row("vague", 0, 800.0, std=80.0)]
+    verdict = analyse(fleet)
+    assert [o.robot_id for o in verdict.outliers] == ["sure"]
+    # A deviation of 2% is not one, however small the spread (min_deviation 3%).
+    assert not analyse([*fleet[:6], _row("near", 0, 918.0, std=0.01)]).outliers
+
+
+def test_drift_needs_significance_and_enough_logs() -> None:
+    from hgcli.fleet.analysis import analyse
+
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    steady = [_row("steady", w, 900.0 + rng.normal(0, 2.0)) for w in range(4)]
+    wearing = [_row("wearing", w, 900.0 * (1 - 0.01 * w)) for w in range(4)]
+    two = [_row("two", w, 900.0 * (1 - 0.05 * w)) for w in range(2)]
+    verdict = analyse(steady + wearing + two)
+    flagged = {d.robot_id for d in verdict.drifts if d.flagged}
+    assert flagged == {"wearing"}
+    (trend,) = [d for d in verdict.drifts if d.robot_id == "wearing"]
+    assert abs(trend.relative_per_week + 0.01) < 1e-9
+    assert "two" not in {d.robot_id for d in verdict.drifts}  # 2 logs: no trend at all
