@@ -276,9 +276,9 @@ def test_outliers_account_for_their_own_sigma() -> None:
 
 
 def test_drift_needs_significance_and_enough_logs() -> None:
-    from hgcli.fleet.analysis import analyse
-
     import numpy as np
+
+    from hgcli.fleet.analysis import analyse
 
     rng = np.random.default_rng(0)
     steady = [_row("steady", w, 900.0 + rng.normal(0, 2.0)) for w in range(4)]
