@@ -133,6 +133,10 @@ def markdown(
         "(consistent), textbook σ. EKF: state (θ, θ̇, E, b, f) per joint, started at 1.5× the",
         "true stiffness, σ from its covariance. The EKF is a Python loop over samples.",
         "",
+        "The same methods on logs with real-log nuisances (delay, torque scale and offset,",
+        "clock offset, 200 Hz, heavy noise, nonlinear spring), with the full-model methods",
+        "beside: [nuisances.md](nuisances.md). Fleet throughput: [fleet.md](fleet.md).",
+        "",
     ]
     return "\n".join(lines)
 

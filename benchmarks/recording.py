@@ -103,7 +103,7 @@ def main() -> None:
             "",
             "| step | time [s] | ratio to identify |",
             "|---|---:|---:|",
-            f"| identify (read, align, observer; regression, paper, link-side) | {a:.2f} | 1 |",
+            f"| identify (read, align, observer; every method the URDF allows) | {a:.2f} | 1 |",
             f"| `--rrd`: review series + recording | {b:.2f} | {b / a:.2f}x |",
             "",
             f"(identification of this analytic log: worst stiffness error {max(errors):.1e})",
