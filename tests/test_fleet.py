@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -154,13 +155,21 @@ def test_report_flags_exactly_the_soft_and_the_drifting_joints(batch_run) -> Non
     assert "--fail-on takes outlier and/or drift" in bad.stderr
 
 
-def test_logs_without_a_manifest(fleet: Path, tmp_path: Path, batch_run) -> None:  # type: ignore[no-untyped-def]
-    """robot_id from the file name, recorded_at from the log's first sample."""
+def test_logs_without_a_manifest_and_recordings(fleet: Path, tmp_path: Path, batch_run) -> None:  # type: ignore[no-untyped-def]
+    """robot_id from the file name, recorded_at from the log's first sample; --rrd."""
     names = ["r02_2026-01-05.mcap", "r05_2026-02-09.mcap"]
     result = runner.invoke(app, ["batch", *(str(fleet / n) for n in names), "--robot",
                                  str(fleet / "robot.toml"), "--out-dir", str(tmp_path),
-                                 "--workers", "1"])  # fmt: skip
+                                 "--workers", "1", "--rrd"])  # fmt: skip
     assert result.exit_code == 0, result.stderr
+    recordings = sorted((tmp_path / "results").rglob("*.rrd"))  # written by the worker
+    assert [p.name.split("-")[0] for p in recordings] == ["r02_2026", "r05_2026"]
+    rerun_cli = shutil.which("rerun")
+    assert rerun_cli is not None
+    for recording in recordings:
+        proc = subprocess.run([rerun_cli, "rrd", "verify", str(recording)], capture_output=True,
+                              text=True, check=False)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
     rows = _rows(tmp_path / "fleet.csv")
     assert {(r["robot_id"], r["recorded_at"][:10]) for r in rows} == {
         ("r02", "2026-01-05"), ("r05", "2026-02-09")}  # fmt: skip
