@@ -193,6 +193,13 @@ def test_manifest_problems_are_one_line_errors(tmp_path: Path) -> None:
                                  "--out-dir", str(tmp_path / "o")])  # fmt: skip
     assert result.exit_code == 2
     assert "recorded_at 'last tuesday' is not an ISO 8601 date" in result.stderr
+    taken = tmp_path / "a-file"
+    taken.write_text("")
+    result = runner.invoke(app, ["batch", "x.mcap", "--robot", "r.toml", "--out-dir", str(taken)])
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        f"hgobs: error: {taken}: cannot write the output folder: File exists"
+    ]
 
 
 def _start(*command: str) -> subprocess.Popen[bytes]:

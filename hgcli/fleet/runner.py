@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hgcli.errors import ClusterError, HgobsError, LogError
+from hgcli.errors import ClusterError, HgobsError, LogError, UsageError
 from hgcli.fleet import keys, store
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.task import FailureKind, Outcome, kind_of, run_entry
@@ -107,7 +107,14 @@ def run_batch(
     ``on_plan(total, skipped)`` is called once the work is known, ``on_result`` per
     finished task. Ctrl-C stops the batch after writing what is finished.
     """
-    config.out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        config.out_dir.mkdir(parents=True, exist_ok=True)
+        probe = config.out_dir / ".hgobs-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        problem = f"cannot write the output folder: {err.strerror}"
+        raise UsageError(config.out_dir, problem) from None
     pending, documents, failed = plan(entries, config)
     if on_plan is not None:
         on_plan(len(entries), len(documents))
