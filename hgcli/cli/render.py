@@ -93,10 +93,12 @@ def print_report(report: Report, console: Console) -> None:
          any(e.torque_offset_nm is not None for e in joints)),
         ("R²", lambda e: _num(e.r_squared, ".5f"), True),
     ]  # fmt: skip
-    for title, cells in (
-        (f"joint stiffness — method: {result.method.value}", stiffness),
-        (f"friction, inertia and log nuisances — method: {result.method.value}", nuisances),
-    ):
+    tables = [(f"joint stiffness — method: {result.method.value}", stiffness)]
+    if any(e.viscous_friction is not None for e in joints):  # not for stiffness-only methods
+        tables.append(
+            (f"friction, inertia and log nuisances — method: {result.method.value}", nuisances)
+        )
+    for title, cells in tables:
         table = Table(title=title)
         shown = [(header, cell) for header, cell, show in cells if show]
         table.add_column("joint")
