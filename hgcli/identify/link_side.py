@@ -30,7 +30,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from hgcli.identify.covariance import fit
-from hgcli.identify.regression import OFFSET_SIGNIFICANCE
+from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.model.dynamics import LinkDynamics
@@ -154,8 +154,9 @@ def regress(
     trial = [fit(fine.columns(i, True, cubic), torque[:, i], step) for i in range(n)]
     clock = [abs(f.coef[-1]) >= OFFSET_SIGNIFICANCE * f.std[-1] for f in trial]
     for i, f in enumerate(trial):
-        if clock[i]:
-            shift[i] = f.coef[-1] / f.coef[0]
+        offset = f.coef[-1] / f.coef[0] if f.coef[0] > 0 else np.inf
+        if clock[i] and abs(offset) <= MAX_CLOCK_SHIFT_S:  # larger: first order only
+            shift[i] = offset
     if np.any(shift):
         fine = deflection_terms(usable, chain, trim, every, shift)
     coarse_terms = deflection_terms(usable, coarse, trim, every, shift)
