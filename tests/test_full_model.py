@@ -8,6 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
@@ -130,3 +131,37 @@ def test_cubic_spring_is_fitted_and_the_linear_fit_warns(tmp_path: Path) -> None
 def test_linear_springs_raise_no_nonlinearity_warning(planar2_files) -> None:  # type: ignore[no-untyped-def]
     report = identify_log(planar2_files.log, load_robot(planar2_files.robot), IdentifySettings())
     assert not any("nonlinear" in w for w in report.warnings)
+
+
+def test_joint_solution_when_one_side_has_no_number() -> None:
+    from hgcli.identify.joint import combine
+    from hgcli.identify.result import Excitation, JointEstimate
+
+    excitation = Excitation.of(np.linspace(-0.01, 0.01, 100), 1e-6)
+
+    def known(method: Method, e: float, std: float) -> JointEstimate:
+        return JointEstimate.stiffness_only("j", method, e, std, 2 * std, 0.1, 0.0, 1.0,
+                                            excitation, dof=20)  # fmt: skip
+
+    def refused(method: Method) -> JointEstimate:
+        return JointEstimate.refused("j", method, excitation, "too little excitation", 0.1)
+
+    motor, link = known(Method.REGRESSION, 900.0, 1.0), known(Method.LINK, 901.0, 1.0)
+    (alone,) = combine((motor,), (motor,), (refused(Method.LINK),))
+    assert alone.method is Method.JOINT
+    assert alone.stiffness == 900.0
+    assert any("only the regression relation" in w for w in alone.warnings)
+    nothing = (refused(Method.REGRESSION),)
+    (neither,) = combine(nothing, nothing, (refused(Method.LINK),))
+    assert neither.stiffness is None
+    assert neither.warnings == ("too little excitation",)
+    (pooled,) = combine((motor,), (motor,), (link,))
+    assert pooled.sides_agree is True
+    assert pooled.stiffness == 900.5  # equal σ: the mean
+    assert pooled.stiffness_std == pytest.approx(1.0 / np.sqrt(2.0), rel=1e-12)
+    (apart,) = combine(
+        (motor,), (known(Method.REGRESSION, 810.0, 0.1),), (known(Method.LINK, 900.0, 0.1),)
+    )
+    assert apart.sides_agree is False
+    assert apart.stiffness == 900.0
+    assert apart.torque_scale == 0.9

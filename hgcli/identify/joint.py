@@ -54,12 +54,17 @@ def combine(
 
 
 def _combine(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate) -> JointEstimate:
-    if not (scaled.identified and link.identified):
-        source = anchored if anchored.identified or not link.identified else link
-        missing = link if source is anchored else anchored
-        why = "; ".join(missing.warnings) or "no estimate"
-        note = f"only the {source.method.value} relation is usable ({missing.method.value}: {why})"
-        return replace(source, method=Method.JOINT, warnings=(*source.warnings, note))
+    if not (anchored.identified or link.identified):  # neither side: the motor side's reasons
+        return replace(anchored, method=Method.JOINT)
+    if not link.identified:
+        return _alone(anchored, link)
+    if not (anchored.identified or scaled.identified):
+        return _alone(link, anchored)
+    if not scaled.identified:  # both sides, but no scale: pooled as if s = 1
+        pooled = _pooled(anchored, link)
+        why = "; ".join(scaled.warnings) or "no estimate"
+        note = f"torque scale not estimated (the motor side with J free: {why})"
+        return replace(pooled, warnings=(*pooled.warnings, note))
     (motor_e, motor_std), (link_e, link_std) = _stiffness(scaled), _stiffness(link)
     scale = motor_e / link_e
     scale_std = abs(scale) * math.hypot(motor_std / motor_e, link_std / link_e)
@@ -106,6 +111,13 @@ def _combine(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate
         cubic_stiffness_std=_over(scaled.cubic_stiffness_std, scale),
         warnings=(*scaled.warnings, note),
     )
+
+
+def _alone(source: JointEstimate, missing: JointEstimate) -> JointEstimate:
+    """One side only; the other's reasons in a warning."""
+    why = "; ".join(missing.warnings) or "no estimate"
+    note = f"only the {source.method.value} relation is usable ({missing.method.value}: {why})"
+    return replace(source, method=Method.JOINT, warnings=(*source.warnings, note))
 
 
 def _pooled(anchored: JointEstimate, link: JointEstimate) -> JointEstimate:
