@@ -306,3 +306,25 @@ def test_drift_needs_significance_and_enough_logs() -> None:
     (trend,) = [d for d in verdict.drifts if d.robot_id == "wearing"]
     assert abs(trend.relative_per_week + 0.01) < 1e-9
     assert "two" not in {d.robot_id for d in verdict.drifts}  # 2 logs: no trend at all
+
+
+def test_manifest_rows_resolve_paths_and_robot_files(tmp_path: Path) -> None:
+    from hgcli.fleet.manifest import read_manifest
+
+    (tmp_path / "robots").mkdir()
+    manifest = tmp_path / "fleet.csv"
+    manifest.write_text(
+        "log,robot_id,robot,recorded_at\n"
+        "logs/a.mcap,r1,robots/r1.toml,2026-03-02\n"
+        "/data/b.mcap,r2,,2026-03-02T10:30:00+01:00\n"
+        "c.mcap,r3,,\n"
+    )
+    a, b, c = read_manifest(manifest, Path("/default/robot.toml"))
+    assert (a.log, a.robot) == (tmp_path / "logs/a.mcap", tmp_path / "robots/r1.toml")
+    assert (b.log, b.robot) == (Path("/data/b.mcap"), Path("/default/robot.toml"))
+    assert a.recorded_at is not None
+    assert a.recorded_at.isoformat() == "2026-03-02T00:00:00+00:00"  # a date: midnight UTC
+    assert b.recorded_at is not None
+    assert b.recorded_at.isoformat() == "2026-03-02T10:30:00+01:00"
+    assert c.recorded_at is None  # filled from the log's first sample
+    assert c.robot_id == "r3"
