@@ -169,6 +169,8 @@ def identify_file(
     """``hgobs identify`` up to the results: the one path of the CLI and the batch runner."""
     if not Path(log_path).exists():
         raise UsageError(log_path, "no such log file or directory")
+    if Path(robot_path).is_dir():
+        raise UsageError(robot_path, "is a directory, not a robot file")
     if not Path(robot_path).is_file():
         raise UsageError(robot_path, "no such robot file")
     robot = load_robot(robot_path)

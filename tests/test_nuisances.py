@@ -6,6 +6,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
@@ -76,10 +77,15 @@ def test_torque_transport_delay_is_estimated_and_corrected() -> None:
         assert abs(estimate.torque_delay_s - 0.003) < 3 * estimate.torque_delay_std_s
 
 
-def test_no_delay_is_found_where_there_is_none() -> None:
-    result = identify([measured(simulated(2, True))], arm_config(2, True).model.rotor_inertia,
-                      IdentifySettings())  # fmt: skip
-    for estimate in result.joints:
+@pytest.fixture(scope="module")
+def clean():  # type: ignore[no-untyped-def]
+    """The noisy 2-link log without delay or clock offset, identified once."""
+    return identify([measured(simulated(2, True))], arm_config(2, True).model.rotor_inertia,
+                    IdentifySettings())  # fmt: skip
+
+
+def test_no_delay_is_found_where_there_is_none(clean) -> None:  # type: ignore[no-untyped-def]
+    for estimate in clean.joints:
         assert estimate.torque_delay_s is not None
         assert estimate.torque_delay_std_s is not None
         assert abs(estimate.torque_delay_s) < 3 * estimate.torque_delay_std_s
@@ -111,10 +117,8 @@ def test_clock_offset_between_the_topics_is_estimated(tmp_path) -> None:  # type
         assert abs(estimate.link_clock_offset_s - 0.0015) < 1e-5
 
 
-def test_no_clock_offset_is_found_where_there_is_none() -> None:
-    result = identify([measured(simulated(2, True))], arm_config(2, True).model.rotor_inertia,
-                      IdentifySettings())  # fmt: skip
-    for estimate in result.joints:
+def test_no_clock_offset_is_found_where_there_is_none(clean) -> None:  # type: ignore[no-untyped-def]
+    for estimate in clean.joints:
         assert estimate.link_clock_offset_s is not None
         assert estimate.link_clock_offset_std_s is not None
         assert abs(estimate.link_clock_offset_s) < 3 * estimate.link_clock_offset_std_s

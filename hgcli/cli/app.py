@@ -164,8 +164,6 @@ def identify(
     from .render import print_report
 
     with _reporting_errors():
-        if robot.is_dir():
-            raise UsageError(robot, "is a directory, not a robot file")
         options = IdentifyOptions(
             method=Method(method.value),
             spring=Spring(spring.value),

@@ -11,7 +11,6 @@ its files' sizes and modification times; an unchanged stat reuses the key. As wi
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
 from pathlib import Path
 
 from hgcli import __version__
@@ -19,19 +18,19 @@ from hgcli import __version__
 CHUNK = 1 << 20
 
 
-def _files(path: Path) -> list[Path]:
+def _files(path: Path) -> list[tuple[str, Path]]:
+    """(name, file) of a log: itself, or every file of a bag directory by relative path."""
     if path.is_dir():
-        return sorted(p for p in path.rglob("*") if p.is_file())
-    return [path]
+        return [(str(p.relative_to(path)), p) for p in sorted(path.rglob("*")) if p.is_file()]
+    return [(path.name, path)]
 
 
 def stat_signature(path: Path) -> str:
     """Sizes and modification times [ns] of the log's files, as one string."""
     parts = []
-    for file in _files(path):
+    for name, file in _files(path):
         info = file.stat()
-        parts.append(f"{file.relative_to(path) if path.is_dir() else file.name}"
-                     f":{info.st_size}:{info.st_mtime_ns}")  # fmt: skip
+        parts.append(f"{name}:{info.st_size}:{info.st_mtime_ns}")
     return "|".join(parts)
 
 
@@ -39,21 +38,12 @@ def content_key(log: Path, robot: Path, urdf: Path | None, options: str) -> str:
     """32 hex digits naming the result of identifying ``log`` with these inputs."""
     digest = hashlib.blake2b(digest_size=16)
     digest.update(f"hgobs {__version__}\n{options}\n".encode())
-    inputs = [("log", log, f) for f in _files(log)] + [("robot", robot, robot)]
+    inputs = [("log", *f) for f in _files(log)] + [("robot", *_files(robot)[0])]
     if urdf is not None:
-        inputs.append(("urdf", urdf, urdf))
-    for role, root, file in inputs:
-        name = file.relative_to(root) if root.is_dir() else Path(file.name)
+        inputs.append(("urdf", *_files(urdf)[0]))
+    for role, name, file in inputs:
         digest.update(f"\n{role}:{name}\n".encode())
         with open(file, "rb") as handle:
             while block := handle.read(CHUNK):
                 digest.update(block)
     return digest.hexdigest()
-
-
-@dataclass(frozen=True)
-class Known:
-    """What the index remembers of one log: its stat signature and key."""
-
-    signature: str
-    key: str

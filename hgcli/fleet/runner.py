@@ -21,7 +21,7 @@ from hgcli.errors import ClusterError, HgobsError, LogError, UsageError
 from hgcli.fleet import keys, store
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.task import FailureKind, Outcome, kind_of, run_entry
-from hgcli.robot import load_robot
+from hgcli.robot import Robot, load_robot
 from hgcli.workflow import IdentifyOptions
 
 
@@ -68,16 +68,18 @@ def _signature(entry: FleetEntry, urdf: Path | None) -> str:
 
 
 def plan(
-    entries: Sequence[FleetEntry], config: BatchConfig
+    entries: Sequence[FleetEntry], config: BatchConfig, index: dict[str, dict[str, str]]
 ) -> tuple[list[_Planned], list[dict[str, Any]], list[Outcome]]:
     """(to run, results already done, entries that fail before any task: missing files)."""
-    index = store.load_index(config.out_dir)
     pending, done, failed = [], [], []
+    robots: dict[Path, Robot] = {}  # a fleet shares few robot files
     for entry in entries:
         try:
             if not entry.log.exists():
                 raise LogError(entry.log, "no such log file or directory")
-            robot = load_robot(entry.robot)
+            if entry.robot not in robots:
+                robots[entry.robot] = load_robot(entry.robot)
+            robot = robots[entry.robot]
         except HgobsError as err:  # before any task: this entry fails, the fleet goes on
             failed.append(Outcome(entry, "", None, (kind_of(err), err.message), 0.0))
             continue
@@ -115,21 +117,17 @@ def run_batch(
     except OSError as err:
         problem = f"cannot write the output folder: {err.strerror}"
         raise UsageError(config.out_dir, problem) from None
-    pending, documents, failed = plan(entries, config)
+    index = store.load_index(config.out_dir)
+    pending, documents, failed = plan(entries, config, index)
     if on_plan is not None:
         on_plan(len(entries), len(documents))
-    index = store.load_index(config.out_dir)
     finished: list[Outcome] = []
     interrupted = False
 
     def record(planned: _Planned, outcome: Outcome) -> None:
-        path = store.save(config.out_dir, outcome, planned.signature)
-        index[planned.slot] = {"signature": planned.signature, "key": planned.key,
-                               "result": str(path.relative_to(config.out_dir))}  # fmt: skip
+        documents.append(store.save(config.out_dir, outcome, planned.signature))
+        index[planned.slot] = {"signature": planned.signature, "key": planned.key}
         store.save_index(config.out_dir, index)
-        stored = store.load_result(path)
-        if stored is not None:
-            documents.append(stored)
         finished.append(outcome)
         if on_result is not None:
             on_result(outcome)
@@ -139,23 +137,11 @@ def run_batch(
             _run_on_dask(pending, config, record)
         except KeyboardInterrupt:
             interrupted = True
-    documents.extend(_failure_documents(failed))
+    documents.extend(store.document_of(o, "") for o in failed)  # not stored: re-checked
     store.write_tables(config.out_dir, documents)
     failures = sum(1 for d in documents if d["batch"].get("failure"))
     return BatchSummary(len(entries), len(entries) - len(pending) - len(failed),
                         len(finished), failures, interrupted)  # fmt: skip
-
-
-def _failure_documents(failed: Sequence[Outcome]) -> list[dict[str, Any]]:
-    """Result-shaped records of entries that failed before a task (not stored)."""
-    return [
-        {"batch": {"robot_id": o.entry.robot_id, "log": str(o.entry.log), "key": "",
-                   "recorded_at": o.entry.recorded_at.isoformat() if o.entry.recorded_at
-                   else None,
-                   "failure": {"kind": o.failure[0].value, "message": o.failure[1]}}}
-        for o in failed
-        if o.failure is not None
-    ]  # fmt: skip
 
 
 def _run_on_dask(

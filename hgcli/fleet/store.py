@@ -1,7 +1,7 @@
 """The batch output folder: per-log results, the index of what is done, fleet tables.
 
     DIR/results/<robot_id>/<log name>-<key[:12]>.json   one per log (+ .rrd with --rrd)
-    DIR/index.json                                      log -> stat signature, key, result
+    DIR/index.json                                      log -> stat signature, key
     DIR/fleet.csv, DIR/fleet.parquet                    one row per robot × log × joint
     DIR/failures.csv                                    robot_id, log, kind, message
 
@@ -67,8 +67,8 @@ def result_path(out_dir: Path, entry: FleetEntry, key: str) -> Path:
     return out_dir / "results" / robot / f"{entry.log.name}-{key[:12]}.json"
 
 
-def save(out_dir: Path, outcome: Outcome, signature: str) -> Path:
-    """Write one task's outcome (atomically); returns its path."""
+def document_of(outcome: Outcome, signature: str) -> dict[str, Any]:
+    """The result document of one outcome: the identify document (if any) + ``batch``."""
     document = dict(outcome.document or {})
     batch = dict(document.get("batch", {}))
     batch.update(
@@ -85,13 +85,19 @@ def save(out_dir: Path, outcome: Outcome, signature: str) -> Path:
         "recorded_at", outcome.entry.recorded_at.isoformat() if outcome.entry.recorded_at else None
     )
     document["batch"] = batch
+    return document
+
+
+def save(out_dir: Path, outcome: Outcome, signature: str) -> dict[str, Any]:
+    """Write one task's outcome (atomically); returns the document written."""
+    document = document_of(outcome, signature)
     path = result_path(out_dir, outcome.entry, outcome.key)
     write_text(path, json.dumps(document, indent=2, allow_nan=False) + "\n")
-    return path
+    return document
 
 
 def load_index(out_dir: Path) -> dict[str, dict[str, str]]:
-    """log path -> {"signature", "key", "result"}; empty when absent or unreadable."""
+    """log (+ robot file, options) -> {"signature", "key"}; empty when absent or unreadable."""
     try:
         index = json.loads((out_dir / INDEX).read_text())
     except (FileNotFoundError, json.JSONDecodeError):

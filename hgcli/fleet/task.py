@@ -85,11 +85,7 @@ def run_entry(entry: FleetEntry, key: str, options: IdentifyOptions, rrd: Path |
         recorded = entry.recorded_at or datetime.fromtimestamp(
             report.log.start_ns * 1e-9, tz=timezone.utc
         )
-        document["batch"] = {
-            "robot_id": entry.robot_id,
-            "recorded_at": recorded.isoformat(),
-            "key": key,
-        }
+        document["batch"] = {"recorded_at": recorded.isoformat()}  # the rest: store
         if rrd is not None:
             from hgcli.review.recording import write_recording
 

@@ -48,6 +48,16 @@ class Fit:
     def std(self) -> FloatArray:
         return np.asarray(np.sqrt(np.maximum(np.diag(self.cov), 0.0)))
 
+    @property
+    def residual_rms(self) -> float:
+        return float(np.sqrt(np.mean(self.residual**2)))
+
+    def r_squared(self, target: FloatArray) -> float:
+        """Share of ``target``'s variance (the fitted y) the fit explains."""
+        centred = target - target.mean()
+        ssr = float(self.residual @ self.residual)
+        return 1.0 - ssr / max(float(centred @ centred), 1e-300)
+
     def half_width(self, level: float = 0.95) -> FloatArray:
         """Half-width of the two-sided ``level`` confidence interval of each coefficient."""
         return np.asarray(stats.t.ppf(0.5 + level / 2.0, self.dof) * self.std)

@@ -103,11 +103,10 @@ def deflection_terms(
     parts = []
     for segment in segments:
         keep = slice(trim, segment.samples - trim, every)
-        motor = segment.motor_rad
-        if np.any(clock_offset_s):
-            t = (segment.stamps_ns - segment.stamps_ns[0]) * 1e-9
-            spline = CubicSpline(t, motor, axis=0)
-            motor = np.column_stack([spline(t - d)[:, i] for i, d in enumerate(clock_offset_s)])
+        motor = segment.motor_rad.copy()
+        t = (segment.stamps_ns - segment.stamps_ns[0]) * 1e-9
+        for i in np.flatnonzero(clock_offset_s):
+            motor[:, i] = CubicSpline(t, segment.motor_rad[:, i])(t - clock_offset_s[i])
         q_e = segment.link_rad - motor
         parts.append(
             DeflectionTerms(
@@ -182,11 +181,9 @@ def regress(
             )
             continue
         half = float(fitted.half_width(0.95)[0] / fitted.std[0]) * std
-        residual_rms = float(np.sqrt(np.mean(fitted.residual**2)))
-        centred = torque[:, i] - torque[:, i].mean()
-        r2 = 1.0 - float(fitted.residual @ fitted.residual) / max(float(centred @ centred), 1e-300)
         estimate = JointEstimate.stiffness_only(
-            name, Method.LINK, e_hat, std, half, rotor_inertia[i], residual_rms, r2,
+            name, Method.LINK, e_hat, std, half, rotor_inertia[i], fitted.residual_rms,
+            fitted.r_squared(torque[:, i]),
             excitation, float(np.sqrt(fitted.cov_textbook[0, 0])), fitted.dof,
         )  # fmt: skip
         carrier = fitted if clock[i] else trial[i]  # the fit with the clock column

@@ -110,11 +110,13 @@ def identify(
         estimates[Method.LINK] = link_side.regress(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic
         )
-        estimates[Method.JOINT] = joint.combine(
-            motor_side(regression.FitOptions(cubic=cubic, torque_offset=True)),
-            motor_side(regression.FitOptions(cubic, True, True, check_linearity=False)),
-            estimates[Method.LINK],
+        anchored = motor_side(regression.FitOptions(cubic=cubic, torque_offset=True))
+        scaled = (
+            anchored  # J is fitted anyway: the same fit
+            if all(j is None for j in rotor_inertia)
+            else motor_side(regression.FitOptions(cubic, True, True, check_linearity=False))
         )
+        estimates[Method.JOINT] = joint.combine(anchored, scaled, estimates[Method.LINK])
         estimates[Method.PAPER_FULL] = paper.aggregate_full(
             usable, rotor_inertia, dynamics, chain, obs.velocity_gains, hold, trim, noise, limits
         )

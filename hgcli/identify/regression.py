@@ -20,7 +20,7 @@ autocorrelation-consistent (:mod:`hgcli.identify.covariance`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -279,32 +279,45 @@ def _fit_joint(
     names += ["inertia"] * fit_j + ["cubic"] * options.cubic
     names += ["torque_offset"] * options.torque_offset + ["delay"] + ["clock"] * clock
     columns = {name: k for k, name in enumerate(names)}
+    inertia = 0.0 if fit_j else known_j or 0.0
     delay = delay_s
-    for k in range(passes):
-        torque = _shifted(terms.torque[:, i], delay, step_s)
-        target = (0.0 if fit_j else known_j or 0.0) * terms.acceleration[:, i] - torque
-        regressors = {
-            "stiffness": terms.deflection[:, i],
-            "viscous": -terms.velocity[:, i],
-            "coulomb": -terms.coulomb_sign[:, i],
-            "inertia": -terms.acceleration[:, i],
-            "cubic": terms.deflection_cubed[:, i],
-            "torque_offset": -np.ones(target.size),
-            "delay": -_shifted(terms.torque_rate[:, i], delay, step_s),
-            "clock": terms.deflection_rate[:, i],
-        }
-        x = np.column_stack([regressors[name] for name in names])
+    for _ in range(passes - 1):
+        x, target = _design(terms, i, names, inertia, delay, step_s)
         if not np.all(np.isfinite(x)):
             return None
-        if k + 1 < passes:
-            step = float(solve(x, target)[columns["delay"]])
-            if not np.isfinite(step):
-                break
-            delay += step
-            continue
-        joint = JointFit(fit(x, target, step_s), delay, target, columns)
-        return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
-    return _fit_joint(terms, i, known_j, step_s, options, clock, delay, passes=1)
+        step = float(solve(x, target)[columns["delay"]])
+        if not np.isfinite(step):
+            break
+        delay += step
+    x, target = _design(terms, i, names, inertia, delay, step_s)
+    if not np.all(np.isfinite(x)):
+        return None
+    joint = JointFit(fit(x, target, step_s), delay, target, columns)
+    return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
+
+
+def _design(
+    terms: MotorSideTerms,
+    i: int,
+    names: Sequence[str],
+    known_inertia: float,
+    delay_s: float,
+    step_s: float,
+) -> tuple[FloatArray, FloatArray]:
+    """(regressors named ``names``, target) of joint ``i`` with G u delayed by ``delay_s``."""
+    torque = _shifted(terms.torque[:, i], delay_s, step_s)
+    target = known_inertia * terms.acceleration[:, i] - torque
+    regressors: dict[str, Callable[[], FloatArray]] = {
+        "stiffness": lambda: terms.deflection[:, i],
+        "viscous": lambda: -terms.velocity[:, i],
+        "coulomb": lambda: -terms.coulomb_sign[:, i],
+        "inertia": lambda: -terms.acceleration[:, i],
+        "cubic": lambda: terms.deflection_cubed[:, i],
+        "torque_offset": lambda: -np.ones(target.size),
+        "delay": lambda: -_shifted(terms.torque_rate[:, i], delay_s, step_s),
+        "clock": lambda: terms.deflection_rate[:, i],
+    }
+    return np.column_stack([regressors[name]() for name in names]), target
 
 
 def _refusal(
@@ -344,9 +357,6 @@ def _estimate(
 ) -> JointEstimate:
     """The estimate from the final fit; the clock offset from the fit that carried it."""
     fitted = joint.fit
-    residual_rms = float(np.sqrt(np.mean(fitted.residual**2)))
-    centred = joint.target - joint.target.mean()
-    r2 = 1.0 - float(fitted.residual @ fitted.residual) / max(float(centred @ centred), 1e-300)
     ok = reason is None
     k = joint.columns["stiffness"]
     half = float(fitted.half_width(0.95)[k])
@@ -374,8 +384,8 @@ def _estimate(
         coulomb_friction_std=joint.std("coulomb"),
         rotor_inertia=inertia if inertia is not None else known_j,
         rotor_inertia_std=joint.std("inertia"),
-        residual_rms_nm=residual_rms,
-        r_squared=r2,
+        residual_rms_nm=fitted.residual_rms,
+        r_squared=fitted.r_squared(joint.target),
         excitation=excitation,
         stiffness_ci95=(e_hat - half, e_hat + half) if ok else None,
         stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[k, k])) if ok else None,
@@ -392,7 +402,7 @@ def _estimate(
     )
 
 
-def stiffening(terms: MotorSideTerms, i: int, k1: float, k3: float) -> float:
+def _stiffening(terms: MotorSideTerms, i: int, k1: float, k3: float) -> float:
     """How much stiffer (tangent, 3 k3 q_e² / k1) the spring is at the largest deflection."""
     largest = float(np.percentile(np.abs(terms.deflection[:, i]), 99.5))
     return 3.0 * k3 * largest**2 / k1
@@ -414,7 +424,7 @@ def _check_linearity(
     columns = trial.columns
     k1, k3 = (float(trial.fit.coef[columns[c]]) for c in ("stiffness", "cubic"))
     k3_std = float(trial.fit.std[columns["cubic"]])
-    change = stiffening(terms, i, k1, k3) if k1 > 0 else 0.0
+    change = _stiffening(terms, i, k1, k3) if k1 > 0 else 0.0
     if abs(k3) < NONLINEARITY_SIGNIFICANCE * k3_std or abs(change) < NONLINEARITY_MIN_STIFFENING:
         return estimate
     kind = "stiffer" if change > 0 else "softer"
