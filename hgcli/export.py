@@ -14,25 +14,18 @@ from hgcli import __version__
 from hgcli.atomic import write_text
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import Method
+from hgcli.identify.unknowns import UNKNOWNS, Unknown
 from hgcli.workflow import Report
 
 UNITS = {
-    "stiffness": "N*m/rad",
-    "stiffness_std": "N*m/rad (1 sigma)",
-    "stiffness_ci95": "N*m/rad",
-    "viscous_friction": "N*m*s/rad",
-    "coulomb_friction": "N*m",
-    "rotor_inertia": "kg*m^2 (link side)",
-    "torque_delay_s": "s (the logged torque acts this much later)",
-    "link_clock_offset_s": "s (link stamps minus motor stamps of one instant)",
-    "torque_scale": "1 (logged torque / acting torque)",
-    "torque_offset_nm": "N*m (logged torque minus scale x acting torque)",
+    **{UNKNOWNS[u].key(u): f"{UNKNOWNS[u].unit_ascii} ({UNKNOWNS[u].meaning})" for u in Unknown},
+    "stiffness_ci95": "N*m/rad (95% interval)",
     "side_disagreement_sigma": "1 (|torque_scale - 1| / its sigma)",
-    "cubic_stiffness": "N*m/rad^3 (k3 of tau = E q_e + k3 q_e^3)",
     "residual_rms_nm": "N*m",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",
     "poles_per_s": "1/s",
+    "*_std*": "1 sigma, in the unit of its value (null: given, not estimated)",
 }
 
 
@@ -54,11 +47,18 @@ def _clean(value: Any) -> Any:
 
 
 def _estimate(estimate: JointEstimate) -> dict[str, Any]:
-    record = asdict(estimate)
-    record["method"] = estimate.method.value
-    record["identified"] = estimate.identified
-    del record["name"]
-    return record
+    """One method's estimate: every unknown of the registry (null where it has none)."""
+    record: dict[str, Any] = {"method": estimate.method.value, "identified": estimate.identified}
+    for unknown, info in UNKNOWNS.items():
+        found = estimate.get(unknown)
+        record[info.key(unknown)] = None if found is None else found.value
+        record[info.std_key(unknown)] = None if found is None else found.std
+        if unknown is Unknown.STIFFNESS:
+            record["stiffness_ci95"] = estimate.stiffness_ci95
+    details = asdict(estimate)
+    for name in ("name", "method", "quantities"):
+        del details[name]
+    return {**record, **details}
 
 
 def report_dict(report: Report) -> dict[str, Any]:
@@ -90,45 +90,27 @@ def write_json(report: Report, path: Path) -> None:
     write_text(path, json.dumps(report_dict(report), indent=2, allow_nan=False) + "\n")
 
 
+OTHER_METHODS = (Method.PAPER, Method.LINK, Method.PAPER_FULL)  # their E beside the headline
 CSV_COLUMNS = (
     "joint",
     "method",
-    "stiffness_nm_per_rad",
-    "stiffness_std_nm_per_rad",
+    *(c for u, info in UNKNOWNS.items() for c in info.csv_columns(u)),
     "stiffness_ci95_low_nm_per_rad",
     "stiffness_ci95_high_nm_per_rad",
-    "viscous_friction_nms_per_rad",
-    "coulomb_friction_nm",
-    "rotor_inertia_kgm2",
-    "rotor_inertia_std_kgm2",
-    "torque_delay_s",
-    "torque_delay_std_s",
-    "link_clock_offset_s",
-    "link_clock_offset_std_s",
-    "torque_scale",
-    "torque_scale_std",
-    "torque_offset_nm",
-    "torque_offset_std_nm",
     "side_disagreement_sigma",
     "sides_agree",
-    "cubic_stiffness_nm_per_rad3",
-    "cubic_stiffness_std_nm_per_rad3",
     "residual_rms_nm",
     "r_squared",
     "deflection_std_rad",
     "excitation_snr",
-    "paper_stiffness_nm_per_rad",
-    "paper_stiffness_std_nm_per_rad",
-    "link_side_stiffness_nm_per_rad",
-    "link_side_stiffness_std_nm_per_rad",
-    "paper_full_stiffness_nm_per_rad",
-    "paper_full_stiffness_std_nm_per_rad",
+    *(f"{m.value.replace('-', '_')}_{c}" for m in OTHER_METHODS
+      for c in UNKNOWNS[Unknown.STIFFNESS].csv_columns(Unknown.STIFFNESS)),
     "warnings",
-)
+)  # fmt: skip
 
 
 def csv_text(report: Report) -> str:
-    """One row per joint (the headline method, plus the paper, link-side and paper-full E)."""
+    """One row per joint: the headline method's unknowns, plus other methods' E."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
@@ -140,15 +122,13 @@ def csv_text(report: Report) -> str:
 
     for i, e in enumerate(report.result.joints):
         ci = e.stiffness_ci95 or (None, None)
+        quantities = [e.get(u) for u in UNKNOWNS]
         row = [
-            e.name, e.method.value, e.stiffness, e.stiffness_std, ci[0], ci[1],
-            e.viscous_friction, e.coulomb_friction, e.rotor_inertia, e.rotor_inertia_std,
-            e.torque_delay_s, e.torque_delay_std_s, e.link_clock_offset_s,
-            e.link_clock_offset_std_s, e.torque_scale, e.torque_scale_std, e.torque_offset_nm,
-            e.torque_offset_std_nm, e.side_disagreement_sigma, e.sides_agree, e.cubic_stiffness,
-            e.cubic_stiffness_std, e.residual_rms_nm,
+            e.name, e.method.value,
+            *(v for q in quantities for v in ((None, None) if q is None else (q.value, q.std))),
+            ci[0], ci[1], e.side_disagreement_sigma, e.sides_agree, e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
-            *other(Method.PAPER, i), *other(Method.LINK, i), *other(Method.PAPER_FULL, i),
+            *(v for m in OTHER_METHODS for v in other(m, i)),
             "; ".join(e.warnings),
         ]  # fmt: skip
         writer.writerow(

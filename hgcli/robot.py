@@ -9,6 +9,7 @@
     [topics]                     # optional; defaults shown
     link = "/joint_states"
     motor = "/motor_states"
+    spring_torque = "/joint_torques"  # optional: joint torque sensors (effort [N·m])
     time_source = "header"       # or "log"
     [observer]                   # optional
     epsilon_s = 0.005            # high gain ε [s]; default: chosen from the data
@@ -66,7 +67,7 @@ class Robot:
 
 _TOP_KEYS = {"name", "urdf", "gravity", "joints", "topics", "observer"}
 _JOINT_KEYS = {"rotor_inertia"}
-_TOPIC_KEYS = {"link", "motor", "time_source"}
+_TOPIC_KEYS = {"link", "motor", "spring_torque", "time_source"}
 _OBSERVER_KEYS = {"epsilon_s", "torque_hold"}
 
 
@@ -158,6 +159,11 @@ def load_robot(path: Path) -> Robot:
     topics = TopicContract(
         link=_string(topics_raw.get("link", defaults.link), "[topics] link", path),
         motor=_string(topics_raw.get("motor", defaults.motor), "[topics] motor", path),
+        spring=(
+            None
+            if "spring_torque" not in topics_raw
+            else _string(topics_raw["spring_torque"], "[topics] spring_torque", path)
+        ),
         time_source=_choice(
             topics_raw.get("time_source", defaults.time_source.value),
             TimeSource, "[topics] time_source", path,
@@ -185,11 +191,14 @@ def robot_toml(
     joints: tuple[JointSpec, ...],
     urdf: str | None = None,
     torque_hold: Hold | None = None,
+    spring_topic: str | None = None,
 ) -> str:
     """The text of a robot file (written by ``hgobs simulate``)."""
     lines = [f'name = "{name}"']
     if urdf:
         lines.append(f'urdf = "{urdf}"')
+    if spring_topic is not None:
+        lines += ["", "[topics]", f'spring_torque = "{spring_topic}"  # joint torque sensors']
     if torque_hold is not None:
         lines += ["", "[observer]", f'torque_hold = "{torque_hold.value}"']
     for joint in joints:

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from hgcli.identify.result import JointEstimate
+from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics, load_link_dynamics
 from hgcli.signals import JointSignals
 from hgcli.sim.elastic import ElasticArm
@@ -67,3 +69,11 @@ def planar2_files(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-
 
     out = tmp_path_factory.mktemp("planar2")
     return write_simulation(out, arm_config(2, noisy=True, duration_s=6.0), seed=3, name="planar2")
+
+
+def estimated(estimate: JointEstimate, unknown: Unknown) -> tuple[float, float]:
+    """(value, σ) of an unknown the estimate must carry with an uncertainty."""
+    found = estimate.get(unknown)
+    assert found is not None, f"{estimate.name}: no {unknown.value}"
+    assert found.std is not None, f"{estimate.name}: {unknown.value} has no σ"
+    return found.value, found.std

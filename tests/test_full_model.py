@@ -15,11 +15,12 @@ from hgcli.cli.app import app
 from hgcli.identify.joint import MIN_SCALE_ERROR
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method, Spring
+from hgcli.identify.unknowns import Unknown
 from hgcli.robot import load_robot
 from hgcli.sim.simulate import simulate
 from hgcli.workflow import identify_log
 
-from .conftest import arm_config, measured, planar_dynamics
+from .conftest import arm_config, estimated, measured, planar_dynamics
 
 runner = CliRunner()
 
@@ -80,12 +81,10 @@ def test_the_sides_agree_on_a_log_without_torque_errors(planar2_files) -> None: 
     truth = json.loads(planar2_files.truth.read_text())
     assert report.result.method is Method.JOINT
     for joint, true in zip(report.result.joints, truth["joints"], strict=True):
-        assert joint.torque_scale is not None
-        assert joint.torque_scale_std is not None
-        assert joint.torque_offset_nm is not None
-        assert joint.torque_offset_std_nm is not None
-        assert abs(joint.torque_scale - 1.0) < MIN_SCALE_ERROR
-        assert abs(joint.torque_offset_nm) < 3 * joint.torque_offset_std_nm
+        scale, _ = estimated(joint, Unknown.TORQUE_SCALE)
+        offset, offset_std = estimated(joint, Unknown.TORQUE_OFFSET)
+        assert abs(scale - 1.0) < MIN_SCALE_ERROR
+        assert abs(offset) < 3 * offset_std
         assert not any("disagree" in w for w in joint.warnings)
         assert joint.sides_agree is True
         assert joint.stiffness is not None
@@ -116,16 +115,18 @@ def test_cubic_spring_is_fitted_and_the_linear_fit_warns(tmp_path: Path) -> None
         for estimate, true_k1, true_k3 in zip(cubic.estimates[method], k1, k3, strict=True):
             assert estimate.stiffness is not None
             assert abs(estimate.stiffness - true_k1) < 0.02 * true_k1
-            assert estimate.cubic_stiffness is not None
-            assert estimate.cubic_stiffness_std is not None
-            assert abs(estimate.cubic_stiffness - true_k3) < 0.05 * true_k3
-            assert abs(estimate.cubic_stiffness - true_k3) < 4 * estimate.cubic_stiffness_std
+            assert estimate.value(Unknown.CUBIC_STIFFNESS) is not None
+            assert estimate.std(Unknown.CUBIC_STIFFNESS) is not None
+            assert abs(estimate.value(Unknown.CUBIC_STIFFNESS) - true_k3) < 0.05 * true_k3
+            assert abs(estimate.value(Unknown.CUBIC_STIFFNESS) - true_k3) < 4 * estimate.std(
+                Unknown.CUBIC_STIFFNESS
+            )
             assert not any("nonlinear" in w for w in estimate.warnings)
     linear = identify([measured(run)], config.model.rotor_inertia, IdentifySettings(),
                       dynamics=dynamics)  # fmt: skip
     for estimate in linear.joints:
         assert any("nonlinear spring" in w and "--spring cubic" in w for w in estimate.warnings)
-        assert estimate.cubic_stiffness is None
+        assert estimate.value(Unknown.CUBIC_STIFFNESS) is None
 
 
 def test_linear_springs_raise_no_nonlinearity_warning(planar2_files) -> None:  # type: ignore[no-untyped-def]
@@ -164,4 +165,4 @@ def test_joint_solution_when_one_side_has_no_number() -> None:
     )
     assert apart.sides_agree is False
     assert apart.stiffness == 900.0
-    assert apart.torque_scale == 0.9
+    assert apart.value(Unknown.TORQUE_SCALE) == 0.9

@@ -12,6 +12,7 @@ from hgcli.errors import BadSamplesError
 from hgcli.identify.pipeline import identify
 from hgcli.identify.regression import filtered_terms, naive_terms, regress
 from hgcli.identify.settings import ExcitationLimits, IdentifySettings, Method, ObserverSettings
+from hgcli.identify.unknowns import Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.gains import default_gains
 from hgcli.sim.presets import build_config
@@ -55,9 +56,9 @@ def test_regression_identifies_rotor_inertia_when_the_robot_file_leaves_it_out()
     model = config.model
     for e, e_true, j_true in zip(result.joints, model.stiffness, model.rotor_inertia, strict=True):
         assert e.stiffness == pytest.approx(e_true, rel=0.01)
-        assert e.rotor_inertia == pytest.approx(j_true, rel=0.01)
-        assert e.rotor_inertia_std is not None
-        assert e.rotor_inertia_std > 0
+        assert e.value(Unknown.ROTOR_INERTIA) == pytest.approx(j_true, rel=0.01)
+        assert e.std(Unknown.ROTOR_INERTIA) is not None
+        assert e.std(Unknown.ROTOR_INERTIA) > 0
     # The paper method needs J: it says so instead of guessing.
     assert not any(e.identified for e in result.estimates[Method.PAPER])
 
@@ -69,8 +70,8 @@ def test_friction_estimates_are_close_to_the_truth() -> None:
     )
     model = config.model
     for e, b, f in zip(result.joints, model.viscous_friction, model.coulomb_friction, strict=True):
-        assert e.viscous_friction == pytest.approx(b, rel=0.05)
-        assert e.coulomb_friction == pytest.approx(f, rel=0.05)
+        assert e.value(Unknown.VISCOUS_FRICTION) == pytest.approx(b, rel=0.05)
+        assert e.value(Unknown.COULOMB_FRICTION) == pytest.approx(f, rel=0.05)
 
 
 def test_naive_regression_is_biased_and_consistent_filtering_is_not() -> None:

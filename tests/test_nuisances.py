@@ -10,9 +10,10 @@ import pytest
 
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.identify.unknowns import Unknown
 from hgcli.sim.simulate import simulate
 
-from .conftest import arm_config, measured, planar_dynamics, simulated
+from .conftest import arm_config, estimated, measured, planar_dynamics, simulated
 
 
 def test_unknown_rotor_inertia_is_estimated_with_its_sigma() -> None:
@@ -22,9 +23,11 @@ def test_unknown_rotor_inertia_is_estimated_with_its_sigma() -> None:
     for estimate, (stiffness, inertia) in zip(result.joints, truths, strict=True):
         assert estimate.stiffness is not None
         assert abs(estimate.stiffness - stiffness) < 0.01 * stiffness
-        assert estimate.rotor_inertia is not None
-        assert estimate.rotor_inertia_std is not None
-        assert abs(estimate.rotor_inertia - inertia) < 4 * estimate.rotor_inertia_std
+        assert estimate.value(Unknown.ROTOR_INERTIA) is not None
+        assert estimate.std(Unknown.ROTOR_INERTIA) is not None
+        assert abs(estimate.value(Unknown.ROTOR_INERTIA) - inertia) < 4 * estimate.std(
+            Unknown.ROTOR_INERTIA
+        )
     assert all(e.stiffness is None for e in result.estimates[Method.PAPER])  # needs J
 
 
@@ -72,9 +75,11 @@ def test_torque_transport_delay_is_estimated_and_corrected() -> None:
     for estimate, truth in zip(result.joints, config.model.stiffness, strict=True):
         assert estimate.stiffness is not None
         assert abs(estimate.stiffness - truth) < 0.01 * truth
-        assert estimate.torque_delay_s is not None
-        assert estimate.torque_delay_std_s is not None
-        assert abs(estimate.torque_delay_s - 0.003) < 3 * estimate.torque_delay_std_s
+        assert estimate.value(Unknown.TORQUE_DELAY) is not None
+        assert estimate.std(Unknown.TORQUE_DELAY) is not None
+        assert abs(estimate.value(Unknown.TORQUE_DELAY) - 0.003) < 3 * estimate.std(
+            Unknown.TORQUE_DELAY
+        )
 
 
 @pytest.fixture(scope="module")
@@ -86,10 +91,9 @@ def clean():  # type: ignore[no-untyped-def]
 
 def test_no_delay_is_found_where_there_is_none(clean) -> None:  # type: ignore[no-untyped-def]
     for estimate in clean.joints:
-        assert estimate.torque_delay_s is not None
-        assert estimate.torque_delay_std_s is not None
-        assert abs(estimate.torque_delay_s) < 3 * estimate.torque_delay_std_s
-        assert abs(estimate.torque_delay_s) < 1e-4
+        delay, delay_std = estimated(estimate, Unknown.TORQUE_DELAY)
+        assert abs(delay) < 3 * delay_std
+        assert abs(delay) < 1e-4
 
 
 def test_clock_offset_between_the_topics_is_estimated(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -105,20 +109,24 @@ def test_clock_offset_between_the_topics_is_estimated(tmp_path) -> None:  # type
     for estimate, truth in zip(report.result.joints, config.model.stiffness, strict=True):
         assert estimate.stiffness is not None
         assert abs(estimate.stiffness - truth) < 0.01 * truth
-        assert estimate.link_clock_offset_s is not None
-        assert estimate.link_clock_offset_std_s is not None
-        assert abs(estimate.link_clock_offset_s - 0.0015) < 3 * estimate.link_clock_offset_std_s
+        assert estimate.value(Unknown.LINK_CLOCK_OFFSET) is not None
+        assert estimate.std(Unknown.LINK_CLOCK_OFFSET) is not None
+        assert abs(estimate.value(Unknown.LINK_CLOCK_OFFSET) - 0.0015) < 3 * estimate.std(
+            Unknown.LINK_CLOCK_OFFSET
+        )
     # The link side re-samples the motor angle by its own estimate of the offset.
     pairs = zip(report.result.estimates[Method.LINK], config.model.stiffness, strict=True)
     for estimate, truth in pairs:
         assert estimate.stiffness is not None
         assert abs(estimate.stiffness - truth) < 1e-3 * truth
-        assert estimate.link_clock_offset_s is not None
-        assert abs(estimate.link_clock_offset_s - 0.0015) < 1e-5
+        offset, _ = estimated(estimate, Unknown.LINK_CLOCK_OFFSET)
+        assert abs(offset - 0.0015) < 1e-5
 
 
 def test_no_clock_offset_is_found_where_there_is_none(clean) -> None:  # type: ignore[no-untyped-def]
     for estimate in clean.joints:
-        assert estimate.link_clock_offset_s is not None
-        assert estimate.link_clock_offset_std_s is not None
-        assert abs(estimate.link_clock_offset_s) < 3 * estimate.link_clock_offset_std_s
+        assert estimate.value(Unknown.LINK_CLOCK_OFFSET) is not None
+        assert estimate.std(Unknown.LINK_CLOCK_OFFSET) is not None
+        assert abs(estimate.value(Unknown.LINK_CLOCK_OFFSET)) < 3 * estimate.std(
+            Unknown.LINK_CLOCK_OFFSET
+        )

@@ -19,7 +19,7 @@ from hgcli.sim.output import joint_names, topics_of
 from hgcli.sim.timing import LogTiming, TopicTiming, sampled_topics
 from hgcli.workflow import identify_log
 
-from .conftest import NOISY_SENSORS, arm_config, simulated
+from .conftest import arm_config, simulated
 
 NAMES = ("joint1", "joint2")
 PATH = Path("test.mcap")
@@ -140,7 +140,7 @@ def _identify_topics(tmp_path: Path, name: str, topics: list[TopicSamples], hold
 
 def _sampled(timing: LogTiming) -> list[TopicSamples]:
     return sampled_topics(simulated(2, True), 0, joint_names(2), TopicContract(), timing,
-                          NOISY_SENSORS, seed=11)  # fmt: skip
+                          arm_config(2, True), seed=11)  # fmt: skip
 
 
 def _assert_same_within_sigma(report, reference) -> None:  # type: ignore[no-untyped-def]

@@ -9,6 +9,7 @@ from rich.table import Table
 
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import Method
+from hgcli.identify.unknowns import UNKNOWNS, Group, Unknown, cell, header
 from hgcli.logs.align import TopicTiming
 from hgcli.logs.inventory import Inventory
 from hgcli.workflow import Report
@@ -16,18 +17,6 @@ from hgcli.workflow import Report
 
 def _num(value: float | None, fmt: str = ".5g") -> str:
     return "—" if value is None else format(value, fmt)
-
-
-def _delay(value: float | None, std: float | None) -> str:
-    if value is None or std is None:
-        return "—"
-    return f"{round(value * 1e3, 2) + 0.0:.2f} ± {std * 1e3:.2f}"
-
-
-def _pm(value: float | None, std: float | None, fmt: str) -> str:
-    if value is None:
-        return "—"
-    return format(value, fmt) if std is None else f"{value:{fmt}} ± {std:.2g}"
 
 
 Cell = tuple[str, Callable[[JointEstimate], str], bool]  # header, value, shown
@@ -48,10 +37,15 @@ SHORT = {
 }
 
 
-def _inertia(value: float | None, std: float | None) -> str:
-    if value is None or std is None:
-        return "—" if value is None else format(value, ".4g")
-    return f"{value:.4g} ± {std:.1g}"
+def _unknown_cells(joints: tuple[JointEstimate, ...], group: Group) -> list[Cell]:
+    """One column per unknown of ``group`` that some joint has an estimate (a σ) of."""
+
+    def column(unknown: Unknown) -> Cell:
+        shown = any(e.std(unknown) is not None for e in joints)
+        return header(unknown), lambda e: cell(e.get(unknown), unknown), shown
+
+    return [column(u) for u, info in UNKNOWNS.items()
+            if info.group is group and u is not Unknown.STIFFNESS]  # fmt: skip
 
 
 def print_report(report: Report, console: Console) -> None:
@@ -74,38 +68,26 @@ def print_report(report: Report, console: Console) -> None:
     stiffness: list[Cell] = [
         ("E N·m/rad", lambda e: _num(e.stiffness, ".7g"), True),
         ("±1σ", lambda e: _num(e.stiffness_std, ".2g"), True),
-        ("k3 N·m/rad³", lambda e: _pm(e.cubic_stiffness, e.cubic_stiffness_std, ".4g"),
-         any(e.cubic_stiffness is not None for e in joints)),
+        *_unknown_cells(joints, Group.STIFFNESS),
         *((SHORT[m], _other(result.estimates[m]), True) for m in others),
-    ]  # fmt: skip
+    ]
     nuisances: list[Cell] = [
-        ("b N·m·s/rad", lambda e: _num(e.viscous_friction, ".3g"), True),
-        ("f N·m", lambda e: _num(e.coulomb_friction, ".3g"), True),
-        ("J kg·m²", lambda e: _inertia(e.rotor_inertia, e.rotor_inertia_std),
-         any(e.rotor_inertia_std is not None for e in joints)),
-        ("delay ms", lambda e: _delay(e.torque_delay_s, e.torque_delay_std_s),
-         any(e.torque_delay_s is not None for e in joints)),
-        ("link clock ms", lambda e: _delay(e.link_clock_offset_s, e.link_clock_offset_std_s),
-         any(e.link_clock_offset_s is not None for e in joints)),
-        ("torque scale", lambda e: _pm(e.torque_scale, e.torque_scale_std, ".4f"),
-         any(e.torque_scale is not None for e in joints)),
-        ("torque offset N·m", lambda e: _pm(e.torque_offset_nm, e.torque_offset_std_nm, ".3f"),
-         any(e.torque_offset_nm is not None for e in joints)),
+        *_unknown_cells(joints, Group.NUISANCE),
         ("R²", lambda e: _num(e.r_squared, ".5f"), True),
-    ]  # fmt: skip
+    ]
     tables = [(f"joint stiffness — method: {result.method.value}", stiffness)]
-    if any(e.viscous_friction is not None for e in joints):  # not for stiffness-only methods
+    if any(show for _, _, show in nuisances[:-1]):  # not for stiffness-only methods
         tables.append(
             (f"friction, inertia and log nuisances — method: {result.method.value}", nuisances)
         )
     for title, cells in tables:
         table = Table(title=title)
-        shown = [(header, cell) for header, cell, show in cells if show]
+        shown = [(title, text) for title, text, show in cells if show]
         table.add_column("joint")
-        for header, _ in shown:
-            table.add_column(header, justify="right")
+        for title, _ in shown:
+            table.add_column(title, justify="right")
         for e in joints:
-            table.add_row(e.name, *(cell(e) for _, cell in shown))
+            table.add_row(e.name, *(text(e) for _, text in shown))
         console.print(table)
     console.print("σ: autocorrelation-consistent 1σ; 95% intervals in the JSON/CSV output")
 

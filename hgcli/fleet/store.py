@@ -25,6 +25,7 @@ from typing import Any
 from hgcli.atomic import atomic_path, write_text
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.task import Outcome
+from hgcli.identify.unknowns import UNKNOWNS, Unknown
 
 INDEX = "index.json"
 
@@ -39,13 +40,7 @@ FLEET_COLUMNS: tuple[tuple[str, str], ...] = (  # (column, pyarrow type)
     ("stiffness_std", "float64"),
     ("stiffness_ci95_low", "float64"),
     ("stiffness_ci95_high", "float64"),
-    ("viscous_friction", "float64"),  # N·m·s/rad
-    ("coulomb_friction", "float64"),  # N·m
-    ("rotor_inertia", "float64"),  # kg·m²
-    ("torque_delay_s", "float64"),
-    ("link_clock_offset_s", "float64"),
-    ("torque_scale", "float64"),
-    ("torque_offset_nm", "float64"),
+    *((UNKNOWNS[u].key(u), "float64") for u in UNKNOWNS if u is not Unknown.STIFFNESS),
     ("sides_agree", "bool_"),
     ("residual_rms_nm", "float64"),
     ("r_squared", "float64"),
@@ -56,9 +51,9 @@ FLEET_COLUMNS: tuple[tuple[str, str], ...] = (  # (column, pyarrow type)
 )
 FAILURE_COLUMNS = ("robot_id", "log", "kind", "message")
 _FROM_ESTIMATE = (  # fleet columns copied from the estimate under the same name
-    "viscous_friction", "coulomb_friction", "rotor_inertia", "torque_delay_s",
-    "link_clock_offset_s", "torque_scale", "torque_offset_nm", "sides_agree",
-)  # fmt: skip
+    *(UNKNOWNS[u].key(u) for u in UNKNOWNS if u is not Unknown.STIFFNESS),
+    "sides_agree",
+)  # the units of each are the identify document's (hgcli.identify.unknowns)
 
 
 def result_path(out_dir: Path, entry: FleetEntry, key: str) -> Path:

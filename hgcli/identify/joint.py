@@ -34,9 +34,14 @@ from scipy import stats
 
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import Method
+from hgcli.identify.unknowns import Quantity, Unknown
 
 AGREEMENT_LEVEL = 0.9973  # two-sided, the "3σ" of a normal
 MIN_SCALE_ERROR = 0.005  # |s − 1| below this is not called a disagreement
+SCALED = (  # motor-side coefficients that carry the torque scale s
+    Unknown.VISCOUS_FRICTION, Unknown.COULOMB_FRICTION, Unknown.ROTOR_INERTIA,
+    Unknown.CUBIC_STIFFNESS,
+)  # fmt: skip
 
 
 def combine(
@@ -72,14 +77,10 @@ def _combine(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate
     dofs = [e.stiffness_dof for e in (scaled, link) if e.stiffness_dof is not None]
     limit = float(stats.t.ppf(0.5 + AGREEMENT_LEVEL / 2.0, min(dofs))) if dofs else 3.0
     agree = sigmas <= limit or abs(scale - 1.0) <= MIN_SCALE_ERROR
+    scale_q = Quantity(scale, scale_std)
     if agree and anchored.identified:
-        return replace(
-            _pooled(anchored, link),
-            torque_scale=scale,
-            torque_scale_std=scale_std,
-            side_disagreement_sigma=sigmas,
-            sides_agree=True,
-        )
+        pooled = _pooled(anchored, link).updated({Unknown.TORQUE_SCALE: scale_q})
+        return replace(pooled, side_disagreement_sigma=sigmas, sides_agree=True)
     note = (
         f"the motor and link sides disagree by {sigmas:.1f}σ: the logged torque is"
         f" {scale:.4f} ± {scale_std:.2g} times the acting torque (a torque-constant error,"
@@ -89,28 +90,18 @@ def _combine(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate
         else "the motor side with the robot file's J gave no estimate"
         f" ({'; '.join(anchored.warnings)}); stiffness from the link side"
     )
+    rescaled = {u: _over(scaled.get(u), scale) for u in SCALED}
     return replace(
-        scaled,
+        scaled.updated({**rescaled, Unknown.TORQUE_SCALE: scale_q,
+                        Unknown.STIFFNESS: link.get(Unknown.STIFFNESS)}),
         method=Method.JOINT,
-        torque_scale=scale,
-        torque_scale_std=scale_std,
         side_disagreement_sigma=sigmas,
         sides_agree=agree,
-        stiffness=link.stiffness,
-        stiffness_std=link.stiffness_std,
         stiffness_ci95=link.stiffness_ci95,
         stiffness_std_textbook=link.stiffness_std_textbook,
         stiffness_dof=link.stiffness_dof,
-        viscous_friction=_over(scaled.viscous_friction, scale),
-        viscous_friction_std=_over(scaled.viscous_friction_std, scale),
-        coulomb_friction=_over(scaled.coulomb_friction, scale),
-        coulomb_friction_std=_over(scaled.coulomb_friction_std, scale),
-        rotor_inertia=_over(scaled.rotor_inertia, scale),
-        rotor_inertia_std=_over(scaled.rotor_inertia_std, scale),
-        cubic_stiffness=_over(scaled.cubic_stiffness, scale),
-        cubic_stiffness_std=_over(scaled.cubic_stiffness_std, scale),
         warnings=(*scaled.warnings, note),
-    )
+    )  # fmt: skip
 
 
 def _alone(source: JointEstimate, missing: JointEstimate) -> JointEstimate:
@@ -129,10 +120,8 @@ def _pooled(anchored: JointEstimate, link: JointEstimate) -> JointEstimate:
     ratios = [_ci_ratio(e) for e in (anchored, link)]
     half = max(r for r in ratios if r is not None) * std if any(ratios) else 1.96 * std
     return replace(
-        anchored,
+        anchored.updated({Unknown.STIFFNESS: Quantity(stiffness, std)}),
         method=Method.JOINT,
-        stiffness=stiffness,
-        stiffness_std=std,
         stiffness_ci95=(stiffness - half, stiffness + half),
         stiffness_std_textbook=None,
         stiffness_dof=min(e.stiffness_dof or 1 for e in (anchored, link)),
@@ -154,5 +143,7 @@ def _ci_ratio(estimate: JointEstimate) -> float | None:
     return (high - low) / 2.0 / estimate.stiffness_std
 
 
-def _over(value: float | None, scale: float) -> float | None:
-    return None if value is None else value / scale
+def _over(quantity: Quantity | None, scale: float) -> Quantity | None:
+    if quantity is None:
+        return None
+    return Quantity(quantity.value / scale, None if quantity.std is None else quantity.std / scale)

@@ -33,6 +33,7 @@ from hgcli.identify.covariance import fit
 from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.signals import FloatArray, JointSignals
@@ -190,17 +191,10 @@ def regress(
         c, c_std = float(carrier.coef[-1]), float(carrier.std[-1])
         offset = shift[i] + c / e_hat
         offset_std = float(np.hypot(c_std / e_hat, c * std / e_hat**2))
-        k3: tuple[float | None, float | None] = (None, None)
+        changes = {Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std)}
         if cubic:  # extrapolated to ε → 0 as E is
             k3_fix = float(fitted.coef[1] - fitted_2.coef[1]) / 3.0
-            k3 = (float(fitted.coef[1]) + k3_fix, float(np.hypot(fitted.std[1], k3_fix)))
-        estimates.append(
-            replace(
-                estimate,
-                link_clock_offset_s=offset,
-                link_clock_offset_std_s=offset_std,
-                cubic_stiffness=k3[0],
-                cubic_stiffness_std=k3[1],
-            )
-        )
+            k3 = Quantity(float(fitted.coef[1]) + k3_fix, float(np.hypot(fitted.std[1], k3_fix)))
+            changes[Unknown.CUBIC_STIFFNESS] = k3
+        estimates.append(estimate.updated(changes))
     return tuple(estimates)

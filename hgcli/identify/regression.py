@@ -26,8 +26,9 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from hgcli.identify.covariance import Fit, fit, solve
-from hgcli.identify.result import Excitation, JointEstimate
+from hgcli.identify.result import Excitation, JointEstimate, given
 from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.epsilon import noise_level
 from hgcli.signals import FloatArray, JointSignals
@@ -224,14 +225,14 @@ def regress(
         excitation = Excitation.of(terms.deflection[:, i], float(deflection_noise[i]), condition)
         e_hat = joint.coef("stiffness") if joint is not None else None
         reason = _refusal(excitation, joint, limits, float("nan") if e_hat is None else e_hat)
-        if joint is None or clock_fit is None:
+        if joint is None or clock_fit is None or reason is not None:
             estimates.append(
                 JointEstimate.refused(
                     name, Method.REGRESSION, excitation, reason or "no finite data", known_j
                 )
             )
             continue
-        estimate = _estimate(name, joint, clock_fit, excitation, known_j, reason)
+        estimate = _estimate(name, joint, clock_fit, excitation, known_j)
         if options.check_linearity and not options.cubic and estimate.identified:
             estimate = _check_linearity(estimate, terms, i, known_j, step_s, options)
         estimates.append(estimate)
@@ -353,11 +354,9 @@ def _estimate(
     clock_fit: JointFit,
     excitation: Excitation,
     known_j: float | None,
-    reason: str | None,
 ) -> JointEstimate:
     """The estimate from the final fit; the clock offset from the fit that carried it."""
     fitted = joint.fit
-    ok = reason is None
     k = joint.columns["stiffness"]
     half = float(fitted.half_width(0.95)[k])
     e_hat, e_std = float(fitted.coef[k]), float(fitted.std[k])
@@ -372,33 +371,31 @@ def _estimate(
     viscous = float(fitted.coef[joint.columns["viscous"]])
     if "clock" in joint.columns:  # applied: b' = b − Eδ
         viscous += float(fitted.coef[joint.columns["clock"]])
-    inertia = joint.coef("inertia")
+
+    def quantity(column: str, value: float | None = None) -> Quantity | None:
+        coef, std = joint.coef(column), joint.std(column)
+        return None if coef is None else Quantity(coef if value is None else value, std)
+
+    quantities = {
+        Unknown.STIFFNESS: Quantity(e_hat, e_std),
+        Unknown.VISCOUS_FRICTION: quantity("viscous", viscous),
+        Unknown.COULOMB_FRICTION: quantity("coulomb"),
+        Unknown.ROTOR_INERTIA: quantity("inertia") or given(known_j).get(Unknown.ROTOR_INERTIA),
+        Unknown.CUBIC_STIFFNESS: quantity("cubic"),
+        Unknown.TORQUE_DELAY: Quantity(joint.delay_s, joint.std("delay")),
+        Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
+        Unknown.TORQUE_OFFSET: quantity("torque_offset"),
+    }
     return JointEstimate(
         name=name,
         method=Method.REGRESSION,
-        stiffness=e_hat if ok else None,
-        stiffness_std=e_std if ok else None,
-        viscous_friction=viscous,
-        viscous_friction_std=joint.std("viscous"),
-        coulomb_friction=joint.coef("coulomb"),
-        coulomb_friction_std=joint.std("coulomb"),
-        rotor_inertia=inertia if inertia is not None else known_j,
-        rotor_inertia_std=joint.std("inertia"),
+        quantities={u: q for u, q in quantities.items() if q is not None},
         residual_rms_nm=fitted.residual_rms,
         r_squared=fitted.r_squared(joint.target),
         excitation=excitation,
-        stiffness_ci95=(e_hat - half, e_hat + half) if ok else None,
-        stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[k, k])) if ok else None,
-        stiffness_dof=fitted.dof if ok else None,
-        torque_delay_s=joint.delay_s,
-        torque_delay_std_s=joint.std("delay"),
-        link_clock_offset_s=offset,
-        link_clock_offset_std_s=offset_std,
-        torque_offset_nm=joint.coef("torque_offset"),
-        torque_offset_std_nm=joint.std("torque_offset"),
-        cubic_stiffness=joint.coef("cubic"),
-        cubic_stiffness_std=joint.std("cubic"),
-        warnings=() if ok else (str(reason),),
+        stiffness_ci95=(e_hat - half, e_hat + half),
+        stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[k, k])),
+        stiffness_dof=fitted.dof,
     )
 
 
@@ -418,7 +415,8 @@ def _check_linearity(
 ) -> JointEstimate:
     """Warn when a trial fit with a cubic term finds the spring clearly nonlinear."""
     cubic = replace(options, cubic=True)
-    trial = _fit_joint(terms, i, known_j, step_s, cubic, False, estimate.torque_delay_s or 0.0, 1)
+    delay = estimate.value(Unknown.TORQUE_DELAY) or 0.0
+    trial = _fit_joint(terms, i, known_j, step_s, cubic, False, delay, 1)
     if trial is None:
         return estimate
     columns = trial.columns

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hgcli.identify.settings import Method
+from hgcli.identify.unknowns import Quantity, Unknown
 
 
 @dataclass(frozen=True)
@@ -43,41 +45,56 @@ class Excitation:
 
 @dataclass(frozen=True)
 class JointEstimate:
-    """One method's estimate for one joint; ``stiffness`` is None when not identifiable."""
+    """One method's estimate for one joint.
+
+    ``quantities`` holds a :class:`~hgcli.identify.unknowns.Quantity` for every unknown
+    the method has a number for (the registry in :mod:`hgcli.identify.unknowns` names
+    and unitizes them); a joint that is not identified has no stiffness and nothing but
+    what the robot file gave (its rotor inertia), and says why in ``warnings``.
+    """
 
     name: str
     method: Method
-    stiffness: float | None  # E [N·m/rad]
-    stiffness_std: float | None  # 1σ [N·m/rad]
-    viscous_friction: float | None  # b [N·m·s/rad]
-    viscous_friction_std: float | None
-    coulomb_friction: float | None  # f [N·m]
-    coulomb_friction_std: float | None
-    rotor_inertia: float | None  # J [kg·m²]
-    rotor_inertia_std: float | None  # None when J came from the robot file
-    residual_rms_nm: float  # of the (filtered) motor-side relation [N·m]
+    quantities: Mapping[Unknown, Quantity]
+    residual_rms_nm: float  # of the method's (filtered) relation [N·m]
     r_squared: float
     excitation: Excitation
     stiffness_ci95: tuple[float, float] | None = None  # 95% interval [N·m/rad]
     stiffness_std_textbook: float | None = None  # σ²(XᵀX)⁻¹ (regression); not calibrated
     stiffness_dof: int | None = None  # degrees of freedom of stiffness_std (Student's t)
-    torque_delay_s: float | None = None  # logged torque acts this much later [s] (regression)
-    torque_delay_std_s: float | None = None
-    link_clock_offset_s: float | None = None  # link stamps minus motor stamps of one instant [s]
-    link_clock_offset_std_s: float | None = None
-    torque_offset_nm: float | None = None  # logged torque minus scale × acting torque [N·m]
-    torque_offset_std_nm: float | None = None
-    torque_scale: float | None = None  # logged / acting torque (torque-constant error) (joint)
-    torque_scale_std: float | None = None
     side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
-    sides_agree: bool | None = None  # joint: within uncertainty (else E from the link side)
-    cubic_stiffness: float | None = None  # k3 of τ = E q_e + k3 q_e³ [N·m/rad³] (--spring cubic)
-    cubic_stiffness_std: float | None = None
+    sides_agree: bool | None = None  # joint: the relations agree within their uncertainty
     warnings: tuple[str, ...] = ()
+
+    def get(self, unknown: Unknown) -> Quantity | None:
+        return self.quantities.get(unknown)
+
+    def value(self, unknown: Unknown) -> float | None:
+        found = self.quantities.get(unknown)
+        return None if found is None else found.value
+
+    def std(self, unknown: Unknown) -> float | None:
+        found = self.quantities.get(unknown)
+        return None if found is None else found.std
+
+    def updated(self, changes: Mapping[Unknown, Quantity | None]) -> JointEstimate:
+        """A copy with ``changes`` applied (None removes an unknown)."""
+        merged = {**self.quantities, **changes}
+        return replace(self, quantities={u: q for u, q in merged.items() if q is not None})
+
+    @property
+    def stiffness(self) -> float | None:
+        """E [N·m/rad], None when not identified."""
+        return self.value(Unknown.STIFFNESS)
+
+    @property
+    def stiffness_std(self) -> float | None:
+        """1σ of E [N·m/rad]."""
+        return self.std(Unknown.STIFFNESS)
 
     @property
     def identified(self) -> bool:
-        return self.stiffness is not None
+        return Unknown.STIFFNESS in self.quantities
 
     @classmethod
     def stiffness_only(
@@ -96,9 +113,8 @@ class JointEstimate:
     ) -> JointEstimate:
         """An estimate of E alone (no friction or J estimated): the paper and link-side methods."""
         return cls(
-            name=name, method=method, stiffness=stiffness, stiffness_std=std,
-            viscous_friction=None, viscous_friction_std=None, coulomb_friction=None,
-            coulomb_friction_std=None, rotor_inertia=rotor_inertia, rotor_inertia_std=None,
+            name=name, method=method,
+            quantities={Unknown.STIFFNESS: Quantity(stiffness, std), **given(rotor_inertia)},
             residual_rms_nm=residual_rms_nm, r_squared=r_squared, excitation=excitation,
             stiffness_ci95=(stiffness - half_width_95, stiffness + half_width_95),
             stiffness_std_textbook=std_textbook, stiffness_dof=dof,
@@ -118,19 +134,17 @@ class JointEstimate:
         return cls(
             name=name,
             method=method,
-            stiffness=None,
-            stiffness_std=None,
-            viscous_friction=None,
-            viscous_friction_std=None,
-            coulomb_friction=None,
-            coulomb_friction_std=None,
-            rotor_inertia=rotor_inertia,
-            rotor_inertia_std=None,
+            quantities=given(rotor_inertia),
             residual_rms_nm=nan,
             r_squared=nan,
             excitation=excitation,
             warnings=(reason,),
         )
+
+
+def given(rotor_inertia: float | None) -> dict[Unknown, Quantity]:
+    """The robot file's rotor inertia as a quantity without σ (or nothing)."""
+    return {} if rotor_inertia is None else {Unknown.ROTOR_INERTIA: Quantity(rotor_inertia)}
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ from enum import Enum
 
 DEFAULT_LINK_TOPIC = "/joint_states"
 DEFAULT_MOTOR_TOPIC = "/motor_states"
+DEFAULT_SPRING_TOPIC = "/joint_torques"  # what ``hgobs simulate --spring-torque`` writes
 
 
 class TimeSource(Enum):
@@ -20,8 +21,11 @@ class TimeSource(Enum):
 class TopicContract:
     """``link``: JointState with link angles [rad] in ``position``; ``motor``: JointState
     with motor angles reflected to the link side [rad] in ``position`` and motor
-    torques on the link side [N·m] in ``effort``."""
+    torques on the link side [N·m] in ``effort``; ``spring`` (optional): JointState with
+    joint torque sensor readings in ``effort``, the torque the joint applies to the link
+    [N·m] (Franka's τ_J: M q̈ + c + g); it may be the link topic itself."""
 
     link: str = DEFAULT_LINK_TOPIC
     motor: str = DEFAULT_MOTOR_TOPIC
+    spring: str | None = None
     time_source: TimeSource = TimeSource.HEADER

@@ -31,6 +31,7 @@ from hgcli import __version__
 from hgcli.atomic import atomic_path
 from hgcli.errors import HgobsError
 from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.identify.unknowns import Unknown
 from hgcli.review.series import ReviewSeries, build, recording_id
 from hgcli.signals import FloatArray, IntArray
 from hgcli.workflow import Report
@@ -66,7 +67,8 @@ def _summary_markdown(report: Report) -> str:
     for e in report.result.joints:
         lines.append(
             f"| {e.name} | {num(e.stiffness, '.7g')} | {num(e.stiffness_std, '.2g')}"
-            f" | {num(e.viscous_friction, '.3g')} | {num(e.coulomb_friction, '.3g')}"
+            f" | {num(e.value(Unknown.VISCOUS_FRICTION), '.3g')}"
+            f" | {num(e.value(Unknown.COULOMB_FRICTION), '.3g')}"
             f" | {num(paper[e.name].stiffness, '.5g')} |"
         )
     if report.warnings:

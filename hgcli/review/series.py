@@ -30,6 +30,7 @@ import numpy as np
 from hgcli.identify.paper import pointwise_stiffness
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.identify.unknowns import Unknown
 from hgcli.logs.align import Event
 from hgcli.observer.chain import Chain, Hold, Passes, Realization
 from hgcli.signals import FloatArray, IntArray, JointSignals
@@ -92,19 +93,26 @@ def _predicted_torque(
 ) -> FloatArray | None:
     """The logged torque the model predicts [N·m], with the estimated nuisances:
     s·û(t + τ_d) + o, s only where the sides disagree (else 1 was assumed)."""
-    if estimate.stiffness is None or estimate.rotor_inertia is None:
+    inertia, stiffness = estimate.value(Unknown.ROTOR_INERTIA), estimate.stiffness
+    if stiffness is None or inertia is None:
         return None
+
+    def value(unknown: Unknown) -> float:
+        return estimate.value(unknown) or 0.0
+
+    spring = deflection - value(Unknown.DEFLECTION_OFFSET)
     acting = (
-        estimate.rotor_inertia * acceleration
-        + (estimate.viscous_friction or 0.0) * velocity
-        + (estimate.coulomb_friction or 0.0) * np.sign(velocity)
-        - estimate.stiffness * deflection
-        - (estimate.cubic_stiffness or 0.0) * deflection**3
+        inertia * acceleration
+        + value(Unknown.VISCOUS_FRICTION) * velocity
+        + value(Unknown.COULOMB_FRICTION) * np.sign(velocity)
+        - stiffness * spring
+        - value(Unknown.CUBIC_STIFFNESS) * spring**3
     )
-    if estimate.torque_delay_s:  # logged at t, acting at t + τ_d
-        acting = np.interp(stamps_s + estimate.torque_delay_s, stamps_s, acting)
-    scale = estimate.torque_scale if estimate.sides_agree is False else None
-    return np.asarray((scale or 1.0) * acting + (estimate.torque_offset_nm or 0.0))
+    delay = value(Unknown.TORQUE_DELAY)
+    if delay:  # logged at t, acting at t + τ_d
+        acting = np.interp(stamps_s + delay, stamps_s, acting)
+    scale = value(Unknown.TORQUE_SCALE) if estimate.sides_agree is False else 1.0
+    return np.asarray(scale * acting + value(Unknown.TORQUE_OFFSET))
 
 
 def _estimates(report: Report, method: Method, index: int) -> tuple[float | None, float | None]:
@@ -125,7 +133,7 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
     informative_share = settings.limits.paper_informative_fraction
     hold = Hold(obs.torque_hold)
     headline = report.result.joints
-    inertia = np.array([np.nan if e.rotor_inertia is None else e.rotor_inertia for e in headline])
+    inertia = np.array([e.value(Unknown.ROTOR_INERTIA) or np.nan for e in headline])
     parts: list[dict[str, FloatArray]] = []
     bounds, start = [], 0
     for segment in report.segments:

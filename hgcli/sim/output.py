@@ -10,13 +10,13 @@ import numpy as np
 
 from hgcli import __version__
 from hgcli.atomic import write_text
-from hgcli.logs.contract import TopicContract
+from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, TopicContract
 from hgcli.logs.writers import LogFormat, write_log
 from hgcli.observer.chain import Hold
 from hgcli.robot import JointSpec, robot_toml
 from hgcli.signals import TopicSamples
-from hgcli.sim.simulate import SimConfig, SimRun, simulate
-from hgcli.sim.timing import LogTiming, sampled_topics
+from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, simulate
+from hgcli.sim.timing import LogTiming, sampled_topics, spring_topic
 from hgcli.sim.urdf import planar_urdf
 
 
@@ -35,9 +35,15 @@ def joint_names(dof: int) -> tuple[str, ...]:
 
 
 def topics_of(
-    run: SimRun, index: int, names: tuple[str, ...], contract: TopicContract
+    run: SimRun,
+    index: int,
+    names: tuple[str, ...],
+    contract: TopicContract,
+    torque_logged: bool = True,
 ) -> list[TopicSamples]:
-    """The link and motor JointState topics of run ``index``.
+    """The link and motor JointState topics of run ``index`` (and the joint torque
+    sensors' topic, when ``contract`` names one); without ``torque_logged`` the motor
+    topic's effort is empty.
 
     The motor topic lists its joints in reverse order and the link topic carries an
     extra joint (a gripper), as real drives do: readers must match joints by name.
@@ -51,14 +57,19 @@ def topics_of(
         position=link_position,
         effort=np.full((run.stamps_ns.size, n + 1), np.nan),
     )
+    torque = run.measured_torque_nm[index][:, ::-1]
     motor = TopicSamples(
         topic=contract.motor,
         names=tuple(reversed(names)),
         stamps_ns=run.stamps_ns,
         position=run.measured_motor_rad[index][:, ::-1],
-        effort=run.measured_torque_nm[index][:, ::-1],
+        effort=torque if torque_logged else np.full_like(torque, np.nan),
     )
-    return [link, motor]
+    topics = [link, motor]
+    if contract.spring is not None:
+        spring = run.measured_spring_torque_nm[index]
+        topics.append(spring_topic(contract.spring, names, run.stamps_ns, spring))
+    return topics
 
 
 def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[str, object]:
@@ -94,6 +105,7 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
         "gravity_mps2": arm.gravity_mps2,
         "coulomb_velocity_scale_rad_s": model.coulomb_velocity_scale,
         "sensors": asdict(config.sensors),
+        "deflection_offset_rad": [-float(c) for c in motor_offset(config)],
         "excitation": asdict(config.excitation),
         "controller": asdict(config.controller),
         "integrator": {"method": "rk4", "substeps_per_sample": run.substeps},
@@ -129,10 +141,12 @@ def write_simulation(
         out_dir / f"{name}.urdf",
         out_dir / "truth.json",
     )
+    sensors = config.sensors
+    contract = TopicContract(spring=DEFAULT_SPRING_TOPIC if sensors.spring_torque else None)
     if timing is None:
-        topics = topics_of(run, 0, names, TopicContract())
+        topics = topics_of(run, 0, names, contract, sensors.motor_torque)
     else:
-        topics = sampled_topics(run, 0, names, TopicContract(), timing, config.sensors, seed)
+        topics = sampled_topics(run, 0, names, contract, timing, config, seed)
     if clock_offset_s:  # the link driver's clock runs ahead of the motor driver's
         link = topics[0]
         offset = round(clock_offset_s * 1e9)
@@ -148,7 +162,7 @@ def write_simulation(
         and timing.link.rate_hz == timing.motor.rate_hz == config.sample_rate_hz
     )
     hold = None if on_grid else Hold.FOH
-    write_text(files.robot, robot_toml(name, specs, files.urdf.name, hold))
+    write_text(files.robot, robot_toml(name, specs, files.urdf.name, hold, contract.spring))
     record = truth_record(config, seed, name, run)
     if timing is not None:
         record["timing"] = asdict(timing)

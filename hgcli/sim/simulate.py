@@ -32,6 +32,9 @@ class Sensors:
     torque_noise_fraction: float = 0.0  # Gaussian σ as a fraction of peak |u|
     torque_scale: float = 1.0  # logged / acting torque (a torque-constant error)
     torque_offset_nm: float = 0.0  # added to the logged torque (a current-sensor offset) [N·m]
+    motor_offset_rad: tuple[float, ...] = ()  # motor encoder zero offsets, link side [rad]
+    motor_torque: bool = True  # False: the drives log no effort
+    spring_torque: bool = False  # joint torque sensors (link side, as Franka's τ_J) are logged
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,9 @@ class SimRun:
     measured_motor_rad: FloatArray
     measured_link_rad: FloatArray
     measured_torque_nm: FloatArray
+    measured_spring_torque_nm: (
+        FloatArray  # torque the joint applies to the link: −E q_e (− k3 q_e³)
+    )
     energy_j: FloatArray  # (batch, T)
     substeps: int
 
@@ -97,6 +103,20 @@ def quantize(x: FloatArray, cpr: int | None) -> FloatArray:
         return np.array(x, copy=True)
     step = 2.0 * np.pi / cpr
     return np.asarray(np.round(x / step) * step)
+
+
+def motor_offset(config: SimConfig) -> FloatArray:
+    """The motor encoders' zero offsets [rad] (link side), one per joint."""
+    offset = config.sensors.motor_offset_rad
+    return np.asarray(offset, dtype=float) if offset else np.zeros(config.model.dof)
+
+
+def spring_torque(config: SimConfig, deflection_rad: FloatArray) -> FloatArray:
+    """The torque the joint applies to the link [N·m]: −E q_e − k3 q_e³ (= M q̈ + c + g)."""
+    model = config.model
+    stiffness = np.asarray(model.stiffness, dtype=float)
+    cubic = np.asarray(model.cubic_stiffness or np.zeros(model.dof), dtype=float)
+    return np.asarray(-(stiffness * deflection_rad + cubic * deflection_rad**3))
 
 
 def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
@@ -142,6 +162,11 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
         for b, rng in enumerate(rngs):
             sigma = sensors.torque_noise_fraction * np.abs(torque[b]).max()
             noisy_torque[b] += rng.normal(0.0, sigma, size=torque[b].shape)
+    spring = spring_torque(config, q - theta)
+    if sensors.torque_noise_fraction > 0:  # the joint torque sensor is as noisy as the drive's
+        for b, rng in enumerate(rngs):
+            sigma = sensors.torque_noise_fraction * np.abs(spring[b]).max()
+            spring[b] += rng.normal(0.0, sigma, size=spring[b].shape)
     stamps = config.start_time_ns + np.round(t * 1e9).astype(np.int64)
     return SimRun(
         stamps_ns=stamps,
@@ -150,9 +175,10 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
         motor_velocity=dtheta,
         link_velocity=dq,
         torque_nm=torque,
-        measured_motor_rad=quantize(theta, sensors.motor_encoder_cpr),
+        measured_motor_rad=quantize(theta, sensors.motor_encoder_cpr) + motor_offset(config),
         measured_link_rad=quantize(q, sensors.link_encoder_cpr),
         measured_torque_nm=noisy_torque,
+        measured_spring_torque_nm=spring,
         energy_j=dyn.energy(states),
         substeps=substeps,
     )

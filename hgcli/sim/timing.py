@@ -16,7 +16,7 @@ import numpy as np
 
 from hgcli.logs.contract import TopicContract
 from hgcli.signals import FloatArray, IntArray, TopicSamples
-from hgcli.sim.simulate import Sensors, SimRun, quantize
+from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, quantize, spring_torque
 
 
 @dataclass(frozen=True)
@@ -69,10 +69,15 @@ def sampled_topics(
     names: tuple[str, ...],
     contract: TopicContract,
     timing: LogTiming,
-    sensors: Sensors,
+    config: SimConfig,
     seed: int,
 ) -> list[TopicSamples]:
-    """Link and motor topics of run ``index`` sampled at their own jittered instants."""
+    """Link and motor topics of run ``index`` sampled at their own jittered instants.
+
+    A joint torque sensor's topic (``config.sensors.spring_torque``) is stamped with the
+    link topic's instants; it is appended after the link and motor topics.
+    """
+    sensors = config.sensors
     rng = np.random.default_rng([seed, 0x5EED])
     grid_t = run.t_s
     t_end = float(grid_t[-1])
@@ -85,7 +90,7 @@ def sampled_topics(
     q = quantize(_hermite(link_t, grid_t, run.link_rad[index], run.link_velocity[index]), link_cpr)
     theta = quantize(
         _hermite(motor_t, grid_t, run.motor_rad[index], run.motor_velocity[index]), motor_cpr
-    )
+    ) + motor_offset(config)
     h = grid_t[1] - grid_t[0]
     step = np.clip(np.floor(motor_t / h + 1e-9).astype(np.int64), 0, grid_t.size - 1)
     torque = sensors.torque_scale * run.torque_nm[index][step] + sensors.torque_offset_nm
@@ -100,6 +105,24 @@ def sampled_topics(
     link = TopicSamples(contract.link, (*names, "gripper"), stamps(link_t),
                         np.column_stack([q, np.zeros(link_t.size)]),
                         np.full((link_t.size, n + 1), np.nan))  # fmt: skip
+    if not sensors.motor_torque:
+        torque = np.full_like(torque, np.nan)
     motor = TopicSamples(contract.motor, tuple(reversed(names)), stamps(motor_t),
                          theta[:, ::-1], torque[:, ::-1])  # fmt: skip
-    return [link, motor]
+    topics = [link, motor]
+    if sensors.spring_torque and contract.spring is not None:
+        true_theta = _hermite(link_t, grid_t, run.motor_rad[index], run.motor_velocity[index])
+        true_q = _hermite(link_t, grid_t, run.link_rad[index], run.link_velocity[index])
+        spring = spring_torque(config, true_q - true_theta)
+        if sensors.torque_noise_fraction > 0:
+            sigma = sensors.torque_noise_fraction * np.abs(spring).max()
+            spring = spring + rng.normal(0.0, sigma, spring.shape)
+        topics.append(spring_topic(contract.spring, names, stamps(link_t), spring))
+    return topics
+
+
+def spring_topic(
+    topic: str, names: tuple[str, ...], stamps_ns: IntArray, spring_nm: FloatArray
+) -> TopicSamples:
+    """A joint torque sensors' JointState topic: the torques in ``effort``, no position."""
+    return TopicSamples(topic, names, stamps_ns, np.full(spring_nm.shape, np.nan), spring_nm)
