@@ -52,6 +52,18 @@ def signals_of(run: SimRun, b: int) -> JointSignals:
                         run.measured_motor_rad[b], run.measured_torque_nm[b])  # fmt: skip
 
 
+def logged_signals(run: SimRun, b: int, config: SimConfig) -> JointSignals:
+    """As :func:`signals_of`, with what the sensors log: no motor torque where the drives
+    log none, the joint torque sensors' readings where they are logged."""
+    signals = signals_of(run, b)
+    sensors = config.sensors
+    return replace(
+        signals,
+        torque_nm=signals.torque_nm if sensors.motor_torque else None,
+        spring_nm=run.measured_spring_torque_nm[b] if sensors.spring_torque else None,
+    )
+
+
 def run_configuration(
     links: int, noisy: bool, seeds: int, duration_s: float
 ) -> dict[str, dict[str, float]]:

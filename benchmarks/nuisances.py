@@ -1,4 +1,4 @@
-"""hgobs' methods and the baselines on logs with the nuisances real logs have (issue 5).
+"""hgobs' methods and the baselines on logs with the nuisances real logs have.
 
     python benchmarks/nuisances.py [--seeds 8] [--duration 8] [--docs]
 
@@ -26,7 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from baselines import BaselineEstimate, augmented_ekf, savitzky_golay
-from compare_methods import configuration, signals_of
+from compare_methods import configuration, logged_signals
 from docs_table import write_table
 
 from hgcli.identify.pipeline import identify
@@ -36,13 +36,15 @@ from hgcli.signals import JointSignals
 from hgcli.sim.simulate import SimConfig, simulate
 from hgcli.sim.urdf import planar_urdf
 
-HGOBS = (Method.JOINT, Method.REGRESSION, Method.LINK, Method.PAPER_FULL, Method.PAPER)
+HGOBS = (Method.JOINT, Method.REGRESSION, Method.LINK, Method.SPRING, Method.PAPER_FULL,
+         Method.PAPER)  # fmt: skip
 CUBIC = (8.0e4, 2.1e5)  # k3 [N·m/rad³]: 41% stiffer at the largest deflection
 CLOCK_SAMPLES = 2  # the link topic's clock runs 2 ms ahead (whole samples at 1 kHz)
 
 
 def nuisances(duration_s: float) -> dict[str, tuple[SimConfig, dict[str, object]]]:
-    """name -> (simulation, options): ``known_j``, ``clock``, ``spring``."""
+    """name -> (simulation, options): ``known_j``, ``clock``, ``spring``; ``gravity`` and
+    ``masses`` (factors per link) make the robot file's model wrong."""
     base = configuration(2, True, duration_s)
     sensors = base.sensors
     heavy = replace(
@@ -63,14 +65,26 @@ def nuisances(duration_s: float) -> dict[str, tuple[SimConfig, dict[str, object]
             replace(base, model=replace(base.model, cubic_stiffness=CUBIC)),
             {"spring": True},
         ),
+        "encoder offsets ±0.05 rad": (
+            replace(base, sensors=replace(sensors, motor_offset_rad=(0.05, -0.05))),
+            {},
+        ),
+        "robot file: no gravity": (base, {"gravity": (0.0, 0.0, 0.0)}),
+        "URDF masses +30%/−30%": (base, {"masses": (1.3, 0.7)}),
+        "no motor torque": (replace(base, sensors=replace(sensors, motor_torque=False)), {}),
+        "torque sensors, torque ×0.85": (
+            replace(base, sensors=replace(sensors, spring_torque=True, torque_scale=0.85)),
+            {},
+        ),
     }
 
 
 def skewed(signals: JointSignals) -> JointSignals:
     """At stamp t_k the link topic shows the angle of t_k − 2 ms (its clock runs ahead)."""
     d = CLOCK_SAMPLES
+    torque = None if signals.torque_nm is None else signals.torque_nm[d:]
     return JointSignals(signals.names, signals.stamps_ns[d:], signals.link_rad[:-d],
-                        signals.motor_rad[d:], signals.torque_nm[d:])  # fmt: skip
+                        signals.motor_rad[d:], torque)  # fmt: skip
 
 
 def run_nuisance(
@@ -81,8 +95,14 @@ def run_nuisance(
     inertia = np.asarray(config.model.rotor_inertia)
     names = tuple(f"joint{i + 1}" for i in range(2))
     urdf = urdf_dir / "arm.urdf"
-    urdf.write_text(planar_urdf("arm", config.model.arm, names))
-    dynamics = load_link_dynamics(urdf, names)
+    arm = config.model.arm
+    factors = options.get("masses", (1.0, 1.0))
+    assert isinstance(factors, tuple)
+    masses = tuple(m * f for m, f in zip(arm.link_mass_kg, factors, strict=True))
+    urdf.write_text(planar_urdf("arm", replace(arm, link_mass_kg=masses), names))
+    gravity = options.get("gravity", (0.0, 0.0, -9.81))
+    assert isinstance(gravity, tuple)
+    dynamics = load_link_dynamics(urdf, names, gravity)
     known = tuple(inertia) if options.get("known_j", True) else (None, None)
     springs = [Spring.LINEAR] + ([Spring.CUBIC] if options.get("spring") else [])
     keys = [m.value for m in HGOBS] + ["joint --spring cubic"] * (len(springs) - 1)
@@ -99,7 +119,7 @@ def run_nuisance(
         covered[key].append(low is not None and high is not None and low <= t <= high)
 
     for b in range(seeds):
-        signals = signals_of(run, b)
+        signals = logged_signals(run, b, config)
         if options.get("clock"):
             signals = skewed(signals)
         for spring in springs:
@@ -108,10 +128,14 @@ def run_nuisance(
                               dynamics=dynamics)  # fmt: skip
             if spring is Spring.LINEAR:
                 seconds["hgobs"] += time.perf_counter() - t0
-                picks = [(m.value, result.estimates[m]) for m in HGOBS]
+                picks = [(m.value, result.estimates.get(m)) for m in HGOBS]
             else:
                 picks = [("joint --spring cubic", result.estimates[Method.JOINT])]
             for key, estimates in picks:
+                if estimates is None:  # not run on this log (no sensors, say)
+                    for t in truth:
+                        score(key, None, None, None, t)
+                    continue
                 for est, t in zip(estimates, truth, strict=True):
                     low, high = est.stiffness_ci95 or (None, None)
                     score(key, est.stiffness, low, high, t)
@@ -122,6 +146,10 @@ def run_nuisance(
             ),
         }
         for key, baseline in baselines.items():
+            if signals.torque_nm is None:  # both baselines need the motor torque
+                for t in truth:
+                    score(key, None, None, None, t)
+                continue
             t0 = time.perf_counter()
             est = baseline(signals)
             seconds[key] += time.perf_counter() - t0

@@ -99,6 +99,8 @@ CSV_COLUMNS = (
     "stiffness_ci95_high_nm_per_rad",
     "side_disagreement_sigma",
     "sides_agree",
+    "trusted_side",
+    "trust_reason",
     "residual_rms_nm",
     "r_squared",
     "deflection_std_rad",
@@ -126,7 +128,8 @@ def csv_text(report: Report) -> str:
         row = [
             e.name, e.method.value,
             *(v for q in quantities for v in ((None, None) if q is None else (q.value, q.std))),
-            ci[0], ci[1], e.side_disagreement_sigma, e.sides_agree, e.residual_rms_nm,
+            ci[0], ci[1], e.side_disagreement_sigma, e.sides_agree, e.trusted_side,
+            e.trust_reason, e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
             *(v for m in OTHER_METHODS for v in other(m, i)),
             "; ".join(e.warnings),

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,13 +30,24 @@ class TopicSamples:
 
 @dataclass(frozen=True)
 class JointSignals:
-    """Link angles, motor angles and motor torques on one time grid, robot joint order."""
+    """Link angles, motor angles and torques on one time grid, robot joint order."""
 
     names: tuple[str, ...]
     stamps_ns: IntArray  # (T,)
     link_rad: FloatArray  # (T, N) q, link side
     motor_rad: FloatArray  # (T, N) θ, reflected to the link side
-    torque_nm: FloatArray  # (T, N) u, motor torque on the link side
+    torque_nm: FloatArray | None  # (T, N) u, motor torque on the link side; None: not logged
+    spring_nm: FloatArray | None = None  # (T, N) joint torque sensors: the joint on the link
+
+    def motor_torque(self) -> FloatArray:
+        """u [N·m]; the caller has checked that the log carries it."""
+        if self.torque_nm is None:
+            raise ValueError("no motor torque in these signals")
+        return self.torque_nm
+
+    def deflection_corrected(self, offset_rad: FloatArray) -> JointSignals:
+        """The signals with q_e − ``offset_rad``: θ + c, so q − θ is the true deflection."""
+        return replace(self, motor_rad=self.motor_rad + offset_rad)
 
     @property
     def samples(self) -> int:

@@ -58,9 +58,21 @@ def identify_log(
 ) -> Report:
     """Identify every joint of ``robot`` from the log at ``log_path``."""
     contract = contract or robot.topics
-    read = read_joint_states(
-        log_path, [contract.link, contract.motor], contract.time_source, progress
-    )
+    if contract.link == contract.motor:
+        raise UsageError(
+            robot.path,
+            f"the link and motor topics are both {contract.link}: the deflection would be zero",
+        )
+    wanted = [contract.link, contract.motor]
+    if contract.spring is not None and contract.spring not in wanted:
+        wanted.append(contract.spring)
+    if contract.spring == contract.motor:
+        raise UsageError(
+            robot.path,
+            f"[topics] spring_torque is the motor topic {contract.motor}, whose effort is the"
+            " motor torque; name the joint torque sensors' own topic (or the link topic)",
+        )
+    read = read_joint_states(log_path, wanted, contract.time_source, progress)
     topics, scan = read.topics, read.scan
     origin = int(min(t.stamps_ns.min() for t in topics.values()))
     losses = tuple(loss.describe(origin) for loss in scan.losses)
@@ -71,8 +83,9 @@ def identify_log(
 
         dynamics = load_link_dynamics(robot.urdf, robot.joint_names, robot.gravity_mps2)
     try:
+        spring = topics[contract.spring] if contract.spring is not None else None
         aligned = align(topics[contract.link], topics[contract.motor], robot.joint_names,
-                        log_path, torque_zoh=zoh)  # fmt: skip
+                        log_path, torque_zoh=zoh, spring=spring)  # fmt: skip
         result = identify(
             aligned.segments, robot.rotor_inertia, settings, aligned.resampled, dynamics
         )
@@ -99,8 +112,7 @@ def identify_log(
     if result.observer.segments_used < result.observer.segments:
         dropped = result.observer.segments - result.observer.segments_used
         warnings.append(f"{dropped} segments too short for the observer were not used")
-    for estimates in result.estimates.values():
-        warnings += [f"{e.method.value}: {e.name}: {w}" for e in estimates for w in e.warnings]
+    warnings += _estimate_warnings(result)
     first, last = aligned.segments[0], aligned.segments[-1]
     summary = LogSummary(
         path=log_path,
@@ -120,6 +132,19 @@ def identify_log(
     ]
     events = tuple(sorted([*aligned.events, *lost], key=lambda e: e.start_ns))
     return Report(robot, summary, result, tuple(warnings), aligned.segments, events)
+
+
+def _estimate_warnings(result: Identification) -> list[str]:
+    """``method: joint: warning`` lines; one warning shared by several joints or methods
+    (no torque in the log, say) is said once, naming them all."""
+    shared: dict[str, tuple[list[str], list[str]]] = {}
+    for estimates in result.estimates.values():
+        for e in estimates:
+            for w in e.warnings:
+                methods, joints = shared.setdefault(w, ([], []))
+                methods += [e.method.value] if e.method.value not in methods else []
+                joints += [e.name] if e.name not in joints else []
+    return [f"{', '.join(m)}: {', '.join(j)}: {w}" for w, (m, j) in shared.items()]
 
 
 @dataclass(frozen=True)

@@ -58,7 +58,8 @@ def test_torque_scale_and_offset_are_found_and_the_sides_disagree(tmp_path: Path
         assert abs(motor_only - true["stiffness"]) > 0.05 * true["stiffness"]
         assert any("disagree" in w for w in joint["warnings"])
         assert joint["sides_agree"] is False
-    assert "motor and link sides disagree" in result.stderr
+    assert "the motor side disagrees with the trusted link side" in result.stderr
+    assert "the logged torque is scaled" in result.stderr
     # The review's predicted torque is in logged units, s·û + o: its residual keeps no
     # share of the prediction (with s taken as 1 it would keep −15%; the unfiltered
     # observer estimates the review shows leave +0.7% on logs without a scale error)
@@ -134,35 +135,63 @@ def test_linear_springs_raise_no_nonlinearity_warning(planar2_files) -> None:  #
     assert not any("nonlinear" in w for w in report.warnings)
 
 
-def test_joint_solution_when_one_side_has_no_number() -> None:
-    from hgcli.identify.joint import combine
-    from hgcli.identify.result import Excitation, JointEstimate
+def test_joint_solution_trusts_sides_by_their_evidence() -> None:
+    from hgcli.identify.joint import MotorSide, Relation, combine
+    from hgcli.identify.result import Evidence, Excitation, JointEstimate
+    from hgcli.identify.unknowns import Quantity
 
     excitation = Excitation.of(np.linspace(-0.01, 0.01, 100), 1e-6)
 
-    def known(method: Method, e: float, std: float) -> JointEstimate:
-        return JointEstimate.stiffness_only("j", method, e, std, 2 * std, 0.1, 0.0, 1.0,
+    def known(method: Method, e: float, std: float, j: float | None = 0.1) -> JointEstimate:
+        return JointEstimate.stiffness_only("j", method, e, std, 2 * std, j, 0.0, 1.0,
                                             excitation, dof=20)  # fmt: skip
 
     def refused(method: Method) -> JointEstimate:
         return JointEstimate.refused("j", method, excitation, "too little excitation", 0.1)
 
+    def free_j(estimate: JointEstimate, j: float) -> JointEstimate:
+        return estimate.updated({Unknown.ROTOR_INERTIA: Quantity(j, 1e-4)})
+
+    def solve(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate) -> JointEstimate:
+        (solution,) = combine([MotorSide(anchored, scaled)], {Relation.LINK: (link,)})
+        assert solution.method is Method.JOINT
+        return solution
+
     motor, link = known(Method.REGRESSION, 900.0, 1.0), known(Method.LINK, 901.0, 1.0)
-    (alone,) = combine((motor,), (motor,), (refused(Method.LINK),))
-    assert alone.method is Method.JOINT
-    assert alone.stiffness == 900.0
-    assert any("only the regression relation" in w for w in alone.warnings)
-    nothing = (refused(Method.REGRESSION),)
-    (neither,) = combine(nothing, nothing, (refused(Method.LINK),))
+    alone = solve(motor, motor, refused(Method.LINK))
+    assert (alone.stiffness, alone.trusted_side) == (900.0, "motor")
+    assert any("the link side gives no number" in w for w in alone.warnings)
+    nothing = refused(Method.REGRESSION)
+    neither = solve(nothing, nothing, refused(Method.LINK))
     assert neither.stiffness is None
-    assert neither.warnings == ("too little excitation",)
-    (pooled,) = combine((motor,), (motor,), (link,))
-    assert pooled.sides_agree is True
+    assert neither.trusted_side == "none"
+    assert neither.quantities == {Unknown.ROTOR_INERTIA: Quantity(0.1)}  # only what was given
+    pooled = solve(motor, motor, link)
+    assert (pooled.sides_agree, pooled.trusted_side) == (True, "both")
     assert pooled.stiffness == 900.5  # equal σ: the mean
     assert pooled.stiffness_std == pytest.approx(1.0 / np.sqrt(2.0), rel=1e-12)
-    (apart,) = combine(
-        (motor,), (known(Method.REGRESSION, 810.0, 0.1),), (known(Method.LINK, 900.0, 0.1),)
-    )
-    assert apart.sides_agree is False
-    assert apart.stiffness == 900.0
-    assert apart.value(Unknown.TORQUE_SCALE) == 0.9
+    # The motor side's E is 0.9 of the link side's. Its J fitted freely is 0.9 of the
+    # robot file's too: the torque is scaled, the link side is trusted.
+    low = known(Method.REGRESSION, 810.0, 0.1)
+    exact_link = known(Method.LINK, 900.0, 0.1)
+    scaled_torque = solve(motor, free_j(low, 0.09), exact_link)
+    assert (scaled_torque.sides_agree, scaled_torque.trusted_side) == (False, "link")
+    assert scaled_torque.stiffness == 900.0
+    assert scaled_torque.value(Unknown.TORQUE_SCALE) == pytest.approx(0.9)
+    assert scaled_torque.value(Unknown.ROTOR_INERTIA) == pytest.approx(0.1)  # 0.09 / 0.9
+    # ... its J is the robot file's: the torque is right and the URDF is suspect.
+    wrong_urdf = solve(low, free_j(low, 0.1), exact_link)
+    assert (wrong_urdf.trusted_side, wrong_urdf.stiffness) == ("motor", 810.0)
+    assert any("suspect the URDF" in w for w in wrong_urdf.warnings)
+    # ... and with no J in the robot file nothing tells the two apart: no number.
+    no_j = known(Method.REGRESSION, 810.0, 0.1, j=None)
+    undecided = solve(no_j, free_j(no_j, 0.09), exact_link)
+    assert undecided.stiffness is None
+    assert undecided.trusted_side == "none"
+    assert undecided.trust_reason is not None
+    assert "add rotor_inertia" in undecided.trust_reason
+    # A side whose own model leaves a structured residual is ruled out, whatever the rest.
+    poor = replace(exact_link, evidence=Evidence(misfit=0.3, residual_correlation=0.95))
+    ruled_out = solve(low, free_j(low, 0.09), poor)
+    assert (ruled_out.trusted_side, ruled_out.stiffness) == ("motor", 810.0)
+    assert any("does not fit its signal" in w and "URDF" in w for w in ruled_out.warnings)

@@ -192,7 +192,7 @@ def identify(
                 _open_viewer(rrd)
         if not quiet:
             print_report(
-                report, Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+                report, Console(highlight=False, width=None if sys.stdout.isatty() else 160)
             )
         if report.lost_data:
             raise typer.Exit(EXIT_DATA_LOSS)
@@ -314,13 +314,26 @@ def simulate(
         str | None,
         typer.Option(help="k3 of a stiffening spring τ = E q_e + k3 q_e³ [N·m/rad³], per joint."),
     ] = None,
+    motor_offset: Annotated[
+        str | None,
+        typer.Option(help="Motor encoder zero offsets, link side [rad], per joint."),
+    ] = None,
+    no_torque: Annotated[
+        bool, typer.Option("--no-torque", help="The drives log no torque (empty effort).")
+    ] = False,
+    spring_torque: Annotated[
+        bool,
+        typer.Option(
+            "--spring-torque", help="Also log joint torque sensors on /joint_torques [N·m]."
+        ),
+    ] = False,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from dataclasses import replace
 
     from hgcli.logs.writers import LogFormat
     from hgcli.sim.output import write_simulation
-    from hgcli.sim.presets import build_config
+    from hgcli.sim.presets import build_config, parse_values
     from hgcli.sim.timing import LogTiming, TopicTiming
 
     with _reporting_errors():
@@ -343,8 +356,10 @@ def simulate(
             raise UsageError(None, f"--torque-scale must be positive, not {torque_scale}")
         if torque_delay < 0:
             raise UsageError(None, f"--torque-delay must not be negative, not {torque_delay}")
+        offsets = parse_values(motor_offset, links, (0.0,) * links, "motor-offset")
         sensors = replace(config.sensors, torque_scale=torque_scale,
-                          torque_offset_nm=torque_offset)  # fmt: skip
+                          torque_offset_nm=torque_offset, motor_offset_rad=offsets,
+                          motor_torque=not no_torque, spring_torque=spring_torque)  # fmt: skip
         config = replace(config, torque_delay_s=torque_delay, sensors=sensors)
         files = write_simulation(
             out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,

@@ -34,6 +34,7 @@ SHORT = {
     Method.PAPER: "paper E",
     Method.LINK: "link E",
     Method.PAPER_FULL: "paper-full E",
+    Method.SPRING: "sensor E",
 }
 
 
@@ -69,6 +70,7 @@ def print_report(report: Report, console: Console) -> None:
         ("E N·m/rad", lambda e: _num(e.stiffness, ".7g"), True),
         ("±1σ", lambda e: _num(e.stiffness_std, ".2g"), True),
         *_unknown_cells(joints, Group.STIFFNESS),
+        ("trusted", lambda e: e.trusted_side or "—", any(e.trusted_side for e in joints)),
         *((SHORT[m], _other(result.estimates[m]), True) for m in others),
     ]
     nuisances: list[Cell] = [

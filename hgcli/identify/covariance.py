@@ -30,6 +30,7 @@ from hgcli.signals import FloatArray
 
 BAND_HZ = 1.0
 MIN_FREQUENCIES = 8
+FREQUENCIES_PER_COEFFICIENT = 3
 BLOCK_S = 0.01  # scores are summed over blocks this long before their periodogram [s]
 
 
@@ -58,15 +59,33 @@ class Fit:
         ssr = float(self.residual @ self.residual)
         return 1.0 - ssr / max(float(centred @ centred), 1e-300)
 
+    def residual_correlation(self, lag: int) -> float:
+        """Autocorrelation of the residual at ``lag`` rows: near 0 for (filtered) noise
+        once ``lag`` outlasts the filter's memory, near 1 for a model error that follows
+        the motion."""
+        r = self.residual - self.residual.mean()
+        if lag <= 0 or lag >= r.size:
+            return float("nan")
+        return float(r[lag:] @ r[:-lag] / max(float(r @ r), 1e-300))
+
     def half_width(self, level: float = 0.95) -> FloatArray:
         """Half-width of the two-sided ``level`` confidence interval of each coefficient."""
         return np.asarray(stats.t.ppf(0.5 + level / 2.0, self.dof) * self.std)
 
 
-def frequencies_for(samples: int, step_s: float) -> int:
-    """How many Fourier frequencies cover ``BAND_HZ`` for a log of this length."""
+def frequencies_for(samples: int, step_s: float, coefficients: int = 1) -> int:
+    """How many Fourier frequencies S is averaged over: those covering ``BAND_HZ``, and
+    at least ``FREQUENCIES_PER_COEFFICIENT`` per coefficient.
+
+    The p×p matrix S is estimated from 2K real degrees of freedom; with K near p it is
+    nearly singular in some direction and the σ's tails are heavy (measured on 8-s
+    logs, 5 coefficients, 80 intervals: K = 8 gave a largest |z| of 5.4, K = 15 of
+    3.6, RMS z 1.27 and 1.17). The scores' spectrum stays flat well beyond 1 Hz (the
+    residual is broadband up to 1/ε), so widening the band for short logs is safe.
+    """
     k = round(BAND_HZ * samples * step_s)
-    return int(min(max(k, MIN_FREQUENCIES), samples // 4))
+    k = max(k, MIN_FREQUENCIES, FREQUENCIES_PER_COEFFICIENT * coefficients)
+    return int(min(k, samples // 4))
 
 
 def long_run_covariance(scores: FloatArray, frequencies: int, block: int = 1) -> FloatArray:
@@ -104,7 +123,7 @@ def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
     singular = np.linalg.svd(xs, compute_uv=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
     gram_inv = np.linalg.pinv(xs.T @ xs)
-    frequencies = frequencies_for(x.shape[0], step_s)
+    frequencies = frequencies_for(x.shape[0], step_s, x.shape[1])
     block = max(1, min(int(BLOCK_S / step_s), x.shape[0] // (4 * frequencies)))
     meat = long_run_covariance(xs * residual[:, None], frequencies, block)
     textbook = gram_inv * float(residual @ residual) / max(x.shape[0] - x.shape[1], 1)

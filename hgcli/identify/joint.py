@@ -1,33 +1,53 @@
-"""The default method: the motor-side and link-side relations solved together.
+"""The default method: every relation the log and robot file allow, solved together,
+each side trusted by its own evidence.
 
-With a URDF both relations of the reduced model (math note §1; paper (2a), (2b)) hold:
+The relations of the reduced model (paper (2a), (2b); docs/math.md), per joint:
 
-    s (J θ̈ + b θ̇ + f sgn θ̇ − E q_e) + o = u_m      motor side, logged torque u_m
-    M(q) q̈ + c + g = −E q_e                        link side, no torque
+    s (J θ̈ + b θ̇ + f sgn θ̇ − E (q_e − c)) + o = u_m    motor side, logged torque u_m
+    M(q) q̈ + c(q, q̇) + g(q) = −E (q_e − c)                link side (URDF), no torque
+    τ_s = −E (q_e − c) − d q̇_e                             joint torque sensors
 
-where the logged torque u_m is the acting torque times a scale s (a torque-constant
-error) plus an offset o [N·m] (a current-sensor offset). The motor side alone fixes
-only sE, sJ, sb, sf and o; the link side fixes E. Together they give every unknown:
+with the logged torque the acting one times a scale s (a torque-constant error) plus
+an offset o [N·m], and c the deflection zero offset [rad]. The motor side alone fixes
+only sE, sJ, sb, sf and the constant sEc + o; the link side fixes E and c; together
+s = (sE)_motor / E_link, J, b, f = (sJ, sb, sf) / s and o = (sE)(c_motor − c_link).
 
-    s = (sE)_motor / E_link,    J, b, f = (sJ, sb, sf) / s.
+Which relations to believe is decided per joint from the evidence each carries:
 
-Per joint the sides *disagree* when s differs from 1 both significantly (beyond the
-99.73% two-sided quantile of Student's t with the σ's degrees of freedom: "3σ" made
-honest for σs estimated from few low-frequency periodogram bins) and by more than
-``MIN_SCALE_ERROR`` (torque constants are rarely known better; on clean simulated
-logs model mismatch alone moves s by up to 0.1%). Otherwise s = 1 is taken as known
-and E is the inverse-variance combination of the motor side's E (fitted with the
-robot file's J and the offset o) and the link side's — the joint
-least-squares solution of both relations, their errors being independent (torque
-noise vs. the model's). When they disagree, the disagreement is reported, not
-averaged away: E is the link side's, friction and J are rescaled by s, and a warning
-names the scale (it points at a torque-constant error, a wrong URDF or a wrong J).
+1. **Its own fit.** A relation whose residual is over a quarter of the spring torque it
+   identifies, or over 5% and following the motion (correlated at 20ε, where filtered
+   noise is not), is ruled out (:class:`~hgcli.identify.result.Evidence`); a warning
+   names the suspect (the URDF, gravity or inertias; the torque signal; the sensor).
+2. **Agreement.** Two relations agree when their E differ by no more than the 99.73%
+   two-sided Student-t quantile of the ratio's σ, or by less than ``MIN_SCALE_ERROR``
+   (torque constants are rarely known better). The largest set of relations that
+   agree pairwise is trusted.
+3. **The rotor inertia.** When two sets tie (the motor side against the link side, say),
+   the robot file's J decides: the motor side fitted with J free gives sJ, so
+   s_J = sJ / J_file. A torque-scale error scales J as it scales E (s_J = s_E): the
+   torque is suspect and the other side trusted. A wrong URDF does not touch the motor
+   side (s_J = 1): the URDF is suspect and the motor side trusted.
+4. **Small disagreements.** Where nothing resolves which side is right and their E
+   differ by under 2% (or by less than J resolves), both are kept and σ widened to span
+   them: the headline interval covers either story.
+5. **Otherwise none.** Without J in the robot file a torque-scale error and a wrong URDF
+   look alike (both fits are perfect, only their E differ): the joint gets no headline
+   number, and the reason says what would tell them apart. A scale outside [1/2, 2] is
+   called out as more than a torque-constant error (a drive does not log 18 times its
+   torque: current or rotor-side units are likelier).
+
+The trusted relations' E are pooled by inverse variance (their errors are independent:
+torque noise, the model's, the sensor's). ``trusted_side`` names them (``motor``,
+``link``, ``spring``, ``both`` for motor + link, ``motor+spring``, ...; ``none``).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
-from dataclasses import replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from enum import Enum
 
 import numpy as np
 from scipy import stats
@@ -38,94 +58,367 @@ from hgcli.identify.unknowns import Quantity, Unknown
 
 AGREEMENT_LEVEL = 0.9973  # two-sided, the "3σ" of a normal
 MIN_SCALE_ERROR = 0.005  # |s − 1| below this is not called a disagreement
+INERTIA_TOLERANCE = 0.02  # s_J within this of a hypothesis' scale is consistent with it
+SMALL_DISAGREEMENT = 0.02  # unresolved, sides this close are both kept (σ widened)
+PLAUSIBLE_SCALE = (0.5, 2.0)  # torque scales a torque-constant error can explain
 SCALED = (  # motor-side coefficients that carry the torque scale s
     Unknown.VISCOUS_FRICTION, Unknown.COULOMB_FRICTION, Unknown.ROTOR_INERTIA,
     Unknown.CUBIC_STIFFNESS,
 )  # fmt: skip
 
 
+class Relation(Enum):
+    """A relation that identifies E; the value is its name in ``trusted_side``."""
+
+    MOTOR = "motor"
+    LINK = "link"
+    SPRING = "spring"
+
+
+SUSPECT = {  # what a relation's failure points at
+    Relation.MOTOR: "the torque signal, its constant or the rotor inertia",
+    Relation.LINK: "the URDF (masses, inertias) or the robot file's gravity",
+    Relation.SPRING: "the joint torque sensors' signal or calibration",
+}
+
+
+@dataclass(frozen=True)
+class MotorSide:
+    """One joint's motor-side fits: ``anchored`` with the robot file's J (s = 1),
+    ``scaled`` with J free (coefficients s times the true ones; the same fit when the
+    robot file gives no J)."""
+
+    anchored: JointEstimate
+    scaled: JointEstimate
+
+    @property
+    def inertia_scale(self) -> tuple[float, float] | None:
+        """s_J = (sJ)_free / J_file and its σ, when the robot file gives J."""
+        given, free = (
+            self.anchored.get(Unknown.ROTOR_INERTIA),
+            self.scaled.get(Unknown.ROTOR_INERTIA),
+        )
+        if given is None or free is None or given.std is not None or free.std is None:
+            return None
+        return free.value / given.value, free.std / given.value
+
+
 def combine(
-    anchored: tuple[JointEstimate, ...],
-    scaled: tuple[JointEstimate, ...],
-    link: tuple[JointEstimate, ...],
+    motor: Sequence[MotorSide] | None,
+    references: Mapping[Relation, Sequence[JointEstimate]],
 ) -> tuple[JointEstimate, ...]:
-    """Per joint, the joint solution (module docstring).
-
-    ``anchored``: motor-side fits with the robot file's J and a torque offset (s = 1);
-    ``scaled``: the same with J free, whose coefficients are s times the true ones;
-    ``link``: the link-side estimates.
-    """
-    return tuple(_combine(a, s, k) for a, s, k in zip(anchored, scaled, link, strict=True))
-
-
-def _combine(anchored: JointEstimate, scaled: JointEstimate, link: JointEstimate) -> JointEstimate:
-    if not (anchored.identified or link.identified):  # neither side: the motor side's reasons
-        return replace(anchored, method=Method.JOINT)
-    if not link.identified:
-        return _alone(anchored, link)
-    if not (anchored.identified or scaled.identified):
-        return _alone(link, anchored)
-    if not scaled.identified:  # both sides, but no scale: pooled as if s = 1
-        pooled = _pooled(anchored, link)
-        why = "; ".join(scaled.warnings) or "no estimate"
-        note = f"torque scale not estimated (the motor side with J free: {why})"
-        return replace(pooled, warnings=(*pooled.warnings, note))
-    (motor_e, motor_std), (link_e, link_std) = _stiffness(scaled), _stiffness(link)
-    scale = motor_e / link_e
-    scale_std = abs(scale) * math.hypot(motor_std / motor_e, link_std / link_e)
-    sigmas = abs(scale - 1.0) / scale_std
-    dofs = [e.stiffness_dof for e in (scaled, link) if e.stiffness_dof is not None]
-    limit = float(stats.t.ppf(0.5 + AGREEMENT_LEVEL / 2.0, min(dofs))) if dofs else 3.0
-    agree = sigmas <= limit or abs(scale - 1.0) <= MIN_SCALE_ERROR
-    scale_q = Quantity(scale, scale_std)
-    if agree and anchored.identified:
-        pooled = _pooled(anchored, link).updated({Unknown.TORQUE_SCALE: scale_q})
-        return replace(pooled, side_disagreement_sigma=sigmas, sides_agree=True)
-    note = (
-        f"the motor and link sides disagree by {sigmas:.1f}σ: the logged torque is"
-        f" {scale:.4f} ± {scale_std:.2g} times the acting torque (a torque-constant error,"
-        " or a wrong URDF or rotor inertia); stiffness from the link side, friction and"
-        " J rescaled"
-        if not agree
-        else "the motor side with the robot file's J gave no estimate"
-        f" ({'; '.join(anchored.warnings)}); stiffness from the link side"
+    """Per joint, the joint solution (module docstring); ``references``: the link-side
+    and joint-torque-sensor estimates, where the log and robot file allow them."""
+    count = len(motor) if motor is not None else len(next(iter(references.values())))
+    return tuple(
+        _combine(None if motor is None else motor[i], {r: e[i] for r, e in references.items()})
+        for i in range(count)
     )
-    rescaled = {u: _over(scaled.get(u), scale) for u in SCALED}
+
+
+def _relation_estimate(
+    relation: Relation, motor: MotorSide | None, references: Mapping[Relation, JointEstimate]
+) -> JointEstimate | None:
+    if relation is Relation.MOTOR:
+        if motor is None:
+            return None
+        return motor.scaled if motor.scaled.identified else motor.anchored
+    return references.get(relation)
+
+
+def _combine(
+    motor: MotorSide | None, references: Mapping[Relation, JointEstimate]
+) -> JointEstimate:
+    relations = ([Relation.MOTOR] if motor is not None else []) + list(references)
+    estimates = {r: _relation_estimate(r, motor, references) for r in relations}
+    notes: list[str] = []
+    candidates: dict[Relation, JointEstimate] = {}
+    for relation, estimate in estimates.items():
+        if estimate is None:
+            continue
+        if not estimate.identified:
+            why = "; ".join(estimate.warnings) or "no estimate"
+            notes.append(f"the {relation.value} side gives no number ({why})")
+            continue
+        if estimate.evidence is not None and estimate.evidence.poor():
+            notes.append(
+                f"the {relation.value} side's model does not fit its signal"
+                f" ({estimate.evidence.describe()}): suspect {SUSPECT[relation]}"
+            )
+            continue
+        candidates[relation] = estimate
+    template = next((e for e in estimates.values() if e is not None), None)
+    assert template is not None
+    if not candidates:
+        reason = "no relation is usable: " + "; ".join(notes)
+        return _none(template, motor, reason, notes, sides_agree=None)
+    trusted, reason, widen = _choose(candidates, motor)
+    if trusted is None:
+        return _none(template, motor, reason, notes, sides_agree=False)
+    for relation in candidates:
+        if relation not in trusted:
+            notes.append(
+                f"the {relation.value} side disagrees with the trusted {_side(trusted)} side"
+                f" ({reason}): suspect {SUSPECT[relation]}"
+            )
+    return _solution(candidates, trusted, motor, references, reason, notes, widen)
+
+
+def _agree(a: JointEstimate, b: JointEstimate) -> tuple[bool, float]:
+    """Whether two relations' E agree, and by how many σ of their ratio they differ."""
+    ratio, ratio_std = _ratio(a, b)
+    sigmas = abs(ratio - 1.0) / ratio_std if ratio_std > 0 else math.inf
+    dofs = [e.stiffness_dof for e in (a, b) if e.stiffness_dof is not None]
+    limit = float(stats.t.ppf(0.5 + AGREEMENT_LEVEL / 2.0, min(dofs))) if dofs else 3.0
+    return sigmas <= limit or abs(ratio - 1.0) <= MIN_SCALE_ERROR, sigmas
+
+
+def _ratio(a: JointEstimate, b: JointEstimate) -> tuple[float, float]:
+    """E_a / E_b and its σ."""
+    (ea, sa), (eb, sb) = _stiffness(a), _stiffness(b)
+    ratio = ea / eb
+    return ratio, abs(ratio) * math.hypot(sa / ea, sb / eb)
+
+
+def _choose(
+    candidates: Mapping[Relation, JointEstimate], motor: MotorSide | None
+) -> tuple[frozenset[Relation] | None, str, bool]:
+    """The trusted relations (or None), why, and whether they disagree (σ then widened)."""
+    names = list(candidates)
+    if len(names) == 1:
+        return frozenset(names), f"the only usable relation is the {names[0].value} side", False
+    for size in range(len(names), 0, -1):
+        groups = [
+            frozenset(g)
+            for g in itertools.combinations(names, size)
+            if all(_agree(candidates[a], candidates[b])[0] for a, b in itertools.combinations(g, 2))
+        ]
+        if len(groups) == 1 and size > 1:
+            agreeing = " and ".join(r.value for r in sorted(groups[0], key=names.index))
+            return groups[0], f"the {agreeing} sides agree", False
+        if groups:
+            return _tie(groups, candidates, motor)
+    raise AssertionError("a single relation always agrees with itself")
+
+
+def _tie(
+    groups: Sequence[frozenset[Relation]],
+    candidates: Mapping[Relation, JointEstimate],
+    motor: MotorSide | None,
+) -> tuple[frozenset[Relation] | None, str, bool]:
+    """Decide between equally large sets of agreeing relations (module docstring, 3-4)."""
+    with_motor = [g for g in groups if Relation.MOTOR in g]
+    without = [g for g in groups if Relation.MOTOR not in g]
+    if motor is None or len(with_motor) != 1 or not without:
+        listed = " / ".join(_side(g) for g in groups)
+        return None, f"the {listed} sides disagree and nothing tells which is right", False
+    scaled = candidates[Relation.MOTOR]
+    inertia = motor.inertia_scale
+    scales = {g: _ratio(scaled, _pool([candidates[r] for r in g])[0]) for g in without}
+    if inertia is not None:
+        s_j, s_j_std = inertia
+        consistent = [g for g in without if _consistent(s_j, s_j_std, *scales[g])]
+        motor_ok = _consistent(s_j, s_j_std, 1.0, 0.0)
+        if motor_ok and consistent:  # the disagreement is below what J resolves
+            g = consistent[0]
+            scale = scales[g][0]
+            return (
+                with_motor[0] | g,
+                (
+                    f"the motor side's stiffness is {scale:.4f} times the {_side(g)} side's, beyond"
+                    f" their σ but within what the rotor inertia resolves (s_J = {s_j:.3f} ±"
+                    f" {s_j_std:.2g}): both kept, σ widened to span them"
+                ),
+                True,
+            )
+        if motor_ok and not consistent:
+            return (
+                with_motor[0],
+                (
+                    f"the rotor inertia fitted on the motor side is the robot file's"
+                    f" (s_J = {s_j:.3f} ± {s_j_std:.2g}): the torque is right, the other side's"
+                    " model is not"
+                ),
+                False,
+            )
+        if len(consistent) == 1 and not motor_ok:
+            g = consistent[0]
+            return (
+                g,
+                (
+                    f"the rotor inertia fitted on the motor side is {s_j:.3f} ± {s_j_std:.2g}"
+                    f" times the robot file's, as the stiffness is {scales[g][0]:.3f} times the"
+                    f" {_side(g)} side's: the logged torque is scaled"
+                ),
+                False,
+            )
+        return (
+            None,
+            (
+                f"the motor side disagrees with the {' / '.join(_side(g) for g in without)} side"
+                f" and its rotor inertia (s_J = {s_j:.3f} ± {s_j_std:.2g}) sides with neither"
+            ),
+            False,
+        )
+    listed = " / ".join(_side(g) for g in without)
+    scale = scales[without[0]][0]
+    if len(without) == 1 and abs(scale - 1.0) <= SMALL_DISAGREEMENT:
+        return (
+            with_motor[0] | without[0],
+            (
+                f"the motor side's stiffness is {scale:.4f} times the {listed} side's, beyond"
+                " their σ but by less than nothing else resolves: both kept, σ widened to span them"
+            ),
+            True,
+        )
+    low, high = PLAUSIBLE_SCALE
+    story = (
+        "a torque-constant error or a wrong URDF"
+        if low <= scale <= high
+        else "more than a torque-constant error explains (torque in other units?) or a wrong URDF"
+    )
+    return (
+        None,
+        (
+            f"the motor side's stiffness is {scale:.4g} times the {listed} side's: {story};"
+            " the robot file gives no rotor inertia to tell which (add rotor_inertia)"
+        ),
+        False,
+    )
+
+
+def _consistent(value: float, std: float, expected: float, expected_std: float) -> bool:
+    spread = math.hypot(std, expected_std)
+    return abs(value - expected) <= max(3.0 * spread, INERTIA_TOLERANCE * abs(expected))
+
+
+def _side(relations: frozenset[Relation]) -> str:
+    if relations == {Relation.MOTOR, Relation.LINK}:
+        return "both"
+    return "+".join(r.value for r in Relation if r in relations) or "none"
+
+
+def _solution(
+    candidates: Mapping[Relation, JointEstimate],
+    trusted: frozenset[Relation],
+    motor: MotorSide | None,
+    references: Mapping[Relation, JointEstimate],
+    reason: str,
+    notes: list[str],
+    widen: bool = False,
+) -> JointEstimate:
+    """The headline estimate from the trusted relations; with ``widen`` (they disagree,
+    beyond their σ but within what the evidence resolves) σ spans their E."""
+    use_motor = Relation.MOTOR in trusted
+    parts = dict(candidates)
+    if use_motor and motor is not None and motor.anchored.identified:
+        parts[Relation.MOTOR] = motor.anchored  # with the robot file's J: s = 1 is trusted
+    parts = {r: e for r, e in parts.items() if r in trusted}
+    pooled, half = _pool(list(parts.values()), widen)
+    base = parts.get(Relation.MOTOR) or next(iter(parts.values()))
+    changes: dict[Unknown, Quantity | None] = {Unknown.STIFFNESS: pooled.get(Unknown.STIFFNESS)}
+    agree_sigma = None
+    scaled = candidates.get(Relation.MOTOR)
+    refs = [r for r in trusted if r is not Relation.MOTOR]
+    if scaled is not None and refs:
+        reference = _pool([candidates[r] for r in refs])[0]
+        scale, scale_std = _ratio(scaled, reference)
+        agree_sigma = abs(scale - 1.0) / scale_std if scale_std > 0 else None
+        changes[Unknown.TORQUE_SCALE] = Quantity(scale, scale_std)
+        if not use_motor:  # the torque is scaled: friction and J from the J-free fit over s
+            base = scaled
+            changes.update({u: _over(scaled.get(u), scale) for u in SCALED})
+    offset = _deflection_offset(candidates, trusted)
+    if offset is not None:
+        changes[Unknown.DEFLECTION_OFFSET] = offset
+    motor_fit = parts.get(Relation.MOTOR) or scaled
+    if motor_fit is not None and Relation.LINK in trusted:
+        changes[Unknown.TORQUE_OFFSET] = _torque_offset(motor_fit, candidates[Relation.LINK])
+    available = [r for r in (Relation.MOTOR, *references) if r is not Relation.MOTOR or motor]
+    result = base.updated(changes)
     return replace(
-        scaled.updated({**rescaled, Unknown.TORQUE_SCALE: scale_q,
-                        Unknown.STIFFNESS: link.get(Unknown.STIFFNESS)}),
+        result,
         method=Method.JOINT,
-        side_disagreement_sigma=sigmas,
-        sides_agree=agree,
-        stiffness_ci95=link.stiffness_ci95,
-        stiffness_std_textbook=link.stiffness_std_textbook,
-        stiffness_dof=link.stiffness_dof,
-        warnings=(*scaled.warnings, note),
+        stiffness_ci95=(_stiffness(pooled)[0] - half, _stiffness(pooled)[0] + half),
+        stiffness_std_textbook=pooled.stiffness_std_textbook,
+        stiffness_dof=pooled.stiffness_dof,
+        side_disagreement_sigma=agree_sigma,
+        sides_agree=None if len(available) < 2 else set(available) == set(trusted),
+        trusted_side=_side(trusted),
+        trust_reason=reason,
+        warnings=(*base.warnings, *notes),
+    )
+
+
+def _deflection_offset(
+    candidates: Mapping[Relation, JointEstimate], trusted: frozenset[Relation]
+) -> Quantity | None:
+    """c from the trusted link side (separable there: no torque offset shares its
+    constant), else from the trusted sensors' or motor side's constant."""
+    for relation in (Relation.LINK, Relation.SPRING, Relation.MOTOR):
+        if relation in trusted:
+            return candidates[relation].get(Unknown.DEFLECTION_OFFSET)
+    return None
+
+
+def _torque_offset(motor: JointEstimate, link: JointEstimate) -> Quantity | None:
+    """o = (sE)(c_motor − c_link) [N·m]: the motor side's constant less the link side's c."""
+    motor_c, link_c, motor_e = (
+        motor.get(Unknown.DEFLECTION_OFFSET), link.get(Unknown.DEFLECTION_OFFSET), motor.stiffness
     )  # fmt: skip
+    if motor_c is None or link_c is None or motor_e is None:
+        return None
+    if motor_c.std is None or link_c.std is None:
+        return None
+    return Quantity(
+        motor_e * (motor_c.value - link_c.value), abs(motor_e) * math.hypot(motor_c.std, link_c.std)
+    )
 
 
-def _alone(source: JointEstimate, missing: JointEstimate) -> JointEstimate:
-    """One side only; the other's reasons in a warning."""
-    why = "; ".join(missing.warnings) or "no estimate"
-    note = f"only the {source.method.value} relation is usable ({missing.method.value}: {why})"
-    return replace(source, method=Method.JOINT, warnings=(*source.warnings, note))
+def _none(
+    template: JointEstimate,
+    motor: MotorSide | None,
+    reason: str,
+    notes: list[str],
+    sides_agree: bool | None,
+) -> JointEstimate:
+    """No headline number for this joint, and why."""
+    inertia = None if motor is None else motor.anchored.get(Unknown.ROTOR_INERTIA)
+    refused = JointEstimate.refused(
+        template.name, Method.JOINT, template.excitation, f"no headline stiffness: {reason}",
+        inertia.value if inertia is not None and inertia.std is None else None,
+    )  # fmt: skip
+    return replace(
+        refused,
+        sides_agree=sides_agree,
+        trusted_side="none",
+        trust_reason=reason,
+        warnings=(*refused.warnings, *(n for n in notes if n not in reason)),
+    )
 
 
-def _pooled(anchored: JointEstimate, link: JointEstimate) -> JointEstimate:
-    """Inverse-variance combination of the two sides' E (the sides agree)."""
-    values, stds = np.array([_stiffness(anchored), _stiffness(link)]).T
+def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[JointEstimate, float]:
+    """Inverse-variance combination of the estimates' E, and its 95% half-width; with
+    ``widen`` half their spread is added to σ in quadrature."""
+    if len(estimates) == 1:
+        only = estimates[0]
+        low, high = only.stiffness_ci95 or (math.nan, math.nan)
+        return only, (high - low) / 2.0
+    values, stds = np.array([_stiffness(e) for e in estimates]).T
     weights = stds**-2.0
     stiffness = float(weights @ values / weights.sum())
     std = float(weights.sum() ** -0.5)
-    ratios = [_ci_ratio(e) for e in (anchored, link)]
+    if widen:
+        std = float(np.hypot(std, (values.max() - values.min()) / 2.0))
+    ratios = [_ci_ratio(e) for e in estimates]
     half = max(r for r in ratios if r is not None) * std if any(ratios) else 1.96 * std
-    return replace(
-        anchored.updated({Unknown.STIFFNESS: Quantity(stiffness, std)}),
-        method=Method.JOINT,
+    pooled = replace(
+        estimates[0].updated({Unknown.STIFFNESS: Quantity(stiffness, std)}),
         stiffness_ci95=(stiffness - half, stiffness + half),
         stiffness_std_textbook=None,
-        stiffness_dof=min(e.stiffness_dof or 1 for e in (anchored, link)),
+        stiffness_dof=min(e.stiffness_dof or 1 for e in estimates),
     )
+    return pooled, half
 
 
 def _stiffness(estimate: JointEstimate) -> tuple[float, float]:

@@ -30,8 +30,9 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from hgcli.identify.covariance import fit
+from hgcli.identify.offset import DeflectionOffsets, detected
 from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE
-from hgcli.identify.result import Excitation, JointEstimate
+from hgcli.identify.result import CORRELATION_LAG_EPSILONS, Evidence, Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.model.dynamics import LinkDynamics
@@ -78,14 +79,18 @@ class DeflectionTerms:
     motor_velocity: FloatArray  # sG θ [rad/s]: the clock offset's regressor
     deflection_cubed: FloatArray  # G q_e³ [rad³]
 
-    def columns(self, i: int, clock: bool, cubic: bool) -> FloatArray:
-        """Regressors of joint ``i``: −G q_e [, −G q_e³] [, −sG θ]."""
-        named = [-self.deflection[:, i]]
+    def columns(
+        self, i: int, clock: bool, cubic: bool, constant: bool
+    ) -> tuple[FloatArray, list[str]]:
+        """Regressors of joint ``i`` and their names: −G q_e [, 1] [, −G q_e³] [, −sG θ]."""
+        named = {"stiffness": -self.deflection[:, i]}
+        if constant:
+            named["constant"] = np.ones(self.deflection.shape[0])
         if cubic:
-            named.append(-self.deflection_cubed[:, i])
+            named["cubic"] = -self.deflection_cubed[:, i]
         if clock:
-            named.append(-self.motor_velocity[:, i])
-        return np.column_stack(named)
+            named["clock"] = -self.motor_velocity[:, i]
+        return np.column_stack(list(named.values())), list(named)
 
 
 def deflection_terms(
@@ -130,8 +135,16 @@ def regress(
     deflection_noise: FloatArray,
     limits: ExcitationLimits,
     cubic: bool = False,
+    offsets: DeflectionOffsets | None = None,
 ) -> tuple[JointEstimate, ...]:
-    """Per joint E from G τ_link,i = −E_i G q_e,i, extrapolated to ε → 0.
+    """Per joint E from G τ_link,i = −E_i G (q_e,i − c_i), extrapolated to ε → 0.
+
+    A constant column carries E c: c is the deflection zero offset (measured minus
+    true q_e, the encoders not zeroed together). It is tried on every joint and kept
+    where ``offsets`` (the motor side's first estimate) or this side's own trial fit
+    detects one (:mod:`hgcli.identify.offset`); c is reported on top of the offset the
+    segments were already corrected by. Unlike on the motor side, no torque offset
+    shares the column: the link side separates c from the motor side's torque offset.
 
     A clock offset δ of the link topic makes the measured deflection q_e − δ θ̇ (to
     first order, at the link signals' own instants), so the relation gains the column
@@ -151,9 +164,22 @@ def regress(
     n = dynamics.dof
     shift = np.zeros(n)
     fine = deflection_terms(usable, chain, trim, every, shift)
-    trial = [fit(fine.columns(i, True, cubic), torque[:, i], step) for i in range(n)]
-    clock = [abs(f.coef[-1]) >= OFFSET_SIGNIFICANCE * f.std[-1] for f in trial]
-    for i, f in enumerate(trial):
+    if offsets is None:
+        offsets = DeflectionOffsets.none(np.asarray(deflection_noise))
+    applied = offsets.applied_rad
+    trial = []
+    for i in range(n):
+        x, names = fine.columns(i, True, cubic, True)
+        trial.append((fit(x, torque[:, i], step), names))
+    clock = [abs(f.coef[-1]) >= OFFSET_SIGNIFICANCE * f.std[-1] for f, _ in trial]
+    constant = [
+        bool(offsets.detected[i])
+        or detected(
+            float(f.coef[1] / f.coef[0]), float(f.std[1] / abs(f.coef[0])), offsets.floor_rad[i]
+        )
+        for i, (f, _) in enumerate(trial)
+    ]
+    for i, (f, _) in enumerate(trial):
         offset = f.coef[-1] / f.coef[0] if f.coef[0] > 0 else np.inf
         if clock[i] and abs(offset) <= MAX_CLOCK_SHIFT_S:  # larger: first order only
             shift[i] = offset
@@ -162,8 +188,11 @@ def regress(
     coarse_terms = deflection_terms(usable, coarse, trim, every, shift)
     estimates = []
     for i, name in enumerate(dynamics.joints):
-        fitted = fit(fine.columns(i, clock[i], cubic), torque[:, i], step)
-        fitted_2 = fit(coarse_terms.columns(i, clock[i], cubic), torque_2[:, i], step)
+        x, names = fine.columns(i, clock[i], cubic, constant[i])
+        fitted = fit(x, torque[:, i], step)
+        fitted_2 = fit(
+            coarse_terms.columns(i, clock[i], cubic, constant[i])[0], torque_2[:, i], step
+        )
         excitation = Excitation.of(
             fine.deflection[:, i], float(deflection_noise[i]), fitted.condition
         )
@@ -187,14 +216,28 @@ def regress(
             fitted.r_squared(torque[:, i]),
             excitation, float(np.sqrt(fitted.cov_textbook[0, 0])), fitted.dof,
         )  # fmt: skip
-        carrier = fitted if clock[i] else trial[i]  # the fit with the clock column
+        carrier = fitted if clock[i] else trial[i][0]  # the fit with the clock column
         c, c_std = float(carrier.coef[-1]), float(carrier.std[-1])
         offset = shift[i] + c / e_hat
         offset_std = float(np.hypot(c_std / e_hat, c * std / e_hat**2))
-        changes = {Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std)}
+        # c from the fit that carried the constant (the final one where it is applied).
+        holder, k = (fitted, names.index("constant")) if constant[i] else (trial[i][0], 1)
+        changes = {
+            Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
+            Unknown.DEFLECTION_OFFSET: Quantity(
+                float(applied[i] + holder.coef[k] / holder.coef[0]),
+                float(holder.std[k] / abs(holder.coef[0])),
+            ),
+        }
         if cubic:  # extrapolated to ε → 0 as E is
-            k3_fix = float(fitted.coef[1] - fitted_2.coef[1]) / 3.0
-            k3 = Quantity(float(fitted.coef[1]) + k3_fix, float(np.hypot(fitted.std[1], k3_fix)))
-            changes[Unknown.CUBIC_STIFFNESS] = k3
-        estimates.append(estimate.updated(changes))
+            j = names.index("cubic")
+            k3_fix = float(fitted.coef[j] - fitted_2.coef[j]) / 3.0
+            k3_std = float(np.hypot(fitted.std[j], k3_fix))
+            changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(fitted.coef[j]) + k3_fix, k3_std)
+        lag = round(CORRELATION_LAG_EPSILONS * chain.epsilon_s / step)
+        evidence = Evidence(
+            fitted.residual_rms / max(e_fine * excitation.deflection_std_rad, 1e-300),
+            fitted.residual_correlation(lag),
+        )
+        estimates.append(replace(estimate.updated(changes), evidence=evidence))
     return tuple(estimates)

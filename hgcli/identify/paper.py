@@ -71,7 +71,7 @@ def pointwise_stiffness(
         deflection = np.asarray(link_estimates[0] - motor[0])
     else:
         deflection = observer(signals.deflection_rad)[0]
-    torque = _acting_torque(signals.torque_nm, chain, torque_hold)
+    torque = _acting_torque(signals.motor_torque(), chain, torque_hold)
     with np.errstate(divide="ignore", invalid="ignore"):
         stiffness = (rotor_inertia * acceleration - torque) / deflection
     return np.asarray(stiffness), deflection
@@ -172,7 +172,7 @@ def full_pointwise_stiffness(
     xi2 = observer(signals.deflection_rad)
     q, dq = link[0][rows], link[1][rows]
     q_e, ddq_e = xi2[0][rows], xi2[2][rows]
-    torque = _acting_torque(signals.torque_nm, chain, torque_hold)[rows]
+    torque = _acting_torque(signals.motor_torque(), chain, torque_hold)[rows]
     bias = dynamics.inverse_dynamics(q, dq, np.zeros_like(q))  # c + g [N·m]
     mass = dynamics.mass_matrix(q)
     inverse_mass = np.linalg.inv(mass)

@@ -8,13 +8,20 @@ from collections.abc import Sequence
 import numpy as np
 
 from hgcli.errors import BadSamplesError, IdentificationError
-from hgcli.identify import joint, link_side, paper, regression
-from hgcli.identify.result import Identification, JointEstimate, ObserverReport
+from hgcli.identify import joint, link_side, paper, regression, spring_side
+from hgcli.identify.offset import DeflectionOffsets
+from hgcli.identify.result import (
+    CORRELATION_LAG_EPSILONS,
+    Excitation,
+    Identification,
+    JointEstimate,
+    ObserverReport,
+)
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.epsilon import choose_epsilon
-from hgcli.signals import UNIFORM_STEP_TOLERANCE, JointSignals
+from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, JointSignals
 
 
 def check_grid(signals: JointSignals) -> float:
@@ -36,7 +43,10 @@ def check_grid(signals: JointSignals) -> float:
         ("link angle", signals.link_rad),
         ("motor angle", signals.motor_rad),
         ("motor torque", signals.torque_nm),
+        ("joint torque sensor", signals.spring_nm),
     ):
+        if values is None:
+            continue
         bad = ~np.isfinite(values)
         if bad.any():
             rows, cols = np.nonzero(bad)
@@ -49,6 +59,26 @@ def check_grid(signals: JointSignals) -> float:
                 f" between t = {t0:.3f} s and {t1:.3f} s",
             )
     return median * 1e-9
+
+
+NO_TORQUE = "no motor torque in the log (its effort is empty): this relation needs it"
+
+
+def _refused(
+    segments: Sequence[JointSignals],
+    method: Method,
+    noise: FloatArray,
+    rotor_inertia: Sequence[float | None],
+    reason: str,
+) -> tuple[JointEstimate, ...]:
+    """Every joint refused for one ``reason``, with its excitation measured."""
+    deflection = np.concatenate([s.deflection_rad for s in segments])
+    return tuple(
+        JointEstimate.refused(
+            name, method, Excitation.of(deflection[:, i], float(noise[i])), reason, j
+        )
+        for i, (name, j) in enumerate(zip(segments[0].names, rotor_inertia, strict=True))
+    )
 
 
 def identify(
@@ -92,39 +122,89 @@ def identify(
             f" {boundary:.3f} s at each end)",
         )
     noise = np.median([regression.deflection_noise(s) for s in usable], axis=0)
-    terms = regression.MotorSideTerms.concatenate(
-        [regression.filtered_terms(s, chain, hold, trim) for s in usable]
-    )
     names = segments[0].names
     cubic = settings.spring is Spring.CUBIC
     limits = settings.limits
+    torque = segments[0].torque_nm is not None
+    spring = segments[0].spring_nm is not None
+    if not (torque or spring or dynamics is not None):
+        raise IdentificationError(
+            None,
+            "the log carries no motor torque (empty effort) and no joint torque sensors, and"
+            " the robot file names no URDF: hgobs needs a torque signal or a URDF (the link"
+            " side needs no torque)",
+        )
+    offsets = DeflectionOffsets.none(noise)
+    estimates: dict[Method, tuple[JointEstimate, ...]] = {}
+    motor: list[joint.MotorSide] | None = None
+    joint_solution = dynamics is not None or spring
+    if torque:
+        terms = regression.MotorSideTerms.concatenate(
+            [regression.filtered_terms(s, chain, hold, trim) for s in usable]
+        )
+        # The deflection's zero offset, corrected before every nonlinear use of q_e.
+        offsets = regression.preliminary_offsets(terms, rotor_inertia, noise, step, cubic)
+        if np.any(offsets.detected):
+            usable = [s.deflection_corrected(offsets.applied_rad) for s in usable]
+            cubed = np.concatenate([regression.deflection_cubed(s, chain, trim) for s in usable])
+            terms = terms.offset_corrected(offsets.applied_rad, cubed)
+        lag = round(CORRELATION_LAG_EPSILONS * epsilon / step)
 
-    def motor_side(options: regression.FitOptions) -> tuple[JointEstimate, ...]:
-        return regression.regress(terms, names, rotor_inertia, noise, limits, step, options)
+        def motor_side(options: regression.FitOptions) -> tuple[JointEstimate, ...]:
+            return regression.regress(
+                terms, names, rotor_inertia, noise, limits, step, options, offsets, lag
+            )
 
-    estimates = {
-        Method.REGRESSION: motor_side(regression.FitOptions(cubic=cubic)),
-        Method.PAPER: paper.aggregate(usable, rotor_inertia, chain, hold, trim, noise, limits),
-    }
+        estimates[Method.REGRESSION] = motor_side(regression.FitOptions(cubic=cubic))
+        estimates[Method.PAPER] = paper.aggregate(
+            usable, rotor_inertia, chain, hold, trim, noise, limits
+        )
+        if joint_solution:  # the motor side with a torque offset o, J as given and free
+            anchored = motor_side(regression.FitOptions(cubic=cubic, constant=True))
+            scaled = (
+                anchored  # J is fitted anyway: the same fit
+                if all(j is None for j in rotor_inertia)
+                else motor_side(
+                    regression.FitOptions(
+                        cubic=cubic, constant=True, free_inertia=True, check_linearity=False
+                    )
+                )
+            )
+            motor = [joint.MotorSide(a, b) for a, b in zip(anchored, scaled, strict=True)]
+    else:
+        for method in (Method.REGRESSION, Method.PAPER):
+            estimates[method] = _refused(usable, method, noise, rotor_inertia, NO_TORQUE)
+    references: dict[joint.Relation, tuple[JointEstimate, ...]] = {}
     if dynamics is not None:
         estimates[Method.LINK] = link_side.regress(
-            usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic
+            usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets
         )
-        anchored = motor_side(regression.FitOptions(cubic=cubic, torque_offset=True))
-        scaled = (
-            anchored  # J is fitted anyway: the same fit
-            if all(j is None for j in rotor_inertia)
-            else motor_side(regression.FitOptions(cubic, True, True, check_linearity=False))
+        references[joint.Relation.LINK] = estimates[Method.LINK]
+        estimates[Method.PAPER_FULL] = (
+            paper.aggregate_full(
+                usable, rotor_inertia, dynamics, chain, obs.velocity_gains, hold, trim, noise,
+                limits,
+            )
+            if torque
+            else _refused(usable, Method.PAPER_FULL, noise, rotor_inertia, NO_TORQUE)
+        )  # fmt: skip
+    if spring:
+        estimates[Method.SPRING] = spring_side.regress(
+            usable, chain, trim, rotor_inertia, noise, limits, cubic, offsets
         )
-        estimates[Method.JOINT] = joint.combine(anchored, scaled, estimates[Method.LINK])
-        estimates[Method.PAPER_FULL] = paper.aggregate_full(
-            usable, rotor_inertia, dynamics, chain, obs.velocity_gains, hold, trim, noise, limits
-        )
+        references[joint.Relation.SPRING] = estimates[Method.SPRING]
+    if references:
+        estimates[Method.JOINT] = joint.combine(motor, references)
     method = settings.method
-    if method is Method.JOINT and dynamics is None:
-        method = Method.REGRESSION  # the motor side is all the robot file supports
+    if method is Method.JOINT and not references:
+        method = Method.REGRESSION  # the motor side is all the log and robot file support
     if method not in estimates:
-        raise IdentificationError(None, f"method {method.value} needs a URDF in the robot file")
+        needs = (
+            "joint torque sensors ([topics] spring_torque)"
+            if method is Method.SPRING
+            else ("a URDF in the robot file")
+        )
+        raise IdentificationError(None, f"method {method.value} needs {needs}")
     report = ObserverReport(
         epsilon_s=float(epsilon),
         epsilon_auto=auto,

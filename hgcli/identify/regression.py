@@ -26,7 +26,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from hgcli.identify.covariance import Fit, fit, solve
-from hgcli.identify.result import Excitation, JointEstimate, given
+from hgcli.identify.offset import DeflectionOffsets
+from hgcli.identify.result import Evidence, Excitation, JointEstimate, given
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
@@ -54,6 +55,11 @@ class MotorSideTerms:
         return MotorSideTerms(
             *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(MotorSideTerms))
         )
+
+    def offset_corrected(self, offset_rad: FloatArray, cubed: FloatArray) -> MotorSideTerms:
+        """The terms of q_e − ``offset_rad``: G is unit-gain at DC and the boundary layer
+        is trimmed, so G(q_e − c) = G q_e − c; ``cubed`` is G (q_e − c)³, re-filtered."""
+        return replace(self, deflection=self.deflection - offset_rad, deflection_cubed=cubed)
 
     def joint(self, i: int) -> MotorSideTerms:
         """Joint ``i``'s terms alone, (T, 1) each."""
@@ -94,8 +100,9 @@ def filtered_terms(
     motor = bank(signals.motor_rad)
     sign = np.sign(motor[1])
     keep = slice(trim, signals.samples - trim)
-    torque = torque_bank(signals.torque_nm)
+    torque = torque_bank(signals.motor_torque())
     deflection = bank(signals.deflection_rad)
+    cubed = deflection_cubed(signals, chain, trim)
     return MotorSideTerms(
         motor_angle=motor[0][keep],
         acceleration=motor[2][keep],
@@ -105,8 +112,14 @@ def filtered_terms(
         deflection=deflection[0][keep],
         torque_rate=torque[1][keep],
         deflection_rate=deflection[1][keep],
-        deflection_cubed=bank(signals.deflection_rad**3)[0][keep],
+        deflection_cubed=cubed,
     )
+
+
+def deflection_cubed(signals: JointSignals, chain: Chain, trim: int) -> FloatArray:
+    """G q_e³ [rad³], boundary trimmed: the cubic spring's regressor."""
+    bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
+    return np.asarray(bank(signals.deflection_rad**3)[0][trim : signals.samples - trim])
 
 
 def _torque(out: FloatArray, step_s: float, hold: Hold) -> FloatArray:
@@ -132,9 +145,9 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
         acceleration=motor[2][keep],
         velocity=motor[1][keep],
         coulomb_sign=np.sign(motor[1][keep]),
-        torque=signals.torque_nm[keep],
+        torque=signals.motor_torque()[keep],
         deflection=signals.deflection_rad[keep],
-        torque_rate=observer(signals.torque_nm)[1][keep],
+        torque_rate=observer(signals.motor_torque())[1][keep],
         deflection_rate=observer(signals.deflection_rad)[1][keep],
         deflection_cubed=signals.deflection_rad[keep] ** 3,
     )
@@ -145,7 +158,7 @@ class FitOptions:
     """Which optional unknowns the motor-side fit carries."""
 
     cubic: bool = False  # k3 of τ = k1 q_e + k3 q_e³ (``--spring cubic``)
-    torque_offset: bool = False  # o of u_logged = u + o [N·m] (with a URDF)
+    constant: bool = False  # κ = E c + o for every joint (with a URDF: the torque offset)
     free_inertia: bool = False  # J fitted even when the robot file gives it (scale check)
     check_linearity: bool = True  # a linear fit warns when a cubic term is significant
 
@@ -184,8 +197,19 @@ def regress(
     limits: ExcitationLimits,
     step_s: float,
     options: FitOptions = FitOptions(),
+    offsets: DeflectionOffsets | None = None,
+    correlation_lag: int = 0,
 ) -> tuple[JointEstimate, ...]:
-    """Per joint least squares of the filtered relation; columns (E, b', f[, J, k3, o], τ_d, c).
+    """Per joint least squares of the filtered relation; columns (E, b', f[, J, k3], κ, τ_d, c).
+
+    The constant κ = E c + o [N·m] takes a deflection zero offset c (encoders not zeroed
+    together: the measured q_e is the true one plus c, so E q_e,m = E q_e + E c) and a
+    torque offset o, which the motor side alone cannot tell apart. It is a column for
+    every joint with ``options.constant``, else where ``offsets`` (the first estimate,
+    :func:`preliminary_offsets`) detected one (:mod:`hgcli.identify.offset`); c = κ / E
+    is reported on top of the offset the terms were already corrected by, else the first
+    estimate with its σ. ``correlation_lag`` [rows] is where the residual's whiteness is
+    read (:class:`~hgcli.identify.result.Evidence`).
 
     The torque delay τ_d enters linearly to first order, u(t − τ_d) ≈ u − τ_d u̇, so its
     regressor is −sG u; the fit is then repeated with G u shifted by the estimate, which
@@ -206,8 +230,11 @@ def regress(
     Without it, a significant k3 in a trial fit is reported as a warning.
     """
     estimates = []
+    detected = np.zeros(len(names), dtype=bool) if offsets is None else offsets.detected
+    all_options = options
     for i, name in enumerate(names):
         known_j = rotor_inertia[i]
+        options = replace(all_options, constant=all_options.constant or bool(detected[i]))
         joint = _fit_joint(terms, i, known_j, step_s, options, clock=True)
         clock_fit = joint
         shift = _clock_offset(joint)
@@ -232,7 +259,12 @@ def regress(
                 )
             )
             continue
-        estimate = _estimate(name, joint, clock_fit, excitation, known_j)
+        prior = None if offsets is None else _prior(offsets, i)
+        evidence = Evidence(
+            joint.fit.residual_rms / max(abs(e_hat or 0.0) * excitation.deflection_std_rad, 1e-300),
+            joint.fit.residual_correlation(correlation_lag),
+        )
+        estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence)
         if options.check_linearity and not options.cubic and estimate.identified:
             estimate = _check_linearity(estimate, terms, i, known_j, step_s, options)
         estimates.append(estimate)
@@ -278,7 +310,7 @@ def _fit_joint(
     fit_j = known_j is None or options.free_inertia
     names = ["stiffness", "viscous", "coulomb"]
     names += ["inertia"] * fit_j + ["cubic"] * options.cubic
-    names += ["torque_offset"] * options.torque_offset + ["delay"] + ["clock"] * clock
+    names += ["constant"] * options.constant + ["delay"] + ["clock"] * clock
     columns = {name: k for k, name in enumerate(names)}
     inertia = 0.0 if fit_j else known_j or 0.0
     delay = delay_s
@@ -314,11 +346,61 @@ def _design(
         "coulomb": lambda: -terms.coulomb_sign[:, i],
         "inertia": lambda: -terms.acceleration[:, i],
         "cubic": lambda: terms.deflection_cubed[:, i],
-        "torque_offset": lambda: -np.ones(target.size),
+        "constant": lambda: -np.ones(target.size),
         "delay": lambda: -_shifted(terms.torque_rate[:, i], delay_s, step_s),
         "clock": lambda: terms.deflection_rate[:, i],
     }
     return np.column_stack([regressors[name]() for name in names]), target
+
+
+def preliminary_offsets(
+    terms: MotorSideTerms,
+    rotor_inertia: Sequence[float | None],
+    floor_rad: FloatArray,
+    step_s: float,
+    cubic: bool = False,
+) -> DeflectionOffsets:
+    """Per joint c = κ / E [rad] and its σ from a fit of (E, κ, b, f[, J][, k3]): the
+    first estimate of the deflection offset, which decides where it is applied
+    (:mod:`hgcli.identify.offset`). NaN σ where the fit finds no E > 0.
+
+    With ``cubic`` the spring's own k3 q_e³ is fitted too (its mean under a gravity load
+    would otherwise pass for an offset); the offset is then removed to first order (the
+    q_e² term of k3 (q_e − c)³ is left to the final fit's residual).
+    """
+    n = terms.deflection.shape[1]
+    value, std = np.zeros(n), np.full(n, np.nan)
+    for i, known_j in enumerate(rotor_inertia):
+        names = ["stiffness", "constant", "viscous", "coulomb"]
+        names += ["inertia"] * (known_j is None) + ["cubic"] * cubic
+        x, target = _design(terms, i, names, known_j or 0.0, 0.0, step_s)
+        if not np.all(np.isfinite(x)) or not np.all(np.isfinite(target)):
+            continue
+        fitted = fit(x, target, step_s)
+        e_hat = float(fitted.coef[0])
+        if e_hat > 0:
+            value[i] = fitted.coef[1] / e_hat
+            std[i] = fitted.std[1] / e_hat
+    return DeflectionOffsets(value, std, floor_rad)
+
+
+def _prior(offsets: DeflectionOffsets, i: int) -> tuple[float, Quantity]:
+    """(what joint ``i``'s terms were corrected by, the first estimate of c)."""
+    return float(offsets.applied_rad[i]), Quantity(
+        float(offsets.value_rad[i]), float(offsets.std_rad[i])
+    )
+
+
+def _deflection_offset(
+    joint: JointFit, e_hat: float, prior: tuple[float, Quantity] | None
+) -> Quantity | None:
+    """c [rad]: the correction already applied plus κ / E where the constant is a column,
+    else the first estimate (not applied: not detected)."""
+    kappa, kappa_std = joint.coef("constant"), joint.std("constant")
+    applied = 0.0 if prior is None else prior[0]
+    if kappa is not None and kappa_std is not None:
+        return Quantity(applied + kappa / e_hat, kappa_std / e_hat)
+    return None if prior is None else prior[1]
 
 
 def _refusal(
@@ -354,6 +436,8 @@ def _estimate(
     clock_fit: JointFit,
     excitation: Excitation,
     known_j: float | None,
+    prior: tuple[float, Quantity] | None,
+    evidence: Evidence,
 ) -> JointEstimate:
     """The estimate from the final fit; the clock offset from the fit that carried it."""
     fitted = joint.fit
@@ -384,7 +468,7 @@ def _estimate(
         Unknown.CUBIC_STIFFNESS: quantity("cubic"),
         Unknown.TORQUE_DELAY: Quantity(joint.delay_s, joint.std("delay")),
         Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
-        Unknown.TORQUE_OFFSET: quantity("torque_offset"),
+        Unknown.DEFLECTION_OFFSET: _deflection_offset(joint, e_hat, prior),
     }
     return JointEstimate(
         name=name,
@@ -396,6 +480,7 @@ def _estimate(
         stiffness_ci95=(e_hat - half, e_hat + half),
         stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[k, k])),
         stiffness_dof=fitted.dof,
+        evidence=evidence,
     )
 
 

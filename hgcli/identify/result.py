@@ -44,6 +44,39 @@ class Excitation:
 
 
 @dataclass(frozen=True)
+class Evidence:
+    """How well one relation's model explains its own signal (one joint).
+
+    ``misfit``: residual RMS over the RMS of the spring torque it identifies (E × the
+    filtered deflection's spread): 0 for a perfect model, of order 1 when the model
+    leaves as much unexplained as the spring explains. ``residual_correlation``: the
+    residual's autocorrelation at ``CORRELATION_LAG_EPSILONS`` ε: noise after the
+    observer filter has forgotten itself by then; a model error follows the motion.
+    """
+
+    misfit: float
+    residual_correlation: float
+
+    def poor(self) -> bool:
+        """Whether the relation's own fit rules it out as a source of E."""
+        return self.misfit > MAX_MISFIT or (
+            self.misfit > STRUCTURED_MISFIT and self.residual_correlation > STRUCTURED_CORRELATION
+        )
+
+    def describe(self) -> str:
+        return (
+            f"residual {100 * self.misfit:.3g}% of the spring torque,"
+            f" correlation {self.residual_correlation:.2f} at {CORRELATION_LAG_EPSILONS:g}ε"
+        )
+
+
+CORRELATION_LAG_EPSILONS = 20.0
+MAX_MISFIT = 0.25  # a residual over a quarter of the spring torque: the model is wrong
+STRUCTURED_MISFIT = 0.05  # ... or over 5% and following the motion
+STRUCTURED_CORRELATION = 0.8
+
+
+@dataclass(frozen=True)
 class JointEstimate:
     """One method's estimate for one joint.
 
@@ -64,6 +97,9 @@ class JointEstimate:
     stiffness_dof: int | None = None  # degrees of freedom of stiffness_std (Student's t)
     side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
     sides_agree: bool | None = None  # joint: the relations agree within their uncertainty
+    evidence: Evidence | None = None  # of this method's own fit (regression, link, spring)
+    trusted_side: str | None = None  # joint: motor, link, spring, both, ..., none
+    trust_reason: str | None = None  # joint: one line on why
     warnings: tuple[str, ...] = ()
 
     def get(self, unknown: Unknown) -> Quantity | None:

@@ -12,11 +12,12 @@ from hgcli.observer.gains import ChainGains, default_gains
 class Method(Enum):
     """Identification methods (all the robot file allows run; this picks the headline)."""
 
-    JOINT = "joint"  # motor and link side together (with a URDF; else the regression)
+    JOINT = "joint"  # every relation the log allows, trusted by evidence (else the regression)
     REGRESSION = "regression"  # whole-log least squares on consistently filtered signals
     PAPER = "paper"  # the paper's pointwise inverse of the immersion, aggregated
     LINK = "link-side"  # least squares on the link-side relation (needs a URDF, no torque)
     PAPER_FULL = "paper-full"  # the paper's §4 inverse with the full model (needs a URDF and J)
+    SPRING = "spring-torque"  # least squares on joint torque sensor readings (no model)
 
 
 class Spring(Enum):

@@ -189,61 +189,95 @@ def align(
     joints: Sequence[str],
     path: Path,
     torque_zoh: bool = True,
+    spring: TopicSamples | None = None,
 ) -> Alignment:
-    """Segments of link angle, motor angle and torque on uniform grids, robot joint order."""
+    """Segments of link angle, motor angle and torques on uniform grids, robot joint order.
+
+    A motor topic whose effort is empty gives signals without motor torque. ``spring``:
+    the joint torque sensors' topic (readings in ``effort``); it may be the link topic.
+    """
     link_cols, motor_cols = _columns(link, joints, path), _columns(motor, joints, path)
     effort = motor.effort[:, motor_cols]
-    if effort.size and np.all(np.isnan(effort)):
-        raise BadSamplesError(path, f"topic {motor.topic} carries no effort (motor torque)")
+    torque = not (effort.size and np.all(np.isnan(effort)))
     n = len(joints)
-    origin = int(min(link.stamps_ns.min(), motor.stamps_ns.min()))
+    sources = [link, motor] + ([spring] if spring is not None else [])
+    origin = int(min(t.stamps_ns.min() for t in sources))
     warnings: list[str] = []
     events: list[Event] = []
-    q = _clean(link.topic, link.stamps_ns, link.position[:, link_cols], origin, warnings, events)
-    m = _clean(motor.topic, motor.stamps_ns, np.hstack([motor.position[:, motor_cols], effort]),
-               origin, warnings, events)  # fmt: skip
-    for series in (q, m):
-        if series.stamps_ns.size < MIN_SEGMENT_SAMPLES:
+    link_values = link.position[:, link_cols]
+    own_spring = spring is not None and spring.topic == link.topic
+    if own_spring:  # the link topic's effort holds the joint torque sensors' readings
+        link_values = np.hstack([link_values, link.effort[:, link_cols]])
+    q = _clean(link.topic, link.stamps_ns, link_values, origin, warnings, events)
+    motor_values = np.hstack([motor.position[:, motor_cols], effort]) if torque else (
+        motor.position[:, motor_cols]
+    )  # fmt: skip
+    m = _clean(motor.topic, motor.stamps_ns, motor_values, origin, warnings, events)
+    series = [q, m]
+    if spring is not None and not own_spring:
+        cols = _columns(spring, joints, path)
+        series.append(
+            _clean(spring.topic, spring.stamps_ns, spring.effort[:, cols], origin, warnings, events)
+        )
+    for one in series:
+        if one.stamps_ns.size < MIN_SEGMENT_SAMPLES:
             raise BadSamplesError(
-                path, f"topic {series.topic} has only {series.stamps_ns.size} usable samples"
+                path, f"topic {one.topic} has only {one.stamps_ns.size} usable samples"
             )
-    common, li, mi = np.intersect1d(q.stamps_ns, m.stamps_ns, return_indices=True)
-    sync = common.size >= SYNC_FRACTION * max(q.stamps_ns.size, m.stamps_ns.size)
-    counts = {link.topic: link.count, motor.topic: motor.count}
+    layout = _Layout(n, torque, spring is not None, own_spring)
+    common = series[0].stamps_ns
+    for one in series[1:]:
+        common = np.intersect1d(common, one.stamps_ns)
+    sync = common.size >= SYNC_FRACTION * max(one.stamps_ns.size for one in series)
+    counts = {t.topic: t.count for t in sources}
     if sync:
         period = float(np.median(np.diff(common)))
         pieces = _splits(common, period)
-        segments: list[JointSignals] = []
         uniform = True
         for a, b in pieces:
             steps = np.diff(common[a:b])
             if steps.size and np.max(np.abs(steps - period)) > UNIFORM_STEP_TOLERANCE * period:
                 uniform = False
         if uniform:
-            unmatched = {
-                q.topic: q.stamps_ns.size - common.size,
-                m.topic: m.stamps_ns.size - common.size,
-            }
+            rows = [np.searchsorted(one.stamps_ns, common) for one in series]
             warnings += [
-                f"{count} samples of {topic} have no partner on the other topic and were dropped"
-                for topic, count in unmatched.items()
-                if count
+                f"{one.stamps_ns.size - common.size} samples of {one.topic} have no partner"
+                " on the other topics and were dropped"
+                for one in series
+                if one.stamps_ns.size > common.size
             ]
+            segments: list[JointSignals] = []
             for a, b in pieces:
                 if b - a < MIN_SEGMENT_SAMPLES:
                     continue
-                segments.append(
-                    JointSignals(
-                        names=tuple(joints),
-                        stamps_ns=common[a:b],
-                        link_rad=q.values[li[a:b]],
-                        motor_rad=m.values[mi[a:b], :n],
-                        torque_nm=m.values[mi[a:b], n:],
-                    )
-                )
+                values = [one.values[r[a:b]] for one, r in zip(series, rows, strict=True)]
+                segments.append(layout.signals(tuple(joints), common[a:b], values))
             gaps = _between(segments)
             return _finish(segments, False, period, gaps, warnings, events, counts, path)
-    return _resample(q, m, tuple(joints), torque_zoh, warnings, events, counts, path)
+    return _resample(series, layout, tuple(joints), torque_zoh, warnings, events, counts, path)
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Where each signal sits in the cleaned series' value columns."""
+
+    joints: int
+    torque: bool  # the motor series carries effort after its angles
+    spring: bool
+    own_spring: bool  # the sensors' readings follow the link angles in the link series
+
+    def signals(
+        self, names: tuple[str, ...], stamps: IntArray, values: Sequence[FloatArray]
+    ) -> JointSignals:
+        """JointSignals from each series' values at ``stamps`` (link, motor[, spring])."""
+        n = self.joints
+        spring = None
+        if self.spring:
+            spring = values[0][:, n:] if self.own_spring else values[2]
+        return JointSignals(
+            names, stamps, values[0][:, :n], values[1][:, :n],
+            values[1][:, n:] if self.torque else None, spring,
+        )  # fmt: skip
 
 
 def _between(segments: Sequence[JointSignals]) -> tuple[tuple[int, int], ...]:
@@ -340,8 +374,8 @@ def _intersect(lists: Sequence[list[_Piece]]) -> list[tuple[int, int, tuple[_Pie
 
 
 def _resample(
-    q: _Series,
-    m: _Series,
+    series: Sequence[_Series],
+    layout: _Layout,
     joints: tuple[str, ...],
     torque_zoh: bool,
     warnings: list[str],
@@ -350,16 +384,20 @@ def _resample(
     path: Path,
 ) -> Alignment:
     n = len(joints)
-    grid = max(q.period_ns, m.period_ns)
+    q, m = series[0], series[1]
+    grid = max(one.period_ns for one in series)
     step = round(grid)
     shift = 0.5 * m.period_ns if torque_zoh else 0.0
     lists = [
         _pieces(q.stamps_ns, q.values, q.period_ns, grid, 0.0),
         _pieces(m.stamps_ns, m.values[:, :n], m.period_ns, grid, 0.0),
-        _pieces(m.stamps_ns, m.values[:, n:], m.period_ns, grid, shift),
     ]
+    if layout.torque:
+        lists.append(_pieces(m.stamps_ns, m.values[:, n:], m.period_ns, grid, shift))
+    if len(series) > 2:
+        lists.append(_pieces(series[2].stamps_ns, series[2].values, series[2].period_ns, grid, 0.0))
     segments = []
-    for lo, hi, (pq, pm, pu) in _intersect(lists):
+    for lo, hi, held in _intersect(lists):
         count = (hi - lo) // step + 1
         if count < MIN_SEGMENT_SAMPLES:
             continue
@@ -368,10 +406,13 @@ def _resample(
         def at(piece: _Piece, stamps: IntArray = stamps) -> FloatArray:
             return np.asarray(piece.spline((stamps - piece.origin_ns) * 1e-9))  # type: ignore[operator]
 
-        segments.append(JointSignals(joints, stamps, at(pq), at(pm), at(pu)))
-    rates = f"{1e9 / q.period_ns:.1f} Hz and {1e9 / m.period_ns:.1f} Hz"
+        link_values, motor_angles, *rest = (at(p) for p in held)
+        motor_values = np.hstack([motor_angles, rest.pop(0)]) if layout.torque else motor_angles
+        segments.append(layout.signals(joints, stamps, [link_values, motor_values, *rest]))
+    rates = " and ".join(f"{1e9 / one.period_ns:.1f} Hz" for one in series)
+    topics = ", ".join(one.topic for one in series)
     warnings.append(
-        f"topics {q.topic} and {m.topic} ({rates}) do not share uniform stamps;"
+        f"topics {topics} ({rates}) do not share uniform stamps;"
         f" resampled onto a {step * 1e-6:.3f} ms grid (anti-aliased, cubic spline)"
     )
     gaps = _between(segments)

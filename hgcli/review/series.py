@@ -79,8 +79,10 @@ def recording_id(segments: Sequence[JointSignals]) -> str:
     digest = hashlib.blake2b(digest_size=16)
     for segment in segments:
         digest.update("\0".join(segment.names).encode())
-        for values in (segment.stamps_ns, segment.link_rad, segment.motor_rad, segment.torque_nm):
-            digest.update(np.ascontiguousarray(values).tobytes())
+        for values in (segment.stamps_ns, segment.link_rad, segment.motor_rad, segment.torque_nm,
+                       segment.spring_nm):  # fmt: skip
+            if values is not None:
+                digest.update(np.ascontiguousarray(values).tobytes())
     return str(uuid.UUID(bytes=digest.digest()))
 
 
@@ -100,7 +102,7 @@ def _predicted_torque(
     def value(unknown: Unknown) -> float:
         return estimate.value(unknown) or 0.0
 
-    spring = deflection - value(Unknown.DEFLECTION_OFFSET)
+    spring = deflection  # already less the estimated zero offset
     acting = (
         inertia * acceleration
         + value(Unknown.VISCOUS_FRICTION) * velocity
@@ -134,18 +136,25 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
     hold = Hold(obs.torque_hold)
     headline = report.result.joints
     inertia = np.array([e.value(Unknown.ROTOR_INERTIA) or np.nan for e in headline])
+    offset = np.array([e.value(Unknown.DEFLECTION_OFFSET) or 0.0 for e in headline])
     parts: list[dict[str, FloatArray]] = []
     bounds, start = [], 0
-    for segment in report.segments:
+    for measured in report.segments:
+        segment = measured.deflection_corrected(offset)  # q_e less its estimated zero offset
         motor = replace(chain, hold=Hold.FOH)(segment.motor_rad)
         link = replace(chain, hold=Hold.FOH)(segment.link_rad)
-        pointwise, q_hat = pointwise_stiffness(segment, inertia, chain, hold, motor, link)
+        if segment.torque_nm is None:  # no torque logged: no pointwise inverse either
+            torque = np.full(segment.link_rad.shape, np.nan)
+            pointwise, q_hat = torque, np.asarray(link[0] - motor[0])
+        else:
+            torque = segment.torque_nm
+            pointwise, q_hat = pointwise_stiffness(segment, inertia, chain, hold, motor, link)
         parts.append(
             {
-                "link": segment.link_rad, "motor": segment.motor_rad,
+                "link": measured.link_rad, "motor": measured.motor_rad,
                 "deflection": segment.deflection_rad, "motor_velocity": motor[1],
                 "link_velocity": link[1], "motor_acceleration": motor[2],
-                "link_acceleration": link[2], "torque": segment.torque_nm,
+                "link_acceleration": link[2], "torque": torque,
                 "pointwise": pointwise, "q_hat": q_hat,
             }
         )  # fmt: skip

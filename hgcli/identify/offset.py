@@ -1,0 +1,60 @@
+"""The deflection zero offset: when it is applied, in one place for every relation.
+
+Encoders not zeroed together make the measured deflection q_e,m = q − θ the true one
+plus a constant c per joint [rad]. In every relation that uses q_e, E q_e,m = E q_e + E c:
+a constant column carries E c. Each relation first fits with that column; the offset
+is *applied* (the column kept, and q_e corrected by it before the nonlinear uses of
+q_e: the pointwise inverses, the cubic spring, the review) only when it is both
+
+- significant: ``OFFSET_SIGNIFICANCE`` σ from zero, and
+- above the deflection's noise floor (its per-sample noise): an offset the encoders
+  cannot resolve from their own quantization is not a zero offset anyone can correct.
+
+Otherwise the relation is refitted without the column, as for the clock offset: a free
+constant costs E the information in the mean deflection (a gravity-loaded joint's mean
+deflection pins E), and on logs without an offset its estimate is the model's own mean
+mismatch (seen at 5.8σ, 0.6 of the noise floor, on the shipped fixture). The offset is
+reported with its σ either way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hgcli.signals import FloatArray
+
+OFFSET_SIGNIFICANCE = 3.0  # |c| / σ above which an offset is applied ...
+# ... and above the deflection noise floor (hgcli.identify.regression.deflection_noise)
+
+
+def detected(value_rad: float, std_rad: float, floor_rad: float) -> bool:
+    """Whether an estimated offset is applied (module docstring)."""
+    return bool(abs(value_rad) > OFFSET_SIGNIFICANCE * std_rad and abs(value_rad) > floor_rad)
+
+
+@dataclass(frozen=True)
+class DeflectionOffsets:
+    """Per joint: a first estimate of c [rad], its σ and the deflection noise floor."""
+
+    value_rad: FloatArray
+    std_rad: FloatArray
+    floor_rad: FloatArray
+
+    @staticmethod
+    def none(floor_rad: FloatArray) -> DeflectionOffsets:
+        """No first estimate (no motor torque): every relation tests its own."""
+        zeros = np.zeros_like(floor_rad)
+        return DeflectionOffsets(zeros, np.full_like(floor_rad, np.inf), floor_rad)
+
+    @property
+    def detected(self) -> NDArray[np.bool_]:
+        values = zip(self.value_rad, self.std_rad, self.floor_rad, strict=True)
+        return np.array([detected(v, s, f) for v, s, f in values], dtype=bool)
+
+    @property
+    def applied_rad(self) -> FloatArray:
+        """What the signals are corrected by: the detected offsets, 0 elsewhere."""
+        return np.where(self.detected, self.value_rad, 0.0)

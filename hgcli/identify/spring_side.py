@@ -1,0 +1,125 @@
+"""Whole-log least squares on joint torque sensor readings: no model, no motor torque.
+
+A joint torque sensor (Franka's, KUKA iiwa's, Kinova Gen3's τ_J) reads the torque the
+joint applies to the link, which by the link-side relation (paper (2b); docs/math.md)
+is the spring's, per joint:
+
+    τ_s = M(q) q̈ + c + g = −E (q_e − c) − d q̇_e      (q_e = q − θ, measured)
+
+with c the deflection zero offset [rad] and d the joint's own damping [N·m·s/rad]
+(zero for a pure spring; fitted, since a sensor behind a damped transmission shows it).
+Every term goes through the same low-pass G of the observer chain (consistent
+filtering), which keeps the relation exact for the filtered signals:
+
+    G τ_s = −E G q_e − d sG q_e + (E c + o_s)
+
+The constant takes the sensor's own offset o_s as well, so c = constant / E here
+includes o_s / E (the link side, where it runs, separates them). With ``cubic`` the
+spring is k1 q_e + k3 q_e³ (E = k1). The covariance is autocorrelation-consistent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from hgcli.identify.covariance import fit
+from hgcli.identify.offset import DeflectionOffsets, detected
+from hgcli.identify.result import CORRELATION_LAG_EPSILONS, Evidence, Excitation, JointEstimate
+from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.unknowns import Quantity, Unknown
+from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.signals import FloatArray, JointSignals
+
+STIFFNESS, CONSTANT = 0, 2  # columns of the trial fit
+
+
+def _terms(
+    segments: Sequence[JointSignals], chain: Chain, trim: int, cubic: bool
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None]:
+    """(G q_e, sG q_e, G τ_s, G q_e³ or None), boundary trimmed, segments stacked."""
+    bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
+    parts: list[list[FloatArray]] = [[], [], [], []]
+    for segment in segments:
+        assert segment.spring_nm is not None
+        keep = slice(trim, segment.samples - trim)
+        deflection = bank(segment.deflection_rad)
+        parts[0].append(deflection[0][keep])
+        parts[1].append(deflection[1][keep])
+        parts[2].append(bank(segment.spring_nm)[0][keep])
+        if cubic:
+            parts[3].append(bank(segment.deflection_rad**3)[0][keep])
+    deflection, rate, torque = (np.concatenate(p) for p in parts[:3])
+    return deflection, rate, torque, np.concatenate(parts[3]) if cubic else None
+
+
+def regress(
+    segments: Sequence[JointSignals],
+    chain: Chain,
+    trim: int,
+    rotor_inertia: Sequence[float | None],
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+    cubic: bool = False,
+    offsets: DeflectionOffsets | None = None,
+) -> tuple[JointEstimate, ...]:
+    """Per joint (E, d[, c][, k3]) from the sensors' torque (module docstring); the
+    constant is kept where ``offsets`` or this fit detects an offset
+    (:mod:`hgcli.identify.offset`)."""
+    deflection, rate, torque, cubed = _terms(segments, chain, trim, cubic)
+    lag = round(CORRELATION_LAG_EPSILONS * chain.epsilon_s / chain.step_s)
+    if offsets is None:
+        offsets = DeflectionOffsets.none(np.asarray(deflection_noise))
+    estimates = []
+    for i, name in enumerate(segments[0].names):
+        columns = {"stiffness": -deflection[:, i], "damping": -rate[:, i],
+                   "constant": np.ones(deflection.shape[0])}  # fmt: skip
+        if cubed is not None:
+            columns["cubic"] = -cubed[:, i]
+        trial = fitted = fit(np.column_stack(list(columns.values())), torque[:, i], chain.step_s)
+        keep = bool(offsets.detected[i]) or detected(
+            float(trial.coef[CONSTANT] / trial.coef[STIFFNESS]),
+            float(trial.std[CONSTANT] / abs(trial.coef[STIFFNESS])),
+            float(offsets.floor_rad[i]),
+        )
+        if not keep:  # refitted without the constant (hgcli.identify.offset)
+            del columns["constant"]
+            fitted = fit(np.column_stack(list(columns.values())), torque[:, i], chain.step_s)
+        index = {column: k for k, column in enumerate(columns)}
+        excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
+        e_hat, std = float(fitted.coef[STIFFNESS]), float(fitted.std[STIFFNESS])
+        reason = None
+        if excitation.snr < limits.min_deflection_snr:
+            reason = f"too little excitation: deflection only {excitation.snr:.1f}x its noise"
+        elif not e_hat > limits.min_significance * std:
+            reason = f"stiffness {e_hat:.4g} ± {std:.2g} N·m/rad is not significantly positive"
+        if reason is not None:
+            estimates.append(
+                JointEstimate.refused(name, Method.SPRING, excitation, reason, rotor_inertia[i])
+            )
+            continue
+        estimate = JointEstimate.stiffness_only(
+            name, Method.SPRING, e_hat, std, float(fitted.half_width(0.95)[STIFFNESS]),
+            rotor_inertia[i], fitted.residual_rms, fitted.r_squared(torque[:, i]), excitation,
+            float(np.sqrt(fitted.cov_textbook[STIFFNESS, STIFFNESS])), fitted.dof,
+        )  # fmt: skip
+
+        coef, sd, k = fitted.coef, fitted.std, index["damping"]
+        changes = {
+            Unknown.SPRING_DAMPING: Quantity(float(coef[k]), float(sd[k])),
+            Unknown.DEFLECTION_OFFSET: Quantity(  # from the fit that carried the constant
+                float(offsets.applied_rad[i] + trial.coef[CONSTANT] / trial.coef[STIFFNESS]),
+                float(trial.std[CONSTANT] / abs(trial.coef[STIFFNESS])),
+            ),
+        }
+        if cubed is not None:
+            k = index["cubic"]
+            changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(coef[k]), float(sd[k]))
+        evidence = Evidence(
+            fitted.residual_rms / max(e_hat * excitation.deflection_std_rad, 1e-300),
+            fitted.residual_correlation(lag),
+        )
+        estimates.append(replace(estimate.updated(changes), evidence=evidence))
+    return tuple(estimates)
