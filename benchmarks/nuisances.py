@@ -163,7 +163,7 @@ def run_nuisance(
             "max_error": float(np.nanmax(np.abs(err))) if np.isfinite(err).any() else np.nan,
             "refused": float(np.mean(~np.isfinite(err))),
             "coverage": float(np.mean(covered[key])),
-            "time_ratio": seconds.get(key, seconds["hgobs"]) / seconds["hgobs"],
+            "time_ratio": (seconds.get(key, seconds["hgobs"]) / seconds["hgobs"]) or np.nan,
         }
     return table
 
@@ -185,9 +185,12 @@ def markdown(results: dict[str, dict[str, dict[str, float]]], seeds: int, durati
             def pct(v: float) -> str:
                 return "—" if not np.isfinite(v) else f"{100 * v:.3f}%"
 
+            def ratio(v: float) -> str:
+                return "—" if not np.isfinite(v) else f"{v:.2f}x"
+
             lines.append(
                 f"| {nuisance} | {key} | {pct(row['rms_error'])} | {pct(row['max_error'])} |"
-                f" {row['refused']:.2f} | {row['coverage']:.2f} | {row['time_ratio']:.2f}x |"
+                f" {row['refused']:.2f} | {row['coverage']:.2f} | {ratio(row['time_ratio'])} |"
             )
     return "\n".join(lines)
 

@@ -62,8 +62,8 @@ def test_encoder_zero_offsets_leave_the_stiffness_unchanged(stiff, method: Metho
 
 
 def test_offsets_reach_the_json_csv_and_table(tmp_path: Path) -> None:
-    sim = runner.invoke(app, ["simulate", str(tmp_path), "--duration", "6",
-                              "--motor-offset", "0.013,-0.009", "--link-cpr", "524288"])  # fmt: skip
+    options = ["--duration", "6", "--motor-offset", "0.013,-0.009", "--link-cpr", "524288"]
+    sim = runner.invoke(app, ["simulate", str(tmp_path), *options])
     assert sim.exit_code == 0, sim.stderr
     out, csv = tmp_path / "r.json", tmp_path / "r.csv"
     result = runner.invoke(app, ["identify", str(tmp_path / "log.mcap"), "--robot",
@@ -139,7 +139,7 @@ def test_no_torque_with_a_urdf_uses_the_link_side(tmp_path: Path) -> None:
     for method in (Method.REGRESSION, Method.PAPER, Method.PAPER_FULL):
         for estimate in report.result.estimates[method]:
             assert estimate.stiffness is None
-            assert estimate.quantities == {Unknown.ROTOR_INERTIA: estimate.get(Unknown.ROTOR_INERTIA)}
+            assert set(estimate.quantities) == {Unknown.ROTOR_INERTIA}  # as given, nothing more
             assert any("no motor torque" in w for w in estimate.warnings)
     # One line says it for every method and joint.
     assert sum("no motor torque" in w for w in report.warnings) == 1
@@ -211,3 +211,34 @@ def test_the_spring_torque_topic_must_not_be_the_motor_topic(plain_files, tmp_pa
     result = runner.invoke(app, ["identify", str(plain_files.log), "--robot", str(robot)])
     assert result.exit_code == 2
     assert "spring_torque is the motor topic" in result.stderr
+
+
+def test_the_recording_shows_the_offset_and_the_trusted_side(tmp_path: Path) -> None:
+    """A no-torque log with encoder offsets: the recording's deflection is the true one,
+    and its summary names the trusted side, why, and the offset."""
+    import numpy as np
+    import rerun as rr
+
+    from hgcli.sim.simulate import simulate
+
+    config = _config(motor_torque=False, motor_offset_rad=(0.02, -0.01))
+    files = write_simulation(tmp_path, config, 5, "planar2")
+    rrd = tmp_path / "fit.rrd"
+    result = runner.invoke(app, ["identify", str(files.log), "--robot", str(files.robot),
+                                 "--rrd", str(rrd), "-q"])  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    texts, deflection = [], []
+    for chunk in rr.chunk.RrdReader(rrd).store().stream().to_chunks():
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == "/summary":
+            texts += batch.column("TextDocument:text").to_pylist()
+        if chunk.entity_path == "/joints/joint1/deflection_rad" and "stamp" in batch.schema.names:
+            column = next(c for c in batch.schema.names if c.endswith(":scalars"))
+            deflection += [v[0] for v in batch.column(column).to_pylist()]
+    summary = texts[0][0]
+    assert "trusted" in summary
+    assert "q_e offset mrad" in summary
+    assert "joint1: the only usable relation is the link side" in summary
+    run = simulate(config, [5])
+    true_mean = float(np.mean(run.link_rad[0][:, 0] - run.motor_rad[0][:, 0]))
+    assert abs(float(np.mean(deflection)) - true_mean) < 1e-4  # the 0.02 rad offset removed

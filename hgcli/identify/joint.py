@@ -292,6 +292,11 @@ def _consistent(value: float, std: float, expected: float, expected_std: float) 
     return abs(value - expected) <= max(3.0 * spread, INERTIA_TOLERANCE * abs(expected))
 
 
+def trusts_motor(trusted_side: str) -> bool:
+    """Whether a ``trusted_side`` includes the motor side (its torque taken as acting)."""
+    return trusted_side == "both" or Relation.MOTOR.value in trusted_side.split("+")
+
+
 def _side(relations: frozenset[Relation]) -> str:
     if relations == {Relation.MOTOR, Relation.LINK}:
         return "both"

@@ -6,7 +6,10 @@ a constant column carries E c. Each relation first fits with that column; the of
 is *applied* (the column kept, and q_e corrected by it before the nonlinear uses of
 q_e: the pointwise inverses, the cubic spring, the review) only when it is both
 
-- significant: ``OFFSET_SIGNIFICANCE`` σ from zero, and
+- significant: ``OFFSET_SIGNIFICANCE`` = 5 σ from zero (not 3: on logs without an
+  offset the motor side's constant was up to 4.0σ from zero even on ideal, noise-free
+  logs, 48 intervals, mean z −0.66: it also holds the relation's own mean mismatch,
+  which σ does not cover), and
 - above the deflection's noise floor (its per-sample noise): an offset the encoders
   cannot resolve from their own quantization is not a zero offset anyone can correct.
 
@@ -26,7 +29,7 @@ from numpy.typing import NDArray
 
 from hgcli.signals import FloatArray
 
-OFFSET_SIGNIFICANCE = 3.0  # |c| / σ above which an offset is applied ...
+OFFSET_SIGNIFICANCE = 5.0  # |c| / σ above which an offset is applied ...
 # ... and above the deflection noise floor (hgcli.identify.regression.deflection_noise)
 
 

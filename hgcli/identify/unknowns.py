@@ -102,7 +102,7 @@ UNKNOWNS: MappingProxyType[Unknown, UnknownInfo] = MappingProxyType(
             "q_e offset", "mrad", "rad", "_rad", "rad",
             "measured deflection (link minus motor angle) minus the true one: the encoders'"
             " zero offset; motor side alone: includes any torque offset / E",
-            display_scale=1e3, fmt=".3f",
+            display_scale=1e3, fmt=".4f",
         ),
         Unknown.TORQUE_DELAY: UnknownInfo(
             "delay", "ms", "s", "_s", "s",

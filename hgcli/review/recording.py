@@ -7,7 +7,7 @@ nanosecond stamps, exactly. Entity paths (docs/review.md):
     /summary                                  results and settings (Markdown)
     /events                                   gaps, dropped samples, data loss
     /joints/<joint>/angle_rad                 link, motor
-    /joints/<joint>/deflection_rad            q_e = q − θ
+    /joints/<joint>/deflection_rad            q_e = q − θ − c (the estimated zero offset removed)
     /joints/<joint>/velocity_rad_per_s        motor, link (observer estimates)
     /joints/<joint>/acceleration_rad_per_s2   motor, link (observer estimates)
     /joints/<joint>/torque_nm                 measured, predicted by the model, residual
@@ -31,7 +31,7 @@ from hgcli import __version__
 from hgcli.atomic import atomic_path
 from hgcli.errors import HgobsError
 from hgcli.identify.settings import IdentifySettings, Method
-from hgcli.identify.unknowns import Unknown
+from hgcli.identify.unknowns import UNKNOWNS, Unknown, cell, header
 from hgcli.review.series import ReviewSeries, build, recording_id
 from hgcli.signals import FloatArray, IntArray
 from hgcli.workflow import Report
@@ -56,21 +56,25 @@ def _summary_markdown(report: Report) -> str:
         f" {obs.passes}, torque hold {obs.torque_hold}. Headline method:"
         f" `{report.result.method.value}`.",
         "",
-        "| joint | E [N·m/rad] | ±1σ | b [N·m·s/rad] | f [N·m] | paper E [N·m/rad] |",
-        "|---|---:|---:|---:|---:|---:|",
     ]
-    paper = {e.name: e for e in report.result.estimates[Method.PAPER]}
+    joints = report.result.joints
+    shown = [u for u in UNKNOWNS if u is not Unknown.STIFFNESS and any(e.get(u) for e in joints)]
+    others = [m for m in Method if m in report.result.estimates and m is not report.result.method]
+    headers = ["joint", "E [N·m/rad]", "±1σ", "trusted", *(f"{header(u)}" for u in shown)]
+    headers += [f"{m.value} E" for m in others]
+    lines += ["| " + " | ".join(headers) + " |", "|---|" + "---:|" * (len(headers) - 1)]
 
     def num(value: float | None, fmt: str) -> str:
         return "—" if value is None else format(value, fmt)
 
-    for e in report.result.joints:
-        lines.append(
-            f"| {e.name} | {num(e.stiffness, '.7g')} | {num(e.stiffness_std, '.2g')}"
-            f" | {num(e.value(Unknown.VISCOUS_FRICTION), '.3g')}"
-            f" | {num(e.value(Unknown.COULOMB_FRICTION), '.3g')}"
-            f" | {num(paper[e.name].stiffness, '.5g')} |"
-        )
+    for i, e in enumerate(joints):
+        cells = [e.name, num(e.stiffness, ".7g"), num(e.stiffness_std, ".2g")]
+        cells += [e.trusted_side or "—", *(cell(e.get(u), u) for u in shown)]
+        cells += [num(report.result.estimates[m][i].stiffness, ".5g") for m in others]
+        lines.append("| " + " | ".join(cells) + " |")
+    reasons = [f"- {e.name}: {e.trust_reason}" for e in joints if e.trust_reason]
+    if reasons:
+        lines += ["", "## Trusted side", "", *reasons]
     if report.warnings:
         lines += ["", "## Warnings", "", *[f"- {w}" for w in report.warnings]]
     return "\n".join(lines) + "\n"
@@ -199,7 +203,7 @@ def write_recording(path: Path, report: Report, settings: IdentifySettings) -> s
             base = f"joints/{joint.name}"
             send(f"{base}/angle_rad", np.column_stack([joint.link_rad, joint.motor_rad]),
                  ["link", "motor"])  # fmt: skip
-            send(f"{base}/deflection_rad", joint.deflection_rad, ["q_e = q − θ"])
+            send(f"{base}/deflection_rad", joint.deflection_rad, ["q_e = q − θ − c"])
             send(f"{base}/velocity_rad_per_s",
                  np.column_stack([joint.motor_velocity, joint.link_velocity]),
                  ["motor (observer)", "link (observer)"])  # fmt: skip
@@ -296,7 +300,7 @@ def _send_robot(
     if missing:
         listed = ", ".join(missing)
         raise RecordingError(urdf, f"joints {listed} of the robot file are not in the URDF")
-    tree.log_urdf_to_recording(rec)
+    tree.log_to_recording(rec)
     n = link_rad.shape[0]
     for i, name in enumerate(names):
         urdf_joint = tree.get_joint_by_name(name)

@@ -2,16 +2,17 @@
 
 Per joint and sample (all gap-free segments, in order):
 
-- link angle q, motor angle θ and deflection q_e = q − θ [rad], as the observer saw them;
+- link angle q, motor angle θ [rad] as logged, and the deflection q_e = q − θ − c [rad]
+  less its estimated zero offset c;
 - the observer's velocity and acceleration estimates of θ and q (third-order chains,
   the passes and ε that identification used) [rad/s, rad/s²];
 - measured motor torque u and the torque the identified motor-side model predicts,
 
-      û = J θ̂̈ + b θ̂̇ + f sgn(θ̂̇) − E q_e [− k3 q_e³]   (math note §1, motor side)
+      û = J θ̂̈ + b θ̂̇ + f sgn(θ̂̇) − E q_e [− k3 q_e³]   (paper (2a), motor side)
 
   with the headline estimates of E, b, f and J, logged as s·û(t + τ_d) + o with the
-  estimated torque delay, offset and (where the sides disagree) scale, and the
-  residual u − that [N·m];
+  estimated torque delay, offset and (where the motor side is not trusted, its
+  coefficients rescaled) scale, and the residual u − that [N·m];
 - the paper method's pointwise Ê(t) = (J θ̂̈ − u) / q̂_e (paper §4; NaN where the
   deflection is too small to be informative) beside its whole-log estimate ± 2σ.
 
@@ -27,6 +28,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from hgcli.identify.joint import trusts_motor
 from hgcli.identify.paper import pointwise_stiffness
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method
@@ -113,7 +115,9 @@ def _predicted_torque(
     delay = value(Unknown.TORQUE_DELAY)
     if delay:  # logged at t, acting at t + τ_d
         acting = np.interp(stamps_s + delay, stamps_s, acting)
-    scale = value(Unknown.TORQUE_SCALE) if estimate.sides_agree is False else 1.0
+    rescaled = estimate.trusted_side is not None and not trusts_motor(estimate.trusted_side)
+    scale = estimate.value(Unknown.TORQUE_SCALE) if rescaled else None
+    scale = 1.0 if scale is None else scale
     return np.asarray(scale * acting + value(Unknown.TORQUE_OFFSET))
 
 
