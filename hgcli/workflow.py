@@ -44,6 +44,16 @@ class Report:
     events: tuple[Event, ...]  # gaps, dropped samples and data loss on the time axis
 
     @property
+    def unidentified(self) -> tuple[tuple[str, str], ...]:
+        """(joint, why) for every joint of the robot file the headline method gave no
+        stiffness; the CLI then exits 1 and ``batch`` calls the log unidentifiable."""
+        return tuple(
+            (e.name, "; ".join(e.warnings) or "no estimate")
+            for e in self.result.joints
+            if not e.identified
+        )
+
+    @property
     def lost_data(self) -> bool:
         """True when part of the log was unreadable (the CLI then exits with 3)."""
         return bool(self.log.data_loss)

@@ -242,3 +242,27 @@ def test_the_recording_shows_the_offset_and_the_trusted_side(tmp_path: Path) -> 
     run = simulate(config, [5])
     true_mean = float(np.mean(run.link_rad[0][:, 0] - run.motor_rad[0][:, 0]))
     assert abs(float(np.mean(deflection)) - true_mean) < 1e-4  # the 0.02 rad offset removed
+
+
+def test_an_undecidable_joint_gets_no_number_and_exit_1(plain_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Masses 30% off and no rotor inertia in the robot file: a torque-scale error and a
+    wrong URDF look alike, so no headline number; the results are still written."""
+    robot = _robot_with(plain_files, tmp_path, masses=(3.0 * 1.3, 2.0 * 0.7))
+    text = "\n".join(line for line in robot.read_text().splitlines()
+                     if not line.startswith("rotor_inertia"))  # fmt: skip
+    robot.write_text(text + "\n")
+    out = tmp_path / "r.json"
+    result = runner.invoke(app, ["identify", str(plain_files.log), "--robot", str(robot),
+                                 "--out", str(out)])  # fmt: skip
+    assert result.exit_code == 1
+    errors = [line for line in result.stderr.splitlines() if line.startswith("hgobs: error:")]
+    assert [line.split(": ")[3] for line in errors] == ["joint1", "joint2"]
+    assert all("add rotor_inertia" in line for line in errors)
+    document = json.loads(out.read_text())
+    for joint in document["joints"]:
+        assert joint["stiffness"] is None
+        assert joint["stiffness_std"] is None
+        assert joint["viscous_friction"] is None
+        assert joint["trusted_side"] == "none"
+        assert joint["methods"]["regression"]["stiffness"] is not None  # each relation's own
+        assert joint["methods"]["link-side"]["stiffness"] is not None

@@ -194,6 +194,10 @@ def identify(
             print_report(
                 report, Console(highlight=False, width=None if sys.stdout.isatty() else 160)
             )
+        for joint, why in report.unidentified:  # results are written; the run did not succeed
+            _error(f"{log}: {joint}: no stiffness: {why}")
+        if report.unidentified:
+            raise typer.Exit(1)
         if report.lost_data:
             raise typer.Exit(EXIT_DATA_LOSS)
 

@@ -39,7 +39,7 @@ class FailureKind(Enum):
     MISSING_JOINT = "missing-joint"
     BAD_SAMPLES = "bad-samples"
     ROBOT_FILE = "robot-file"
-    UNIDENTIFIABLE = "unidentifiable"  # read fine, but no joint got a stiffness
+    UNIDENTIFIABLE = "unidentifiable"  # read fine, but a joint got no stiffness
     DATA_LOSS = "data-loss"  # identified from what was readable; part of the log lost
     USAGE = "usage"
     INTERNAL = "internal"  # a bug: the message holds the traceback's last line
@@ -91,9 +91,9 @@ def run_entry(entry: FleetEntry, key: str, options: IdentifyOptions, rrd: Path |
 
             write_recording(rrd, report, settings)
         failure = None
-        if not any(j.identified for j in report.result.joints):
-            reasons = sorted({w for j in report.result.joints for w in j.warnings})
-            failure = (FailureKind.UNIDENTIFIABLE, "; ".join(reasons) or "no estimate")
+        if report.unidentified:
+            named = "; ".join(f"{joint}: {why}" for joint, why in report.unidentified)
+            failure = (FailureKind.UNIDENTIFIABLE, named)
         elif report.lost_data:
             failure = (FailureKind.DATA_LOSS, "; ".join(report.log.data_loss))
         return Outcome(entry, key, document, failure, time.perf_counter() - start)

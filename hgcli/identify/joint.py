@@ -390,7 +390,7 @@ def _none(
     """No headline number for this joint, and why."""
     inertia = None if motor is None else motor.anchored.get(Unknown.ROTOR_INERTIA)
     refused = JointEstimate.refused(
-        template.name, Method.JOINT, template.excitation, f"no headline stiffness: {reason}",
+        template.name, Method.JOINT, template.excitation, reason,
         inertia.value if inertia is not None and inertia.std is None else None,
     )  # fmt: skip
     return replace(

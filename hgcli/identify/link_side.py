@@ -32,7 +32,13 @@ from scipy.interpolate import CubicSpline
 from hgcli.identify.covariance import fit
 from hgcli.identify.offset import DeflectionOffsets, detected
 from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE
-from hgcli.identify.result import CORRELATION_LAG_EPSILONS, Evidence, Excitation, JointEstimate
+from hgcli.identify.result import (
+    CORRELATION_LAG_EPSILONS,
+    Evidence,
+    Excitation,
+    JointEstimate,
+    stiffness_refusal,
+)
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.model.dynamics import LinkDynamics
@@ -200,11 +206,7 @@ def regress(
         correction = (e_fine - e_rough) / 3.0
         e_hat = e_fine + correction
         std = float(np.hypot(fitted.std[0], correction))
-        reason = None
-        if excitation.snr < limits.min_deflection_snr:
-            reason = f"too little excitation: deflection only {excitation.snr:.1f}x its noise"
-        elif not e_hat > limits.min_significance * std:
-            reason = f"stiffness {e_hat:.4g} ± {std:.2g} N·m/rad is not significantly positive"
+        reason = stiffness_refusal(excitation, e_hat, std, limits)
         if reason is not None:
             estimates.append(
                 JointEstimate.refused(name, Method.LINK, excitation, reason, rotor_inertia[i])

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from hgcli.identify.settings import Method
+from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 
 
@@ -176,6 +176,17 @@ class JointEstimate:
             excitation=excitation,
             warnings=(reason,),
         )
+
+
+def stiffness_refusal(
+    excitation: Excitation, stiffness: float, std: float, limits: ExcitationLimits
+) -> str | None:
+    """Why a relation's E [N·m/rad] ± ``std`` gets no number, or None."""
+    if excitation.snr < limits.min_deflection_snr:
+        return f"too little excitation: deflection only {excitation.snr:.1f}x its noise"
+    if not stiffness > limits.min_significance * std:
+        return f"stiffness {stiffness:.4g} ± {std:.2g} N·m/rad is not significantly positive"
+    return None
 
 
 def given(rotor_inertia: float | None) -> dict[Unknown, Quantity]:

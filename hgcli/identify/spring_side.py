@@ -27,7 +27,13 @@ import numpy as np
 
 from hgcli.identify.covariance import fit
 from hgcli.identify.offset import DeflectionOffsets, detected
-from hgcli.identify.result import CORRELATION_LAG_EPSILONS, Evidence, Excitation, JointEstimate
+from hgcli.identify.result import (
+    CORRELATION_LAG_EPSILONS,
+    Evidence,
+    Excitation,
+    JointEstimate,
+    stiffness_refusal,
+)
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
@@ -90,11 +96,7 @@ def regress(
         index = {column: k for k, column in enumerate(columns)}
         excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
         e_hat, std = float(fitted.coef[STIFFNESS]), float(fitted.std[STIFFNESS])
-        reason = None
-        if excitation.snr < limits.min_deflection_snr:
-            reason = f"too little excitation: deflection only {excitation.snr:.1f}x its noise"
-        elif not e_hat > limits.min_significance * std:
-            reason = f"stiffness {e_hat:.4g} ± {std:.2g} N·m/rad is not significantly positive"
+        reason = stiffness_refusal(excitation, e_hat, std, limits)
         if reason is not None:
             estimates.append(
                 JointEstimate.refused(name, Method.SPRING, excitation, reason, rotor_inertia[i])
