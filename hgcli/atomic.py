@@ -9,14 +9,20 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import BinaryIO
 
+from hgcli.errors import OutputError
+
 
 @contextlib.contextmanager
 def atomic_path(path: Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` for a writer that wants a file name; on
-    success the file there replaces ``path`` atomically, else it vanishes."""
+    success the file there replaces ``path`` atomically, else it vanishes. A failing
+    write (a full disk, a folder that cannot be written) is an :class:`OutputError`."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise OutputError(path, f"cannot be written: {err.strerror or err}") from None
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
@@ -24,9 +30,11 @@ def atomic_path(path: Path) -> Iterator[Path]:
     try:
         yield Path(name)
         os.replace(name, path)
-    except BaseException:
+    except BaseException as err:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(name)
+        if isinstance(err, OSError):
+            raise OutputError(path, f"cannot be written: {err.strerror or err}") from None
         raise
 
 

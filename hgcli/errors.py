@@ -61,5 +61,9 @@ class IdentificationError(HgobsError):
     """The data cannot support an estimate at all (e.g. far too short a log)."""
 
 
+class OutputError(HgobsError):
+    """An output could not be written (the disk is full, the folder went away, ...)."""
+
+
 class ClusterError(HgobsError):
     """The Dask cluster a batch was pointed at cannot be used."""

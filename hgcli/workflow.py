@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from hgcli.logs.align import Event, align
 from hgcli.logs.contract import TimeSource, TopicContract
 from hgcli.logs.reader import ProgressFn, read_joint_states
 from hgcli.observer.chain import Hold, Passes
+from hgcli.outputs import check_outputs
 from hgcli.robot import Robot, load_robot
 from hgcli.signals import JointSignals
 
@@ -200,8 +202,12 @@ def identify_file(
     robot_path: Path,
     options: IdentifyOptions,
     progress: ProgressFn | None = None,
+    outputs: Mapping[str, Path | None] | None = None,
 ) -> tuple[Report, IdentifySettings]:
-    """``hgobs identify`` up to the results: the one path of the CLI and the batch runner."""
+    """``hgobs identify`` up to the results: the one path of the CLI and the batch runner.
+
+    ``outputs`` (option -> path) are checked against the inputs before any work
+    (:func:`hgcli.outputs.check_outputs`)."""
     if not Path(log_path).exists():
         raise UsageError(log_path, "no such log file or directory")
     if Path(robot_path).is_dir():
@@ -209,5 +215,6 @@ def identify_file(
     if not Path(robot_path).is_file():
         raise UsageError(robot_path, "no such robot file")
     robot = load_robot(robot_path)
+    check_outputs(outputs or {}, [log_path, robot_path, robot.urdf])
     settings = options.settings(robot)
     return identify_log(log_path, robot, settings, options.contract(robot), progress), settings

@@ -103,7 +103,9 @@ def test_batch_results_equal_single_identify_runs(batch_run, fleet: Path, tmp_pa
         robot = str(fleet / "robot.toml")
         result = runner.invoke(app, ["identify", str(fleet / name), "--robot", robot,
                                      "--out", str(single), "-q"])  # fmt: skip
-        assert result.exit_code == 0, result.stderr
+        # identify exits 1 exactly where batch calls the log unidentifiable
+        kind = (results[name]["batch"].get("failure") or {}).get("kind")
+        assert result.exit_code == (1 if kind == "unidentifiable" else 0), result.stderr
         alone = json.loads(single.read_text())
         batched = results[name]
         assert batched["joints"] == alone["joints"], name

@@ -174,32 +174,33 @@ def identify(
             motor_topic=motor_topic,
             time_source=TimeSource(time_source.value) if time_source else None,
         )
+        if spawn and rrd is None:
+            raise UsageError(None, "--spawn needs --rrd PATH (the recording to open)")
+        outputs = {"--out": out, "--csv": csv, "--rrd": rrd}
         with reading_progress(enabled=not quiet) as progress:
-            report, settings = identify_file(log, robot, options, progress)
+            report, settings = identify_file(log, robot, options, progress, outputs)
         for warning in report.warnings:
             _warn(warning)
+        if not quiet:  # first, so that a failing write at the end loses no result
+            print_report(
+                report, Console(highlight=False, width=None if sys.stdout.isatty() else 160)
+            )
         if out is not None:
             write_json(report, out)
         if csv is not None:
             write_csv(report, csv)
-        if spawn and rrd is None:
-            raise UsageError(None, "--spawn needs --rrd PATH (the recording to open)")
         if rrd is not None:
             from hgcli.review.recording import write_recording
 
             write_recording(rrd, report, settings)
             if spawn:
                 _open_viewer(rrd)
-        if not quiet:
-            print_report(
-                report, Console(highlight=False, width=None if sys.stdout.isatty() else 160)
-            )
         for joint, why in report.unidentified:  # results are written; the run did not succeed
             _error(f"{log}: {joint}: no stiffness: {why}")
+        if report.lost_data:  # the likelier cause, and its repair was named: exit 3 first
+            raise typer.Exit(EXIT_DATA_LOSS)
         if report.unidentified:
             raise typer.Exit(1)
-        if report.lost_data:
-            raise typer.Exit(EXIT_DATA_LOSS)
 
 
 def _open_viewer(recording: Path) -> None:
@@ -331,12 +332,15 @@ def simulate(
             "--spring-torque", help="Also log joint torque sensors on /joint_torques [N·m]."
         ),
     ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Replace a simulation already in the folder.")
+    ] = False,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from dataclasses import replace
 
     from hgcli.logs.writers import LogFormat
-    from hgcli.sim.output import write_simulation
+    from hgcli.sim.output import prepare_folder, write_simulation
     from hgcli.sim.presets import build_config, parse_values
     from hgcli.sim.timing import LogTiming, TopicTiming
 
@@ -365,6 +369,7 @@ def simulate(
                           torque_offset_nm=torque_offset, motor_offset_rad=offsets,
                           motor_torque=not no_torque, spring_torque=spring_torque)  # fmt: skip
         config = replace(config, torque_delay_s=torque_delay, sensors=sensors)
+        prepare_folder(out_dir, force)
         files = write_simulation(
             out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
             LogFormat(log_format.value), timing, clock_offset,

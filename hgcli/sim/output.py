@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import shutil
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -10,6 +12,7 @@ import numpy as np
 
 from hgcli import __version__
 from hgcli.atomic import write_text
+from hgcli.errors import UsageError
 from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, TopicContract
 from hgcli.logs.writers import LogFormat, write_log
 from hgcli.observer.chain import Hold
@@ -111,6 +114,35 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
         "integrator": {"method": "rk4", "substeps_per_sample": run.substeps},
         "hgobs_version": __version__,
     }
+
+
+SIMULATION_FILES = ("truth.json", "robot.toml", "log.mcap", "log.bag", "log")
+
+
+def prepare_folder(out_dir: Path, force: bool = False) -> None:
+    """Refuse a folder that is a file, or that holds a simulation (unless ``force``: then
+    the earlier simulation's files go first, so none is left stale beside the new one)."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(out_dir, "is a file, not a folder to write a simulation into")
+    found = [name for name in SIMULATION_FILES if (out_dir / name).exists()]
+    if not found:
+        return
+    if not force:
+        raise UsageError(
+            out_dir,
+            f"already holds a simulation ({', '.join(found)}); use --force to replace it",
+        )
+    previous = out_dir / "truth.json"
+    stale = [out_dir / name for name in found]
+    if previous.is_file():
+        with contextlib.suppress(ValueError, KeyError, TypeError):
+            stale.append(out_dir / f"{json.loads(previous.read_text())['robot']}.urdf")
+    for path in stale:
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
 
 
 def write_simulation(
