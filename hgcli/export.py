@@ -21,6 +21,8 @@ UNITS = {
     **{UNKNOWNS[u].key(u): f"{UNKNOWNS[u].unit_ascii} ({UNKNOWNS[u].meaning})" for u in Unknown},
     "stiffness_ci95": "N*m/rad (95% interval)",
     "side_disagreement_sigma": "1 (|torque_scale - 1| / its sigma)",
+    "stiffness_offset_spread": "N*m/rad (the part of stiffness_std, in quadrature, that a"
+    " deflection offset too small to apply could move E by)",
     "residual_rms_nm": "N*m",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",

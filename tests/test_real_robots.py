@@ -266,3 +266,23 @@ def test_an_undecidable_joint_gets_no_number_and_exit_1(plain_files, tmp_path: P
         assert joint["trusted_side"] == "none"
         assert joint["methods"]["regression"]["stiffness"] is not None  # each relation's own
         assert joint["methods"]["link-side"]["stiffness"] is not None
+
+
+def test_an_offset_too_small_to_apply_is_covered_by_sigma(stiff, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Offsets of 3 µrad (half a motor encoder count) are below what the data separate from
+    the model's own mean mismatch, so they are not applied; on these stiff joints they
+    still move E by up to 0.1%, and σ is widened to cover that."""
+    plain, _ = stiff
+    files = write_simulation(tmp_path, _config(STIFF, motor_offset_rad=(3e-6, -3e-6)), 7,
+                             "planar2")  # fmt: skip
+    tiny = _identify(files)
+    for method in (Method.JOINT, Method.REGRESSION, Method.LINK):
+        for clean, shifted in zip(plain.result.estimates[method],
+                                  tiny.result.estimates[method], strict=True):  # fmt: skip
+            assert clean.stiffness is not None
+            assert shifted.stiffness is not None
+            assert shifted.stiffness_std is not None
+            assert abs(shifted.stiffness - clean.stiffness) < 2e-3 * clean.stiffness
+            assert abs(shifted.stiffness - clean.stiffness) < 3 * shifted.stiffness_std
+    widened = [e.stiffness_offset_spread for e in tiny.result.estimates[Method.LINK]]
+    assert all(spread > 0 for spread in widened)

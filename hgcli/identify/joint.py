@@ -347,6 +347,7 @@ def _solution(
         stiffness_ci95=(_stiffness(pooled)[0] - half, _stiffness(pooled)[0] + half),
         stiffness_std_textbook=pooled.stiffness_std_textbook,
         stiffness_dof=pooled.stiffness_dof,
+        stiffness_offset_spread=pooled.stiffness_offset_spread,
         side_disagreement_sigma=agree_sigma,
         sides_agree=None if len(available) < 2 else set(available) == set(trusted),
         trusted_side=_side(trusted),
@@ -410,9 +411,14 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
         low, high = only.stiffness_ci95 or (math.nan, math.nan)
         return only, (high - low) / 2.0
     values, stds = np.array([_stiffness(e) for e in estimates]).T
-    weights = stds**-2.0
+    # Weights from each σ's statistical part; the part an unapplied deflection offset
+    # adds (a possible shift, not noise) is carried through the weighted mean linearly.
+    spreads = np.array([e.stiffness_offset_spread for e in estimates])
+    statistical = np.sqrt(np.maximum(stds**2 - spreads**2, (1e-6 * stds) ** 2))
+    weights = statistical**-2.0
     stiffness = float(weights @ values / weights.sum())
-    std = float(weights.sum() ** -0.5)
+    shift = float(weights @ spreads / weights.sum())
+    std = float(np.hypot(weights.sum() ** -0.5, shift))
     if widen:
         std = float(np.hypot(std, (values.max() - values.min()) / 2.0))
     ratios = [_ci_ratio(e) for e in estimates]
@@ -422,6 +428,7 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
         stiffness_ci95=(stiffness - half, stiffness + half),
         stiffness_std_textbook=None,
         stiffness_dof=min(e.stiffness_dof or 1 for e in estimates),
+        stiffness_offset_spread=shift,
     )
     return pooled, half
 

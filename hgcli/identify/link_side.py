@@ -205,7 +205,12 @@ def regress(
         e_fine, e_rough = float(fitted.coef[0]), float(fitted_2.coef[0])
         correction = (e_fine - e_rough) / 3.0
         e_hat = e_fine + correction
-        std = float(np.hypot(fitted.std[0], correction))
+        # c from the fit that carries the constant: the final one where it is applied,
+        # else the same design with it, whose E the headline σ must cover too.
+        holder = fitted if constant[i] else fit(fine.columns(i, clock[i], cubic, True)[0],
+                                                torque[:, i], step)  # fmt: skip
+        spread = 0.0 if constant[i] else float(holder.coef[0]) - e_fine
+        std = float(np.hypot(np.hypot(fitted.std[0], correction), spread))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
         if reason is not None:
             estimates.append(
@@ -222,8 +227,7 @@ def regress(
         c, c_std = float(carrier.coef[-1]), float(carrier.std[-1])
         offset = shift[i] + c / e_hat
         offset_std = float(np.hypot(c_std / e_hat, c * std / e_hat**2))
-        # c from the fit that carried the constant (the final one where it is applied).
-        holder, k = (fitted, names.index("constant")) if constant[i] else (trial[i][0], 1)
+        k = 1  # the constant's column (after E's)
         changes = {
             Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
             Unknown.DEFLECTION_OFFSET: Quantity(
@@ -241,5 +245,9 @@ def regress(
             fitted.residual_rms / max(e_fine * excitation.deflection_std_rad, 1e-300),
             fitted.residual_correlation(lag),
         )
-        estimates.append(replace(estimate.updated(changes), evidence=evidence))
+        estimates.append(
+            replace(
+                estimate.updated(changes), evidence=evidence, stiffness_offset_spread=abs(spread)
+            )
+        )
     return tuple(estimates)

@@ -16,8 +16,11 @@ q_e: the pointwise inverses, the cubic spring, the review) only when it is both
 Otherwise the relation is refitted without the column, as for the clock offset: a free
 constant costs E the information in the mean deflection (a gravity-loaded joint's mean
 deflection pins E), and on logs without an offset its estimate is the model's own mean
-mismatch (seen at 5.8σ, 0.6 of the noise floor, on the shipped fixture). The offset is
-reported with its σ either way.
+mismatch (seen at 5.8σ, 0.6 of the noise floor, on the shipped fixture). An offset that
+small is below what the data resolve from that mismatch, yet on a stiff joint it still
+moves E (3 µrad moved a 1500 N·m/rad joint's E by 0.1%): so where it is not applied,
+E's σ is widened in quadrature by the difference between the fits with and without the
+constant. The offset is reported with its σ either way.
 """
 
 from __future__ import annotations

@@ -207,9 +207,11 @@ def regress(
     torque offset o, which the motor side alone cannot tell apart. It is a column for
     every joint with ``options.constant``, else where ``offsets`` (the first estimate,
     :func:`preliminary_offsets`) detected one (:mod:`hgcli.identify.offset`); c = κ / E
-    is reported on top of the offset the terms were already corrected by, else the first
-    estimate with its σ. ``correlation_lag`` [rows] is where the residual's whiteness is
-    read (:class:`~hgcli.identify.result.Evidence`).
+    is reported on top of the offset the terms were already corrected by. Where it was
+    not applied, c is the same fit's with the constant, and E's σ is widened by how
+    far that fit's E is from the headline's (:mod:`hgcli.identify.offset`).
+    ``correlation_lag`` [rows] is where the residual's whiteness is read
+    (:class:`~hgcli.identify.result.Evidence`).
 
     The torque delay τ_d enters linearly to first order, u(t − τ_d) ≈ u − τ_d u̇, so its
     regressor is −sG u; the fit is then repeated with G u shifted by the estimate, which
@@ -238,12 +240,14 @@ def regress(
         joint = _fit_joint(terms, i, known_j, step_s, options, clock=True)
         clock_fit = joint
         shift = _clock_offset(joint)
+        used, column = terms, i  # the terms (and their column) of the final fit
         if joint is not None and shift is not None:
             # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
             shifted = terms.joint(i).clock_shifted(shift, step_s)
             refit = _fit_joint(shifted, 0, known_j, step_s, options, True, joint.delay_s, 1)
             if refit is not None:
                 joint = clock_fit = replace(refit, clock_shift_s=shift)
+                used, column = shifted, 0
         elif joint is not None and not _clock_significant(joint):
             # No clock offset to speak of: fit without its column, which otherwise costs
             # the viscous friction its precision (b and δ share the θ̇ direction).
@@ -260,11 +264,23 @@ def regress(
             )
             continue
         prior = None if offsets is None else _prior(offsets, i)
+        spread = 0.0
+        if prior is not None and not options.constant:
+            # The offset was not applied: the same fit with its constant, whose E the
+            # headline σ must cover too (a stiff joint's E hangs on its mean deflection).
+            with_offset = _fit_joint(used, column, known_j, step_s,
+                                     replace(options, constant=True), "clock" in joint.columns,
+                                     joint.delay_s, 1)  # fmt: skip
+            if with_offset is not None and (e_with := with_offset.coef("stiffness")):
+                spread = abs(e_with - float(e_hat or 0.0))
+                kappa, kappa_std = with_offset.coef("constant"), with_offset.std("constant")
+                if kappa is not None and kappa_std is not None:
+                    prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
         evidence = Evidence(
             joint.fit.residual_rms / max(abs(e_hat or 0.0) * excitation.deflection_std_rad, 1e-300),
             joint.fit.residual_correlation(correlation_lag),
         )
-        estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence)
+        estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
         if options.check_linearity and not options.cubic and estimate.identified:
             estimate = _check_linearity(estimate, terms, i, known_j, step_s, options)
         estimates.append(estimate)
@@ -438,12 +454,14 @@ def _estimate(
     known_j: float | None,
     prior: tuple[float, Quantity] | None,
     evidence: Evidence,
+    spread: float = 0.0,
 ) -> JointEstimate:
-    """The estimate from the final fit; the clock offset from the fit that carried it."""
+    """The estimate from the final fit; the clock offset from the fit that carried it;
+    E's σ widened by ``spread`` [N·m/rad] in quadrature (an offset not applied)."""
     fitted = joint.fit
     k = joint.columns["stiffness"]
-    half = float(fitted.half_width(0.95)[k])
-    e_hat, e_std = float(fitted.coef[k]), float(fitted.std[k])
+    e_hat, e_std = float(fitted.coef[k]), float(np.hypot(fitted.std[k], spread))
+    half = float(fitted.half_width(0.95)[k]) * e_std / max(float(fitted.std[k]), 1e-300)
     c, c_std = clock_fit.coef("clock") or 0.0, clock_fit.std("clock") or 0.0
     e_clock, e_clock_std = clock_fit.coef("stiffness") or 0.0, clock_fit.std("stiffness") or 0.0
     offset = clock_fit.clock_shift_s + c / e_clock if e_clock else float("nan")
@@ -480,6 +498,7 @@ def _estimate(
         stiffness_ci95=(e_hat - half, e_hat + half),
         stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[k, k])),
         stiffness_dof=fitted.dof,
+        stiffness_offset_spread=spread,
         evidence=evidence,
     )
 

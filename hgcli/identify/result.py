@@ -95,6 +95,8 @@ class JointEstimate:
     stiffness_ci95: tuple[float, float] | None = None  # 95% interval [N·m/rad]
     stiffness_std_textbook: float | None = None  # σ²(XᵀX)⁻¹ (regression); not calibrated
     stiffness_dof: int | None = None  # degrees of freedom of stiffness_std (Student's t)
+    stiffness_offset_spread: float = 0.0  # part of stiffness_std (in quadrature) [N·m/rad]:
+    # how far the fit with a deflection-offset constant that was not applied puts E
     side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
     sides_agree: bool | None = None  # joint: the relations agree within their uncertainty
     evidence: Evidence | None = None  # of this method's own fit (regression, link, spring)

@@ -95,7 +95,9 @@ def regress(
             fitted = fit(np.column_stack(list(columns.values())), torque[:, i], chain.step_s)
         index = {column: k for k, column in enumerate(columns)}
         excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
-        e_hat, std = float(fitted.coef[STIFFNESS]), float(fitted.std[STIFFNESS])
+        e_hat = float(fitted.coef[STIFFNESS])
+        spread = float(trial.coef[STIFFNESS]) - e_hat  # 0 where the offset is applied
+        std = float(np.hypot(fitted.std[STIFFNESS], spread))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
         if reason is not None:
             estimates.append(
@@ -103,7 +105,8 @@ def regress(
             )
             continue
         estimate = JointEstimate.stiffness_only(
-            name, Method.SPRING, e_hat, std, float(fitted.half_width(0.95)[STIFFNESS]),
+            name, Method.SPRING, e_hat, std,
+            float(fitted.half_width(0.95)[STIFFNESS] / fitted.std[STIFFNESS]) * std,
             rotor_inertia[i], fitted.residual_rms, fitted.r_squared(torque[:, i]), excitation,
             float(np.sqrt(fitted.cov_textbook[STIFFNESS, STIFFNESS])), fitted.dof,
         )  # fmt: skip
@@ -123,5 +126,9 @@ def regress(
             fitted.residual_rms / max(e_hat * excitation.deflection_std_rad, 1e-300),
             fitted.residual_correlation(lag),
         )
-        estimates.append(replace(estimate.updated(changes), evidence=evidence))
+        estimates.append(
+            replace(
+                estimate.updated(changes), evidence=evidence, stiffness_offset_spread=abs(spread)
+            )
+        )
     return tuple(estimates)
