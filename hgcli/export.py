@@ -15,6 +15,7 @@ from hgcli.atomic import write_text
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import UNKNOWNS, Unknown
+from hgcli.text import csv_cell
 from hgcli.workflow import Report
 
 UNITS = {
@@ -136,9 +137,7 @@ def csv_text(report: Report) -> str:
             *(v for m in OTHER_METHODS for v in other(m, i)),
             "; ".join(e.warnings),
         ]  # fmt: skip
-        writer.writerow(
-            ["" if v is None else _clean(v) if isinstance(v, float) else v for v in row]
-        )
+        writer.writerow([csv_cell(v) for v in row])
     return out.getvalue()
 
 

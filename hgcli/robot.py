@@ -20,6 +20,7 @@ Joint order is the file's order. Unknown keys are errors (they are usually typos
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,11 +37,36 @@ else:  # pragma: no cover
 
 
 @dataclass(frozen=True)
+class MotorUnits:
+    """How one joint's motor signals are logged, when not on the link side already.
+
+    Link-side motor angle = ``sign`` · angle / ``gear_ratio``; link-side motor torque =
+    ``sign`` · ``gear_ratio`` · effort, times ``torque_constant`` [N·m/A] when the effort
+    is a current [A] (else it is the rotor's torque [N·m]).
+    """
+
+    gear_ratio: float = 1.0
+    sign: int = 1
+    torque_constant: float | None = None
+
+    @property
+    def on_link_side(self) -> bool:
+        return self == MotorUnits()
+
+
+@dataclass(frozen=True)
 class JointSpec:
-    """One joint: its name in the log and, if known, its rotor inertia J [kg·m²]."""
+    """One joint: its name in the log, if known its rotor inertia J [kg·m²], and where
+    its motor signals are (the motor topic's entry ``motor_name``, in ``units``)."""
 
     name: str
     rotor_inertia: float | None = None
+    motor_name: str | None = None  # default: the joint's own name
+    units: MotorUnits = field(default_factory=MotorUnits)
+
+    @property
+    def motor_entry(self) -> str:
+        return self.motor_name or self.name
 
 
 @dataclass(frozen=True)
@@ -66,7 +92,7 @@ class Robot:
 
 
 _TOP_KEYS = {"name", "urdf", "gravity", "joints", "topics", "observer"}
-_JOINT_KEYS = {"rotor_inertia"}
+_JOINT_KEYS = {"rotor_inertia", "motor_name", "gear_ratio", "motor_sign", "torque_constant"}
 _TOPIC_KEYS = {"link", "motor", "spring_torque", "time_source"}
 _OBSERVER_KEYS = {"epsilon_s", "torque_hold"}
 
@@ -86,12 +112,30 @@ def _check_keys(table: dict[str, Any], allowed: set[str], where: str, path: Path
         )
 
 
+def _finite(value: Any, where: str, path: Path, what: str = "a number") -> float:
+    """A finite number (an int of hundreds of digits, NaN and ±inf are refused)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RobotFileError(path, f"{where} must be {what}, not {_shown(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise RobotFileError(path, f"{where} is too large: {_shown(value)}") from None
+    if not math.isfinite(number):
+        raise RobotFileError(path, f"{where} must be finite, not {_shown(value)}")
+    return number
+
+
 def _positive(value: Any, where: str, path: Path) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise RobotFileError(path, f"{where} must be a positive number, not {value!r}")
-    if value == float("inf"):
-        raise RobotFileError(path, f"{where} must be finite")
-    return float(value)
+    number = _finite(value, where, path, "a positive number")
+    if not number > 0:
+        raise RobotFileError(path, f"{where} must be a positive number, not {_shown(value)}")
+    return number
+
+
+def _shown(value: Any, limit: int = 40) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a 400-digit number is not shown whole)."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 3]}..."
 
 
 def _string(value: Any, where: str, path: Path) -> str:
@@ -135,10 +179,24 @@ def load_robot(path: Path) -> Robot:
         spec = _table(spec, where, path)
         _check_keys(spec, _JOINT_KEYS, where, path)
         inertia = spec.get("rotor_inertia")
+        sign = spec.get("motor_sign", 1)
+        if sign not in (1, -1) or isinstance(sign, bool):
+            raise RobotFileError(path, f"{where} motor_sign must be 1 or -1, not {_shown(sign)}")
+        constant = spec.get("torque_constant")
         joints.append(
             JointSpec(
                 joint_name,
                 None if inertia is None else _positive(inertia, f"{where} rotor_inertia", path),
+                None
+                if "motor_name" not in spec
+                else _string(spec["motor_name"], f"{where} motor_name", path),
+                MotorUnits(
+                    _positive(spec.get("gear_ratio", 1.0), f"{where} gear_ratio", path),
+                    int(sign),
+                    None
+                    if constant is None
+                    else _positive(constant, f"{where} torque_constant", path),
+                ),
             )
         )
     urdf = None
@@ -147,12 +205,9 @@ def load_robot(path: Path) -> Robot:
         if not urdf.is_file():
             raise RobotFileError(path, f"urdf {raw['urdf']!r} does not exist (looked for {urdf})")
     gravity = raw.get("gravity", [0.0, 0.0, -9.81])
-    if (
-        not isinstance(gravity, list)
-        or len(gravity) != 3
-        or not all(isinstance(g, int | float) and not isinstance(g, bool) for g in gravity)
-    ):
-        raise RobotFileError(path, f"gravity must be 3 numbers [m/s²], not {gravity!r}")
+    if not isinstance(gravity, list) or len(gravity) != 3:
+        raise RobotFileError(path, f"gravity must be 3 numbers [m/s²], not {_shown(gravity)}")
+    gravity = [_finite(g, "gravity [m/s²]", path) for g in gravity]
     topics_raw = _table(raw.get("topics", {}), "[topics]", path)
     _check_keys(topics_raw, _TOPIC_KEYS, "[topics]", path)
     defaults = TopicContract()
@@ -205,4 +260,12 @@ def robot_toml(
         lines += ["", f"[joints.{joint.name}]"]
         if joint.rotor_inertia is not None:
             lines.append(f"rotor_inertia = {joint.rotor_inertia!r}  # kg*m^2, link side")
+        if joint.motor_name is not None:
+            lines.append(f'motor_name = "{joint.motor_name}"  # its entry on the motor topic')
+        units = joint.units
+        if not units.on_link_side:
+            lines.append(f"gear_ratio = {units.gear_ratio!r}  # motor angle is the rotor's")
+            lines.append(f"motor_sign = {units.sign}")
+        if units.torque_constant is not None:
+            lines.append(f"torque_constant = {units.torque_constant!r}  # N*m/A: effort is A")
     return "\n".join(lines) + "\n"

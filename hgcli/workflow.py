@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -13,6 +14,7 @@ from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, 
 from hgcli.logs.align import Event, align
 from hgcli.logs.contract import TimeSource, TopicContract
 from hgcli.logs.reader import ProgressFn, read_joint_states
+from hgcli.logs.units import to_link_side
 from hgcli.observer.chain import Hold, Passes
 from hgcli.outputs import check_outputs
 from hgcli.robot import Robot, load_robot
@@ -85,7 +87,9 @@ def identify_log(
             " motor torque; name the joint torque sensors' own topic (or the link topic)",
         )
     read = read_joint_states(log_path, wanted, contract.time_source, progress)
-    topics, scan = read.topics, read.scan
+    scan = read.scan
+    motor = to_link_side(read.topics[contract.motor], robot.joints, log_path)  # rotor units
+    topics = {**read.topics, contract.motor: motor}
     origin = int(min(t.stamps_ns.min() for t in topics.values()))
     losses = tuple(loss.describe(origin) for loss in scan.losses)
     zoh = settings.observer.torque_hold is Hold.ZOH
@@ -175,8 +179,8 @@ class IdentifyOptions:
 
     def settings(self, robot: Robot) -> IdentifySettings:
         """The identification settings for ``robot``: these options over its file."""
-        if self.epsilon_s is not None and not self.epsilon_s > 0:
-            raise UsageError(None, f"--epsilon must be positive, not {self.epsilon_s}")
+        if self.epsilon_s is not None and not 0 < self.epsilon_s < math.inf:
+            raise UsageError(None, f"--epsilon must be a positive number [s], not {self.epsilon_s}")
         return IdentifySettings(
             method=self.method,
             spring=self.spring,

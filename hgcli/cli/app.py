@@ -17,6 +17,7 @@ import typer
 
 from hgcli import __version__
 from hgcli.errors import HgobsError, UsageError
+from hgcli.text import printable
 
 EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
 
@@ -53,6 +54,11 @@ class HoldChoice(str, Enum):
     foh = "foh"
 
 
+class LayoutChoice(str, Enum):
+    joint_states = "joint-states"
+    rotor_units = "rotor-units"
+
+
 class FormatChoice(str, Enum):
     mcap = "mcap"
     mcap_json = "mcap-json"
@@ -70,11 +76,11 @@ class TimeChoice(str, Enum):
 
 
 def _error(message: str) -> None:
-    sys.stderr.write(f"hgobs: error: {message}\n")
+    sys.stderr.write(f"hgobs: error: {printable(message)}\n")
 
 
 def _warn(message: str) -> None:
-    sys.stderr.write(f"hgobs: warning: {message}\n")
+    sys.stderr.write(f"hgobs: warning: {printable(message)}\n")
 
 
 @contextlib.contextmanager
@@ -335,12 +341,19 @@ def simulate(
     force: Annotated[
         bool, typer.Option("--force", help="Replace a simulation already in the folder.")
     ] = False,
+    layout: Annotated[
+        LayoutChoice,
+        typer.Option(
+            help="How the stack logs: the JointState contract, or the motors' own"
+            " JointState in rotor units (gear, sign, current)."
+        ),
+    ] = LayoutChoice.joint_states,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from dataclasses import replace
 
     from hgcli.logs.writers import LogFormat
-    from hgcli.sim.output import prepare_folder, write_simulation
+    from hgcli.sim.output import Layout, prepare_folder, write_simulation
     from hgcli.sim.presets import build_config, parse_values
     from hgcli.sim.timing import LogTiming, TopicTiming
 
@@ -372,7 +385,7 @@ def simulate(
         prepare_folder(out_dir, force)
         files = write_simulation(
             out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
-            LogFormat(log_format.value), timing, clock_offset,
+            LogFormat(log_format.value), timing, clock_offset, Layout(layout.value),
         )  # fmt: skip
         typer.echo(f"wrote {files.log}, {files.robot}, {files.urdf}, {files.truth}")
 

@@ -12,6 +12,7 @@ from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import UNKNOWNS, Group, Unknown, cell, header
 from hgcli.logs.align import TopicTiming
 from hgcli.logs.inventory import Inventory
+from hgcli.text import shown
 from hgcli.workflow import Report
 
 
@@ -55,7 +56,7 @@ def print_report(report: Report, console: Console) -> None:
     pieces = f", {log.segments} segments" if log.segments > 1 else ""
     grid = ", resampled" if obs.resampled else ""
     console.print(
-        f"[bold]{report.robot.name}[/bold]  {log.path} ({log.container})  "
+        f"[bold]{shown(report.robot.name)}[/bold]  {shown(str(log.path))} ({log.container})  "
         f"{log.duration_s:.3f} s, {log.used_samples} samples at {1.0 / obs.sample_step_s:.6g} Hz"
         f"{grid}{pieces}"
     )
@@ -84,12 +85,12 @@ def print_report(report: Report, console: Console) -> None:
         )
     for title, cells in tables:
         table = Table(title=title)
-        shown = [(title, text) for title, text, show in cells if show]
+        cells_shown = [(title, text) for title, text, show in cells if show]
         table.add_column("joint")
-        for title, _ in shown:
+        for title, _ in cells_shown:
             table.add_column(title, justify="right")
         for e in joints:
-            table.add_row(e.name, *(text(e) for _, text in shown))
+            table.add_row(shown(e.name), *(text(e) for _, text in cells_shown))
         console.print(table)
     console.print("σ: autocorrelation-consistent 1σ; 95% intervals in the JSON/CSV output")
 
@@ -97,7 +98,7 @@ def print_report(report: Report, console: Console) -> None:
 def _rate(timing: TopicTiming | None) -> tuple[str, str]:
     if timing is None or timing.period_s != timing.period_s:  # NaN: under 2 samples
         return "—", "—"
-    return f"{1.0 / timing.period_s:.6g}", f"{100 * timing.jitter:.2g}%"
+    return f"{1.0 / timing.period_s:.6g}", f"{100 * timing.jitter:.3g}%"
 
 
 def _order(timing: TopicTiming | None) -> str:
@@ -118,7 +119,7 @@ def print_inventory(found: Inventory, console: Console) -> None:
     total = sum(t.count for t in found.topics)
     span = f", {(max(ends) - min(starts)) * 1e-9:.3f} s" if starts else ""
     console.print(
-        f"[bold]{found.path}[/bold]  {found.container}, {len(found.topics)} topics,"
+        f"[bold]{shown(str(found.path))}[/bold]  {found.container}, {len(found.topics)} topics,"
         f" {total} messages{span}"
     )
     if starts:
@@ -130,7 +131,8 @@ def print_inventory(found: Inventory, console: Console) -> None:
         timing = t.header_timing or t.log_timing
         rate, jitter = _rate(timing)
         table.add_row(
-            t.topic, t.msgtype or "(no schema)", t.encoding, str(t.count), rate, jitter,
+            shown(t.topic), shown(t.msgtype or "(no schema)"), shown(t.encoding), str(t.count),
+            rate, jitter,
             str(len(timing.gaps)), _order(timing),
         )  # fmt: skip
     console.print(table)
@@ -139,19 +141,20 @@ def print_inventory(found: Inventory, console: Console) -> None:
     header_origin = min(headers) if headers else 0
     for t in found.topics:
         if t.joint_names:
-            console.print(f"{t.topic} joints: {', '.join(t.joint_names)}")
+            console.print(f"{shown(t.topic)} joints: {shown(', '.join(t.joint_names))}")
         timing = t.header_timing or t.log_timing
         origin = header_origin if t.header_timing is not None else log_origin
         for a, b in timing.gaps[:5]:
             console.print(
-                f"{t.topic} gap: {(b - a) * 1e-9:.3f} s after t = {(a - origin) * 1e-9:.3f} s"
+                f"{shown(t.topic)} gap: {(b - a) * 1e-9:.3f} s"
+                f" after t = {(a - origin) * 1e-9:.3f} s"
             )
         if len(timing.gaps) > 5:
-            console.print(f"{t.topic}: {len(timing.gaps) - 5} more gaps (see --json)")
+            console.print(f"{shown(t.topic)}: {len(timing.gaps) - 5} more gaps (see --json)")
         if t.undecodable:
-            console.print(f"{t.topic}: {t.undecodable} messages do not decode as JointState")
+            console.print(f"{shown(t.topic)}: {t.undecodable} messages do not decode as JointState")
     for note in found.notes:
-        console.print(f"note: {note}")
+        console.print(f"note: {shown(note)}")
     if any(t.header_timing is not None for t in found.topics):
         console.print("rates, jitter, gaps and order of JointState topics are from header.stamp")
 

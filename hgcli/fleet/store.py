@@ -16,7 +16,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 import re
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -26,6 +25,7 @@ from hgcli.atomic import atomic_path, write_text
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.task import Outcome
 from hgcli.identify.unknowns import UNKNOWNS, Unknown
+from hgcli.text import csv_cell
 
 INDEX = "index.json"
 
@@ -167,14 +167,8 @@ def _csv(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
     writer = csv.DictWriter(out, fieldnames=list(columns), lineterminator="\n")
     writer.writeheader()
     for row in rows:
-        writer.writerow({c: _cell(row.get(c)) for c in columns})
+        writer.writerow({c: csv_cell(row.get(c)) for c in columns})
     return out.getvalue()
-
-
-def _cell(value: Any) -> Any:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return ""
-    return value
 
 
 def write_tables(out_dir: Path, documents: Sequence[dict[str, Any]]) -> None:

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hgcli.errors import BadSamplesError, IdentificationError
+from hgcli.errors import BadSamplesError, IdentificationError, UsageError
 from hgcli.identify import joint, link_side, paper, regression, spring_side
 from hgcli.identify.offset import DeflectionOffsets
 from hgcli.identify.result import (
@@ -20,7 +20,7 @@ from hgcli.identify.result import (
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
-from hgcli.observer.epsilon import choose_epsilon
+from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon
 from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, JointSignals
 
 
@@ -110,6 +110,13 @@ def identify(
     longest = max(segments, key=lambda s: s.samples)
     epsilon = choose_epsilon(longest.motor_rad, step, gains).epsilon_s if auto else obs.epsilon_s
     assert epsilon is not None
+    if epsilon < step:
+        raise UsageError(
+            None,
+            f"ε = {epsilon:.3g} s is below the floor this log's rate allows: one sample step,"
+            f" {step:.3g} s (the observer's bandwidth would pass the sampling itself; the"
+            f" automatic choice stays at or above {EPSILON_MIN_STEPS:g} steps)",
+        )
     chain = Chain(gains, epsilon, step, passes=obs.passes, realization=Realization.FILTER)
     boundary = chain.boundary_layer_s()
     trim = math.ceil(boundary / step)
@@ -118,7 +125,7 @@ def identify(
         raise IdentificationError(
             None,
             f"the longest gap-free stretch ({longest.duration_s:.3f} s) is too short for"
-            f" ε = {epsilon * 1e3:.2f} ms (the observer's start-up transients take"
+            f" ε = {epsilon * 1e3:.4g} ms (the observer's start-up transients take"
             f" {boundary:.3f} s at each end)",
         )
     noise = np.median([regression.deflection_noise(s) for s in usable], axis=0)

@@ -6,6 +6,7 @@ import contextlib
 import json
 import shutil
 from dataclasses import asdict, dataclass, replace
+from enum import Enum
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,7 @@ from hgcli.errors import UsageError
 from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, TopicContract
 from hgcli.logs.writers import LogFormat, write_log
 from hgcli.observer.chain import Hold
-from hgcli.robot import JointSpec, robot_toml
+from hgcli.robot import JointSpec, MotorUnits, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, simulate
 from hgcli.sim.timing import LogTiming, sampled_topics, spring_topic
@@ -116,6 +117,47 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
     }
 
 
+class Layout(Enum):
+    """How the simulated robot's stack logs its signals."""
+
+    JOINT_STATES = "joint-states"  # the JointState contract: everything on the link side
+    ROTOR_UNITS = "rotor-units"  # the motors' own JointState: rotor angles, currents [A]
+
+
+# Per joint, proximal first, for the rotor-units layout: a gear, a wiring sign, a motor.
+GEAR_RATIO = (100.0, 50.0, 100.0, 50.0, 100.0, 50.0, 30.0)
+MOTOR_SIGN = (1, -1, 1, -1, 1, -1, 1)
+TORQUE_CONSTANT = (0.11, 0.08, 0.11, 0.08, 0.05, 0.05, 0.03)  # N·m/A
+
+
+def rotor_units(topics: list[TopicSamples], names: tuple[str, ...]) -> list[TopicSamples]:
+    """The motor topic as the motors log it: entries ``<joint>_motor``, the rotor's angle
+    σ N θ [rad] and the current τ / (σ N k_t) [A] (:mod:`hgcli.logs.units` inverts it)."""
+    link, motor, *rest = topics
+    order = [names.index(n) for n in motor.names]
+    gear = np.array([GEAR_RATIO[i] for i in order])
+    sign = np.array([MOTOR_SIGN[i] for i in order], dtype=float)
+    constant = np.array([TORQUE_CONSTANT[i] for i in order])
+    rotor = replace(
+        motor,
+        names=tuple(f"{n}_motor" for n in motor.names),
+        position=sign * gear * motor.position,
+        effort=motor.effort / (sign * gear * constant),
+    )
+    return [link, rotor, *rest]
+
+
+def _motor_specs(names: tuple[str, ...], layout: Layout) -> dict[str, dict[str, object]]:
+    """JointSpec fields per joint for ``layout``."""
+    if layout is Layout.JOINT_STATES:
+        return {n: {} for n in names}
+    return {
+        n: {"motor_name": f"{n}_motor",
+            "units": MotorUnits(GEAR_RATIO[i], MOTOR_SIGN[i], TORQUE_CONSTANT[i])}
+        for i, n in enumerate(names)
+    }  # fmt: skip
+
+
 SIMULATION_FILES = ("truth.json", "robot.toml", "log.mcap", "log.bag", "log")
 
 
@@ -154,6 +196,7 @@ def write_simulation(
     fmt: LogFormat = LogFormat.MCAP,
     timing: LogTiming | None = None,
     clock_offset_s: float = 0.0,
+    layout: Layout = Layout.JOINT_STATES,
 ) -> SimFiles:
     """Simulate once and write the log, ``robot.toml``, ``<name>.urdf``, ``truth.json``.
 
@@ -183,12 +226,16 @@ def write_simulation(
         link = topics[0]
         offset = round(clock_offset_s * 1e9)
         topics[0] = replace(link, stamps_ns=link.stamps_ns + offset)
+    if layout is Layout.ROTOR_UNITS:
+        topics = rotor_units(topics, names)
     write_log(files.log, topics, fmt)
     write_text(files.urdf, planar_urdf(name, config.model.arm, names))
+    motors = _motor_specs(names, layout)
     specs = tuple(
-        JointSpec(j, config.model.rotor_inertia[i] if include_rotor_inertia else None)
+        JointSpec(j, config.model.rotor_inertia[i] if include_rotor_inertia else None,
+                  **motors[j])  # type: ignore[arg-type]
         for i, j in enumerate(names)
-    )
+    )  # fmt: skip
     on_grid = timing is None or (
         timing.link.jitter == timing.motor.jitter == 0.0
         and timing.link.rate_hz == timing.motor.rate_hz == config.sample_rate_hz
@@ -200,5 +247,6 @@ def write_simulation(
         record["timing"] = asdict(timing)
     record["log_format"] = fmt.value
     record["link_clock_offset_s"] = clock_offset_s
+    record["layout"] = layout.value
     write_text(files.truth, json.dumps(record, indent=2) + "\n")
     return files

@@ -1,0 +1,100 @@
+"""Hostile and mistaken input: one line each, never a traceback, never a silent wrong number."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from hgcli.cli.app import app
+from hgcli.logs.writers import write_log
+from hgcli.signals import TopicSamples
+from hgcli.text import printable, spreadsheet_safe
+
+runner = CliRunner()
+HUGE = "9" * 400  # a TOML integer no float holds
+
+
+def _robot(planar2_files, tmp_path: Path, text: str) -> Path:  # type: ignore[no-untyped-def]
+    robot = tmp_path / "robot.toml"
+    robot.write_text(text.replace('urdf = "planar2.urdf"', f'urdf = "{planar2_files.urdf}"'))
+    return robot
+
+
+@pytest.mark.parametrize(
+    ("edit", "problem"),
+    [
+        (lambda t: t.replace("rotor_inertia = 0.8", f"rotor_inertia = {HUGE}"), "too large"),
+        (lambda t: f"gravity = [0, 0, {HUGE}]\n" + t, "too large"),
+        (lambda t: "gravity = [nan, inf, -inf]\n" + t, "must be finite"),
+        (lambda t: t + f"\n[observer]\nepsilon_s = {HUGE}\n", "too large"),
+    ],
+    ids=["inertia", "gravity", "gravity-nan", "epsilon"],
+)
+def test_hostile_numbers_in_the_robot_file(planar2_files, tmp_path: Path, edit, problem) -> None:  # type: ignore[no-untyped-def]
+    robot = _robot(planar2_files, tmp_path, edit(planar2_files.robot.read_text()))
+    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(robot)])
+    assert result.exit_code == 1
+    assert result.stderr.count("\n") == 1
+    assert f"{robot}:" in result.stderr
+    assert problem in result.stderr
+    assert len(result.stderr) < 300  # the 400 digits are not echoed whole
+
+
+@pytest.mark.parametrize("epsilon", ["1e-300", "1e-12", "0.0001", "inf", "nan", "-1"])
+def test_an_epsilon_the_log_cannot_support_is_refused(planar2_files, epsilon: str) -> None:  # type: ignore[no-untyped-def]
+    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot",
+                                 str(planar2_files.robot), "--epsilon", epsilon])  # fmt: skip
+    assert result.exit_code == 2
+    assert result.stderr.count("\n") == 1
+    assert "Traceback" not in result.stderr
+    if epsilon in ("1e-300", "1e-12", "0.0001"):
+        assert "below the floor" in result.stderr
+        assert "0.001 s" in result.stderr  # the floor, one sample step at 1 kHz
+
+
+def test_the_same_topic_for_link_and_motor_is_refused(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    robot = str(planar2_files.robot)
+    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", robot,
+                                 "--motor-topic", "/joint_states"])  # fmt: skip
+    assert result.exit_code == 2
+    assert "the deflection would be zero" in result.stderr
+
+
+def test_escapes_and_formulas_in_names_are_neutralized(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """A joint named ESC[2J=... reaches neither the terminal raw nor a spreadsheet as a formula."""
+    from hgcli.logs.reader import read_joint_states
+
+    evil, formula = "\x1b[2J=HYPERLINK(1)", "=1+2"
+    topics = read_joint_states(planar2_files.log, ["/joint_states", "/motor_states"]).topics
+    renamed = []
+    for topic in topics.values():
+        names = tuple(evil if n == "joint1" else formula if n == "joint2" else n
+                      for n in topic.names)  # fmt: skip
+        renamed.append(TopicSamples(topic.topic, names, topic.stamps_ns, topic.position,
+                                    topic.effort))  # fmt: skip
+    log = tmp_path / "evil.mcap"
+    write_log(log, renamed)
+    text = planar2_files.robot.read_text().replace('urdf = "planar2.urdf"\n', "")  # names only
+    text = text.replace("[joints.joint1]", '[joints."\\u001b[2J=HYPERLINK(1)"]')
+    robot = _robot(planar2_files, tmp_path, text.replace("[joints.joint2]", '[joints."=1+2"]'))
+    out = tmp_path / "r.csv"
+    result = runner.invoke(app, ["identify", str(log), "--robot", str(robot), "--csv", str(out)])
+    assert result.exit_code == 0, result.stderr
+    assert "\x1b" not in result.stdout + result.stderr
+    assert "\\x1b[2J=HYPERLINK(1)" in result.stdout
+    rows = list(csv.DictReader(io.StringIO(out.read_text())))
+    assert [r["joint"] for r in rows] == [evil, f"'{formula}"]  # a formula made text
+    assert rows[0]["method"] == "regression"
+
+
+def test_text_helpers() -> None:
+    assert printable("joint1") == "joint1"
+    assert printable("a\nb\x1b") == "a\\nb\\x1b"
+    assert spreadsheet_safe("-3 dB") == "'-3 dB"
+    assert spreadsheet_safe("joint") == "joint"
+    assert np.isfinite(1.0)
