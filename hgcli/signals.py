@@ -27,6 +27,25 @@ class TopicSamples:
     def count(self) -> int:
         return int(self.stamps_ns.shape[0])
 
+    def between(self, start_ns: int, end_ns: int) -> TopicSamples:
+        """The samples stamped in [start_ns, end_ns]."""
+        keep = (self.stamps_ns >= start_ns) & (self.stamps_ns <= end_ns)
+        return replace(self, stamps_ns=self.stamps_ns[keep], position=self.position[keep],
+                       effort=self.effort[keep])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Window:
+    """The part of a log to use [s from the log's first stamp]; None: from the start / to
+    the end."""
+
+    start_s: float | None = None
+    end_s: float | None = None
+
+    @property
+    def whole(self) -> bool:
+        return self.start_s is None and self.end_s is None
+
 
 @dataclass(frozen=True)
 class JointSignals:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from hgcli.errors import DamagedLogError, HgobsError, UsageError
@@ -18,7 +18,7 @@ from hgcli.logs.units import to_link_side
 from hgcli.observer.chain import Hold, Passes
 from hgcli.outputs import check_outputs
 from hgcli.robot import Robot, load_robot
-from hgcli.signals import JointSignals
+from hgcli.signals import JointSignals, TopicSamples, Window
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,7 @@ class LogSummary:
     segments: int  # gap-free stretches
     gaps: tuple[tuple[int, int], ...]  # unused spans between segments [ns]
     data_loss: tuple[str, ...]  # what the container reader could not read
+    window_s: tuple[float | None, float | None] = (None, None)  # --start, --end [s]
 
 
 @dataclass(frozen=True)
@@ -69,8 +70,10 @@ def identify_log(
     settings: IdentifySettings,
     contract: TopicContract | None = None,
     progress: ProgressFn | None = None,
+    window: Window | None = None,
 ) -> Report:
-    """Identify every joint of ``robot`` from the log at ``log_path``."""
+    """Identify every joint of ``robot`` from the log at ``log_path`` (the part of it in
+    ``window``, seconds from its first stamp)."""
     contract = contract or robot.topics
     if contract.link == contract.motor:
         raise UsageError(
@@ -91,6 +94,9 @@ def identify_log(
     motor = to_link_side(read.topics[contract.motor], robot.joints, log_path)  # rotor units
     topics = {**read.topics, contract.motor: motor}
     origin = int(min(t.stamps_ns.min() for t in topics.values()))
+    window = window or Window()
+    if not window.whole:
+        topics = _windowed(topics, origin, window, log_path)
     losses = tuple(loss.describe(origin) for loss in scan.losses)
     zoh = settings.observer.torque_hold is Hold.ZOH
     dynamics = None
@@ -140,6 +146,7 @@ def identify_log(
         segments=len(aligned.segments),
         gaps=aligned.gaps,
         data_loss=losses,
+        window_s=(window.start_s, window.end_s),
     )
     lost = [
         Event(loss.start_ns, loss.end_ns, f"data loss: {loss.problem}")
@@ -163,6 +170,21 @@ def _estimate_warnings(result: Identification) -> list[str]:
     return [f"{', '.join(m)}: {', '.join(j)}: {w}" for w, (m, j) in shared.items()]
 
 
+def _windowed(
+    topics: dict[str, TopicSamples], origin_ns: int, window: Window, path: Path
+) -> dict[str, TopicSamples]:
+    """Every topic cut to ``window`` [s from ``origin_ns``]."""
+    last = (max(int(t.stamps_ns.max()) for t in topics.values()) - origin_ns) * 1e-9
+    start = window.start_s or 0.0
+    end = window.end_s if window.end_s is not None else last
+    if start >= last:
+        raise UsageError(path, f"--start {start:g} s is past the log's end ({last:.3f} s)")
+    return {
+        name: topic.between(origin_ns + round(start * 1e9), origin_ns + round(end * 1e9))
+        for name, topic in topics.items()
+    }
+
+
 @dataclass(frozen=True)
 class IdentifyOptions:
     """What a user can set for one identification besides the log and the robot file;
@@ -176,6 +198,17 @@ class IdentifyOptions:
     link_topic: str | None = None
     motor_topic: str | None = None
     time_source: TimeSource | None = None
+    window: Window = field(default_factory=Window)  # --start / --end [s from the log's start]
+
+    def checked_window(self) -> Window:
+        """The window, refused (UsageError) unless 0 ≤ start < end, both finite."""
+        start, end = self.window.start_s, self.window.end_s
+        for option, value in (("--start", start), ("--end", end)):
+            if value is not None and not 0.0 <= value < math.inf:
+                raise UsageError(None, f"{option} must be a time ≥ 0 [s], not {value}")
+        if start is not None and end is not None and not end > start:
+            raise UsageError(None, f"--end {end:g} s must be after --start {start:g} s")
+        return self.window
 
     def settings(self, robot: Robot) -> IdentifySettings:
         """The identification settings for ``robot``: these options over its file."""
@@ -221,4 +254,6 @@ def identify_file(
     robot = load_robot(robot_path)
     check_outputs(outputs or {}, [log_path, robot_path, robot.urdf])
     settings = options.settings(robot)
-    return identify_log(log_path, robot, settings, options.contract(robot), progress), settings
+    window = options.checked_window()
+    report = identify_log(log_path, robot, settings, options.contract(robot), progress, window)
+    return report, settings

@@ -71,3 +71,43 @@ def test_bad_motor_units_are_robot_file_errors(both, tmp_path: Path, key: str, v
     result = runner.invoke(app, ["identify", str(files.log), "--robot", str(robot)])
     assert result.exit_code == 1
     assert f"{robot}: [joints.joint1] {key}" in result.stderr
+
+
+def test_start_and_end_pick_the_part_of_the_log_to_use(both) -> None:  # type: ignore[no-untyped-def]
+    files = both[Layout.JOINT_STATES]
+    out = files.log.parent / "window.json"
+    args = ["identify", str(files.log), "--robot", str(files.robot), "-q"]
+    result = runner.invoke(app, [*args, "--start", "1.5", "--end", "4.5", "--out", str(out)])
+    assert result.exit_code == 0, result.stderr
+    import json
+
+    log = json.loads(out.read_text())["log"]
+    assert log["window_s"] == [1.5, 4.5]
+    assert log["duration_s"] == pytest.approx(3.0, abs=2e-3)
+    for options, problem in (
+        (["--start", "7"], "--start 7 s is past the log's end (6.000 s)"),
+        (["--start", "3", "--end", "2"], "--end 2 s must be after --start 3 s"),
+        (["--start", "-1"], "--start must be a time ≥ 0 [s], not -1.0"),
+        (["--end", "inf"], "--end must be a time ≥ 0 [s], not inf"),
+    ):
+        refused = runner.invoke(app, [*args, *options])
+        assert refused.exit_code == 2, options
+        assert problem in refused.stderr
+
+
+def test_manifest_start_and_end_columns(tmp_path: Path) -> None:
+    from hgcli.fleet.manifest import read_manifest
+    from hgcli.signals import Window
+    from hgcli.workflow import IdentifyOptions
+
+    manifest = tmp_path / "fleet.csv"
+    manifest.write_text("log,robot_id,start_s,end_s\na.mcap,r1,2,8.5\nb.mcap,r2,,\n")
+    a, b = read_manifest(manifest, tmp_path / "robot.toml")
+    assert (a.window, b.window) == (Window(2.0, 8.5), Window())
+    assert a.options(IdentifyOptions()).window == Window(2.0, 8.5)
+    assert b.options(IdentifyOptions()) == IdentifyOptions()
+    manifest.write_text("log,robot_id,start_s\na.mcap,r1,soon\n")
+    result = runner.invoke(app, ["batch", "--manifest", str(manifest), "--robot", "r.toml",
+                                 "--out-dir", str(tmp_path / "o")])  # fmt: skip
+    assert result.exit_code == 2
+    assert "start_s 'soon' is not a number of seconds" in result.stderr

@@ -149,6 +149,12 @@ def identify(
     time_source: Annotated[
         TimeChoice | None, typer.Option(help="Sample time: header.stamp or MCAP log time.")
     ] = None,
+    start: Annotated[
+        float | None, typer.Option(help="Use the log from this time on [s from its start].")
+    ] = None,
+    end: Annotated[
+        float | None, typer.Option(help="Use the log up to this time [s from its start].")
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No table, no progress.")] = False,
     rrd: Annotated[
         Path | None, typer.Option(help="Write a Rerun recording (.rrd) to review the fit.")
@@ -164,6 +170,7 @@ def identify(
     from hgcli.identify.settings import Method, Spring
     from hgcli.logs.contract import TimeSource
     from hgcli.observer.chain import Hold, Passes
+    from hgcli.signals import Window
     from hgcli.workflow import IdentifyOptions, identify_file
 
     from .progress import reading_progress
@@ -179,6 +186,7 @@ def identify(
             link_topic=link_topic,
             motor_topic=motor_topic,
             time_source=TimeSource(time_source.value) if time_source else None,
+            window=Window(start, end),
         )
         if spawn and rrd is None:
             raise UsageError(None, "--spawn needs --rrd PATH (the recording to open)")

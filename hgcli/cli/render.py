@@ -55,6 +55,9 @@ def print_report(report: Report, console: Console) -> None:
     result, obs, log = report.result, report.result.observer, report.log
     pieces = f", {log.segments} segments" if log.segments > 1 else ""
     grid = ", resampled" if obs.resampled else ""
+    start, end = log.window_s
+    if (start, end) != (None, None):
+        grid += f", window {start or 0.0:g} to {'end' if end is None else f'{end:g} s'}"
     console.print(
         f"[bold]{shown(report.robot.name)}[/bold]  {shown(str(log.path))} ({log.container})  "
         f"{log.duration_s:.3f} s, {log.used_samples} samples at {1.0 / obs.sample_step_s:.6g} Hz"

@@ -1,7 +1,9 @@
 """Which logs a batch runs: a manifest CSV, or log paths on the command line.
 
 A manifest has a header row with at least ``log`` and ``robot_id``; optional columns
-``robot`` (robot file for that row) and ``recorded_at`` (ISO 8601 date or date-time,
+``start_s``, ``end_s`` (the part of the log to use [s from its start], as ``identify
+--start/--end``), ``robot`` (robot file for that row) and ``recorded_at`` (ISO 8601
+date or date-time,
 UTC unless it says otherwise). Relative paths are relative to the manifest's folder.
 Without a manifest, a log's robot id is its file name up to the first ``_`` (or the
 whole stem: ``r07_2026-03-02.mcap`` → ``r07``) and ``recorded_at`` is the log's first
@@ -12,14 +14,16 @@ from __future__ import annotations
 
 import csv
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
 from hgcli.errors import UsageError
+from hgcli.signals import Window
+from hgcli.workflow import IdentifyOptions
 
 REQUIRED = ("log", "robot_id")
-OPTIONAL = ("robot", "recorded_at")
+OPTIONAL = ("robot", "recorded_at", "start_s", "end_s")
 
 
 @dataclass(frozen=True)
@@ -30,6 +34,11 @@ class FleetEntry:
     robot_id: str
     robot: Path  # robot file
     recorded_at: datetime | None  # None: the log's start time, once read
+    window: Window = field(default_factory=Window)  # start_s, end_s [s from the log's start]
+
+    def options(self, options: IdentifyOptions) -> IdentifyOptions:
+        """The batch's options with this entry's window (the manifest's start_s, end_s)."""
+        return options if self.window.whole else replace(options, window=self.window)
 
 
 def robot_id_from_name(log: Path) -> str:
@@ -82,17 +91,30 @@ def read_manifest(path: Path, robot: Path | None) -> list[FleetEntry]:
         if robot_file is None:
             raise UsageError(None, f"{where}: no robot file (a robot column or --robot)")
         stamp = row.get("recorded_at")
+        window = Window(_seconds(row.get("start_s"), "start_s", where),
+                        _seconds(row.get("end_s"), "end_s", where))  # fmt: skip
         entries.append(
             FleetEntry(
                 log=_resolve(base, row["log"]),
                 robot_id=row["robot_id"],
                 robot=_resolve(base, str(robot_file)) if row.get("robot") else robot_file,
                 recorded_at=parse_time(stamp, where) if stamp else None,
+                window=window,
             )
         )
     if not entries:
         raise UsageError(path, "manifest has no rows")
     return entries
+
+
+def _seconds(text: str | None, column: str, where: str) -> float | None:
+    """A manifest time [s], or None for an empty cell."""
+    if not text:
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise UsageError(None, f"{where}: {column} {text!r} is not a number of seconds") from None
 
 
 def _resolve(base: Path, text: str) -> Path:

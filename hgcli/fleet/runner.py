@@ -83,13 +83,14 @@ def plan(
         except HgobsError as err:  # before any task: this entry fails, the fleet goes on
             failed.append(Outcome(entry, "", None, (kind_of(err), err.message), 0.0))
             continue
-        slot = _slot(entry, config.options)
+        options = entry.options(config.options)
+        slot = _slot(entry, options)
         signature = _signature(entry, robot.urdf)
         known = index.get(slot)
         if known is not None and known.get("signature") == signature:
             key = known["key"]
         else:
-            key = keys.content_key(entry.log, entry.robot, robot.urdf, repr(config.options))
+            key = keys.content_key(entry.log, entry.robot, robot.urdf, repr(options))
         stored = store.load_result(store.result_path(config.out_dir, entry, key))
         if stored is not None and stored["batch"].get("signature") == signature:
             done.append(stored)
@@ -169,7 +170,8 @@ def _run_on_dask(
         for planned in pending:
             result = store.result_path(config.out_dir, planned.entry, planned.key)
             rrd = result.with_suffix(".rrd") if config.rrd else None
-            future = client.submit(run_entry, planned.entry, planned.key, config.options, rrd,
+            options = planned.entry.options(config.options)
+            future = client.submit(run_entry, planned.entry, planned.key, options, rrd,
                                    pure=False)  # fmt: skip
             futures[future] = planned
         for future in as_completed(list(futures)):
