@@ -241,10 +241,7 @@ def regress(
             k3_std = float(np.hypot(fitted.std[j], k3_fix))
             changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(fitted.coef[j]) + k3_fix, k3_std)
         lag = round(CORRELATION_LAG_EPSILONS * chain.epsilon_s / step)
-        evidence = Evidence(
-            fitted.residual_rms / max(e_fine * excitation.deflection_std_rad, 1e-300),
-            fitted.residual_correlation(lag),
-        )
+        evidence = Evidence.of(fitted, e_fine, excitation.deflection_std_rad, lag)
         estimates.append(
             replace(
                 estimate.updated(changes), evidence=evidence, stiffness_offset_spread=abs(spread)

@@ -276,9 +276,8 @@ def regress(
                 kappa, kappa_std = with_offset.coef("constant"), with_offset.std("constant")
                 if kappa is not None and kappa_std is not None:
                     prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
-        evidence = Evidence(
-            joint.fit.residual_rms / max(abs(e_hat or 0.0) * excitation.deflection_std_rad, 1e-300),
-            joint.fit.residual_correlation(correlation_lag),
+        evidence = Evidence.of(
+            joint.fit, e_hat or 0.0, excitation.deflection_std_rad, correlation_lag
         )
         estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
         if options.check_linearity and not options.cubic and estimate.identified:

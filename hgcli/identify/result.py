@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from hgcli.identify.covariance import Fit
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 
@@ -56,6 +57,13 @@ class Evidence:
 
     misfit: float
     residual_correlation: float
+
+    @classmethod
+    def of(cls, fitted: Fit, stiffness: float, deflection_std_rad: float, lag: int) -> Evidence:
+        """A fit's evidence: its residual against E × the filtered deflection's spread,
+        and the residual's autocorrelation ``lag`` rows (20ε) on."""
+        spring = max(abs(stiffness) * deflection_std_rad, 1e-300)
+        return cls(fitted.residual_rms / spring, fitted.residual_correlation(lag))
 
     def poor(self) -> bool:
         """Whether the relation's own fit rules it out as a source of E."""

@@ -122,10 +122,7 @@ def regress(
         if cubed is not None:
             k = index["cubic"]
             changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(coef[k]), float(sd[k]))
-        evidence = Evidence(
-            fitted.residual_rms / max(e_hat * excitation.deflection_std_rad, 1e-300),
-            fitted.residual_correlation(lag),
-        )
+        evidence = Evidence.of(fitted, e_hat, excitation.deflection_std_rad, lag)
         estimates.append(
             replace(
                 estimate.updated(changes), evidence=evidence, stiffness_offset_spread=abs(spread)
