@@ -112,6 +112,28 @@ def _check_keys(table: dict[str, Any], allowed: set[str], where: str, path: Path
         )
 
 
+MAX_URDF_BYTES = 16 * 2**20  # a robot's URDF is kilobytes; meshes live in other files
+MAX_URDF_JOINTS = 512  # robots have tens; pinocchio's parser recurses once per link
+
+
+def _check_urdf(urdf: Path) -> None:
+    """Bound what the URDF parsers are given: its size, its joints, no DTD (an entity
+    expansion would multiply it in memory); one line each."""
+    size = urdf.stat().st_size
+    if size > MAX_URDF_BYTES:
+        raise RobotFileError(
+            urdf, f"is {size / 2**20:.0f} MiB; a URDF over {MAX_URDF_BYTES >> 20} MiB is refused"
+        )
+    text = urdf.read_bytes()
+    if b"<!DOCTYPE" in text.upper() or b"<!ENTITY" in text.upper():
+        raise RobotFileError(urdf, "has a DTD (<!DOCTYPE/<!ENTITY>); a URDF needs none")
+    joints = text.count(b"<joint ") + text.count(b"<joint\n") + text.count(b"<joint\t")
+    if joints > MAX_URDF_JOINTS:
+        raise RobotFileError(
+            urdf, f"has {joints} joints; more than {MAX_URDF_JOINTS} are refused (a robot has tens)"
+        )
+
+
 def _finite(value: Any, where: str, path: Path, what: str = "a number") -> float:
     """A finite number (an int of hundreds of digits, NaN and ±inf are refused)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -204,6 +226,7 @@ def load_robot(path: Path) -> Robot:
         urdf = (path.parent / _string(raw["urdf"], "urdf", path)).resolve()
         if not urdf.is_file():
             raise RobotFileError(path, f"urdf {raw['urdf']!r} does not exist (looked for {urdf})")
+        _check_urdf(urdf)
     gravity = raw.get("gravity", [0.0, 0.0, -9.81])
     if not isinstance(gravity, list) or len(gravity) != 3:
         raise RobotFileError(path, f"gravity must be 3 numbers [m/s²], not {_shown(gravity)}")

@@ -98,3 +98,39 @@ def test_text_helpers() -> None:
     assert spreadsheet_safe("-3 dB") == "'-3 dB"
     assert spreadsheet_safe("joint") == "joint"
     assert np.isfinite(1.0)
+
+
+def _chain_urdf(joints: int) -> str:
+    links = "".join(f'<link name="l{i}"/>' for i in range(joints + 1))
+    chain = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+        '<axis xyz="0 0 1"/><limit effort="1" velocity="1" lower="-1" upper="1"/></joint>'
+        for i in range(joints)
+    )
+    return f'<robot name="r">{links}{chain}</robot>'
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        (lambda: _chain_urdf(10_000), "has 10000 joints; more than 512 are refused"),
+        (
+            lambda: '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaa">]><robot name="r"/>',
+            "has a DTD",
+        ),
+        (lambda: "<robot>" + " " * (17 * 2**20) + "</robot>", "a URDF over 16 MiB is refused"),
+    ],
+    ids=["10k-joints", "dtd", "huge"],
+)
+def test_urdfs_beyond_the_bounds_are_one_line(planar2_files, tmp_path: Path, content,  # type: ignore[no-untyped-def]
+                                              problem: str) -> None:  # fmt: skip
+    urdf = tmp_path / "hostile.urdf"
+    urdf.write_text(content())
+    text = planar2_files.robot.read_text().replace('urdf = "planar2.urdf"', f'urdf = "{urdf}"')
+    robot = tmp_path / "robot.toml"
+    robot.write_text(text)
+    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", str(robot)])
+    assert result.exit_code == 1
+    assert result.stderr.startswith(f"hgobs: error: {urdf}: ")
+    assert problem in result.stderr
+    assert result.stderr.count("\n") == 1
