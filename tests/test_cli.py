@@ -204,3 +204,18 @@ def test_inspect_reports_data_loss_with_exit_code_3(planar2_files, tmp_path: Pat
     assert result.exit_code == 3
     assert "data loss" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_the_cli_offers_every_method_and_shows_units_in_help() -> None:
+    from hgcli.cli.app import MethodChoice
+    from hgcli.identify.settings import Method
+
+    assert [c.value for c in MethodChoice] == [m.value for m in Method]
+    result = runner.invoke(app, ["simulate", "-h"], env={"COLUMNS": "200"})
+    assert result.exit_code == 0
+    for option, unit in (("--torque-delay", "[s]"), ("--clock-offset", "[s]"),
+                         ("--rotor-inertia", "[kg·m²]"), ("--link-length", "[m]"),
+                         ("--motor-offset", "[rad]")):  # fmt: skip
+        text = " ".join(result.output.split())  # the help as one line, wrapping undone
+        described = text.split(f" {option} ")[1].split(" --")[0]
+        assert unit in described, described

@@ -28,15 +28,21 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
+    rich_markup_mode=None,  # help texts are plain: "[s]", "[kg·m²]" are units, not markup
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
 
 
 class MethodChoice(str, Enum):
+    """hgcli.identify.settings.Method, spelled out here so that ``--help`` does not import
+    the estimator (0.9 s); tests/test_cli.py checks the two lists are the same."""
+
     joint = "joint"
     regression = "regression"
     paper = "paper"
     link_side = "link-side"
     paper_full = "paper-full"
+    spring_torque = "spring-torque"
 
 
 class SpringChoice(str, Enum):
@@ -466,7 +472,10 @@ def batch(
             raise typer.Exit(EXIT_DATA_LOSS)
 
 
-fleet_app = typer.Typer(help="Fleet-wide analysis of batch results.", no_args_is_help=True)
+fleet_app = typer.Typer(
+    help="Fleet-wide analysis of batch results.", no_args_is_help=True, rich_markup_mode=None,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)  # fmt: skip
 app.add_typer(fleet_app, name="fleet")
 
 
