@@ -111,3 +111,14 @@ def test_simulate_refuses_to_overwrite_a_simulation_without_force(tmp_path: Path
     onto_file = runner.invoke(app, ["simulate", str(a_file), "--duration", "2"])
     assert onto_file.exit_code == 2
     assert "is a file, not a folder" in onto_file.stderr
+
+
+def test_each_output_written_is_said(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out, csv = tmp_path / "r.json", tmp_path / "r.csv"
+    result = _identify(planar2_files, "--out", str(out), "--csv", str(csv))
+    assert result.exit_code == 0, result.stderr
+    assert f"hgobs: wrote {out}\n" in result.stderr
+    assert f"hgobs: wrote {csv}\n" in result.stderr
+    assert "hgobs: wrote" not in result.stdout
+    quiet = _identify(planar2_files, "--out", str(out), "-q")
+    assert "wrote" not in quiet.stderr

@@ -85,6 +85,12 @@ def _error(message: str) -> None:
     sys.stderr.write(f"hgobs: error: {printable(message)}\n")
 
 
+def _wrote(path: Path, quiet: bool) -> None:
+    """Say where an output went (on stderr: stdout holds the results)."""
+    if not quiet:
+        sys.stderr.write(f"hgobs: wrote {printable(str(path))}\n")
+
+
 def _warn(message: str) -> None:
     sys.stderr.write(f"hgobs: warning: {printable(message)}\n")
 
@@ -207,12 +213,15 @@ def identify(
             )
         if out is not None:
             write_json(report, out)
+            _wrote(out, quiet)
         if csv is not None:
             write_csv(report, csv)
+            _wrote(csv, quiet)
         if rrd is not None:
             from hgcli.review.recording import write_recording
 
             write_recording(rrd, report, settings)
+            _wrote(rrd, quiet)
             if spawn:
                 _open_viewer(rrd)
         for joint, why in report.unidentified:  # results are written; the run did not succeed
