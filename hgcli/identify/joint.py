@@ -1,7 +1,7 @@
 """The default method: every relation the log and robot file allow, solved together,
 each side trusted by its own evidence.
 
-The relations of the reduced model (paper (2a), (2b); docs/math.md), per joint:
+The relations of the reduced model (paper (2a), (2b); docs/nuisances.md), per joint:
 
     s (J θ̈ + b θ̇ + f sgn θ̇ − E (q_e − c)) + o = u_m    motor side, logged torque u_m
     M(q) q̈ + c(q, q̇) + g(q) = −E (q_e − c)                link side (URDF), no torque

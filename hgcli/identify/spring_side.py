@@ -1,7 +1,7 @@
 """Whole-log least squares on joint torque sensor readings: no model, no motor torque.
 
 A joint torque sensor (Franka's, KUKA iiwa's, Kinova Gen3's τ_J) reads the torque the
-joint applies to the link, which by the link-side relation (paper (2b); docs/math.md)
+joint applies to the link, which by the link-side relation (paper (2b); docs/nuisances.md)
 is the spring's, per joint:
 
     τ_s = M(q) q̈ + c + g = −E (q_e − c) − d q̇_e      (q_e = q − θ, measured)
