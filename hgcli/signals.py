@@ -83,5 +83,5 @@ class JointSignals:
 
     @property
     def deflection_rad(self) -> FloatArray:
-        """q_e = q_l - q_r (math note §1)."""
+        """q_e = q_l - q_r (docs/math.md §1)."""
         return np.asarray(self.link_rad - self.motor_rad)

@@ -75,7 +75,7 @@ def test_friction_estimates_are_close_to_the_truth() -> None:
 
 
 def test_naive_regression_is_biased_and_consistent_filtering_is_not() -> None:
-    # Math note §4: observer derivatives paired with raw u and q_e are biased by the
+    # docs/math.md §4: observer derivatives paired with raw u and q_e are biased by the
     # chain's lag and attenuation at practical ε; the consistent relation is not.
     config = arm_config(1, noisy=True)
     signals = measured(simulated(1, True))

@@ -24,7 +24,7 @@ H = 1e-3
 
 
 def test_default_gains_put_every_pole_at_minus_one_over_epsilon() -> None:
-    # (λ + 1)² = λ² + 2λ + 1 and (λ + 1)³ = λ³ + 3λ² + 3λ + 1 (math note §3).
+    # (λ + 1)² = λ² + 2λ + 1 and (λ + 1)³ = λ³ + 3λ² + 3λ + 1 (docs/math.md §3).
     assert default_gains(2).gains == (2.0, 1.0)
     assert default_gains(3).gains == (3.0, 3.0, 1.0)
 

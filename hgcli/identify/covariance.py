@@ -1,4 +1,4 @@
-"""Least squares with an autocorrelation-consistent covariance (math note §4).
+"""Least squares with an autocorrelation-consistent covariance (docs/math.md §4).
 
 For ``y = X β + e`` the estimate ``β̂ = (XᵀX)⁻¹ Xᵀ y`` has covariance
 

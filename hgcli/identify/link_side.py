@@ -1,10 +1,10 @@
 """Whole-log least squares on the link-side relation, which needs no torque at all.
 
-Link side of the reduced model (paper eq. (2b); math note §1), per joint i:
+Link side of the reduced model (paper eq. (2b); docs/math.md §1), per joint i:
 
     [M(q) q̈ + c(q, q̇) + g(q)]_i = −E_i q_e,i.
 
-Consistent filtering, as for the motor side (paper §4 eq. (25); math note §4): every
+Consistent filtering, as for the motor side (paper §4 eq. (25); docs/math.md §4): every
 term passes through the same low-pass G of the chain (filter realization). The
 deflection as G q_e; gravity exactly as G g(q), g evaluated on the measured angles;
 the inertial and velocity terms as M(Gq) s²Gq + c(Gq, sGq), which equals

@@ -1,7 +1,7 @@
 """The paper's pointwise estimate: inverse of the state immersion (paper §4).
 
 The immersion (22) makes the elastic acceleration a state of a third-order chain
-(24)-(25); its inverse gives E pointwise. The motor-side variant (math note §3)
+(24)-(25); its inverse gives E pointwise. The motor-side variant (docs/math.md §3)
 applies the same construction to (2a), which needs only J and u:
 
     Ê(t) = D⁻¹(q̂_e) (J q̂̈_r - u),
@@ -9,7 +9,7 @@ applies the same construction to (2a), which needs only J and u:
 with ``q̂̈_r`` the top state of a third-order chain on the motor angle q_r and
 ``q̂_e`` the first state of a third-order chain on the deflection (25c). The full
 variant (``paper-full``, needs a URDF) is the paper's own inverse of (22), with the
-reduced-model blocks of the math note §1:
+reduced-model blocks of docs/math.md §1:
 
     Ê(t) = D⁻¹(ξ̂21) H22⁻¹(ξ̂11) (φ2(ξ̂11, ξ̂12) + H21(ξ̂11) u − ξ̂23).
 
@@ -163,7 +163,7 @@ def full_pointwise_stiffness(
 
         Ê = D⁻¹(ξ̂21) H22⁻¹(ξ̂11) (φ2(ξ̂11, ξ̂12) + H21(ξ̂11) u − ξ̂23)
 
-    with the reduced-model blocks (math note §1): φ2 = −M⁻¹(c + g), H21 = −J⁻¹,
+    with the reduced-model blocks (docs/math.md §1): φ2 = −M⁻¹(c + g), H21 = −J⁻¹,
     H22 = M⁻¹ + J⁻¹; ξ̂11, ξ̂12 from the second-order chain on q_l (25a-b) and
     ξ̂21..ξ̂23 from the third-order chain on q_e (25c-e).
     """

@@ -1,11 +1,11 @@
 """Whole-log least squares on the motor-side relation, consistently filtered.
 
-Motor side of the reduced model (math note §1), per joint:
+Motor side of the reduced model (docs/math.md §1), per joint:
 
     J θ̈ + b θ̇ + f sgn(θ̇) = u + E q_e.
 
 Every term goes through the same low-pass G(s) of the third-order chain (paper
-§4 eq. (25); math note §4, "consistent filtering"): the acceleration as the
+§4 eq. (25); docs/math.md §4, "consistent filtering"): the acceleration as the
 chain's top state ``s²G θ``, the velocity as ``s G θ``, and ``G u``, ``G q_e`` and
 ``G sgn(θ̂̇)``. Because G is linear and time-invariant the filtered relation
 

@@ -1,6 +1,6 @@
 """Link-side rigid-body dynamics from a URDF, with pinocchio (PyPI ``pin``).
 
-The link side of the reduced elastic-joint model (paper eq. (2b); math note §1):
+The link side of the reduced elastic-joint model (paper eq. (2b); docs/math.md §1):
 
     M(q) q̈ + c(q, q̇) + g(q) = −D(q_e) E,
 

@@ -10,12 +10,12 @@ contains no model term, so it is a linear time-invariant system ``ẋ = A x + B 
 
     ξ̂_n = s^{n-1} G(s) y,   G(s) = k_n / (εⁿ sⁿ + k_1 εⁿ⁻¹ sⁿ⁻¹ + ... + k_n),
 
-a low-pass of unit DC gain (math note §4). The *filter bank* realizes ``s^j G(s)``
+a low-pass of unit DC gain (docs/math.md §4). The *filter bank* realizes ``s^j G(s)``
 for j = 0..n-1 (the controllable canonical form of the same G): passing every
 signal of a linear relation through it keeps the relation exact, which is what
 consistent regression needs.
 
-Discretization (math note §4, "exact discretization"): with step h and the input
+Discretization (docs/math.md §4, "exact discretization"): with step h and the input
 held between samples (zero-order hold, or first-order hold = linear interpolation),
 
     x[k+1] = Φ x[k] + Γ0 w[k] + Γ1 w[k+1],   Φ = e^{A h},
@@ -26,7 +26,7 @@ IIR filter (``scipy.signal.lfilter``) over whole arrays, vectorized over joints.
 
 Offline, the chain can also run over the time-reversed log (the backward pass);
 the j-th derivative changes sign with time. Averaging forward and backward passes
-cancels the phase lag (math note §4, "non-causal smoothing").
+cancels the phase lag (docs/math.md §4, "non-causal smoothing").
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Automatic choice of the high gain ε from the data (math note §4, "ε and noise").
+"""Automatic choice of the high gain ε from the data (docs/math.md §4, "ε from the data").
 
 For a chain of order n on a signal with measurement noise δ [rad] and an n-th
 derivative bounded by Φ̄, the error of the k-th derivative estimate is about

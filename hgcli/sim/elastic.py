@@ -1,4 +1,4 @@
-"""The reduced (Spong) elastic-joint model of the math note §1, for simulation.
+"""The reduced (Spong) elastic-joint model of docs/math.md §1, for simulation.
 
 With motor angles θ = q_r and link angles q = q_l (both link side [rad]),
 deflection q_e = q - θ, rotor inertias J [kg·m²], stiffnesses E [N·m/rad],

@@ -16,7 +16,7 @@ Lagrange's equations in absolute angles are then
     Σ_b W_ab cos(φ_a - φ_b) φ̈_b + Σ_b W_ab sin(φ_a - φ_b) φ̇_b² + g G_a cos φ_a = τφ_a,
 
 and in joint angles ``M(q) = Sᵀ Mφ S``, ``c + g(q) = Sᵀ (...)`` with
-``τ = Sᵀ τφ``. This is the link side of the reduced model of the math note §1,
+``τ = Sᵀ τφ``. This is the link side of the reduced model of docs/math.md §1,
 ``M(q) q̈ + c(q, q̇) + g(q) = -D(E) q_e``. Every function is vectorized over a
 leading batch axis.
 """
