@@ -161,7 +161,7 @@ def _combine(
                 f"the {relation.value} side disagrees with the trusted {_side(trusted)} side"
                 f" ({reason}): suspect {SUSPECT[relation]}"
             )
-    return _solution(candidates, trusted, motor, references, reason, notes, widen)
+    return _solution(candidates, trusted, motor, relations, reason, notes, widen)
 
 
 def _agree(a: JointEstimate, b: JointEstimate) -> tuple[bool, float]:
@@ -307,13 +307,14 @@ def _solution(
     candidates: Mapping[Relation, JointEstimate],
     trusted: frozenset[Relation],
     motor: MotorSide | None,
-    references: Mapping[Relation, JointEstimate],
+    available: Sequence[Relation],
     reason: str,
     notes: list[str],
     widen: bool = False,
 ) -> JointEstimate:
-    """The headline estimate from the trusted relations; with ``widen`` (they disagree,
-    beyond their σ but within what the evidence resolves) σ spans their E."""
+    """The headline estimate from the trusted relations (of the ``available`` ones); with
+    ``widen`` (they disagree, beyond their σ but within what the evidence resolves) σ
+    spans their E."""
     use_motor = Relation.MOTOR in trusted
     parts = dict(candidates)
     if use_motor and motor is not None and motor.anchored.identified:
@@ -339,12 +340,11 @@ def _solution(
     motor_fit = parts.get(Relation.MOTOR) or scaled
     if motor_fit is not None and Relation.LINK in trusted:
         changes[Unknown.TORQUE_OFFSET] = _torque_offset(motor_fit, candidates[Relation.LINK])
-    available = [r for r in (Relation.MOTOR, *references) if r is not Relation.MOTOR or motor]
-    result = base.updated(changes)
+    stiffness = _stiffness(pooled)[0]
     return replace(
-        result,
+        base.updated(changes),
         method=Method.JOINT,
-        stiffness_ci95=(_stiffness(pooled)[0] - half, _stiffness(pooled)[0] + half),
+        stiffness_ci95=(stiffness - half, stiffness + half),
         stiffness_std_textbook=pooled.stiffness_std_textbook,
         stiffness_dof=pooled.stiffness_dof,
         stiffness_offset_spread=pooled.stiffness_offset_spread,

@@ -207,8 +207,12 @@ def regress(
         e_hat = e_fine + correction
         # c from the fit that carries the constant: the final one where it is applied,
         # else the same design with it, whose E the headline σ must cover too.
-        holder = fitted if constant[i] else fit(fine.columns(i, clock[i], cubic, True)[0],
-                                                torque[:, i], step)  # fmt: skip
+        if constant[i]:
+            holder = fitted
+        elif clock[i] and not shift[i]:  # the trial fit had this very design
+            holder = trial[i][0]
+        else:
+            holder = fit(fine.columns(i, clock[i], cubic, True)[0], torque[:, i], step)
         spread = 0.0 if constant[i] else float(holder.coef[0]) - e_fine
         std = float(np.hypot(np.hypot(fitted.std[0], correction), spread))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
