@@ -6,7 +6,9 @@
     rotor_inertia = 0.8          # J [kg·m²], reflected to the link side; optional
     [joints.joint2]
     rotor_inertia = 0.3
-    [topics]                     # optional; defaults shown
+    [signals]                    # optional: any field of any message type
+    link_angle = { topic = "/robot_state", field = "q" }
+    [topics]                     # optional; defaults shown (JointState topics)
     link = "/joint_states"
     motor = "/motor_states"
     spring_torque = "/joint_torques"  # optional: joint torque sensors (effort [N·m])
@@ -22,12 +24,12 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from hgcli.errors import RobotFileError
-from hgcli.logs.contract import TimeSource, TopicContract
+from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
 from hgcli.observer.chain import Hold
 
 if sys.version_info >= (3, 11):
@@ -91,7 +93,11 @@ class Robot:
         return tuple(j.rotor_inertia for j in self.joints)
 
 
-_TOP_KEYS = {"name", "urdf", "gravity", "joints", "topics", "observer"}
+_TOP_KEYS = {"name", "urdf", "gravity", "joints", "signals", "topics", "observer"}
+_SIGNAL_KEYS = {"topic", "field", "names"}
+# [topics] keys that say where a signal is, as [signals] would
+_SAME_AS = {Signal.LINK_ANGLE: "link", Signal.MOTOR_ANGLE: "motor",
+            Signal.SPRING_TORQUE: "spring_torque"}  # fmt: skip
 _JOINT_KEYS = {"rotor_inertia", "motor_name", "gear_ratio", "motor_sign", "torque_constant"}
 _TOPIC_KEYS = {"link", "motor", "spring_torque", "time_source"}
 _OBSERVER_KEYS = {"epsilon_s", "torque_hold"}
@@ -173,6 +179,35 @@ def _choice(value: Any, enum: type[Hold] | type[TimeSource], where: str, path: P
     return enum(value)
 
 
+def _signals(raw: Any, topics_raw: dict[str, Any], path: Path) -> tuple[tuple[Signal, Source], ...]:
+    """The [signals] table: per signal {topic, field, names?}."""
+    table = _table(raw, "[signals]", path)
+    _check_keys(table, {s.value for s in Signal}, "[signals]", path)
+    out = []
+    for key, spec in table.items():
+        signal = Signal(key)
+        where = f"[signals] {key}"
+        spec = _table(spec, where, path)
+        _check_keys(spec, _SIGNAL_KEYS, where, path)
+        for needed in ("topic", "field"):
+            if needed not in spec:
+                raise RobotFileError(path, f'{where} needs {needed} = "..."')
+        same = _SAME_AS.get(signal)
+        if same in topics_raw:
+            raise RobotFileError(
+                path, f"{where} and [topics] {same} both say where it is; keep one"
+            )
+        names = spec.get("names")
+        field_ = _string(spec["field"], f"{where} field", path)
+        if any(not part for part in field_.split(".")):
+            raise RobotFileError(path, f"{where} field {field_!r} is not a dotted field path")
+        out.append((signal, Source(
+            _string(spec["topic"], f"{where} topic", path), field_,
+            None if names is None else _string(names, f"{where} names", path),
+        )))  # fmt: skip
+    return tuple(out)
+
+
 def load_robot(path: Path) -> Robot:
     """Parse and validate a robot file; every problem is a one-line RobotFileError."""
     path = Path(path)
@@ -247,6 +282,7 @@ def load_robot(path: Path) -> Robot:
             TimeSource, "[topics] time_source", path,
         ),
     )  # fmt: skip
+    topics = replace(topics, signals=_signals(raw.get("signals", {}), topics_raw, path))
     observer = _table(raw.get("observer", {}), "[observer]", path)
     _check_keys(observer, _OBSERVER_KEYS, "[observer]", path)
     epsilon = observer.get("epsilon_s")
@@ -270,11 +306,19 @@ def robot_toml(
     urdf: str | None = None,
     torque_hold: Hold | None = None,
     spring_topic: str | None = None,
+    signals: tuple[tuple[Signal, Source], ...] = (),
 ) -> str:
     """The text of a robot file (written by ``hgobs simulate``)."""
     lines = [f'name = "{name}"']
     if urdf:
         lines.append(f'urdf = "{urdf}"')
+    if signals:
+        lines += ["", "[signals]"]
+        for signal, source in signals:
+            names = f', names = "{source.names}"' if source.names else ""
+            lines.append(
+                f'{signal.value} = {{ topic = "{source.topic}", field = "{source.field}"{names} }}'
+            )
     if spring_topic is not None:
         lines += ["", "[topics]", f'spring_torque = "{spring_topic}"  # joint torque sensors']
     if torque_hold is not None:

@@ -85,3 +85,24 @@ class JointSignals:
     def deflection_rad(self) -> FloatArray:
         """q_e = q_l - q_r (docs/math.md §1)."""
         return np.asarray(self.link_rad - self.motor_rad)
+
+
+@dataclass(frozen=True)
+class SignalSamples:
+    """One signal as logged: stamps [ns] and one column per entry, in ``names`` order
+    (None: the message does not name its entries; they are in the robot file's order)."""
+
+    label: str  # where it was read, e.g. "/robot_state q"
+    topic: str
+    names: tuple[str, ...] | None
+    stamps_ns: IntArray  # (T,), int64 nanoseconds
+    values: FloatArray  # (T, K)
+
+    @property
+    def count(self) -> int:
+        return int(self.stamps_ns.shape[0])
+
+    def between(self, start_ns: int, end_ns: int) -> SignalSamples:
+        """The samples stamped in [start_ns, end_ns]."""
+        keep = (self.stamps_ns >= start_ns) & (self.stamps_ns <= end_ns)
+        return replace(self, stamps_ns=self.stamps_ns[keep], values=self.values[keep])

@@ -7,18 +7,18 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from hgcli.errors import DamagedLogError, HgobsError, UsageError
+from hgcli.errors import DamagedLogError, HgobsError, LogError, UsageError
 from hgcli.identify.pipeline import identify
 from hgcli.identify.result import Identification
 from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, Spring
 from hgcli.logs.align import Event, align
-from hgcli.logs.contract import TimeSource, TopicContract
-from hgcli.logs.reader import ProgressFn, read_joint_states
+from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
+from hgcli.logs.reader import ProgressFn, read_signals
 from hgcli.logs.units import to_link_side
 from hgcli.observer.chain import Hold, Passes
 from hgcli.outputs import check_outputs
 from hgcli.robot import Robot, load_robot
-from hgcli.signals import JointSignals, TopicSamples, Window
+from hgcli.signals import JointSignals, SignalSamples, Window
 
 
 @dataclass(frozen=True)
@@ -75,28 +75,17 @@ def identify_log(
     """Identify every joint of ``robot`` from the log at ``log_path`` (the part of it in
     ``window``, seconds from its first stamp)."""
     contract = contract or robot.topics
-    if contract.link == contract.motor:
-        raise UsageError(
-            robot.path,
-            f"the link and motor topics are both {contract.link}: the deflection would be zero",
-        )
-    wanted = [contract.link, contract.motor]
-    if contract.spring is not None and contract.spring not in wanted:
-        wanted.append(contract.spring)
-    if contract.spring == contract.motor:
-        raise UsageError(
-            robot.path,
-            f"[topics] spring_torque is the motor topic {contract.motor}, whose effort is the"
-            " motor torque; name the joint torque sensors' own topic (or the link topic)",
-        )
-    read = read_joint_states(log_path, wanted, contract.time_source, progress)
+    sources = contract.sources()
+    _check_sources(sources, robot)
+    optional = frozenset(s for s in (Signal.MOTOR_TORQUE, Signal.SPRING_TORQUE)
+                         if not contract.explicit(s))  # fmt: skip
+    read = read_signals(log_path, sources, contract.time_source, progress, optional)
     scan = read.scan
-    motor = to_link_side(read.topics[contract.motor], robot.joints, log_path)  # rotor units
-    topics = {**read.topics, contract.motor: motor}
-    origin = int(min(t.stamps_ns.min() for t in topics.values()))
+    signals = to_link_side(_named(read.signals, robot, log_path), robot.joints, log_path)
+    origin = int(min(t.stamps_ns.min() for t in signals.values()))
     window = window or Window()
     if not window.whole:
-        topics = _windowed(topics, origin, window, log_path)
+        signals = _windowed(signals, origin, window, log_path)
     losses = tuple(loss.describe(origin) for loss in scan.losses)
     zoh = settings.observer.torque_hold is Hold.ZOH
     dynamics = None
@@ -105,9 +94,7 @@ def identify_log(
 
         dynamics = load_link_dynamics(robot.urdf, robot.joint_names, robot.gravity_mps2)
     try:
-        spring = topics[contract.spring] if contract.spring is not None else None
-        aligned = align(topics[contract.link], topics[contract.motor], robot.joint_names,
-                        log_path, torque_zoh=zoh, spring=spring)  # fmt: skip
+        aligned = align(signals, robot.joint_names, log_path, torque_zoh=zoh)
         result = identify(
             aligned.segments, robot.rotor_inertia, settings, aligned.resampled, dynamics
         )
@@ -122,10 +109,11 @@ def identify_log(
         raise
     warnings = [f"data loss: {loss}" for loss in losses]
     if losses:
-        latest = int(max(t.stamps_ns.max() for t in topics.values()))
+        latest = int(max(t.stamps_ns.max() for t in signals.values()))
+        messages = {t.topic: t.count for t in signals.values()}
         warnings.append(
             f"data loss: recovered t = 0.000 s to {(latest - origin) * 1e-9:.3f} s of the log"
-            f" ({sum(t.count for t in topics.values())} messages)"
+            f" ({sum(messages.values())} messages)"
         )
         if scan.remedy:
             warnings.append(f"to repair the file: {scan.remedy}")
@@ -171,18 +159,59 @@ def _estimate_warnings(result: Identification) -> list[str]:
 
 
 def _windowed(
-    topics: dict[str, TopicSamples], origin_ns: int, window: Window, path: Path
-) -> dict[str, TopicSamples]:
-    """Every topic cut to ``window`` [s from ``origin_ns``]."""
-    last = (max(int(t.stamps_ns.max()) for t in topics.values()) - origin_ns) * 1e-9
+    signals: dict[Signal, SignalSamples], origin_ns: int, window: Window, path: Path
+) -> dict[Signal, SignalSamples]:
+    """Every signal cut to ``window`` [s from ``origin_ns``]."""
+    last = (max(int(t.stamps_ns.max()) for t in signals.values()) - origin_ns) * 1e-9
     start = window.start_s or 0.0
     end = window.end_s if window.end_s is not None else last
     if start >= last:
         raise UsageError(path, f"--start {start:g} s is past the log's end ({last:.3f} s)")
     return {
-        name: topic.between(origin_ns + round(start * 1e9), origin_ns + round(end * 1e9))
-        for name, topic in topics.items()
+        name: one.between(origin_ns + round(start * 1e9), origin_ns + round(end * 1e9))
+        for name, one in signals.items()
     }
+
+
+def _check_sources(sources: Mapping[Signal, Source], robot: Robot) -> None:
+    """Refuse sources that would make the deflection zero or read the motor torque as the
+    joint torque sensors'."""
+    link, motor = sources[Signal.LINK_ANGLE], sources[Signal.MOTOR_ANGLE]
+    if link == motor:
+        raise UsageError(
+            robot.path,
+            f"the link and motor angles are both {link.describe()}: the deflection would be zero",
+        )
+    if sources.get(Signal.SPRING_TORQUE) == sources[Signal.MOTOR_TORQUE]:
+        raise UsageError(
+            robot.path,
+            f"the joint torque sensors' source is the motor torque's"
+            f" ({sources[Signal.MOTOR_TORQUE].describe()}); name"
+            " the sensors' own topic (or the link topic)",
+        )
+
+
+def _named(
+    signals: Mapping[Signal, SignalSamples], robot: Robot, path: Path
+) -> dict[Signal, SignalSamples]:
+    """Unnamed entries (a message without a name array) named in the robot file's joint
+    order: motor-side ones by the joints' ``motor_name``; a width that differs is refused."""
+    out = {}
+    for signal, samples in signals.items():
+        if samples.names is None:
+            width = samples.values.shape[1]
+            joints = robot.joint_names
+            if width != len(joints):
+                raise LogError(
+                    path,
+                    f"[signals] {signal.value}: {samples.label} has {width} values per message"
+                    f" but the robot file has {len(joints)} joints ({', '.join(joints)}); set"
+                    ' names = "<string array>" to match them by name',
+                )
+            entries = [j.motor_entry for j in robot.joints] if signal.motor_side else joints
+            samples = replace(samples, names=tuple(entries))
+        out[signal] = samples
+    return out
 
 
 @dataclass(frozen=True)

@@ -82,7 +82,11 @@ def test_paper_method_as_headline(planar2_files) -> None:  # type: ignore[no-unt
 def test_missing_topic(planar2_files) -> None:  # type: ignore[no-untyped-def]
     result = _identify(planar2_files.log, planar2_files.robot, "--motor-topic", "/drive")
     _assert_one_line_error(
-        result, str(planar2_files.log), "/drive", "topics in the log: /joint_states, /motor_states"
+        result,
+        str(planar2_files.log),
+        "/drive",
+        "topics in the log: /joint_states [sensor_msgs/msg/JointState],"
+        " /motor_states [sensor_msgs/msg/JointState]",
     )
 
 

@@ -418,7 +418,11 @@ CASES: list[tuple[Callable[[Base], Path], int, tuple[str, ...], tuple[str, ...]]
     (
         missing_topic,
         1,
-        ("no topic /drive", "topics in the log: /joint_states, /motor_states"),
+        (
+            "no topic /drive",
+            "topics in the log: /joint_states [sensor_msgs/msg/JointState],"
+            " /motor_states [sensor_msgs/msg/JointState]",
+        ),
         ("--motor-topic", "/drive"),
     ),
     (non_finite, 0, ("dropped 6 samples with NaN/Inf", "t = 1.500-1.504 s, 2.500 s"), ()),

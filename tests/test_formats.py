@@ -12,7 +12,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from hgcli.errors import LogError, MissingJointError, MissingTopicError
 from hgcli.identify.settings import IdentifySettings
-from hgcli.logs.align import align
+from hgcli.logs.align import align, signals_of
 from hgcli.logs.contract import TimeSource
 from hgcli.logs.jointstate import Encoding, RawBatch, decode
 from hgcli.logs.reader import read_joint_states
@@ -235,7 +235,8 @@ def test_a_bag_without_stored_definitions_uses_the_standard_typestore(tmp_path: 
 
 def test_missing_topic_lists_the_topics_present(planar2_files) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(
-        MissingTopicError, match=r"/nope .*topics in the log: /joint_states, /motor_states"
+        MissingTopicError,
+        match=r"/nope .*in the log: /joint_states \[sensor_msgs/msg/JointState\], /motor_states",
     ):
         read_joint_states(planar2_files.log, ["/joint_states", "/nope"])
 
@@ -243,7 +244,7 @@ def test_missing_topic_lists_the_topics_present(planar2_files) -> None:  # type:
 def test_robot_joint_missing_from_the_log_is_named(planar2_files) -> None:  # type: ignore[no-untyped-def]
     topics = read_joint_states(planar2_files.log, TOPICS).topics
     with pytest.raises(MissingJointError, match=r"joint elbow .* /joint_states"):
-        align(topics["/joint_states"], topics["/motor_states"], ("joint1", "elbow"),
+        align(signals_of(topics["/joint_states"], topics["/motor_states"]), ("joint1", "elbow"),
               planar2_files.log)  # fmt: skip
 
 

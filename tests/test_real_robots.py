@@ -210,7 +210,7 @@ def test_the_spring_torque_topic_must_not_be_the_motor_topic(plain_files, tmp_pa
                      + '\n[topics]\nspring_torque = "/motor_states"\n')  # fmt: skip
     result = runner.invoke(app, ["identify", str(plain_files.log), "--robot", str(robot)])
     assert result.exit_code == 2
-    assert "spring_torque is the motor topic" in result.stderr
+    assert "the joint torque sensors' source is the motor torque's" in result.stderr
 
 
 def test_the_recording_shows_the_offset_and_the_trusted_side(tmp_path: Path) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hgcli.identify.settings import IdentifySettings
-from hgcli.logs.align import align
+from hgcli.logs.align import align, signals_of
 from hgcli.logs.contract import TopicContract
 from hgcli.logs.writers import write_log
 from hgcli.observer.chain import Hold
@@ -35,12 +35,12 @@ def _take(t: TopicSamples, rows: np.ndarray) -> TopicSamples:  # type: ignore[ty
 
 def test_reordered_and_duplicated_samples_give_the_clean_result() -> None:
     link, motor = _sync_topics()
-    clean = align(link, motor, NAMES, PATH)
+    clean = align(signals_of(link, motor), NAMES, PATH)
     rng = np.random.default_rng(0)
     rows = np.arange(link.count)
     rows[1000:1400] = rng.permutation(rows[1000:1400])  # out of order
     rows = np.concatenate([rows, [5, 6, 7, 2000]])  # re-sent messages
-    messy = align(_take(link, rows), motor, NAMES, PATH)
+    messy = align(signals_of(_take(link, rows), motor), NAMES, PATH)
     assert len(messy.segments) == len(clean.segments) == 1
     for a, b in zip(messy.segments, clean.segments, strict=True):
         assert np.array_equal(a.stamps_ns, b.stamps_ns)
@@ -57,7 +57,7 @@ def test_duplicates_with_different_values_are_counted() -> None:
     rows = np.concatenate([np.arange(link.count), [10, 11]])
     dup = _take(link, rows)
     dup.position[-2:] += 1.0
-    result = align(dup, motor, NAMES, PATH)
+    result = align(signals_of(dup, motor), NAMES, PATH)
     assert "2 samples repeat an earlier stamp, 2 of them with different values" in " ".join(
         result.warnings
     )
@@ -68,7 +68,7 @@ def test_a_gap_splits_the_log_and_nothing_is_interpolated_across() -> None:
     link, motor = _sync_topics()
     keep = np.ones(motor.count, dtype=bool)
     keep[3000:3300] = False  # 0.3 s of motor messages lost
-    result = align(link, _take(motor, np.flatnonzero(keep)), NAMES, PATH)
+    result = align(signals_of(link, _take(motor, np.flatnonzero(keep))), NAMES, PATH)
     assert len(result.segments) == 2
     (gap,) = result.gaps
     assert gap == (int(motor.stamps_ns[2999]), int(motor.stamps_ns[3300]))
@@ -80,7 +80,7 @@ def test_non_finite_samples_are_dropped_with_their_time_range() -> None:
     link, motor = _sync_topics()
     motor.effort[[2500, 2501, 6000], 0] = np.nan
     motor.position[4000, 1] = np.inf
-    result = align(link, motor, NAMES, PATH)
+    result = align(signals_of(link, motor), NAMES, PATH)
     warning = next(w for w in result.warnings if "NaN/Inf" in w)
     assert "dropped 4 samples" in warning
     assert "t = 2.500-2.501 s, 4.000 s, 6.000 s" in warning
@@ -112,7 +112,7 @@ def test_resampling_is_accurate_and_removes_what_would_alias(
 
     link = topic("/joint_states", 1000.0, jitter, alias_amplitude)
     motor = topic("/motor_states", 400.0, 0.2, 0.0)
-    result = align(link, motor, NAMES, PATH, torque_zoh=False)
+    result = align(signals_of(link, motor), NAMES, PATH, torque_zoh=False)
     assert result.resampled
     assert result.step_s == pytest.approx(1 / 400, rel=0.01)
     (segment,) = result.segments

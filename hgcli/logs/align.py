@@ -33,14 +33,22 @@ Rules, in order (each counted and reported):
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hgcli.errors import BadSamplesError, MissingJointError
-from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, IntArray, JointSignals, TopicSamples
+from hgcli.logs.contract import Signal
+from hgcli.signals import (
+    UNIFORM_STEP_TOLERANCE,
+    FloatArray,
+    IntArray,
+    JointSignals,
+    SignalSamples,
+    TopicSamples,
+)
 
 GAP_FACTOR = 1.75  # a step longer than this many median periods is a gap
 SYNC_FRACTION = 0.9  # shared stamps needed to treat the topics as synchronous
@@ -113,15 +121,16 @@ class _Series:
     period_ns: float
 
 
-def _columns(samples: TopicSamples, joints: Sequence[str], path: Path) -> IntArray:
-    missing = [j for j in joints if j not in samples.names]
+def _columns(samples: SignalSamples, joints: Sequence[str], path: Path) -> IntArray:
+    names = samples.names or ()
+    missing = [j for j in joints if j not in names]
     if missing:
         raise MissingJointError(
             path,
-            f"joint {', '.join(missing)} of the robot file is not on topic {samples.topic}"
-            f" (it carries {', '.join(samples.names) or 'no joints'})",
+            f"joint {', '.join(missing)} of the robot file is not in {samples.label}"
+            f" (it has {', '.join(names) or 'no joints'})",
         )
-    return np.array([samples.names.index(j) for j in joints], dtype=np.int64)
+    return np.array([names.index(j) for j in joints], dtype=np.int64)
 
 
 def _runs(stamps_ns: IntArray, join_ns: int = 50_000_000) -> list[tuple[int, int]]:
@@ -183,53 +192,70 @@ def _splits(stamps: IntArray, period_ns: float) -> list[tuple[int, int]]:
     return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
 
 
+def signals_of(
+    link: TopicSamples, motor: TopicSamples, spring: TopicSamples | None = None
+) -> dict[Signal, SignalSamples]:
+    """The signals of JointState topics in the log contract (the motor topic's effort is
+    the motor torque, the spring topic's the joint torque sensors')."""
+
+    def one(t: TopicSamples, name: str) -> SignalSamples:
+        values = t.position if name == "position" else t.effort
+        return SignalSamples(f"{t.topic} {name}", t.topic, t.names, t.stamps_ns, values)
+
+    out = {Signal.LINK_ANGLE: one(link, "position"), Signal.MOTOR_ANGLE: one(motor, "position"),
+           Signal.MOTOR_TORQUE: one(motor, "effort")}  # fmt: skip
+    if spring is not None:
+        out[Signal.SPRING_TORQUE] = one(spring, "effort")
+    return out
+
+
 def align(
-    link: TopicSamples,
-    motor: TopicSamples,
+    signals: Mapping[Signal, SignalSamples],
     joints: Sequence[str],
     path: Path,
     torque_zoh: bool = True,
-    spring: TopicSamples | None = None,
 ) -> Alignment:
     """Segments of link angle, motor angle and torques on uniform grids, robot joint order.
 
-    A motor topic whose effort is empty gives signals without motor torque. ``spring``:
-    the joint torque sensors' topic (readings in ``effort``); it may be the link topic.
+    A motor torque that is missing or NaN throughout gives signals without it; the joint
+    torque sensors are optional. Signals read from one topic (same stamps) are cleaned
+    together: a sample dropped from one is dropped from all of them.
     """
-    link_cols, motor_cols = _columns(link, joints, path), _columns(motor, joints, path)
-    effort = motor.effort[:, motor_cols]
-    torque = not (effort.size and np.all(np.isnan(effort)))
-    n = len(joints)
-    sources = [link, motor] + ([spring] if spring is not None else [])
-    origin = int(min(t.stamps_ns.min() for t in sources))
+    picked: dict[Signal, tuple[SignalSamples, FloatArray]] = {}
+    for signal, samples in signals.items():
+        values = samples.values[:, _columns(samples, joints, path)]
+        if signal is Signal.MOTOR_TORQUE and (values.size and np.all(np.isnan(values))):
+            continue  # the motor topic carries no torque
+        picked[signal] = (samples, values)
+    groups: list[tuple[SignalSamples, list[Signal]]] = []
+    for signal, (samples, _) in picked.items():
+        for first, members in groups:
+            if first.topic == samples.topic and np.array_equal(first.stamps_ns, samples.stamps_ns):
+                members.append(signal)
+                break
+        else:
+            groups.append((samples, [signal]))
+    origin = int(min(t.stamps_ns.min() for t, _ in groups))
     warnings: list[str] = []
     events: list[Event] = []
-    link_values = link.position[:, link_cols]
-    own_spring = spring is not None and spring.topic == link.topic
-    if own_spring:  # the link topic's effort holds the joint torque sensors' readings
-        link_values = np.hstack([link_values, link.effort[:, link_cols]])
-    q = _clean(link.topic, link.stamps_ns, link_values, origin, warnings, events)
-    motor_values = np.hstack([motor.position[:, motor_cols], effort]) if torque else (
-        motor.position[:, motor_cols]
-    )  # fmt: skip
-    m = _clean(motor.topic, motor.stamps_ns, motor_values, origin, warnings, events)
-    series = [q, m]
-    if spring is not None and not own_spring:
-        cols = _columns(spring, joints, path)
-        series.append(
-            _clean(spring.topic, spring.stamps_ns, spring.effort[:, cols], origin, warnings, events)
-        )
+    series, places = [], {}
+    for g, (first, members) in enumerate(groups):
+        n = len(joints)
+        for k, signal in enumerate(members):
+            places[signal] = (g, slice(k * n, (k + 1) * n))
+        values = np.hstack([picked[signal][1] for signal in members])
+        series.append(_clean(first.topic, first.stamps_ns, values, origin, warnings, events))
     for one in series:
         if one.stamps_ns.size < MIN_SEGMENT_SAMPLES:
             raise BadSamplesError(
                 path, f"topic {one.topic} has only {one.stamps_ns.size} usable samples"
             )
-    layout = _Layout(n, torque, spring is not None, own_spring)
+    layout = _Layout(places)
     common = series[0].stamps_ns
     for one in series[1:]:
         common = np.intersect1d(common, one.stamps_ns)
     sync = common.size >= SYNC_FRACTION * max(one.stamps_ns.size for one in series)
-    counts = {t.topic: t.count for t in sources}
+    counts = {first.topic: first.count for first, _ in groups}
     if sync:
         period = float(np.median(np.diff(common)))
         pieces = _splits(common, period)
@@ -250,8 +276,8 @@ def align(
             for a, b in pieces:
                 if b - a < MIN_SEGMENT_SAMPLES:
                     continue
-                values = [one.values[r[a:b]] for one, r in zip(series, rows, strict=True)]
-                segments.append(layout.signals(tuple(joints), common[a:b], values))
+                taken = [one.values[r[a:b]] for one, r in zip(series, rows, strict=True)]
+                segments.append(layout.signals(tuple(joints), common[a:b], taken))
             gaps = _between(segments)
             return _finish(segments, False, period, gaps, warnings, events, counts, path)
     return _resample(series, layout, tuple(joints), torque_zoh, warnings, events, counts, path)
@@ -259,25 +285,24 @@ def align(
 
 @dataclass(frozen=True)
 class _Layout:
-    """Where each signal sits in the cleaned series' value columns."""
+    """Where each signal sits: (series index, its columns in that series' values)."""
 
-    joints: int
-    torque: bool  # the motor series carries effort after its angles
-    spring: bool
-    own_spring: bool  # the sensors' readings follow the link angles in the link series
+    places: dict[Signal, tuple[int, slice]]
 
     def signals(
         self, names: tuple[str, ...], stamps: IntArray, values: Sequence[FloatArray]
     ) -> JointSignals:
-        """JointSignals from each series' values at ``stamps`` (link, motor[, spring])."""
-        n = self.joints
-        spring = None
-        if self.spring:
-            spring = values[0][:, n:] if self.own_spring else values[2]
-        return JointSignals(
-            names, stamps, values[0][:, :n], values[1][:, :n],
-            values[1][:, n:] if self.torque else None, spring,
-        )  # fmt: skip
+        """JointSignals from each series' values at ``stamps``."""
+
+        def of(signal: Signal) -> FloatArray | None:
+            place = self.places.get(signal)
+            return None if place is None else values[place[0]][:, place[1]]
+
+        link, motor = of(Signal.LINK_ANGLE), of(Signal.MOTOR_ANGLE)
+        if link is None or motor is None:
+            raise ValueError("align needs link and motor angles")
+        return JointSignals(names, stamps, link, motor, of(Signal.MOTOR_TORQUE),
+                            of(Signal.SPRING_TORQUE))  # fmt: skip
 
 
 def _between(segments: Sequence[JointSignals]) -> tuple[tuple[int, int], ...]:
@@ -383,19 +408,17 @@ def _resample(
     counts: dict[str, int],
     path: Path,
 ) -> Alignment:
-    n = len(joints)
-    q, m = series[0], series[1]
     grid = max(one.period_ns for one in series)
     step = round(grid)
-    shift = 0.5 * m.period_ns if torque_zoh else 0.0
-    lists = [
-        _pieces(q.stamps_ns, q.values, q.period_ns, grid, 0.0),
-        _pieces(m.stamps_ns, m.values[:, :n], m.period_ns, grid, 0.0),
-    ]
-    if layout.torque:
-        lists.append(_pieces(m.stamps_ns, m.values[:, n:], m.period_ns, grid, shift))
-    if len(series) > 2:
-        lists.append(_pieces(series[2].stamps_ns, series[2].values, series[2].period_ns, grid, 0.0))
+    order = list(layout.places)
+    lists = []
+    for signal in order:
+        g, cols = layout.places[signal]
+        one = series[g]
+        zoh = signal is Signal.MOTOR_TORQUE and torque_zoh
+        shift = 0.5 * one.period_ns if zoh else 0.0
+        lists.append(_pieces(one.stamps_ns, one.values[:, cols], one.period_ns, grid, shift))
+    by_signal = _Layout({signal: (k, slice(None)) for k, signal in enumerate(order)})
     segments = []
     for lo, hi, held in _intersect(lists):
         count = (hi - lo) // step + 1
@@ -406,9 +429,7 @@ def _resample(
         def at(piece: _Piece, stamps: IntArray = stamps) -> FloatArray:
             return np.asarray(piece.spline((stamps - piece.origin_ns) * 1e-9))  # type: ignore[operator]
 
-        link_values, motor_angles, *rest = (at(p) for p in held)
-        motor_values = np.hstack([motor_angles, rest.pop(0)]) if layout.torque else motor_angles
-        segments.append(layout.signals(joints, stamps, [link_values, motor_values, *rest]))
+        segments.append(by_signal.signals(joints, stamps, [at(p) for p in held]))
     rates = " and ".join(f"{1e9 / one.period_ns:.1f} Hz" for one in series)
     topics = ", ".join(one.topic for one in series)
     warnings.append(

@@ -27,12 +27,9 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from numpy.typing import NDArray
 
+from hgcli.logs.rows import Rows, UInt8Array, matches, rows_of
 from hgcli.signals import FloatArray, IntArray
-
-UInt8Array = NDArray[np.uint8]
-BoolArray = NDArray[np.bool_]
 
 
 class Encoding(Enum):
@@ -177,56 +174,7 @@ def _layout(payload: bytes, encoding: Encoding) -> _Layout:
     )  # fmt: skip
 
 
-@dataclass(frozen=True)
-class _Rows:
-    """``n`` payloads of equal length laid out at a fixed stride in ``buffer``.
-
-    Either a view into the batch's data (messages at a regular stride, as in an
-    MCAP chunk holding two topics in turn: no copy at all) or a gathered copy.
-    """
-
-    buffer: UInt8Array
-    base: int  # byte offset of the first payload in buffer
-    stride: int
-    n: int
-    length: int
-
-    @property
-    def bytes2d(self) -> UInt8Array:
-        view = self.buffer[self.base :]
-        return np.lib.stride_tricks.as_strided(
-            view, shape=(self.n, self.length), strides=(self.stride, 1), writeable=False
-        )
-
-    def field(self, at: int, dtype: str, count: int = 1) -> NDArray[np.generic]:
-        """Column(s) of ``dtype`` at byte ``at`` of every payload, as a strided view."""
-        itemsize = np.dtype(dtype).itemsize
-        view: NDArray[np.generic] = np.ndarray(
-            shape=(self.n, count), dtype=dtype, buffer=self.buffer,
-            offset=self.base + at, strides=(self.stride, itemsize),
-        )  # fmt: skip
-        return view
-
-    def select(self, which: BoolArray) -> _Rows:
-        if which.all():
-            return self
-        gathered = np.ascontiguousarray(self.bytes2d[which]).reshape(-1)
-        return _Rows(gathered, 0, self.length, int(which.sum()), self.length)
-
-
-def _rows(data: UInt8Array, offsets: IntArray, length: int) -> _Rows:
-    n = int(offsets.size)
-    steps = np.diff(offsets)
-    if n > 1 and steps[0] >= length and np.all(steps == steps[0]):
-        return _Rows(data, int(offsets[0]), int(steps[0]), n, length)
-    if n == 1:
-        return _Rows(data, int(offsets[0]), length, 1, length)
-    windows = np.lib.stride_tricks.sliding_window_view(data, length)
-    gathered = np.ascontiguousarray(windows[offsets]).reshape(-1)
-    return _Rows(gathered, 0, length, n, length)
-
-
-def _decode_rows(rows: _Rows, layout: _Layout) -> tuple[IntArray, FloatArray, FloatArray | None]:
+def _decode_rows(rows: Rows, layout: _Layout) -> tuple[IntArray, FloatArray, FloatArray | None]:
     e = layout.endian
     sec = rows.field(layout.sec_at, e + ("i4" if layout.sec_signed else "u4"))[:, 0]
     nsec = rows.field(layout.nsec_at, e + "u4")[:, 0]
@@ -262,27 +210,7 @@ def _structure_ranges(layout: _Layout) -> list[tuple[int, int]]:
 MAX_TEMPLATES = 8  # layouts tried per payload length before decoding one by one
 
 
-def _matches(rows: _Rows, template: UInt8Array, ranges: list[tuple[int, int]]) -> BoolArray:
-    """Rows equal to ``template`` on ``ranges``, compared as 8/4/2/1-byte integers."""
-    same = np.ones(rows.n, dtype=bool)
-    for start, stop in ranges:
-        at = start
-        for size, code in ((8, "<u8"), (4, "<u4"), (2, "<u2"), (1, "u1")):
-            count = (stop - at) // size
-            if not count:
-                continue
-            got = rows.field(at, code, count)
-            want = template[at : at + size * count].copy().view(code)
-            equal = got == want
-            if not equal.all():  # the usual case skips the slower per-row reduction
-                same &= equal.all(axis=1)
-            at += size * count
-    return same
-
-
-def _binary_blocks(
-    batch: RawBatch, encoding: Encoding
-) -> Iterator[tuple[_Layout, IntArray, _Rows]]:
+def _binary_blocks(batch: RawBatch, encoding: Encoding) -> Iterator[tuple[_Layout, IntArray, Rows]]:
     """(layout, batch rows, their bytes) for every group of identically laid out messages."""
     if batch.lengths.min() == batch.lengths.max():
         lengths, inverse = batch.lengths[:1], np.zeros(batch.count, dtype=np.int64)
@@ -291,7 +219,7 @@ def _binary_blocks(
     for k, length in enumerate(lengths.tolist()):
         idx = np.flatnonzero(inverse == k).astype(np.int64) if lengths.size > 1 else (
             np.arange(batch.count, dtype=np.int64))  # fmt: skip
-        rows = _rows(batch.data, batch.offsets[idx], length)
+        rows = rows_of(batch.data, batch.offsets[idx], length)
         table = rows.bytes2d
         pending = np.ones(idx.size, dtype=bool)
         templates = 0
@@ -304,7 +232,7 @@ def _binary_blocks(
                 same = np.zeros(idx.size, dtype=bool)
                 same[first] = True
             else:
-                same = pending & _matches(rows, template, _structure_ranges(layout))
+                same = pending & matches(rows, template, _structure_ranges(layout))
             pending &= ~same
             yield layout, idx[same], rows.select(same)
 

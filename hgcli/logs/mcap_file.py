@@ -30,7 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hgcli.logs.container import MAX_RECORD_BYTES, Connection, DataLoss, Scan, gather_u64
-from hgcli.logs.jointstate import RawBatch, UInt8Array
+from hgcli.logs.jointstate import RawBatch
+from hgcli.logs.rows import UInt8Array
 from hgcli.signals import IntArray
 
 MAGIC = b"\x89MCAP0\r\n"

@@ -1,11 +1,14 @@
-"""The one reader interface: any log in, JointState topics out as arrays.
+"""The one reader interface: any log in, signals out as arrays.
 
-:func:`read_joint_states` recognises the container (MCAP file, ROS 2 bag
-directory or its sqlite3 / MCAP storage file, ROS 1 bag) by its magic bytes,
-streams the wanted topics' messages through the batch decoder and returns one
-:class:`~hgcli.signals.TopicSamples` per topic, in the order the file holds
+:func:`read_signals` recognises the container (MCAP file, ROS 2 bag directory or
+its sqlite3 / MCAP storage file, ROS 1 bag) by its magic bytes, streams the
+wanted topics' messages through a batch decoder (the JointState one of
+:mod:`hgcli.logs.jointstate` for JointState position and effort, the decoder of
+any type of :mod:`hgcli.logs.messages` for the rest) and returns one
+:class:`~hgcli.signals.SignalSamples` per signal, in the order the file holds
 them (sorting, de-duplication and gaps are :mod:`hgcli.logs.align`'s job), with
 the container's :class:`~hgcli.logs.container.Scan` (data loss, notes).
+:func:`read_joint_states` reads whole JointState topics (``hgobs inspect``).
 """
 
 from __future__ import annotations
@@ -15,15 +18,18 @@ import struct
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from hgcli.errors import DamagedLogError, LogError, MissingTopicError
 from hgcli.logs.container import Connection, Scan
-from hgcli.logs.contract import TimeSource
+from hgcli.logs.contract import Signal, Source, TimeSource
 from hgcli.logs.definitions import Decoder, decoder_for, is_joint_state
 from hgcli.logs.jointstate import JointStateBlock, MalformedMessageError, RawBatch
-from hgcli.signals import FloatArray, IntArray, TopicSamples
+from hgcli.logs.messages import FieldBlock, MessageDecoder, Pick, PickError, check, decoder
+from hgcli.logs.msgtypes import MessageTypeError, message_type
+from hgcli.signals import FloatArray, IntArray, SignalSamples, TopicSamples
 
 ProgressFn = Callable[[int, int], None]  # (bytes read, bytes in total)
 
@@ -202,26 +208,13 @@ class _Accumulator:
 
 
 def _decode_isolating(decoder: Decoder, batch: RawBatch) -> tuple[list[JointStateBlock], int]:
-    """Decode a batch; on a malformed message decode one by one and drop the bad ones."""
-    try:
-        return decoder.decode(batch), 0
-    except MalformedMessageError:
-        pass
-    blocks: list[JointStateBlock] = []
-    bad = 0
-    for i in range(batch.count):
-        one = RawBatch(batch.data, batch.offsets[i : i + 1], batch.lengths[i : i + 1],
-                       batch.log_time_ns[i : i + 1])  # fmt: skip
-        try:
-            for block in decoder.decode(one):
-                blocks.append(
-                    JointStateBlock(
-                        block.names, np.array([i]), block.header_ns, block.position, block.effort
-                    )
-                )
-        except MalformedMessageError:
-            bad += 1
-    return blocks, bad
+    """Decode a JointState batch, dropping malformed messages (:func:`_isolating`)."""
+
+    def one_row(block: JointStateBlock, i: int) -> JointStateBlock:
+        return JointStateBlock(block.names, np.array([i]), block.header_ns, block.position,
+                               block.effort)  # fmt: skip
+
+    return _isolating(decoder.decode, batch, one_row)
 
 
 def read_joint_states(
@@ -250,20 +243,213 @@ def read_joint_states(
     for acc in accumulators.values():
         if acc.malformed:
             scan.lose(f"{acc.malformed} malformed messages on {acc.topic} dropped")
-    present = sorted({c.topic for c in scan.connections.values()})
-    missing = [t for t in topics if t not in present]
-    empty = [t for t, acc in accumulators.items() if not acc.parts and not acc.count
-             and t not in missing]  # fmt: skip
-    if missing or empty:
-        problem = _missing_message(missing, present) if missing else ""
-        if empty:
-            problem = _missing_message(empty, present, "no readable messages on")
-        if scan.losses:
-            lost = "; ".join(loss.problem for loss in scan.losses[:3])
-            problem += f" after data loss: {lost}; {scan.remedy}"
-            raise DamagedLogError(path, problem)
-        raise MissingTopicError(path, problem)
+    readable = [t for t, acc in accumulators.items() if acc.parts or acc.count]
+    _check_present(path, scan, topics, readable)
     return LogRead({t: acc.samples() for t, acc in accumulators.items()}, scan)
+
+
+@dataclass(frozen=True)
+class SignalRead:
+    """The signals of one log that it holds, and what reading it found."""
+
+    signals: dict[Signal, SignalSamples]
+    scan: Scan
+
+
+class _Fields:
+    """One topic's picks, decoded by the decoder of any type, in file order."""
+
+    def __init__(self, topic: str, picks: list[Pick], time_source: TimeSource) -> None:
+        self.topic, self.picks, self.time_source = topic, picks, time_source
+        self.parts: list[tuple[IntArray, tuple[tuple[tuple[str, ...] | None, FloatArray], ...]]]
+        self.parts = []
+        self.malformed = 0
+        self.unstamped = False  # a type without a header, stamped with the log time
+
+    def add(self, batch: RawBatch, blocks: list[FieldBlock]) -> None:
+        for block in sorted(blocks, key=lambda b: int(b.rows[0])):
+            if self.time_source is TimeSource.HEADER and block.header_ns is not None:
+                stamps = block.header_ns
+            else:
+                stamps = batch.log_time_ns[block.rows]
+                self.unstamped |= self.time_source is TimeSource.HEADER
+            picks = tuple((names, np.array(values, copy=True)) for names, values in block.picks)
+            self.parts.append((np.array(stamps, dtype=np.int64), picks))
+
+    def samples(self, k: int) -> tuple[IntArray, tuple[str, ...] | None, FloatArray]:
+        """Stamps, entry names (the union over messages) and values of pick ``k``."""
+        stamps = np.concatenate([p[0] for p in self.parts])
+        named = [p[1][k][0] for p in self.parts]
+        if all(n == named[0] for n in named):
+            return stamps, named[0], np.concatenate([p[1][k][1] for p in self.parts])
+        if any(n is None for n in named):
+            widths = sorted({p[1][k][1].shape[1] for p in self.parts})
+            raise MalformedMessageError(
+                f"{self.picks[k].field} changes size {widths} between messages"
+            )
+        union: list[str] = []
+        for names in named:
+            union += [n for n in names or () if n not in union]
+        out = np.full((stamps.size, len(union)), np.nan)
+        row = 0
+        for names, part in zip(named, self.parts, strict=True):
+            values = part[1][k][1]
+            out[row : row + values.shape[0], [union.index(n) for n in names or ()]] = values
+            row += values.shape[0]
+        return stamps, tuple(union), out
+
+
+def _isolating(
+    decode: Callable[[RawBatch], list[Any]], batch: RawBatch, one_row: Callable[[Any, int], Any]
+) -> tuple[list[Any], int]:
+    """Decode a batch; on a malformed message decode one by one and drop the bad ones."""
+    try:
+        return decode(batch), 0
+    except MalformedMessageError:
+        pass
+    blocks: list[Any] = []
+    bad = 0
+    for i in range(batch.count):
+        one = RawBatch(batch.data, batch.offsets[i : i + 1], batch.lengths[i : i + 1],
+                       batch.log_time_ns[i : i + 1])  # fmt: skip
+        try:
+            blocks += [one_row(block, i) for block in decode(one)]
+        except MalformedMessageError:
+            bad += 1
+    return blocks, bad
+
+
+def _joint_state_picks(conn: Connection, picks: Sequence[Pick]) -> bool:
+    """Whether the JointState decoder serves ``picks`` (its position and effort)."""
+    return is_joint_state(conn) and all(
+        p.field in ("position", "effort") and p.names is None for p in picks
+    )
+
+
+def read_signals(
+    path: Path,
+    sources: dict[Signal, Source],
+    time_source: TimeSource = TimeSource.HEADER,
+    progress: ProgressFn | None = None,
+    optional: frozenset[Signal] = frozenset(),
+) -> SignalRead:
+    """Every sample of each signal's source in the log at ``path``; an ``optional``
+    signal whose topic is not in the log is left out."""
+    scan = Scan(path, "")
+    picks: dict[str, list[Pick]] = {}
+    for source in sources.values():
+        pick = Pick(source.field, source.names)
+        if pick not in picks.setdefault(source.topic, []):
+            picks[source.topic].append(pick)
+    joint_states: dict[str, _Accumulator] = {}
+    fields: dict[str, _Fields] = {}
+    decoders: dict[str, Decoder | MessageDecoder] = {}
+    for conn, batch in open_log(path, scan, lambda c: c.topic in picks):
+        topic = conn.topic
+        found = decoders.get(conn.key)
+        if found is None:
+            found = decoders[conn.key] = _signal_decoder(path, conn, scan, picks[topic], sources)
+        if isinstance(found, Decoder):
+            acc = joint_states.setdefault(topic, _Accumulator(topic, time_source))
+            if not acc.parts and acc.filled is None:
+                acc.expected = scan.expected.get(topic, 0)
+            blocks, bad = _decode_isolating(found, batch)
+            acc.add(batch, blocks)
+            acc.malformed += bad
+        else:
+            fa = fields.setdefault(topic, _Fields(topic, picks[topic], time_source))
+            field_blocks, bad = _isolating(found.decode, batch, _one_field_row)
+            fa.add(batch, field_blocks)
+            fa.malformed += bad
+        if progress is not None:
+            progress(scan.bytes_done, scan.bytes_total)
+    if set(joint_states) & set(fields):
+        mixed = sorted(set(joint_states) & set(fields))
+        raise LogError(path, f"topic {mixed[0]} holds messages of more than one type")
+    malformed = [(a.topic, a.malformed) for a in joint_states.values()]
+    malformed += [(f.topic, f.malformed) for f in fields.values()]
+    for topic, bad in malformed:
+        if bad:
+            scan.lose(f"{bad} malformed messages on {topic} dropped")
+    for fa in fields.values():
+        if fa.unstamped:
+            scan.notes.append(f"topic {fa.topic}: its type has no header; samples are stamped"
+                              " with the log's receive time")  # fmt: skip
+    read: dict[str, int] = {t: a.count or sum(p[0].size for p in a.parts)
+                            for t, a in joint_states.items()}  # fmt: skip
+    read.update({t: sum(p[0].size for p in f.parts) for t, f in fields.items()})
+    needed = [s.topic for signal, s in sources.items() if signal not in optional]
+    _check_present(path, scan, needed, [t for t in picks if read.get(t)])
+    topics = {t: a.samples() for t, a in joint_states.items() if read.get(t)}
+    out: dict[Signal, SignalSamples] = {}
+    for signal, source in sources.items():
+        label = source.describe()
+        if source.topic in topics:
+            ts = topics[source.topic]
+            values = ts.position if source.field == "position" else ts.effort
+            out[signal] = SignalSamples(label, source.topic, ts.names, ts.stamps_ns, values)
+        elif read.get(source.topic):
+            fa = fields[source.topic]
+            try:
+                stamps, names, values = fa.samples(fa.picks.index(Pick(source.field, source.names)))
+            except MalformedMessageError as err:
+                raise LogError(path, f"topic {source.topic}: {err}") from err
+            out[signal] = SignalSamples(label, source.topic, names, stamps, values)
+    return SignalRead(out, scan)
+
+
+def _one_field_row(block: FieldBlock, i: int) -> FieldBlock:
+    header = None if block.header_ns is None else block.header_ns
+    return FieldBlock(np.array([i]), header, block.picks)
+
+
+def _check_present(path: Path, scan: Scan, needed: Sequence[str], readable: Sequence[str]) -> None:
+    """Raise for needed topics that are not in the log or hold no readable message."""
+    present = sorted({c.topic for c in scan.connections.values()})
+    missing = [t for t in dict.fromkeys(needed) if t not in present]
+    empty = [t for t in dict.fromkeys(needed) if t in present and t not in readable]
+    if not missing and not empty:
+        return
+    listed = _listing(scan)
+    problem = f"no topic {', '.join(missing)} (topics in the log: {listed})" if missing else ""
+    if empty:
+        problem = f"no readable messages on {', '.join(empty)} (topics in the log: {listed})"
+    if scan.losses:
+        lost = "; ".join(loss.problem for loss in scan.losses[:3])
+        raise DamagedLogError(path, f"{problem} after data loss: {lost}; {scan.remedy}")
+    raise MissingTopicError(path, problem)
+
+
+def _listing(scan: Scan) -> str:
+    """'/a [type], /b [type]' for every topic of the log, or 'none'."""
+    types: dict[str, list[str]] = {}
+    for c in scan.connections.values():
+        kinds = types.setdefault(c.topic, [])
+        if c.msgtype and c.msgtype not in kinds:
+            kinds.append(c.msgtype)
+    shown = [f"{t} [{', '.join(k) or 'no type'}]" for t, k in sorted(types.items())]
+    return ", ".join(shown) or "none"
+
+
+def _signal_decoder(
+    path: Path, conn: Connection, scan: Scan, picks: list[Pick], sources: dict[Signal, Source]
+) -> Decoder | MessageDecoder:
+    """The JointState decoder where it serves, else the decoder of the connection's type."""
+    if _joint_state_picks(conn, picks) or conn.encoding == "json":
+        return _decoder(path, conn, scan)
+    try:
+        mtype = message_type(conn)
+    except MessageTypeError as err:
+        raise LogError(path, f"topic {conn.topic}: {err}") from err
+    for pick in picks:
+        try:
+            check(mtype, pick)
+        except PickError as err:
+            used = [s.value for s, src in sources.items()
+                    if src.topic == conn.topic and src.field == pick.field]  # fmt: skip
+            raise LogError(path, f"[signals] {', '.join(used) or pick.field}: topic"
+                                 f" {conn.topic}: {err}") from err  # fmt: skip
+    return decoder(mtype, picks, conn.encoding)
 
 
 def _decoder(path: Path, conn: Connection, scan: Scan) -> Decoder:
@@ -284,8 +470,3 @@ def _decoder(path: Path, conn: Connection, scan: Scan) -> Decoder:
     if decoder.note:
         scan.notes.append(decoder.note)
     return decoder
-
-
-def _missing_message(missing: Sequence[str], present: Sequence[str], what: str = "no topic") -> str:
-    listed = ", ".join(present) if present else "none"
-    return f"{what} {', '.join(missing)} (topics in the log: {listed})"

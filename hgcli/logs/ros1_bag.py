@@ -22,7 +22,8 @@ from typing import BinaryIO
 import numpy as np
 
 from hgcli.logs.container import MAX_RECORD_BYTES, Connection, Scan
-from hgcli.logs.jointstate import RawBatch, UInt8Array
+from hgcli.logs.jointstate import RawBatch
+from hgcli.logs.rows import UInt8Array
 from hgcli.signals import IntArray
 
 MAGIC = b"#ROSBAG V2.0\n"

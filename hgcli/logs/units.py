@@ -12,37 +12,54 @@ estimates (:mod:`hgcli.identify.offset`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from hgcli.errors import MissingJointError
+from hgcli.logs.contract import Signal
 from hgcli.robot import JointSpec
-from hgcli.signals import TopicSamples
+from hgcli.signals import SignalSamples
 
 
-def to_link_side(motor: TopicSamples, joints: Sequence[JointSpec], path: Path) -> TopicSamples:
-    """The motor topic with each joint's entry renamed to the joint, on the link side."""
+def to_link_side(
+    signals: Mapping[Signal, SignalSamples], joints: Sequence[JointSpec], path: Path
+) -> dict[Signal, SignalSamples]:
+    """The signals with each motor-side entry renamed to its joint, on the link side."""
+    out = dict(signals)
     if all(j.motor_name is None and j.units.on_link_side for j in joints):
-        return motor
-    names = list(motor.names)
-    position, effort = motor.position.copy(), motor.effort.copy()
+        return out
+    for signal in (Signal.MOTOR_ANGLE, Signal.MOTOR_TORQUE):
+        if signal in out:
+            out[signal] = _converted(out[signal], signal, joints, path)
+    return out
+
+
+def _converted(
+    samples: SignalSamples, signal: Signal, joints: Sequence[JointSpec], path: Path
+) -> SignalSamples:
+    logged = samples.names or ()
+    names = list(logged)
+    values = np.array(samples.values, dtype=np.float64, copy=True)
     entries = {j.motor_entry for j in joints}
     for joint in joints:
         entry = joint.motor_entry
-        if entry not in motor.names:
+        if entry not in logged:
             raise MissingJointError(
                 path,
-                f"motor entry {entry} of joint {joint.name} is not on topic {motor.topic}"
-                f" (it carries {', '.join(motor.names) or 'no joints'})",
+                f"motor entry {entry} of joint {joint.name} is not on topic {samples.topic}"
+                f" (it carries {', '.join(logged) or 'no joints'})",
             )
-        k = motor.names.index(entry)
+        k = logged.index(entry)
         units = joint.units
-        position[:, k] = units.sign * motor.position[:, k] / units.gear_ratio
-        effort[:, k] = units.sign * units.gear_ratio * (units.torque_constant or 1.0) * (
-            motor.effort[:, k]
-        )  # fmt: skip
+        if signal is Signal.MOTOR_ANGLE:
+            values[:, k] = units.sign * samples.values[:, k] / units.gear_ratio
+        else:
+            scale = units.sign * units.gear_ratio * (units.torque_constant or 1.0)
+            values[:, k] = scale * samples.values[:, k]
         if joint.name in names and joint.name not in entries:  # an unused entry of that name
             names[names.index(joint.name)] = f"{joint.name} (not this joint's motor)"
         names[k] = joint.name
-    return replace(motor, names=tuple(names), position=position, effort=effort)
+    return replace(samples, names=tuple(names), values=values)
