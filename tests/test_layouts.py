@@ -1,19 +1,23 @@
-"""Motor signals as the motors log them: rotor angles, a sign, currents; the same
-trajectory gives the same stiffness as in the JointState contract."""
+"""Signals as real stacks log them (the motors' own JointState in rotor units, a vendor's
+state message, ros2_control's DynamicJointState, signals spread over topics): the same
+trajectory gives the same stiffness as in the JointState contract, in every container."""
 
 from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
 from hgcli.identify.settings import IdentifySettings
 from hgcli.identify.unknowns import Unknown
+from hgcli.logs.contract import Signal, Source, TopicContract
+from hgcli.logs.writers import LogFormat
 from hgcli.robot import load_robot
-from hgcli.sim.output import Layout, write_simulation
+from hgcli.sim.output import Layout, SimFiles, write_simulation
 from hgcli.workflow import identify_log
 
 from .conftest import arm_config, estimated
@@ -21,31 +25,105 @@ from .conftest import arm_config, estimated
 runner = CliRunner()
 
 
+_NOISY = arm_config(2, noisy=True, duration_s=6.0)
+LAYOUT_CONFIG = replace(_NOISY, sensors=replace(_NOISY.sensors, motor_offset_rad=(0.01, -0.02)))
+
+
 @pytest.fixture(scope="module")
 def both(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
-    """One trajectory (encoder offsets included) logged in each layout."""
-    config = arm_config(2, noisy=True, duration_s=6.0)
-    config = replace(config, sensors=replace(config.sensors, motor_offset_rad=(0.01, -0.02)))
+    """One trajectory (encoder offsets included) logged in each layout (MCAP)."""
     return {
         layout: write_simulation(
-            tmp_path_factory.mktemp(layout.value), config, 4, "planar2", layout=layout
+            tmp_path_factory.mktemp(layout.value), LAYOUT_CONFIG, 4, "planar2", layout=layout
         )
         for layout in Layout
     }
 
 
-def test_rotor_units_give_the_stiffness_of_the_joint_state_contract(both) -> None:  # type: ignore[no-untyped-def]
-    reports = {
-        k: identify_log(f.log, load_robot(f.robot), IdentifySettings()) for k, f in both.items()
-    }
-    plain, rotor = reports[Layout.JOINT_STATES], reports[Layout.ROTOR_UNITS]
-    assert "gear_ratio" in both[Layout.ROTOR_UNITS].robot.read_text()
-    for a, b, offset in zip(plain.result.joints, rotor.result.joints, (0.01, -0.02), strict=True):
+@pytest.fixture(scope="module")
+def contract(both):  # type: ignore[no-untyped-def]
+    """The identification of the JointState contract's log."""
+    files = both[Layout.JOINT_STATES]
+    return identify_log(files.log, load_robot(files.robot), IdentifySettings())
+
+
+def _same_stiffness(reference, files) -> None:  # type: ignore[no-untyped-def]
+    """Each joint's stiffness within 0.1% of the contract's, the offsets found alike."""
+    report = identify_log(files.log, load_robot(files.robot), IdentifySettings())
+    for a, b, offset in zip(reference.result.joints, report.result.joints, (0.01, -0.02),
+                            strict=True):  # fmt: skip
         assert a.stiffness is not None
         assert b.stiffness is not None
         assert abs(b.stiffness - a.stiffness) < 1e-3 * a.stiffness
-        c, _ = estimated(b, Unknown.DEFLECTION_OFFSET)  # the rotor's zero, on the link side
+        c, _ = estimated(b, Unknown.DEFLECTION_OFFSET)  # the encoders' zero, link side
         assert abs(c + offset) < 1e-4
+
+
+@pytest.mark.parametrize("layout", [x for x in Layout if x is not Layout.JOINT_STATES])
+def test_every_layout_gives_the_stiffness_of_the_joint_state_contract(  # type: ignore[no-untyped-def]
+    both, contract, layout: Layout
+) -> None:
+    text = both[layout].robot.read_text()
+    assert ("gear_ratio" in text) == (layout is Layout.ROTOR_UNITS)
+    assert ("[signals]" in text) == layout.one_message
+    _same_stiffness(contract, both[layout])
+
+
+@pytest.mark.parametrize(
+    ("layout", "fmt"),
+    [(Layout.VENDOR_STATE, LogFormat.ROS1_BZ2), (Layout.VENDOR_STATE, LogFormat.MCAP_ROS1),
+     (Layout.VENDOR_STATE, LogFormat.ROS2_SQLITE),
+     (Layout.DYNAMIC_JOINT_STATES, LogFormat.ROS2_MCAP), (Layout.ROTOR_UNITS, LogFormat.ROS1)],
+)  # fmt: skip
+def test_layouts_in_every_container(  # type: ignore[no-untyped-def]
+    tmp_path: Path, contract, layout: Layout, fmt: LogFormat
+) -> None:
+    files = write_simulation(tmp_path, LAYOUT_CONFIG, 4, "planar2", fmt=fmt, layout=layout)
+    _same_stiffness(contract, files)
+    if fmt is not LogFormat.MCAP_ROS1:  # rosbags reads the file the way hgobs does
+        from rosbags.highlevel import AnyReader
+
+        from hgcli.logs.reader import read_signals
+
+        robot = load_robot(files.robot)
+        link = robot.topics.sources()[Signal.LINK_ANGLE]
+        with AnyReader([files.log]) as reader:
+            conn = next(c for c in reader.connections if c.topic == link.topic)
+            _, _, raw = next(iter(reader.messages(connections=[conn])))
+            first = reader.deserialize(raw, conn.msgtype)
+        ours = read_signals(files.log, {Signal.LINK_ANGLE: link}).signals[Signal.LINK_ANGLE]
+        if layout is Layout.VENDOR_STATE:
+            assert list(first.q) == ours.values[0].tolist()
+        elif layout is Layout.DYNAMIC_JOINT_STATES:
+            theirs = {n: v.values[0] for n, v in zip(first.joint_names, first.interface_values,
+                                                     strict=True)}  # fmt: skip
+            assert ours.names is not None
+            assert [theirs[n] for n in ours.names] == ours.values[0].tolist()
+
+
+def test_signals_spread_over_topics(tmp_path: Path, contract) -> None:  # type: ignore[no-untyped-def]
+    """Link and motor angles from a vendor state topic, the torque from a JointState."""
+    from hgcli.logs.writers import write_log
+    from hgcli.robot import JointSpec, robot_toml
+    from hgcli.sim.messages import vendor_state
+    from hgcli.sim.output import joint_names, topics_of
+    from hgcli.sim.simulate import simulate
+    from hgcli.sim.urdf import planar_urdf
+
+    run = simulate(LAYOUT_CONFIG, [4])
+    names = joint_names(2)
+    link, motor = topics_of(run, 0, names, TopicContract())
+    state, signals = vendor_state([link, replace(motor, effort=motor.effort * np.nan)], names)
+    drive = replace(motor, topic="/drive_torques", position=motor.position * np.nan)
+    write_log(tmp_path / "log.mcap", [*state, drive])
+    (tmp_path / "planar2.urdf").write_text(planar_urdf("planar2", LAYOUT_CONFIG.model.arm, names))
+    spread = (*signals[:2], (Signal.MOTOR_TORQUE, Source("/drive_torques", "effort")))
+    specs = tuple(JointSpec(n, LAYOUT_CONFIG.model.rotor_inertia[i]) for i, n in enumerate(names))
+    (tmp_path / "robot.toml").write_text(robot_toml("planar2", specs, "planar2.urdf",
+                                                    signals=spread))  # fmt: skip
+    files = SimFiles(tmp_path / "log.mcap", tmp_path / "robot.toml", tmp_path / "planar2.urdf",
+                     tmp_path / "truth.json")  # fmt: skip
+    _same_stiffness(contract, files)
 
 
 def test_a_motor_entry_missing_from_the_topic_is_one_line(both, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -111,3 +189,54 @@ def test_manifest_start_and_end_columns(tmp_path: Path) -> None:
                                  "--out-dir", str(tmp_path / "o")])  # fmt: skip
     assert result.exit_code == 2
     assert "start_s 'soon' is not a number of seconds" in result.stderr
+
+
+VENDOR_FIELDS = (
+    "header (std_msgs/msg/Header), cartesian_collision (float64[6]), q (float64[2]),"
+    " q_d (float64[2]), dq (float64[2]), theta (float64[2]), dtheta (float64[2]),"
+    " tau_j (float64[2]), tau_m (float64[2]), o_t_ee (float64[16]), m_total (float64),"
+    " robot_mode (uint8), errors (hgobs_sim_msgs/msg/ArmErrors)"
+)
+
+
+@pytest.mark.parametrize(
+    ("layout", "old", "new", "problem"),
+    [
+        (Layout.VENDOR_STATE, 'field = "tau_m"', 'field = "tau_x"',
+         "[signals] motor_torque: topic /robot_state: hgobs_sim_msgs/msg/ArmState has no field"
+         f" tau_x (its fields: {VENDOR_FIELDS})"),
+        (Layout.VENDOR_STATE, 'field = "tau_m"', 'field = "errors.bogus"',
+         "has no field errors.bogus (its fields: joint_position_limits_violation (bool),"
+         " communication_constraints_violation (bool))"),
+        (Layout.VENDOR_STATE, 'field = "tau_m"', 'field = "q", names = "q"',
+         "names = 'q' is not a string array of hgobs_sim_msgs/msg/ArmState"),
+        (Layout.VENDOR_STATE, 'topic = "/robot_state", field = "tau_m"',
+         'topic = "/robot_states", field = "tau_m"',
+         "no topic /robot_states (topics in the log: /robot_state [hgobs_sim_msgs/msg/ArmState])"),
+        (Layout.VENDOR_STATE, "[joints.joint2]", "[joints.joint3]\n[joints.joint2]",
+         "[signals] link_angle: /robot_state q has 2 values per message but the robot file"
+         " has 3 joints (joint1, joint3, joint2)"),
+        (Layout.DYNAMIC_JOINT_STATES, '"motor_position"', '"motor_pos"',
+         "no joint has interface motor_pos (interfaces: effort, motor_position, position,"
+         " velocity)"),
+        (Layout.DYNAMIC_JOINT_STATES, "[joints.joint2]", "[joints.elbow]",
+         "joint elbow of the robot file is not in /dynamic_joint_states position"
+         " (it has joint2, joint1, gripper)"),
+        (Layout.JOINT_STATES, "[joints.joint1]", '[signals]\nspring_torque = { topic ='
+         ' "/motor_states", field = "effort" }\n[joints.joint1]',
+         "the joint torque sensors' source is the motor torque's (/motor_states effort)"),
+    ],
+)  # fmt: skip
+def test_bad_signal_specs_are_one_line(  # type: ignore[no-untyped-def]
+    both, tmp_path: Path, layout: Layout, old: str, new: str, problem: str
+) -> None:
+    files = both[layout]
+    text = files.robot.read_text()
+    assert old in text
+    robot = tmp_path / "robot.toml"
+    urdf = "" if "elbow" in new else f'urdf = "{files.urdf}"'  # a joint the URDF lacks
+    robot.write_text(text.replace(old, new, 1).replace('urdf = "planar2.urdf"', urdf))
+    result = runner.invoke(app, ["identify", str(files.log), "--robot", str(robot)])
+    assert result.exit_code in (1, 2), result.stderr
+    assert result.stderr.count("\n") == 1, result.stderr
+    assert problem in result.stderr

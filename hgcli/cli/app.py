@@ -63,6 +63,8 @@ class HoldChoice(str, Enum):
 class LayoutChoice(str, Enum):
     joint_states = "joint-states"
     rotor_units = "rotor-units"
+    vendor_state = "vendor-state"
+    dynamic_joint_states = "dynamic-joint-states"
 
 
 class FormatChoice(str, Enum):
@@ -367,8 +369,9 @@ def simulate(
     layout: Annotated[
         LayoutChoice,
         typer.Option(
-            help="How the stack logs: the JointState contract, or the motors' own"
-            " JointState in rotor units (gear, sign, current)."
+            help="How the stack logs: the JointState contract, the motors' own"
+            " JointState in rotor units (gear, sign, current), one vendor state message"
+            " per sample, or ros2_control's DynamicJointState."
         ),
     ] = LayoutChoice.joint_states,
 ) -> None:

@@ -41,12 +41,15 @@ class MessageTopic:
     def count(self) -> int:
         return int(self.stamps_ns.size)
 
-    def typestore(self, ros1: bool) -> Any:
-        """rosbags' standard typestore for the encoding with this type registered."""
+    def typestore(self, ros1: bool, store: Any = None) -> Any:
+        """rosbags' standard typestore for the encoding (or ``store``) with this type
+        registered; standard types keep the store's definition (a ROS 1 Header its seq)."""
         from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-        store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-        store.register(get_types_from_msg(self.definition, self.msgtype))
+        if store is None:
+            store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+        parsed = get_types_from_msg(self.definition, self.msgtype)
+        store.register({k: v for k, v in parsed.items() if k not in store.fielddefs})
         return store
 
     def schema(self, ros1: bool) -> tuple[str, str]:

@@ -358,7 +358,10 @@ def read_signals(
             acc.malformed += bad
         else:
             fa = fields.setdefault(topic, _Fields(topic, picks[topic], time_source))
-            field_blocks, bad = _isolating(found.decode, batch, _one_field_row)
+            try:
+                field_blocks, bad = _isolating(found.decode, batch, _one_field_row)
+            except PickError as err:  # found in the messages, not the type (an interface)
+                raise LogError(path, f"topic {topic}: {err}") from err
             fa.add(batch, field_blocks)
             fa.malformed += bad
         if progress is not None:

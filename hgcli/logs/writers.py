@@ -26,6 +26,7 @@ import numpy as np
 from hgcli import __version__
 from hgcli.atomic import atomic_output
 from hgcli.logs.jointstate import Encoding, _layout
+from hgcli.logs.message_topics import MessageTopic
 from hgcli.logs.ros2_msgs import DEFAULT_QOS_YAML, JOINT_STATE, joint_state_schema
 from hgcli.signals import FloatArray, TopicSamples
 
@@ -147,7 +148,18 @@ def _json(topic: TopicSamples, k: int) -> bytes:
     return json.dumps(message, separators=(",", ":")).encode()
 
 
-def _events(topics: Sequence[TopicSamples], receive_delay_ns: int) -> list[tuple[int, int, int]]:
+Topic = TopicSamples | MessageTopic  # JointState, or any message type
+
+
+def _payloads(topic: Topic, encoding: Encoding) -> list[bytes]:
+    if isinstance(topic, TopicSamples):
+        return payloads(topic, encoding)
+    if encoding is Encoding.JSON:
+        raise ValueError(f"{topic.msgtype} is written in CDR or ROS 1 only, not JSON")
+    return topic.payloads(encoding is Encoding.ROS1)
+
+
+def _events(topics: Sequence[Topic], receive_delay_ns: int) -> list[tuple[int, int, int]]:
     """(log time, topic index, message index) in log-time order across topics."""
     log_times = [t.stamps_ns + receive_delay_ns for t in topics]
     which = np.concatenate([np.full(t.count, i) for i, t in enumerate(topics)])
@@ -161,7 +173,7 @@ def _events(topics: Sequence[TopicSamples], receive_delay_ns: int) -> list[tuple
 
 def write_log(
     path: Path,
-    topics: Sequence[TopicSamples],
+    topics: Sequence[Topic],
     fmt: LogFormat = LogFormat.MCAP,
     receive_delay_ns: int = 200_000,
     chunk_size: int = CHUNK_SIZE,
@@ -178,7 +190,7 @@ def write_log(
 
 def _write_mcap(
     path: Path,
-    topics: Sequence[TopicSamples],
+    topics: Sequence[Topic],
     fmt: LogFormat,
     delay: int,
     chunk_size: int,
@@ -188,7 +200,7 @@ def _write_mcap(
 
     encoding = {LogFormat.MCAP: Encoding.CDR, LogFormat.MCAP_JSON: Encoding.JSON,
                 LogFormat.MCAP_ROS1: Encoding.ROS1}[fmt]  # fmt: skip
-    data = [payloads(t, encoding) for t in topics]
+    data = [_payloads(t, encoding) for t in topics]
     with atomic_output(path) as handle:
         compression = CompressionType.ZSTD if compressed else CompressionType.NONE
         writer = Writer(handle, chunk_size=chunk_size, compression=compression)
@@ -206,10 +218,19 @@ def _write_mcap(
             writer.start(profile="", library=f"hgobs {__version__}")
             schema = writer.register_schema(JOINT_STATE, "jsonschema", _JSON_SCHEMA.encode())
             metadata = {}
+        schemas: dict[str, int] = {}
+        for t in topics:
+            if isinstance(t, MessageTopic) and t.msgtype not in schemas:
+                name, text = t.schema(encoding is Encoding.ROS1)
+                kind = "ros1msg" if encoding is Encoding.ROS1 else "ros2msg"
+                schemas[t.msgtype] = writer.register_schema(name, kind, text.encode())
         channels = [
-            writer.register_channel(t.topic, encoding.value, schema, metadata=metadata)
+            writer.register_channel(
+                t.topic, encoding.value,
+                schemas[t.msgtype] if isinstance(t, MessageTopic) else schema, metadata=metadata,
+            )
             for t in topics
-        ]
+        ]  # fmt: skip
         sequence = [0] * len(topics)
         for log_time, i, k in _events(topics, delay):
             sequence[i] += 1
@@ -232,18 +253,32 @@ _JSON_SCHEMA = json.dumps(
 )
 
 
-def _write_rosbag2(path: Path, topics: Sequence[TopicSamples], fmt: LogFormat, delay: int) -> None:
-    from rosbags.rosbag2 import StoragePlugin, Writer
+def _store(topics: Sequence[Topic], ros1: bool) -> Any:
+    """rosbags' standard typestore with every message topic's type registered."""
     from rosbags.typesys import Stores, get_typestore
 
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    data = [payloads(t, Encoding.CDR) for t in topics]
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    for t in topics:
+        if isinstance(t, MessageTopic):
+            t.typestore(ros1, store)
+    return store
+
+
+def _msgtype(topic: Topic) -> str:
+    return topic.msgtype if isinstance(topic, MessageTopic) else JOINT_STATE
+
+
+def _write_rosbag2(path: Path, topics: Sequence[Topic], fmt: LogFormat, delay: int) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = _store(topics, ros1=False)
+    data = [_payloads(t, Encoding.CDR) for t in topics]
     plugin = StoragePlugin.SQLITE3 if fmt is LogFormat.ROS2_SQLITE else StoragePlugin.MCAP
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.name}.") as tmp:
         staging = Path(tmp) / path.name
         with Writer(staging, version=9, storage_plugin=plugin) as writer:
-            conns = [writer.add_connection(t.topic, JOINT_STATE, typestore=store) for t in topics]
+            conns = [writer.add_connection(t.topic, _msgtype(t), typestore=store) for t in topics]
             for log_time, i, k in _events(topics, delay):
                 writer.write(conns[i], log_time, data[i][k])
         if path.exists():
@@ -251,11 +286,11 @@ def _write_rosbag2(path: Path, topics: Sequence[TopicSamples], fmt: LogFormat, d
         staging.rename(path)
 
 
-def _write_ros1(path: Path, topics: Sequence[TopicSamples], fmt: LogFormat, delay: int) -> None:
+def _write_ros1(path: Path, topics: Sequence[Topic], fmt: LogFormat, delay: int) -> None:
     from rosbags.rosbag1 import Writer
 
-    store, _ = _ros1_serializer()
-    data = [payloads(t, Encoding.ROS1) for t in topics]
+    store = _store(topics, ros1=True)
+    data = [_payloads(t, Encoding.ROS1) for t in topics]
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=path.parent, prefix=f".{path.name}.") as tmp:
         staging = Path(tmp) / path.name
@@ -265,7 +300,7 @@ def _write_ros1(path: Path, topics: Sequence[TopicSamples], fmt: LogFormat, dela
         elif fmt is LogFormat.ROS1_LZ4:
             writer.set_compression(Writer.CompressionFormat.LZ4)
         with writer:
-            conns = [writer.add_connection(t.topic, JOINT_STATE, typestore=store) for t in topics]
+            conns = [writer.add_connection(t.topic, _msgtype(t), typestore=store) for t in topics]
             for log_time, i, k in _events(topics, delay):
                 writer.write(conns[i], log_time, data[i][k])
         staging.replace(path)

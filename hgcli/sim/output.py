@@ -14,11 +14,13 @@ import numpy as np
 from hgcli import __version__
 from hgcli.atomic import write_text
 from hgcli.errors import UsageError
-from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, TopicContract
+from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, Signal, Source, TopicContract
+from hgcli.logs.message_topics import MessageTopic
 from hgcli.logs.writers import LogFormat, write_log
 from hgcli.observer.chain import Hold
 from hgcli.robot import JointSpec, MotorUnits, robot_toml
 from hgcli.signals import TopicSamples
+from hgcli.sim.messages import dynamic_joint_states, vendor_state
 from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, simulate
 from hgcli.sim.timing import LogTiming, sampled_topics, spring_topic
 from hgcli.sim.urdf import planar_urdf
@@ -122,6 +124,30 @@ class Layout(Enum):
 
     JOINT_STATES = "joint-states"  # the JointState contract: everything on the link side
     ROTOR_UNITS = "rotor-units"  # the motors' own JointState: rotor angles, currents [A]
+    VENDOR_STATE = "vendor-state"  # one state message per sample with unnamed arrays
+    DYNAMIC_JOINT_STATES = "dynamic-joint-states"  # ros2_control's DynamicJointState
+
+    @property
+    def one_message(self) -> bool:
+        """Every signal in one message per sample (hgcli.sim.messages)."""
+        return self in (Layout.VENDOR_STATE, Layout.DYNAMIC_JOINT_STATES)
+
+    def check(self, fmt: LogFormat, timing: LogTiming | None, clock_offset_s: float) -> None:
+        """Refuse what this layout cannot be written as (UsageError)."""
+        if not self.one_message:
+            return
+        if timing is not None or clock_offset_s:
+            raise UsageError(
+                None,
+                f"--layout {self.value} logs every signal in one message per sample:"
+                " no separate rates, jitter or clock offset",
+            )
+        if fmt is LogFormat.MCAP_JSON:
+            raise UsageError(None, f"--layout {self.value} is written in CDR or ROS 1, not JSON")
+        ros1 = fmt.value.startswith("ros1") or fmt is LogFormat.MCAP_ROS1
+        if self is Layout.DYNAMIC_JOINT_STATES and ros1:
+            raise UsageError(None, "DynamicJointState is a ROS 2 (ros2_control) message;"
+                                   f" --format {fmt.value} is ROS 1")  # fmt: skip
 
 
 # Per joint, proximal first, for the rotor-units layout: a gear, a wiring sign, a motor.
@@ -149,7 +175,7 @@ def rotor_units(topics: list[TopicSamples], names: tuple[str, ...]) -> list[Topi
 
 def _motor_specs(names: tuple[str, ...], layout: Layout) -> dict[str, dict[str, object]]:
     """JointSpec fields per joint for ``layout``."""
-    if layout is Layout.JOINT_STATES:
+    if layout is not Layout.ROTOR_UNITS:
         return {n: {} for n in names}
     return {
         n: {"motor_name": f"{n}_motor",
@@ -207,6 +233,7 @@ def write_simulation(
     first-order hold when a topic's instants leave the integrator's grid, since the
     torque it reports then changes between its samples).
     """
+    layout.check(fmt, timing, clock_offset_s)
     out_dir.mkdir(parents=True, exist_ok=True)
     run = simulate(config, [seed])
     names = joint_names(config.model.dof)
@@ -226,9 +253,16 @@ def write_simulation(
         link = topics[0]
         offset = round(clock_offset_s * 1e9)
         topics[0] = replace(link, stamps_ns=link.stamps_ns + offset)
+    signals: tuple[tuple[Signal, Source], ...] = ()
+    written: list[TopicSamples] | list[MessageTopic] = topics
     if layout is Layout.ROTOR_UNITS:
-        topics = rotor_units(topics, names)
-    write_log(files.log, topics, fmt)
+        written = rotor_units(topics, names)
+    elif layout.one_message:
+        convert = vendor_state if layout is Layout.VENDOR_STATE else dynamic_joint_states
+        written, signals = convert(topics, names)
+        if not sensors.motor_torque:
+            signals = tuple(s for s in signals if s[0] is not Signal.MOTOR_TORQUE)
+    write_log(files.log, written, fmt)
     write_text(files.urdf, planar_urdf(name, config.model.arm, names))
     motors = _motor_specs(names, layout)
     specs = tuple(
@@ -241,7 +275,8 @@ def write_simulation(
         and timing.link.rate_hz == timing.motor.rate_hz == config.sample_rate_hz
     )
     hold = None if on_grid else Hold.FOH
-    write_text(files.robot, robot_toml(name, specs, files.urdf.name, hold, contract.spring))
+    spring = None if signals else contract.spring
+    write_text(files.robot, robot_toml(name, specs, files.urdf.name, hold, spring, signals))
     record = truth_record(config, seed, name, run)
     if timing is not None:
         record["timing"] = asdict(timing)
