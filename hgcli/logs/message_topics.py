@@ -83,7 +83,7 @@ class MessageTopic:
         for key, values in self.values.items():
             parts = tuple(int(p) if p.isdigit() else p for p in key.split("."))
             at, code, count = w.numbers[parts]
-            if values.shape != (self.count, max(count, 1)):
-                raise ValueError(f"{key}: {values.shape} values for {max(count, 1)} entries")
+            if values.shape != (self.count, count):
+                raise ValueError(f"{key}: {values.shape} values for {count} entries")
             put(at, values, code)
         return [row.tobytes() for row in rows]

@@ -150,7 +150,7 @@ class _Walker:
             raise MalformedMessageError(f"field type {typename} cannot be decoded")
         width = int(code[1])
         self.align(width)
-        self.out.numbers[key] = (self.take(width), code, 0)  # count 0: a single number
+        self.out.numbers[key] = (self.take(width), code, 1)  # a number: one entry
 
 
 def walk(payload: bytes, mtype: MessageType, ros1: bool) -> Walk:
@@ -214,7 +214,7 @@ def _locate(w: Walk, mtype: MessageType, pick: Pick) -> _Located:
         return _locate_interface(w, pick)
     at, code, n = w.numbers[_key(pick.field)]
     width = int(code[1])
-    columns = tuple((at + width * i, code) for i in range(max(n, 1)))
+    columns = tuple((at + width * i, code) for i in range(n))
     names_path = pick.names
     if names_path is None:
         parent = _key(pick.field)[:-1]
@@ -242,7 +242,7 @@ def _locate_interface(w: Walk, pick: Pick) -> _Located:
         if pick.field in interfaces:
             at, code, _ = w.numbers[("interface_values", j, "values")]
             names.append(joint)
-            columns.append((at + 8 * interfaces.index(pick.field), code))
+            columns.append((at + int(code[1]) * interfaces.index(pick.field), code))
     if not names:
         listed = ", ".join(sorted(offered)) or "none"
         raise PickError(f"no joint has interface {pick.field} (interfaces: {listed})")
@@ -259,6 +259,8 @@ class FieldBlock:
 
 
 def _values(rows: Rows, endian: str, columns: tuple[tuple[int, str], ...]) -> FloatArray:
+    if not columns:
+        return np.empty((rows.n, 0))
     first, code = columns[0]
     width = int(code[1])
     regular = all(c == code and at == first + width * i for i, (at, c) in enumerate(columns))

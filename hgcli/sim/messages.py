@@ -136,9 +136,8 @@ def dynamic_joint_states(
     values: dict[str, FloatArray] = {}
     for j, joint in enumerate(listed):
         if joint == "gripper":
-            values[f"interface_values.{j}.values"] = np.column_stack(
-                [_columns(link, (joint,))[:, 0], np.zeros(link.count)]
-            )
+            held = _columns(link, (joint,))[:, 0] if joint in link.names else np.zeros(link.count)
+            values[f"interface_values.{j}.values"] = np.column_stack([held, np.zeros(link.count)])
             continue
         q = _columns(link, (joint,))[:, 0]
         velocity = np.gradient(q, link.stamps_ns * 1e-9)
