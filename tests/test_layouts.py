@@ -240,3 +240,42 @@ def test_bad_signal_specs_are_one_line(  # type: ignore[no-untyped-def]
     assert result.exit_code in (1, 2), result.stderr
     assert result.stderr.count("\n") == 1, result.stderr
     assert problem in result.stderr
+
+
+@pytest.mark.parametrize("layout", list(Layout))
+def test_robot_init_drafts_a_valid_robot_file(both, tmp_path: Path, layout: Layout) -> None:  # type: ignore[no-untyped-def]
+    files = both[layout]
+    result = runner.invoke(app, ["robot", "init", "--urdf", str(files.urdf), "--log",
+                                 str(files.log)])  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    draft = tmp_path / "robot.toml"
+    draft.write_text(result.stdout)
+    drafted, simulated = load_robot(draft), load_robot(files.robot)
+    assert drafted.joint_names == simulated.joint_names
+    guessed, truth = drafted.topics.sources(), simulated.topics.sources()
+    assert {k: v for k, v in guessed.items() if k in truth} == truth
+    # The vendor state's type has joint torque sensors (all zero in this log): the draft
+    # offers them; identification then has to rule that relation out by itself.
+    assert set(guessed) - set(truth) <= ({Signal.SPRING_TORQUE}
+                                         if layout is Layout.VENDOR_STATE else set())  # fmt: skip
+    assert [j.motor_entry for j in drafted.joints] == [j.motor_entry for j in simulated.joints]
+    if layout is Layout.ROTOR_UNITS:  # gear ratios and torque constants: only the user knows
+        assert "# gear_ratio = 1.0" in result.stdout
+        return
+    out = tmp_path / "result.json"
+    identified = runner.invoke(app, ["identify", str(files.log), "--robot", str(draft), "-q",
+                                     "--out", str(out)])  # fmt: skip
+    assert identified.exit_code == 0, identified.stderr
+
+
+def test_robot_init_from_a_log_alone_takes_the_joints_both_sides_carry(both) -> None:  # type: ignore[no-untyped-def]
+    for layout, joints in ((Layout.JOINT_STATES, "joint1, joint2"),
+                           (Layout.DYNAMIC_JOINT_STATES, "joint2, joint1")):  # fmt: skip
+        result = runner.invoke(app, ["robot", "init", "--log", str(both[layout].log)])
+        assert result.exit_code == 0, result.stderr
+        assert [line for line in result.stdout.splitlines() if line.startswith("[joints.")] == [
+            f"[joints.{j}]" for j in joints.split(", ")
+        ]
+    refused = runner.invoke(app, ["robot", "init", "--log", str(both[Layout.VENDOR_STATE].log)])
+    assert refused.exit_code == 1
+    assert "no joint names in the log's JointState or DynamicJointState" in refused.stderr

@@ -489,6 +489,25 @@ fleet_app = typer.Typer(
     context_settings={"help_option_names": ["-h", "--help"]},
 )  # fmt: skip
 app.add_typer(fleet_app, name="fleet")
+robot_app = typer.Typer(help="Robot files: start one for a new robot.", no_args_is_help=True)
+app.add_typer(robot_app, name="robot")
+
+
+@robot_app.command("init")
+def robot_init(
+    urdf: Annotated[
+        Path | None, typer.Option(help="The robot's URDF: its movable joints.", show_default=False)
+    ] = None,
+    log: Annotated[
+        Path | None,
+        typer.Option(help="A log of the robot: its topics, fields, names.", show_default=False),
+    ] = None,
+) -> None:
+    """Print a commented draft robot file: joints, and each signal's candidate sources."""
+    from hgcli.draft import draft
+
+    with _reporting_errors():
+        typer.echo(draft(urdf, log), nl=False)
 
 
 @fleet_app.command("report")
