@@ -12,6 +12,7 @@ from hgcli.identify.pipeline import identify
 from hgcli.identify.result import Identification
 from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, Spring
 from hgcli.logs.align import Event, align
+from hgcli.logs.container import Scan
 from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
 from hgcli.logs.reader import ProgressFn, read_signals
 from hgcli.logs.units import to_link_side
@@ -64,6 +65,28 @@ class Report:
         return bool(self.log.data_loss)
 
 
+def robot_signals(
+    log_path: Path,
+    robot: Robot,
+    contract: TopicContract | None = None,
+    progress: ProgressFn | None = None,
+    window: Window | None = None,
+) -> tuple[dict[Signal, SignalSamples], Scan, int]:
+    """The robot's signals from the log, named by joint and on the link side (the part in
+    ``window``), what reading found, and the log's first stamp [ns]."""
+    contract = contract or robot.topics
+    sources = contract.sources()
+    _check_sources(sources, robot)
+    optional = frozenset(s for s in (Signal.MOTOR_TORQUE, Signal.SPRING_TORQUE)
+                         if not contract.explicit(s))  # fmt: skip
+    read = read_signals(log_path, sources, contract.time_source, progress, optional)
+    signals = to_link_side(_named(read.signals, robot, log_path), robot.joints, log_path)
+    origin = int(min(t.stamps_ns.min() for t in signals.values()))
+    if window is not None and not window.whole:
+        signals = _windowed(signals, origin, window, log_path)
+    return signals, read.scan, origin
+
+
 def identify_log(
     log_path: Path,
     robot: Robot,
@@ -74,18 +97,8 @@ def identify_log(
 ) -> Report:
     """Identify every joint of ``robot`` from the log at ``log_path`` (the part of it in
     ``window``, seconds from its first stamp)."""
-    contract = contract or robot.topics
-    sources = contract.sources()
-    _check_sources(sources, robot)
-    optional = frozenset(s for s in (Signal.MOTOR_TORQUE, Signal.SPRING_TORQUE)
-                         if not contract.explicit(s))  # fmt: skip
-    read = read_signals(log_path, sources, contract.time_source, progress, optional)
-    scan = read.scan
-    signals = to_link_side(_named(read.signals, robot, log_path), robot.joints, log_path)
-    origin = int(min(t.stamps_ns.min() for t in signals.values()))
+    signals, scan, origin = robot_signals(log_path, robot, contract, progress, window)
     window = window or Window()
-    if not window.whole:
-        signals = _windowed(signals, origin, window, log_path)
     losses = tuple(loss.describe(origin) for loss in scan.losses)
     zoh = settings.observer.torque_hold is Hold.ZOH
     dynamics = None

@@ -12,7 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
-from hgcli.identify.settings import IdentifySettings
+from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
 from hgcli.logs.contract import Signal, Source, TopicContract
 from hgcli.logs.writers import LogFormat
@@ -279,3 +279,37 @@ def test_robot_init_from_a_log_alone_takes_the_joints_both_sides_carry(both) -> 
     refused = runner.invoke(app, ["robot", "init", "--log", str(both[Layout.VENDOR_STATE].log)])
     assert refused.exit_code == 1
     assert "no joint names in the log's JointState or DynamicJointState" in refused.stderr
+
+
+@pytest.mark.parametrize("layout", [Layout.VENDOR_STATE, Layout.ROTOR_UNITS])
+def test_inspect_with_a_robot_file_says_whether_the_log_fits(both, layout: Layout) -> None:  # type: ignore[no-untyped-def]
+    import json
+
+    files = both[layout]
+    result = runner.invoke(app, ["inspect", str(files.log), "--robot", str(files.robot), "--json"])
+    assert result.exit_code == 0, result.stderr
+    fit = json.loads(result.stdout)["robot_fit"]
+    assert [s["signal"] for s in fit["signals"]] == ["link_angle", "motor_angle", "motor_torque"]
+    assert all(s["rate_hz"] == pytest.approx(1000.0) for s in fit["signals"])
+    if layout is Layout.ROTOR_UNITS:
+        assert fit["signals"][2]["units"].startswith("A, × torque_constant")
+    report = identify_log(files.log, load_robot(files.robot), IdentifySettings())
+    motor_side = report.result.estimates[Method.REGRESSION]
+    for joint, estimate in zip(fit["joints"], motor_side, strict=True):
+        assert joint["excitation"] > 100
+        assert estimate.stiffness_std is not None
+        # a lower bound of the motor side's calibrated σ, and not a vacuous one
+        bound = joint["motor_side_stiffness_std_lower_bound"]
+        assert estimate.stiffness_std / 3 < bound <= estimate.stiffness_std
+    assert fit["warnings"] == []
+
+
+def test_inspect_with_a_robot_file_warns_of_a_still_robot(tmp_path: Path) -> None:
+    config = arm_config(2, noisy=True, duration_s=3.0)
+    still = replace(config, excitation=replace(config.excitation, amplitude_rad=0.0))
+    files = write_simulation(tmp_path, still, 1, "planar2")
+    result = runner.invoke(app, ["inspect", str(files.log), "--robot", str(files.robot)])
+    assert result.exit_code == 0, result.stderr
+    for joint in ("joint1", "joint2"):
+        assert f"{joint}: the deflection's RMS" in result.stderr
+    assert "too little excitation for a stiffness" in result.stderr

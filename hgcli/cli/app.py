@@ -257,6 +257,14 @@ def inspect(
         Path, typer.Argument(help="The log (any container hgobs reads).", show_default=False)
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Machine-readable JSON.")] = False,
+    robot: Annotated[
+        Path | None,
+        typer.Option(
+            help="A robot file: also say whether the log fits it (each signal found, per"
+            " joint the excitation and the predicted σ of the stiffness).",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """List a log's topics: types, encodings, counts, rates, jitter, gaps, order, joints."""
     from rich.console import Console
@@ -264,18 +272,29 @@ def inspect(
     from hgcli.logs.inventory import inventory
 
     from .progress import reading_progress
-    from .render import inventory_json, print_inventory
+    from .render import inventory_json, print_inventory, print_preflight
 
     with _reporting_errors():
         if not log.exists():
             raise UsageError(log, "no such log file or directory")
+        checked = None
+        if robot is not None:
+            from hgcli.preflight import preflight
+            from hgcli.robot import load_robot
+
+            checked = preflight(log, load_robot(robot))
         with reading_progress(enabled=not as_json) as progress:
             found = inventory(log, progress)
         if as_json:
-            typer.echo(inventory_json(found))
+            typer.echo(inventory_json(found, checked))
         else:
             wide = None if sys.stdout.isatty() else 140
-            print_inventory(found, Console(highlight=False, width=wide))
+            console = Console(highlight=False, width=wide)
+            print_inventory(found, console)
+            if checked is not None:
+                print_preflight(checked, console)
+        for warning in checked.warnings if checked is not None else ():
+            _warn(f"{log}: {printable(warning)}")
         for loss in found.data_loss:
             _warn(f"{log}: data loss: {loss}")
         if found.data_loss:

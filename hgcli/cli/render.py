@@ -12,6 +12,7 @@ from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import UNKNOWNS, Group, Unknown, cell, header
 from hgcli.logs.align import TopicTiming
 from hgcli.logs.inventory import Inventory
+from hgcli.preflight import Preflight
 from hgcli.text import shown
 from hgcli.workflow import Report
 
@@ -169,7 +170,50 @@ def _iso(stamp_ns: int) -> str:
     return f"{moment:%Y-%m-%dT%H:%M:%S}.{stamp_ns % 1_000_000_000:09d}Z"
 
 
-def inventory_json(found: Inventory) -> str:
+def print_preflight(checked: Preflight, console: Console) -> None:
+    """Each signal found, then per joint its excitation and predicted stiffness σ."""
+    console.print(f"[bold]robot file fit[/bold]: {checked.used_samples} samples usable,"
+                  f" {checked.duration_s:.3f} s")  # fmt: skip
+    table = Table()
+    for column in ("signal", "source", "samples", "rate Hz", "units"):
+        table.add_column(column, justify="right" if column in ("samples", "rate Hz") else "left")
+    for s in checked.signals:
+        table.add_row(s.signal.value, shown(s.label), str(s.samples), f"{s.rate_hz:.1f}", s.units)
+    console.print(table)
+    joints = Table()
+    for column in ("joint", "q_e RMS mrad", "q_e noise mrad", "excitation", "u noise N·m",
+                   "motor-side σ_E N·m/rad"):  # fmt: skip
+        joints.add_column(column, justify="left" if column == "joint" else "right")
+    for j in checked.joints:
+        joints.add_row(
+            shown(j.name), f"{j.deflection_rms_rad * 1e3:.4g}",
+            f"{j.deflection_noise_rad * 1e3:.3g}", f"{j.excitation:.3g}x",
+            "-" if j.torque_noise_nm is None else f"{j.torque_noise_nm:.3g}",
+            "-" if j.predicted_stiffness_std is None else f"≥ {j.predicted_stiffness_std:.3g}",
+        )  # fmt: skip
+    console.print(joints)
+    console.print(
+        "motor-side σ_E: least squares with white torque noise, a lower bound;"
+        " `hgobs identify` reports the calibrated σ (the link side may do better)"
+    )
+
+
+def _preflight_json(checked: Preflight) -> dict[str, object]:
+    return {
+        "duration_s": checked.duration_s,
+        "used_samples": checked.used_samples,
+        "signals": [{"signal": s.signal.value, "source": s.label, "samples": s.samples,
+                     "rate_hz": s.rate_hz, "units": s.units} for s in checked.signals],
+        "joints": [{"name": j.name, "deflection_rms_rad": j.deflection_rms_rad,
+                    "deflection_noise_rad": j.deflection_noise_rad,
+                    "excitation": j.excitation, "torque_noise_nm": j.torque_noise_nm,
+                    "motor_side_stiffness_std_lower_bound": j.predicted_stiffness_std}
+                   for j in checked.joints],
+        "warnings": list(checked.warnings),
+    }  # fmt: skip
+
+
+def inventory_json(found: Inventory, checked: Preflight | None = None) -> str:
     """The inventory as a JSON document (units in the keys)."""
     import json
 
@@ -186,7 +230,7 @@ def inventory_json(found: Inventory) -> str:
             "gaps_ns": [list(g) for g in t.gaps],
         }
 
-    document = {
+    document: dict[str, object] = {
         "path": str(found.path),
         "container": found.container,
         "topics": [
@@ -208,4 +252,6 @@ def inventory_json(found: Inventory) -> str:
         "data_loss": list(found.data_loss),
         "notes": list(found.notes),
     }
+    if checked is not None:
+        document["robot_fit"] = _preflight_json(checked)
     return json.dumps(document, indent=2)
