@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -78,3 +79,50 @@ def test_bad_files_say_what_is_wrong(tmp_path: Path, text: str, message: str) ->
 def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(RobotFileError, match="no such robot file"):
         load_robot(tmp_path / "none.toml")
+
+
+def test_the_worked_robot_files_of_the_docs_are_valid(tmp_path: Path) -> None:
+    import re
+
+    page = (Path(__file__).parents[1] / "docs" / "real-robots.md").read_text()
+    blocks = re.findall(r"```toml\n(.*?)```", page, flags=re.DOTALL)
+    assert len(blocks) == 4
+    urdf = Path(__file__).parents[1] / "fixtures" / "planar2" / "planar2.urdf"
+    for k, block in enumerate(blocks):
+        robot = tmp_path / f"robot{k}.toml"
+        robot.write_text(block.replace('urdf = "arm.urdf"', f'urdf = "{urdf}"'))
+        loaded = load_robot(robot)
+        assert loaded.joint_names == ("joint1", "joint2")
+
+
+@pytest.mark.parametrize(
+    ("signals", "problem"),
+    [
+        ('link_angle = { topic = "/s", field = "q", unit = "deg" }',
+         "unknown key unit in [signals] link_angle (allowed: field, names, topic)"),
+        ('link_angle = { topic = "/s" }', '[signals] link_angle needs field = "..."'),
+        ('joint_angle = { topic = "/s", field = "q" }', "unknown key joint_angle in [signals]"),
+        ('link_angle = { topic = "/s", field = "a..b" }',
+         "field 'a..b' is not a dotted field path"),
+        ('link_angle = { topic = "/s", field = "q" }\n[topics]\nlink = "/j"',
+         "[signals] link_angle and [topics] link both say where it is; keep one"),
+        ('motor_torque = "tau"', "[signals] motor_torque must be a table"),
+    ],
+)  # fmt: skip
+def test_bad_signals_tables_are_one_line(tmp_path: Path, signals: str, problem: str) -> None:
+    robot = tmp_path / "robot.toml"
+    robot.write_text(f'name = "r"\n[joints.j1]\n[signals]\n{signals}\n')
+    with pytest.raises(RobotFileError, match=re.escape(problem)):
+        load_robot(robot)
+
+
+def test_signals_table_over_the_defaults(tmp_path: Path) -> None:
+    from hgcli.logs.contract import Signal, Source
+
+    robot = tmp_path / "robot.toml"
+    robot.write_text('name = "r"\n[joints.j1]\n[signals]\nmotor_angle = { topic = "/s",'
+                     ' field = "m.theta", names = "m.names" }\n')  # fmt: skip
+    sources = load_robot(robot).topics.sources()
+    assert sources[Signal.MOTOR_ANGLE] == Source("/s", "m.theta", "m.names")
+    assert sources[Signal.LINK_ANGLE] == Source("/joint_states", "position")
+    assert sources[Signal.MOTOR_TORQUE] == Source("/motor_states", "effort")
