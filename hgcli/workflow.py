@@ -267,12 +267,24 @@ class IdentifyOptions:
         )
 
     def contract(self, robot: Robot) -> TopicContract:
-        """The topics to read: these options over the robot file's."""
+        """The topics to read: these options over the robot file's. ``--link-topic`` and
+        ``--motor-topic`` move the robot file's [signals] link (motor) angle to that topic,
+        field kept, and a motor torque that shared the motor angle's topic with it."""
+        topics = robot.topics
+        before = topics.sources()
+        signals = dict(topics.signals)
+        moves = ((self.link_topic, (Signal.LINK_ANGLE,)),
+                 (self.motor_topic, (Signal.MOTOR_ANGLE, Signal.MOTOR_TORQUE)))  # fmt: skip
+        for topic, which in moves:
+            for signal in which:
+                if topic and signal in signals and before[signal].topic == before[which[0]].topic:
+                    signals[signal] = replace(signals[signal], topic=topic)
         return replace(
-            robot.topics,
-            link=self.link_topic or robot.topics.link,
-            motor=self.motor_topic or robot.topics.motor,
-            time_source=self.time_source or robot.topics.time_source,
+            topics,
+            link=self.link_topic or topics.link,
+            motor=self.motor_topic or topics.motor,
+            time_source=self.time_source or topics.time_source,
+            signals=tuple(signals.items()),
         )
 
 

@@ -69,18 +69,26 @@ def test_every_layout_gives_the_stiffness_of_the_joint_state_contract(  # type: 
     _same_stiffness(contract, both[layout])
 
 
+def _applies(layout: Layout, fmt: LogFormat) -> bool:
+    """Whether ``simulate`` writes ``layout`` in ``fmt`` (Layout.check)."""
+    ros1 = fmt.value.startswith("ros1") or fmt is LogFormat.MCAP_ROS1
+    if layout.one_message and fmt is LogFormat.MCAP_JSON:
+        return False
+    return not (layout is Layout.DYNAMIC_JOINT_STATES and ros1)
+
+
 @pytest.mark.parametrize(
     ("layout", "fmt"),
-    [(Layout.VENDOR_STATE, LogFormat.ROS1_BZ2), (Layout.VENDOR_STATE, LogFormat.MCAP_ROS1),
-     (Layout.VENDOR_STATE, LogFormat.ROS2_SQLITE),
-     (Layout.DYNAMIC_JOINT_STATES, LogFormat.ROS2_MCAP), (Layout.ROTOR_UNITS, LogFormat.ROS1)],
+    [(layout, fmt) for layout in Layout if layout is not Layout.JOINT_STATES
+     for fmt in LogFormat if fmt is not LogFormat.MCAP and _applies(layout, fmt)],
+    ids=lambda x: x.value,
 )  # fmt: skip
 def test_layouts_in_every_container(  # type: ignore[no-untyped-def]
     tmp_path: Path, contract, layout: Layout, fmt: LogFormat
 ) -> None:
     files = write_simulation(tmp_path, LAYOUT_CONFIG, 4, "planar2", fmt=fmt, layout=layout)
     _same_stiffness(contract, files)
-    if fmt is not LogFormat.MCAP_ROS1:  # rosbags reads the file the way hgobs does
+    if fmt not in (LogFormat.MCAP_ROS1, LogFormat.MCAP_JSON):  # rosbags reads it as hgobs does
         from rosbags.highlevel import AnyReader
 
         from hgcli.logs.reader import read_signals
@@ -313,3 +321,77 @@ def test_inspect_with_a_robot_file_warns_of_a_still_robot(tmp_path: Path) -> Non
     for joint in ("joint1", "joint2"):
         assert f"{joint}: the deflection's RMS" in result.stderr
     assert "too little excitation for a stiffness" in result.stderr
+
+
+def test_a_standard_type_without_a_stored_definition(tmp_path: Path, contract) -> None:  # type: ignore[no-untyped-def]
+    """Link angles in a std_msgs/msg/Float64MultiArray whose MCAP schema is empty: the
+    type comes from rosbags' standard typestore (and a MultiArrayLayout precedes the data)."""
+    from mcap.writer import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from hgcli.logs.jointstate import Encoding
+    from hgcli.logs.writers import payloads
+    from hgcli.robot import JointSpec, robot_toml
+    from hgcli.sim.output import joint_names, topics_of
+    from hgcli.sim.simulate import simulate
+    from hgcli.sim.urdf import planar_urdf
+
+    run = simulate(LAYOUT_CONFIG, [4])
+    names = joint_names(2)
+    link, motor = topics_of(run, 0, names, TopicContract())
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    t = store.types
+    array = t["std_msgs/msg/Float64MultiArray"]
+    layout = t["std_msgs/msg/MultiArrayLayout"](
+        dim=[t["std_msgs/msg/MultiArrayDimension"](label="joints", size=2, stride=2)],
+        data_offset=0,
+    )
+    angles = link.position[:, :2]
+    with open(tmp_path / "log.mcap", "wb") as stream:
+        writer = Writer(stream)
+        writer.start(profile="ros2", library="test")
+        bare = writer.register_schema("std_msgs/msg/Float64MultiArray", "ros2msg", b"")
+        joint_state = writer.register_schema("sensor_msgs/msg/JointState", "ros2msg", b"")
+        link_channel = writer.register_channel("/link_angles", "cdr", bare)
+        motor_channel = writer.register_channel("/motor_states", "cdr", joint_state)
+        motor_payloads = payloads(motor, Encoding.CDR)
+        for k, stamp in enumerate(link.stamps_ns.tolist()):
+            raw = store.serialize_cdr(array(layout=layout, data=angles[k]), array.__msgtype__)
+            writer.add_message(link_channel, stamp, bytes(raw), stamp)
+            writer.add_message(motor_channel, stamp, motor_payloads[k], stamp)
+        writer.finish()
+    (tmp_path / "planar2.urdf").write_text(planar_urdf("planar2", LAYOUT_CONFIG.model.arm, names))
+    specs = tuple(JointSpec(n, LAYOUT_CONFIG.model.rotor_inertia[i]) for i, n in enumerate(names))
+    spread = ((Signal.LINK_ANGLE, Source("/link_angles", "data")),)
+    (tmp_path / "robot.toml").write_text(robot_toml("planar2", specs, "planar2.urdf",
+                                                    signals=spread))  # fmt: skip
+    files = SimFiles(tmp_path / "log.mcap", tmp_path / "robot.toml", tmp_path / "planar2.urdf",
+                     tmp_path / "truth.json")  # fmt: skip
+    _same_stiffness(contract, files)
+    report = identify_log(files.log, load_robot(files.robot), IdentifySettings())
+    assert any("no message definition stored" in w for w in report.warnings)
+
+
+def test_layouts_that_cannot_be_written_are_refused(tmp_path: Path) -> None:
+    for args, problem in (
+        (["--layout", "dynamic-joint-states", "--format", "ros1"],
+         "DynamicJointState is a ROS 2 (ros2_control) message; --format ros1 is ROS 1"),
+        (["--layout", "vendor-state", "--format", "mcap-json"], "not JSON"),
+        (["--layout", "vendor-state", "--link-rate", "500"], "no separate rates"),
+    ):  # fmt: skip
+        result = runner.invoke(app, ["simulate", str(tmp_path / "x"), "--duration", "2", *args])
+        assert result.exit_code == 2, result.stderr
+        assert problem in result.stderr
+        assert not (tmp_path / "x").exists()
+
+
+def test_topic_options_move_the_signals_of_the_robot_file(both) -> None:  # type: ignore[no-untyped-def]
+    from hgcli.workflow import IdentifyOptions
+
+    robot = load_robot(both[Layout.VENDOR_STATE].robot)
+    moved = IdentifyOptions(link_topic="/left/state", motor_topic="/left/state").contract(robot)
+    sources = moved.sources()
+    assert sources[Signal.LINK_ANGLE] == Source("/left/state", "q")
+    assert sources[Signal.MOTOR_ANGLE] == Source("/left/state", "theta")
+    assert sources[Signal.MOTOR_TORQUE] == Source("/left/state", "tau_m")
+    assert IdentifyOptions().contract(robot).sources() == robot.topics.sources()
