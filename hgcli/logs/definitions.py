@@ -25,6 +25,7 @@ from hgcli.logs.jointstate import (
     RawBatch,
     decode,
 )
+from hgcli.logs.msgtypes import MessageTypeError, parse_definition
 
 JOINT_STATE_TYPES = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
 _STANDARD = {Encoding.CDR: "ros2_humble", Encoding.ROS1: "ros1_noetic"}
@@ -94,16 +95,10 @@ def decoder_for(conn: Connection) -> Decoder:
 
 
 def _parse(conn: Connection) -> dict[str, Any]:
-    from rosbags.typesys import TypesysError, get_types_from_idl, get_types_from_msg
-
     try:
-        if conn.definition_format == "ros2idl":
-            types = get_types_from_idl(conn.definition)
-        else:
-            types = get_types_from_msg(conn.definition, TYPENAME)
-    except TypesysError as err:
-        raise MalformedMessageError(f"stored message definition does not parse: {err}") from err
-    return dict(types)
+        return parse_definition(conn, TYPENAME)
+    except MessageTypeError as err:
+        raise MalformedMessageError(str(err)) from err
 
 
 def _decode_custom(batch: RawBatch, deserialize: Callable[[bytes], Any]) -> list[JointStateBlock]:

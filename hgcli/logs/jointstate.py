@@ -93,7 +93,7 @@ class _Layout:
     seq_at: int | None  # ROS 1 header.seq (varies per message)
 
 
-class _Cursor:
+class Cursor:
     """Scalar reader over one payload (bounds-checked, alignment per encoding)."""
 
     def __init__(self, payload: bytes, base: int, endian: str, aligned: bool) -> None:
@@ -102,6 +102,7 @@ class _Cursor:
         self.base = base
         self.endian = endian
         self.aligned = aligned
+        self.counts: list[int] = []  # offsets of every count read (hgcli.logs.messages)
 
     def align(self, size: int) -> None:
         if self.aligned:
@@ -109,7 +110,7 @@ class _Cursor:
 
     def take(self, size: int) -> int:
         at = self.pos
-        if at + size > len(self.payload):
+        if size < 0 or at + size > len(self.payload):
             raise MalformedMessageError(f"payload of {len(self.payload)} bytes ends inside a field")
         self.pos += size
         return at
@@ -117,6 +118,7 @@ class _Cursor:
     def count(self, limit: int) -> int:
         self.align(4)
         at = self.take(4)
+        self.counts.append(at)
         (value,) = struct.unpack_from(self.endian + "I", self.payload, at)
         if value > limit:
             raise MalformedMessageError(
@@ -145,12 +147,12 @@ def _layout(payload: bytes, encoding: Encoding) -> _Layout:
         if len(payload) < 4 or payload[0] != 0 or payload[1] not in (0, 1):
             raise MalformedMessageError("not a CDR payload (bad encapsulation header)")
         endian = "<" if payload[1] == 1 else ">"
-        cur = _Cursor(payload, 4, endian, aligned=True)
+        cur = Cursor(payload, 4, endian, aligned=True)
         sec_at = cur.take(4)
         nsec_at = cur.take(4)
         signed, nul, seq_at = True, True, None
     else:
-        cur = _Cursor(payload, 0, "<", aligned=False)
+        cur = Cursor(payload, 0, "<", aligned=False)
         seq_at = cur.take(4)
         sec_at = cur.take(4)
         nsec_at = cur.take(4)

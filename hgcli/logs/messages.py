@@ -30,14 +30,13 @@ not one of the type's own names an interface: per joint, the value whose
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from hgcli.logs.jointstate import MalformedMessageError, RawBatch
+from hgcli.logs.jointstate import Cursor, MalformedMessageError, RawBatch
 from hgcli.logs.msgtypes import (
     ARRAY,
     BASE,
@@ -78,39 +77,19 @@ class Walk:
     types: dict[Key, str] = field(default_factory=dict)  # nested message type at each key
 
 
-class _Walker:
+class _Walker(Cursor):
+    """The JointState decoder's cursor, walking a whole type and recording every field."""
+
     def __init__(self, payload: bytes, mtype: MessageType, ros1: bool) -> None:
-        self.payload, self.mtype, self.ros1 = payload, mtype, ros1
         if ros1:
-            self.base, endian = 0, "<"
+            base, endian = 0, "<"
         else:
             if len(payload) < 4 or payload[0] != 0 or payload[1] not in (0, 1):
                 raise MalformedMessageError("not a CDR payload (bad encapsulation header)")
-            self.base, endian = 4, "<" if payload[1] == 1 else ">"
-        self.pos = self.base
-        self.out = Walk(endian)
-
-    def align(self, size: int) -> None:
-        if not self.ros1:
-            self.pos = self.base + -(-(self.pos - self.base) // size) * size
-
-    def take(self, size: int) -> int:
-        at = self.pos
-        if size < 0 or at + size > len(self.payload):
-            raise MalformedMessageError(f"payload of {len(self.payload)} bytes ends inside a field")
-        self.pos += size
-        return at
-
-    def count(self, limit: int) -> int:
-        self.align(4)
-        at = self.take(4)
-        self.out.counts.append(at)
-        (value,) = struct.unpack_from(self.out.endian + "I", self.payload, at)
-        if value > limit:
-            raise MalformedMessageError(
-                f"claims {value} elements in a {len(self.payload)}-byte payload"
-            )
-        return int(value)
+            base, endian = 4, "<" if payload[1] == 1 else ">"
+        super().__init__(payload, base, endian, aligned=not ros1)
+        self.mtype, self.ros1 = mtype, ros1
+        self.out = Walk(endian, counts=self.counts)
 
     def message(self, typename: str, key: Key) -> None:
         self.out.types[key] = typename

@@ -109,15 +109,22 @@ def is_string_array(desc: FieldDesc) -> bool:
     return kind in (ARRAY, SEQUENCE) and detail[0][0] == BASE and detail[0][1][0] == "string"
 
 
+def parse_definition(conn: Connection, name: str) -> dict[str, Any]:
+    """rosbags' types from the definition ``conn`` stores (``ros2idl`` or .msg text, with
+    ``name`` the type it defines); raises :class:`MessageTypeError`."""
+    from rosbags.typesys import TypesysError, get_types_from_idl, get_types_from_msg
+
+    try:
+        if conn.definition_format == "ros2idl":
+            return dict(get_types_from_idl(conn.definition))
+        return dict(get_types_from_msg(conn.definition, name))
+    except TypesysError as err:
+        raise MessageTypeError(f"stored definition of {name} does not parse: {err}") from err
+
+
 def message_type(conn: Connection) -> MessageType:
     """The type of ``conn``'s messages (raises :class:`MessageTypeError` when none is known)."""
-    from rosbags.typesys import (
-        Stores,
-        TypesysError,
-        get_types_from_idl,
-        get_types_from_msg,
-        get_typestore,
-    )
+    from rosbags.typesys import Stores, get_typestore
 
     if not conn.msgtype:
         raise MessageTypeError("has no schema, so its message type is unknown")
@@ -128,14 +135,7 @@ def message_type(conn: Connection) -> MessageType:
     defs: dict[str, list[tuple[str, FieldDesc]]] = {}
     text = conn.definition.strip()
     if text:
-        try:
-            if conn.definition_format == "ros2idl":
-                parsed = get_types_from_idl(conn.definition)
-            else:
-                parsed = get_types_from_msg(conn.definition, name)
-        except TypesysError as err:
-            raise MessageTypeError(f"stored definition of {name} does not parse: {err}") from err
-        defs = {normalized(k): list(v[1]) for k, v in parsed.items()}
+        defs = {normalized(k): list(v[1]) for k, v in parse_definition(conn, name).items()}
     store = get_typestore(Stores(standard)).fielddefs
     pending, seen = [name], set()
     while pending:  # every type reached from the top one, from the log or the standard store
