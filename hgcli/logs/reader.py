@@ -280,13 +280,14 @@ class _Fields:
         """Stamps, entry names (the union over messages) and values of pick ``k``."""
         stamps = np.concatenate([p[0] for p in self.parts])
         named = [p[1][k][0] for p in self.parts]
+        widths = sorted({p[1][k][1].shape[1] for p in self.parts})
+        if any(n is None for n in named) and len(widths) > 1:
+            raise MalformedMessageError(
+                f"{self.picks[k].field} has {widths} values in different messages"
+                " and no names to match them by"
+            )
         if all(n == named[0] for n in named):
             return stamps, named[0], np.concatenate([p[1][k][1] for p in self.parts])
-        if any(n is None for n in named):
-            widths = sorted({p[1][k][1].shape[1] for p in self.parts})
-            raise MalformedMessageError(
-                f"{self.picks[k].field} changes size {widths} between messages"
-            )
         union: list[str] = []
         for names in named:
             union += [n for n in names or () if n not in union]
@@ -402,8 +403,7 @@ def read_signals(
 
 
 def _one_field_row(block: FieldBlock, i: int) -> FieldBlock:
-    header = None if block.header_ns is None else block.header_ns
-    return FieldBlock(np.array([i]), header, block.picks)
+    return FieldBlock(np.array([i]), block.header_ns, block.picks)
 
 
 def _check_present(path: Path, scan: Scan, needed: Sequence[str], readable: Sequence[str]) -> None:
@@ -438,6 +438,12 @@ def _signal_decoder(
     path: Path, conn: Connection, scan: Scan, picks: list[Pick], sources: dict[Signal, Source]
 ) -> Decoder | MessageDecoder:
     """The JointState decoder where it serves, else the decoder of the connection's type."""
+    if conn.encoding == "json" and not all(
+        p.field in ("position", "effort") and p.names is None for p in picks
+    ):
+        fields = ", ".join(p.field for p in picks)
+        raise LogError(path, f"topic {conn.topic} is JSON: read as JointState position and"
+                             f" effort only, not {fields}")  # fmt: skip
     if _joint_state_picks(conn, picks) or conn.encoding == "json":
         return _decoder(path, conn, scan)
     try:
