@@ -7,8 +7,9 @@ Franka-like state with fixed arrays, 0.6 M messages) and one
 ``control_msgs/msg/DynamicJointState`` per sample. Timed in this run (best of
 ``--repeat``): ``read_signals`` of link angle, motor angle and motor torque from
 each, the floor (read + decompress every chunk) of each file, and rosbags'
-``deserialize_cdr`` of every vendor-state message (the per-message bound). The
-target: the vendor state within 3x the JointState log.
+``deserialize_cdr`` of every vendor-state message against hgobs' per-message path
+(every message deserialized, as when no layout is shared). The target: the vendor
+state within 3x the JointState log, the per-message path no slower than rosbags.
 
     python benchmarks/message_types.py [--minutes 10] [--repeat 2] [--write-docs]
 """
@@ -63,6 +64,20 @@ def reader(sources: dict[Signal, Source]) -> Callable[[Path], int]:
     return read
 
 
+def _one_by_one(sources: dict[Signal, Source]) -> Callable[[Path], int]:
+    """read_signals with no layout tried: every message deserialized by rosbags."""
+    from hgcli.logs import messages
+
+    def read(path: Path) -> int:
+        saved, messages.MAX_TEMPLATES = messages.MAX_TEMPLATES, 0
+        try:
+            return reader(sources)(path)
+        finally:
+            messages.MAX_TEMPLATES = saved
+
+    return read
+
+
 def rosbags_vendor(path: Path) -> int:
     """rosbags' deserialize_cdr of every vendor-state message, the picked arrays kept."""
     import numpy as np
@@ -95,7 +110,9 @@ def main() -> None:
         floors[layout] = best(floor, path, args.repeat)
         times[layout] = best(reader(sources), path, args.repeat)
         sizes[layout] = path.stat().st_size / 1e6
-    per_message = best(rosbags_vendor, paths["vendor-state"][0], 1)
+    vendor_path, vendor_sources = paths["vendor-state"]
+    per_message = best(rosbags_vendor, vendor_path, 1)
+    one_by_one = best(_one_by_one(vendor_sources), vendor_path, 1)
     base = times["joint-states"]
     lines = [
         f"{args.minutes:g}-minute log, 7 joints, 1 kHz; link angle, motor angle and motor torque"
@@ -111,9 +128,10 @@ def main() -> None:
         )
     lines += [
         "",
-        f"rosbags `deserialize_cdr` per vendor-state message (the per-message path's bound):"
-        f" {per_message:.1f} s, {per_message / times['vendor-state']:.0f}x hgobs' vendor-state"
-        " read.",
+        f"Vendor state, every message through the per-message path (no layout shared):"
+        f" {one_by_one:.1f} s; rosbags' `deserialize_cdr` of every message with the three"
+        f" arrays kept: {per_message:.1f} s ({one_by_one / per_message:.2f}x). The vectorized"
+        f" read is {per_message / times['vendor-state']:.0f}x faster than rosbags.",
     ]
     table = "\n".join(lines)
     print(table)

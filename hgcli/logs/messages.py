@@ -30,8 +30,9 @@ not one of the type's own names an interface: per joint, the value whose
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -326,71 +327,80 @@ class MessageDecoder:
 
 def _one_by_one(dec: MessageDecoder, batch: RawBatch, which: list[int]) -> list[FieldBlock]:
     """Messages that share no layout, deserialized one by one by rosbags (faster than
-    walking each: measured 7 µs against 17 µs per CDR message of a 7-joint state)."""
+    walking each: measured 7 µs against 17 µs per CDR message of a 7-joint state); the
+    picks' getters are built once, so a message costs little more than rosbags' own
+    deserializer (benchmarks/message_types.py)."""
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.EMPTY)
     store.register({name: ([], fields) for name, fields in dec.mtype.fields.items()})
     read = store.deserialize_ros1 if dec.ros1 else store.deserialize_cdr
-    groups: dict[tuple[tuple[str, ...] | None, ...], list[tuple[int, int | None, list[FloatArray]]]]
+    getters = [_getter(dec.mtype, pick) for pick in dec.picks]
+    header = dec.mtype.has_header()
+    groups: dict[tuple[tuple[str, ...] | None, ...], list[tuple[int, int, list[FloatArray]]]]
     groups = {}
+    data = batch.data.data  # a memoryview: no copy per payload
     for i in which:
+        start = int(batch.offsets[i])
         try:
-            m: Any = read(batch.payload(i), dec.mtype.name)
+            m: Any = read(data[start : start + int(batch.lengths[i])], dec.mtype.name)
         except Exception as err:  # rosbags raises assorted errors on bytes that do not fit
             raise MalformedMessageError(f"cannot deserialize as {dec.mtype.name}: {err}") from err
-        stamp = None
-        if dec.mtype.has_header():
-            stamp = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-        picked = [_from_object(m, dec.mtype, pick) for pick in dec.picks]
+        stamp = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec) if (
+            header) else 0  # fmt: skip
+        picked = [get(m) for get in getters]
         names = tuple(p[0] for p in picked)
         groups.setdefault(names, []).append((i, stamp, [p[1] for p in picked]))
     blocks = []
     for names, members in groups.items():
-        header = None
-        if dec.mtype.has_header():
-            header = np.array([m[1] for m in members], dtype=np.int64)
+        stamps = np.array([m[1] for m in members], dtype=np.int64) if header else None
         picks = tuple(
-            (names[k], np.vstack([m[2][k] for m in members])) for k in range(len(dec.picks))
+            (names[k], np.vstack([m[2][k] for m in members]).astype(np.float64, copy=False))
+            for k in range(len(dec.picks))
         )
-        blocks.append(FieldBlock(np.array([m[0] for m in members], np.int64), header, picks))
+        blocks.append(FieldBlock(np.array([m[0] for m in members], np.int64), stamps, picks))
     return blocks
 
 
-def _attr(m: Any, path: str) -> Any:
-    for part in path.split("."):
-        m = getattr(m, part)
-    return m
+Getter = Callable[[Any], tuple[tuple[str, ...] | None, FloatArray]]
 
 
-def _from_object(
-    m: Any, mtype: MessageType, pick: Pick
-) -> tuple[tuple[str, ...] | None, FloatArray]:
-    """(names, values) of one pick from a deserialized message (the slow path's _locate)."""
+def _getter(mtype: MessageType, pick: Pick) -> Getter:
+    """(names, values) of one pick from a deserialized message: the slow path's _locate."""
     if interface(mtype, pick):
-        joints, found = [], []
-        for joint, entry in zip(m.joint_names, m.interface_values, strict=False):
-            offered = list(entry.interface_names)
-            if pick.field in offered:
-                joints.append(str(joint))
-                found.append(float(entry.values[offered.index(pick.field)]))
-        return tuple(joints), np.array(found, dtype=np.float64)
-    values = np.atleast_1d(np.asarray(_attr(m, pick.field), dtype=np.float64))
+        wanted = pick.field
+
+        def interface_values(m: Any) -> tuple[tuple[str, ...] | None, FloatArray]:
+            joints, found = [], []
+            for joint, entry in zip(m.joint_names, m.interface_values, strict=False):
+                offered = list(entry.interface_names)
+                if wanted in offered:
+                    joints.append(str(joint))
+                    found.append(float(entry.values[offered.index(wanted)]))
+            return tuple(joints), np.array(found, dtype=np.float64)
+
+        return interface_values
+    values_of = attrgetter(pick.field)
     names_path = pick.names
     if names_path is None:
         parent = pick.field.rpartition(".")[0]
         inside = mtype.resolve(parent) if parent else None
-        typename = mtype.name if inside is None else str(inside[1][1])
-        own = OWN_NAMES.get(typename)
+        own = OWN_NAMES.get(mtype.name if inside is None else str(inside[1][1]))
         names_path = (f"{parent}.{own}" if parent else own) if own else None
     if names_path is None:
-        return None, values
-    names = tuple(str(n) for n in _attr(m, names_path))
-    if len(names) != values.size:
-        raise PickError(
-            f"{names_path} has {len(names)} names but {pick.field} has {values.size} values"
-        )
-    return names, values
+        return lambda m: (None, values_of(m))  # converted once per block (vstack)
+    names_of = attrgetter(names_path)
+    field, path = pick.field, names_path
+
+    def named(m: Any) -> tuple[tuple[str, ...] | None, FloatArray]:
+        values = values_of(m)
+        names = tuple(str(n) for n in names_of(m))
+        if len(names) != np.size(values):
+            raise PickError(f"{path} has {len(names)} names but {field} has {np.size(values)}"
+                            " values")  # fmt: skip
+        return names, values
+
+    return named
 
 
 def decoder(mtype: MessageType, picks: Sequence[Pick], encoding: str) -> MessageDecoder:
