@@ -31,6 +31,7 @@ class Connection:
     encoding: str  # message encoding: cdr, ros1, json, ...
     definition: str = ""  # message definition stored in the file, "" if none
     definition_format: str = ""  # ros2msg, ros1msg, ros2idl, jsonschema, ...
+    md5: str = ""  # ROS 1: the connection's md5sum of its type ("" if not given)
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from hgcli.logs.jointstate import (
     RawBatch,
     decode,
 )
-from hgcli.logs.msgtypes import MessageTypeError, parse_definition
+from hgcli.logs.msgtypes import MessageTypeError, parse_definition, standard_md5
 
 JOINT_STATE_TYPES = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
 _STANDARD = {Encoding.CDR: "ros2_humble", Encoding.ROS1: "ros1_noetic"}
@@ -71,6 +71,8 @@ def decoder_for(conn: Connection) -> Decoder:
             f"topic {conn.topic}: no message definition stored; decoded as the standard"
             f" {TYPENAME} of the rosbags {_STANDARD[encoding]} typestore",
         )
+    if encoding is Encoding.ROS1 and conn.md5 and conn.md5 == standard_md5(TYPENAME):
+        return Decoder(encoding, "")  # ROS 1 types are equal when their MD5 sums are
     parsed = _parse(conn)
     standard = {name: store.fielddefs[name] for name in parsed if name in store.fielddefs}
     if TYPENAME in parsed and all(parsed[name] == standard.get(name) for name in parsed):

@@ -78,6 +78,10 @@ def inventory(path: Path, progress: ProgressFn | None = None) -> Inventory:
             progress(scan.bytes_done, scan.bytes_total)
     for conn in scan.connections.values():
         topics.setdefault(conn.topic, _Topic(conn))
+    for name, entry in sorted(topics.items()):  # what no reader of the file would get
+        if entry.undecodable:
+            scan.lose(f"{entry.undecodable} messages of {name} do not decode as"
+                      " sensor_msgs/msg/JointState")  # fmt: skip
     out = []
     for name in sorted(topics):
         entry = topics[name]

@@ -109,6 +109,18 @@ def is_string_array(desc: FieldDesc) -> bool:
     return kind in (ARRAY, SEQUENCE) and detail[0][0] == BASE and detail[0][1][0] == "string"
 
 
+def standard_md5(typename: str) -> str:
+    """The MD5 sum ROS 1 gives the standard (Noetic) definition of ``typename`` ("" if
+    rosbags does not know it). ROS 1 types are equal when their sums are: old bags spell
+    the header ``roslib/Header`` where newer ones say ``std_msgs/Header``."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    if typename not in store.fielddefs:
+        return ""
+    return str(store.generate_msgdef(typename)[1])
+
+
 def parse_definition(conn: Connection, name: str) -> dict[str, Any]:
     """rosbags' types from the definition ``conn`` stores (``ros2idl`` or .msg text, with
     ``name`` the type it defines); raises :class:`MessageTypeError`."""
@@ -134,9 +146,12 @@ def message_type(conn: Connection) -> MessageType:
         raise MessageTypeError(f"message encoding {conn.encoding!r} is not cdr or ros1")
     defs: dict[str, list[tuple[str, FieldDesc]]] = {}
     text = conn.definition.strip()
+    store = get_typestore(Stores(standard))
+    if text and conn.encoding == "ros1" and conn.md5 and conn.md5 == standard_md5(name):
+        text = ""  # the standard type (its MD5 sum): an old spelling of its definition
     if text:
         defs = {normalized(k): list(v[1]) for k, v in parse_definition(conn, name).items()}
-    store = get_typestore(Stores(standard)).fielddefs
+    known = store.fielddefs
     pending, seen = [name], set()
     while pending:  # every type reached from the top one, from the log or the standard store
         typename = pending.pop()
@@ -144,15 +159,15 @@ def message_type(conn: Connection) -> MessageType:
             continue
         seen.add(typename)
         if typename not in defs:
-            if typename not in store:
+            if typename not in known:
                 where = "the log's definition" if text else "the log (no definition stored)"
                 raise MessageTypeError(
                     f"type {typename} is defined neither in {where} nor in rosbags'"
                     f" {standard} typestore"
                 )
-            defs[typename] = list(store[typename][1])
+            defs[typename] = list(known[typename][1])
         pending += [t for _, d in defs[typename] for t in _named(d)]
-    return MessageType(name, defs, bool(text))
+    return MessageType(name, defs, bool(conn.definition.strip()))
 
 
 def _named(desc: FieldDesc) -> list[str]:

@@ -73,10 +73,13 @@ class _State:
         if cid in self.connections:
             return
         info = _fields(data)
-        topic = info.get("topic", fields.get("topic", b"")).decode("utf-8", errors="replace")
+        # The record's own topic, as rosbag and rosbags use it (the connection header's may
+        # differ: "rosout" against "/rosout").
+        topic = fields.get("topic", info.get("topic", b"")).decode("utf-8", errors="replace")
         msgtype = info.get("type", b"").decode("utf-8", errors="replace")
         text = info.get("message_definition", b"").decode("utf-8", errors="replace")
-        conn = Connection(str(cid), topic, msgtype, "ros1", text, "ros1msg" if text else "")
+        md5 = info.get("md5sum", b"").decode("ascii", errors="replace")
+        conn = Connection(str(cid), topic, msgtype, "ros1", text, "ros1msg" if text else "", md5)
         self.connections[cid] = conn
         if self.scan.register(conn, self.want):
             self.wanted_ids.add(cid)
@@ -125,12 +128,22 @@ def _scan(
     pending: tuple[bytes, str, int, int] | None = None  # chunk records, where, start/end time
     index: dict[int, tuple[IntArray, IntArray]] = {}
     indexed = True
+    index_pos = 0  # where the bag header says the index section starts (0: unknown)
     while pos < size:
         try:
             record = _record(stream, pos, size)
         except _MalformedRecordError as err:
-            scan.lose(f"record at byte {pos} is malformed ({err}); the rest of the file is skipped")
-            break
+            record = None
+            if not pos < index_pos:
+                scan.lose(f"record at byte {pos} is malformed ({err}); the rest of the file"
+                          " is skipped")  # fmt: skip
+                break
+        if record is None and pos < index_pos:  # padding before the index: skip to it
+            if pending is not None:
+                yield from _chunk(pending[0], index, state, pending[1])
+                pending, index = None, {}
+            pos = index_pos
+            continue
         if record is None:
             scan.lose(f"file is truncated: it ends inside the record at byte {pos}")
             partial = _partial_chunk(stream, pos, size, state)
@@ -155,9 +168,16 @@ def _scan(
                 yield from _chunk(pending[0], index, state, pending[1])
                 pending, index = None, {}
             if op == OP_BAG_HEADER:
-                index_pos = int(struct.unpack("<Q", fields.get("index_pos", b"\0" * 8))[0])
-                if index_pos == 0 or index_pos >= size:
+                claimed = int(struct.unpack("<Q", fields.get("index_pos", b"\0" * 8))[0])
+                index_pos = claimed if _index_at(stream, claimed, size) else 0
+                if claimed == 0:
                     indexed = False
+                elif index_pos == 0:
+                    where = "past the file's end" if claimed >= size else "at no index record"
+                    scan.notes.append(
+                        f"the bag header's index_pos ({claimed}) points {where}; the bag was"
+                        " read by scanning it whole"
+                    )
             elif op == OP_CHUNK:
                 pending = _read_chunk(stream, pos, fields, data_at, data_len, state)
             elif op == OP_CONNECTION:
@@ -168,6 +188,20 @@ def _scan(
         yield from _chunk(pending[0], index, state, pending[1])
     if not indexed:
         scan.notes.append(f"the bag is unindexed (its recording was not closed); {REMEDY}")
+
+
+def _index_at(stream: BinaryIO, pos: int, size: int) -> bool:
+    """Whether an index record (connection or chunk info) starts at ``pos``."""
+    if not 0 < pos < size:
+        return False
+    here = stream.tell()
+    try:
+        fields = _header_at(stream, pos, size)
+    except _MalformedRecordError:
+        fields = None
+    finally:
+        stream.seek(here)
+    return fields is not None and fields.get("op", b"\0")[0] in (OP_CONNECTION, OP_CHUNK_INFO)
 
 
 def _partial_chunk(stream: BinaryIO, pos: int, size: int, state: _State) -> bytes | None:

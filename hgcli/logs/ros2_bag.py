@@ -75,7 +75,7 @@ def read_directory(
                 " with `ros2 bag decompress` or `ros2 bag convert`"
             )
         names = info.get("relative_file_paths") or []
-        files = [directory / str(n) for n in names] if isinstance(names, list) else []
+        files = [_listed(directory, str(n)) for n in names] if isinstance(names, list) else []
         absent = [f for f in files if not f.is_file()]
         if absent:
             names = ", ".join(f.name for f in absent)
@@ -87,6 +87,16 @@ def read_directory(
         reader: FileReader = mcap_file.read if file.suffix == ".mcap" else read_sqlite
         yield from reader(file, scan, want)
     scan.container = f"ROS 2 bag ({len(files)} {'file' if len(files) == 1 else 'files'})"
+
+
+def _listed(directory: Path, name: str) -> Path:
+    """A storage file metadata.yaml lists. Relative to the bag folder, or (metadata
+    version ≤ 3) with the folder's own name in front: ``bag/bag_0.db3``."""
+    path = directory / name
+    prefixed = Path(name)
+    if not path.is_file() and len(prefixed.parts) > 1 and (directory / prefixed.name).is_file():
+        return directory / prefixed.name
+    return path
 
 
 def read_storage_file(
