@@ -134,3 +134,56 @@ def test_urdfs_beyond_the_bounds_are_one_line(planar2_files, tmp_path: Path, con
     assert result.stderr.startswith(f"hgobs: error: {urdf}: ")
     assert problem in result.stderr
     assert result.stderr.count("\n") == 1
+
+
+def _bomb(path: Path, mib: int) -> None:
+    """An MCAP of a few KB whose one chunk claims (and decompresses to) ``mib`` MiB."""
+    import struct
+    import zlib
+
+    import zstandard
+
+    def record(op: int, body: bytes) -> bytes:
+        return struct.pack("<BQ", op, len(body)) + body
+
+    def text(value: str) -> bytes:
+        return struct.pack("<I", len(value)) + value.encode()
+
+    zeros, crc = bytes(1 << 20), 0
+    packer = zstandard.ZstdCompressor().compressobj()
+    parts = []
+    for _ in range(mib):
+        parts.append(packer.compress(zeros))
+        crc = zlib.crc32(zeros, crc)
+    data = b"".join([*parts, packer.flush()])
+    chunk = struct.pack("<QQQI", 0, 1, mib << 20, crc) + text("zstd")
+    chunk += struct.pack("<Q", len(data)) + data
+    magic = b"\x89MCAP0\r\n"
+    path.write_bytes(magic + record(1, text("ros2") + text("bomb")) + record(6, chunk)
+                     + record(0x0F, bytes(4)) + record(2, bytes(20)) + magic)  # fmt: skip
+
+
+def test_a_decompression_bomb_costs_no_memory(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """16 KB claiming a 512 MiB chunk: refused before decompression, peak memory bounded."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "bomb.mcap"
+    _bomb(path, 512)
+    assert path.stat().st_size < 20_000
+    code = (
+        "import sys\nfrom hgcli.cli.app import main\n"
+        "sys.argv = ['hgobs', *sys.argv[1:]]\n"
+        "try:\n    main()\nexcept SystemExit as done:\n    code = done.code\n"
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
+        "print(code, int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
+    )
+    for args in (["inspect", str(path)], ["identify", str(path), "--robot",
+                                          str(planar2_files.robot)]):  # fmt: skip
+        done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
+                              text=True, timeout=120)  # fmt: skip
+        *lines, last = done.stderr.strip().splitlines()
+        exit_code, peak = map(int, last.split())
+        assert exit_code in (1, 3), done.stderr
+        assert "over hgobs' limit of 64 MiB per chunk" in "\n".join(lines)
+        assert peak < 300 * 2**20, f"{args[0]}: peak {peak / 2**20:.0f} MiB"

@@ -274,6 +274,9 @@ def test_robot_init_drafts_a_valid_robot_file(both, tmp_path: Path, layout: Layo
     identified = runner.invoke(app, ["identify", str(files.log), "--robot", str(draft), "-q",
                                      "--out", str(out)])  # fmt: skip
     assert identified.exit_code == 0, identified.stderr
+    warnings = identified.stderr.splitlines()  # the draft has no rotor inertia: paper warns
+    assert any("the paper method needs the rotor inertia" in w for w in warnings)
+    assert all(w.startswith(f"hgobs: warning: {files.log}: ") for w in warnings), warnings
 
 
 def test_robot_init_from_a_log_alone_takes_the_joints_both_sides_carry(both) -> None:  # type: ignore[no-untyped-def]

@@ -207,8 +207,8 @@ def identify(
         outputs = {"--out": out, "--csv": csv, "--rrd": rrd}
         with reading_progress(enabled=not quiet) as progress:
             report, settings = identify_file(log, robot, options, progress, outputs)
-        for warning in report.warnings:
-            _warn(warning)
+        for warning in report.warnings:  # each names the log, as batch's and inspect's do
+            _warn(f"{log}: {warning}")
         if not quiet:  # first, so that a failing write at the end loses no result
             print_report(
                 report, Console(highlight=False, width=None if sys.stdout.isatty() else 160)

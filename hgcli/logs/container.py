@@ -18,7 +18,12 @@ from numpy.typing import NDArray
 
 from hgcli.errors import LogError
 
-MAX_RECORD_BYTES = 1 << 30  # refuse to allocate more than this for one record or chunk [bytes]
+MAX_RECORD_BYTES = 1 << 30  # refuse to allocate more than this for one record [bytes]
+# A chunk that decompresses to more is skipped as data loss before it is decompressed: a
+# decompression bomb (16 KB of zstd claiming 512 MiB) must not cost the memory it claims.
+# Writers' defaults are far below (rosbag2 768 KiB, the mcap CLI 4 MiB, rosbag 768 KiB);
+# with the loader's two buffers a read stays under 300 MB for any such input.
+MAX_CHUNK_BYTES = 64 << 20
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,14 @@ from typing import BinaryIO
 import numpy as np
 from numpy.typing import NDArray
 
-from hgcli.logs.container import MAX_RECORD_BYTES, Connection, DataLoss, Scan, gather_u64
+from hgcli.logs.container import (
+    MAX_CHUNK_BYTES,
+    MAX_RECORD_BYTES,
+    Connection,
+    DataLoss,
+    Scan,
+    gather_u64,
+)
 from hgcli.logs.jointstate import RawBatch
 from hgcli.logs.rows import UInt8Array
 from hgcli.signals import IntArray
@@ -273,7 +280,7 @@ class _Loader:
         done = 0
         while self.next_index < len(self.indexes):
             index = self.indexes[self.next_index]
-            need = min(index.uncompressed, MAX_RECORD_BYTES)
+            need = min(index.uncompressed, MAX_CHUNK_BYTES)
             if used and used + need > buffer.size:
                 break  # next batch
             if not used:
@@ -462,10 +469,10 @@ def _read_content(
     except _MalformedRecordError:
         lose(DataLoss(f"{where} is malformed"))
         return None
-    if uncompressed > MAX_RECORD_BYTES:
-        lose(
-            DataLoss(f"{where} claims {uncompressed} uncompressed bytes, over the cap", start, end)
-        )
+    if uncompressed > MAX_CHUNK_BYTES:
+        lose(DataLoss(f"{where} claims {uncompressed} uncompressed bytes, over hgobs' limit of"
+                      f" {MAX_CHUNK_BYTES >> 20} MiB per chunk; skipped (a real log can be"
+                      " rewritten with smaller chunks)", start, end))  # fmt: skip
         return None
     out = reserve(uncompressed)
     try:

@@ -21,7 +21,7 @@ from typing import BinaryIO
 
 import numpy as np
 
-from hgcli.logs.container import MAX_RECORD_BYTES, Connection, Scan
+from hgcli.logs.container import MAX_CHUNK_BYTES, MAX_RECORD_BYTES, Connection, Scan
 from hgcli.logs.jointstate import RawBatch
 from hgcli.logs.rows import UInt8Array
 from hgcli.signals import IntArray
@@ -217,10 +217,10 @@ def _partial_chunk(stream: BinaryIO, pos: int, size: int, state: _State) -> byte
     if fields is None or fields.get("op", b"\0")[0] != OP_CHUNK:
         return None
     stream.read(4)
-    data = stream.read(MAX_RECORD_BYTES)
+    data = stream.read(MAX_CHUNK_BYTES)
     compression = fields.get("compression", b"").decode("ascii", errors="replace")
     try:
-        return _decompress(compression, data, min(_u32(fields, "size"), MAX_RECORD_BYTES) - 1)
+        return _decompress(compression, data, min(_u32(fields, "size"), MAX_CHUNK_BYTES) - 1)
     except ValueError:
         return None
 
@@ -247,8 +247,9 @@ def _read_chunk(
     where = f"chunk at byte {pos}"
     compression = fields.get("compression", b"").decode("ascii", errors="replace")
     claimed = _u32(fields, "size")
-    if claimed > MAX_RECORD_BYTES or data_len > MAX_RECORD_BYTES:
-        state.scan.lose(f"{where} claims {max(claimed, data_len)} bytes, over the cap")
+    if claimed > MAX_CHUNK_BYTES or data_len > MAX_CHUNK_BYTES:
+        state.scan.lose(f"{where} claims {max(claimed, data_len)} bytes, over hgobs' limit of"
+                        f" {MAX_CHUNK_BYTES >> 20} MiB per chunk; skipped")  # fmt: skip
         return None
     stream.seek(data_at)
     try:
