@@ -108,3 +108,21 @@ def test_identify_says_the_joint_topics_are_missing(path: Path, planar2_files) -
     assert result.exit_code == 1
     (line,) = result.stderr.strip().splitlines()
     assert line.startswith(f"hgobs: error: {path}: no topic /joint_states, /motor_states")
+
+
+def test_inspect_imports_neither_the_estimator_nor_scipy(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    """`inspect` stays quick: 0.37 s on a 10 KB bag, 0.30 s of it Python, typer, numpy, rich."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\nfrom hgcli.cli.app import main\n"
+        f"sys.argv = ['hgobs', 'inspect', {str(planar2_files.log)!r}]\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        "heavy = [m for m in ('scipy', 'hgcli.identify', 'rosbags.typesys.stores.ros2_humble',"
+        " 'pinocchio', 'rerun', 'dask') if m in sys.modules]\n"
+        "print('HEAVY', heavy, file=sys.stderr)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert "HEAVY []" in done.stderr, done.stderr

@@ -167,3 +167,10 @@ def test_ros1_topic_names_come_from_the_connection_record(tmp_path: Path) -> Non
     with Reader(path) as reader:
         assert sorted(c.topic for c in reader.connections) == sorted(TOPICS)
     _same(path, topics)
+
+
+def test_the_kept_joint_state_md5_is_rosbags_own() -> None:
+    from hgcli.logs.definitions import JOINT_STATE_MD5, TYPENAME
+    from hgcli.logs.msgtypes import standard_md5
+
+    assert standard_md5(TYPENAME) == JOINT_STATE_MD5

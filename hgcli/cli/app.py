@@ -272,7 +272,7 @@ def inspect(
     from hgcli.logs.inventory import inventory
 
     from .progress import reading_progress
-    from .render import inventory_json, print_inventory, print_preflight
+    from .render_log import inventory_json, print_inventory, print_preflight
 
     with _reporting_errors():
         if not log.exists():

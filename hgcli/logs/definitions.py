@@ -25,12 +25,16 @@ from hgcli.logs.jointstate import (
     RawBatch,
     decode,
 )
-from hgcli.logs.msgtypes import MessageTypeError, parse_definition, standard_md5
+from hgcli.logs.msgtypes import MessageTypeError, parse_definition
+from hgcli.logs.ros2_msgs import joint_state_schema
 
 JOINT_STATE_TYPES = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
 _STANDARD = {Encoding.CDR: "ros2_humble", Encoding.ROS1: "ros1_noetic"}
 _ENCODINGS = {"cdr": Encoding.CDR, "ros1": Encoding.ROS1, "json": Encoding.JSON}
 TYPENAME = "sensor_msgs/msg/JointState"
+# ROS 1's MD5 sum of the standard JointState (rosbags computes the same, tested), kept
+# here so that reading a ROS 1 bag needs no typestore (its import is 65 ms of `inspect`).
+JOINT_STATE_MD5 = "3066dcd76a6cfaef579bd0f34173e9fd"
 
 
 def is_joint_state(conn: Connection) -> bool:
@@ -62,6 +66,14 @@ def decoder_for(conn: Connection) -> Decoder:
         raise MalformedMessageError(f"message encoding {conn.encoding!r} is not cdr, ros1 or json")
     if encoding is Encoding.JSON:
         return Decoder(encoding, "")
+    if encoding is Encoding.ROS1 and conn.md5 == JOINT_STATE_MD5 and conn.definition.strip():
+        return Decoder(encoding, "")  # ROS 1 types are equal when their MD5 sums are
+    if (
+        encoding is Encoding.CDR
+        and conn.definition_format == "ros2msg"
+        and (_fields_only(conn.definition) == _STANDARD_ROS2_TEXT)
+    ):
+        return Decoder(encoding, "")  # rosbag2's text of the standard type, comments aside
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores(_STANDARD[encoding]))
@@ -71,8 +83,6 @@ def decoder_for(conn: Connection) -> Decoder:
             f"topic {conn.topic}: no message definition stored; decoded as the standard"
             f" {TYPENAME} of the rosbags {_STANDARD[encoding]} typestore",
         )
-    if encoding is Encoding.ROS1 and conn.md5 and conn.md5 == standard_md5(TYPENAME):
-        return Decoder(encoding, "")  # ROS 1 types are equal when their MD5 sums are
     parsed = _parse(conn)
     standard = {name: store.fielddefs[name] for name in parsed if name in store.fielddefs}
     if TYPENAME in parsed and all(parsed[name] == standard.get(name) for name in parsed):
@@ -94,6 +104,17 @@ def decoder_for(conn: Connection) -> Decoder:
         " decoded message by message from the stored definition (slower)",
         deserialize,
     )
+
+
+def _fields_only(text: str) -> tuple[str, ...]:
+    """A .msg text's lines without comments, blank lines and extra spaces."""
+    lines = (" ".join(line.split("#", 1)[0].split()) for line in text.splitlines())
+    return tuple(line for line in lines if line)
+
+
+# The standard JointState as rosbag2 stores it (its dependencies after it), comments aside:
+# a stored text equal to it needs no typestore (importing one is 65 ms of `inspect`).
+_STANDARD_ROS2_TEXT = _fields_only(joint_state_schema())
 
 
 def _parse(conn: Connection) -> dict[str, Any]:

@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from scipy import linalg, signal
 
 from hgcli.observer.gains import ChainGains
 from hgcli.signals import FloatArray
@@ -93,6 +92,8 @@ def discretize(
     big[:n, :n] = a * step_s
     big[:n, n : n + m] = b * step_s
     big[n : n + m, n + m :] = np.eye(m)
+    from scipy import linalg  # here, not at the top: robot files import Hold (inspect)
+
     expo = linalg.expm(big)
     phi, gamma_a, gamma_b = expo[:n, :n], expo[:n, n : n + m], expo[:n, n + m :]
     if hold is Hold.FOH:
@@ -122,6 +123,8 @@ class DiscreteChain:
         phi, gamma0, gamma1 = discretize(a, b, step_s, hold, reverse)
         # State x̃[k] = x[k] - Γ1 w[k] gives a standard realization (Φ, ΦΓ1 + Γ0, I, Γ1).
         n = a.shape[0]
+        from scipy import signal
+
         num, den = signal.ss2tf(phi, phi @ gamma1 + gamma0, np.eye(n), gamma1)
         return cls(np.atleast_2d(num), np.asarray(den))
 
@@ -130,6 +133,8 @@ class DiscreteChain:
 
         With ``output`` given, only that output, shaped like ``y``.
         """
+        from scipy import signal
+
         chosen = range(self.numerators.shape[0]) if output is None else [output]
         out = np.empty((len(chosen), *y.shape))
         for i, j in enumerate(chosen):
