@@ -57,6 +57,26 @@ def test_an_epsilon_the_log_cannot_support_is_refused(planar2_files, epsilon: st
         assert "0.001 s" in result.stderr  # the floor, one sample step at 1 kHz
 
 
+def test_an_epsilon_the_estimate_depends_on_is_said(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """ε = 1 ms on the fixture: E is 1.1 N·m/rad (13σ) off the truth 900 and moves 10σ at
+    2ε, so it is said; at the automatic 4 ms it is not."""
+    import json
+
+    args = ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "-q"]
+    out = tmp_path / "r.json"
+    tight = runner.invoke(app, [*args, "--epsilon", "0.001", "--out", str(out)])
+    assert tight.exit_code == 0, tight.stderr
+    said = [w for w in tight.stderr.splitlines() if "moves by" in w]
+    assert len(said) == 1, tight.stderr
+    assert "joint1: ε = 1 ms (set by the user)" in said[0]
+    assert "the estimate depends on ε" in said[0]
+    joint1 = json.loads(out.read_text())["joints"][0]
+    assert any("ε = 1 ms (set by the user)" in w for w in joint1["warnings"])
+    chosen = runner.invoke(app, [*args, "--epsilon", "0.004"])
+    assert chosen.exit_code == 0, chosen.stderr
+    assert "moves by" not in chosen.stderr
+
+
 def test_the_same_topic_for_link_and_motor_is_refused(planar2_files) -> None:  # type: ignore[no-untyped-def]
     robot = str(planar2_files.robot)
     result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot", robot,

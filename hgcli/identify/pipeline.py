@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -19,8 +20,9 @@ from hgcli.identify.result import (
 )
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.model.dynamics import LinkDynamics
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Hold, Passes, Realization
 from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon
+from hgcli.observer.gains import ChainGains
 from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, JointSignals
 
 
@@ -62,6 +64,59 @@ def check_grid(signals: JointSignals) -> float:
 
 
 NO_TORQUE = "no motor torque in the log (its effort is empty): this relation needs it"
+
+
+# A move of E between a user's ε and 2ε is said beyond both: 2σ (the 95% half-width) and
+# 0.01% of E (noise-free logs have tiny σ; such a move matters to no one).
+EPSILON_SENSITIVITY_SIGMAS = 2.0
+EPSILON_SENSITIVITY_RELATIVE = 1e-4
+
+
+def _at_double_epsilon(
+    usable: Sequence[JointSignals],
+    at_e: tuple[JointEstimate, ...],
+    gains: ChainGains,
+    epsilon: float,
+    step: float,
+    passes: Passes,
+    hold: Hold,
+    offsets: DeflectionOffsets,
+    fit: Callable[[regression.MotorSideTerms], tuple[JointEstimate, ...]],
+) -> dict[str, str]:
+    """The motor side refitted with the observer at 2ε, and the warnings of
+    :func:`_epsilon_warnings` (a user's ε is checked; the automatic one is chosen)."""
+    doubled = Chain(gains, 2 * epsilon, step, passes=passes, realization=Realization.FILTER)
+    wide = math.ceil(doubled.boundary_layer_s() / step)
+    coarse = [s for s in usable if s.samples > 4 * wide]
+    if not coarse:
+        return {}
+    terms = regression.MotorSideTerms.concatenate(
+        [regression.filtered_terms(s, doubled, hold, wide) for s in coarse]
+    )
+    if np.any(offsets.detected):
+        cubed = np.concatenate([regression.deflection_cubed(s, doubled, wide) for s in coarse])
+        terms = terms.offset_corrected(offsets.applied_rad, cubed)
+    return _epsilon_warnings(at_e, fit(terms), epsilon)
+
+
+def _epsilon_warnings(
+    at_e: tuple[JointEstimate, ...], at_2e: tuple[JointEstimate, ...], epsilon: float
+) -> dict[str, str]:
+    """Per joint, a warning when the motor side's E moves between a user's ε and 2ε by
+    more than its uncertainty: the observer's bias at that ε then shows in the estimate."""
+    out = {}
+    for a, b in zip(at_e, at_2e, strict=True):
+        if a.stiffness is None or b.stiffness is None or not a.stiffness_std:
+            continue
+        moved = b.stiffness - a.stiffness
+        if abs(moved) > max(EPSILON_SENSITIVITY_SIGMAS * a.stiffness_std,
+                            EPSILON_SENSITIVITY_RELATIVE * abs(a.stiffness)):  # fmt: skip
+            out[a.name] = (
+                f"ε = {epsilon * 1e3:.4g} ms (set by the user): the motor side's stiffness moves"
+                f" by {moved:+.4g} N·m/rad ({abs(moved) / a.stiffness_std:.1f}σ) at 2ε; the"
+                " estimate depends on ε (the automatic choice avoids this)"
+            )
+    return out
 
 
 def _refused(
@@ -163,6 +218,12 @@ def identify(
             )
 
         estimates[Method.REGRESSION] = motor_side(regression.FitOptions(cubic=cubic))
+        sensitivity = {} if auto else _at_double_epsilon(
+            usable, estimates[Method.REGRESSION], gains, epsilon, step, obs.passes, hold,
+            offsets, lambda t: regression.regress(t, names, rotor_inertia, noise, limits, step,
+                                                  regression.FitOptions(cubic=cubic), offsets,
+                                                  lag),
+        )  # fmt: skip
         estimates[Method.PAPER] = paper.aggregate(
             usable, rotor_inertia, chain, hold, trim, noise, limits
         )
@@ -202,6 +263,14 @@ def identify(
         references[joint.Relation.SPRING] = estimates[Method.SPRING]
     if references:
         estimates[Method.JOINT] = joint.combine(motor, references)
+    if torque and not auto:
+        for key in (Method.REGRESSION, Method.JOINT):
+            if key in estimates:
+                estimates[key] = tuple(
+                    replace(e, warnings=(*e.warnings, sensitivity[e.name]))
+                    if e.name in sensitivity else e
+                    for e in estimates[key]
+                )  # fmt: skip
     method = settings.method
     if method is Method.JOINT and not references:
         method = Method.REGRESSION  # the motor side is all the log and robot file support
