@@ -412,7 +412,7 @@ CASES: list[tuple[Callable[[Base], Path], int, tuple[str, ...], tuple[str, ...]]
     (unknown_compression, 3, ("data loss", "unknown compression 'zstx'"), ()),
     (summary_removed, 0, (), ()),
     (huge_chunk_length, 3, ("data loss", "not where the index says"), ()),
-    (huge_uncompressed_size, 3, ("data loss", "over the cap"), ()),
+    (huge_uncompressed_size, 3, ("data loss", "over hgobs' limit of 64 MiB per chunk"), ()),
     (bomb, 3, ("data loss", "decompresses to 1001 bytes, not 1000"), ()),
     (huge_record_no_summary, 3, ("data loss", "claims 4611686018427387904 bytes"), ()),
     (
