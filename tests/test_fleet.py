@@ -154,7 +154,17 @@ def test_report_flags_exactly_the_soft_and_the_drifting_joints(batch_run) -> Non
     assert runner.invoke(app, ["fleet", "report", str(out), "--fail-on", "outlier"]).exit_code == 4
     bad = runner.invoke(app, ["fleet", "report", str(out), "--fail-on", "nonsense"])
     assert bad.exit_code == 2
-    assert "--fail-on takes outlier and/or drift" in bad.stderr
+    assert "--fail-on takes outlier, drift and/or failure" in bad.stderr
+    # The failed logs are in the verdict, the page and on the command line, and can fail it.
+    failed = {(f["robot_id"], f["kind"]) for f in verdict["failures"]}
+    assert {kind for _, kind in failed} == {"unreadable-log", "damaged-log", "unidentifiable"}
+    assert len(verdict["flags"]["failure"]) == 3
+    assert verdict["passed"] is False
+    assert verdict["provenance"]["batch_folder"] == str(out.resolve())
+    assert "Failed logs" in page
+    assert "FAIL: 1 outliers, 2 drifting joints, 3 failed logs" in page
+    assert result.stderr.count("hgobs: warning: failed: ") == 3
+    assert runner.invoke(app, ["fleet", "report", str(out), "--fail-on", "failure"]).exit_code == 4
 
 
 def test_logs_without_a_manifest_and_recordings(fleet: Path, tmp_path: Path, batch_run) -> None:  # type: ignore[no-untyped-def]
@@ -330,3 +340,58 @@ def test_manifest_rows_resolve_paths_and_robot_files(tmp_path: Path) -> None:
     assert b.recorded_at.isoformat() == "2026-03-02T10:30:00+01:00"
     assert c.recorded_at is None  # filled from the log's first sample
     assert c.robot_id == "r3"
+
+
+def _rows_of(robots: dict[str, list[tuple[str, float]]]) -> list[dict[str, object]]:
+    """fleet.parquet-like rows: per robot, (recorded_at, stiffness) of joint1."""
+    return [
+        {"robot_id": robot, "joint": "joint1", "status": "ok", "stiffness": e,
+         "stiffness_std": 0.5, "recorded_at": when}
+        for robot, points in robots.items() for when, e in points
+    ]  # fmt: skip
+
+
+def test_report_draws_any_robot_id_and_a_drifting_joint_where_it_is_now() -> None:
+    from hgcli.fleet.analysis import Thresholds, analyse
+    from hgcli.fleet.report import report_html
+
+    weeks = [f"2026-0{m}-01T00:00:00Z" for m in range(1, 7)]
+    rows = _rows_of({
+        "$\\frac{$": [(weeks[0], 900.0), (weeks[3], 900.2)],  # mathtext would fail on this
+        "r_1": [(weeks[0], 901.0), (weeks[5], 900.8)],
+        "drifter": [(w, 900.0 * (1 - 0.01 * k)) for k, w in enumerate(weeks)],  # ~ -0.2%/week
+    })  # fmt: skip
+    verdict = analyse(rows, Thresholds(min_drift_per_week=0.001))
+    page = report_html(verdict)  # matplotlib's mathtext raised on the id; text is literal now
+    assert page.count("data:image/png;base64,") == 1
+    (drifter,) = [lv for lv in verdict.levels if lv.robot_id == "drifter"]
+    assert drifter.from_trend
+    assert abs(drifter.level - 900.0) < 1.0  # the outlier test compares where robots began
+    (trend,) = [d for d in verdict.drifts if d.robot_id == "drifter"]
+    assert trend.flagged
+    weeks_now = next(s for s in verdict.series if s.robot_id == "drifter").weeks[-1]
+    assert abs(trend.intercept + trend.slope_per_week * weeks_now - 855.0) < 1.0  # drawn "now"
+
+
+def test_a_batch_with_nothing_identified_does_not_pass(tmp_path: Path) -> None:
+    from hgcli.fleet.store import write_tables
+
+    write_tables(tmp_path, [])
+    result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
+    assert result.exit_code == 1
+    assert "nothing to report: no joint of any log was identified" in result.stderr
+    assert json.loads((tmp_path / "verdict.json").read_text())["passed"] is False
+    assert "FAIL: nothing to report" in (tmp_path / "report.html").read_text()
+
+
+def test_a_skipped_outlier_test_is_said(tmp_path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = _rows_of(
+        {"a": [("2026-01-01T00:00:00Z", 900.0)], "b": [("2026-01-02T00:00:00Z", 901.0)]}
+    )
+    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "fleet.parquet")
+    result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
+    assert result.exit_code == 0, result.stderr
+    assert "joint1: only 2 robots; no outlier test" in result.stderr

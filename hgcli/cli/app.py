@@ -536,7 +536,10 @@ def fleet_report(
     ],
     fail_on: Annotated[
         str | None,
-        typer.Option(help="Exit 4 when any of these flags is raised: outlier,drift."),
+        typer.Option(
+            help="Exit 4 when any of these flags is raised: outlier,drift,failure (a log of"
+            " the batch gave no result)."
+        ),
     ] = None,
     outlier_sigma: Annotated[
         float, typer.Option(help="Outlier: deviation beyond this many combined σ ...")
@@ -551,18 +554,22 @@ def fleet_report(
     """Flag outlier robots/joints and stiffness drift; write report.html and verdict.json."""
     from hgcli.fleet.analysis import Thresholds, analyse
     from hgcli.fleet.report import write_report
-    from hgcli.fleet.store import read_fleet
+    from hgcli.fleet.store import read_failures, read_fleet
 
     with _reporting_errors():
         flags = {f.strip() for f in (fail_on or "").split(",") if f.strip()}
-        unknown = flags - {"outlier", "drift"}
+        unknown = flags - {"outlier", "drift", "failure"}
         if unknown:
             raise UsageError(
-                None, f"--fail-on takes outlier and/or drift, not {', '.join(unknown)}"
+                None, f"--fail-on takes outlier, drift and/or failure, not {', '.join(unknown)}"
             )
         thresholds = Thresholds(outlier_sigma, min_deviation, min_drift)
-        verdict = analyse(read_fleet(out_dir), thresholds)
+        verdict = analyse(read_fleet(out_dir), thresholds, read_failures(out_dir))
         write_report(out_dir, verdict)
+        for note in verdict.notes:  # e.g. a joint with too few robots for the outlier test
+            _warn(note)
+        for f in verdict.failures:
+            _warn(f"failed: {f.robot_id} {f.log}: {f.kind}: {f.message}")
         for o in verdict.outliers:
             _warn(f"outlier: {o.robot_id} {o.joint}: {o.level:.6g} N·m/rad vs fleet"
                   f" {o.centre:.6g} ({100 * o.deviation:+.1f}%, {o.z:+.1f}σ)")  # fmt: skip
@@ -572,8 +579,13 @@ def fleet_report(
                 _warn(f"drift: {d.robot_id} {d.joint}:"
                       f" {100 * d.relative_per_week:+.2f}%/week ({rate})")  # fmt: skip
         typer.echo(f"wrote {out_dir / 'report.html'} and {out_dir / 'verdict.json'}")
-        raised = ("outlier" in flags and verdict.outliers) or (
-            "drift" in flags and any(d.flagged for d in verdict.drifts)
+        if not verdict.rows_used:
+            raise HgobsError(out_dir, "nothing to report: no joint of any log was identified"
+                                      f" ({len(verdict.failures)} failed logs)")  # fmt: skip
+        raised = (
+            ("outlier" in flags and verdict.outliers)
+            or ("drift" in flags and any(d.flagged for d in verdict.drifts))
+            or ("failure" in flags and verdict.failures)
         )
         if raised:
             raise typer.Exit(EXIT_FLAGGED)

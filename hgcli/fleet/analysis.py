@@ -97,6 +97,16 @@ class Outlier:
 
 
 @dataclass(frozen=True)
+class Failure:
+    """A log of the batch that gave no result (failures.csv)."""
+
+    robot_id: str
+    log: str
+    kind: str  # e.g. unreadable-log, damaged-log, unidentifiable
+    message: str
+
+
+@dataclass(frozen=True)
 class Verdict:
     thresholds: Thresholds
     joints: tuple[JointFleet, ...]
@@ -107,6 +117,13 @@ class Verdict:
     rows_used: int
     rows_excluded: int  # rows without a usable stiffness (status not ok)
     notes: tuple[str, ...]
+    failures: tuple[Failure, ...] = ()
+
+    @property
+    def passed(self) -> bool:
+        """No outlier, no flagged drift, no failed log, and something to judge."""
+        drifting = any(d.flagged for d in self.drifts)
+        return bool(self.rows_used) and not (self.outliers or drifting or self.failures)
 
 
 def _time(text: str) -> datetime:
@@ -177,7 +194,11 @@ def level(series: Series, trend: Drift | None) -> Level:
     return Level(series.robot_id, series.joint, float(e.mean()), max(scatter, own), n, False)
 
 
-def analyse(rows: Sequence[dict[str, Any]], thresholds: Thresholds = Thresholds()) -> Verdict:
+def analyse(
+    rows: Sequence[dict[str, Any]],
+    thresholds: Thresholds = Thresholds(),
+    failures: Sequence[Failure] = (),
+) -> Verdict:
     """Every robot's level and drift per joint, the fleet's centre, and the flags."""
     series, used, excluded = collect(rows)
     drifts = [d for d in (drift(s, thresholds) for s in series) if d is not None]
@@ -201,4 +222,4 @@ def analyse(rows: Sequence[dict[str, Any]], thresholds: Thresholds = Thresholds(
                 outliers.append(Outlier(lv.robot_id, joint, lv.level, lv.level_std, centre,
                                         spread, z, relative))  # fmt: skip
     return Verdict(thresholds, tuple(joints), tuple(levels), tuple(outliers), tuple(drifts),
-                   tuple(series), used, excluded, tuple(notes))  # fmt: skip
+                   tuple(series), used, excluded, tuple(notes), tuple(failures))  # fmt: skip

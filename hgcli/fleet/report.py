@@ -16,10 +16,11 @@ from hgcli.atomic import write_text
 from hgcli.fleet.analysis import Verdict
 
 
-def verdict_dict(verdict: Verdict) -> dict[str, Any]:
+def verdict_dict(verdict: Verdict, provenance: dict[str, str] | None = None) -> dict[str, Any]:
     """The machine-readable verdict; units: N·m/rad, per week, fractions."""
     return {
         "hgobs_version": __version__,
+        "provenance": provenance or {},
         "units": {
             "stiffness": "N*m/rad",
             "slope_per_week": "N*m/rad per week",
@@ -27,12 +28,15 @@ def verdict_dict(verdict: Verdict) -> dict[str, Any]:
             "deviation": "fraction of the fleet's centre",
         },
         "thresholds": asdict(verdict.thresholds),
+        "passed": verdict.passed,
         "flags": {
             "outlier": [{"robot_id": o.robot_id, "joint": o.joint} for o in verdict.outliers],
             "drift": [
                 {"robot_id": d.robot_id, "joint": d.joint} for d in verdict.drifts if d.flagged
             ],
+            "failure": [{"robot_id": f.robot_id, "log": f.log} for f in verdict.failures],
         },
+        "failures": [asdict(f) for f in verdict.failures],
         "joints": [asdict(j) for j in verdict.joints],
         "outliers": [asdict(o) for o in verdict.outliers],
         "drift": [asdict(d) for d in verdict.drifts],
@@ -56,6 +60,11 @@ def _figures(verdict: Verdict) -> list[tuple[str, str]]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    with matplotlib.rc_context({"text.parse_math": False}):  # robot ids are text, not TeX
+        return _draw(verdict, plt)
+
+
+def _draw(verdict: Verdict, plt: Any) -> list[tuple[str, str]]:
     flagged_out = {(o.robot_id, o.joint) for o in verdict.outliers}
     drifting = {(d.robot_id, d.joint): d for d in verdict.drifts if d.flagged}
     th = verdict.thresholds
@@ -63,24 +72,42 @@ def _figures(verdict: Verdict) -> list[tuple[str, str]]:
     for fleet in verdict.joints:
         levels = [lv for lv in verdict.levels if lv.joint == fleet.joint]
         fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4))
+        ends = {(s.robot_id, s.joint): s.weeks[-1] for s in verdict.series}
         for x, lv in enumerate(levels):
             bad = (lv.robot_id, lv.joint) in flagged_out
-            left.errorbar(x, lv.level, yerr=2 * lv.level_std, fmt="o",
-                          color="tab:red" if bad else "tab:blue")  # fmt: skip
+            colour = "tab:red" if bad else "tab:blue"
+            left.errorbar(x, lv.level, yerr=2 * lv.level_std, fmt="o", color=colour)
+            trend = drifting.get((lv.robot_id, lv.joint))
+            if trend is not None:  # where a drifting joint is now, beside where it began
+                now = trend.intercept + trend.slope_per_week * ends[(lv.robot_id, lv.joint)]
+                left.plot(x, now, marker="o", mfc="none", color="tab:red", ls="none",
+                          label="now (drifting)")  # fmt: skip
         left.axhline(fleet.centre, color="k", lw=1, label="fleet median")
         for sign in (-1, 1):
             left.axhline(fleet.centre * (1 + sign * th.min_deviation), color="grey", ls=":",
                          lw=1, label="± min deviation" if sign > 0 else None)  # fmt: skip
+            left.axhline(fleet.centre + sign * th.outlier_sigma * fleet.spread, color="tab:orange",
+                         ls="--", lw=1,
+                         label=f"± {th.outlier_sigma:g}·spread" if sign > 0 else None)  # fmt: skip
         left.set_xticks(range(len(levels)), [lv.robot_id for lv in levels], rotation=45)
         left.set_ylabel("stiffness [N·m/rad]")
-        left.set_title(f"{fleet.joint}: robots (±2σ); outliers red")
-        left.legend(fontsize=8)
+        left.set_title(f"{fleet.joint}: level per robot (±2σ); outliers red")
+        handles, labels = left.get_legend_handles_labels()
+        unique = dict(zip(labels, handles, strict=True))
+        left.legend(unique.values(), unique.keys(), fontsize=8)
         for series in (s for s in verdict.series if s.joint == fleet.joint):
             when = [datetime.fromisoformat(t) for t in series.recorded_at]
             trend = drifting.get((series.robot_id, series.joint))
             style = {"color": "tab:red", "lw": 2} if trend else {"color": "tab:blue", "alpha": 0.4}
             right.plot(when, series.stiffness, marker=".", label=series.robot_id if trend else None,
                        **style)  # fmt: skip
+            right.annotate(
+                series.robot_id,
+                (when[-1], series.stiffness[-1]),
+                fontsize=7,
+                xytext=(3, 0),
+                textcoords="offset points",
+            )  # every robot named
         right.set_ylabel("stiffness [N·m/rad]")
         right.set_title(f"{fleet.joint}: stiffness over time; flagged drift red")
         if drifting:
@@ -99,15 +126,31 @@ def _table(headers: list[str], rows: list[list[str]]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>" if rows else "<p>none</p>"
 
 
-def report_html(verdict: Verdict) -> str:
+def report_html(verdict: Verdict, provenance: dict[str, str] | None = None) -> str:
     th = verdict.thresholds
+    failures = _table(
+        ["robot", "log", "kind", "message"],
+        [[f.robot_id, f.log, f.kind, f.message] for f in verdict.failures],
+    )
+    drifting = sum(d.flagged for d in verdict.drifts)
+    if not verdict.rows_used:
+        banner = "FAIL: nothing to report (no joint of any log was identified)"
+    elif verdict.passed:
+        banner = "PASS: no outlier, no drift, no failed log"
+    else:
+        banner = (f"FAIL: {len(verdict.outliers)} outliers, {drifting} drifting joints,"
+                  f" {len(verdict.failures)} failed logs")  # fmt: skip
+    colour = "#2a7a2a" if verdict.passed else "#b22222"
+    inputs = "".join(f"<li>{html.escape(k)}: {html.escape(v)}</li>"
+                     for k, v in (provenance or {}).items())  # fmt: skip
     outliers = _table(
         ["robot", "joint", "level N·m/rad", "±σ", "fleet centre", "deviation", "z"],
         [[o.robot_id, o.joint, f"{o.level:.6g}", f"{o.level_std:.2g}", f"{o.centre:.6g}",
           f"{100 * o.deviation:+.1f}%", f"{o.z:+.1f}"] for o in verdict.outliers],
     )  # fmt: skip
     drifts = _table(
-        ["robot", "joint", "logs", "per week", "±σ", "%/week", "t", "flagged"],
+        ["robot", "joint", "logs", "N·m/rad per week", "±σ N·m/rad per week", "%/week", "t",
+         "flagged"],
         [[d.robot_id, d.joint, str(d.logs), f"{d.slope_per_week:+.4g}",
           f"{d.slope_std_per_week:.2g}", f"{100 * d.relative_per_week:+.3f}", f"{d.t:+.1f}",
           "DRIFT" if d.flagged else ""] for d in verdict.drifts],
@@ -126,9 +169,12 @@ def report_html(verdict: Verdict) -> str:
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>hgobs fleet report</title>
 <style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}
-td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}img{{max-width:100%}}</style>
+td,th{{border:1px solid #ccc;padding:2px 8px;text-align:right}}img{{max-width:100%}}
+.banner{{font-size:1.4em;color:white;padding:4px 12px}}</style>
 </head><body>
 <h1>Fleet stiffness report</h1>
+<p class="banner" style="background:{colour}">{html.escape(banner)}</p>
+<ul>{inputs}</ul>
 <p>hgobs {__version__}. {verdict.rows_used} joint estimates used, {verdict.rows_excluded}
 without a usable stiffness left out. <b>{len(verdict.outliers)} outliers, {flagged}
 drifting joints.</b></p>
@@ -139,14 +185,28 @@ drifting joints.</b></p>
 <h2>Per joint</h2>{joints}
 <h2>Outliers</h2>{outliers}
 <h2>Drift</h2>{drifts}
+<h2>Failed logs</h2>{failures}
 <ul>{notes}</ul>
 <h2>Plots</h2>{figures}
 </body></html>
 """
 
 
+def provenance_of(out_dir: Path) -> dict[str, str]:
+    """When, by which hgobs, from which batch folder and tables the report was made."""
+    from datetime import timezone
+
+    return {
+        "made_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "hgobs_version": __version__,
+        "batch_folder": str(out_dir.resolve()),
+        "inputs": "fleet.parquet, failures.csv",
+    }
+
+
 def write_report(out_dir: Path, verdict: Verdict) -> None:
     """report.html and verdict.json into ``out_dir`` (atomically)."""
-    write_text(out_dir / "verdict.json",
-               json.dumps(verdict_dict(verdict), indent=2, allow_nan=False) + "\n")  # fmt: skip
-    write_text(out_dir / "report.html", report_html(verdict))
+    made = provenance_of(out_dir)
+    text = json.dumps(verdict_dict(verdict, made), indent=2, allow_nan=False) + "\n"
+    write_text(out_dir / "verdict.json", text)
+    write_text(out_dir / "report.html", report_html(verdict, made))

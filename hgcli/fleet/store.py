@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from hgcli.atomic import atomic_path, write_text
+from hgcli.fleet.analysis import Failure
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.task import Outcome
 from hgcli.identify.unknowns import UNKNOWNS, Unknown
@@ -184,6 +185,16 @@ def write_tables(out_dir: Path, documents: Sequence[dict[str, Any]]) -> None:
     with atomic_path(out_dir / "fleet.parquet") as tmp:
         pq.write_table(table, tmp)
     write_text(out_dir / "failures.csv", _csv(failure_rows(documents), FAILURE_COLUMNS))
+
+
+def read_failures(out_dir: Path) -> list[Failure]:
+    """The failed logs of DIR/failures.csv (none if the file is absent)."""
+    path = out_dir / "failures.csv"
+    if not path.is_file():
+        return []
+    with open(path, newline="", encoding="utf-8") as stream:
+        return [Failure(r["robot_id"], r["log"], r["kind"], r["message"])
+                for r in csv.DictReader(stream)]  # fmt: skip
 
 
 def read_fleet(out_dir: Path) -> list[dict[str, Any]]:
