@@ -395,3 +395,77 @@ def test_a_skipped_outlier_test_is_said(tmp_path: Path) -> None:
     result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
     assert result.exit_code == 0, result.stderr
     assert "joint1: only 2 robots; no outlier test" in result.stderr
+
+
+def test_manifest_fields_keep_quoted_newlines_and_paths_become_absolute(
+    tmp_path: Path, monkeypatch
+) -> None:  # type: ignore[no-untyped-def]
+    from hgcli.fleet.manifest import read_manifest
+
+    (tmp_path / "fleet.csv").write_text('log,robot_id\na.mcap,"left\narm"\n')
+    monkeypatch.chdir(tmp_path)
+    (entry,) = read_manifest(Path("fleet.csv"), Path("robot.toml"))
+    assert entry.robot_id == "left\narm"
+    assert entry.log == tmp_path / "a.mcap"  # absolute: a worker may run elsewhere
+    assert entry.robot == tmp_path / "robot.toml"
+
+
+def test_robot_ids_that_sanitize_alike_keep_apart(tmp_path: Path) -> None:
+    from hgcli.fleet.manifest import FleetEntry
+    from hgcli.fleet.store import result_path
+
+    paths = {
+        result_path(tmp_path, FleetEntry(Path("/l/a.mcap"), rid, Path("/r.toml"), None), "k" * 32)
+        for rid in ("r/1", "r_1", "r?1", "..")
+    }
+    assert len(paths) == 4
+    assert all(p.parent.parent == tmp_path / "results" for p in paths)
+
+
+def test_outcomes_the_environment_decided_are_not_stored(fleet: Path, tmp_path: Path) -> None:
+    from hgcli.fleet.manifest import FleetEntry
+    from hgcli.fleet.task import FailureKind, run_entry
+    from hgcli.workflow import IdentifyOptions
+
+    robot = fleet / "robot.toml"
+    gone = run_entry(FleetEntry(tmp_path / "elsewhere.mcap", "r9", robot, None), "k",
+                     IdentifyOptions(), None)  # fmt: skip
+    assert gone.failure is not None
+    assert gone.failure[0] is FailureKind.UNREADABLE_LOG
+    assert "not found on the worker" in gone.failure[1]
+    assert not gone.cacheable
+    log = next(fleet.glob("r01_*.mcap"))
+    changed = run_entry(
+        FleetEntry(log, "r01", robot, None),
+        "k",
+        IdentifyOptions(),
+        None,
+        planned="stats of another file",
+    )  # the log changed after it was keyed
+    assert changed.failure is None
+    assert not changed.cacheable
+
+
+def test_manifest_edits_are_honoured_on_resume(fleet: Path, batch_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from hgcli.fleet import store
+    from hgcli.fleet.manifest import read_manifest
+    from hgcli.fleet.runner import BatchConfig, plan
+    from hgcli.workflow import IdentifyOptions
+
+    out, _ = batch_run
+    rows = list(csv.DictReader((fleet / "manifest.csv").open()))
+    for row in rows:
+        row["log"] = str(fleet / row["log"])
+    rows[0]["recorded_at"] = "2031-01-01T00:00:00+00:00"
+    edited = tmp_path / "manifest.csv"
+    with edited.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    entries = read_manifest(edited, fleet / "robot.toml")
+    config = BatchConfig(out_dir=out, options=IdentifyOptions())
+    pending, done, _ = plan(entries, config, store.load_index(out))
+    first = Path(rows[0]["log"]).name
+    (document,) = [d for d in done if Path(d["batch"]["log"]).name == first]
+    assert document["batch"]["recorded_at"] == "2031-01-01T00:00:00+00:00"
+    assert not [p for p in pending if p.entry.log.name == first]  # not identified again

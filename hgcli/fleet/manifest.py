@@ -13,6 +13,7 @@ sample, filled in once the log has been read.
 from __future__ import annotations
 
 import csv
+import io
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
@@ -60,7 +61,8 @@ def from_paths(logs: Sequence[Path], robot: Path | None) -> list[FleetEntry]:
     """Entries for logs named on the command line (all with the one ``--robot``)."""
     if robot is None:
         raise UsageError(None, "logs given without a manifest need --robot ROBOT.toml")
-    return [FleetEntry(Path(log), robot_id_from_name(Path(log)), robot, None) for log in logs]
+    return [FleetEntry(Path(log).absolute(), robot_id_from_name(Path(log)), robot.absolute(), None)
+            for log in logs]  # fmt: skip
 
 
 def read_manifest(path: Path, robot: Path | None) -> list[FleetEntry]:
@@ -71,8 +73,9 @@ def read_manifest(path: Path, robot: Path | None) -> list[FleetEntry]:
         raise UsageError(path, "no such manifest") from None
     except (OSError, UnicodeDecodeError) as err:
         raise UsageError(path, f"cannot read the manifest: {err}") from None
-    rows = list(csv.DictReader(text.splitlines()))
-    header = [h.strip() for h in (csv.DictReader(text.splitlines()).fieldnames or [])]
+    reader = csv.DictReader(io.StringIO(text, newline=""))  # a quoted field may hold newlines
+    rows = list(reader)
+    header = [h.strip() for h in (reader.fieldnames or [])]
     missing = [c for c in REQUIRED if c not in header]
     if missing:
         raise UsageError(path, f"manifest lacks the column(s) {', '.join(missing)}"
@@ -97,7 +100,9 @@ def read_manifest(path: Path, robot: Path | None) -> list[FleetEntry]:
             FleetEntry(
                 log=_resolve(base, row["log"]),
                 robot_id=row["robot_id"],
-                robot=_resolve(base, str(robot_file)) if row.get("robot") else robot_file,
+                robot=_resolve(base, str(robot_file))
+                if row.get("robot")
+                else robot_file.absolute(),
                 recorded_at=parse_time(stamp, where) if stamp else None,
                 window=window,
             )
@@ -118,5 +123,7 @@ def _seconds(text: str | None, column: str, where: str) -> float | None:
 
 
 def _resolve(base: Path, text: str) -> Path:
+    """An absolute path (relative ones from the manifest's folder): workers may run in
+    another working directory."""
     path = Path(text)
-    return path if path.is_absolute() else base / path
+    return (path if path.is_absolute() else base / path).absolute()

@@ -93,7 +93,7 @@ def plan(
             key = keys.content_key(entry.log, entry.robot, robot.urdf, repr(options))
         stored = store.load_result(store.result_path(config.out_dir, entry, key))
         if stored is not None and stored["batch"].get("signature") == signature:
-            done.append(stored)
+            done.append(store.relabelled(stored, entry))
         else:
             pending.append(_Planned(entry, slot, signature, key))
     return pending, done, failed
@@ -126,9 +126,12 @@ def run_batch(
     interrupted = False
 
     def record(planned: _Planned, outcome: Outcome) -> None:
-        documents.append(store.save(config.out_dir, outcome, planned.signature))
-        index[planned.slot] = {"signature": planned.signature, "key": planned.key}
-        store.save_index(config.out_dir, index)
+        if outcome.cacheable:
+            documents.append(store.save(config.out_dir, outcome, planned.signature))
+            index[planned.slot] = {"signature": planned.signature, "key": planned.key}
+            store.save_index(config.out_dir, index)
+        else:  # in this run's tables, not in the store: the next run tries it again
+            documents.append(store.document_of(outcome, ""))
         finished.append(outcome)
         if on_result is not None:
             on_result(outcome)
@@ -171,8 +174,9 @@ def _run_on_dask(
             result = store.result_path(config.out_dir, planned.entry, planned.key)
             rrd = result.with_suffix(".rrd") if config.rrd else None
             options = planned.entry.options(config.options)
+            log_stats = keys.stat_signature(planned.entry.log)
             future = client.submit(run_entry, planned.entry, planned.key, options, rrd,
-                                   pure=False)  # fmt: skip
+                                   log_stats, pure=False)  # fmt: skip
             futures[future] = planned
         for future in as_completed(list(futures)):
             planned = futures[future]

@@ -14,6 +14,7 @@ written atomically, each result as soon as its task finishes.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import re
@@ -58,9 +59,23 @@ _FROM_ESTIMATE = (  # fleet columns copied from the estimate under the same name
 
 
 def result_path(out_dir: Path, entry: FleetEntry, key: str) -> Path:
-    """Where the result of ``entry`` under ``key`` lives."""
+    """Where the result of ``entry`` under ``key`` lives: a folder per robot, named by its
+    id where that is a safe file name, else by the id made safe plus a hash of it (so
+    that ``r/1``, ``r?1`` and ``r_1`` stay apart)."""
     robot = re.sub(r"[^A-Za-z0-9._-]", "_", entry.robot_id) or "_"
+    if robot != entry.robot_id or robot in (".", ".."):
+        digest = hashlib.blake2b(entry.robot_id.encode(), digest_size=4).hexdigest()
+        robot = f"{robot}-{digest}"
     return out_dir / "results" / robot / f"{entry.log.name}-{key[:12]}.json"
+
+
+def relabelled(document: dict[str, Any], entry: FleetEntry) -> dict[str, Any]:
+    """A stored result under the manifest's current robot_id and recorded_at (edits of
+    the manifest are honoured without identifying the log again)."""
+    batch = dict(document["batch"], robot_id=entry.robot_id)
+    if entry.recorded_at is not None:
+        batch["recorded_at"] = entry.recorded_at.isoformat()
+    return {**document, "batch": batch}
 
 
 def document_of(outcome: Outcome, signature: str) -> dict[str, Any]:

@@ -70,15 +70,29 @@ class Outcome:
     document: dict[str, Any] | None  # the identify JSON (None when nothing was identified)
     failure: tuple[FailureKind, str] | None
     seconds: float
+    cached: bool = True  # False: decided by the environment (a worker, a path), not the
+    # log's content, or the log changed while read: kept out of the store, tried again
+
+    @property
+    def cacheable(self) -> bool:
+        return self.cached and (self.failure is None or self.failure[0] is not FailureKind.INTERNAL)
 
 
-def run_entry(entry: FleetEntry, key: str, options: IdentifyOptions, rrd: Path | None) -> Outcome:
-    """Identify ``entry``'s log (and write its recording to ``rrd``), catching every error."""
+def run_entry(
+    entry: FleetEntry, key: str, options: IdentifyOptions, rrd: Path | None, planned: str = ""
+) -> Outcome:
+    """Identify ``entry``'s log (and write its recording to ``rrd``), catching every error.
+    ``planned``: the log's file stats when it was keyed; a log that changed since, or that
+    this worker cannot see, gives an outcome that is not stored."""
     import time
 
     from hgcli.export import report_dict
+    from hgcli.fleet.keys import stat_signature
 
     start = time.perf_counter()
+    if not entry.log.exists():  # this worker does not see it (no shared file system?)
+        problem = f"{entry.log}: not found on the worker that ran it"
+        return Outcome(entry, key, None, (FailureKind.UNREADABLE_LOG, problem), 0.0, False)
     try:
         report, settings = identify_file(entry.log, entry.robot, options)
         document = report_dict(report)
@@ -96,7 +110,8 @@ def run_entry(entry: FleetEntry, key: str, options: IdentifyOptions, rrd: Path |
             failure = (FailureKind.UNIDENTIFIABLE, named)
         elif report.lost_data:
             failure = (FailureKind.DATA_LOSS, "; ".join(report.log.data_loss))
-        return Outcome(entry, key, document, failure, time.perf_counter() - start)
+        unchanged = not planned or stat_signature(entry.log) == planned  # keyed what was read
+        return Outcome(entry, key, document, failure, time.perf_counter() - start, unchanged)
     except HgobsError as err:
         return Outcome(entry, key, None, (kind_of(err), err.message), time.perf_counter() - start)
     except Exception as err:  # a bug must not stop the fleet; it is reported as one
