@@ -253,8 +253,10 @@ def test_separate_scheduler_and_worker_processes(fleet: Path, tmp_path: Path, ba
             process.wait(timeout=30)
 
 
-def test_ctrl_c_keeps_what_is_finished(fleet: Path, tmp_path: Path) -> None:
-    """SIGINT to a running batch: exit 130, finished results kept, a re-run completes."""
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_ctrl_c_keeps_what_is_finished(fleet: Path, tmp_path: Path, stop: int) -> None:
+    """SIGINT or SIGTERM to a running batch: exit 130, finished results kept, a re-run
+    completes; while it runs, a second batch on its folder is refused."""
     out = tmp_path / "o"
     command = [
         sys.executable,
@@ -274,7 +276,10 @@ def test_ctrl_c_keeps_what_is_finished(fleet: Path, tmp_path: Path) -> None:
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(out.glob("results/*/*.json"))) < 3:
         time.sleep(0.05)
-    process.send_signal(signal.SIGINT)
+    second = runner.invoke(app, command[3:])
+    assert second.exit_code == 2, second.stderr
+    assert "another hgobs batch is writing this folder" in second.stderr
+    process.send_signal(stop)
     _, err = process.communicate(timeout=120)
     stderr = err.decode()
     assert process.returncode == 130, stderr

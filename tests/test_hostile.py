@@ -207,3 +207,17 @@ def test_a_decompression_bomb_costs_no_memory(planar2_files, tmp_path: Path) -> 
         assert exit_code in (1, 3), done.stderr
         assert "over hgobs' limit of 64 MiB per chunk" in "\n".join(lines)
         assert peak < 300 * 2**20, f"{args[0]}: peak {peak / 2**20:.0f} MiB"
+
+
+def test_fifos_and_devices_are_refused_not_read(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    import os
+
+    fifo = tmp_path / "log.mcap"
+    os.mkfifo(fifo)
+    for path in (fifo, Path("/dev/zero")):
+        for args in (["inspect", str(path)],
+                     ["identify", str(path), "--robot", str(planar2_files.robot)]):  # fmt: skip
+            result = runner.invoke(app, args)
+            assert result.exit_code == 1, result.stderr
+            assert "is not a regular file" in result.stderr
+            assert result.stderr.count("\n") == 1

@@ -98,6 +98,22 @@ def _warn(message: str) -> None:
 
 
 @contextlib.contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM (a job scheduler's stop) ends a batch as Ctrl-C does: what is finished
+    is kept, exit 130."""
+    import signal
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
 def _reporting_errors() -> Iterator[None]:
     try:
         yield
@@ -489,7 +505,7 @@ def batch(
         entries = read_manifest(manifest, robot) if manifest else from_paths(logs or [], robot)
         options = IdentifyOptions(method=Method(method.value), spring=Spring(spring.value))
         config = BatchConfig(out_dir, options, workers, scheduler, rrd)
-        with batch_progress(enabled=not quiet) as (on_plan, on_result):
+        with batch_progress(enabled=not quiet) as (on_plan, on_result), _terminate_as_interrupt():
             summary = run_batch(entries, config, on_plan, on_result)
         line = (
             f"{summary.total} logs: {summary.skipped} already done, {summary.done} identified"

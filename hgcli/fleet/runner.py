@@ -73,10 +73,13 @@ def plan(
     """(to run, results already done, entries that fail before any task: missing files)."""
     pending, done, failed = [], [], []
     robots: dict[Path, Robot] = {}  # a fleet shares few robot files
+    hashed: dict[tuple[str, str], str] = {}  # (slot, stats) -> key: each log hashed once
     for entry in entries:
         try:
             if not entry.log.exists():
                 raise LogError(entry.log, "no such log file or directory")
+            if not (entry.log.is_file() or entry.log.is_dir()):  # FIFO, device: would hang
+                raise LogError(entry.log, "is not a regular file or a bag folder")
             if entry.robot not in robots:
                 robots[entry.robot] = load_robot(entry.robot)
             robot = robots[entry.robot]
@@ -89,8 +92,11 @@ def plan(
         known = index.get(slot)
         if known is not None and known.get("signature") == signature:
             key = known["key"]
+        elif (slot, signature) in hashed:
+            key = hashed[(slot, signature)]
         else:
             key = keys.content_key(entry.log, entry.robot, robot.urdf, repr(options))
+        hashed[(slot, signature)] = key
         stored = store.load_result(store.result_path(config.out_dir, entry, key))
         if stored is not None and stored["batch"].get("signature") == signature:
             done.append(store.relabelled(stored, entry))
@@ -118,6 +124,16 @@ def run_batch(
     except OSError as err:
         problem = f"cannot write the output folder: {err.strerror}"
         raise UsageError(config.out_dir, problem) from None
+    with store.locked(config.out_dir):
+        return _run_batch(entries, config, on_plan, on_result)
+
+
+def _run_batch(
+    entries: Sequence[FleetEntry],
+    config: BatchConfig,
+    on_plan: Callable[[int, int], None] | None,
+    on_result: ProgressFn | None,
+) -> BatchSummary:
     index = store.load_index(config.out_dir)
     pending, documents, failed = plan(entries, config, index)
     if on_plan is not None:

@@ -13,12 +13,13 @@ written atomically, each result as soon as its task finishes.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
 import json
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -105,6 +106,26 @@ def save(out_dir: Path, outcome: Outcome, signature: str) -> dict[str, Any]:
     path = result_path(out_dir, outcome.entry, outcome.key)
     write_text(path, json.dumps(document, indent=2, allow_nan=False) + "\n")
     return document
+
+
+@contextlib.contextmanager
+def locked(out_dir: Path) -> Iterator[None]:
+    """The batch folder to this process alone while it runs: a second batch on it would
+    lose index updates. The lock is the OS's (flock), so it goes with a killed process."""
+    import fcntl
+
+    handle = open(out_dir / ".hgobs-batch.lock", "a+b")  # noqa: SIM115 (held while running)
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            from hgcli.errors import UsageError
+
+            raise UsageError(out_dir, "another hgobs batch is writing this folder; wait for"
+                                      " it to finish") from None  # fmt: skip
+        yield
+    finally:
+        handle.close()
 
 
 def load_index(out_dir: Path) -> dict[str, dict[str, str]]:

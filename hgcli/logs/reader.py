@@ -72,6 +72,8 @@ def _container(
         return ros2_bag.read_directory(path, scan, want)
     if not path.exists():
         raise LogError(path, "no such file or directory")
+    if not path.is_file():  # a FIFO or a device (/dev/zero) would block or never end
+        raise LogError(path, "is not a regular file (a FIFO or a device?); hgobs reads log files")
     try:
         with open(path, "rb") as stream:
             head = stream.read(16)
