@@ -131,6 +131,7 @@ def identify_log(
         if scan.remedy:
             warnings.append(f"to repair the file: {scan.remedy}")
     warnings += scan.notes
+    warnings += dynamics.notes if dynamics is not None else ()
     warnings += aligned.warnings
     if result.observer.segments_used < result.observer.segments:
         dropped = result.observer.segments - result.observer.segments_used

@@ -221,3 +221,24 @@ def test_fifos_and_devices_are_refused_not_read(planar2_files, tmp_path: Path) -
             assert result.exit_code == 1, result.stderr
             assert "is not a regular file" in result.stderr
             assert result.stderr.count("\n") == 1
+
+
+def test_the_urdf_parsers_own_words_become_one_line(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """urdfdom prints its reason on descriptor 2 ("Error: ... at line N in model.cpp"):
+    it becomes part of hgobs' one line, and nothing else reaches the terminal."""
+    import subprocess
+    import sys
+
+    urdf = planar2_files.robot.parent / "planar2.urdf"
+    text = urdf.read_text().replace(
+        '<robot name="planar2">', '<robot name="planar2"><link name="x"/>'
+    )
+    (tmp_path / "planar2.urdf").write_text(text)
+    (tmp_path / "robot.toml").write_text(planar2_files.robot.read_text())
+    done = subprocess.run([sys.executable, "-m", "hgcli", "identify", str(planar2_files.log),
+                           "--robot", str(tmp_path / "robot.toml")], capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 1
+    assert done.stderr.count("\n") == 1, done.stderr
+    assert "pinocchio cannot read the URDF: Failed to find root link" in done.stderr
+    assert "model.cpp" not in done.stderr

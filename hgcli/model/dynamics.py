@@ -39,6 +39,7 @@ class LinkDynamics:
     model: Any  # pinocchio.Model
     order: IntArray  # configuration index of each robot-file joint
     weightless: Any  # the same model without gravity: RNEA gives M q̈ + c
+    notes: tuple[str, ...] = ()  # what the URDF parser remarked while reading it
 
     @property
     def dof(self) -> int:
@@ -90,10 +91,18 @@ def load_link_dynamics(
     """The link dynamics of ``urdf`` for the robot file's ``joints`` (raises RobotFileError)."""
     import pinocchio as pin
 
-    try:
-        model = pin.buildModelFromUrdf(str(urdf))
-    except (RuntimeError, ValueError) as err:
-        raise RobotFileError(urdf, f"pinocchio cannot read the URDF: {err}") from err
+    from hgcli.native import captured_stderr
+
+    with captured_stderr() as said:  # urdfdom prints its reasons past Python
+        try:
+            model = pin.buildModelFromUrdf(str(urdf))
+            error = None
+        except (RuntimeError, ValueError) as err:
+            error = err
+    if error is not None:
+        why = "; ".join(said.lines()) or str(error)
+        raise RobotFileError(urdf, f"pinocchio cannot read the URDF: {why}") from error
+    remarks = tuple(f"{urdf}: urdf parser: {line}" for line in said.lines())
     names = [model.names[i] for i in range(1, model.njoints)]
     missing = [j for j in joints if j not in names]
     if missing:
@@ -120,4 +129,4 @@ def load_link_dynamics(
     weightless = pin.Model(model)
     weightless.gravity.linear = np.zeros(3)
     order_array = np.asarray(order, dtype=np.int64)
-    return LinkDynamics(Path(urdf), tuple(joints), model, order_array, weightless)
+    return LinkDynamics(Path(urdf), tuple(joints), model, order_array, weightless, remarks)
