@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -20,6 +20,8 @@ from hgcli.observer.chain import Hold, Passes
 from hgcli.outputs import check_outputs
 from hgcli.robot import Robot, load_robot
 from hgcli.signals import JointSignals, SignalSamples, Window
+
+StageFn = Callable[[str], None]  # told the name of each step as it starts
 
 
 @dataclass(frozen=True)
@@ -94,22 +96,26 @@ def identify_log(
     contract: TopicContract | None = None,
     progress: ProgressFn | None = None,
     window: Window | None = None,
+    stage: StageFn | None = None,
 ) -> Report:
     """Identify every joint of ``robot`` from the log at ``log_path`` (the part of it in
-    ``window``, seconds from its first stamp)."""
+    ``window``, seconds from its first stamp); ``stage`` is told each step's name."""
     signals, scan, origin = robot_signals(log_path, robot, contract, progress, window)
     window = window or Window()
     losses = tuple(loss.describe(origin) for loss in scan.losses)
     zoh = settings.observer.torque_hold is Hold.ZOH
+    say = stage or (lambda _: None)
     dynamics = None
     if robot.urdf is not None:
+        say("loading the URDF")
         from hgcli.model.dynamics import load_link_dynamics
 
         dynamics = load_link_dynamics(robot.urdf, robot.joint_names, robot.gravity_mps2)
     try:
+        say("aligning the signals")
         aligned = align(signals, robot.joint_names, log_path, torque_zoh=zoh)
         result = identify(
-            aligned.segments, robot.rotor_inertia, settings, aligned.resampled, dynamics
+            aligned.segments, robot.rotor_inertia, settings, aligned.resampled, dynamics, stage
         )
     except HgobsError as err:
         problem = err.problem
@@ -295,6 +301,7 @@ def identify_file(
     options: IdentifyOptions,
     progress: ProgressFn | None = None,
     outputs: Mapping[str, Path | None] | None = None,
+    stage: StageFn | None = None,
 ) -> tuple[Report, IdentifySettings]:
     """``hgobs identify`` up to the results: the one path of the CLI and the batch runner.
 
@@ -310,5 +317,6 @@ def identify_file(
     check_outputs(outputs or {}, [log_path, robot_path, robot.urdf])
     settings = options.settings(robot)
     window = options.checked_window()
-    report = identify_log(log_path, robot, settings, options.contract(robot), progress, window)
+    report = identify_log(log_path, robot, settings, options.contract(robot), progress, window,
+                          stage)  # fmt: skip
     return report, settings

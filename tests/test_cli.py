@@ -223,3 +223,43 @@ def test_the_cli_offers_every_method_and_shows_units_in_help() -> None:
         text = " ".join(result.output.split())  # the help as one line, wrapping undone
         described = text.split(f" {option} ")[1].split(" --")[0]
         assert unit in described, described
+
+
+def _on_a_terminal(args: list[str]) -> tuple[int, str]:
+    """Run hgobs with stderr on a pseudo-terminal; (exit code, what the terminal got)."""
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    leader, follower = pty.openpty()
+    process = subprocess.Popen([sys.executable, "-m", "hgcli", *args], stdout=subprocess.DEVNULL,
+                               stderr=follower, env={**os.environ, "COLUMNS": "120"})  # fmt: skip
+    os.close(follower)
+    chunks = []
+    while True:
+        try:
+            chunk = os.read(leader, 65536)
+        except OSError:  # the follower side closed: the process ended
+            break
+        if not chunk:
+            break
+        chunks.append(chunk)
+    os.close(leader)
+    return process.wait(timeout=120), b"".join(chunks).decode("utf-8", errors="replace")
+
+
+def test_identify_and_simulate_show_their_stages_on_a_terminal(
+    planar2_files, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
+    rrd = str(tmp_path / "f.rrd")
+    code, seen = _on_a_terminal(["identify", str(planar2_files.log), "--robot",
+                                 str(planar2_files.robot), "--rrd", rrd])  # fmt: skip
+    assert code == 0, seen
+    for step in ("reading the log", "loading the URDF", "aligning the signals",
+                 "observer and motor side", "link side", "writing the recording"):  # fmt: skip
+        assert step in seen, step
+    code, seen = _on_a_terminal(["simulate", str(tmp_path / "sim"), "--duration", "2"])
+    assert code == 0, seen
+    assert "simulating 2 s at 1000 Hz" in seen
+    assert "writing the log (mcap)" in seen

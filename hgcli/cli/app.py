@@ -203,7 +203,7 @@ def identify(
     from hgcli.signals import Window
     from hgcli.workflow import IdentifyOptions, identify_file
 
-    from .progress import reading_progress
+    from .progress import identify_progress, working
     from .render import print_report
 
     with _reporting_errors():
@@ -221,8 +221,8 @@ def identify(
         if spawn and rrd is None:
             raise UsageError(None, "--spawn needs --rrd PATH (the recording to open)")
         outputs = {"--out": out, "--csv": csv, "--rrd": rrd}
-        with reading_progress(enabled=not quiet) as progress:
-            report, settings = identify_file(log, robot, options, progress, outputs)
+        with identify_progress(enabled=not quiet) as (progress, stage):
+            report, settings = identify_file(log, robot, options, progress, outputs, stage)
         for warning in report.warnings:  # each names the log, as batch's and inspect's do
             _warn(f"{log}: {warning}")
         if not quiet:  # first, so that a failing write at the end loses no result
@@ -238,7 +238,8 @@ def identify(
         if rrd is not None:
             from hgcli.review.recording import write_recording
 
-            write_recording(rrd, report, settings)
+            with working("writing the recording", enabled=not quiet):
+                write_recording(rrd, report, settings)
             _wrote(rrd, quiet)
             if spawn:
                 _open_viewer(rrd)
@@ -418,6 +419,8 @@ def simulate(
     from hgcli.sim.presets import build_config, parse_values
     from hgcli.sim.timing import LogTiming, TopicTiming
 
+    from .progress import stages
+
     with _reporting_errors():
         timing = None
         if link_rate or motor_rate or jitter or drop_bursts:
@@ -444,10 +447,11 @@ def simulate(
                           motor_torque=not no_torque, spring_torque=spring_torque)  # fmt: skip
         config = replace(config, torque_delay_s=torque_delay, sensors=sensors)
         prepare_folder(out_dir, force)
-        files = write_simulation(
-            out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
-            LogFormat(log_format.value), timing, clock_offset, Layout(layout.value),
-        )  # fmt: skip
+        with stages() as stage:
+            files = write_simulation(
+                out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
+                LogFormat(log_format.value), timing, clock_offset, Layout(layout.value), stage,
+            )  # fmt: skip
         typer.echo(f"wrote {files.log}, {files.robot}, {files.urdf}, {files.truth}")
 
 

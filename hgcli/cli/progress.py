@@ -35,6 +35,71 @@ def reading_progress(enabled: bool = True) -> Iterator[ProgressFn | None]:
 
 
 @contextlib.contextmanager
+def stages(enabled: bool = True) -> Iterator[Callable[[str], None] | None]:
+    """A stage callback showing the current step with a spinner, on a terminal only."""
+    if not enabled or not sys.stderr.isatty():
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    with Progress(SpinnerColumn(), TextColumn("{task.description}"), TimeElapsedColumn(),
+                  console=Console(stderr=True), transient=True) as bar:  # fmt: skip
+        task = bar.add_task("starting", total=None)
+
+        def stage(name: str) -> None:
+            bar.reset(task, description=name, total=None)
+            bar.refresh()  # shown now, however short the step
+
+        yield stage
+
+
+@contextlib.contextmanager
+def working(what: str, enabled: bool = True) -> Iterator[None]:
+    """A spinner saying ``what`` runs, on a terminal only."""
+    with stages(enabled) as stage:
+        if stage is not None:
+            stage(what)
+        yield
+
+
+@contextlib.contextmanager
+def identify_progress(
+    enabled: bool = True,
+) -> Iterator[tuple[ProgressFn | None, Callable[[str], None] | None]]:
+    """``(reading, stage)`` callbacks for ``identify``: a bar while the log is read, then
+    the name of each step (observer, link side, recording...) with its elapsed time; both
+    None when stderr is not a terminal (logs of scripts stay clean)."""
+    if not enabled or not sys.stderr.isatty():
+        yield None, None
+        return
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        DownloadColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    with Progress(
+        TextColumn("{task.description}"), BarColumn(), DownloadColumn(), TimeElapsedColumn(),
+        console=Console(stderr=True), transient=True,
+    ) as bar:  # fmt: skip
+        task = bar.add_task("reading the log", total=None)
+        bar.refresh()
+
+        def update(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total or None)
+
+        def stage(name: str) -> None:
+            bar.reset(task, description=name, total=None)
+            bar.refresh()  # shown now, however short the step
+
+        yield update, stage
+
+
+@contextlib.contextmanager
 def batch_progress(
     enabled: bool = True,
 ) -> Iterator[tuple[Callable[[int, int], None], Callable[[Outcome], None]]]:

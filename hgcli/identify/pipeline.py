@@ -142,8 +142,10 @@ def identify(
     settings: IdentifySettings,
     resampled: bool = False,
     dynamics: LinkDynamics | None = None,
+    stage: Callable[[str], None] | None = None,
 ) -> Identification:
-    """Estimate every joint's stiffness with every method over gap-free ``segments``.
+    """Estimate every joint's stiffness with every method over gap-free ``segments``;
+    ``stage`` is told what runs now (for a progress display).
 
     The observer runs separately over each segment (never across a gap) and the
     start-up transient at each end is trimmed; the methods then use the trimmed
@@ -200,7 +202,9 @@ def identify(
     estimates: dict[Method, tuple[JointEstimate, ...]] = {}
     motor: list[joint.MotorSide] | None = None
     joint_solution = dynamics is not None or spring
+    say = stage or (lambda _: None)
     if torque:
+        say("observer and motor side")
         terms = regression.MotorSideTerms.concatenate(
             [regression.filtered_terms(s, chain, hold, trim) for s in usable]
         )
@@ -244,6 +248,7 @@ def identify(
             estimates[method] = _refused(usable, method, noise, rotor_inertia, NO_TORQUE)
     references: dict[joint.Relation, tuple[JointEstimate, ...]] = {}
     if dynamics is not None:
+        say("link side (URDF dynamics)")
         estimates[Method.LINK] = link_side.regress(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets
         )
@@ -257,6 +262,7 @@ def identify(
             else _refused(usable, Method.PAPER_FULL, noise, rotor_inertia, NO_TORQUE)
         )  # fmt: skip
     if spring:
+        say("joint torque sensors")
         estimates[Method.SPRING] = spring_side.regress(
             usable, chain, trim, rotor_inertia, noise, limits, cubic, offsets
         )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import shutil
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from enum import Enum
 from pathlib import Path
@@ -223,6 +224,7 @@ def write_simulation(
     timing: LogTiming | None = None,
     clock_offset_s: float = 0.0,
     layout: Layout = Layout.JOINT_STATES,
+    stage: Callable[[str], None] | None = None,
 ) -> SimFiles:
     """Simulate once and write the log, ``robot.toml``, ``<name>.urdf``, ``truth.json``.
 
@@ -235,6 +237,8 @@ def write_simulation(
     """
     layout.check(fmt, timing, clock_offset_s)
     out_dir.mkdir(parents=True, exist_ok=True)
+    say = stage or (lambda _: None)
+    say(f"simulating {config.duration_s:g} s at {config.sample_rate_hz:g} Hz")
     run = simulate(config, [seed])
     names = joint_names(config.model.dof)
     files = SimFiles(
@@ -262,6 +266,7 @@ def write_simulation(
         written, signals = convert(topics, names)
         if not sensors.motor_torque:
             signals = tuple(s for s in signals if s[0] is not Signal.MOTOR_TORQUE)
+    say(f"writing the log ({fmt.value})")
     write_log(files.log, written, fmt)
     write_text(files.urdf, planar_urdf(name, config.model.arm, names))
     motors = _motor_specs(names, layout)
