@@ -4,11 +4,12 @@ The fixture's fit, as the recording's default blueprint lays it out: per joint t
 measured vs predicted torque with the residual, the deflection, and the paper
 method's pointwise stiffness beside the whole-log estimate ± 2σ.
 
-    pip install . && python docs/render_review.py
+    pip install . && python docs/render_review.py [OUT.png]   (default: docs/review.png)
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import matplotlib as mpl
@@ -63,7 +64,8 @@ def main() -> None:
         ax.legend(loc="upper right", fontsize=7)
     fig.suptitle(f"hgobs review of {report.log.path.name} ({report.robot.name})")
     fig.tight_layout()
-    fig.savefig(ROOT / "docs" / "review.png", dpi=90)
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "docs" / "review.png"
+    fig.savefig(out, dpi=90)
 
 
 if __name__ == "__main__":

@@ -24,3 +24,12 @@ def test_regenerate_reproduces_the_shipped_fixtures(tmp_path: Path) -> None:
         assert (copy / "planar2" / name).read_bytes() == (
             FIXTURES / "planar2" / name
         ).read_bytes(), name
+
+
+def test_the_review_picture_is_what_its_script_draws(tmp_path: Path) -> None:
+    docs = FIXTURES.parent / "docs"
+    out = tmp_path / "review.png"
+    done = subprocess.run([sys.executable, str(docs / "render_review.py"), str(out)],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert out.read_bytes() == (docs / "review.png").read_bytes()
