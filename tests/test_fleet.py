@@ -474,3 +474,50 @@ def test_manifest_edits_are_honoured_on_resume(fleet: Path, batch_run, tmp_path:
     (document,) = [d for d in done if Path(d["batch"]["log"]).name == first]
     assert document["batch"]["recorded_at"] == "2031-01-01T00:00:00+00:00"
     assert not [p for p in pending if p.entry.log.name == first]  # not identified again
+
+
+def test_a_scheduler_without_workers_ends_the_batch(fleet: Path, tmp_path: Path) -> None:
+    from hgcli.errors import ClusterError
+    from hgcli.fleet.manifest import from_paths
+    from hgcli.fleet.runner import BatchConfig, run_batch
+    from hgcli.workflow import IdentifyOptions
+
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    address_file = tmp_path / "scheduler.json"
+    scheduler = _start(*dask, "--scheduler-file", str(address_file), "--port", "0",
+                       "--no-dashboard")  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while not address_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(address_file.read_text())["address"]
+        entries = from_paths([next(fleet.glob("r01_*.mcap"))], fleet / "robot.toml")
+        config = BatchConfig(tmp_path / "o", IdentifyOptions(), scheduler=address,
+                             no_workers_s=2.0)  # fmt: skip
+        started = time.monotonic()
+        with pytest.raises(ClusterError, match="has had no worker for 2 s; 1 logs not identified"):
+            run_batch(entries, config)
+        assert time.monotonic() - started < 30
+    finally:
+        scheduler.terminate()
+        scheduler.wait(timeout=30)
+
+
+def test_a_log_over_the_timeout_fails_and_is_tried_again(tmp_path: Path) -> None:
+    made = runner.invoke(app, ["simulate", str(tmp_path / "long"), "--duration", "40"])
+    assert made.exit_code == 0, made.stderr
+    out = tmp_path / "o"
+    long = tmp_path / "long"
+    args = ["batch", str(long / "log.mcap"), "--robot", str(long / "robot.toml"), "--out-dir",
+            str(out), "--workers", "1"]  # fmt: skip
+    slow = runner.invoke(app, [*args, "--timeout", "0.2"])  # identifying it takes seconds
+    assert slow.exit_code == 3, slow.stderr
+    (failure,) = _rows(out / "failures.csv")
+    assert failure["kind"] == "timeout"
+    assert "took longer than --timeout 0.2 s on its worker" in failure["message"]
+    assert not list(out.glob("results/*/*.json"))  # not stored: the machine decided it
+    again = runner.invoke(app, args)
+    assert again.exit_code == 0, again.stderr
+    assert "1 logs: 0 already done, 1 identified now, 0 failed" in again.stderr
+    bad = runner.invoke(app, [*args, "--timeout", "-1"])
+    assert bad.exit_code == 2

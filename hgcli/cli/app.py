@@ -7,6 +7,7 @@ here: one line on stderr, exit code 1 (2 for usage errors), no traceback.
 from __future__ import annotations
 
 import contextlib
+import math
 import sys
 from collections.abc import Iterator
 from enum import Enum
@@ -91,6 +92,12 @@ def _wrote(path: Path, quiet: bool) -> None:
     """Say where an output went (on stderr: stdout holds the results)."""
     if not quiet:
         sys.stderr.write(f"hgobs: wrote {printable(str(path))}\n")
+
+
+def _say(message: str, quiet: bool = False) -> None:
+    """A line for the user on stderr (stdout holds results), not with -q."""
+    if not quiet:
+        sys.stderr.write(f"hgobs: {printable(message)}\n")
 
 
 def _warn(message: str) -> None:
@@ -486,6 +493,10 @@ def batch(
     ),
     spring: Annotated[SpringChoice, typer.Option(help="Spring law.")] = SpringChoice.linear,
     rrd: Annotated[bool, typer.Option(help="Also write each log's Rerun recording.")] = False,
+    timeout: Annotated[
+        float | None,
+        typer.Option(help="A log still running after this long on its worker fails [s]."),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress output.")] = False,
 ) -> None:
     """Identify a fleet's logs on Dask; write per-log results and fleet tables to --out-dir.
@@ -508,7 +519,14 @@ def batch(
             raise UsageError(None, f"--workers must be at least 1, not {workers}")
         entries = read_manifest(manifest, robot) if manifest else from_paths(logs or [], robot)
         options = IdentifyOptions(method=Method(method.value), spring=Spring(spring.value))
-        config = BatchConfig(out_dir, options, workers, scheduler, rrd)
+        if timeout is not None and not 0 < timeout < math.inf:
+            raise UsageError(None, f"--timeout must be a positive number of seconds, not {timeout}")
+
+        def dashboard(link: str) -> None:
+            _say(f"Dask dashboard: {link}", quiet)
+
+        config = BatchConfig(out_dir, options, workers, scheduler, rrd, timeout,
+                             on_cluster=dashboard)  # fmt: skip
         with batch_progress(enabled=not quiet) as (on_plan, on_result), _terminate_as_interrupt():
             summary = run_batch(entries, config, on_plan, on_result)
         line = (

@@ -12,6 +12,7 @@ skips what is done (:mod:`hgcli.fleet.keys`).
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,9 @@ class BatchConfig:
     workers: int = 2  # LocalCluster worker processes (ignored with a scheduler)
     scheduler: str | None = None  # e.g. tcp://host:8786
     rrd: bool = False  # also write each log's Rerun recording
+    timeout_s: float | None = None  # a log running longer on its worker fails (timeout)
+    no_workers_s: float = 60.0  # a scheduler without workers this long ends the batch
+    on_cluster: Callable[[str], None] | None = None  # told the dashboard's address, if any
 
 
 @dataclass(frozen=True)
@@ -164,12 +168,77 @@ def _run_batch(
                         len(finished), failures, interrupted)  # fmt: skip
 
 
+POLL_S = 0.5  # how often the client looks at the tasks' state while waiting
+
+
+def _collect(
+    client: Any,
+    futures: dict[Any, _Planned],
+    config: BatchConfig,
+    record: Callable[[_Planned, Outcome], None],
+) -> None:
+    """Record each task as it finishes; a task running longer than the timeout on its
+    worker fails (its worker is restarted, which stops it); a scheduler that has no
+    worker for ``no_workers_s`` ends the batch (ClusterError) instead of waiting on."""
+    from dask.distributed import wait
+
+    waiting = set(futures)
+    started: dict[str, float] = {}  # task key -> when it was first seen running
+    alone_since: float | None = None
+    while waiting:
+        try:
+            done, left = wait(list(waiting), timeout=POLL_S, return_when="FIRST_COMPLETED")
+            waiting = set(left)
+        except TimeoutError:  # nothing finished in this poll
+            done = set()
+        for future in done:
+            planned = futures[future]
+            try:
+                outcome = future.result()
+            except Exception as err:  # the worker died (e.g. out of memory): one failed log
+                outcome = Outcome(planned.entry, planned.key, None,
+                                  (FailureKind.INTERNAL, f"the task failed on its worker: {err!r}"),
+                                  0.0, False)  # fmt: skip
+            record(planned, outcome)
+        now = time.monotonic()
+        if config.timeout_s is not None and waiting:
+            running = {key: worker for worker, keys_ in client.processing().items()
+                       for key in keys_}  # fmt: skip
+            expired = []
+            for future in waiting:
+                if future.key in running:
+                    started.setdefault(future.key, now)
+                    if now - started[future.key] > config.timeout_s:
+                        expired.append(future)
+            for future in expired:
+                planned = futures[future]
+                waiting.discard(future)
+                future.cancel()
+                problem = f"took longer than --timeout {config.timeout_s:g} s on its worker"
+                record(planned, Outcome(planned.entry, planned.key, None,
+                                        (FailureKind.TIMEOUT, problem),
+                                        now - started[future.key], False))  # fmt: skip
+            stuck = sorted({running[f.key] for f in expired})
+            if stuck:
+                client.restart_workers(stuck)
+        if waiting and not client.scheduler_info().get("workers"):
+            alone_since = alone_since if alone_since is not None else now
+            if now - alone_since > config.no_workers_s:
+                problem = (
+                    f"the Dask scheduler has had no worker for {config.no_workers_s:g} s;"
+                    f" {len(waiting)} logs not identified (start workers, run again)"
+                )
+                raise ClusterError(None, problem)
+        else:
+            alone_since = None
+
+
 def _run_on_dask(
     pending: Sequence[_Planned],
     config: BatchConfig,
     record: Callable[[_Planned, Outcome], None],
 ) -> None:
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, LocalCluster
 
     cluster = None
     if config.scheduler is None:
@@ -185,6 +254,8 @@ def _run_on_dask(
             problem = f"cannot reach the Dask scheduler {config.scheduler}: {err}"
             raise ClusterError(None, problem) from None
     try:
+        if config.on_cluster is not None and cluster is None and client.dashboard_link:
+            config.on_cluster(client.dashboard_link)
         futures = {}
         for planned in pending:
             result = store.result_path(config.out_dir, planned.entry, planned.key)
@@ -194,15 +265,7 @@ def _run_on_dask(
             future = client.submit(run_entry, planned.entry, planned.key, options, rrd,
                                    log_stats, pure=False)  # fmt: skip
             futures[future] = planned
-        for future in as_completed(list(futures)):
-            planned = futures[future]
-            try:
-                outcome = future.result()
-            except Exception as err:  # the worker died (e.g. out of memory): one failed log
-                outcome = Outcome(planned.entry, planned.key, None,
-                                  (FailureKind.INTERNAL, f"the task failed on its worker: {err!r}"),
-                                  0.0)  # fmt: skip
-            record(planned, outcome)
+        _collect(client, futures, config, record)
     finally:
         client.close()
         if cluster is not None:

@@ -42,6 +42,7 @@ class FailureKind(Enum):
     UNIDENTIFIABLE = "unidentifiable"  # read fine, but a joint got no stiffness
     DATA_LOSS = "data-loss"  # identified from what was readable; part of the log lost
     USAGE = "usage"
+    TIMEOUT = "timeout"  # ran longer than --timeout (not stored: tried again next time)
     INTERNAL = "internal"  # a bug: the message holds the traceback's last line
 
 
