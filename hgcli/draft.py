@@ -20,6 +20,7 @@ constants, rotor inertias, the base's gravity) is commented with what to check.
 
 from __future__ import annotations
 
+import json
 import re
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
@@ -38,6 +39,7 @@ from hgcli.logs.msgtypes import (
     normalized,
 )
 from hgcli.logs.reader import open_log
+from hgcli.text import printable
 
 # Field (or interface) names per signal, best first; matched case-insensitively.
 _NAMES: dict[Signal, tuple[str, ...]] = {
@@ -80,8 +82,20 @@ class Candidate:
     def line(self, signal: Signal, commented: bool) -> str:
         lead = "# " if commented else ""
         named = f"entries {', '.join(self.names)}" if self.names else "unnamed entries"
-        return (f'{lead}{signal.value} = {{ topic = "{self.topic}", field = "{self.field}" }}'
-                f"  # {self.msgtype}; {named}")  # fmt: skip
+        setting = (
+            f"{signal.value} = {{ topic = {_quoted(self.topic)}, field = {_quoted(self.field)} }}"
+        )
+        return f"{lead}{setting}  # {printable(self.msgtype)}; {printable(named)}"
+
+
+def _quoted(text: str) -> str:
+    """A TOML basic string (JSON's escapes are TOML's: quotes, backslashes, controls)."""
+    return json.dumps(text, ensure_ascii=False)
+
+
+def _key(text: str) -> str:
+    """A TOML key: bare where it may be, else quoted."""
+    return text if re.fullmatch(r"[A-Za-z0-9_-]+", text) else _quoted(text)
 
 
 def urdf_joints(urdf: Path) -> tuple[str, tuple[str, ...]]:
@@ -222,10 +236,10 @@ def draft(urdf: Path | None, log: Path | None) -> str:
         f"# Draft robot file from `hgobs robot init`{' --urdf ' + str(urdf) if urdf else ''}"
         f"{' --log ' + str(log) if log else ''}.",
         "# Check every line; then `hgobs inspect LOG --robot THIS_FILE` says whether the log fits.",
-        f'name = "{name}"',
+        f"name = {_quoted(name)}",
     ]
     if urdf is not None:
-        lines.append(f'urdf = "{urdf.resolve()}"  # absolute, or relative to this file')
+        lines.append(f"urdf = {_quoted(str(urdf.resolve()))}  # absolute, or relative to this file")
     lines += ["# gravity [m/s²] in the URDF's base frame: check it for a wall or ceiling mount",
               "gravity = [0.0, 0.0, -9.81]", "", "[signals]"]  # fmt: skip
     for signal in Signal:
@@ -237,11 +251,11 @@ def draft(urdf: Path | None, log: Path | None) -> str:
         lines += [c.line(signal, i > 0) for i, c in enumerate(options)]
     motors = found[Signal.MOTOR_ANGLE][0].names if found[Signal.MOTOR_ANGLE] else None
     for joint in joints:
-        lines += ["", f"[joints.{joint}]", "# rotor_inertia = 0.0  # J [kg·m²], link side;"
+        lines += ["", f"[joints.{_key(joint)}]", "# rotor_inertia = 0.0  # J [kg·m²], link side;"
                   " left out, it is estimated"]  # fmt: skip
         entry = next((m for m in motors or () if m != joint and m.startswith(joint)), None)
         if entry is not None:
-            lines += [f'motor_name = "{entry}"  # its entry in the motor signals',
+            lines += [f"motor_name = {_quoted(entry)}  # its entry in the motor signals",
                       "# gear_ratio = 1.0  # N if the motor angle is the rotor's",
                       "# motor_sign = 1  # -1 if the motor turns against the joint",
                       "# torque_constant = 1.0  # N·m/A if the torque is a current"]  # fmt: skip

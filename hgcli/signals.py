@@ -27,12 +27,6 @@ class TopicSamples:
     def count(self) -> int:
         return int(self.stamps_ns.shape[0])
 
-    def between(self, start_ns: int, end_ns: int) -> TopicSamples:
-        """The samples stamped in [start_ns, end_ns]."""
-        keep = (self.stamps_ns >= start_ns) & (self.stamps_ns <= end_ns)
-        return replace(self, stamps_ns=self.stamps_ns[keep], position=self.position[keep],
-                       effort=self.effort[keep])  # fmt: skip
-
 
 @dataclass(frozen=True)
 class Window:

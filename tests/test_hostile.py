@@ -242,3 +242,19 @@ def test_the_urdf_parsers_own_words_become_one_line(planar2_files, tmp_path: Pat
     assert done.stderr.count("\n") == 1, done.stderr
     assert "pinocchio cannot read the URDF: Failed to find root link" in done.stderr
     assert "model.cpp" not in done.stderr
+
+
+def test_a_draft_robot_file_quotes_what_it_must(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Joint names with spaces, dots, quotes and non-ASCII letters stay one valid TOML key."""
+    import tomllib
+
+    urdf = (planar2_files.robot.parent / "planar2.urdf").read_text()
+    names = {"joint1": 'left "arm".1', "joint2": "ellbögen 2"}
+    for old, new in names.items():
+        urdf = urdf.replace(f'"{old}"', '"' + new.replace('"', "&quot;") + '"')
+    path = tmp_path / "odd.urdf"
+    path.write_text(urdf)
+    result = runner.invoke(app, ["robot", "init", "--urdf", str(path)])
+    assert result.exit_code == 0, result.stderr
+    parsed = tomllib.loads(result.stdout)
+    assert list(parsed["joints"]) == list(names.values())
