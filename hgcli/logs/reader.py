@@ -18,7 +18,7 @@ import struct
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,9 +27,10 @@ from hgcli.logs.container import Connection, Scan
 from hgcli.logs.contract import Signal, Source, TimeSource
 from hgcli.logs.definitions import Decoder, decoder_for, is_joint_state
 from hgcli.logs.jointstate import JointStateBlock, MalformedMessageError, RawBatch
-from hgcli.logs.messages import FieldBlock, MessageDecoder, Pick, PickError, check, decoder
-from hgcli.logs.msgtypes import MessageTypeError, message_type
 from hgcli.signals import FloatArray, IntArray, SignalSamples, TopicSamples
+
+if TYPE_CHECKING:  # the decoder of any type is imported where used: `inspect` needs none
+    from hgcli.logs.messages import FieldBlock, MessageDecoder, Pick
 
 ProgressFn = Callable[[int, int], None]  # (bytes read, bytes in total)
 
@@ -66,7 +67,7 @@ def open_log(
 def _container(
     path: Path, scan: Scan, want: Callable[[Connection], bool]
 ) -> Iterator[tuple[Connection, RawBatch]]:
-    from hgcli.logs import mcap_file, ros1_bag, ros2_bag
+    from hgcli.logs import ros2_bag  # the others when the magic bytes ask for them
 
     if path.is_dir():
         return ros2_bag.read_directory(path, scan, want)
@@ -82,8 +83,12 @@ def _container(
     if not head:
         raise LogError(path, "is empty (0 bytes); not a log")
     if head.startswith(_MCAP_MAGIC):
+        from hgcli.logs import mcap_file
+
         return ros2_bag.read_storage_file(path, scan, want, mcap_file.read)
     if head.startswith(_ROS1_MAGIC):
+        from hgcli.logs import ros1_bag
+
         return ros1_bag.read(path, scan, want)
     if head.startswith(_SQLITE_MAGIC):
         return ros2_bag.read_storage_file(path, scan, want, ros2_bag.read_sqlite)
@@ -338,6 +343,8 @@ def read_signals(
 ) -> SignalRead:
     """Every sample of each signal's source in the log at ``path``; an ``optional``
     signal whose topic is not in the log is left out."""
+    from hgcli.logs.messages import Pick, PickError
+
     scan = Scan(path, "")
     picks: dict[str, list[Pick]] = {}
     for source in sources.values():
@@ -405,6 +412,8 @@ def read_signals(
 
 
 def _one_field_row(block: FieldBlock, i: int) -> FieldBlock:
+    from hgcli.logs.messages import FieldBlock
+
     return FieldBlock(np.array([i]), block.header_ns, block.picks)
 
 
@@ -440,6 +449,9 @@ def _signal_decoder(
     path: Path, conn: Connection, scan: Scan, picks: list[Pick], sources: dict[Signal, Source]
 ) -> Decoder | MessageDecoder:
     """The JointState decoder where it serves, else the decoder of the connection's type."""
+    from hgcli.logs.messages import PickError, check, decoder
+    from hgcli.logs.msgtypes import MessageTypeError, message_type
+
     if conn.encoding == "json" and not all(
         p.field in ("position", "effort") and p.names is None for p in picks
     ):
