@@ -521,3 +521,36 @@ def test_a_log_over_the_timeout_fails_and_is_tried_again(tmp_path: Path) -> None
     assert "1 logs: 0 already done, 1 identified now, 0 failed" in again.stderr
     bad = runner.invoke(app, [*args, "--timeout", "-1"])
     assert bad.exit_code == 2
+
+
+def test_a_busy_dashboard_port_is_no_warning(fleet: Path, tmp_path: Path) -> None:
+    """Dask's default HTTP port taken (another cluster): no "already in use" warning."""
+    import socket
+
+    busy = socket.socket()
+    try:
+        busy.bind(("127.0.0.1", 8787))
+        busy.listen()
+    except OSError:
+        pass  # taken already: the situation to test
+    try:
+        logs = [str(p) for p in sorted(fleet.glob("r02_*.mcap"))[:1]]
+        command = [
+            sys.executable,
+            "-m",
+            "hgcli",
+            "batch",
+            *logs,
+            "--robot",
+            str(fleet / "robot.toml"),
+            "--out-dir",
+            str(tmp_path / "o"),
+            "--workers",
+            "1",
+        ]
+        done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert "already in use" not in done.stderr
+        assert "UserWarning" not in done.stderr
+    finally:
+        busy.close()

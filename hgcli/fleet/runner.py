@@ -242,9 +242,11 @@ def _run_on_dask(
 
     cluster = None
     if config.scheduler is None:
+        # The scheduler's HTTP server on a free port: on Dask's default (8787) a second
+        # cluster would warn "Port 8787 is already in use" (dashboard_address=None keeps it).
         cluster = LocalCluster(
             n_workers=config.workers, threads_per_worker=1, processes=True,
-            dashboard_address=None, silence_logs=logging.ERROR,
+            dashboard_address=":0", silence_logs=logging.ERROR,
         )  # fmt: skip
         client = Client(cluster)
     else:
@@ -254,7 +256,12 @@ def _run_on_dask(
             problem = f"cannot reach the Dask scheduler {config.scheduler}: {err}"
             raise ClusterError(None, problem) from None
     try:
-        if config.on_cluster is not None and cluster is None and client.dashboard_link:
+        import importlib.util
+
+        # Its pages need bokeh on the scheduler's machine (here, for a local cluster).
+        pages = cluster is None or importlib.util.find_spec("bokeh") is not None
+        serves = "dashboard" in client.scheduler_info().get("services", {})
+        if config.on_cluster is not None and serves and pages:
             config.on_cluster(client.dashboard_link)
         futures = {}
         for planned in pending:
