@@ -3,6 +3,7 @@ chunk API reading the file back."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -201,3 +202,31 @@ def test_pointwise_stiffness_from_shared_observer_runs_is_the_same(planar2_files
     assert np.allclose(q_shared, q_direct, rtol=0, atol=1e-12)
     informative = np.abs(q_direct) > 1e-3
     assert np.allclose(shared[informative], direct[informative], rtol=1e-6)
+
+
+def test_rerun_says_nothing_raw_and_a_missing_mesh_is_one_warning(
+    planar2_files, tmp_path: Path
+) -> None:  # type: ignore[no-untyped-def]
+    """A URDF whose meshes are package:// URIs nobody resolves: Rerun's own coloured
+    `WARN re_importer...` line is held back, hgobs says which link lacks which mesh."""
+    import re
+    import subprocess
+    import sys
+
+    urdf = (planar2_files.robot.parent / "planar2.urdf").read_text()
+    mesh = '<geometry><mesh filename="package://arm_description/meshes/link.stl"/></geometry>'
+    urdf = re.sub(r"<geometry>.*?</geometry>", mesh, urdf, count=1, flags=re.S)
+    (tmp_path / "planar2.urdf").write_text(urdf)
+    (tmp_path / "robot.toml").write_text(planar2_files.robot.read_text())
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("RUST_LOG", "ROS_PACKAGE_PATH", "AMENT_PREFIX_PATH")}  # fmt: skip
+    done = subprocess.run([sys.executable, "-m", "hgcli", "identify", str(planar2_files.log),
+                           "--robot", str(tmp_path / "robot.toml"), "--rrd",
+                           str(tmp_path / "f.rrd"), "-q"], capture_output=True, text=True,
+                          env=env, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "re_importer" not in done.stderr
+    assert "\x1b[" not in done.stderr
+    (line,) = done.stderr.splitlines()
+    assert line.startswith(f"hgobs: warning: {tmp_path / 'planar2.urdf'}: the recording shows link")
+    assert "without its mesh package://arm_description/meshes/link.stl" in line

@@ -246,7 +246,9 @@ def identify(
             from hgcli.review.recording import write_recording
 
             with working("writing the recording", enabled=not quiet):
-                write_recording(rrd, report, settings)
+                recorded = write_recording(rrd, report, settings)
+            for warning in recorded.warnings:
+                _warn(warning)
             _wrote(rrd, quiet)
             if spawn:
                 _open_viewer(rrd)

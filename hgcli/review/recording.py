@@ -20,8 +20,11 @@ nanosecond stamps, exactly. Entity paths (docs/review.md):
 
 from __future__ import annotations
 
+import contextlib
 import json
-from collections.abc import Sequence
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -162,12 +165,69 @@ def _blueprint(joints: Sequence[str], with_robot: bool) -> Any:
     )
 
 
-def write_recording(path: Path, report: Report, settings: IdentifySettings) -> str:
-    """Write the review recording of ``report`` to ``path`` atomically; returns its id.
+@contextlib.contextmanager
+def _rerun_quiet() -> Iterator[None]:
+    """Rerun's own log lines (Rust, coloured, on stderr: "WARN re_importer::importer_urdf:
+    Could not resolve package URI ...") held back unless the user set RUST_LOG; what they
+    would say about the URDF, hgobs says itself (:func:`mesh_warnings`)."""
+    previous = os.environ.get("RUST_LOG")
+    os.environ.setdefault("RUST_LOG", "error")
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop("RUST_LOG", None)
+
+
+def mesh_warnings(urdf: Path) -> list[str]:
+    """One line per mesh of ``urdf`` the recording cannot show: a ``package://`` URI no
+    package path resolves (ROS_PACKAGE_PATH, AMENT_PREFIX_PATH), or a file not there."""
+    import xml.etree.ElementTree as ElementTree
+
+    try:
+        root = ElementTree.fromstring(urdf.read_bytes())
+    except (OSError, ElementTree.ParseError):
+        return []
+    roots = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    roots += [Path(p) / "share" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+              if p]  # fmt: skip
+    out = []
+    for link in root.iter("link"):
+        for mesh in link.iter("mesh"):
+            name = mesh.get("filename", "")
+            if name.startswith("package://"):
+                package, _, rest = name[len("package://") :].partition("/")
+                found = any((r / package / rest).is_file() for r in roots)
+                why = "no ROS_PACKAGE_PATH or AMENT_PREFIX_PATH entry holds that package"
+            else:
+                file = Path(name.removeprefix("file://"))
+                found = (file if file.is_absolute() else urdf.parent / file).is_file()
+                why = "no such file"
+            if not found:
+                out.append(f"{urdf}: the recording shows link {link.get('name')} without its mesh"
+                           f" {name} ({why})")  # fmt: skip
+    return out
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """What :func:`write_recording` made: the recording's id, and what it could not show."""
+
+    recording_id: str
+    warnings: tuple[str, ...]
+
+
+def write_recording(path: Path, report: Report, settings: IdentifySettings) -> Recorded:
+    """Write the review recording of ``report`` to ``path`` atomically.
 
     The observer-based series are computed in a worker thread while the robot's joint
     transforms go out, so rerun's encoder (a native thread) works while NumPy does.
     """
+    with _rerun_quiet():
+        return _write_recording(path, report, settings)
+
+
+def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> Recorded:
     from concurrent.futures import ThreadPoolExecutor
 
     import rerun as rr
@@ -235,7 +295,7 @@ def write_recording(path: Path, report: Report, settings: IdentifySettings) -> s
         _send_events(rec, series)
         rec.flush()
         rec.disconnect()
-    return identifier
+    return Recorded(identifier, tuple(mesh_warnings(urdf)) if urdf is not None else ())
 
 
 def _send_events(rec: Any, series: ReviewSeries) -> None:
