@@ -104,8 +104,8 @@ def run_entry(
         if rrd is not None:
             from hgcli.review.recording import write_recording
 
-            recorded = write_recording(rrd, report, settings)
-            document["warnings"] = [*document.get("warnings", []), *recorded.warnings]
+            written = write_recording(rrd, report, settings)
+            document["warnings"] = [*document.get("warnings", []), *written.warnings]
         failure = None
         if report.unidentified:
             named = "; ".join(f"{joint}: {why}" for joint, why in report.unidentified)
