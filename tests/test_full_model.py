@@ -1,4 +1,4 @@
-"""The full model (issue 5 §1, §2): the joint motor+link solution, torque scale and
+"""The full model: the joint motor+link solution, torque scale and
 offset, the nonlinear spring; through the real ``hgobs`` command where it matters."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Real-log nuisances (issue 5 §2) that the default identification already handles."""
+"""Real-log nuisances that the default identification already handles."""
 
 from __future__ import annotations
 
