@@ -554,3 +554,32 @@ def test_a_busy_dashboard_port_is_no_warning(fleet: Path, tmp_path: Path) -> Non
         assert "UserWarning" not in done.stderr
     finally:
         busy.close()
+
+
+def test_report_plots_draw_the_threshold_every_robot_and_where_drift_is_now() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hgcli.fleet.analysis import Thresholds, analyse
+    from hgcli.fleet.report import figures
+
+    weeks = [f"2026-0{m}-01T00:00:00Z" for m in range(1, 7)]
+    robots = {f"r{i}": [(weeks[0], 900.0 + i), (weeks[5], 900.0 + i)] for i in range(4)}
+    robots["drifter"] = [(w, 900.0 * (1 - 0.01 * k)) for k, w in enumerate(weeks)]
+    verdict = analyse(_rows_of(robots), Thresholds(min_drift_per_week=0.001))
+    ((_, fig),) = figures(verdict, plt)
+    left, right = fig.axes[:2]
+    (fleet,) = verdict.joints
+    th = verdict.thresholds
+    levels = {round(float(line.get_ydata()[0]), 6) for line in left.get_lines()
+              if len(set(line.get_ydata())) == 1 and len(line.get_ydata()) == 2}  # fmt: skip
+    for sign in (-1, 1):  # the outlier threshold and the minimum deviation, both drawn
+        assert round(fleet.centre + sign * th.outlier_sigma * fleet.spread, 6) in levels
+        assert round(fleet.centre * (1 + sign * th.min_deviation), 6) in levels
+    assert [t.get_text() for t in left.get_xticklabels()] == [lv.robot_id for lv in verdict.levels]
+    assert {t.get_text() for t in right.texts} == set(robots)  # every robot named over time
+    (now,) = [line for line in left.get_lines() if line.get_label() == "now (drifting)"]
+    assert abs(float(now.get_ydata()[0]) - 855.0) < 1.0
+    plt.close(fig)

@@ -61,10 +61,16 @@ def _figures(verdict: Verdict) -> list[tuple[str, str]]:
     import matplotlib.pyplot as plt
 
     with matplotlib.rc_context({"text.parse_math": False}):  # robot ids are text, not TeX
-        return _draw(verdict, plt)
+        images = []
+        for joint, fig in figures(verdict, plt):
+            images.append((joint, _png(fig)))
+            plt.close(fig)
+        return images
 
 
-def _draw(verdict: Verdict, plt: Any) -> list[tuple[str, str]]:
+def figures(verdict: Verdict, plt: Any) -> list[tuple[str, Any]]:
+    """(joint, matplotlib figure) per joint: the robots' levels beside the fleet's median,
+    the thresholds and where drifting joints are now; each robot's stiffness over time."""
     flagged_out = {(o.robot_id, o.joint) for o in verdict.outliers}
     drifting = {(d.robot_id, d.joint): d for d in verdict.drifts if d.flagged}
     th = verdict.thresholds
@@ -113,8 +119,7 @@ def _draw(verdict: Verdict, plt: Any) -> list[tuple[str, str]]:
         if drifting:
             right.legend(fontsize=8)
         fig.autofmt_xdate()
-        images.append((fleet.joint, _png(fig)))
-        plt.close(fig)
+        images.append((fleet.joint, fig))
     return images
 
 
