@@ -14,3 +14,10 @@ def write_table(page: str, table: str, marker: str = "benchmark") -> None:
     head, rest = doc.read_text().split(begin)
     _, tail = rest.split(end)
     doc.write_text(f"{head}{begin}\n{table}\n{end}{tail}")
+
+
+def publish(table: str, page: str, marker: str, write_docs: bool) -> None:
+    """Print a benchmark's table, and with ``write_docs`` put it into ``docs/<page>``."""
+    print(table)
+    if write_docs:
+        write_table(page, table, marker)

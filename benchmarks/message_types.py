@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from docs_table import write_table
+from docs_table import publish
 from ingest import DATA, JOINTS, best, floor, synthetic
 
 from hgcli.logs.contract import Signal, Source, TopicContract
@@ -133,10 +133,7 @@ def main() -> None:
         f" arrays kept: {per_message:.1f} s ({one_by_one / per_message:.2f}x). The vectorized"
         f" read is {per_message / times['vendor-state']:.0f}x faster than rosbags.",
     ]
-    table = "\n".join(lines)
-    print(table)
-    if args.write_docs:
-        write_table("ingestion.md", table, "message-types")
+    publish("\n".join(lines), "ingestion.md", "message-types", args.write_docs)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from docs_table import write_table
+from docs_table import publish
 
 from hgcli.logs.writers import LogFormat, write_log
 from hgcli.signals import TopicSamples
@@ -70,10 +70,7 @@ def main() -> None:
     floor = rows[0][1]
     lines = [f"| command | best of {args.repeat} [s] | vs. floor |", "|---|---:|---:|"]
     lines += [f"| {label} | {t:.3f} | {t / floor:.2f}x |" for label, t in rows]
-    table = "\n".join(lines)
-    print(table)
-    if args.write_docs:
-        write_table("ingestion.md", table, "startup")
+    publish("\n".join(lines), "ingestion.md", "startup", args.write_docs)
 
 
 if __name__ == "__main__":
