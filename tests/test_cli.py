@@ -211,10 +211,13 @@ def test_inspect_reports_data_loss_with_exit_code_3(planar2_files, tmp_path: Pat
 
 
 def test_the_cli_offers_every_method_and_shows_units_in_help() -> None:
-    from hgcli.cli.app import MethodChoice
-    from hgcli.identify.settings import Method
+    from hgcli.identify.methods import METHODS, Method
 
-    assert [c.value for c in MethodChoice] == [m.value for m in Method]
+    helped = runner.invoke(app, ["identify", "-h"], env={"COLUMNS": "400"})
+    text = " ".join(helped.output.split())
+    for method in Method:  # every method a choice, and described from its registry entry
+        assert method.value in text.split("--method")[1].split(">")[0]
+        assert f"{method.value}: {' '.join(METHODS[method].summary.split())}" in text
     result = runner.invoke(app, ["simulate", "-h"], env={"COLUMNS": "200"})
     assert result.exit_code == 0
     for option, unit in (("--torque-delay", "[s]"), ("--clock-offset", "[s]"),

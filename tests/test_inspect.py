@@ -111,7 +111,8 @@ def test_identify_says_the_joint_topics_are_missing(path: Path, planar2_files) -
 
 
 def test_inspect_imports_neither_the_estimator_nor_scipy(planar2_files) -> None:  # type: ignore[no-untyped-def]
-    """`inspect` stays quick: 0.37 s on a 10 KB bag, 0.30 s of it Python, typer, numpy, rich."""
+    """`inspect` stays quick (benchmarks/startup.py: 0.28 s on a 6 KB bag, 1.2x a bare typer
+    command): the methods' registry is pure Python, the estimator is not imported."""
     import subprocess
     import sys
 
@@ -119,8 +120,9 @@ def test_inspect_imports_neither_the_estimator_nor_scipy(planar2_files) -> None:
         "import sys\nfrom hgcli.cli.app import main\n"
         f"sys.argv = ['hgobs', 'inspect', {str(planar2_files.log)!r}]\n"
         "try:\n    main()\nexcept SystemExit:\n    pass\n"
-        "heavy = [m for m in ('scipy', 'hgcli.identify', 'rosbags.typesys.stores.ros2_humble',"
-        " 'pinocchio', 'rerun', 'dask') if m in sys.modules]\n"
+        "heavy = [m for m in ('scipy', 'hgcli.identify.pipeline', 'hgcli.identify.result',"
+        " 'rosbags.typesys.stores.ros2_humble', 'pinocchio', 'rerun', 'dask')"
+        " if m in sys.modules]\n"
         "print('HEAVY', heavy, file=sys.stderr)\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

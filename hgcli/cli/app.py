@@ -18,6 +18,7 @@ import typer
 
 from hgcli import __version__
 from hgcli.errors import HgobsError, UsageError
+from hgcli.identify.methods import Method, described  # pure Python: --help stays quick
 from hgcli.text import printable
 
 EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
@@ -32,18 +33,6 @@ app = typer.Typer(
     rich_markup_mode=None,  # help texts are plain: "[s]", "[kg·m²]" are units, not markup
     context_settings={"help_option_names": ["-h", "--help"]},
 )
-
-
-class MethodChoice(str, Enum):
-    """hgcli.identify.settings.Method, spelled out here so that ``--help`` does not import
-    the estimator (0.9 s); tests/test_cli.py checks the two lists are the same."""
-
-    joint = "joint"
-    regression = "regression"
-    paper = "paper"
-    link_side = "link-side"
-    paper_full = "paper-full"
-    spring_torque = "spring-torque"
 
 
 class SpringChoice(str, Enum):
@@ -157,12 +146,13 @@ def identify(
     out: Annotated[Path | None, typer.Option(help="Write results as JSON here.")] = None,
     csv: Annotated[Path | None, typer.Option(help="Write one CSV row per joint here.")] = None,
     method: Annotated[
-        MethodChoice,
+        Method,
         typer.Option(
-            help="Headline method (all that the robot file allows are reported); joint:"
-            " motor and link side together (with a URDF; else the motor-side regression)."
+            help="Headline method (all that the log and robot file allow are reported). "
+            + described()
+            + "."
         ),
-    ] = MethodChoice.joint,
+    ] = Method.JOINT,
     spring: Annotated[
         SpringChoice, typer.Option(help="Spring law: linear, or cubic τ = k1 q_e + k3 q_e³.")
     ] = SpringChoice.linear,
@@ -204,7 +194,7 @@ def identify(
     from rich.console import Console
 
     from hgcli.export import write_csv, write_json
-    from hgcli.identify.settings import Method, Spring
+    from hgcli.identify.settings import Spring
     from hgcli.logs.contract import TimeSource
     from hgcli.observer.chain import Hold, Passes
     from hgcli.signals import Window
@@ -215,7 +205,7 @@ def identify(
 
     with _reporting_errors():
         options = IdentifyOptions(
-            method=Method(method.value),
+            method=method,
             spring=Spring(spring.value),
             passes=Passes(passes.value),
             epsilon_s=epsilon,
@@ -490,8 +480,8 @@ def batch(
         str | None,
         typer.Option(help="Submit to this Dask scheduler (tcp://host:8786) instead."),
     ] = None,
-    method: Annotated[MethodChoice, typer.Option(help="Headline method, as for identify.")] = (
-        MethodChoice.joint
+    method: Annotated[Method, typer.Option(help="Headline method, as for identify.")] = (
+        Method.JOINT
     ),
     spring: Annotated[SpringChoice, typer.Option(help="Spring law.")] = SpringChoice.linear,
     rrd: Annotated[bool, typer.Option(help="Also write each log's Rerun recording.")] = False,
@@ -507,7 +497,7 @@ def batch(
     """
     from hgcli.fleet.manifest import from_paths, read_manifest
     from hgcli.fleet.runner import BatchConfig, run_batch
-    from hgcli.identify.settings import Method, Spring
+    from hgcli.identify.settings import Spring
     from hgcli.workflow import IdentifyOptions
 
     from .progress import batch_progress
@@ -520,7 +510,7 @@ def batch(
         if workers < 1:
             raise UsageError(None, f"--workers must be at least 1, not {workers}")
         entries = read_manifest(manifest, robot) if manifest else from_paths(logs or [], robot)
-        options = IdentifyOptions(method=Method(method.value), spring=Spring(spring.value))
+        options = IdentifyOptions(method=method, spring=Spring(spring.value))
         if timeout is not None and not 0 < timeout < math.inf:
             raise UsageError(None, f"--timeout must be a positive number of seconds, not {timeout}")
 

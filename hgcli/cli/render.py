@@ -7,8 +7,8 @@ from collections.abc import Callable
 from rich.console import Console
 from rich.table import Table
 
+from hgcli.identify.methods import METHODS, Method
 from hgcli.identify.result import JointEstimate
-from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import UNKNOWNS, Group, Unknown, cell, header
 from hgcli.text import shown
 from hgcli.workflow import Report
@@ -27,14 +27,7 @@ def _other(estimates: tuple[JointEstimate, ...]) -> Callable[[JointEstimate], st
     return lambda e: _num(by_name[e.name], ".5g")
 
 
-SHORT = {
-    Method.JOINT: "joint E",
-    Method.REGRESSION: "regr. E",
-    Method.PAPER: "paper E",
-    Method.LINK: "link E",
-    Method.PAPER_FULL: "paper-full E",
-    Method.SPRING: "sensor E",
-}
+SHORT = {method: info.column for method, info in METHODS.items()}
 
 
 def _unknown_cells(joints: tuple[JointEstimate, ...], group: Group) -> list[Cell]:

@@ -34,6 +34,7 @@ from dataclasses import replace
 import numpy as np
 from scipy import stats
 
+from hgcli.identify.methods import Needs
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.model.dynamics import LinkDynamics
@@ -118,10 +119,7 @@ def _aggregate(
         )
         reason = None
         if rotor_inertia[i] is None:
-            reason = (
-                f"the {method.value} method needs the rotor inertia J"
-                " (rotor_inertia in the robot file)"
-            )
+            reason = f"the {method.value} method needs {Needs.ROTOR_INERTIA.value}"
         elif excitation.snr < limits.min_deflection_snr:
             reason = (
                 f"too little excitation: deflection varies only {excitation.snr:.1f}x"

@@ -10,6 +10,7 @@ import numpy as np
 
 from hgcli.errors import BadSamplesError, IdentificationError, UsageError
 from hgcli.identify import joint, link_side, paper, regression, spring_side
+from hgcli.identify.methods import Needs, lacking
 from hgcli.identify.offset import DeflectionOffsets
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
@@ -63,7 +64,7 @@ def check_grid(signals: JointSignals) -> float:
     return median * 1e-9
 
 
-NO_TORQUE = "no motor torque in the log (its effort is empty): this relation needs it"
+NO_TORQUE = f"no {Needs.TORQUE.value} (its effort is empty): this relation needs it"
 
 
 # A move of E between a user's ε and 2ε is said beyond both: 2σ (the 95% half-width) and
@@ -280,12 +281,10 @@ def identify(
     method = settings.method
     if method is Method.JOINT and not references:
         method = Method.REGRESSION  # the motor side is all the log and robot file support
-    if method not in estimates:
-        needs = (
-            "joint torque sensors ([topics] spring_torque)"
-            if method is Method.SPRING
-            else ("a URDF in the robot file")
-        )
+    have = {n for n, ok in ((Needs.TORQUE, torque), (Needs.URDF, dynamics is not None),
+                            (Needs.SENSORS, spring)) if ok}  # fmt: skip
+    if method not in estimates:  # (a method that ran refuses its joints with the reason)
+        needs = " and ".join(n.value for n in lacking(method, have))
         raise IdentificationError(None, f"method {method.value} needs {needs}")
     report = ObserverReport(
         epsilon_s=float(epsilon),

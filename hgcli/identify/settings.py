@@ -1,23 +1,16 @@
-"""Settings of an identification run: passed explicitly, picklable, immutable."""
+"""Settings of an identification run: passed explicitly, picklable, immutable.
+
+``Method`` is defined in :mod:`hgcli.identify.methods` (its registry) and re-exported.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
 
+from hgcli.identify.methods import Method
 from hgcli.observer.chain import Hold, Passes
 from hgcli.observer.gains import ChainGains, default_gains
-
-
-class Method(Enum):
-    """Identification methods (all the robot file allows run; this picks the headline)."""
-
-    JOINT = "joint"  # every relation the log allows, trusted by evidence (else the regression)
-    REGRESSION = "regression"  # whole-log least squares on consistently filtered signals
-    PAPER = "paper"  # the paper's pointwise inverse of the immersion, aggregated
-    LINK = "link-side"  # least squares on the link-side relation (needs a URDF, no torque)
-    PAPER_FULL = "paper-full"  # the paper's §4 inverse with the full model (needs a URDF and J)
-    SPRING = "spring-torque"  # least squares on joint torque sensor readings (no model)
 
 
 class Spring(Enum):
@@ -57,3 +50,6 @@ class IdentifySettings:
     spring: Spring = Spring.LINEAR
     observer: ObserverSettings = field(default_factory=ObserverSettings)
     limits: ExcitationLimits = field(default_factory=ExcitationLimits)
+
+
+__all__ = ["ExcitationLimits", "IdentifySettings", "Method", "ObserverSettings", "Spring"]
