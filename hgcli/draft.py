@@ -115,13 +115,17 @@ def urdf_joints(urdf: Path) -> tuple[str, tuple[str, ...]]:
 
 
 def _first_messages(log: Path) -> tuple[Scan, dict[str, tuple[Connection, bytes]]]:
-    """One message per topic (the first read), and the log's connections."""
+    """One message per topic (the first read), and the log's connections. Reading stops
+    once every known topic has one (a topic first seen later in a file without a summary
+    may then be missed: the draft is a start, not an inventory)."""
     scan = Scan(log, "")
     first: dict[str, tuple[Connection, bytes]] = {}
     batch: RawBatch
     for conn, batch in open_log(log, scan, lambda c: True):
         if conn.topic not in first and batch.count:
             first[conn.topic] = (conn, batch.payload(0))
+        if all(c.topic in first for c in scan.connections.values()):
+            break  # one message of every topic known so far: no need to read the rest
     return scan, first
 
 

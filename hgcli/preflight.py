@@ -4,10 +4,12 @@ Reads the robot file's signals as identification would (same sources, names, uni
 alignment), then per joint compares the deflection's excitation with its noise and
 predicts the stiffness' uncertainty from the motor torque's noise:
 
-* white-noise level of a signal x: σ_x = 1.4826 · MAD(Δ²x) / √6 (second differences
-  remove the smooth motion up to a fraction of the sample rate; Var Δ²n = 6 σ²);
-* excitation: RMS of the deflection q_e about its mean, against σ of q_e (floored at
-  a tenth of a 2^24-count encoder's step for noise-free data);
+* noise levels as identification measures them (fourth differences,
+  :func:`hgcli.observer.epsilon.noise_level`; the deflection's with identification's
+  floor, :func:`hgcli.identify.regression.deflection_noise`);
+* excitation: RMS of the deflection q_e about its mean, against its noise: below the
+  ratio identification refuses a joint at (``ExcitationLimits.min_deflection_snr``) it
+  warns;
 * predicted σ_E ≈ σ_u / (RMS(q_e − mean) · √T), the least-squares σ of the motor
   side's E in u = E q_e + … with white torque noise over T samples: a lower bound for
   that relation (coloured noise, friction and the other unknowns only widen it; on the
@@ -23,15 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hgcli.identify.settings import ExcitationLimits
 from hgcli.logs.align import align
 from hgcli.logs.contract import Signal, TopicContract
 from hgcli.robot import Robot
-from hgcli.signals import FloatArray, SignalSamples, Window
+from hgcli.signals import SignalSamples, Window
 
-EXCITATION_WARN = 10.0  # deflection RMS below this many noise σ: too little excitation
-# Noise floor of a deflection [rad] when its measured noise is smaller (noise-free data):
-# a tenth of the step of a 2^24-count encoder, below any real joint's resolution.
-DEFLECTION_FLOOR_RAD = 2 * math.pi / 2**24 / 10
 _UNITS = {
     Signal.LINK_ANGLE: "rad",
     Signal.MOTOR_ANGLE: "rad, link side",
@@ -63,15 +62,14 @@ class JointFit:
 
     @property
     def excitation(self) -> float:
-        """Deflection RMS in noise σ (the noise floored at DEFLECTION_FLOOR_RAD)."""
-        return self.deflection_rms_rad / max(self.deflection_noise_rad, DEFLECTION_FLOOR_RAD)
+        """Deflection RMS in noise σ (the noise is floored: never zero)."""
+        return self.deflection_rms_rad / self.deflection_noise_rad
 
     def warning(self) -> str | None:
-        if self.excitation < EXCITATION_WARN:
-            noise = max(self.deflection_noise_rad, DEFLECTION_FLOOR_RAD)
+        if self.excitation < ExcitationLimits().min_deflection_snr:
             return (f"{self.name}: the deflection's RMS ({self.deflection_rms_rad:.3g} rad) is only"
-                    f" {self.excitation:.2g}x its noise ({noise:.3g} rad): too little excitation"
-                    " for a stiffness")  # fmt: skip
+                    f" {self.excitation:.2g}x its noise ({self.deflection_noise_rad:.3g} rad): too"
+                    " little excitation for a stiffness")  # fmt: skip
         return None
 
 
@@ -84,14 +82,6 @@ class Preflight:
     duration_s: float
     used_samples: int
     warnings: tuple[str, ...]
-
-
-def noise_std(x: FloatArray) -> float:
-    """White-noise σ of a sampled signal from its second differences (module docstring)."""
-    d2 = np.diff(x, n=2)
-    if d2.size == 0:
-        return float("nan")
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
 
 
 def _units(signal: Signal, robot: Robot) -> str:
@@ -114,6 +104,8 @@ def preflight(
     log: Path, robot: Robot, contract: TopicContract | None = None, window: Window | None = None
 ) -> Preflight:
     """Read the robot's signals from ``log`` and size up each joint (module docstring)."""
+    from hgcli.identify.regression import deflection_noise
+    from hgcli.observer.epsilon import noise_level
     from hgcli.workflow import robot_signals
 
     signals, _, _ = robot_signals(log, robot, contract, window=window)
@@ -122,19 +114,22 @@ def preflight(
         for signal, s in signals.items()
     )
     aligned = align(signals, robot.joint_names, log)
+    segments = aligned.segments
+    noise = np.median([deflection_noise(seg) for seg in segments], axis=0)  # as identify does
+    torque = all(seg.torque_nm is not None for seg in segments)
+    if torque:
+        u_noise = np.median([noise_level(seg.motor_torque()) for seg in segments], axis=0)
     joints = []
     for k, name in enumerate(robot.joint_names):
-        q_e = [seg.deflection_rad[:, k] for seg in aligned.segments]
-        centred = np.concatenate([x - x.mean() for x in q_e])
+        centred = np.concatenate([seg.deflection_rad[:, k] - seg.deflection_rad[:, k].mean()
+                                  for seg in segments])  # fmt: skip
         rms = float(np.sqrt(np.mean(centred**2)))
-        noise = float(np.median([noise_std(x) for x in q_e]))
         torque_noise = predicted = None
-        if all(seg.torque_nm is not None for seg in aligned.segments):
-            torque_noise = float(np.median([noise_std(seg.motor_torque()[:, k])
-                                            for seg in aligned.segments]))  # fmt: skip
+        if torque:
+            torque_noise = float(u_noise[k])
             if rms > 0 and torque_noise > 0:  # noise-free torque: nothing to predict from
                 predicted = torque_noise / (rms * math.sqrt(centred.size))
-        joints.append(JointFit(name, rms, noise, torque_noise, predicted))
+        joints.append(JointFit(name, rms, float(noise[k]), torque_noise, predicted))
     warnings = [*aligned.warnings, *(w for j in joints if (w := j.warning()) is not None)]
     first, last = aligned.segments[0], aligned.segments[-1]
     duration = float(last.stamps_ns[-1] - first.stamps_ns[0]) * 1e-9

@@ -27,6 +27,12 @@ class TopicSamples:
     def count(self) -> int:
         return int(self.stamps_ns.shape[0])
 
+    def signal(self, field: str) -> SignalSamples:
+        """The ``position`` or ``effort`` column set as one signal."""
+        values = self.position if field == "position" else self.effort
+        return SignalSamples(f"{self.topic} {field}", self.topic, self.names, self.stamps_ns,
+                             values)  # fmt: skip
+
 
 @dataclass(frozen=True)
 class Window:

@@ -81,7 +81,6 @@ def _at_double_epsilon(
     step: float,
     passes: Passes,
     hold: Hold,
-    offsets: DeflectionOffsets,
     fit: Callable[[regression.MotorSideTerms], tuple[JointEstimate, ...]],
 ) -> dict[str, str]:
     """The motor side refitted with the observer at 2ε, and the warnings of
@@ -91,12 +90,9 @@ def _at_double_epsilon(
     coarse = [s for s in usable if s.samples > 4 * wide]
     if not coarse:
         return {}
-    terms = regression.MotorSideTerms.concatenate(
+    terms = regression.MotorSideTerms.concatenate(  # ``usable`` is offset-corrected already
         [regression.filtered_terms(s, doubled, hold, wide) for s in coarse]
     )
-    if np.any(offsets.detected):
-        cubed = np.concatenate([regression.deflection_cubed(s, doubled, wide) for s in coarse])
-        terms = terms.offset_corrected(offsets.applied_rad, cubed)
     return _epsilon_warnings(at_e, fit(terms), epsilon)
 
 
@@ -225,7 +221,7 @@ def identify(
         estimates[Method.REGRESSION] = motor_side(regression.FitOptions(cubic=cubic))
         sensitivity = {} if auto else _at_double_epsilon(
             usable, estimates[Method.REGRESSION], gains, epsilon, step, obs.passes, hold,
-            offsets, lambda t: regression.regress(t, names, rotor_inertia, noise, limits, step,
+            lambda t: regression.regress(t, names, rotor_inertia, noise, limits, step,
                                                   regression.FitOptions(cubic=cubic), offsets,
                                                   lag),
         )  # fmt: skip

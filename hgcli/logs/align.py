@@ -198,14 +198,10 @@ def signals_of(
     """The signals of JointState topics in the log contract (the motor topic's effort is
     the motor torque, the spring topic's the joint torque sensors')."""
 
-    def one(t: TopicSamples, name: str) -> SignalSamples:
-        values = t.position if name == "position" else t.effort
-        return SignalSamples(f"{t.topic} {name}", t.topic, t.names, t.stamps_ns, values)
-
-    out = {Signal.LINK_ANGLE: one(link, "position"), Signal.MOTOR_ANGLE: one(motor, "position"),
-           Signal.MOTOR_TORQUE: one(motor, "effort")}  # fmt: skip
+    out = {Signal.LINK_ANGLE: link.signal("position"), Signal.MOTOR_ANGLE: motor.signal("position"),
+           Signal.MOTOR_TORQUE: motor.signal("effort")}  # fmt: skip
     if spring is not None:
-        out[Signal.SPRING_TORQUE] = one(spring, "effort")
+        out[Signal.SPRING_TORQUE] = spring.signal("effort")
     return out
 
 

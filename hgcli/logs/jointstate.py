@@ -141,13 +141,17 @@ class Cursor:
         return self.take(8 * n), n
 
 
+def cdr_endian(payload: bytes) -> str:
+    """'<' or '>' from a CDR payload's 4-byte encapsulation header (else raises)."""
+    if len(payload) < 4 or payload[0] != 0 or payload[1] not in (0, 1):
+        raise MalformedMessageError("not a CDR payload (bad encapsulation header)")
+    return "<" if payload[1] == 1 else ">"
+
+
 def _layout(payload: bytes, encoding: Encoding) -> _Layout:
     """Parse one payload's layout (raises :class:`MalformedMessageError`)."""
     if encoding is Encoding.CDR:
-        if len(payload) < 4 or payload[0] != 0 or payload[1] not in (0, 1):
-            raise MalformedMessageError("not a CDR payload (bad encapsulation header)")
-        endian = "<" if payload[1] == 1 else ">"
-        cur = Cursor(payload, 4, endian, aligned=True)
+        cur = Cursor(payload, 4, cdr_endian(payload), aligned=True)
         sec_at = cur.take(4)
         nsec_at = cur.take(4)
         signed, nul, seq_at = True, True, None

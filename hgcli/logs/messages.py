@@ -32,12 +32,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from operator import attrgetter
 from typing import Any
 
 import numpy as np
 
-from hgcli.logs.jointstate import Cursor, MalformedMessageError, RawBatch
+from hgcli.logs.jointstate import Cursor, MalformedMessageError, RawBatch, cdr_endian
 from hgcli.logs.msgtypes import (
     ARRAY,
     BASE,
@@ -82,12 +83,7 @@ class _Walker(Cursor):
     """The JointState decoder's cursor, walking a whole type and recording every field."""
 
     def __init__(self, payload: bytes, mtype: MessageType, ros1: bool) -> None:
-        if ros1:
-            base, endian = 0, "<"
-        else:
-            if len(payload) < 4 or payload[0] != 0 or payload[1] not in (0, 1):
-                raise MalformedMessageError("not a CDR payload (bad encapsulation header)")
-            base, endian = 4, "<" if payload[1] == 1 else ">"
+        base, endian = (0, "<") if ros1 else (4, cdr_endian(payload))
         super().__init__(payload, base, endian, aligned=not ros1)
         self.mtype, self.ros1 = mtype, ros1
         self.out = Walk(endian, counts=self.counts)
@@ -266,18 +262,20 @@ class MessageDecoder:
             return []
         blocks: list[FieldBlock] = []
         rest: list[int] = []
-        for w, idx, rows in self._groups(batch):
-            if w is None:
+        for found, idx, rows in self._groups(batch):
+            if found is None:
                 rest += idx.tolist()
             else:
-                blocks.append(self._block(w, idx, rows))
+                blocks.append(self._block(*found, idx, rows))
         if rest:
             blocks += _one_by_one(self, batch, rest)
         return blocks
 
-    def _groups(self, batch: RawBatch) -> Iterator[tuple[Walk | None, IntArray, Rows]]:
-        """(template walk, batch rows, their bytes) per layout; a None walk for the rows
-        left when a length holds more than MAX_TEMPLATES layouts."""
+    def _groups(
+        self, batch: RawBatch
+    ) -> Iterator[tuple[tuple[Walk, list[_Located]] | None, IntArray, Rows]]:
+        """((template walk, its picks located), batch rows, their bytes) per layout; None
+        for the rows left when a length holds more than MAX_TEMPLATES layouts."""
         lengths, inverse = np.unique(batch.lengths, return_inverse=True)
         for k, length in enumerate(lengths.tolist()):
             idx = np.flatnonzero(inverse == k).astype(np.int64)
@@ -292,16 +290,17 @@ class MessageDecoder:
                 first = int(np.flatnonzero(pending)[0])
                 template = table[first]
                 w = walk(template.tobytes(), self.mtype, self.ros1)
+                located = [_locate(w, self.mtype, pick) for pick in self.picks]
                 templates += 1
-                same = pending & matches(rows, template, self._structure(w))
+                same = pending & matches(rows, template, self._structure(w, located))
                 pending &= ~same
-                yield w, idx[same], rows.select(same)
+                yield (w, located), idx[same], rows.select(same)
 
-    def _structure(self, w: Walk) -> list[tuple[int, int]]:
+    def _structure(self, w: Walk, located: list[_Located]) -> list[tuple[int, int]]:
         """Byte ranges that fix every offset and every pick: length fields, used names."""
         spans = [(at, at + 4) for at in w.counts] + ([] if self.ros1 else [(0, 4)])
-        for pick in self.picks:
-            spans += [(at, at + size) for at, size in _locate(w, self.mtype, pick).depends]
+        for one in located:
+            spans += [(at, at + size) for at, size in one.depends]
         merged: list[tuple[int, int]] = []
         for start, stop in sorted(spans):
             if merged and start <= merged[-1][1]:
@@ -310,7 +309,7 @@ class MessageDecoder:
                 merged.append((start, stop))
         return merged
 
-    def _block(self, w: Walk, idx: IntArray, rows: Rows) -> FieldBlock:
+    def _block(self, w: Walk, located: list[_Located], idx: IntArray, rows: Rows) -> FieldBlock:
         header = None
         if self.mtype.has_header():
             sec_at, sec_code, _ = w.numbers[("header", "stamp", "sec")]
@@ -318,11 +317,18 @@ class MessageDecoder:
             sec = rows.field(sec_at, w.endian + sec_code)[:, 0].astype(np.int64)
             nsec = rows.field(nsec_at, w.endian + "u4")[:, 0].astype(np.int64)
             header = sec * 1_000_000_000 + nsec
-        picks = []
-        for pick in self.picks:
-            located = _locate(w, self.mtype, pick)
-            picks.append((located.names, _values(rows, w.endian, located.columns)))
-        return FieldBlock(idx, header, tuple(picks))
+        picks = tuple((one.names, _values(rows, w.endian, one.columns)) for one in located)
+        return FieldBlock(idx, header, picks)
+
+    @cached_property
+    def _deserializer(self) -> tuple[Callable[[Any, str], Any], list[Getter]]:
+        """rosbags' deserializer for the type and the picks' getters, built once."""
+        from rosbags.typesys import Stores, get_typestore
+
+        store = get_typestore(Stores.EMPTY)
+        store.register({name: ([], fields) for name, fields in self.mtype.fields.items()})
+        read = store.deserialize_ros1 if self.ros1 else store.deserialize_cdr
+        return read, [_getter(self.mtype, pick) for pick in self.picks]
 
 
 def _one_by_one(dec: MessageDecoder, batch: RawBatch, which: list[int]) -> list[FieldBlock]:
@@ -330,12 +336,7 @@ def _one_by_one(dec: MessageDecoder, batch: RawBatch, which: list[int]) -> list[
     walking each: measured 7 µs against 17 µs per CDR message of a 7-joint state); the
     picks' getters are built once, so a message costs little more than rosbags' own
     deserializer (benchmarks/message_types.py)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.EMPTY)
-    store.register({name: ([], fields) for name, fields in dec.mtype.fields.items()})
-    read = store.deserialize_ros1 if dec.ros1 else store.deserialize_cdr
-    getters = [_getter(dec.mtype, pick) for pick in dec.picks]
+    read, getters = dec._deserializer
     header = dec.mtype.has_header()
     groups: dict[tuple[tuple[str, ...] | None, ...], list[tuple[int, int, list[FloatArray]]]]
     groups = {}

@@ -116,6 +116,14 @@ class _Accumulator:
         self.filled: tuple[IntArray, FloatArray, FloatArray | None] | None = None
         self.count = 0
 
+    def take(self, batch: RawBatch, decoder: Decoder, scan: Scan) -> None:
+        """Decode ``batch`` into this topic, malformed messages dropped and counted."""
+        if not self.parts and self.filled is None:
+            self.expected = scan.expected.get(self.topic, 0)
+        blocks, bad = _decode_isolating(decoder, batch)
+        self.add(batch, blocks)
+        self.malformed += bad
+
     def add(self, batch: RawBatch, blocks: list[JointStateBlock]) -> None:
         for block in blocks:  # keep file order within each block
             rows = block.rows
@@ -236,15 +244,10 @@ def read_joint_states(
     accumulators = {t: _Accumulator(t, time_source) for t in topics}
     decoders: dict[str, Decoder] = {}
     for conn, batch in open_log(path, scan, lambda c: c.topic in wanted):
-        accumulator = accumulators[conn.topic]
-        if not accumulator.parts and accumulator.filled is None:
-            accumulator.expected = scan.expected.get(conn.topic, 0)
         decoder = decoders.get(conn.key)
         if decoder is None:
             decoder = decoders[conn.key] = _decoder(path, conn, scan)
-        blocks, bad = _decode_isolating(decoder, batch)
-        accumulators[conn.topic].add(batch, blocks)
-        accumulators[conn.topic].malformed += bad
+        accumulators[conn.topic].take(batch, decoder, scan)
         if progress is not None:
             progress(scan.bytes_done, scan.bytes_total)
     for acc in accumulators.values():
@@ -360,12 +363,9 @@ def read_signals(
         if found is None:
             found = decoders[conn.key] = _signal_decoder(path, conn, scan, picks[topic], sources)
         if isinstance(found, Decoder):
-            acc = joint_states.setdefault(topic, _Accumulator(topic, time_source))
-            if not acc.parts and acc.filled is None:
-                acc.expected = scan.expected.get(topic, 0)
-            blocks, bad = _decode_isolating(found, batch)
-            acc.add(batch, blocks)
-            acc.malformed += bad
+            joint_states.setdefault(topic, _Accumulator(topic, time_source)).take(
+                batch, found, scan
+            )
         else:
             fa = fields.setdefault(topic, _Fields(topic, picks[topic], time_source))
             try:
@@ -396,18 +396,15 @@ def read_signals(
     topics = {t: a.samples() for t, a in joint_states.items() if read.get(t)}
     out: dict[Signal, SignalSamples] = {}
     for signal, source in sources.items():
-        label = source.describe()
         if source.topic in topics:
-            ts = topics[source.topic]
-            values = ts.position if source.field == "position" else ts.effort
-            out[signal] = SignalSamples(label, source.topic, ts.names, ts.stamps_ns, values)
+            out[signal] = topics[source.topic].signal(source.field)
         elif read.get(source.topic):
             fa = fields[source.topic]
             try:
                 stamps, names, values = fa.samples(fa.picks.index(Pick(source.field, source.names)))
             except MalformedMessageError as err:
                 raise LogError(path, f"topic {source.topic}: {err}") from err
-            out[signal] = SignalSamples(label, source.topic, names, stamps, values)
+            out[signal] = SignalSamples(source.describe(), source.topic, names, stamps, values)
     return SignalRead(out, scan)
 
 
