@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from hgcli.signals import FloatArray
 
@@ -41,9 +41,12 @@ class Fit:
     coef: FloatArray
     cov: FloatArray  # autocorrelation-consistent
     cov_textbook: FloatArray  # σ² (XᵀX)⁻¹, for comparison only
-    residual: FloatArray
     condition: float  # of the column-normalized X
     dof: int  # degrees of freedom of the covariance estimate
+    residual_ss: float  # Σ e² of the residual [target unit²]
+    rows: int
+    target_ss: float  # Σ (y − ȳ)² of the target
+    residual: FloatArray | None = None  # the residual samples, where formed
 
     @property
     def std(self) -> FloatArray:
@@ -51,18 +54,19 @@ class Fit:
 
     @property
     def residual_rms(self) -> float:
-        return float(np.sqrt(np.mean(self.residual**2)))
+        return float(np.sqrt(self.residual_ss / max(self.rows, 1)))
 
-    def r_squared(self, target: FloatArray) -> float:
-        """Share of ``target``'s variance (the fitted y) the fit explains."""
-        centred = target - target.mean()
-        ssr = float(self.residual @ self.residual)
-        return 1.0 - ssr / max(float(centred @ centred), 1e-300)
+    @property
+    def r_squared(self) -> float:
+        """Share of the target's variance the fit explains."""
+        return 1.0 - self.residual_ss / max(self.target_ss, 1e-300)
 
     def residual_correlation(self, lag: int) -> float:
         """Autocorrelation of the residual at ``lag`` rows: near 0 for (filtered) noise
         once ``lag`` outlasts the filter's memory, near 1 for a model error that follows
         the motion."""
+        if self.residual is None:
+            raise ValueError("the fit did not form its residual")
         r = self.residual - self.residual.mean()
         if lag <= 0 or lag >= r.size:
             return float("nan")
@@ -70,7 +74,13 @@ class Fit:
 
     def half_width(self, level: float = 0.95) -> FloatArray:
         """Half-width of the two-sided ``level`` confidence interval of each coefficient."""
-        return np.asarray(stats.t.ppf(0.5 + level / 2.0, self.dof) * self.std)
+        return np.asarray(t_quantile(0.5 + level / 2.0, self.dof) * self.std)
+
+
+def t_quantile(probability: float, dof: float) -> float:
+    """Student's t quantile (``scipy.stats.t.ppf``, from scipy.special: importing
+    scipy.stats costs 1.1 s, a third of a one-minute log's identification)."""
+    return float(special.stdtrit(dof, probability))
 
 
 def frequencies_for(samples: int, step_s: float, coefficients: int = 1) -> int:
@@ -126,13 +136,18 @@ def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
     frequencies = frequencies_for(x.shape[0], step_s, x.shape[1])
     block = max(1, min(int(BLOCK_S / step_s), x.shape[0] // (4 * frequencies)))
     meat = long_run_covariance(xs * residual[:, None], frequencies, block)
-    textbook = gram_inv * float(residual @ residual) / max(x.shape[0] - x.shape[1], 1)
+    ss = float(residual @ residual)
+    textbook = gram_inv * ss / max(x.shape[0] - x.shape[1], 1)
     unscale = np.outer(1.0 / scale, 1.0 / scale)
+    centred = y - y.mean()
     return Fit(
         coef=coef_s / scale,
         cov=gram_inv @ meat @ gram_inv * unscale,
         cov_textbook=textbook * unscale,
-        residual=residual,
         condition=condition,
         dof=max(2 * frequencies - x.shape[1], 1),
+        residual_ss=ss,
+        rows=x.shape[0],
+        target_ss=float(centred @ centred),
+        residual=residual,
     )

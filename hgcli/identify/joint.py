@@ -50,8 +50,8 @@ from dataclasses import dataclass, replace
 from enum import Enum
 
 import numpy as np
-from scipy import stats
 
+from hgcli.identify.covariance import t_quantile
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
@@ -169,7 +169,7 @@ def _agree(a: JointEstimate, b: JointEstimate) -> tuple[bool, float]:
     ratio, ratio_std = _ratio(a, b)
     sigmas = abs(ratio - 1.0) / ratio_std if ratio_std > 0 else math.inf
     dofs = [e.stiffness_dof for e in (a, b) if e.stiffness_dof is not None]
-    limit = float(stats.t.ppf(0.5 + AGREEMENT_LEVEL / 2.0, min(dofs))) if dofs else 3.0
+    limit = t_quantile(0.5 + AGREEMENT_LEVEL / 2.0, min(dofs)) if dofs else 3.0
     return sigmas <= limit or abs(ratio - 1.0) <= MIN_SCALE_ERROR, sigmas
 
 

@@ -73,7 +73,7 @@ def torque_terms(
     for segment, g in zip(segments, gravity, strict=True):
         keep = slice(trim, segment.samples - trim, every)
         q, dq, ddq = (x[keep] for x in bank(segment.link_rad))
-        parts.append(dynamics.inertial_torque(q, dq, ddq) + bank(g)[0][keep])
+        parts.append(dynamics.inertial_torque(q, dq, ddq) + bank(g, 1)[0][keep])
     return np.concatenate(parts)
 
 
@@ -122,9 +122,9 @@ def deflection_terms(
         q_e = segment.link_rad - motor
         parts.append(
             DeflectionTerms(
-                deflection=bank(q_e)[0][keep],
-                motor_velocity=bank(motor)[1][keep],
-                deflection_cubed=bank(q_e**3)[0][keep],
+                deflection=bank(q_e, 1)[0][keep],
+                motor_velocity=bank(motor, 2)[1][keep],
+                deflection_cubed=bank(q_e**3, 1)[0][keep],
             )
         )
     return DeflectionTerms(
@@ -224,7 +224,7 @@ def regress(
         half = float(fitted.half_width(0.95)[0] / fitted.std[0]) * std
         estimate = JointEstimate.stiffness_only(
             name, Method.LINK, e_hat, std, half, rotor_inertia[i], fitted.residual_rms,
-            fitted.r_squared(torque[:, i]),
+            fitted.r_squared,
             excitation, float(np.sqrt(fitted.cov_textbook[0, 0])), fitted.dof,
         )  # fmt: skip
         carrier = fitted if clock[i] else trial[i][0]  # the fit with the clock column

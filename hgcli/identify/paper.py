@@ -32,8 +32,8 @@ from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
-from scipy import stats
 
+from hgcli.identify.covariance import t_quantile
 from hgcli.identify.methods import Needs
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method
@@ -71,7 +71,7 @@ def pointwise_stiffness(
     if link_estimates is not None:
         deflection = np.asarray(link_estimates[0] - motor[0])
     else:
-        deflection = observer(signals.deflection_rad)[0]
+        deflection = observer(signals.deflection_rad, 1)[0]
     torque = _acting_torque(signals.motor_torque(), chain, torque_hold)
     with np.errstate(divide="ignore", invalid="ignore"):
         stiffness = (rotor_inertia * acceleration - torque) / deflection
@@ -133,7 +133,7 @@ def _aggregate(
             )
             continue
         stiffness, std = _robust_median(e_t[informative])
-        half = float(stats.t.ppf(0.975, BLOCKS - 1)) * std
+        half = t_quantile(0.975, BLOCKS - 1) * std
         # The relation's residual (Ê(t) − Ê) q̂_e [N·m] over the used samples.
         misfit = (e_t[informative] - stiffness) * q_e[informative]
         estimates.append(

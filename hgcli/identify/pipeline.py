@@ -202,15 +202,20 @@ def identify(
     say = stage or (lambda _: None)
     if torque:
         say("observer and motor side")
-        terms = regression.MotorSideTerms.concatenate(
-            [regression.filtered_terms(s, chain, hold, trim) for s in usable]
+        terms = regression.PreparedTerms.of(
+            regression.MotorSideTerms.concatenate(
+                [regression.filtered_terms(s, chain, hold, trim) for s in usable]
+            ),
+            step,
         )
         # The deflection's zero offset, corrected before every nonlinear use of q_e.
         offsets = regression.preliminary_offsets(terms, rotor_inertia, noise, step, cubic)
         if np.any(offsets.detected):
             usable = [s.deflection_corrected(offsets.applied_rad) for s in usable]
             cubed = np.concatenate([regression.deflection_cubed(s, chain, trim) for s in usable])
-            terms = terms.offset_corrected(offsets.applied_rad, cubed)
+            terms = regression.PreparedTerms.of(
+                terms.terms.offset_corrected(offsets.applied_rad, cubed), step
+            )
         lag = round(CORRELATION_LAG_EPSILONS * epsilon / step)
 
         def motor_side(options: regression.FitOptions) -> tuple[JointEstimate, ...]:

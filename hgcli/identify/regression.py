@@ -20,12 +20,15 @@ autocorrelation-consistent (:mod:`hgcli.identify.covariance`).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import functools
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit, fit, solve
+from hgcli.identify.covariance import Fit
+from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets
 from hgcli.identify.result import Evidence, Excitation, JointEstimate, given
 from hgcli.identify.settings import ExcitationLimits, Method
@@ -100,14 +103,14 @@ def filtered_terms(
     motor = bank(signals.motor_rad)
     sign = np.sign(motor[1])
     keep = slice(trim, signals.samples - trim)
-    torque = torque_bank(signals.motor_torque())
-    deflection = bank(signals.deflection_rad)
+    torque = torque_bank(signals.motor_torque(), 3 if torque_hold is Hold.ZOH else 2)
+    deflection = bank(signals.deflection_rad, 2)
     cubed = deflection_cubed(signals, chain, trim)
     return MotorSideTerms(
         motor_angle=motor[0][keep],
         acceleration=motor[2][keep],
         velocity=motor[1][keep],
-        coulomb_sign=bank(sign)[0][keep],
+        coulomb_sign=bank(sign, 1)[0][keep],
         torque=_torque(torque, chain.step_s, torque_hold)[keep],
         deflection=deflection[0][keep],
         torque_rate=torque[1][keep],
@@ -119,7 +122,7 @@ def filtered_terms(
 def deflection_cubed(signals: JointSignals, chain: Chain, trim: int) -> FloatArray:
     """G q_e³ [rad³], boundary trimmed: the cubic spring's regressor."""
     bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
-    return np.asarray(bank(signals.deflection_rad**3)[0][trim : signals.samples - trim])
+    return np.asarray(bank(signals.deflection_rad**3, 1)[0][trim : signals.samples - trim])
 
 
 def _torque(out: FloatArray, step_s: float, hold: Hold) -> FloatArray:
@@ -163,15 +166,108 @@ class FitOptions:
     check_linearity: bool = True  # a linear fit warns when a cubic term is significant
 
 
+# The pool of one joint's fits (hgcli.identify.moments): its columns, by the terms they are.
+POOL_COLUMNS = ("deflection", "velocity", "coulomb_sign", "acceleration", "deflection_cubed",
+                "deflection_rate")  # fmt: skip
+REGRESSORS = {  # column of a fit -> (pool column, sign); "delay" is −sG u at the delay
+    "stiffness": ("deflection", 1.0), "viscous": ("velocity", -1.0),
+    "coulomb": ("coulomb_sign", -1.0), "inertia": ("acceleration", -1.0),
+    "cubic": ("deflection_cubed", 1.0), "constant": ("ones", -1.0),
+    "clock": ("deflection_rate", 1.0),
+}  # fmt: skip
+
+
+class JointPool:
+    """One joint's filtered terms as a pool of columns with their sufficient statistics:
+    every fit of the joint (delay passes, clock and offset trials, J free, the cubic
+    trial, every method's options) reads them, in O(columns²) per fit.
+
+    The torque delay enters as G u and sG u shifted by whole samples: a delay of
+    (m + a) steps is the linear interpolation (1 − a) S_m + a S_{m+1} of the shifts by m
+    and m + 1 (ends held), which is :func:`_shifted` exactly, so each whole-sample shift
+    is added to the pool once and any delay between is a combination of its columns.
+    """
+
+    def __init__(self, terms: MotorSideTerms, i: int, step_s: float) -> None:
+        self.terms, self.i, self.step_s = terms, i, step_s
+        rows = terms.deflection.shape[0]
+
+        def view(name: str) -> ColumnFn:
+            return lambda: np.asarray(getattr(terms, name)[:, i])
+
+        columns = {name: view(name) for name in POOL_COLUMNS}
+        columns["ones"] = lambda: np.ones(rows)
+        self.pool = Pool(rows, step_s, columns)
+
+    @property
+    def deflection(self) -> FloatArray:
+        return np.asarray(self.terms.deflection[:, self.i])
+
+    def _torque(self, delay_s: float) -> tuple[FloatArray, FloatArray]:
+        """Pool vectors of G u and sG u delayed by ``delay_s``."""
+        position = delay_s / self.step_s
+        whole = math.floor(position)
+        fraction = position - whole
+        shifts = [(whole, 1.0 - fraction)] + ([(whole + 1, fraction)] if fraction > 0 else [])
+        torque, rate = self.terms.torque[:, self.i], self.terms.torque_rate[:, self.i]
+        columns: dict[str, ColumnFn] = {}
+        for m, _ in shifts:
+            columns[f"torque@{m}"] = functools.partial(_lagged, torque, m)
+            columns[f"torque_rate@{m}"] = functools.partial(_lagged, rate, m)
+        self.pool.add(columns)
+        u = sum(w * self.pool.unit(f"torque@{m}") for m, w in shifts)
+        du = sum(w * self.pool.unit(f"torque_rate@{m}") for m, w in shifts)
+        return np.asarray(u), np.asarray(du)
+
+    def design(
+        self, names: Sequence[str], known_inertia: float, delay_s: float
+    ) -> tuple[FloatArray, FloatArray]:
+        """(A, c): the regressors named ``names`` and the target J s²Gθ − G u(t − τ_d) as
+        combinations of the pool's columns."""
+        torque, rate = self._torque(delay_s)
+        target = known_inertia * self.pool.unit("acceleration") - torque
+        columns = []
+        for name in names:
+            if name == "delay":
+                columns.append(-rate)
+            else:
+                column, sign = REGRESSORS[name]
+                columns.append(sign * self.pool.unit(column))
+        return np.column_stack(columns), target
+
+
+@dataclass(frozen=True)
+class PreparedTerms:
+    """The filtered terms and, per joint, their pool, built once and shared by every fit
+    of every method and option set."""
+
+    terms: MotorSideTerms
+    step_s: float
+    pools: dict[int, JointPool]
+
+    @staticmethod
+    def of(terms: MotorSideTerms, step_s: float) -> PreparedTerms:
+        return PreparedTerms(terms, step_s, {})
+
+    def joint(self, i: int) -> JointPool:
+        if i not in self.pools:
+            self.pools[i] = JointPool(self.terms, i, self.step_s)
+        return self.pools[i]
+
+
 @dataclass(frozen=True)
 class JointFit:
-    """One joint's fit: the least squares, the refined delay [s], target and columns."""
+    """One joint's fit: the least squares, the refined delay [s], the design and columns."""
 
     fit: Fit
     delay_s: float
-    target: FloatArray
+    design: tuple[FloatArray, FloatArray]  # (A, c) over its pool
     columns: dict[str, int]  # unknown -> column of fit.coef
     clock_shift_s: float = 0.0  # the motor-side terms were taken this much earlier
+
+    def with_residual(self, pool: JointPool) -> JointFit:
+        """The same fit with its residual samples formed (from the pool it came from)."""
+        return replace(self, fit=pool.pool.fit(*self.design, residual=True))
 
     def coef(self, name: str) -> float | None:
         index = self.columns.get(name)
@@ -190,7 +286,7 @@ NONLINEARITY_MIN_STIFFENING = 0.02  # ... and the spring stiffens by this much a
 
 
 def regress(
-    terms: MotorSideTerms,
+    terms: MotorSideTerms | PreparedTerms,
     names: Sequence[str],
     rotor_inertia: Sequence[float | None],
     deflection_noise: FloatArray,
@@ -232,28 +328,30 @@ def regress(
     Without it, a significant k3 in a trial fit is reported as a warning.
     """
     estimates = []
+    prepared = terms if isinstance(terms, PreparedTerms) else PreparedTerms.of(terms, step_s)
     detected = np.zeros(len(names), dtype=bool) if offsets is None else offsets.detected
     all_options = options
     for i, name in enumerate(names):
         known_j = rotor_inertia[i]
+        pool = prepared.joint(i)
         options = replace(all_options, constant=all_options.constant or bool(detected[i]))
-        joint = _fit_joint(terms, i, known_j, step_s, options, clock=True)
+        joint = _fit_joint(pool, known_j, options, clock=True)
         clock_fit = joint
         shift = _clock_offset(joint)
-        used, column = terms, i  # the terms (and their column) of the final fit
+        used = pool  # the terms of the final fit
         if joint is not None and shift is not None:
             # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
-            shifted = terms.joint(i).clock_shifted(shift, step_s)
-            refit = _fit_joint(shifted, 0, known_j, step_s, options, True, joint.delay_s, 1)
+            shifted = JointPool(prepared.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
+            refit = _fit_joint(shifted, known_j, options, True, joint.delay_s, 1)
             if refit is not None:
                 joint = clock_fit = replace(refit, clock_shift_s=shift)
-                used, column = shifted, 0
+                used = shifted
         elif joint is not None and not _clock_significant(joint):
             # No clock offset to speak of: fit without its column, which otherwise costs
             # the viscous friction its precision (b and δ share the θ̇ direction).
-            joint = _fit_joint(terms, i, known_j, step_s, options, False, joint.delay_s, 1)
+            joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
         condition = joint.fit.condition if joint is not None else float("inf")
-        excitation = Excitation.of(terms.deflection[:, i], float(deflection_noise[i]), condition)
+        excitation = Excitation.of(pool.deflection, float(deflection_noise[i]), condition)
         e_hat = joint.coef("stiffness") if joint is not None else None
         reason = _refusal(excitation, joint, limits, float("nan") if e_hat is None else e_hat)
         if joint is None or clock_fit is None or reason is not None:
@@ -268,20 +366,20 @@ def regress(
         if prior is not None and not options.constant:
             # The offset was not applied: the same fit with its constant, whose E the
             # headline σ must cover too (a stiff joint's E hangs on its mean deflection).
-            with_offset = _fit_joint(used, column, known_j, step_s,
-                                     replace(options, constant=True), "clock" in joint.columns,
-                                     joint.delay_s, 1)  # fmt: skip
+            with_offset = _fit_joint(used, known_j, replace(options, constant=True),
+                                     "clock" in joint.columns, joint.delay_s, 1)  # fmt: skip
             if with_offset is not None and (e_with := with_offset.coef("stiffness")):
                 spread = abs(e_with - float(e_hat or 0.0))
                 kappa, kappa_std = with_offset.coef("constant"), with_offset.std("constant")
                 if kappa is not None and kappa_std is not None:
                     prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
+        joint = joint.with_residual(used)
         evidence = Evidence.of(
             joint.fit, e_hat or 0.0, excitation.deflection_std_rad, correlation_lag
         )
         estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
         if options.check_linearity and not options.cubic and estimate.identified:
-            estimate = _check_linearity(estimate, terms, i, known_j, step_s, options)
+            estimate = _check_linearity(estimate, pool, known_j, options)
         estimates.append(estimate)
     return tuple(estimates)
 
@@ -306,16 +404,14 @@ def _clock_offset(joint: JointFit | None) -> float | None:
 
 
 def _fit_joint(
-    terms: MotorSideTerms,
-    i: int,
+    pool: JointPool,
     known_j: float | None,
-    step_s: float,
     options: FitOptions,
     clock: bool,
     delay_s: float = 0.0,
     passes: int = DELAY_PASSES,
 ) -> JointFit | None:
-    """Joint ``i``'s fit, the torque delay refined from ``delay_s`` over ``passes``.
+    """The joint's fit, the torque delay refined from ``delay_s`` over ``passes``.
 
     The relation J s²Gθ + b sGθ + f G sgn = G u + E G q_e (+ k3 G q_e³), with a known J
     moved to the target ``J s²Gθ − G u`` and the optional unknowns as further columns.
@@ -330,46 +426,22 @@ def _fit_joint(
     inertia = 0.0 if fit_j else known_j or 0.0
     delay = delay_s
     for _ in range(passes - 1):
-        x, target = _design(terms, i, names, inertia, delay, step_s)
-        if not np.all(np.isfinite(x)):
+        design = pool.design(names, inertia, delay)
+        if not pool.pool.finite:
             return None
-        step = float(solve(x, target)[columns["delay"]])
+        step = float(pool.pool.solve(*design)[columns["delay"]])
         if not np.isfinite(step):
             break
         delay += step
-    x, target = _design(terms, i, names, inertia, delay, step_s)
-    if not np.all(np.isfinite(x)):
+    design = pool.design(names, inertia, delay)
+    if not pool.pool.finite:
         return None
-    joint = JointFit(fit(x, target, step_s), delay, target, columns)
+    joint = JointFit(pool.pool.fit(*design), delay, design, columns)
     return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
 
 
-def _design(
-    terms: MotorSideTerms,
-    i: int,
-    names: Sequence[str],
-    known_inertia: float,
-    delay_s: float,
-    step_s: float,
-) -> tuple[FloatArray, FloatArray]:
-    """(regressors named ``names``, target) of joint ``i`` with G u delayed by ``delay_s``."""
-    torque = _shifted(terms.torque[:, i], delay_s, step_s)
-    target = known_inertia * terms.acceleration[:, i] - torque
-    regressors: dict[str, Callable[[], FloatArray]] = {
-        "stiffness": lambda: terms.deflection[:, i],
-        "viscous": lambda: -terms.velocity[:, i],
-        "coulomb": lambda: -terms.coulomb_sign[:, i],
-        "inertia": lambda: -terms.acceleration[:, i],
-        "cubic": lambda: terms.deflection_cubed[:, i],
-        "constant": lambda: -np.ones(target.size),
-        "delay": lambda: -_shifted(terms.torque_rate[:, i], delay_s, step_s),
-        "clock": lambda: terms.deflection_rate[:, i],
-    }
-    return np.column_stack([regressors[name]() for name in names]), target
-
-
 def preliminary_offsets(
-    terms: MotorSideTerms,
+    terms: PreparedTerms,
     rotor_inertia: Sequence[float | None],
     floor_rad: FloatArray,
     step_s: float,
@@ -383,15 +455,16 @@ def preliminary_offsets(
     would otherwise pass for an offset); the offset is then removed to first order (the
     q_e² term of k3 (q_e − c)³ is left to the final fit's residual).
     """
-    n = terms.deflection.shape[1]
+    n = terms.terms.deflection.shape[1]
     value, std = np.zeros(n), np.full(n, np.nan)
     for i, known_j in enumerate(rotor_inertia):
         names = ["stiffness", "constant", "viscous", "coulomb"]
         names += ["inertia"] * (known_j is None) + ["cubic"] * cubic
-        x, target = _design(terms, i, names, known_j or 0.0, 0.0, step_s)
-        if not np.all(np.isfinite(x)) or not np.all(np.isfinite(target)):
+        pool = terms.joint(i)
+        design = pool.design(names, known_j or 0.0, 0.0)
+        if not pool.pool.finite:
             continue
-        fitted = fit(x, target, step_s)
+        fitted = pool.pool.fit(*design)
         e_hat = float(fitted.coef[0])
         if e_hat > 0:
             value[i] = fitted.coef[1] / e_hat
@@ -492,7 +565,7 @@ def _estimate(
         method=Method.REGRESSION,
         quantities={u: q for u, q in quantities.items() if q is not None},
         residual_rms_nm=fitted.residual_rms,
-        r_squared=fitted.r_squared(joint.target),
+        r_squared=fitted.r_squared,
         excitation=excitation,
         stiffness_ci95=(e_hat - half, e_hat + half),
         stiffness_std_textbook=float(np.sqrt(fitted.cov_textbook[k, k])),
@@ -502,30 +575,25 @@ def _estimate(
     )
 
 
-def _stiffening(terms: MotorSideTerms, i: int, k1: float, k3: float) -> float:
+def _stiffening(pool: JointPool, k1: float, k3: float) -> float:
     """How much stiffer (tangent, 3 k3 q_e² / k1) the spring is at the largest deflection."""
-    largest = float(np.percentile(np.abs(terms.deflection[:, i]), 99.5))
+    largest = float(np.percentile(np.abs(pool.deflection), 99.5))
     return 3.0 * k3 * largest**2 / k1
 
 
 def _check_linearity(
-    estimate: JointEstimate,
-    terms: MotorSideTerms,
-    i: int,
-    known_j: float | None,
-    step_s: float,
-    options: FitOptions,
+    estimate: JointEstimate, pool: JointPool, known_j: float | None, options: FitOptions
 ) -> JointEstimate:
     """Warn when a trial fit with a cubic term finds the spring clearly nonlinear."""
     cubic = replace(options, cubic=True)
     delay = estimate.value(Unknown.TORQUE_DELAY) or 0.0
-    trial = _fit_joint(terms, i, known_j, step_s, cubic, False, delay, 1)
+    trial = _fit_joint(pool, known_j, cubic, False, delay, 1)
     if trial is None:
         return estimate
     columns = trial.columns
     k1, k3 = (float(trial.fit.coef[columns[c]]) for c in ("stiffness", "cubic"))
     k3_std = float(trial.fit.std[columns["cubic"]])
-    change = _stiffening(terms, i, k1, k3) if k1 > 0 else 0.0
+    change = _stiffening(pool, k1, k3) if k1 > 0 else 0.0
     if abs(k3) < NONLINEARITY_SIGNIFICANCE * k3_std or abs(change) < NONLINEARITY_MIN_STIFFENING:
         return estimate
     kind = "stiffer" if change > 0 else "softer"
@@ -535,6 +603,16 @@ def _check_linearity(
         " fit it with --spring cubic"
     )
     return replace(estimate, warnings=(*estimate.warnings, warning))
+
+
+def _lagged(values: FloatArray, m: int) -> FloatArray:
+    """``values`` delayed by ``m`` whole samples, ends held: v[clip(k − m, 0, T − 1)]."""
+    if m == 0:
+        return values
+    m = max(-values.size, min(m, values.size))
+    if m > 0:
+        return np.concatenate([np.full(m, values[0]), values[: values.size - m]])
+    return np.concatenate([values[-m:], np.full(-m, values[-1])])
 
 
 def _shifted(values: FloatArray, delay_s: float, step_s: float) -> FloatArray:

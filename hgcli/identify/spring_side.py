@@ -51,12 +51,12 @@ def _terms(
     for segment in segments:
         assert segment.spring_nm is not None
         keep = slice(trim, segment.samples - trim)
-        deflection = bank(segment.deflection_rad)
+        deflection = bank(segment.deflection_rad, 2)
         parts[0].append(deflection[0][keep])
         parts[1].append(deflection[1][keep])
-        parts[2].append(bank(segment.spring_nm)[0][keep])
+        parts[2].append(bank(segment.spring_nm, 1)[0][keep])
         if cubic:
-            parts[3].append(bank(segment.deflection_rad**3)[0][keep])
+            parts[3].append(bank(segment.deflection_rad**3, 1)[0][keep])
     deflection, rate, torque = (np.concatenate(p) for p in parts[:3])
     return deflection, rate, torque, np.concatenate(parts[3]) if cubic else None
 
@@ -107,7 +107,7 @@ def regress(
         estimate = JointEstimate.stiffness_only(
             name, Method.SPRING, e_hat, std,
             float(fitted.half_width(0.95)[STIFFNESS] / fitted.std[STIFFNESS]) * std,
-            rotor_inertia[i], fitted.residual_rms, fitted.r_squared(torque[:, i]), excitation,
+            rotor_inertia[i], fitted.residual_rms, fitted.r_squared, excitation,
             float(np.sqrt(fitted.cov_textbook[STIFFNESS, STIFFNESS])), fitted.dof,
         )  # fmt: skip
 

@@ -31,6 +31,7 @@ cancels the phase lag (docs/math.md §4, "non-causal smoothing").
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from enum import Enum
 
@@ -119,23 +120,20 @@ class DiscreteChain:
         realization: Realization,
         reverse: bool = False,
     ) -> DiscreteChain:
-        a, b = continuous_matrices(gains, epsilon_s, realization)
-        phi, gamma0, gamma1 = discretize(a, b, step_s, hold, reverse)
-        # State x̃[k] = x[k] - Γ1 w[k] gives a standard realization (Φ, ΦΓ1 + Γ0, I, Γ1).
-        n = a.shape[0]
-        from scipy import signal
+        """The discrete chain (remembered: every signal of a log is filtered by the same
+        few designs, and each costs a matrix exponential and ``ss2tf``)."""
+        return _design(gains, epsilon_s, step_s, hold, realization, reverse)
 
-        num, den = signal.ss2tf(phi, phi @ gamma1 + gamma0, np.eye(n), gamma1)
-        return cls(np.atleast_2d(num), np.asarray(den))
-
-    def run(self, y: FloatArray, output: int | None = None) -> FloatArray:
-        """Outputs ``(outputs, T, ...)`` for ``y`` of shape ``(T, ...)``, starting at rest.
+    def run(self, y: FloatArray, output: int | None = None, count: int | None = None) -> FloatArray:
+        """Outputs ``(outputs, T, ...)`` for ``y`` of shape ``(T, ...)``, starting at rest;
+        with ``count``, the first ``count`` outputs only.
 
         With ``output`` given, only that output, shaped like ``y``.
         """
         from scipy import signal
 
-        chosen = range(self.numerators.shape[0]) if output is None else [output]
+        total = self.numerators.shape[0] if count is None else count
+        chosen = range(total) if output is None else [output]
         out = np.empty((len(chosen), *y.shape))
         for i, j in enumerate(chosen):
             num = self.numerators[j]
@@ -156,10 +154,11 @@ class Chain:
     passes: Passes = Passes.FORWARD_BACKWARD
     realization: Realization = Realization.OBSERVER
 
-    def __call__(self, y: FloatArray) -> FloatArray:
-        """Estimates ``(n, T, ...)``: output j is the j-th derivative (or ``s^j G y``)."""
+    def __call__(self, y: FloatArray, count: int | None = None) -> FloatArray:
+        """Estimates ``(n, T, ...)``: output j is the j-th derivative (or ``s^j G y``);
+        with ``count``, outputs 0 to ``count`` − 1 only (each costs two IIR passes)."""
         design = (self.gains, self.epsilon_s, self.step_s, self.hold, self.realization)
-        forward = DiscreteChain.design(*design).run(y)
+        forward = DiscreteChain.design(*design).run(y, count=count)
         if self.passes is Passes.FORWARD:
             return forward
         if self.realization is Realization.FILTER:
@@ -171,8 +170,8 @@ class Chain:
         # Observer: average the chain run forward and over the reversed log; the
         # j-th derivative changes sign with time, so ξ̂_{j+1} gets (-1)^j.
         reverse = DiscreteChain.design(*design, reverse=True)
-        backward = np.flip(reverse.run(np.flip(y, axis=0)), axis=1)
-        signs = np.array([(-1.0) ** j for j in range(self.gains.order)])
+        backward = np.flip(reverse.run(np.flip(y, axis=0), count=count), axis=1)
+        signs = np.array([(-1.0) ** j for j in range(forward.shape[0])])
         return np.asarray(0.5 * (forward + signs.reshape(-1, *([1] * y.ndim)) * backward))
 
     def boundary_layer_s(self) -> float:
@@ -183,3 +182,22 @@ class Chain:
         """
         slowest = min(abs(p.real) for p in self.gains.poles)
         return 5.0 * self.gains.order * self.epsilon_s / slowest
+
+
+@functools.lru_cache(maxsize=64)
+def _design(
+    gains: ChainGains,
+    epsilon_s: float,
+    step_s: float,
+    hold: Hold,
+    realization: Realization,
+    reverse: bool,
+) -> DiscreteChain:
+    a, b = continuous_matrices(gains, epsilon_s, realization)
+    phi, gamma0, gamma1 = discretize(a, b, step_s, hold, reverse)
+    # State x̃[k] = x[k] - Γ1 w[k] gives a standard realization (Φ, ΦΓ1 + Γ0, I, Γ1).
+    n = a.shape[0]
+    from scipy import signal
+
+    num, den = signal.ss2tf(phi, phi @ gamma1 + gamma0, np.eye(n), gamma1)
+    return DiscreteChain(np.atleast_2d(num), np.asarray(den))

@@ -1,0 +1,78 @@
+"""Sufficient statistics: a fit from a pool equals the fit from the samples."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from hgcli.identify.covariance import fit
+from hgcli.identify.moments import Pool
+from hgcli.identify.regression import _lagged, _shifted
+
+STEP_S = 1e-3
+
+
+def _columns(rows: int, count: int, seed: int) -> np.ndarray:
+    """Smooth, correlated columns (as filtered regressors are) and a constant."""
+    rng = np.random.default_rng(seed)
+    smooth = [signal.lfilter([0.05], [1, -0.95], rng.standard_normal(rows)) for _ in range(count)]
+    return np.column_stack([*smooth, np.ones(rows)])
+
+
+def _assert_same(pooled, direct) -> None:
+    np.testing.assert_allclose(pooled.coef, direct.coef, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(pooled.cov, direct.cov, rtol=1e-7, atol=1e-14)
+    np.testing.assert_allclose(pooled.cov_textbook, direct.cov_textbook, rtol=1e-6)
+    assert pooled.dof == direct.dof
+    assert pooled.condition == pytest.approx(direct.condition, rel=1e-6)
+    assert pooled.r_squared == pytest.approx(direct.r_squared, rel=1e-9)
+    assert pooled.residual_rms == pytest.approx(direct.residual_rms, rel=1e-9)
+
+
+@pytest.mark.parametrize("rows", [3_000, 20_000, 20_007])
+def test_pool_fit_equals_the_fit_of_the_samples(rows: int) -> None:
+    z = _columns(rows, 5, seed=rows)
+    noise = signal.lfilter([0.1], [1, -0.9], np.random.default_rng(1).standard_normal(rows))
+    z = np.column_stack([z, z @ np.array([2.0, 0.5, 0.0, 0.1, 0.0, 0.3]) + 0.01 * noise])
+    pool = Pool(rows, STEP_S, {f"z{k}": (lambda k=k: z[:, k]) for k in range(z.shape[1])})
+    a = np.zeros((7, 3))
+    a[0, 0], a[1, 1], a[5, 2] = 1.0, -1.0, 1.0
+    c = np.zeros(7)
+    c[6] = 1.0
+    pooled = pool.fit(a, c, residual=True)
+    _assert_same(pooled, fit(z @ a, z @ c, STEP_S))
+    np.testing.assert_allclose(pooled.residual, z @ c - z @ a @ pooled.coef, atol=1e-12)
+    np.testing.assert_allclose(pool.solve(a, c), pooled.coef, rtol=1e-9)
+
+
+def test_columns_added_after_a_fit_keep_every_statistic_right() -> None:
+    """Cross-products of a later column, with the spectra already cached, as if it had
+    been there from the start; a design made before it still fits."""
+    rows = 12_000
+    z = _columns(rows, 4, seed=3)
+    late = np.sin(np.arange(rows) * 0.01) + 0.1 * z[:, 0]
+    pool = Pool(rows, STEP_S, {f"z{k}": (lambda k=k: z[:, k]) for k in range(z.shape[1])})
+    a = np.eye(5)[:, :3]
+    c = np.eye(5)[:, 3]
+    early = pool.fit(a, c)  # caches the spectrum of the first five columns
+    pool.add({"late": lambda: late})
+    everything = np.column_stack([z, late])
+    _assert_same(pool.fit(a, c), fit(z @ a, z @ c, STEP_S))
+    _assert_same(early, fit(z @ a, z @ c, STEP_S))
+    a2 = np.zeros((6, 3))
+    a2[0, 0], a2[5, 1], a2[4, 2] = 1.0, 1.0, 1.0
+    c2 = np.eye(6)[:, 3] - 0.5 * np.eye(6)[:, 5]
+    _assert_same(pool.fit(a2, c2), fit(everything @ a2, everything @ c2, STEP_S))
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.0004, 0.0013, -0.0007, 0.003, 0.05])
+def test_a_delay_is_the_blend_of_two_whole_sample_shifts(delay_s: float) -> None:
+    values = np.cumsum(np.random.default_rng(1).standard_normal(1_000))
+    position = delay_s / STEP_S
+    whole = math.floor(position)
+    fraction = position - whole
+    blend = (1 - fraction) * _lagged(values, whole) + fraction * _lagged(values, whole + 1)
+    np.testing.assert_allclose(blend, _shifted(values, delay_s, STEP_S), rtol=0, atol=1e-11)
