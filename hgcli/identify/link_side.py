@@ -29,7 +29,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from hgcli.identify.covariance import fit
+from hgcli.identify.covariance import Fit
+from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected
 from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE
 from hgcli.identify.result import (
@@ -85,18 +86,33 @@ class DeflectionTerms:
     motor_velocity: FloatArray  # sG θ [rad/s]: the clock offset's regressor
     deflection_cubed: FloatArray  # G q_e³ [rad³]
 
-    def columns(
-        self, i: int, clock: bool, cubic: bool, constant: bool
-    ) -> tuple[FloatArray, list[str]]:
-        """Regressors of joint ``i`` and their names: −G q_e [, 1] [, −G q_e³] [, −sG θ]."""
-        named = {"stiffness": -self.deflection[:, i]}
-        if constant:
-            named["constant"] = np.ones(self.deflection.shape[0])
+    def pool(self, torque: FloatArray, i: int, step_s: float, cubic: bool) -> Pool:
+        """Joint ``i``'s target G τ and regressors as a pool (:mod:`hgcli.identify.moments`):
+        the trial, final and offset fits of the joint read it."""
+        columns: dict[str, ColumnFn] = {
+            "torque": lambda: np.asarray(torque[:, i]),
+            "deflection": lambda: np.asarray(self.deflection[:, i]),
+            "ones": lambda: np.ones(torque.shape[0]),
+            "motor_velocity": lambda: np.asarray(self.motor_velocity[:, i]),
+        }
         if cubic:
-            named["cubic"] = -self.deflection_cubed[:, i]
-        if clock:
-            named["clock"] = -self.motor_velocity[:, i]
-        return np.column_stack(list(named.values())), list(named)
+            columns["deflection_cubed"] = lambda: np.asarray(self.deflection_cubed[:, i])
+        return Pool(torque.shape[0], step_s, columns)
+
+
+REGRESSORS = {  # column of a fit -> (pool column, sign)
+    "stiffness": ("deflection", -1.0), "constant": ("ones", 1.0),
+    "cubic": ("deflection_cubed", -1.0), "clock": ("motor_velocity", -1.0),
+}  # fmt: skip
+
+
+def _fit(
+    pool: Pool, clock: bool, cubic: bool, constant: bool, residual: bool = False
+) -> tuple[Fit, list[str]]:
+    """The fit of G τ on −G q_e [, 1] [, −G q_e³] [, −sG θ], and the columns' names."""
+    names = ["stiffness"] + ["constant"] * constant + ["cubic"] * cubic + ["clock"] * clock
+    design = np.column_stack([REGRESSORS[n][1] * pool.unit(REGRESSORS[n][0]) for n in names])
+    return pool.fit(design, pool.unit("torque"), residual), names
 
 
 def deflection_terms(
@@ -173,10 +189,8 @@ def regress(
     if offsets is None:
         offsets = DeflectionOffsets.none(np.asarray(deflection_noise))
     applied = offsets.applied_rad
-    trial = []
-    for i in range(n):
-        x, names = fine.columns(i, True, cubic, True)
-        trial.append((fit(x, torque[:, i], step), names))
+    pools = [fine.pool(torque, i, step, cubic) for i in range(n)]
+    trial = [_fit(pools[i], True, cubic, True) for i in range(n)]
     clock = [abs(f.coef[-1]) >= OFFSET_SIGNIFICANCE * f.std[-1] for f, _ in trial]
     constant = [
         bool(offsets.detected[i])
@@ -191,14 +205,13 @@ def regress(
             shift[i] = offset
     if np.any(shift):
         fine = deflection_terms(usable, chain, trim, every, shift)
+        pools = [fine.pool(torque, i, step, cubic) if shift[i] else pools[i] for i in range(n)]
     coarse_terms = deflection_terms(usable, coarse, trim, every, shift)
     estimates = []
     for i, name in enumerate(dynamics.joints):
-        x, names = fine.columns(i, clock[i], cubic, constant[i])
-        fitted = fit(x, torque[:, i], step)
-        fitted_2 = fit(
-            coarse_terms.columns(i, clock[i], cubic, constant[i])[0], torque_2[:, i], step
-        )
+        fitted, names = _fit(pools[i], clock[i], cubic, constant[i], residual=True)
+        coarse_pool = coarse_terms.pool(torque_2, i, step, cubic)
+        fitted_2 = _fit(coarse_pool, clock[i], cubic, constant[i])[0]
         excitation = Excitation.of(
             fine.deflection[:, i], float(deflection_noise[i]), fitted.condition
         )
@@ -212,7 +225,7 @@ def regress(
         elif clock[i] and not shift[i]:  # the trial fit had this very design
             holder = trial[i][0]
         else:
-            holder = fit(fine.columns(i, clock[i], cubic, True)[0], torque[:, i], step)
+            holder = _fit(pools[i], clock[i], cubic, True)[0]
         spread = 0.0 if constant[i] else float(holder.coef[0]) - e_fine
         std = float(np.hypot(np.hypot(fitted.std[0], correction), spread))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
