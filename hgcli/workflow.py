@@ -111,9 +111,12 @@ def identify_log(
         from hgcli.model.dynamics import load_link_dynamics
 
         dynamics = load_link_dynamics(robot.urdf, robot.joint_names, robot.gravity_mps2)
+    latest = int(max(t.stamps_ns.max() for t in signals.values()))
+    messages = {t.topic: t.count for t in signals.values()}
     try:
         say("aligning the signals")
         aligned = align(signals, robot.joint_names, log_path, torque_zoh=zoh)
+        del signals  # the samples as read: the aligned segments hold what is used
         result = identify(
             aligned.segments, robot.rotor_inertia, settings, aligned.resampled, dynamics, stage
         )
@@ -128,8 +131,6 @@ def identify_log(
         raise
     warnings = [f"data loss: {loss}" for loss in losses]
     if losses:
-        latest = int(max(t.stamps_ns.max() for t in signals.values()))
-        messages = {t.topic: t.count for t in signals.values()}
         warnings.append(
             f"data loss: recovered t = 0.000 s to {(latest - origin) * 1e-9:.3f} s of the log"
             f" ({sum(messages.values())} messages)"

@@ -98,7 +98,40 @@ def frequencies_for(samples: int, step_s: float, coefficients: int = 1) -> int:
     return int(min(k, samples // 4))
 
 
-def long_run_covariance(scores: FloatArray, frequencies: int, block: int = 1) -> FloatArray:
+FFT_RADICES = (2, 3, 5, 7, 11)  # pocketfft's fast factors
+FAST_LENGTH_FROM = 8192  # shorter transforms are fast whatever their factors
+
+
+def fast_length(n: int) -> int:
+    """The largest length ≤ ``n`` whose prime factors are all in FFT_RADICES.
+
+    A block count with a large prime factor makes the FFT 8x slower (measured: 59 881 =
+    233 × 257 blocks took 2.2 ms per series, 60 000 took 0.26 ms); the 11-smooth numbers
+    near 60 000 are under 0.5% apart, so at most that share of the scores is left out.
+    Below FAST_LENGTH_FROM, ``n`` itself (short logs keep every score).
+    """
+    if n < FAST_LENGTH_FROM:
+        return n
+    for m in range(n, 0, -1):
+        rest = m
+        for radix in FFT_RADICES:
+            while rest % radix == 0:
+                rest //= radix
+        if rest == 1:
+            return m
+    return n
+
+
+def blocking(rows: int, step_s: float, frequencies: int) -> tuple[int, int]:
+    """(block length [rows], blocks) of :func:`long_run_covariance` for ``rows`` scores:
+    blocks of at most BLOCK_S and at least 4 per frequency, a fast FFT length of them."""
+    block = max(1, min(int(BLOCK_S / step_s), rows // (4 * frequencies)))
+    return block, fast_length(rows // block)
+
+
+def long_run_covariance(
+    scores: FloatArray, frequencies: int, block: int = 1, blocks: int | None = None
+) -> FloatArray:
     """``S`` of the module docstring: mean periodogram over the lowest frequencies.
 
     Only frequencies up to ``BAND_HZ`` are needed, so the scores are first summed over
@@ -106,11 +139,13 @@ def long_run_covariance(scores: FloatArray, frequencies: int, block: int = 1) ->
     the block sum is the samples' DFT times a common phase and sinc(ωL/2), which is
     above 0.9998 up to 1 Hz for L = 10 ms. The FFT then runs on 1/block of the rows
     (measured: a 10-minute 1 kHz fit went from 0.1-0.75 s, depending on how the length
-    factors, to 0.01 s). The last ``len % block`` rows are left out of S.
+    factors, to 0.01 s). Only the first ``blocks`` blocks enter S (default: every whole
+    block; :func:`blocking` leaves out the few that make the FFT length slow).
     """
+    count = scores.shape[0] // block if blocks is None else blocks
+    scores = scores[: count * block]
     if block > 1:
-        whole = scores.shape[0] // block * block
-        scores = scores[:whole].reshape(-1, block, scores.shape[1]).sum(axis=1)
+        scores = scores.reshape(-1, block, scores.shape[1]).sum(axis=1)
     spectrum = np.fft.rfft(scores, axis=0)[1 : frequencies + 1]
     return np.asarray(np.real(spectrum.T @ np.conj(spectrum)) / frequencies)
 
@@ -134,8 +169,8 @@ def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
     gram_inv = np.linalg.pinv(xs.T @ xs)
     frequencies = frequencies_for(x.shape[0], step_s, x.shape[1])
-    block = max(1, min(int(BLOCK_S / step_s), x.shape[0] // (4 * frequencies)))
-    meat = long_run_covariance(xs * residual[:, None], frequencies, block)
+    block, blocks = blocking(x.shape[0], step_s, frequencies)
+    meat = long_run_covariance(xs * residual[:, None], frequencies, block, blocks)
     ss = float(residual @ residual)
     textbook = gram_inv * ss / max(x.shape[0] - x.shape[1], 1)
     unscale = np.outer(1.0 / scale, 1.0 / scale)

@@ -110,7 +110,8 @@ def _fit(
     pool: Pool, clock: bool, cubic: bool, constant: bool, residual: bool = False
 ) -> tuple[Fit, list[str]]:
     """The fit of G τ on −G q_e [, 1] [, −G q_e³] [, −sG θ], and the columns' names."""
-    names = ["stiffness"] + ["constant"] * constant + ["cubic"] * cubic + ["clock"] * clock
+    optional = (("constant", constant), ("cubic", cubic), ("clock", clock))
+    names = ["stiffness"] + [name for name, wanted in optional if wanted]
     design = np.column_stack([REGRESSORS[n][1] * pool.unit(REGRESSORS[n][0]) for n in names])
     return pool.fit(design, pool.unit("torque"), residual), names
 

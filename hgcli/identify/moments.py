@@ -25,11 +25,12 @@ the designs here stay below 1e4, the refusal limit is 1e6).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import contextlib
+from collections.abc import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from hgcli.identify.covariance import BLOCK_S, Fit, frequencies_for
+from hgcli.identify.covariance import Fit, blocking, frequencies_for
 from hgcli.signals import FloatArray
 
 ColumnFn = Callable[[], FloatArray]  # makes one column (T,) again when needed
@@ -39,8 +40,9 @@ class Pool:
     """Columns over the same rows and their sufficient statistics (module docstring).
 
     Columns are given as functions that make them (views of arrays kept elsewhere), so
-    the pool stores no samples; columns added later get their cross-products with the
-    ones already there.
+    the pool stores no samples. Statistics are computed for the pairs of columns a fit
+    uses, when it first uses them, and kept: a pool of 13 columns whose fits only ever
+    combine 9 never computes the other pairs.
     """
 
     def __init__(self, rows: int, step_s: float, columns: Mapping[str, ColumnFn]) -> None:
@@ -48,10 +50,31 @@ class Pool:
         self.step_s = step_s
         self.index: dict[str, int] = {}
         self._make: list[ColumnFn] = []
-        self.gram = np.zeros((0, 0))
-        self.sums = np.zeros(0)
-        self._spectral: dict[tuple[int, int], FloatArray] = {}  # (K, block) -> (K, m, m)
+        self._gram = np.zeros((0, 0))
+        self._sums = np.zeros(0)
+        self._known = np.zeros((0, 0), dtype=bool)  # pairs whose Gram entry is computed
+        # (K, block, blocks) -> (P_k (K, m, m), pairs computed (m, m))
+        self._spectral: dict[tuple[int, int, int], tuple[FloatArray, FloatArray]] = {}
+        self._last_key: tuple[int, int, int] | None = None  # the spectral key fits use
+        self._kept: dict[int, FloatArray] | None = None  # columns made, while kept()
         self.add(columns)
+
+    @contextlib.contextmanager
+    def kept(self) -> Iterator[None]:
+        """While open, each column is made once and kept (the joint's fits are running);
+        afterwards only the statistics remain."""
+        self._kept = {}
+        try:
+            yield
+        finally:
+            self._kept = None
+
+    def _column(self, k: int) -> FloatArray:
+        if self._kept is None:
+            return np.asarray(self._make[k](), dtype=float)
+        if k not in self._kept:
+            self._kept[k] = np.ascontiguousarray(self._make[k](), dtype=float)
+        return self._kept[k]
 
     @property
     def size(self) -> int:
@@ -66,59 +89,74 @@ class Pool:
     def has(self, name: str) -> bool:
         return name in self.index
 
-    def _stack(self, which: range) -> FloatArray:
-        return np.column_stack([self._make[k]() for k in which])
-
     def add(self, columns: Mapping[str, ColumnFn]) -> None:
-        """Add columns: their cross-products with every column, for every cached K."""
-        fresh = [n for n in columns if n not in self.index]
-        if not fresh:
+        """Add columns (their statistics are computed when a fit first uses them)."""
+        for name, make in columns.items():
+            if name not in self.index:
+                self.index[name] = len(self._make)
+                self._make.append(make)
+        m = self.size
+        grow = m - self._gram.shape[0]
+        if grow:
+            self._gram = np.pad(self._gram, ((0, grow), (0, grow)))
+            self._known = np.pad(self._known, ((0, grow), (0, grow)))
+            self._sums = np.pad(self._sums, (0, grow), constant_values=np.nan)
+            for key, (values, known) in self._spectral.items():
+                self._spectral[key] = (
+                    np.pad(values, ((0, 0), (0, grow), (0, grow))),
+                    np.pad(known, ((0, grow), (0, grow))),
+                )
+
+    def _rows(self, which: Sequence[int]) -> FloatArray:
+        """The columns ``which`` as contiguous rows, (len(which), T)."""
+        return np.stack([self._column(k) for k in which])
+
+    def _ensure(self, needed: Sequence[int], spectral: tuple[int, int, int] | None) -> None:
+        """Compute the Gram entries, sums and (for the key) P_k of the pairs in ``needed``;
+        without a key, P_k of the key the last fit used (a fit of these columns follows)."""
+        spectral = spectral or self._last_key
+        pick = np.ix_(needed, needed)
+        missing_gram = not self._known[pick].all() or np.isnan(self._sums[list(needed)]).any()
+        missing_spec = spectral is not None and (
+            spectral not in self._spectral or not self._spectral[spectral][1][pick].all()
+        )
+        if not (missing_gram or missing_spec):
             return
-        old, m = self.size, self.size + len(fresh)
-        for name in fresh:
-            self.index[name] = len(self._make)
-            self._make.append(columns[name])
-        everything = self._stack(range(m))
-        new = everything[:, old:]
-        gram = np.zeros((m, m))
-        gram[:old, :old] = self.gram
-        cross = everything.T @ new
-        gram[:, old:] = cross
-        gram[old:, :] = cross.T
-        self.gram = gram
-        self.sums = np.concatenate([self.sums, new.sum(axis=0)])
-        for (k, block), stored in list(self._spectral.items()):
-            full = np.zeros((k, m, m), dtype=complex)
-            full[:, :old, :old] = stored
-            part = _block_spectrum(everything, new, k, block)  # (K, m, new)
-            full[:, :, old:] = part
-            full[:, old:, :] = part.transpose(0, 2, 1)  # z_a z_b = z_b z_a
-            self._spectral[(k, block)] = full
+        z = self._rows(needed)
+        if missing_gram:
+            self._gram[pick] = z @ z.T
+            self._known[pick] = True
+            self._sums[list(needed)] = z.sum(axis=1)
+        if spectral is not None and missing_spec:
+            frequencies, block, blocks = spectral
+            m = self.size
+            values, known = self._spectral.get(
+                spectral,
+                (np.zeros((frequencies, m, m), dtype=complex), np.zeros((m, m), dtype=bool)),
+            )
+            local = known[pick]
+            pairs = [(a, b) for a in range(len(needed)) for b in range(a, len(needed))
+                     if not local[a, b]]  # fmt: skip
+            spectrum = _block_spectrum(z, pairs, frequencies, block, blocks)  # (pairs, K)
+            for (a, b), row in zip(pairs, spectrum, strict=True):
+                i, j = needed[a], needed[b]
+                values[:, i, j] = values[:, j, i] = row  # z_i z_j = z_j z_i
+                known[i, j] = known[j, i] = True
+            self._spectral[spectral] = (values, known)
 
-    def spectral(self, frequencies: int, block: int) -> FloatArray:
-        """P_k of the module docstring, (K, m, m)."""
-        key = (frequencies, block)
-        if key not in self._spectral:
-            everything = self._stack(range(self.size))
-            self._spectral[key] = _block_spectrum(everything, everything, frequencies, block)
-        return self._spectral[key]
-
-    @property
-    def finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.gram)))
+    def finite(self, a: FloatArray, c: FloatArray) -> bool:
+        """Whether the columns the design and target use are finite (no NaN or inf)."""
+        a, c = self._padded(a, c)
+        used = self._used(a, c)
+        self._ensure(used, None)
+        return bool(np.all(np.isfinite(self._gram[np.ix_(used, used)])))
 
     def column(self, weights: FloatArray) -> FloatArray:
         """Z w, the combination of columns ``weights`` (T,)."""
         out = np.zeros(self.rows)
         for k in np.flatnonzero(weights):
-            out += weights[k] * self._make[k]()
+            out += weights[k] * self._column(int(k))
         return out
-
-    def solve(self, a: FloatArray, c: FloatArray) -> FloatArray:
-        """Plain least-squares coefficients of y = Z c on X = Z A (no covariance)."""
-        a, c = self._padded(a, c)
-        gram_s, rhs_s, scale = self._scaled(a, c)
-        return np.asarray(np.linalg.pinv(gram_s) @ rhs_s / scale)
 
     def _padded(self, a: FloatArray, c: FloatArray) -> tuple[FloatArray, FloatArray]:
         """A design made before columns were added: zero weights for those."""
@@ -127,20 +165,41 @@ class Pool:
             return a, c
         return np.pad(a, ((0, extra), (0, 0))), np.pad(c, (0, extra))
 
-    def _scaled(self, a: FloatArray, c: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        xtx = a.T @ self.gram @ a
-        xty = a.T @ self.gram @ c
+    def _used(self, a: FloatArray, c: FloatArray) -> list[int]:
+        return [int(k) for k in np.flatnonzero(np.any(a != 0, axis=1) | (c != 0))]
+
+    def _scaled(
+        self, a: FloatArray, c: FloatArray, used: list[int]
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The used part of the design and target, and XᵀX, Xᵀy of unit-scaled columns."""
+        a, c = a[used], c[used]
+        gram = self._gram[np.ix_(used, used)]
+        xtx = a.T @ gram @ a
+        xty = a.T @ gram @ c
         scale = np.sqrt(np.maximum(np.diag(xtx), 0.0))
         scale = np.where(scale > 0, scale, 1.0)
-        return xtx / np.outer(scale, scale), xty / scale, scale
+        return xtx / np.outer(scale, scale), xty / scale, scale, gram
+
+    def solve(self, a: FloatArray, c: FloatArray) -> FloatArray:
+        """Plain least-squares coefficients of y = Z c on X = Z A (no covariance)."""
+        a, c = self._padded(a, c)
+        used = self._used(a, c)
+        self._ensure(used, None)
+        gram_s, rhs_s, scale, _ = self._scaled(a, c, used)
+        return np.asarray(np.linalg.pinv(gram_s) @ rhs_s / scale)
 
     def fit(self, a: FloatArray, c: FloatArray, residual: bool = False) -> Fit:
         """:func:`hgcli.identify.covariance.fit` of y = Z c on X = Z A from the statistics;
         with ``residual`` the residual samples are formed too (else ``Fit.residual`` is
         None)."""
         a, c = self._padded(a, c)
-        gram_s, rhs_s, scale = self._scaled(a, c)
         p = a.shape[1]
+        frequencies = frequencies_for(self.rows, self.step_s, p)
+        key = (frequencies, *blocking(self.rows, self.step_s, frequencies))
+        used = self._used(a, c)
+        self._last_key = key
+        self._ensure(used, key)
+        gram_s, rhs_s, scale, gram = self._scaled(a, c, used)
         eigen = np.linalg.eigvalsh(gram_s)
         condition = float(np.sqrt(eigen[-1] / eigen[0])) if eigen[0] > 0 else float("inf")
         gram_inv = np.linalg.pinv(gram_s)
@@ -148,13 +207,13 @@ class Pool:
         a_s = a / scale
         weights = c - a_s @ coef_s  # the residual is Z @ weights
         samples = self.column(weights) if residual else None
-        ss = float(samples @ samples if samples is not None else weights @ self.gram @ weights)
-        frequencies = frequencies_for(self.rows, self.step_s, p)
-        block = max(1, min(int(BLOCK_S / self.step_s), self.rows // (4 * frequencies)))
-        spectrum = np.einsum("mp,kmn,n->kp", a_s, self.spectral(frequencies, block), weights)
+        local = weights[used]
+        ss = float(samples @ samples if samples is not None else local @ gram @ local)
+        spectral = self._spectral[key][0][:, used][:, :, used]
+        spectrum = np.einsum("mp,kmn,n->kp", a_s[used], spectral, local)
         meat = np.real(spectrum.T @ np.conj(spectrum)) / frequencies
-        mean = float(self.sums @ c) / self.rows
-        target_ss = float(c @ self.gram @ c) - self.rows * mean**2
+        mean = float(self._sums[used] @ c[used]) / self.rows
+        target_ss = float(c[used] @ gram @ c[used]) - self.rows * mean**2
         unscale = np.outer(1.0 / scale, 1.0 / scale)
         textbook = gram_inv * max(ss, 0.0) / max(self.rows - p, 1)
         return Fit(
@@ -171,18 +230,20 @@ class Pool:
 
 
 def _block_spectrum(
-    left: FloatArray, right: FloatArray, frequencies: int, block: int
+    rows: FloatArray, pairs: Sequence[tuple[int, int]], frequencies: int, block: int, blocks: int
 ) -> FloatArray:
-    """Σ_b e^{−iω_k b} Σ_{t∈b} l_t r_tᵀ at the ``frequencies`` lowest non-zero ω_k, (K, m, q).
+    """Σ_b e^{−iω_k b} Σ_{t∈b} z_i,t z_j,t at the ``frequencies`` lowest non-zero ω_k for
+    each pair (i, j) of the columns ``rows`` (m, T); (pairs, K).
 
-    The last ``T % block`` rows are left out, as in
-    :func:`hgcli.identify.covariance.long_run_covariance`. The block sums are one batched
-    matrix product, their transforms one FFT over the blocks (measured on 10 minutes at
-    1 kHz, 9 × 9 columns: 75 ms; a loop over columns took 0.4 s).
+    Only the first ``blocks`` blocks enter, as in
+    :func:`hgcli.identify.covariance.long_run_covariance`. The block sums of every pair are
+    one batched matrix product (blocks, m, block) @ (blocks, block, m) (measured on 10
+    minutes at 1 kHz: 18 ms for 9 columns, a third of forming the products pair by pair),
+    the transforms one FFT along contiguous rows.
     """
-    whole = left.shape[0] // block * block
-    lb = left[:whole].reshape(-1, block, left.shape[1])
-    rb = right[:whole].reshape(-1, block, right.shape[1])
-    products = np.matmul(lb.transpose(0, 2, 1), rb)  # (blocks, m, q)
-    spectrum = np.fft.rfft(products.reshape(products.shape[0], -1), axis=0)[1 : frequencies + 1]
-    return np.asarray(spectrum.reshape(frequencies, left.shape[1], right.shape[1]))
+    m, whole = rows.shape[0], blocks * block
+    grouped = rows[:, :whole].reshape(m, -1, block).transpose(1, 0, 2)  # (B, m, block)
+    sums = np.matmul(grouped, grouped.transpose(0, 2, 1))  # (B, m, m)
+    left, right = (np.array([pair[k] for pair in pairs], dtype=np.intp) for k in (0, 1))
+    picked = np.ascontiguousarray(sums[:, left, right].T)  # (pairs, B)
+    return np.asarray(np.fft.rfft(picked, axis=1)[:, 1 : frequencies + 1])

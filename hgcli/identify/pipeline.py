@@ -218,12 +218,21 @@ def identify(
             )
         lag = round(CORRELATION_LAG_EPSILONS * epsilon / step)
 
-        def motor_side(options: regression.FitOptions) -> tuple[JointEstimate, ...]:
-            return regression.regress(
-                terms, names, rotor_inertia, noise, limits, step, options, offsets, lag
-            )
-
-        estimates[Method.REGRESSION] = motor_side(regression.FitOptions(cubic=cubic))
+        # Every option set the methods need, fitted joint by joint on one set of columns:
+        # the motor side alone; with a URDF or sensors also with a torque offset o, and
+        # with J free (the torque-scale check; the same fit when no J is given).
+        option_sets = [regression.FitOptions(cubic=cubic)]
+        free_j = any(j is not None for j in rotor_inertia)
+        if joint_solution:
+            option_sets.append(regression.FitOptions(cubic=cubic, constant=True))
+            if free_j:
+                option_sets.append(regression.FitOptions(
+                    cubic=cubic, constant=True, free_inertia=True, check_linearity=False
+                ))  # fmt: skip
+        fitted = regression.regress_each(
+            terms, names, rotor_inertia, noise, limits, step, option_sets, offsets, lag
+        )
+        estimates[Method.REGRESSION] = fitted[0]
         sensitivity = {} if auto else _at_double_epsilon(
             usable, estimates[Method.REGRESSION], gains, epsilon, step, obs.passes, hold,
             lambda t: regression.regress(t, names, rotor_inertia, noise, limits, step,
@@ -234,16 +243,8 @@ def identify(
             usable, rotor_inertia, chain, hold, trim, noise, limits
         )
         if joint_solution:  # the motor side with a torque offset o, J as given and free
-            anchored = motor_side(regression.FitOptions(cubic=cubic, constant=True))
-            scaled = (
-                anchored  # J is fitted anyway: the same fit
-                if all(j is None for j in rotor_inertia)
-                else motor_side(
-                    regression.FitOptions(
-                        cubic=cubic, constant=True, free_inertia=True, check_linearity=False
-                    )
-                )
-            )
+            anchored = fitted[1]
+            scaled = fitted[2] if free_j else anchored
             motor = [joint.MotorSide(a, b) for a, b in zip(anchored, scaled, strict=True)]
     else:
         for method in (Method.REGRESSION, Method.PAPER):

@@ -327,61 +327,96 @@ def regress(
     With ``options.cubic`` the spring torque is k1 q_e + k3 q_e³ (column G q_e³; E = k1).
     Without it, a significant k3 in a trial fit is reported as a warning.
     """
-    estimates = []
+    return regress_each(
+        terms, names, rotor_inertia, deflection_noise, limits, step_s, [options], offsets,
+        correlation_lag,
+    )[0]  # fmt: skip
+
+
+def regress_each(
+    terms: MotorSideTerms | PreparedTerms,
+    names: Sequence[str],
+    rotor_inertia: Sequence[float | None],
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+    step_s: float,
+    option_sets: Sequence[FitOptions],
+    offsets: DeflectionOffsets | None = None,
+    correlation_lag: int = 0,
+) -> tuple[tuple[JointEstimate, ...], ...]:
+    """:func:`regress` with each of ``option_sets``, joint by joint: a joint's columns are
+    made once for all of its fits and let go before the next joint's."""
     prepared = terms if isinstance(terms, PreparedTerms) else PreparedTerms.of(terms, step_s)
     detected = np.zeros(len(names), dtype=bool) if offsets is None else offsets.detected
-    all_options = options
+    out: list[list[JointEstimate]] = [[] for _ in option_sets]
     for i, name in enumerate(names):
-        known_j = rotor_inertia[i]
         pool = prepared.joint(i)
-        options = replace(all_options, constant=all_options.constant or bool(detected[i]))
-        joint = _fit_joint(pool, known_j, options, clock=True)
-        clock_fit = joint
-        shift = _clock_offset(joint)
-        used = pool  # the terms of the final fit
-        if joint is not None and shift is not None:
-            # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
-            shifted = JointPool(prepared.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
-            refit = _fit_joint(shifted, known_j, options, True, joint.delay_s, 1)
-            if refit is not None:
-                joint = clock_fit = replace(refit, clock_shift_s=shift)
-                used = shifted
-        elif joint is not None and not _clock_significant(joint):
-            # No clock offset to speak of: fit without its column, which otherwise costs
-            # the viscous friction its precision (b and δ share the θ̇ direction).
-            joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
-        condition = joint.fit.condition if joint is not None else float("inf")
-        excitation = Excitation.of(pool.deflection, float(deflection_noise[i]), condition)
-        e_hat = joint.coef("stiffness") if joint is not None else None
-        reason = _refusal(excitation, joint, limits, float("nan") if e_hat is None else e_hat)
-        if joint is None or clock_fit is None or reason is not None:
-            estimates.append(
-                JointEstimate.refused(
-                    name, Method.REGRESSION, excitation, reason or "no finite data", known_j
-                )
-            )
-            continue
-        prior = None if offsets is None else _prior(offsets, i)
-        spread = 0.0
-        if prior is not None and not options.constant:
-            # The offset was not applied: the same fit with its constant, whose E the
-            # headline σ must cover too (a stiff joint's E hangs on its mean deflection).
-            with_offset = _fit_joint(used, known_j, replace(options, constant=True),
-                                     "clock" in joint.columns, joint.delay_s, 1)  # fmt: skip
-            if with_offset is not None and (e_with := with_offset.coef("stiffness")):
-                spread = abs(e_with - float(e_hat or 0.0))
-                kappa, kappa_std = with_offset.coef("constant"), with_offset.std("constant")
-                if kappa is not None and kappa_std is not None:
-                    prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
-        joint = joint.with_residual(used)
-        evidence = Evidence.of(
-            joint.fit, e_hat or 0.0, excitation.deflection_std_rad, correlation_lag
+        with pool.pool.kept():
+            for k, options in enumerate(option_sets):
+                options = replace(options, constant=options.constant or bool(detected[i]))
+                out[k].append(
+                    _regress_joint(prepared, pool, i, name, rotor_inertia[i],
+                                   float(deflection_noise[i]), limits, step_s, options, offsets,
+                                   correlation_lag)
+                )  # fmt: skip
+    return tuple(tuple(estimates) for estimates in out)
+
+
+def _regress_joint(
+    prepared: PreparedTerms,
+    pool: JointPool,
+    i: int,
+    name: str,
+    known_j: float | None,
+    deflection_noise: float,
+    limits: ExcitationLimits,
+    step_s: float,
+    options: FitOptions,
+    offsets: DeflectionOffsets | None,
+    correlation_lag: int,
+) -> JointEstimate:
+    """Joint ``i``'s estimate with ``options`` (:func:`regress`)."""
+    joint = _fit_joint(pool, known_j, options, clock=True)
+    clock_fit = joint
+    shift = _clock_offset(joint)
+    used = pool  # the terms of the final fit
+    if joint is not None and shift is not None:
+        # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
+        shifted = JointPool(prepared.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
+        refit = _fit_joint(shifted, known_j, options, True, joint.delay_s, 1)
+        if refit is not None:
+            joint = clock_fit = replace(refit, clock_shift_s=shift)
+            used = shifted
+    elif joint is not None and not _clock_significant(joint):
+        # No clock offset to speak of: fit without its column, which otherwise costs
+        # the viscous friction its precision (b and δ share the θ̇ direction).
+        joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
+    condition = joint.fit.condition if joint is not None else float("inf")
+    excitation = Excitation.of(pool.deflection, deflection_noise, condition)
+    e_hat = joint.coef("stiffness") if joint is not None else None
+    reason = _refusal(excitation, joint, limits, float("nan") if e_hat is None else e_hat)
+    if joint is None or clock_fit is None or reason is not None:
+        return JointEstimate.refused(
+            name, Method.REGRESSION, excitation, reason or "no finite data", known_j
         )
-        estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
-        if options.check_linearity and not options.cubic and estimate.identified:
-            estimate = _check_linearity(estimate, pool, known_j, options)
-        estimates.append(estimate)
-    return tuple(estimates)
+    prior = None if offsets is None else _prior(offsets, i)
+    spread = 0.0
+    if prior is not None and not options.constant:
+        # The offset was not applied: the same fit with its constant, whose E the
+        # headline σ must cover too (a stiff joint's E hangs on its mean deflection).
+        with_offset = _fit_joint(used, known_j, replace(options, constant=True),
+                                 "clock" in joint.columns, joint.delay_s, 1)  # fmt: skip
+        if with_offset is not None and (e_with := with_offset.coef("stiffness")):
+            spread = abs(e_with - float(e_hat or 0.0))
+            kappa, kappa_std = with_offset.coef("constant"), with_offset.std("constant")
+            if kappa is not None and kappa_std is not None:
+                prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
+    joint = joint.with_residual(used)
+    evidence = Evidence.of(joint.fit, e_hat or 0.0, excitation.deflection_std_rad, correlation_lag)
+    estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
+    if options.check_linearity and not options.cubic and estimate.identified:
+        estimate = _check_linearity(estimate, pool, known_j, options)
+    return estimate
 
 
 def _clock_significant(joint: JointFit) -> bool:
@@ -427,14 +462,14 @@ def _fit_joint(
     delay = delay_s
     for _ in range(passes - 1):
         design = pool.design(names, inertia, delay)
-        if not pool.pool.finite:
+        if not pool.pool.finite(*design):
             return None
         step = float(pool.pool.solve(*design)[columns["delay"]])
         if not np.isfinite(step):
             break
         delay += step
     design = pool.design(names, inertia, delay)
-    if not pool.pool.finite:
+    if not pool.pool.finite(*design):
         return None
     joint = JointFit(pool.pool.fit(*design), delay, design, columns)
     return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
@@ -462,7 +497,7 @@ def preliminary_offsets(
         names += ["inertia"] * (known_j is None) + ["cubic"] * cubic
         pool = terms.joint(i)
         design = pool.design(names, known_j or 0.0, 0.0)
-        if not pool.pool.finite:
+        if not pool.pool.finite(*design):
             continue
         fitted = pool.pool.fit(*design)
         e_hat = float(fitted.coef[0])
