@@ -1,14 +1,14 @@
 """Identification speed against the read bound of the same log, in one run.
 
-Simulated logs (7 links by default, 1 kHz, 2^19 / 2^20 counts/rev link/motor
+Simulated logs (the simulator's default arm, 1 kHz, 2^19 / 2^20 counts/rev link/motor
 encoders, torque noise 0.3% of peak, viscous motor friction, URDF: so every method
 and every nuisance search runs) of 1, 10 and 60 minutes and of 1, 7 and 14 joints
-are written once into benchmarks/.data/ (kept between runs, not committed). The
-integrator is a Python loop over samples, about 4x slower than real time for 7 links,
-so a long log is simulated as one-minute runs in one vectorized batch (one per seed)
-written one after the other with a 1 s gap between them: the log then has one
-gap-free segment per minute, and the observer restarts at each, as on a real log
-with pauses in its recording.
+(two 7-link arms on one base) are written once into benchmarks/.data/ (kept between
+runs, not committed). The integrator is a Python loop over samples, about 4x slower
+than real time for 7 links, so a long log is simulated as one-minute runs in one
+vectorized batch (one per seed) written one after the other with a 1 s gap between
+them: the log then has one gap-free segment per minute, and the observer restarts at
+each, as on a real log with pauses in its recording.
 
 Timed in this run, each the best of ``--repeat``, each in a fresh process:
 
@@ -31,7 +31,6 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +42,7 @@ from hgcli.logs.writers import LogFormat, write_log
 from hgcli.robot import JointSpec, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.elastic import ElasticArm
-from hgcli.sim.output import joint_names, topics_of
+from hgcli.sim.output import joint_names
 from hgcli.sim.planar import PlanarArm
 from hgcli.sim.presets import (
     DEFAULT_LINK_LENGTH_M,
@@ -58,58 +57,73 @@ GAP_NS = 1_000_000_000
 MINUTE_S = 60.0
 
 
-def _values(default: tuple[float, ...], joints: int) -> tuple[float, ...]:
-    """The 7-link defaults, repeated (and halved per repeat) past 7 joints."""
-    return tuple(default[i % 7] * 0.5 ** (i // 7) for i in range(joints))
-
-
 def arm(joints: int) -> ElasticArm:
-    masses, lengths = _values(DEFAULT_LINK_MASS_KG, joints), _values(DEFAULT_LINK_LENGTH_M, joints)
+    """The simulator's default arm of ``joints`` links (at most 7), viscous friction."""
     return ElasticArm(
-        arm=PlanarArm(masses, lengths),
-        rotor_inertia=_values(DEFAULT_ROTOR_INERTIA, joints),
-        stiffness=tuple(max(e, 50.0) for e in _values(DEFAULT_STIFFNESS, joints)),
+        arm=PlanarArm(DEFAULT_LINK_MASS_KG[:joints], DEFAULT_LINK_LENGTH_M[:joints]),
+        rotor_inertia=DEFAULT_ROTOR_INERTIA[:joints],
+        stiffness=DEFAULT_STIFFNESS[:joints],
         viscous_friction=(0.5,) * joints,
         coulomb_friction=(0.0,) * joints,
         cubic_stiffness=(0.0,) * joints,
     )
 
 
+def _urdf(model: ElasticArm, arms: int) -> str:
+    """One URDF of ``arms`` copies of the arm on one base (joints joint1..joint{7·arms})."""
+    n = model.dof
+    texts = []
+    for k in range(arms):
+        names = tuple(f"joint{k * n + i + 1}" for i in range(n))
+        text = planar_urdf("arm", model.arm, names)
+        if k:
+            text = text.replace('name="link', f'name="arm{k}_link')
+            text = text.replace('link="link', f'link="arm{k}_link')
+        texts.append(text)
+    body = "".join(t.split('<link name="base_link"/>\n', 1)[1].rsplit("</robot>", 1)[0]
+                   for t in texts)  # fmt: skip
+    return (
+        texts[0].split('<link name="base_link"/>\n', 1)[0]
+        + '<link name="base_link"/>\n'
+        + body
+        + "</robot>\n"
+    )
+
+
 def case_folder(joints: int, minutes: int) -> Path:
-    """benchmarks/.data/speed-<joints>j-<minutes>min/ with log.mcap and robot.toml."""
+    """benchmarks/.data/speed-<joints>j-<minutes>min/ with log.mcap and robot.toml; more
+    than 7 joints are two (or more) arms of the same kind on one base, simulated in the
+    same batch."""
     folder = DATA / f"speed-{joints}j-{minutes}min"
     log = folder / "log.mcap"
     if log.exists():
         return folder
     folder.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    model = arm(joints)
-    config = SimConfig(
-        model=model,
-        duration_s=MINUTE_S,
-        sensors=Sensors(2**19, 2**20, 0.003),
-    )
-    run = simulate(config, list(range(minutes)))
-    names = joint_names(joints)
-    parts = []
+    arms = -(-joints // 7)
+    model = arm(joints // arms)
+    config = SimConfig(model=model, duration_s=MINUTE_S, sensors=Sensors(2**19, 2**20, 0.003))
+    run = simulate(config, list(range(minutes * arms)))
+    names = joint_names(arms * model.dof)
+    link, motor = TopicContract().link, TopicContract().motor
+    stamps, link_rad, motor_rad, torque = [], [], [], []
     for k in range(minutes):
-        shift = k * (round(MINUTE_S * 1e9) + GAP_NS)
-        written = topics_of(run, k, names, TopicContract())
-        parts.append([replace(t, stamps_ns=t.stamps_ns + shift) for t in written])
+        runs = range(k * arms, (k + 1) * arms)
+        stamps.append(run.stamps_ns + k * (round(MINUTE_S * 1e9) + GAP_NS))
+        link_rad.append(np.hstack([run.measured_link_rad[r] for r in runs]))
+        motor_rad.append(np.hstack([run.measured_motor_rad[r] for r in runs]))
+        torque.append(np.hstack([run.measured_torque_nm[r] for r in runs]))
+    stamps_ns = np.concatenate(stamps)
     topics = [
-        TopicSamples(
-            topic=parts[0][i].topic,
-            names=parts[0][i].names,
-            stamps_ns=np.concatenate([p[i].stamps_ns for p in parts]),
-            position=np.concatenate([p[i].position for p in parts]),
-            effort=np.concatenate([p[i].effort for p in parts]),
-        )
-        for i in range(len(parts[0]))
-    ]
+        TopicSamples(link, names, stamps_ns, np.concatenate(link_rad),
+                     np.full((stamps_ns.size, len(names)), np.nan)),
+        TopicSamples(motor, names, stamps_ns, np.concatenate(motor_rad), np.concatenate(torque)),
+    ]  # fmt: skip
     write_log(log, topics, LogFormat.MCAP)
     urdf = folder / "arm.urdf"
-    urdf.write_text(planar_urdf("arm", model.arm, names))
-    specs = tuple(JointSpec(j, model.rotor_inertia[i]) for i, j in enumerate(names))
+    urdf.write_text(_urdf(model, arms))
+    inertia = model.rotor_inertia * arms
+    specs = tuple(JointSpec(j, inertia[i]) for i, j in enumerate(names))
     (folder / "robot.toml").write_text(robot_toml("arm", specs, urdf.name))
     print(f"wrote {log} in {time.perf_counter() - start:.0f} s", file=sys.stderr)
     return folder

@@ -32,7 +32,7 @@ from scipy.interpolate import CubicSpline
 from hgcli.identify.covariance import Fit
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected
-from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE
+from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE, MotorSideTerms
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
     Evidence,
@@ -86,6 +86,15 @@ class DeflectionTerms:
     motor_velocity: FloatArray  # sG θ [rad/s]: the clock offset's regressor
     deflection_cubed: FloatArray  # G q_e³ [rad³]
 
+    def replaced(self, joints: Sequence[int], terms: DeflectionTerms) -> DeflectionTerms:
+        """These terms with the columns ``joints`` from ``terms`` (which has those only)."""
+        out = []
+        for f in fields(self):
+            values = np.array(getattr(self, f.name))
+            values[:, list(joints)] = getattr(terms, f.name)
+            out.append(values)
+        return DeflectionTerms(*out)
+
     def pool(self, torque: FloatArray, i: int, step_s: float, cubic: bool) -> Pool:
         """Joint ``i``'s target G τ and regressors as a pool (:mod:`hgcli.identify.moments`):
         the trial, final and offset fits of the joint read it."""
@@ -122,21 +131,25 @@ def deflection_terms(
     trim: int,
     every: int,
     clock_offset_s: FloatArray,
+    joints: Sequence[int] | None = None,
 ) -> DeflectionTerms:
-    """The deflection terms, each joint's motor angle taken ``clock_offset_s`` earlier.
+    """The deflection terms, each joint's motor angle taken ``clock_offset_s`` earlier
+    (of the ``joints`` given only, in that order; default every joint).
 
     At grid time t the link topic shows q(t − δ); the deflection that goes with it is
     q(t − δ) − θ(t − δ), so θ is interpolated (cubic spline) at t − δ per joint.
     """
     bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
+    columns = list(range(segments[0].link_rad.shape[1])) if joints is None else list(joints)
     parts = []
     for segment in segments:
         keep = slice(trim, segment.samples - trim, every)
-        motor = segment.motor_rad.copy()
+        motor = segment.motor_rad[:, columns]
         t = (segment.stamps_ns - segment.stamps_ns[0]) * 1e-9
-        for i in np.flatnonzero(clock_offset_s):
-            motor[:, i] = CubicSpline(t, segment.motor_rad[:, i])(t - clock_offset_s[i])
-        q_e = segment.link_rad - motor
+        for k, i in enumerate(columns):
+            if clock_offset_s[i]:
+                motor[:, k] = CubicSpline(t, segment.motor_rad[:, i])(t - clock_offset_s[i])
+        q_e = segment.link_rad[:, columns] - motor
         parts.append(
             DeflectionTerms(
                 deflection=bank(q_e, 1)[0][keep],
@@ -149,6 +162,22 @@ def deflection_terms(
     )
 
 
+def from_motor_side(
+    terms: MotorSideTerms, samples: Sequence[int], motor_trim: int, trim: int, every: int
+) -> DeflectionTerms:
+    """The unshifted deflection terms at ε, taken from the motor side's filtered terms
+    (the same filters: G q_e, sG θ, G q_e³) instead of filtering again: segment s of
+    ``samples[s]`` samples holds rows [``motor_trim``, n − ``motor_trim``) there, and the
+    link side keeps [``trim``, n − ``trim``) every ``every``-th."""
+    rows, start = [], 0
+    for n in samples:
+        rows.append(np.arange(start + trim - motor_trim, start + n - trim - motor_trim, every))
+        start += n - 2 * motor_trim
+    pick = np.concatenate(rows)
+    return DeflectionTerms(terms.deflection[pick], terms.velocity[pick],
+                           terms.deflection_cubed[pick])  # fmt: skip
+
+
 def regress(
     segments: Sequence[JointSignals],
     dynamics: LinkDynamics,
@@ -159,6 +188,7 @@ def regress(
     limits: ExcitationLimits,
     cubic: bool = False,
     offsets: DeflectionOffsets | None = None,
+    motor_terms: MotorSideTerms | None = None,
 ) -> tuple[JointEstimate, ...]:
     """Per joint E from G τ_link,i = −E_i G (q_e,i − c_i), extrapolated to ε → 0.
 
@@ -175,6 +205,8 @@ def regress(
     zero; then the motor angle is re-sampled δ earlier (:func:`deflection_terms`) and
     the fit repeated, the column taking the rest (a first-order δ alone left E biased
     by 2e-4 at 1.5 ms). With ``cubic`` the spring is k1 q_e + k3 q_e³ (E = k1).
+    ``motor_terms``: the motor side's filtered terms of the same segments, whose
+    deflection terms at ε are these (:func:`from_motor_side`).
     """
     coarse = replace(chain, epsilon_s=2 * chain.epsilon_s)
     trim = 2 * trim  # the samples the 2ε chain has settled on, for both fits
@@ -186,7 +218,11 @@ def regress(
     torque_2 = torque_terms(usable, dynamics, coarse, trim, every, gravity)
     n = dynamics.dof
     shift = np.zeros(n)
-    fine = deflection_terms(usable, chain, trim, every, shift)
+    fine = (
+        deflection_terms(usable, chain, trim, every, shift)
+        if motor_terms is None
+        else from_motor_side(motor_terms, [s.samples for s in usable], trim // 2, trim, every)
+    )
     if offsets is None:
         offsets = DeflectionOffsets.none(np.asarray(deflection_noise))
     applied = offsets.applied_rad
@@ -204,8 +240,10 @@ def regress(
         offset = f.coef[-1] / f.coef[0] if f.coef[0] > 0 else np.inf
         if clock[i] and abs(offset) <= MAX_CLOCK_SHIFT_S:  # larger: first order only
             shift[i] = offset
-    if np.any(shift):
-        fine = deflection_terms(usable, chain, trim, every, shift)
+    if np.any(shift):  # only the shifted joints' terms are taken again
+        moved = [int(i) for i in np.flatnonzero(shift)]
+        again = deflection_terms(usable, chain, trim, every, shift, moved)
+        fine = fine.replaced(moved, again)
         pools = [fine.pool(torque, i, step, cubic) if shift[i] else pools[i] for i in range(n)]
     coarse_terms = deflection_terms(usable, coarse, trim, every, shift)
     estimates = []

@@ -135,8 +135,9 @@ class Pool:
                 (np.zeros((frequencies, m, m), dtype=complex), np.zeros((m, m), dtype=bool)),
             )
             local = known[pick]
-            pairs = [(a, b) for a in range(len(needed)) for b in range(a, len(needed))
-                     if not local[a, b]]  # fmt: skip
+            fresh = [a for a in range(len(needed)) if not local[a].all()]  # new columns
+            pairs = [(a, b) for a in fresh for b in range(len(needed))
+                     if not local[a, b] and (b not in fresh or b >= a)]  # fmt: skip
             spectrum = _block_spectrum(z, pairs, frequencies, block, blocks)  # (pairs, K)
             for (a, b), row in zip(pairs, spectrum, strict=True):
                 i, j = needed[a], needed[b]
@@ -236,14 +237,17 @@ def _block_spectrum(
     each pair (i, j) of the columns ``rows`` (m, T); (pairs, K).
 
     Only the first ``blocks`` blocks enter, as in
-    :func:`hgcli.identify.covariance.long_run_covariance`. The block sums of every pair are
-    one batched matrix product (blocks, m, block) @ (blocks, block, m) (measured on 10
-    minutes at 1 kHz: 18 ms for 9 columns, a third of forming the products pair by pair),
-    the transforms one FFT along contiguous rows.
+    :func:`hgcli.identify.covariance.long_run_covariance`. The block sums are one batched
+    matrix product of the columns in some pair's first place against those in its second
+    (measured on 10 minutes at 1 kHz: 23 ms for all pairs of 10 columns, a sixth of
+    forming the products pair by pair), the transforms one FFT along contiguous rows.
     """
-    m, whole = rows.shape[0], blocks * block
-    grouped = rows[:, :whole].reshape(m, -1, block).transpose(1, 0, 2)  # (B, m, block)
-    sums = np.matmul(grouped, grouped.transpose(0, 2, 1))  # (B, m, m)
-    left, right = (np.array([pair[k] for pair in pairs], dtype=np.intp) for k in (0, 1))
+    whole = blocks * block
+    grouped = rows[:, :whole].reshape(rows.shape[0], -1, block).transpose(1, 0, 2)  # (B, m, L)
+    first = sorted({i for i, _ in pairs})
+    second = sorted({j for _, j in pairs})
+    sums = np.matmul(grouped[:, first], grouped[:, second].transpose(0, 2, 1))  # (B, |1|, |2|)
+    left = np.array([first.index(i) for i, _ in pairs], dtype=np.intp)
+    right = np.array([second.index(j) for _, j in pairs], dtype=np.intp)
     picked = np.ascontiguousarray(sums[:, left, right].T)  # (pairs, B)
     return np.asarray(np.fft.rfft(picked, axis=1)[:, 1 : frequencies + 1])

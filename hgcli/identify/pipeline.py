@@ -253,8 +253,9 @@ def identify(
     if dynamics is not None:
         say("link side (URDF dynamics)")
         estimates[Method.LINK] = link_side.regress(
-            usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets
-        )
+            usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
+            terms.terms if torque else None,  # the motor side's filtered terms, reused
+        )  # fmt: skip
         references[joint.Relation.LINK] = estimates[Method.LINK]
         estimates[Method.PAPER_FULL] = (
             paper.aggregate_full(

@@ -32,6 +32,9 @@ from hgcli.signals import FloatArray
 GRAVITY_MPS2 = 9.81
 
 
+MAX_LINKS = 14  # hgobs simulate offers 7 (its defaults); benchmarks use up to 14
+
+
 @dataclass(frozen=True)
 class PlanarArm:
     """Geometry and mass of the links of a planar arm."""
@@ -45,8 +48,10 @@ class PlanarArm:
             raise ValueError(
                 f"{len(self.link_mass_kg)} link masses but {len(self.link_length_m)} lengths"
             )
-        if not 1 <= len(self.link_mass_kg) <= 7:
-            raise ValueError(f"the arm must have 1 to 7 links, not {len(self.link_mass_kg)}")
+        if not 1 <= len(self.link_mass_kg) <= MAX_LINKS:
+            raise ValueError(
+                f"the arm must have 1 to {MAX_LINKS} links, not {len(self.link_mass_kg)}"
+            )
         if min(self.link_mass_kg) <= 0 or min(self.link_length_m) <= 0:
             raise ValueError("link masses and lengths must be positive")
 
