@@ -64,6 +64,15 @@ class JointSignals:
             raise ValueError("no motor torque in these signals")
         return self.torque_nm
 
+    def column(self, i: int) -> JointSignals:
+        """Joint ``i``'s signals alone, (T, 1) each."""
+        pick = slice(i, i + 1)
+        return JointSignals(
+            (self.names[i],), self.stamps_ns, self.link_rad[:, pick], self.motor_rad[:, pick],
+            None if self.torque_nm is None else self.torque_nm[:, pick],
+            None if self.spring_nm is None else self.spring_nm[:, pick],
+        )  # fmt: skip
+
     def deflection_corrected(self, offset_rad: FloatArray) -> JointSignals:
         """The signals with q_e − ``offset_rad``: θ + c, so q − θ is the true deflection."""
         return replace(self, motor_rad=self.motor_rad + offset_rad)

@@ -162,20 +162,29 @@ def deflection_terms(
     )
 
 
-def from_motor_side(
-    terms: MotorSideTerms, samples: Sequence[int], motor_trim: int, trim: int, every: int
-) -> DeflectionTerms:
-    """The unshifted deflection terms at ε, taken from the motor side's filtered terms
-    (the same filters: G q_e, sG θ, G q_e³) instead of filtering again: segment s of
-    ``samples[s]`` samples holds rows [``motor_trim``, n − ``motor_trim``) there, and the
-    link side keeps [``trim``, n − ``trim``) every ``every``-th."""
-    rows, start = [], 0
-    for n in samples:
-        rows.append(np.arange(start + trim - motor_trim, start + n - trim - motor_trim, every))
-        start += n - 2 * motor_trim
-    pick = np.concatenate(rows)
-    return DeflectionTerms(terms.deflection[pick], terms.velocity[pick],
-                           terms.deflection_cubed[pick])  # fmt: skip
+class FromMotorSide:
+    """The unshifted deflection terms at ε, gathered joint by joint from the motor side's
+    filtered terms (the same filters: G q_e, sG θ, G q_e³) instead of filtering again.
+
+    Segment s of ``samples[s]`` samples holds rows [``motor_trim``, n − ``motor_trim``)
+    of the motor side's terms; the link side keeps [2·``motor_trim``, n − 2·``motor_trim``)
+    every ``every``-th (its fits at 2ε need the longer settling).
+    """
+
+    def __init__(self, samples: Sequence[int], motor_trim: int, every: int, joints: int):
+        rows, start, trim = [], 0, 2 * motor_trim
+        for n in samples:
+            rows.append(np.arange(start + trim - motor_trim, start + n - trim - motor_trim, every))
+            start += n - 2 * motor_trim
+        self._pick = np.concatenate(rows)
+        shape = (self._pick.size, joints)
+        self.terms = DeflectionTerms(np.empty(shape), np.empty(shape), np.empty(shape))
+
+    def __call__(self, i: int, terms: MotorSideTerms) -> None:
+        """Take joint ``i``'s columns from its motor-side terms, (T, 1) each."""
+        self.terms.deflection[:, i] = terms.deflection[self._pick, 0]
+        self.terms.motor_velocity[:, i] = terms.velocity[self._pick, 0]
+        self.terms.deflection_cubed[:, i] = terms.deflection_cubed[self._pick, 0]
 
 
 def regress(
@@ -188,7 +197,7 @@ def regress(
     limits: ExcitationLimits,
     cubic: bool = False,
     offsets: DeflectionOffsets | None = None,
-    motor_terms: MotorSideTerms | None = None,
+    fine: DeflectionTerms | None = None,
 ) -> tuple[JointEstimate, ...]:
     """Per joint E from G τ_link,i = −E_i G (q_e,i − c_i), extrapolated to ε → 0.
 
@@ -205,8 +214,8 @@ def regress(
     zero; then the motor angle is re-sampled δ earlier (:func:`deflection_terms`) and
     the fit repeated, the column taking the rest (a first-order δ alone left E biased
     by 2e-4 at 1.5 ms). With ``cubic`` the spring is k1 q_e + k3 q_e³ (E = k1).
-    ``motor_terms``: the motor side's filtered terms of the same segments, whose
-    deflection terms at ε are these (:func:`from_motor_side`).
+    ``fine``: the deflection terms at ε, when the motor side made them already
+    (:class:`FromMotorSide`).
     """
     coarse = replace(chain, epsilon_s=2 * chain.epsilon_s)
     trim = 2 * trim  # the samples the 2ε chain has settled on, for both fits
@@ -218,11 +227,7 @@ def regress(
     torque_2 = torque_terms(usable, dynamics, coarse, trim, every, gravity)
     n = dynamics.dof
     shift = np.zeros(n)
-    fine = (
-        deflection_terms(usable, chain, trim, every, shift)
-        if motor_terms is None
-        else from_motor_side(motor_terms, [s.samples for s in usable], trim // 2, trim, every)
-    )
+    fine = fine or deflection_terms(usable, chain, trim, every, shift)
     if offsets is None:
         offsets = DeflectionOffsets.none(np.asarray(deflection_noise))
     applied = offsets.applied_rad

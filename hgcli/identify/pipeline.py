@@ -202,22 +202,7 @@ def identify(
     say = stage or (lambda _: None)
     if torque:
         say("observer and motor side")
-        terms = regression.PreparedTerms.of(
-            regression.MotorSideTerms.concatenate(
-                [regression.filtered_terms(s, chain, hold, trim) for s in usable]
-            ),
-            step,
-        )
-        # The deflection's zero offset, corrected before every nonlinear use of q_e.
-        offsets = regression.preliminary_offsets(terms, rotor_inertia, noise, step, cubic)
-        if np.any(offsets.detected):
-            usable = [s.deflection_corrected(offsets.applied_rad) for s in usable]
-            cubed = np.concatenate([regression.deflection_cubed(s, chain, trim) for s in usable])
-            terms = regression.PreparedTerms.of(
-                terms.terms.offset_corrected(offsets.applied_rad, cubed), step
-            )
         lag = round(CORRELATION_LAG_EPSILONS * epsilon / step)
-
         # Every option set the methods need, fitted joint by joint on one set of columns:
         # the motor side alone; with a URDF or sensors also with a torque offset o, and
         # with J free (the torque-scale check; the same fit when no J is given).
@@ -229,9 +214,19 @@ def identify(
                 option_sets.append(regression.FitOptions(
                     cubic=cubic, constant=True, free_inertia=True, check_linearity=False
                 ))  # fmt: skip
-        fitted = regression.regress_each(
-            terms, names, rotor_inertia, noise, limits, step, option_sets, offsets, lag
-        )
+        if dynamics is not None:  # the link side's deflection terms at ε, from these
+            fine = link_side.FromMotorSide([s.samples for s in usable], trim,
+                                           link_side.stride(chain), len(names))  # fmt: skip
+        source = regression.MotorSideSource(tuple(usable), chain, hold, trim)
+        motor_fits = regression.fit_motor_side(
+            source, names, rotor_inertia, noise, limits, step, option_sets, lag, cubic,
+            fine if dynamics is not None else None,
+        )  # fmt: skip
+        fitted = motor_fits.estimates
+        # The deflection's zero offset, corrected before every nonlinear use of q_e.
+        offsets = motor_fits.offsets
+        if np.any(offsets.detected):
+            usable = [s.deflection_corrected(offsets.applied_rad) for s in usable]
         estimates[Method.REGRESSION] = fitted[0]
         sensitivity = {} if auto else _at_double_epsilon(
             usable, estimates[Method.REGRESSION], gains, epsilon, step, obs.passes, hold,
@@ -254,7 +249,7 @@ def identify(
         say("link side (URDF dynamics)")
         estimates[Method.LINK] = link_side.regress(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
-            terms.terms if torque else None,  # the motor side's filtered terms, reused
+            fine.terms if torque else None,  # taken from the motor side's terms
         )  # fmt: skip
         references[joint.Relation.LINK] = estimates[Method.LINK]
         estimates[Method.PAPER_FULL] = (

@@ -22,14 +22,14 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from hgcli.identify.covariance import Fit
 from hgcli.identify.moments import ColumnFn, Pool
-from hgcli.identify.offset import DeflectionOffsets
+from hgcli.identify.offset import DeflectionOffsets, detected
 from hgcli.identify.result import Evidence, Excitation, JointEstimate, given
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
@@ -302,7 +302,7 @@ def regress(
     together: the measured q_e is the true one plus c, so E q_e,m = E q_e + E c) and a
     torque offset o, which the motor side alone cannot tell apart. It is a column for
     every joint with ``options.constant``, else where ``offsets`` (the first estimate,
-    :func:`preliminary_offsets`) detected one (:mod:`hgcli.identify.offset`); c = κ / E
+    :func:`preliminary_offset`) detected one (:mod:`hgcli.identify.offset`); c = κ / E
     is reported on top of the offset the terms were already corrected by. Where it was
     not applied, c is the same fit's with the constant, and E's σ is widened by how
     far that fit's E is from the headline's (:mod:`hgcli.identify.offset`).
@@ -475,36 +475,104 @@ def _fit_joint(
     return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
 
 
-def preliminary_offsets(
-    terms: PreparedTerms,
-    rotor_inertia: Sequence[float | None],
-    floor_rad: FloatArray,
-    step_s: float,
-    cubic: bool = False,
-) -> DeflectionOffsets:
-    """Per joint c = κ / E [rad] and its σ from a fit of (E, κ, b, f[, J][, k3]): the
+def preliminary_offset(
+    pool: JointPool, known_j: float | None, cubic: bool = False
+) -> tuple[float, float]:
+    """The joint's c = κ / E [rad] and its σ from a fit of (E, κ, b, f[, J][, k3]): the
     first estimate of the deflection offset, which decides where it is applied
-    (:mod:`hgcli.identify.offset`). NaN σ where the fit finds no E > 0.
+    (:mod:`hgcli.identify.offset`). (0, NaN) where the fit finds no E > 0.
 
     With ``cubic`` the spring's own k3 q_e³ is fitted too (its mean under a gravity load
     would otherwise pass for an offset); the offset is then removed to first order (the
     q_e² term of k3 (q_e − c)³ is left to the final fit's residual).
     """
-    n = terms.terms.deflection.shape[1]
+    names = ["stiffness", "constant", "viscous", "coulomb"]
+    names += ["inertia"] * (known_j is None) + ["cubic"] * cubic
+    design = pool.design(names, known_j or 0.0, 0.0)
+    if not pool.pool.finite(*design):
+        return 0.0, float("nan")
+    fitted = pool.pool.fit(*design)
+    e_hat = float(fitted.coef[0])
+    if not e_hat > 0:
+        return 0.0, float("nan")
+    return float(fitted.coef[1] / e_hat), float(fitted.std[1] / e_hat)
+
+
+@dataclass(frozen=True)
+class MotorSideSource:
+    """How the motor side's filtered terms are made, one joint at a time, from the
+    gap-free segments (a joint's terms are 9 arrays of the log's length: all joints at
+    once held 300 MB on a 10-minute 7-joint log)."""
+
+    segments: tuple[JointSignals, ...]
+    chain: Chain
+    hold: Hold
+    trim: int
+
+    def joint(self, i: int, offset_rad: float = 0.0) -> MotorSideTerms:
+        """Joint ``i``'s terms, (T, 1) each, segments stacked; of q_e − ``offset_rad``."""
+        parts = [s.column(i) for s in self.segments]
+        if offset_rad:
+            parts = [s.deflection_corrected(np.array([offset_rad])) for s in parts]
+        return MotorSideTerms.concatenate(
+            [filtered_terms(s, self.chain, self.hold, self.trim) for s in parts]
+        )
+
+
+@dataclass(frozen=True)
+class MotorSideFits:
+    """Every option set's estimates, and the deflection offsets found on the way."""
+
+    estimates: tuple[tuple[JointEstimate, ...], ...]  # per option set, per joint
+    offsets: DeflectionOffsets
+
+
+def fit_motor_side(
+    source: MotorSideSource,
+    names: Sequence[str],
+    rotor_inertia: Sequence[float | None],
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+    step_s: float,
+    option_sets: Sequence[FitOptions],
+    correlation_lag: int = 0,
+    cubic: bool = False,
+    keep: Callable[[int, MotorSideTerms], None] | None = None,
+) -> MotorSideFits:
+    """The motor side of every joint, one joint at a time: its terms filtered once, its
+    deflection offset estimated (:func:`preliminary_offset`) and where detected its terms
+    taken of the corrected deflection, then every option set fitted (:func:`regress`);
+    ``keep`` is shown each joint's final terms before they are let go."""
+    n = len(names)
     value, std = np.zeros(n), np.full(n, np.nan)
-    for i, known_j in enumerate(rotor_inertia):
-        names = ["stiffness", "constant", "viscous", "coulomb"]
-        names += ["inertia"] * (known_j is None) + ["cubic"] * cubic
-        pool = terms.joint(i)
-        design = pool.design(names, known_j or 0.0, 0.0)
-        if not pool.pool.finite(*design):
-            continue
-        fitted = pool.pool.fit(*design)
-        e_hat = float(fitted.coef[0])
-        if e_hat > 0:
-            value[i] = fitted.coef[1] / e_hat
-            std[i] = fitted.std[1] / e_hat
-    return DeflectionOffsets(value, std, floor_rad)
+    out: list[list[JointEstimate]] = [[] for _ in option_sets]
+    for i, name in enumerate(names):
+        terms = source.joint(i)
+        pool = JointPool(terms, 0, step_s)
+        with pool.pool.kept():
+            value[i], std[i] = preliminary_offset(pool, rotor_inertia[i], cubic)
+        if detected(float(value[i]), float(std[i]), float(deflection_noise[i])):
+            terms = source.joint(i, float(value[i]))
+            pool = JointPool(terms, 0, step_s)
+        offsets = DeflectionOffsets(value, std, deflection_noise)  # joints ≤ i known
+        prepared = PreparedTerms(terms, step_s, {0: pool})
+        with pool.pool.kept():
+            for k, options in enumerate(option_sets):
+                options = replace(options, constant=options.constant or bool(offsets.detected[i]))
+                estimate = _regress_joint(prepared, pool, 0, name, rotor_inertia[i],
+                                          float(deflection_noise[i]), limits, step_s, options,
+                                          _one(offsets, i), correlation_lag)  # fmt: skip
+                out[k].append(estimate)
+        if keep is not None:
+            keep(i, terms)
+    estimates = tuple(tuple(e) for e in out)
+    return MotorSideFits(estimates, DeflectionOffsets(value, std, deflection_noise))
+
+
+def _one(offsets: DeflectionOffsets, i: int) -> DeflectionOffsets:
+    """Joint ``i``'s offsets alone (as joint 0 of one)."""
+    return DeflectionOffsets(offsets.value_rad[i : i + 1], offsets.std_rad[i : i + 1],
+                             offsets.floor_rad[i : i + 1])  # fmt: skip
 
 
 def _prior(offsets: DeflectionOffsets, i: int) -> tuple[float, Quantity]:
