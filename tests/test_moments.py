@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +11,26 @@ from scipy import signal
 
 from hgcli.identify.covariance import fit
 from hgcli.identify.moments import Pool
-from hgcli.identify.regression import _lagged, _shifted
+from hgcli.identify.offset import DeflectionOffsets, detected
+from hgcli.identify.regression import (
+    FitOptions,
+    MotorSideSource,
+    MotorSideTerms,
+    PreparedTerms,
+    _lagged,
+    _shifted,
+    deflection_noise,
+    filtered_terms,
+    fit_motor_side,
+    preliminary_offset,
+    regress_each,
+)
+from hgcli.identify.settings import ExcitationLimits
+from hgcli.identify.unknowns import UNKNOWNS
+from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.gains import default_gains
+
+from .conftest import arm_config, measured, simulated
 
 STEP_S = 1e-3
 
@@ -76,3 +96,47 @@ def test_a_delay_is_the_blend_of_two_whole_sample_shifts(delay_s: float) -> None
     fraction = position - whole
     blend = (1 - fraction) * _lagged(values, whole) + fraction * _lagged(values, whole + 1)
     np.testing.assert_allclose(blend, _shifted(values, delay_s, STEP_S), rtol=0, atol=1e-11)
+
+
+def test_the_motor_side_joint_by_joint_equals_the_fit_of_all_joints_at_once() -> None:
+    """fit_motor_side (one joint's terms at a time, its offset corrected where detected)
+    gives the estimates regress gives on every joint's terms together, corrected alike."""
+    config = arm_config(2, noisy=True)
+    signals = measured(simulated(2, True))
+    signals = replace(signals, motor_rad=signals.motor_rad + np.array([0.002, 0.0]))
+    chain = Chain(default_gains(3), 0.004, signals.step_s, realization=Realization.FILTER)
+    trim = math.ceil(chain.boundary_layer_s() / signals.step_s)
+    noise = deflection_noise(signals)
+    inertia = config.model.rotor_inertia
+    options = [FitOptions(), FitOptions(constant=True), FitOptions(free_inertia=True)]
+    args = (signals.names, inertia, noise, ExcitationLimits(), signals.step_s, options)
+    source = MotorSideSource((signals,), chain, Hold.ZOH, trim)
+    per_joint = fit_motor_side(source, *args, correlation_lag=80)
+    assert per_joint.offsets.detected.tolist() == [True, False]
+    # All at once: the first estimate of each joint's offset, then every joint corrected.
+    whole = PreparedTerms.of(filtered_terms(signals, chain, Hold.ZOH, trim), signals.step_s)
+    first = [preliminary_offset(whole.joint(i), j) for i, j in enumerate(inertia)]
+    offsets = DeflectionOffsets(*(np.array(v) for v in zip(*first, strict=True)), noise)
+    np.testing.assert_allclose(offsets.value_rad, per_joint.offsets.value_rad, rtol=1e-9)
+    assert all(
+        detected(v, s, f) == d
+        for v, s, f, d in zip(
+            offsets.value_rad, offsets.std_rad, noise, per_joint.offsets.detected, strict=True
+        )
+    )
+    corrected = filtered_terms(
+        signals.deflection_corrected(offsets.applied_rad), chain, Hold.ZOH, trim
+    )
+    assert isinstance(corrected, MotorSideTerms)
+    together = regress_each(corrected, *args, offsets=offsets, correlation_lag=80)
+    for a_set, b_set in zip(per_joint.estimates, together, strict=True):
+        for a, b in zip(a_set, b_set, strict=True):
+            assert a.identified
+            assert b.identified
+            for unknown in UNKNOWNS:
+                qa, qb = a.get(unknown), b.get(unknown)
+                assert (qa is None) == (qb is None), unknown
+                if qa is not None and qb is not None:
+                    assert qa.value == pytest.approx(qb.value, rel=1e-7, abs=1e-12), unknown
+                    if qa.std is not None and qb.std is not None:
+                        assert qa.std == pytest.approx(qb.std, rel=1e-6), unknown
