@@ -53,23 +53,21 @@ class LinkDynamics:
         """M(q) q̈ + c(q, q̇) [N·m] (no gravity), (T, N)."""
         return self._rnea(self.weightless, q, dq, ddq)
 
-    def _configurations(self, values: FloatArray) -> list[FloatArray]:
-        """Rows of (T, N) robot-file-ordered values as the model's configuration vectors."""
+    def _configurations(self, values: FloatArray) -> FloatArray:
+        """(T, N) robot-file-ordered values as the model's configuration vectors, (T, nq)."""
         full = np.zeros((len(values), self.model.nq))
         full[:, self.order] = values
-        return list(full)
+        return full
 
     def _rnea(self, model: Any, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
-        """One pinocchio call per row (its bindings take one configuration): the rows are
-        made once and the results reordered once, which halves the time per row (1.5 µs
-        against 2.6 µs for 7 joints)."""
+        """pinocchio's batched RNEA over the rows (``rneaInParallel``, one thread: the loop
+        in C++; measured for 7 joints 1.1 µs per row, a Python loop over ``rnea`` 2.2 µs)."""
         import pinocchio as pin
 
-        data = model.createData()
-        rows = zip(self._configurations(q), self._configurations(dq), self._configurations(ddq),
-                   strict=True)  # fmt: skip
-        out = np.array([pin.rnea(model, data, *row) for row in rows]).reshape(len(q), -1)
-        return np.asarray(out[:, self.order])
+        rows = [np.asfortranarray(self._configurations(x).T) for x in (q, dq, ddq)]
+        out = np.asfortranarray(np.zeros((model.nv, len(q))))
+        pin.rneaInParallel(1, pin.ModelPool(model, 1), *rows, out)
+        return np.asarray(out.T[:, self.order])
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """M(q) [kg·m²], (T, N, N)."""
@@ -86,14 +84,9 @@ class LinkDynamics:
         return np.asarray(full[:, self.order][:, :, self.order])
 
     def gravity_torque(self, q: FloatArray) -> FloatArray:
-        """g(q) [N·m], (T, N) (pinocchio's generalized gravity: RNEA without the velocity
-        and acceleration passes)."""
-        import pinocchio as pin
-
-        data = self.model.createData()
-        rows = self._configurations(q)
-        out = np.array([pin.computeGeneralizedGravity(self.model, data, row) for row in rows])
-        return np.asarray(out.reshape(len(q), -1)[:, self.order])
+        """g(q) [N·m], (T, N): the RNEA at rest."""
+        zero = np.zeros((len(q), self.dof))
+        return self.inverse_dynamics(q, zero, zero)
 
 
 def load_link_dynamics(
