@@ -61,13 +61,22 @@ class LinkDynamics:
 
     def _rnea(self, model: Any, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
         """pinocchio's batched RNEA over the rows (``rneaInParallel``, one thread: the loop
-        in C++; measured for 7 joints 1.1 µs per row, a Python loop over ``rnea`` 2.2 µs)."""
+        in C++; measured for 7 joints 1.1 µs per row, a Python loop over ``rnea`` 2.2 µs).
+
+        A model of one joint goes through ``rnea`` row by row: pinocchio 3's batched call
+        takes its 1 × T arrays for vectors (tested: wrong torques past the first row, and
+        a corrupted heap)."""
         import pinocchio as pin
 
         rows = [np.asfortranarray(self._configurations(x).T) for x in (q, dq, ddq)]
-        out = np.asfortranarray(np.zeros((model.nv, len(q))))
-        pin.rneaInParallel(1, pin.ModelPool(model, 1), *rows, out)
-        return np.asarray(out.T[:, self.order])
+        if model.nv < 2:
+            data = model.createData()
+            columns = zip(*(r.T for r in rows), strict=True)
+            out = np.array([pin.rnea(model, data, *row) for row in columns]).reshape(len(q), -1)
+            return np.asarray(out[:, self.order])
+        batch = np.asfortranarray(np.zeros((model.nv, len(q))))
+        pin.rneaInParallel(1, pin.ModelPool(model, 1), *rows, batch)
+        return np.asarray(batch.T[:, self.order])
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """M(q) [kg·m²], (T, N, N)."""
