@@ -158,8 +158,9 @@ def _clean(topic: str, stamps: IntArray, values: FloatArray, origin_ns: int,
     timing = TopicTiming.of(stamps)
     if timing.out_of_order:
         warnings.append(f"{topic}: {timing.out_of_order} samples out of stamp order; sorted")
-    order = np.argsort(stamps, kind="stable")
-    stamps, values = stamps[order], values[order]
+    if timing.out_of_order:  # (in order, the usual case: no copy of the values)
+        order = np.argsort(stamps, kind="stable")
+        stamps, values = stamps[order], values[order]
     first = np.concatenate([[True], np.diff(stamps) != 0])
     if not first.all():
         dup_rows = np.flatnonzero(~first)
@@ -239,8 +240,9 @@ def align(
         n = len(joints)
         for k, signal in enumerate(members):
             places[signal] = (g, slice(k * n, (k + 1) * n))
-        values = np.hstack([picked[signal][1] for signal in members])
+        values = np.hstack([picked.pop(signal)[1] for signal in members])
         series.append(_clean(first.topic, first.stamps_ns, values, origin, warnings, events))
+        del values  # (the picked columns and their stack go as each series is made)
     for one in series:
         if one.stamps_ns.size < MIN_SEGMENT_SAMPLES:
             raise BadSamplesError(
@@ -274,11 +276,18 @@ def align(
             for a, b in pieces:
                 if b - a < MIN_SEGMENT_SAMPLES:
                     continue
-                taken = [one.values[r[a:b]] for one, r in zip(series, rows, strict=True)]
+                taken = [_rows(one.values, r[a:b]) for one, r in zip(series, rows, strict=True)]
                 segments.append(layout.signals(tuple(joints), common[a:b], taken))
             gaps = _between(segments)
             return _finish(segments, False, period, gaps, warnings, events, counts, path)
     return _resample(series, layout, tuple(joints), torque_zoh, warnings, events, counts, path)
+
+
+def _rows(values: FloatArray, rows: IntArray) -> FloatArray:
+    """``values[rows]``: a view where the rows are consecutive (the usual case), else a copy."""
+    if rows.size and rows[-1] - rows[0] == rows.size - 1:
+        return values[int(rows[0]) : int(rows[-1]) + 1]
+    return values[rows]
 
 
 @dataclass(frozen=True)
