@@ -225,6 +225,7 @@ def regress(
     gravity = [dynamics.gravity_torque(s.link_rad) for s in usable]
     torque = torque_terms(usable, dynamics, chain, trim, every, gravity)
     torque_2 = torque_terms(usable, dynamics, coarse, trim, every, gravity)
+    del gravity  # (every sample's g(q): 200 MB on a 60-minute 7-joint log)
     n = dynamics.dof
     shift = np.zeros(n)
     fine = fine or deflection_terms(usable, chain, trim, every, shift)
@@ -250,11 +251,12 @@ def regress(
         again = deflection_terms(usable, chain, trim, every, shift, moved)
         fine = fine.replaced(moved, again)
         pools = [fine.pool(torque, i, step, cubic) if shift[i] else pools[i] for i in range(n)]
-    coarse_terms = deflection_terms(usable, coarse, trim, every, shift)
     estimates = []
     for i, name in enumerate(dynamics.joints):
         fitted, names = _fit(pools[i], clock[i], cubic, constant[i], residual=True)
-        coarse_pool = coarse_terms.pool(torque_2, i, step, cubic)
+        # The terms at 2ε joint by joint: only one joint's are held at a time.
+        coarse_terms = deflection_terms(usable, coarse, trim, every, shift, [i])
+        coarse_pool = coarse_terms.pool(torque_2[:, i : i + 1], 0, step, cubic)
         fitted_2 = _fit(coarse_pool, clock[i], cubic, constant[i])[0]
         excitation = Excitation.of(
             fine.deflection[:, i], float(deflection_noise[i]), fitted.condition

@@ -348,18 +348,36 @@ def regress_each(
     made once for all of its fits and let go before the next joint's."""
     prepared = terms if isinstance(terms, PreparedTerms) else PreparedTerms.of(terms, step_s)
     detected = np.zeros(len(names), dtype=bool) if offsets is None else offsets.detected
-    out: list[list[JointEstimate]] = [[] for _ in option_sets]
-    for i, name in enumerate(names):
-        pool = prepared.joint(i)
-        with pool.pool.kept():
-            for k, options in enumerate(option_sets):
-                options = replace(options, constant=options.constant or bool(detected[i]))
-                out[k].append(
-                    _regress_joint(prepared, pool, i, name, rotor_inertia[i],
-                                   float(deflection_noise[i]), limits, step_s, options, offsets,
-                                   correlation_lag)
-                )  # fmt: skip
-    return tuple(tuple(estimates) for estimates in out)
+    per_joint = [
+        _each(prepared, i, name, rotor_inertia[i], float(deflection_noise[i]), limits, step_s,
+              option_sets, offsets, bool(detected[i]), correlation_lag)
+        for i, name in enumerate(names)
+    ]  # fmt: skip
+    return tuple(zip(*per_joint, strict=True)) if per_joint else tuple(() for _ in option_sets)
+
+
+def _each(
+    prepared: PreparedTerms,
+    i: int,
+    name: str,
+    known_j: float | None,
+    deflection_noise: float,
+    limits: ExcitationLimits,
+    step_s: float,
+    option_sets: Sequence[FitOptions],
+    offsets: DeflectionOffsets | None,
+    offset_detected: bool,
+    correlation_lag: int,
+) -> list[JointEstimate]:
+    """Joint ``i``'s estimate with each option set, its columns made once for all."""
+    pool = prepared.joint(i)
+    with pool.pool.kept():
+        return [
+            _regress_joint(prepared, pool, i, name, known_j, deflection_noise, limits, step_s,
+                           replace(options, constant=options.constant or offset_detected),
+                           offsets, correlation_lag)
+            for options in option_sets
+        ]  # fmt: skip
 
 
 def _regress_joint(
@@ -554,15 +572,12 @@ def fit_motor_side(
         if detected(float(value[i]), float(std[i]), float(deflection_noise[i])):
             terms = source.joint(i, float(value[i]))
             pool = JointPool(terms, 0, step_s)
-        offsets = DeflectionOffsets(value, std, deflection_noise)  # joints ≤ i known
-        prepared = PreparedTerms(terms, step_s, {0: pool})
-        with pool.pool.kept():
-            for k, options in enumerate(option_sets):
-                options = replace(options, constant=options.constant or bool(offsets.detected[i]))
-                estimate = _regress_joint(prepared, pool, 0, name, rotor_inertia[i],
-                                          float(deflection_noise[i]), limits, step_s, options,
-                                          _one(offsets, i), correlation_lag)  # fmt: skip
-                out[k].append(estimate)
+        offsets = _one(DeflectionOffsets(value, std, deflection_noise), i)
+        joint = _each(PreparedTerms(terms, step_s, {0: pool}), 0, name, rotor_inertia[i],
+                      float(deflection_noise[i]), limits, step_s, option_sets, offsets,
+                      bool(offsets.detected[0]), correlation_lag)  # fmt: skip
+        for k, estimate in enumerate(joint):
+            out[k].append(estimate)
         if keep is not None:
             keep(i, terms)
     estimates = tuple(tuple(e) for e in out)
