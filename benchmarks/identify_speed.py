@@ -147,9 +147,12 @@ def peak_of(command: list[str]) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--cases", default="7x1,7x10,1x10,14x10,7x60",
+    parser.add_argument("--cases", default="7x1,7x10,7x60,1x10,14x10",
                         help="joints x minutes, comma-separated")  # fmt: skip
     parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--rrd-cases", default="7x1,7x10",
+                        help="cases also timed with --rrd (the recording of 60 minutes"
+                             " holds 5 GB)")  # fmt: skip
     parser.add_argument("--write-docs", action="store_true")
     args = parser.parse_args()
     rows = []
@@ -162,12 +165,14 @@ def main() -> int:
             rrd = [*identify, "--rrd", str(Path(tmp) / "fit.rrd")]
             bound = min(_seconds(floor, log) for _ in range(args.repeat))
             plain = min(timed(identify) for _ in range(args.repeat))
-            review = min(timed(rrd) for _ in range(args.repeat))
+            with_rrd = case in args.rrd_cases.split(",")
+            review = min(timed(rrd) for _ in range(args.repeat)) if with_rrd else None
             memory = peak_of(identify)
             rows.append(
                 (
                     f"{joints}", f"{minutes}", f"{bound:.2f}", f"{plain:.1f}",
-                    f"{plain / bound:.1f}x", f"{(review - plain) / bound:.1f}x", f"{memory:.0f}",
+                    f"{plain / bound:.1f}x",
+                    "" if review is None else f"{(review - plain) / bound:.1f}x", f"{memory:.0f}",
                 )
             )  # fmt: skip
             print(rows[-1], file=sys.stderr)

@@ -200,6 +200,7 @@ def identify(
     motor: list[joint.MotorSide] | None = None
     joint_solution = dynamics is not None or spring
     say = stage or (lambda _: None)
+    fine: link_side.FromMotorSide | None = None  # the link side's terms at ε, if made
     if torque:
         say("observer and motor side")
         lag = round(CORRELATION_LAG_EPSILONS * epsilon / step)
@@ -219,9 +220,8 @@ def identify(
                                            link_side.stride(chain), len(names))  # fmt: skip
         source = regression.MotorSideSource(tuple(usable), chain, hold, trim)
         motor_fits = regression.fit_motor_side(
-            source, names, rotor_inertia, noise, limits, step, option_sets, lag, cubic,
-            fine if dynamics is not None else None,
-        )  # fmt: skip
+            source, names, rotor_inertia, noise, limits, step, option_sets, lag, cubic, fine
+        )
         fitted = motor_fits.estimates
         # The deflection's zero offset, corrected before every nonlinear use of q_e.
         offsets = motor_fits.offsets
@@ -249,7 +249,7 @@ def identify(
         say("link side (URDF dynamics)")
         estimates[Method.LINK] = link_side.regress(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
-            fine.terms if torque else None,  # taken from the motor side's terms
+            None if fine is None else fine.terms,  # taken from the motor side's terms
         )  # fmt: skip
         references[joint.Relation.LINK] = estimates[Method.LINK]
         estimates[Method.PAPER_FULL] = (

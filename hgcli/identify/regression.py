@@ -59,11 +59,6 @@ class MotorSideTerms:
             *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(MotorSideTerms))
         )
 
-    def offset_corrected(self, offset_rad: FloatArray, cubed: FloatArray) -> MotorSideTerms:
-        """The terms of q_e − ``offset_rad``: G is unit-gain at DC and the boundary layer
-        is trimmed, so G(q_e − c) = G q_e − c; ``cubed`` is G (q_e − c)³, re-filtered."""
-        return replace(self, deflection=self.deflection - offset_rad, deflection_cubed=cubed)
-
     def joint(self, i: int) -> MotorSideTerms:
         """Joint ``i``'s terms alone, (T, 1) each."""
         return MotorSideTerms(*(getattr(self, f.name)[:, i : i + 1] for f in fields(self)))
