@@ -23,7 +23,7 @@ from hgcli.identify.regression import (
     filtered_terms,
     fit_motor_side,
     preliminary_offset,
-    regress_each,
+    regress,
 )
 from hgcli.identify.settings import ExcitationLimits
 from hgcli.identify.unknowns import UNKNOWNS
@@ -128,7 +128,10 @@ def test_the_motor_side_joint_by_joint_equals_the_fit_of_all_joints_at_once() ->
         signals.deflection_corrected(offsets.applied_rad), chain, Hold.ZOH, trim
     )
     assert isinstance(corrected, MotorSideTerms)
-    together = regress_each(corrected, *args, offsets=offsets, correlation_lag=80)
+    together = [
+        regress(corrected, *args[:-1], options=o, offsets=offsets, correlation_lag=80)
+        for o in options
+    ]
     for a_set, b_set in zip(per_joint.estimates, together, strict=True):
         for a, b in zip(a_set, b_set, strict=True):
             assert a.identified

@@ -86,9 +86,6 @@ class Pool:
         out[self.index[name]] = 1.0
         return out
 
-    def has(self, name: str) -> bool:
-        return name in self.index
-
     def add(self, columns: Mapping[str, ColumnFn]) -> None:
         """Add columns (their statistics are computed when a fit first uses them)."""
         for name, make in columns.items():

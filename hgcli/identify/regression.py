@@ -322,73 +322,47 @@ def regress(
     With ``options.cubic`` the spring torque is k1 q_e + k3 q_e³ (column G q_e³; E = k1).
     Without it, a significant k3 in a trial fit is reported as a warning.
     """
-    return regress_each(
-        terms, names, rotor_inertia, deflection_noise, limits, step_s, [options], offsets,
-        correlation_lag,
-    )[0]  # fmt: skip
-
-
-def regress_each(
-    terms: MotorSideTerms | PreparedTerms,
-    names: Sequence[str],
-    rotor_inertia: Sequence[float | None],
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
-    step_s: float,
-    option_sets: Sequence[FitOptions],
-    offsets: DeflectionOffsets | None = None,
-    correlation_lag: int = 0,
-) -> tuple[tuple[JointEstimate, ...], ...]:
-    """:func:`regress` with each of ``option_sets``, joint by joint: a joint's columns are
-    made once for all of its fits and let go before the next joint's."""
     prepared = terms if isinstance(terms, PreparedTerms) else PreparedTerms.of(terms, step_s)
     detected = np.zeros(len(names), dtype=bool) if offsets is None else offsets.detected
-    per_joint = [
-        _each(prepared, i, name, rotor_inertia[i], float(deflection_noise[i]), limits, step_s,
-              option_sets, offsets, bool(detected[i]), correlation_lag)
+    return tuple(
+        _each(_Joint(prepared, i, name, rotor_inertia[i], float(deflection_noise[i]), limits,
+                     step_s, offsets, correlation_lag), [options], bool(detected[i]))[0]
         for i, name in enumerate(names)
-    ]  # fmt: skip
-    return tuple(zip(*per_joint, strict=True)) if per_joint else tuple(() for _ in option_sets)
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Joint:
+    """What every fit of one joint shares."""
+
+    prepared: PreparedTerms
+    i: int  # the joint's column in ``prepared``
+    name: str
+    known_j: float | None
+    deflection_noise: float  # [rad]
+    limits: ExcitationLimits
+    step_s: float
+    offsets: DeflectionOffsets | None
+    correlation_lag: int
 
 
 def _each(
-    prepared: PreparedTerms,
-    i: int,
-    name: str,
-    known_j: float | None,
-    deflection_noise: float,
-    limits: ExcitationLimits,
-    step_s: float,
-    option_sets: Sequence[FitOptions],
-    offsets: DeflectionOffsets | None,
-    offset_detected: bool,
-    correlation_lag: int,
+    joint: _Joint, option_sets: Sequence[FitOptions], offset_detected: bool
 ) -> list[JointEstimate]:
-    """Joint ``i``'s estimate with each option set, its columns made once for all."""
-    pool = prepared.joint(i)
+    """The joint's estimate with each option set, its columns made once for all."""
+    pool = joint.prepared.joint(joint.i)
     with pool.pool.kept():
         return [
-            _regress_joint(prepared, pool, i, name, known_j, deflection_noise, limits, step_s,
-                           replace(options, constant=options.constant or offset_detected),
-                           offsets, correlation_lag)
+            _regress_joint(joint, pool,
+                           replace(options, constant=options.constant or offset_detected))
             for options in option_sets
         ]  # fmt: skip
 
 
-def _regress_joint(
-    prepared: PreparedTerms,
-    pool: JointPool,
-    i: int,
-    name: str,
-    known_j: float | None,
-    deflection_noise: float,
-    limits: ExcitationLimits,
-    step_s: float,
-    options: FitOptions,
-    offsets: DeflectionOffsets | None,
-    correlation_lag: int,
-) -> JointEstimate:
-    """Joint ``i``'s estimate with ``options`` (:func:`regress`)."""
+def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> JointEstimate:
+    """The joint's estimate with ``options`` (:func:`regress`)."""
+    prepared, i, name, known_j = context.prepared, context.i, context.name, context.known_j
+    limits, step_s, offsets = context.limits, context.step_s, context.offsets
     joint = _fit_joint(pool, known_j, options, clock=True)
     clock_fit = joint
     shift = _clock_offset(joint)
@@ -405,7 +379,7 @@ def _regress_joint(
         # the viscous friction its precision (b and δ share the θ̇ direction).
         joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
     condition = joint.fit.condition if joint is not None else float("inf")
-    excitation = Excitation.of(pool.deflection, deflection_noise, condition)
+    excitation = Excitation.of(pool.deflection, context.deflection_noise, condition)
     e_hat = joint.coef("stiffness") if joint is not None else None
     reason = _refusal(excitation, joint, limits, float("nan") if e_hat is None else e_hat)
     if joint is None or clock_fit is None or reason is not None:
@@ -425,7 +399,9 @@ def _regress_joint(
             if kappa is not None and kappa_std is not None:
                 prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
     joint = joint.with_residual(used)
-    evidence = Evidence.of(joint.fit, e_hat or 0.0, excitation.deflection_std_rad, correlation_lag)
+    evidence = Evidence.of(
+        joint.fit, e_hat or 0.0, excitation.deflection_std_rad, context.correlation_lag
+    )
     estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
     if options.check_linearity and not options.cubic and estimate.identified:
         estimate = _check_linearity(estimate, pool, known_j, options)
@@ -568,9 +544,18 @@ def fit_motor_side(
             terms = source.joint(i, float(value[i]))
             pool = JointPool(terms, 0, step_s)
         offsets = _one(DeflectionOffsets(value, std, deflection_noise), i)
-        joint = _each(PreparedTerms(terms, step_s, {0: pool}), 0, name, rotor_inertia[i],
-                      float(deflection_noise[i]), limits, step_s, option_sets, offsets,
-                      bool(offsets.detected[0]), correlation_lag)  # fmt: skip
+        context = _Joint(
+            PreparedTerms(terms, step_s, {0: pool}),
+            0,
+            name,
+            rotor_inertia[i],
+            float(deflection_noise[i]),
+            limits,
+            step_s,
+            offsets,
+            correlation_lag,
+        )
+        joint = _each(context, option_sets, bool(offsets.detected[0]))
         for k, estimate in enumerate(joint):
             out[k].append(estimate)
         if keep is not None:
