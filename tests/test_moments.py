@@ -14,9 +14,9 @@ from hgcli.identify.moments import Pool
 from hgcli.identify.offset import DeflectionOffsets, detected
 from hgcli.identify.regression import (
     FitOptions,
+    JointPool,
     MotorSideSource,
     MotorSideTerms,
-    PreparedTerms,
     _lagged,
     _shifted,
     deflection_noise,
@@ -114,8 +114,10 @@ def test_the_motor_side_joint_by_joint_equals_the_fit_of_all_joints_at_once() ->
     per_joint = fit_motor_side(source, *args, correlation_lag=80)
     assert per_joint.offsets.detected.tolist() == [True, False]
     # All at once: the first estimate of each joint's offset, then every joint corrected.
-    whole = PreparedTerms.of(filtered_terms(signals, chain, Hold.ZOH, trim), signals.step_s)
-    first = [preliminary_offset(whole.joint(i), j) for i, j in enumerate(inertia)]
+    whole = filtered_terms(signals, chain, Hold.ZOH, trim)
+    first = [
+        preliminary_offset(JointPool(whole, i, signals.step_s), j) for i, j in enumerate(inertia)
+    ]
     offsets = DeflectionOffsets(*(np.array(v) for v in zip(*first, strict=True)), noise)
     np.testing.assert_allclose(offsets.value_rad, per_joint.offsets.value_rad, rtol=1e-9)
     assert all(

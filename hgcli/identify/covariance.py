@@ -150,12 +150,34 @@ def long_run_covariance(
     return np.asarray(np.real(spectrum.T @ np.conj(spectrum)) / frequencies)
 
 
-def solve(x: FloatArray, y: FloatArray) -> FloatArray:
-    """Plain least-squares coefficients of ``y`` on the columns of ``x`` (no covariance)."""
-    scale = np.sqrt(np.sum(x**2, axis=0))
-    scale = np.where(scale > 0, scale, 1.0)
-    coef, *_ = np.linalg.lstsq(x / scale, y, rcond=None)
-    return np.asarray(coef / scale)
+def sandwich(
+    coef_s: FloatArray,
+    scale: FloatArray,
+    gram_inv: FloatArray,
+    meat: FloatArray,
+    condition: float,
+    frequencies: int,
+    residual_ss: float,
+    rows: int,
+    target_ss: float,
+    residual: FloatArray | None = None,
+) -> Fit:
+    """The :class:`Fit` of unit-scaled columns (``coef_s``, (XᵀX)⁻¹ ``gram_inv`` and S
+    ``meat`` of X / ``scale``): coefficients and both covariances back in their units."""
+    p = coef_s.size
+    unscale = np.outer(1.0 / scale, 1.0 / scale)
+    textbook = gram_inv * residual_ss / max(rows - p, 1)
+    return Fit(
+        coef=coef_s / scale,
+        cov=gram_inv @ meat @ gram_inv * unscale,
+        cov_textbook=textbook * unscale,
+        condition=condition,
+        dof=max(2 * frequencies - p, 1),
+        residual_ss=residual_ss,
+        rows=rows,
+        target_ss=target_ss,
+        residual=residual,
+    )
 
 
 def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
@@ -171,18 +193,7 @@ def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
     frequencies = frequencies_for(x.shape[0], step_s, x.shape[1])
     block, blocks = blocking(x.shape[0], step_s, frequencies)
     meat = long_run_covariance(xs * residual[:, None], frequencies, block, blocks)
-    ss = float(residual @ residual)
-    textbook = gram_inv * ss / max(x.shape[0] - x.shape[1], 1)
-    unscale = np.outer(1.0 / scale, 1.0 / scale)
     centred = y - y.mean()
-    return Fit(
-        coef=coef_s / scale,
-        cov=gram_inv @ meat @ gram_inv * unscale,
-        cov_textbook=textbook * unscale,
-        condition=condition,
-        dof=max(2 * frequencies - x.shape[1], 1),
-        residual_ss=ss,
-        rows=x.shape[0],
-        target_ss=float(centred @ centred),
-        residual=residual,
-    )
+    return sandwich(np.asarray(coef_s, dtype=float), scale, gram_inv, meat, condition, frequencies,
+                    float(residual @ residual), x.shape[0], float(centred @ centred),
+                    residual)  # fmt: skip

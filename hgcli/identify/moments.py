@@ -15,7 +15,8 @@ so S = Re Σ_k F_k F_kᴴ / K. The pool keeps ZᵀZ, the column sums and P_k (pe
 block length); a refit with other columns, another target or another torque delay is
 then O(K m²) instead of O(T m²). The residual Z (c − A β̂) itself is formed only for a
 fit that reports it (its autocorrelation needs the samples). Measured on a 10-minute
-1 kHz log: a fit of 9 columns takes 0.3 s from the samples, under 1 ms from a pool.
+1 kHz log: a fit of 9 columns takes 0.3 s from the samples, about 1 ms from a pool once its
+statistics are there.
 
 The result equals :func:`hgcli.identify.covariance.fit` on the same X and y up to
 round-off: the coefficients come from the normal equations of the unit-scaled columns
@@ -30,7 +31,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit, blocking, frequencies_for
+from hgcli.identify.covariance import Fit, blocking, frequencies_for, sandwich
 from hgcli.signals import FloatArray
 
 ColumnFn = Callable[[], FloatArray]  # makes one column (T,) again when needed
@@ -191,8 +192,7 @@ class Pool:
         with ``residual`` the residual samples are formed too (else ``Fit.residual`` is
         None)."""
         a, c = self._padded(a, c)
-        p = a.shape[1]
-        frequencies = frequencies_for(self.rows, self.step_s, p)
+        frequencies = frequencies_for(self.rows, self.step_s, a.shape[1])
         key = (frequencies, *blocking(self.rows, self.step_s, frequencies))
         used = self._used(a, c)
         self._last_key = key
@@ -200,7 +200,7 @@ class Pool:
         gram_s, rhs_s, scale, gram = self._scaled(a, c, used)
         eigen = np.linalg.eigvalsh(gram_s)
         condition = float(np.sqrt(eigen[-1] / eigen[0])) if eigen[0] > 0 else float("inf")
-        gram_inv = np.linalg.pinv(gram_s)
+        gram_inv = np.asarray(np.linalg.pinv(gram_s), dtype=float)
         coef_s = gram_inv @ rhs_s
         a_s = a / scale
         weights = c - a_s @ coef_s  # the residual is Z @ weights
@@ -212,19 +212,8 @@ class Pool:
         meat = np.real(spectrum.T @ np.conj(spectrum)) / frequencies
         mean = float(self._sums[used] @ c[used]) / self.rows
         target_ss = float(c[used] @ gram @ c[used]) - self.rows * mean**2
-        unscale = np.outer(1.0 / scale, 1.0 / scale)
-        textbook = gram_inv * max(ss, 0.0) / max(self.rows - p, 1)
-        return Fit(
-            coef=coef_s / scale,
-            cov=gram_inv @ meat @ gram_inv * unscale,
-            cov_textbook=textbook * unscale,
-            condition=condition,
-            dof=max(2 * frequencies - p, 1),
-            residual_ss=max(ss, 0.0),
-            rows=self.rows,
-            target_ss=target_ss,
-            residual=samples,
-        )
+        return sandwich(coef_s, scale, gram_inv, meat, condition, frequencies, max(ss, 0.0),
+                        self.rows, target_ss, samples)  # fmt: skip
 
 
 def _block_spectrum(

@@ -232,25 +232,6 @@ class JointPool:
 
 
 @dataclass(frozen=True)
-class PreparedTerms:
-    """The filtered terms and, per joint, their pool, built once and shared by every fit
-    of every method and option set."""
-
-    terms: MotorSideTerms
-    step_s: float
-    pools: dict[int, JointPool]
-
-    @staticmethod
-    def of(terms: MotorSideTerms, step_s: float) -> PreparedTerms:
-        return PreparedTerms(terms, step_s, {})
-
-    def joint(self, i: int) -> JointPool:
-        if i not in self.pools:
-            self.pools[i] = JointPool(self.terms, i, self.step_s)
-        return self.pools[i]
-
-
-@dataclass(frozen=True)
 class JointFit:
     """One joint's fit: the least squares, the refined delay [s], the design and columns."""
 
@@ -281,7 +262,7 @@ NONLINEARITY_MIN_STIFFENING = 0.02  # ... and the spring stiffens by this much a
 
 
 def regress(
-    terms: MotorSideTerms | PreparedTerms,
+    terms: MotorSideTerms,
     names: Sequence[str],
     rotor_inertia: Sequence[float | None],
     deflection_noise: FloatArray,
@@ -322,11 +303,11 @@ def regress(
     With ``options.cubic`` the spring torque is k1 q_e + k3 q_e³ (column G q_e³; E = k1).
     Without it, a significant k3 in a trial fit is reported as a warning.
     """
-    prepared = terms if isinstance(terms, PreparedTerms) else PreparedTerms.of(terms, step_s)
     detected = np.zeros(len(names), dtype=bool) if offsets is None else offsets.detected
     return tuple(
-        _each(_Joint(prepared, i, name, rotor_inertia[i], float(deflection_noise[i]), limits,
-                     step_s, offsets, correlation_lag), [options], bool(detected[i]))[0]
+        _each(_Joint(JointPool(terms, i, step_s), name, rotor_inertia[i],
+                     float(deflection_noise[i]), limits, offsets, correlation_lag),
+              [options], bool(detected[i]))[0]
         for i, name in enumerate(names)
     )  # fmt: skip
 
@@ -335,13 +316,11 @@ def regress(
 class _Joint:
     """What every fit of one joint shares."""
 
-    prepared: PreparedTerms
-    i: int  # the joint's column in ``prepared``
+    pool: JointPool  # its terms (column ``pool.i``; ``offsets`` are indexed alike)
     name: str
     known_j: float | None
     deflection_noise: float  # [rad]
     limits: ExcitationLimits
-    step_s: float
     offsets: DeflectionOffsets | None
     correlation_lag: int
 
@@ -350,7 +329,7 @@ def _each(
     joint: _Joint, option_sets: Sequence[FitOptions], offset_detected: bool
 ) -> list[JointEstimate]:
     """The joint's estimate with each option set, its columns made once for all."""
-    pool = joint.prepared.joint(joint.i)
+    pool = joint.pool
     with pool.pool.kept():
         return [
             _regress_joint(joint, pool,
@@ -361,15 +340,15 @@ def _each(
 
 def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> JointEstimate:
     """The joint's estimate with ``options`` (:func:`regress`)."""
-    prepared, i, name, known_j = context.prepared, context.i, context.name, context.known_j
-    limits, step_s, offsets = context.limits, context.step_s, context.offsets
+    i, step_s, name, known_j = pool.i, pool.step_s, context.name, context.known_j
+    limits, offsets = context.limits, context.offsets
     joint = _fit_joint(pool, known_j, options, clock=True)
     clock_fit = joint
     shift = _clock_offset(joint)
     used = pool  # the terms of the final fit
     if joint is not None and shift is not None:
         # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
-        shifted = JointPool(prepared.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
+        shifted = JointPool(pool.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
         refit = _fit_joint(shifted, known_j, options, True, joint.delay_s, 1)
         if refit is not None:
             joint = clock_fit = replace(refit, clock_shift_s=shift)
@@ -544,17 +523,8 @@ def fit_motor_side(
             terms = source.joint(i, float(value[i]))
             pool = JointPool(terms, 0, step_s)
         offsets = _one(DeflectionOffsets(value, std, deflection_noise), i)
-        context = _Joint(
-            PreparedTerms(terms, step_s, {0: pool}),
-            0,
-            name,
-            rotor_inertia[i],
-            float(deflection_noise[i]),
-            limits,
-            step_s,
-            offsets,
-            correlation_lag,
-        )
+        context = _Joint(pool, name, rotor_inertia[i], float(deflection_noise[i]), limits,
+                         offsets, correlation_lag)  # fmt: skip
         joint = _each(context, option_sets, bool(offsets.detected[0]))
         for k, estimate in enumerate(joint):
             out[k].append(estimate)
