@@ -142,7 +142,9 @@ def test_filter_bank_is_the_observer_top_state() -> None:
     bank = Chain(default_gains(3), 0.005, H, realization=Realization.FILTER, passes=Passes.FORWARD)(
         y
     )
-    assert obs[2] == pytest.approx(bank[2], rel=1e-9, abs=1e-9)
+    # Relative to the signal's peak (about 680 here): near a zero crossing the two
+    # realizations' round-off (a few 1e-9 on this CPU) is all that is left.
+    assert np.max(np.abs(obs[2] - bank[2])) < 1e-9 * np.max(np.abs(bank[2]))
 
 
 def test_lfilter_matches_scipy_lsim_on_the_filter_bank() -> None:

@@ -109,6 +109,7 @@ class DiscreteChain:
 
     numerators: FloatArray  # (outputs, n+1)
     denominator: FloatArray  # (n+1,)
+    rest: FloatArray  # (outputs, n): each filter's state at rest for a unit input (lfilter_zi)
 
     @classmethod
     def design(
@@ -137,8 +138,7 @@ class DiscreteChain:
         out = np.empty((len(chosen), *y.shape))
         for i, j in enumerate(chosen):
             num = self.numerators[j]
-            zi = signal.lfilter_zi(num, self.denominator)
-            zi = zi.reshape(-1, *([1] * (y.ndim - 1))) * y[:1]
+            zi = self.rest[j].reshape(-1, *([1] * (y.ndim - 1))) * y[:1]
             out[i], _ = signal.lfilter(num, self.denominator, y, axis=0, zi=zi)
         return out if output is None else out[0]
 
@@ -200,4 +200,6 @@ def _design(
     from scipy import signal
 
     num, den = signal.ss2tf(phi, phi @ gamma1 + gamma0, np.eye(n), gamma1)
-    return DiscreteChain(np.atleast_2d(num), np.asarray(den))
+    numerators = np.atleast_2d(num)
+    rest = np.array([signal.lfilter_zi(b, den) for b in numerators])
+    return DiscreteChain(numerators, np.asarray(den), rest)
