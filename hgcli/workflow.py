@@ -34,6 +34,7 @@ class LogSummary:
     start_ns: int
     samples: dict[str, int]  # per topic, as read
     used_samples: int  # on the observer's grid, all segments
+    bridged_samples: dict[str, int]  # per topic, filled in dropouts of a few samples
     segments: int  # gap-free stretches
     gaps: tuple[tuple[int, int], ...]  # unused spans between segments [ns]
     data_loss: tuple[str, ...]  # what the container reader could not read
@@ -152,6 +153,7 @@ def identify_log(
         start_ns=int(first.stamps_ns[0]),
         samples=aligned.samples,
         used_samples=aligned.used_samples,
+        bridged_samples=aligned.bridged,
         segments=len(aligned.segments),
         gaps=aligned.gaps,
         data_loss=losses,

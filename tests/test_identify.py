@@ -45,6 +45,20 @@ def test_paper_within_2_percent_noise_free(links: int) -> None:
 
 
 @pytest.mark.parametrize("links", [1, 2, 3])
+def test_noise_free_sigma_covers_what_limits_the_estimate(links: int) -> None:
+    # No noise: the error is what the hold mismatch (regression) or the pairing with
+    # raw signals (paper) leaves, and σ must say so: |z| ≤ 4, not 10 to 20.
+    config = arm_config(links, noisy=False)
+    result = identify([measured(simulated(links, False))], config.model.rotor_inertia,
+                      IdentifySettings())  # fmt: skip
+    for method in (Method.REGRESSION, Method.PAPER):
+        for e, truth in zip(result.estimates[method], config.model.stiffness, strict=True):
+            assert e.stiffness is not None
+            assert e.stiffness_std is not None
+            assert abs(e.stiffness - truth) <= 4.0 * e.stiffness_std, (method, e.name)
+
+
+@pytest.mark.parametrize("links", [1, 2, 3])
 def test_regression_within_1_percent_with_encoders_torque_noise_and_friction(links: int) -> None:
     assert np.max(np.abs(_relative_errors(links, noisy=True, method=Method.REGRESSION))) < 0.01
 

@@ -31,6 +31,9 @@ def test_noise_free_full_model_methods_meet_their_accuracy(tmp_path: Path, links
             assert estimate.stiffness is not None
             assert abs(estimate.stiffness - truth) / truth < accepted
             assert abs(estimate.stiffness - truth) / truth < achieved, method
+            # No noise: σ covers what limits the estimate (|z| was up to 16 for paper-full).
+            assert estimate.stiffness_std is not None
+            assert abs(estimate.stiffness - truth) <= 4.0 * estimate.stiffness_std, method
 
 
 def test_link_side_ignores_the_torque_signal(tmp_path: Path) -> None:

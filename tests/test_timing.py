@@ -26,7 +26,9 @@ PATH = Path("test.mcap")
 
 
 def _sync_topics() -> list[TopicSamples]:
-    return topics_of(simulated(2, True), 0, NAMES, TopicContract())
+    """Fresh copies (tests change them in place; the simulation is shared)."""
+    return [_take(t, np.arange(t.count)) for t in topics_of(simulated(2, True), 0, NAMES,
+                                                            TopicContract())]  # fmt: skip
 
 
 def _take(t: TopicSamples, rows: np.ndarray) -> TopicSamples:  # type: ignore[type-arg]
@@ -78,16 +80,69 @@ def test_a_gap_splits_the_log_and_nothing_is_interpolated_across() -> None:
 
 def test_non_finite_samples_are_dropped_with_their_time_range() -> None:
     link, motor = _sync_topics()
+    true_angle = motor.position[4000, 1]
     motor.effort[[2500, 2501, 6000], 0] = np.nan
     motor.position[4000, 1] = np.inf
+    motor.position[7000:7004, 0] = np.nan  # four in a row: a gap
     result = align(signals_of(link, motor), NAMES, PATH)
     warning = next(w for w in result.warnings if "NaN/Inf" in w)
-    assert "dropped 4 samples" in warning
-    assert "t = 2.500-2.501 s, 4.000 s, 6.000 s" in warning
-    assert len(result.segments) == 4
+    assert "dropped 8 samples" in warning
+    assert "t = 2.500-2.501 s, 4.000 s, 6.000 s and 1 more" in warning
+    # The holes of one to three samples are bridged, the one of four splits the log.
+    assert len(result.segments) == 2
+    assert result.bridged == {"/joint_states": 0, "/motor_states": 4}
+    first = result.segments[0]
+    assert first.samples == 7000
     for segment in result.segments:
         assert np.all(np.isfinite(segment.torque_nm))
         assert np.all(np.isfinite(segment.motor_rad))
+    # The torque is held (zero-order hold); the angle is interpolated (2^20 counts/rev).
+    # (The motor topic lists the joints reversed: its column 0 is joint2.)
+    assert first.torque_nm[2500, 1] == first.torque_nm[2501, 1] == motor.effort[2499, 0]
+    assert abs(first.motor_rad[4000, 0] - true_angle) < 2 * 2 * np.pi / 2**20
+
+
+def test_short_dropouts_are_bridged_consistently_on_both_topics() -> None:
+    link, motor = _sync_topics()
+    rng = np.random.default_rng(5)
+
+    def isolated() -> np.ndarray:  # type: ignore[type-arg]
+        """40 single losses, away from each other and from the runs below."""
+        at = 100 + 150 * np.arange(50) + rng.integers(0, 50, 50)
+        return at[(np.abs(at - 3000) > 100) & (np.abs(at - 5000) > 100)][:40]
+
+    lost_link, lost_motor = isolated(), isolated()
+    lost_motor = np.concatenate([lost_motor, [3000, 3001, 3002]])  # three in a row
+    lost_link = np.concatenate([lost_link, np.arange(5000, 5004)])  # four in a row: a gap
+
+    def without(t: TopicSamples, lost: np.ndarray) -> TopicSamples:  # type: ignore[type-arg]
+        return _take(t, np.setdiff1d(np.arange(t.count), lost))
+
+    result = align(signals_of(without(link, lost_link), without(motor, lost_motor)), NAMES, PATH)
+    clean = align(signals_of(link, motor), NAMES, PATH)
+    assert len(result.segments) == 2
+    assert result.used_samples == clean.used_samples - 4
+    assert result.bridged["/motor_states"] == np.unique(lost_motor).size
+    assert result.bridged["/joint_states"] == np.setdiff1d(lost_link, np.arange(5000, 5004)).size
+    grid = np.concatenate([s.stamps_ns for s in result.segments])
+    assert np.array_equal(grid, np.delete(link.stamps_ns, np.arange(5000, 5004)))
+    rows = np.delete(np.arange(link.count), np.arange(5000, 5004))
+    got_link = np.concatenate([s.link_rad for s in result.segments])
+    got_motor = np.concatenate([s.motor_rad for s in result.segments])
+    got_torque = np.concatenate([s.torque_nm for s in result.segments])
+    # Angles within two encoder counts of the truth; the torque the sample before's.
+    flip = [1, 0]  # the motor topic lists the joints reversed
+    assert np.max(np.abs(got_link - link.position[rows][:, :2])) < 2 * 2 * np.pi / 2**19
+    assert np.max(np.abs(got_motor - motor.position[rows][:, flip])) < 2 * 2 * np.pi / 2**20
+    held = np.isin(rows, lost_motor)
+    previous = rows[held] - 1
+    while np.any(np.isin(previous, lost_motor)):
+        previous = np.where(np.isin(previous, lost_motor), previous - 1, previous)
+    assert np.array_equal(got_torque[held], motor.effort[previous][:, flip])
+    assert np.array_equal(got_torque[~held], motor.effort[rows[~held]][:, flip])
+    text = " ".join(result.warnings)
+    assert "/motor_states: 43 samples missing in 41 dropouts of at most 3 samples bridged" in text
+    assert "gaps split the log into 2 segments" in text
 
 
 def _smooth(t: np.ndarray) -> np.ndarray:  # type: ignore[type-arg]
@@ -172,4 +227,19 @@ def test_identify_with_dropped_bursts_matches_the_complete_log(tmp_path: Path) -
     assert report.log.segments >= 4
     assert len(report.log.gaps) == report.log.segments - 1
     assert any("gaps split the log" in w for w in report.warnings)
+    _assert_same_within_sigma(report, reference)
+
+
+def test_isolated_lost_messages_are_bridged_and_bursts_still_split(tmp_path: Path) -> None:
+    reference = _identify_topics(tmp_path, "sync", _sync_topics(), Hold.ZOH)
+    # 0.5 % of single messages lost on each topic, and two 50 ms bursts.
+    timing = LogTiming(TopicTiming(1000.0), TopicTiming(1000.0), drop_bursts=2,
+                       drop_fraction=0.005)  # fmt: skip
+    report = _identify_topics(tmp_path, "lossy", _sampled(timing), Hold.ZOH)
+    samples = reference.log.used_samples
+    assert report.log.used_samples >= 0.95 * samples
+    bridged = report.log.bridged_samples
+    assert 0.8 * 0.005 * samples < bridged["/joint_states"] < 1.2 * 0.005 * samples
+    assert 0.8 * 0.005 * samples < bridged["/motor_states"] < 1.2 * 0.005 * samples
+    assert 3 <= report.log.segments <= 5  # the bursts split it (one per burst, if apart)
     _assert_same_within_sigma(report, reference)

@@ -367,8 +367,14 @@ def simulate(
         float, typer.Option(help="Stamp jitter, uniform ± this fraction of each topic's period.")
     ] = 0.0,
     drop_bursts: Annotated[
-        int, typer.Option(help="Bursts of dropped messages per topic (50 ms each).")
+        int, typer.Option(help="Bursts of dropped messages per topic (--drop-burst s each).")
     ] = 0,
+    drop_burst: Annotated[
+        float, typer.Option(help="Length of each burst of dropped messages [s].")
+    ] = 0.05,
+    drop_fraction: Annotated[
+        float, typer.Option(help="Fraction of single messages lost at random, per topic.")
+    ] = 0.0,
     torque_delay: Annotated[
         float, typer.Option(help="The drive applies the logged torque this much later [s].")
     ] = 0.0,
@@ -422,13 +428,19 @@ def simulate(
 
     with _reporting_errors():
         timing = None
-        if link_rate or motor_rate or jitter or drop_bursts:
+        if link_rate or motor_rate or jitter or drop_bursts or drop_fraction:
             if not 0.0 <= jitter < 0.5:
                 raise UsageError(None, f"--jitter must be in [0, 0.5), not {jitter}")
+            if not 0.0 <= drop_fraction < 0.5:
+                raise UsageError(None, f"--drop-fraction must be in [0, 0.5), not {drop_fraction}")
+            if not drop_burst > 0:
+                raise UsageError(None, f"--drop-burst must be positive, not {drop_burst}")
             timing = LogTiming(
                 TopicTiming(link_rate or rate, jitter),
                 TopicTiming(motor_rate or rate, jitter),
                 drop_bursts=drop_bursts,
+                drop_burst_s=drop_burst,
+                drop_fraction=drop_fraction,
             )
         config = build_config(
             links=links, duration_s=duration, rate_hz=rate, stiffness=stiffness,

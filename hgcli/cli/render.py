@@ -45,6 +45,8 @@ def print_report(report: Report, console: Console) -> None:
     """Header lines, one row per joint, then the warnings."""
     result, obs, log = report.result, report.result.observer, report.log
     pieces = f", {log.segments} segments" if log.segments > 1 else ""
+    bridged = sum(log.bridged_samples.values())
+    pieces += f", {bridged} bridged" if bridged else ""
     grid = ", resampled" if obs.resampled else ""
     start, end = log.window_s
     if (start, end) != (None, None):

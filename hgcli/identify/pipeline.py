@@ -22,7 +22,7 @@ from hgcli.identify.result import (
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Passes, Realization
-from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon
+from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon, hold_bias
 from hgcli.observer.gains import ChainGains
 from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, JointSignals
 
@@ -222,7 +222,8 @@ def identify(
         motor_fits = regression.fit_motor_side(
             source, names, rotor_inertia, noise, limits, step, option_sets, lag, cubic, fine
         )
-        fitted = motor_fits.estimates
+        floor = hold_bias(epsilon, step)
+        fitted = tuple(_floored(e, floor) for e in motor_fits.estimates)
         # The deflection's zero offset, corrected before every nonlinear use of q_e.
         offsets = motor_fits.offsets
         if np.any(offsets.detected):
@@ -234,9 +235,9 @@ def identify(
                                                   regression.FitOptions(cubic=cubic), offsets,
                                                   lag),
         )  # fmt: skip
-        estimates[Method.PAPER] = paper.aggregate(
+        estimates[Method.PAPER] = _against(paper.aggregate(
             usable, rotor_inertia, chain, hold, trim, noise, limits
-        )
+        ), estimates[Method.REGRESSION])  # fmt: skip
         if joint_solution:  # the motor side with a torque offset o, J as given and free
             anchored = fitted[1]
             scaled = fitted[2] if free_j else anchored
@@ -247,24 +248,24 @@ def identify(
     references: dict[joint.Relation, tuple[JointEstimate, ...]] = {}
     if dynamics is not None:
         say("link side (URDF dynamics)")
-        estimates[Method.LINK] = link_side.regress(
+        estimates[Method.LINK] = _floored(link_side.regress(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
             None if fine is None else fine.terms,  # taken from the motor side's terms
-        )  # fmt: skip
+        ), hold_bias(epsilon, step))  # fmt: skip
         references[joint.Relation.LINK] = estimates[Method.LINK]
         estimates[Method.PAPER_FULL] = (
-            paper.aggregate_full(
+            _against(paper.aggregate_full(
                 usable, rotor_inertia, dynamics, chain, obs.velocity_gains, hold, trim, noise,
                 limits,
-            )
+            ), estimates[Method.REGRESSION])
             if torque
             else _refused(usable, Method.PAPER_FULL, noise, rotor_inertia, NO_TORQUE)
         )  # fmt: skip
     if spring:
         say("joint torque sensors")
-        estimates[Method.SPRING] = spring_side.regress(
+        estimates[Method.SPRING] = _floored(spring_side.regress(
             usable, chain, trim, rotor_inertia, noise, limits, cubic, offsets
-        )
+        ), hold_bias(epsilon, step))  # fmt: skip
         references[joint.Relation.SPRING] = estimates[Method.SPRING]
     if references:
         estimates[Method.JOINT] = joint.combine(motor, references)
@@ -298,3 +299,23 @@ def identify(
         resampled=resampled,
     )
     return Identification(method, report, estimates)
+
+
+def _floored(estimates: Sequence[JointEstimate], floor: float) -> tuple[JointEstimate, ...]:
+    """Each E's σ with what the hold mismatch can leave, ``floor`` · |E| (relative,
+    :func:`~hgcli.observer.epsilon.hold_bias`), in quadrature."""
+    return tuple(e.widened(floor * abs(e.stiffness or 0.0)) for e in estimates)
+
+
+def _against(
+    estimates: Sequence[JointEstimate], reference: Sequence[JointEstimate]
+) -> tuple[JointEstimate, ...]:
+    """The paper's pointwise inverses with E's σ widened by their distance from the
+    motor-side regression's E (in quadrature): they pair observer estimates with raw
+    signals, which biases them by up to 0.75 % of E on noise-free simulated logs while
+    their block spread is ten times smaller (docs/identification.md)."""
+    out = []
+    for e, r in zip(estimates, reference, strict=True):
+        known = e.stiffness is not None and r.stiffness is not None
+        out.append(e.widened(abs(e.stiffness - r.stiffness)) if known else e)  # type: ignore[operator]
+    return tuple(out)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
@@ -122,6 +123,21 @@ class JointEstimate:
     def std(self, unknown: Unknown) -> float | None:
         found = self.quantities.get(unknown)
         return None if found is None else found.std
+
+    def widened(self, extra: float) -> JointEstimate:
+        """A copy with E's σ widened by ``extra`` [N·m/rad] in quadrature (its 95% interval
+        by the same factor); unchanged when not identified or ``extra`` is 0."""
+        found = self.get(Unknown.STIFFNESS)
+        if found is None or found.std is None or not extra:
+            return self
+        std = math.hypot(found.std, extra)
+        interval = self.stiffness_ci95
+        if interval is not None and found.std > 0:
+            factor, value = std / found.std, found.value
+            interval = (value - (value - interval[0]) * factor,
+                        value + (interval[1] - value) * factor)  # fmt: skip
+        widened = self.updated({Unknown.STIFFNESS: Quantity(found.value, std)})
+        return replace(widened, stiffness_ci95=interval)
 
     def updated(self, changes: Mapping[Unknown, Quantity | None]) -> JointEstimate:
         """A copy with ``changes`` applied (None removes an unknown)."""

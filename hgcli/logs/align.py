@@ -7,10 +7,18 @@ Rules, in order (each counted and reported):
    duplicates whose values differ are counted separately. Steps are then
    strictly positive, so no step is ever zero.
 2. **Non-finite values.** A sample with a NaN/Inf in any used joint is dropped;
-   the hole it leaves is a gap (rule 3), so the observer restarts after it and
-   its start-up transient (the "neighbourhood" it needs) is trimmed.
-3. **Gaps.** A step longer than ``GAP_FACTOR`` times the topic's median period
-   splits the topic into segments; nothing is interpolated across a gap.
+   the hole it leaves is a dropout (rule 3): bridged if short, else a gap after
+   which the observer restarts and its start-up transient is trimmed.
+3. **Dropouts and gaps.** A step longer than ``GAP_FACTOR`` times the topic's median
+   period is a dropout. One of at most ``BRIDGE_MAX_SAMPLES`` missing samples is
+   bridged: the missing stamps are the other topics' stamps inside it (or evenly
+   spaced), the angles there the cubic through the two real samples either side, a
+   zero-order-held torque the value held. Bridged samples span at most 4 periods,
+   the shortest ε the observer uses (``EPSILON_MIN_STEPS``): its response to them
+   lasts no longer than to one real sample and their error is the cubic's (h⁴·q⁗/128
+   over one missing sample, far below encoder resolution for motion the observer
+   passes). A longer dropout is a gap: it splits the topic into segments, nothing is
+   interpolated across it, and the observer restarts after it.
 4. **Synchronous topics.** When at least 90% of both topics' stamps coincide
    (one driver publishing both), the common stamps are used as they are, the
    rest dropped and counted; a segment whose steps are uniform to 1% goes to
@@ -34,7 +42,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +58,8 @@ from hgcli.signals import (
     TopicSamples,
 )
 
-GAP_FACTOR = 1.75  # a step longer than this many median periods is a gap
+GAP_FACTOR = 1.75  # a step longer than this many median periods is a dropout
+BRIDGE_MAX_SAMPLES = 3  # a dropout of at most this many missing samples is bridged
 SYNC_FRACTION = 0.9  # shared stamps needed to treat the topics as synchronous
 MIN_SEGMENT_SAMPLES = 100
 FAST_RATIO = 1.25  # a topic this much faster than the grid is anti-alias filtered
@@ -109,6 +118,7 @@ class Alignment:
     events: tuple[Event, ...]  # gaps and dropped samples, in time order
     samples: dict[str, int]  # per topic, as read
     used_samples: int
+    bridged: dict[str, int] = field(default_factory=dict)  # per topic: samples filled (rule 3)
 
 
 @dataclass(frozen=True)
@@ -143,11 +153,11 @@ def _runs(stamps_ns: IntArray, join_ns: int = 50_000_000) -> list[tuple[int, int
     return [(int(stamps_ns[a]), int(stamps_ns[b])) for a, b in zip(starts, ends, strict=True)]
 
 
-def _ranges(stamps_ns: IntArray, origin_ns: int, limit: int = 3) -> str:
-    """'t = a-b s, ...' for runs of consecutive dropped stamps (the first ``limit``)."""
+def _ranges(stamps_ns: IntArray, origin_ns: int, limit: int = 3, join_ns: int = 50_000_000) -> str:
+    """'t = a-b s, ...' for runs of stamps no more than ``join_ns`` apart (the first ``limit``)."""
     if stamps_ns.size == 0:
         return ""
-    runs = [((a - origin_ns) * 1e-9, (b - origin_ns) * 1e-9) for a, b in _runs(stamps_ns)]
+    runs = [((a - origin_ns) * 1e-9, (b - origin_ns) * 1e-9) for a, b in _runs(stamps_ns, join_ns)]
     shown = ", ".join(f"{a:.3f}-{b:.3f} s" if b > a else f"{a:.3f} s" for a, b in runs[:limit])
     more = f" and {len(runs) - limit} more" if len(runs) > limit else ""
     return f"t = {shown}{more}"
@@ -175,7 +185,8 @@ def _clean(topic: str, stamps: IntArray, values: FloatArray, origin_ns: int,
     if not finite.all():
         warnings.append(
             f"{topic}: dropped {int((~finite).sum())} samples with NaN/Inf values"
-            f" ({_ranges(stamps[~finite], origin_ns)}); the observer restarts after each"
+            f" ({_ranges(stamps[~finite], origin_ns)}); each hole is a dropout: bridged if"
+            f" at most {BRIDGE_MAX_SAMPLES} samples, else a gap the observer restarts after"
         )
         events += [
             Event(a, b, f"{topic}: samples with NaN/Inf dropped") for a, b in _runs(stamps[~finite])
@@ -184,6 +195,89 @@ def _clean(topic: str, stamps: IntArray, values: FloatArray, origin_ns: int,
     steps = np.diff(stamps)
     period = float(np.median(steps)) if steps.size else float("nan")
     return _Series(topic, stamps, values, period)
+
+
+@dataclass(frozen=True)
+class _Bridged:
+    """Samples one topic's dropouts had bridged: how many, and the spans [ns]."""
+
+    samples: int
+    spans: tuple[tuple[int, int], ...]  # (last real stamp before, first after)
+
+
+def _bridge(one: _Series, held: IntArray, union_ns: IntArray) -> tuple[_Series, _Bridged]:
+    """``one`` with its short dropouts filled (rule 3): angles (and every column not in
+    ``held``) by the cubic through the two real samples either side, the ``held`` columns
+    (a zero-order-held torque) by their last value. The filled stamps are the other
+    topics' stamps inside the hole where they number the missing samples, else evenly
+    spaced."""
+    stamps, values = one.stamps_ns, one.values
+    steps = np.diff(stamps)
+    missing = np.rint(steps / one.period_ns).astype(np.int64) - 1
+    holes = np.flatnonzero((steps > GAP_FACTOR * one.period_ns) & (missing <= BRIDGE_MAX_SAMPLES))
+    if holes.size == 0 or stamps.size < 4:
+        return one, _Bridged(0, ())
+    m = np.maximum(missing[holes], 1)
+    hole = np.repeat(np.arange(holes.size), m)  # the hole of each filled sample
+    k = np.arange(hole.size) - np.repeat(np.cumsum(m) - m, m) + 1  # 1..m within its hole
+    before, after = stamps[holes], stamps[holes + 1]
+    evenly = before[hole] + np.rint(k * (after - before)[hole] / (m[hole] + 1)).astype(np.int64)
+    lo = np.searchsorted(union_ns, before, "right")
+    hi = np.searchsorted(union_ns, after, "left")
+    shared = (hi - lo) == m
+    taken = union_ns[np.minimum(lo[hole] + k - 1, union_ns.size - 1)]
+    filled_ns = np.where(shared[hole], taken, evenly)
+    # Cubic (Lagrange) through 4 real samples around each hole: a spline's order at
+    # a few holes' cost, rather than a spline through every sample of the topic.
+    base = np.clip(holes - 1, 0, stamps.size - 4)[hole]
+    nodes = base[:, None] + np.arange(4)
+    t = (stamps[nodes] - before[hole][:, None]) * 1e-9
+    x = ((filled_ns - before[hole]) * 1e-9)[:, None]
+    weights = np.ones((hole.size, 4))
+    for a in range(4):
+        for b in range(4):
+            if a != b:
+                weights[:, a] *= (x[:, 0] - t[:, b]) / (t[:, a] - t[:, b])
+    filled = np.einsum("fa,fac->fc", weights, values[nodes])
+    filled[:, held] = values[holes[hole]][:, held]
+    at = np.searchsorted(stamps, filled_ns)
+    merged = _Series(one.topic, np.insert(stamps, at, filled_ns),
+                     np.insert(values, at, filled, axis=0), one.period_ns)  # fmt: skip
+    spans = tuple(zip(before.tolist(), after.tolist(), strict=True))
+    return merged, _Bridged(int(hole.size), spans)
+
+
+def _held(places: Mapping[Signal, tuple[int, slice]], torque_zoh: bool) -> dict[int, IntArray]:
+    """Per series, the columns a dropout holds rather than interpolates: a zero-order-held
+    motor torque (the drive held it; the joint torque sensors measure, so interpolate)."""
+    held: dict[int, list[int]] = {}
+    for signal, (g, cols) in places.items():
+        if signal is Signal.MOTOR_TORQUE and torque_zoh:
+            held.setdefault(g, []).extend(range(cols.start or 0, cols.stop))
+    return {g: np.array(c, dtype=np.int64) for g, c in held.items()}
+
+
+def _bridged(series: list[_Series], held: Mapping[int, IntArray], origin_ns: int,
+             warnings: list[str]) -> tuple[list[_Series], dict[str, int]]:  # fmt: skip
+    """Every series with its short dropouts bridged (rule 3), and the count per topic."""
+    union = series[0].stamps_ns
+    for one in series[1:]:
+        if not np.array_equal(union, one.stamps_ns):
+            union = np.union1d(union, one.stamps_ns)
+    out, counts = [], {}
+    for g, one in enumerate(series):
+        none = np.zeros(0, dtype=np.int64)
+        filled, done = _bridge(one, held.get(g, none), union)
+        out.append(filled)
+        counts[one.topic] = done.samples
+        if done.samples:
+            what = "angles interpolated" + (", the held torque held" if g in held else "")
+            warnings.append(
+                f"{one.topic}: {done.samples} samples missing in {len(done.spans)} dropouts"
+                f" of at most {BRIDGE_MAX_SAMPLES} samples bridged ({what};"
+                f" {_ranges(np.array([a for a, _ in done.spans]), origin_ns, join_ns=0)})"
+            )
+    return out, counts
 
 
 def _splits(stamps: IntArray, period_ns: float) -> list[tuple[int, int]]:
@@ -243,6 +337,7 @@ def align(
         values = np.hstack([picked.pop(signal)[1] for signal in members])
         series.append(_clean(first.topic, first.stamps_ns, values, origin, warnings, events))
         del values  # (the picked columns and their stack go as each series is made)
+    series, bridged = _bridged(series, _held(places, torque_zoh), origin, warnings)
     for one in series:
         if one.stamps_ns.size < MIN_SEGMENT_SAMPLES:
             raise BadSamplesError(
@@ -279,8 +374,10 @@ def align(
                 taken = [_rows(one.values, r[a:b]) for one, r in zip(series, rows, strict=True)]
                 segments.append(layout.signals(tuple(joints), common[a:b], taken))
             gaps = _between(segments)
-            return _finish(segments, False, period, gaps, warnings, events, counts, path)
-    return _resample(series, layout, tuple(joints), torque_zoh, warnings, events, counts, path)
+            done = _finish(segments, False, period, gaps, warnings, events, counts, path)
+            return replace(done, bridged=bridged)
+    done = _resample(series, layout, tuple(joints), torque_zoh, warnings, events, counts, path)
+    return replace(done, bridged=bridged)
 
 
 def _rows(values: FloatArray, rows: IntArray) -> FloatArray:

@@ -22,6 +22,14 @@ second derivative of a third-order chain (n = 3, k = 2): ``ε* = (2 δ / Φ̄)^(
   biased by 1e-4 at ε = 2 h and by less than 2e-5 at 4 h (measured on noise-free
   simulated logs). Above 20 ms the chain would filter away the joint resonances
   that carry most of the information about E.
+
+What the hold mismatch leaves at the chosen ε bounds how precise E can be: on
+noise-free simulated logs (1-3 links, multi-sine excitation, ZOH torque) the
+regression's relative error is C (h/ε)⁴ with C = 9e-3 for one link and at most
+that for more (2.4e-4 at ε = 2.5 h, 3.6e-5 at 4 h, 6.9e-6 at 6 h, 8.3e-7 at 10 h),
+while the residual-based σ is 10 to 20 times smaller there, since the residual
+holds no noise. :func:`hold_bias` is that bound with C = 1e-2; E's σ includes it
+in quadrature (on a noisy log it is negligible: 4e-5 of E at ε = 4 h).
 """
 
 from __future__ import annotations
@@ -37,6 +45,12 @@ from hgcli.signals import FloatArray
 EPSILON_MAX_S = 0.02
 EPSILON_MIN_STEPS = 4.0
 PILOT_EPSILON_STEPS = 10.0
+HOLD_BIAS_SCALE = 1e-2  # C of the hold-mismatch bound C (h/ε)⁴ (measured, see above)
+
+
+def hold_bias(epsilon_s: float, step_s: float) -> float:
+    """Relative error of E the hold mismatch can leave at ε [s] and step h [s]: C (h/ε)⁴."""
+    return HOLD_BIAS_SCALE * (step_s / epsilon_s) ** 4
 
 
 @dataclass(frozen=True)

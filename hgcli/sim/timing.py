@@ -1,4 +1,4 @@
-"""Sample a simulated run the way real drivers publish: own rates, jitter, dropped bursts.
+"""Sample a simulated run the way real drivers publish: own rates, jitter, lost messages.
 
 The integrator's states at its sample instants carry angles and velocities, so
 the true angle at any instant inside a step is the cubic Hermite interpolant of
@@ -35,6 +35,7 @@ class LogTiming:
     motor: TopicTiming
     drop_bursts: int = 0  # per topic, at random instants
     drop_burst_s: float = 0.05  # length of each burst [s]
+    drop_fraction: float = 0.0  # per topic, of single messages lost at random
 
 
 def _instants(rate_hz: float, jitter: float, t_end: float, rng: np.random.Generator) -> FloatArray:
@@ -54,12 +55,14 @@ def _hermite(t: FloatArray, grid_t: FloatArray, x: FloatArray, v: FloatArray) ->
     return np.asarray(h00 * x[k] + h10 * h * v[k] + h01 * x[k + 1] + h11 * h * v[k + 1])
 
 
-def _drop(
-    t: FloatArray, bursts: int, length: float, t_end: float, rng: np.random.Generator
-) -> FloatArray:
+def _drop(t: FloatArray, timing: LogTiming, t_end: float, rng: np.random.Generator) -> FloatArray:
+    """``t`` without its bursts and its single lost messages."""
     keep = np.ones(t.size, dtype=bool)
-    for start in rng.uniform(0.1 * t_end, 0.9 * t_end - length, bursts):
+    length = timing.drop_burst_s
+    for start in rng.uniform(0.1 * t_end, 0.9 * t_end - length, timing.drop_bursts):
         keep &= ~((t >= start) & (t < start + length))
+    if timing.drop_fraction > 0:
+        keep &= rng.uniform(size=t.size) >= timing.drop_fraction
     return t[keep]
 
 
@@ -82,10 +85,10 @@ def sampled_topics(
     grid_t = run.t_s
     t_end = float(grid_t[-1])
     start_ns = int(run.stamps_ns[0])
-    link_t = _drop(_instants(timing.link.rate_hz, timing.link.jitter, t_end, rng),
-                   timing.drop_bursts, timing.drop_burst_s, t_end, rng)  # fmt: skip
-    motor_t = _drop(_instants(timing.motor.rate_hz, timing.motor.jitter, t_end, rng),
-                    timing.drop_bursts, timing.drop_burst_s, t_end, rng)  # fmt: skip
+    link_t = _drop(_instants(timing.link.rate_hz, timing.link.jitter, t_end, rng), timing,
+                   t_end, rng)  # fmt: skip
+    motor_t = _drop(_instants(timing.motor.rate_hz, timing.motor.jitter, t_end, rng), timing,
+                    t_end, rng)  # fmt: skip
     link_cpr, motor_cpr = sensors.link_encoder_cpr, sensors.motor_encoder_cpr
     q = quantize(_hermite(link_t, grid_t, run.link_rad[index], run.link_velocity[index]), link_cpr)
     theta = quantize(
