@@ -145,3 +145,29 @@ def test_the_motor_side_joint_by_joint_equals_the_fit_of_all_joints_at_once() ->
                     assert qa.value == pytest.approx(qb.value, rel=1e-7, abs=1e-12), unknown
                     if qa.std is not None and qb.std is not None:
                         assert qa.std == pytest.approx(qb.std, rel=1e-6), unknown
+
+
+def test_shifts_in_time_stay_within_each_segment() -> None:
+    """A clock shift or a torque lag of stacked segments equals each segment's own: no
+    sample of one segment is carried into the next across the gap between them."""
+    from hgcli.identify.regression import TERM_ARRAYS, _each_segment, _lagged
+
+    rng = np.random.default_rng(3)
+
+    def part(rows: int) -> MotorSideTerms:
+        t = np.arange(rows)[:, None] * 1e-3
+        arrays = {name: np.sin(t * (k + 1) * 7.0) + rng.uniform(-5, 5)
+                  for k, name in enumerate(TERM_ARRAYS)}  # fmt: skip
+        return MotorSideTerms(**arrays)
+
+    parts = [part(400), part(300)]
+    stacked = MotorSideTerms.concatenate(parts)
+    assert stacked.lengths == (400, 300)
+    shifted = stacked.clock_shifted(0.0015, 1e-3)
+    alone = MotorSideTerms.concatenate([p.clock_shifted(0.0015, 1e-3) for p in parts])
+    for name in TERM_ARRAYS:
+        assert np.array_equal(getattr(shifted, name), getattr(alone, name)), name
+    # The torque delay's whole-sample lags (the pool's columns torque@m) alike.
+    lagged = _each_segment(stacked.torque[:, 0], stacked.segment_lengths(), lambda v: _lagged(v, 3))
+    pieces = [_lagged(p.torque[:, 0], 3) for p in parts]
+    assert np.array_equal(lagged, np.concatenate(pieces))

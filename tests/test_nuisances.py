@@ -130,3 +130,60 @@ def test_no_clock_offset_is_found_where_there_is_none(clean) -> None:  # type: i
         assert abs(estimate.value(Unknown.LINK_CLOCK_OFFSET)) < 3 * estimate.std(
             Unknown.LINK_CLOCK_OFFSET
         )
+
+
+def _everything(cubic: tuple[float, float] | None = None):  # type: ignore[no-untyped-def]
+    """The 2-link arm with every nuisance at once (benchmarks/all_at_once.py, 12 s)."""
+    from hgcli.sim.timing import LogTiming, TopicTiming
+
+    base = arm_config(2, noisy=True, duration_s=12.0)
+    if cubic is not None:
+        base = replace(base, model=replace(base.model, cubic_stiffness=cubic))
+    sensors = replace(base.sensors, link_encoder_cpr=2**16, motor_encoder_cpr=2**18,
+                      torque_noise_fraction=0.02, torque_scale=1.08, torque_offset_nm=0.3,
+                      motor_offset_rad=(0.02, -0.01))  # fmt: skip
+    timing = LogTiming(TopicTiming(1000.0), TopicTiming(1000.0), drop_bursts=2,
+                       drop_burst_s=0.1, drop_fraction=0.005)  # fmt: skip
+    return replace(base, sensors=sensors, torque_delay_s=0.003), timing
+
+
+def _identify_everything(tmp_path: Path, cubic: tuple[float, float] | None = None):  # type: ignore[no-untyped-def]
+    from hgcli.robot import load_robot
+    from hgcli.sim.output import write_simulation
+    from hgcli.workflow import identify_log
+
+    config, timing = _everything(cubic)
+    files = write_simulation(tmp_path, config, 3001, "planar2", timing=timing,
+                             clock_offset_s=0.0015)  # fmt: skip
+    robot = load_robot(files.robot)
+    return config, identify_log(files.log, robot, IdentifySettings(), robot.topics)
+
+
+def test_every_nuisance_at_once_is_estimated_within_its_sigma(tmp_path: Path) -> None:
+    """Delay, torque scale and offset, clock and encoder offsets, lost messages, together:
+    each within 3σ. (The motor side cannot resolve the clock where the delay and the
+    friction share its direction: it is refitted with the link side's δ; before, the
+    delay came out 4.2 ± 0.06 ms and b −0.84 N·m·s/rad.)"""
+    config, report = _identify_everything(tmp_path)
+    truths = {Unknown.TORQUE_DELAY: (0.003, 0.003), Unknown.TORQUE_SCALE: (1.08, 1.08),
+              Unknown.TORQUE_OFFSET: (0.3, 0.3), Unknown.LINK_CLOCK_OFFSET: (0.0015, 0.0015),
+              Unknown.DEFLECTION_OFFSET: (-0.02, 0.01),
+              Unknown.VISCOUS_FRICTION: config.model.viscous_friction}  # fmt: skip
+    for i, joint in enumerate(report.result.joints):
+        assert joint.stiffness is not None
+        assert joint.stiffness_std is not None
+        assert abs(joint.stiffness - config.model.stiffness[i]) < 3 * joint.stiffness_std
+        for unknown, truth in truths.items():
+            value, std = estimated(joint, unknown)
+            assert abs(value - truth[i]) < 3 * std, (joint.name, unknown, value, std)
+        assert not any("nonlinear" in w for w in joint.warnings)
+
+
+def test_a_stiffening_spring_is_said_where_the_torque_is_scaled(tmp_path: Path) -> None:
+    """The same log with springs about 20% stiffer at the largest deflection: the joint
+    solution reports from the motor side's J-free fit, which checks linearity too."""
+    _, report = _identify_everything(tmp_path, cubic=(3.9e4, 1.0e5))
+    for joint in report.result.joints:
+        said = [w for w in joint.warnings if "nonlinear spring" in w]
+        assert len(said) == 1, joint.warnings
+        assert "stiffer at the largest deflection" in said[0]

@@ -52,6 +52,7 @@ from enum import Enum
 import numpy as np
 
 from hgcli.identify.covariance import t_quantile
+from hgcli.identify.regression import NONLINEAR_SPRING
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
@@ -111,9 +112,23 @@ def combine(
     and joint-torque-sensor estimates, where the log and robot file allow them."""
     count = len(motor) if motor is not None else len(next(iter(references.values())))
     return tuple(
-        _combine(None if motor is None else motor[i], {r: e[i] for r, e in references.items()})
+        _nonlinearity_said(
+            _combine(None if motor is None else motor[i], {r: e[i] for r, e in references.items()}),
+            None if motor is None else motor[i],
+        )
         for i in range(count)
     )
+
+
+def _nonlinearity_said(solution: JointEstimate, motor: MotorSide | None) -> JointEstimate:
+    """The solution with the motor side's nonlinear-spring warning, whichever relation it
+    trusts: a stiffening spring is evidence about the joint, and is also why the sides'
+    linear fits can disagree."""
+    if motor is None or any(w.startswith(NONLINEAR_SPRING) for w in solution.warnings):
+        return solution
+    said = [w for e in (motor.scaled, motor.anchored) for w in e.warnings
+            if w.startswith(NONLINEAR_SPRING)]  # fmt: skip
+    return replace(solution, warnings=(*said[:1], *solution.warnings)) if said else solution
 
 
 def _relation_estimate(
@@ -337,6 +352,9 @@ def _solution(
     offset = _deflection_offset(candidates, trusted)
     if offset is not None:
         changes[Unknown.DEFLECTION_OFFSET] = offset
+    clock = _clock_offset(candidates, trusted)
+    if clock is not None:
+        changes[Unknown.LINK_CLOCK_OFFSET] = clock
     motor_fit = parts.get(Relation.MOTOR) or scaled
     if motor_fit is not None and Relation.LINK in trusted:
         changes[Unknown.TORQUE_OFFSET] = _torque_offset(motor_fit, candidates[Relation.LINK])
@@ -364,6 +382,16 @@ def _deflection_offset(
     for relation in (Relation.LINK, Relation.SPRING, Relation.MOTOR):
         if relation in trusted:
             return candidates[relation].get(Unknown.DEFLECTION_OFFSET)
+    return None
+
+
+def _clock_offset(
+    candidates: Mapping[Relation, JointEstimate], trusted: frozenset[Relation]
+) -> Quantity | None:
+    """δ from the trusted link side: there it shares no direction with a torque delay or
+    friction (the motor side's δ does, σ about 1000 times larger), else the motor side's."""
+    if Relation.LINK in trusted:
+        return candidates[Relation.LINK].get(Unknown.LINK_CLOCK_OFFSET)
     return None
 
 

@@ -291,12 +291,17 @@ def regress(
         offset = shift[i] + c / e_hat
         offset_std = float(np.hypot(c_std / e_hat, c * std / e_hat**2))
         k = 1  # the constant's column (after E's)
+        c_hat, c_std = (
+            float(holder.coef[k] / holder.coef[0]),
+            float(holder.std[k] / abs(holder.coef[0])),
+        )
+        if constant[i]:  # extrapolated to ε → 0 as E is (its bias grows as ε²: 2.7 µrad at
+            # ε = 4 ms, 10 µrad at 8 ms on a simulated joint with σ 0.3 µrad)
+            c_fix = (c_hat - float(fitted_2.coef[k] / fitted_2.coef[0])) / 3.0
+            c_hat, c_std = c_hat + c_fix, float(np.hypot(c_std, c_fix))
         changes = {
             Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
-            Unknown.DEFLECTION_OFFSET: Quantity(
-                float(applied[i] + holder.coef[k] / holder.coef[0]),
-                float(holder.std[k] / abs(holder.coef[0])),
-            ),
+            Unknown.DEFLECTION_OFFSET: Quantity(float(applied[i] + c_hat), c_std),
         }
         if cubic:  # extrapolated to ε → 0 as E is
             j = names.index("cubic")

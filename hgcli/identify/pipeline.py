@@ -20,6 +20,7 @@ from hgcli.identify.result import (
     ObserverReport,
 )
 from hgcli.identify.settings import IdentifySettings, Method, Spring
+from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Passes, Realization
 from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon, hold_bias
@@ -93,25 +94,32 @@ def _at_double_epsilon(
     terms = regression.MotorSideTerms.concatenate(  # ``usable`` is offset-corrected already
         [regression.filtered_terms(s, doubled, hold, wide) for s in coarse]
     )
-    return _epsilon_warnings(at_e, fit(terms), epsilon)
+    return _epsilon_warnings(at_e, fit(terms), epsilon, hold_bias(epsilon, step))
 
 
 def _epsilon_warnings(
-    at_e: tuple[JointEstimate, ...], at_2e: tuple[JointEstimate, ...], epsilon: float
+    at_e: tuple[JointEstimate, ...],
+    at_2e: tuple[JointEstimate, ...],
+    epsilon: float,
+    floor: float,
 ) -> dict[str, str]:
     """Per joint, a warning when the motor side's E moves between a user's ε and 2ε by
-    more than its uncertainty: the observer's bias at that ε then shows in the estimate."""
+    more than the fit's own uncertainty (its σ without the hold-mismatch ``floor``, which
+    a small ε makes large): the observer's bias at that ε then shows in the estimate."""
     out = {}
     for a, b in zip(at_e, at_2e, strict=True):
         if a.stiffness is None or b.stiffness is None or not a.stiffness_std:
             continue
+        own = math.sqrt(max(a.stiffness_std**2 - (floor * a.stiffness) ** 2, 0.0))
+        own = own or a.stiffness_std
         moved = b.stiffness - a.stiffness
-        if abs(moved) > max(EPSILON_SENSITIVITY_SIGMAS * a.stiffness_std,
+        if abs(moved) > max(EPSILON_SENSITIVITY_SIGMAS * own,
                             EPSILON_SENSITIVITY_RELATIVE * abs(a.stiffness)):  # fmt: skip
             out[a.name] = (
                 f"ε = {epsilon * 1e3:.4g} ms (set by the user): the motor side's stiffness moves"
-                f" by {moved:+.4g} N·m/rad ({abs(moved) / a.stiffness_std:.1f}σ) at 2ε; the"
-                " estimate depends on ε (the automatic choice avoids this)"
+                f" by {moved:+.4g} N·m/rad ({abs(moved) / own:.1f}σ of its fit) at 2ε; the"
+                " estimate depends on ε (its σ includes the hold mismatch this ε can leave,"
+                f" {floor:.1e} of E; the automatic choice avoids this)"
             )
     return out
 
@@ -212,9 +220,10 @@ def identify(
         if joint_solution:
             option_sets.append(regression.FitOptions(cubic=cubic, constant=True))
             if free_j:
-                option_sets.append(regression.FitOptions(
-                    cubic=cubic, constant=True, free_inertia=True, check_linearity=False
-                ))  # fmt: skip
+                # (its linearity check too: where the torque is scaled, the joint solution
+                # reports from this fit, and a stiffening spring must still be said)
+                option_sets.append(regression.FitOptions(cubic=cubic, constant=True,
+                                                         free_inertia=True))  # fmt: skip
         if dynamics is not None:  # the link side's deflection terms at ε, from these
             fine = link_side.FromMotorSide([s.samples for s in usable], trim,
                                            link_side.stride(chain), len(names))  # fmt: skip
@@ -253,6 +262,18 @@ def identify(
             None if fine is None else fine.terms,  # taken from the motor side's terms
         ), hold_bias(epsilon, step))  # fmt: skip
         references[joint.Relation.LINK] = estimates[Method.LINK]
+        clocks = _clock_offsets(estimates[Method.LINK])
+        if motor is not None and clocks:
+            # The link side resolves a clock offset the motor side cannot (there it shares
+            # the θ̇ direction with b and the delay): the motor side's fits for the joint
+            # solution again, with the terms taken that much earlier.
+            say("motor side with the link side's clock offset")
+            again = regression.fit_motor_side(source, names, rotor_inertia, noise, limits,
+                                              step, option_sets[1:], lag, cubic,
+                                              clock_s=clocks).estimates  # fmt: skip
+            again = tuple(_floored(e, hold_bias(epsilon, step)) for e in again)
+            for k, i in enumerate(sorted(clocks)):
+                motor[i] = joint.MotorSide(again[0][k], again[-1][k])
         estimates[Method.PAPER_FULL] = (
             _against(paper.aggregate_full(
                 usable, rotor_inertia, dynamics, chain, obs.velocity_gains, hold, trim, noise,
@@ -319,3 +340,16 @@ def _against(
         known = e.stiffness is not None and r.stiffness is not None
         out.append(e.widened(abs(e.stiffness - r.stiffness)) if known else e)  # type: ignore[operator]
     return tuple(out)
+
+
+def _clock_offsets(link: Sequence[JointEstimate]) -> dict[int, float]:
+    """Joint index → the link clock's offset [s] where the link side detected one."""
+    out = {}
+    for i, e in enumerate(link):
+        found = e.get(Unknown.LINK_CLOCK_OFFSET)
+        if found is None or found.std is None or not math.isfinite(found.value):
+            continue
+        significant = abs(found.value) >= regression.OFFSET_SIGNIFICANCE * found.std
+        if significant and abs(found.value) <= regression.MAX_CLOCK_SHIFT_S:
+            out[i] = found.value
+    return out

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -51,17 +51,23 @@ class MotorSideTerms:
     torque_rate: FloatArray  # sG u [N·m/s]: the delay's regressor
     deflection_rate: FloatArray  # sG q_e [rad/s]: the clock offset's regressor
     deflection_cubed: FloatArray  # G q_e³ [rad³]: the cubic spring's regressor
+    lengths: tuple[int, ...] | None = None  # rows of each segment stacked (None: one)
 
     @staticmethod
     def concatenate(parts: Sequence[MotorSideTerms]) -> MotorSideTerms:
-        """The terms of several segments, one after the other."""
-        return MotorSideTerms(
-            *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(MotorSideTerms))
-        )
+        """The terms of several segments, one after the other (a shift in time stays
+        within each: :meth:`clock_shifted`, the torque delay's columns)."""
+        lengths = tuple(n for p in parts for n in p.segment_lengths())
+        arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in TERM_ARRAYS}
+        return MotorSideTerms(**arrays, lengths=lengths)
+
+    def segment_lengths(self) -> tuple[int, ...]:
+        return self.lengths or (self.deflection.shape[0],)
 
     def joint(self, i: int) -> MotorSideTerms:
         """Joint ``i``'s terms alone, (T, 1) each."""
-        return MotorSideTerms(*(getattr(self, f.name)[:, i : i + 1] for f in fields(self)))
+        arrays = {name: getattr(self, name)[:, i : i + 1] for name in TERM_ARRAYS}
+        return MotorSideTerms(**arrays, lengths=self.lengths)
 
     def clock_shifted(self, offset_s: float, step_s: float) -> MotorSideTerms:
         """The terms of the instants the link topic shows when its clock is ``offset_s`` ahead.
@@ -72,8 +78,13 @@ class MotorSideTerms:
         cubic term is corrected to first order (3 (Gq_e)² Δ, Δ the deflection change).
         """
 
+        lengths = self.segment_lengths()
+
         def late(x: FloatArray) -> FloatArray:
-            return np.column_stack([_shifted(x[:, k], offset_s, step_s) for k in range(x.shape[1])])
+            return np.column_stack([
+                _each_segment(x[:, k], lengths, lambda v: _shifted(v, offset_s, step_s))
+                for k in range(x.shape[1])
+            ])  # fmt: skip
 
         change = self.motor_angle - late(self.motor_angle)
         return MotorSideTerms(
@@ -86,7 +97,22 @@ class MotorSideTerms:
             torque_rate=late(self.torque_rate),
             deflection_rate=self.deflection_rate + self.velocity - late(self.velocity),
             deflection_cubed=self.deflection_cubed + 3.0 * self.deflection**2 * change,
+            lengths=self.lengths,
         )
+
+
+TERM_ARRAYS = tuple(f.name for f in fields(MotorSideTerms) if f.name != "lengths")
+
+
+def _each_segment(
+    values: FloatArray, lengths: Sequence[int], change: Callable[[FloatArray], FloatArray]
+) -> FloatArray:
+    """``change`` applied to each segment's rows of ``values`` on its own (a shift in
+    time must not carry one segment's samples into the next, across a gap)."""
+    if len(lengths) == 1:
+        return change(values)
+    cuts = np.cumsum(lengths)[:-1]
+    return np.concatenate([change(part) for part in np.split(values, cuts)])
 
 
 def filtered_terms(
@@ -205,10 +231,12 @@ class JointPool:
         fraction = position - whole
         shifts = [(whole, 1.0 - fraction)] + ([(whole + 1, fraction)] if fraction > 0 else [])
         torque, rate = self.terms.torque[:, self.i], self.terms.torque_rate[:, self.i]
+        lengths = self.terms.segment_lengths()
         columns: dict[str, ColumnFn] = {}
         for m, _ in shifts:
-            columns[f"torque@{m}"] = functools.partial(_lagged, torque, m)
-            columns[f"torque_rate@{m}"] = functools.partial(_lagged, rate, m)
+            lag = functools.partial(_lagged, m=m)
+            columns[f"torque@{m}"] = functools.partial(_each_segment, torque, lengths, lag)
+            columns[f"torque_rate@{m}"] = functools.partial(_each_segment, rate, lengths, lag)
         self.pool.add(columns)
         u = sum(w * self.pool.unit(f"torque@{m}") for m, w in shifts)
         du = sum(w * self.pool.unit(f"torque_rate@{m}") for m, w in shifts)
@@ -257,6 +285,7 @@ class JointFit:
 OFFSET_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
 MAX_CLOCK_SHIFT_S = 0.01  # larger first-order offsets are not re-sampled by
 DELAY_PASSES = 2
+NONLINEAR_SPRING = "the residual shows a nonlinear spring"  # how the warning begins
 NONLINEARITY_SIGNIFICANCE = 5.0  # |k3| / σ above which a linear fit warns
 NONLINEARITY_MIN_STIFFENING = 0.02  # ... and the spring stiffens by this much at the largest q_e
 
@@ -323,6 +352,7 @@ class _Joint:
     limits: ExcitationLimits
     offsets: DeflectionOffsets | None
     correlation_lag: int
+    clock_shift_s: float = 0.0  # the pool's terms were taken this much earlier (known clock)
 
 
 def _each(
@@ -342,7 +372,10 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     """The joint's estimate with ``options`` (:func:`regress`)."""
     i, step_s, name, known_j = pool.i, pool.step_s, context.name, context.known_j
     limits, offsets = context.limits, context.offsets
+    known = context.clock_shift_s
     joint = _fit_joint(pool, known_j, options, clock=True)
+    if joint is not None and known:
+        joint = replace(joint, clock_shift_s=known)
     clock_fit = joint
     shift = _clock_offset(joint)
     used = pool  # the terms of the final fit
@@ -351,12 +384,13 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
         shifted = JointPool(pool.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
         refit = _fit_joint(shifted, known_j, options, True, joint.delay_s, 1)
         if refit is not None:
-            joint = clock_fit = replace(refit, clock_shift_s=shift)
+            joint = clock_fit = replace(refit, clock_shift_s=known + shift)
             used = shifted
     elif joint is not None and not _clock_significant(joint):
         # No clock offset to speak of: fit without its column, which otherwise costs
         # the viscous friction its precision (b and δ share the θ̇ direction).
         joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
+        joint = joint if joint is None else replace(joint, clock_shift_s=known)
     condition = joint.fit.condition if joint is not None else float("inf")
     excitation = Excitation.of(pool.deflection, context.deflection_noise, condition)
     e_hat = joint.coef("stiffness") if joint is not None else None
@@ -506,25 +540,39 @@ def fit_motor_side(
     correlation_lag: int = 0,
     cubic: bool = False,
     keep: Callable[[int, MotorSideTerms], None] | None = None,
+    clock_s: Mapping[int, float] | None = None,
 ) -> MotorSideFits:
     """The motor side of every joint, one joint at a time: its terms filtered once, its
     deflection offset estimated (:func:`preliminary_offset`) and where detected its terms
     taken of the corrected deflection, then every option set fitted (:func:`regress`);
-    ``keep`` is shown each joint's final terms before they are let go."""
+    ``keep`` is shown each joint's final terms before they are let go.
+
+    With ``clock_s`` (joint index → the link clock's offset [s], known from the link
+    side), only those joints, their terms taken that much earlier first
+    (:meth:`MotorSideTerms.clock_shifted`): the delay, torque scale and friction then
+    need not share the θ̇ direction with a clock column the motor side cannot resolve.
+    """
     n = len(names)
     value, std = np.zeros(n), np.full(n, np.nan)
     out: list[list[JointEstimate]] = [[] for _ in option_sets]
-    for i, name in enumerate(names):
-        terms = source.joint(i)
+    chosen = range(n) if clock_s is None else sorted(clock_s)
+    for i in chosen:
+        name, known = names[i], 0.0 if clock_s is None else clock_s[i]
+
+        def taken(offset_rad: float = 0.0, i: int = i, known: float = known) -> MotorSideTerms:
+            terms = source.joint(i, offset_rad)
+            return terms.clock_shifted(known, step_s) if known else terms
+
+        terms = taken()
         pool = JointPool(terms, 0, step_s)
         with pool.pool.kept():
             value[i], std[i] = preliminary_offset(pool, rotor_inertia[i], cubic)
         if detected(float(value[i]), float(std[i]), float(deflection_noise[i])):
-            terms = source.joint(i, float(value[i]))
+            terms = taken(float(value[i]))
             pool = JointPool(terms, 0, step_s)
         offsets = _one(DeflectionOffsets(value, std, deflection_noise), i)
         context = _Joint(pool, name, rotor_inertia[i], float(deflection_noise[i]), limits,
-                         offsets, correlation_lag)  # fmt: skip
+                         offsets, correlation_lag, known)  # fmt: skip
         joint = _each(context, option_sets, bool(offsets.detected[0]))
         for k, estimate in enumerate(joint):
             out[k].append(estimate)
@@ -666,7 +714,7 @@ def _check_linearity(
         return estimate
     kind = "stiffer" if change > 0 else "softer"
     warning = (
-        f"the residual shows a nonlinear spring: a cubic term k3 = {k3:.4g} ± {k3_std:.2g}"
+        f"{NONLINEAR_SPRING}: a cubic term k3 = {k3:.4g} ± {k3_std:.2g}"
         f" N·m/rad³ makes it {100 * abs(change):.0f}% {kind} at the largest deflection;"
         " fit it with --spring cubic"
     )

@@ -225,6 +225,7 @@ def write_simulation(
     clock_offset_s: float = 0.0,
     layout: Layout = Layout.JOINT_STATES,
     stage: Callable[[str], None] | None = None,
+    simulated: tuple[SimRun, int] | None = None,
 ) -> SimFiles:
     """Simulate once and write the log, ``robot.toml``, ``<name>.urdf``, ``truth.json``.
 
@@ -233,13 +234,15 @@ def write_simulation(
     alike, and the torque is held between them (robot file: zero-order hold);
     with it, each topic is sampled at its own jittered instants (robot file:
     first-order hold when a topic's instants leave the integrator's grid, since the
-    torque it reports then changes between its samples).
+    torque it reports then changes between its samples). ``simulated``: (a run of
+    ``config`` over several seeds, the index of ``seed``'s) to write instead of
+    simulating (a study simulates its seeds in one vectorized batch).
     """
     layout.check(fmt, timing, clock_offset_s)
     out_dir.mkdir(parents=True, exist_ok=True)
     say = stage or (lambda _: None)
     say(f"simulating {config.duration_s:g} s at {config.sample_rate_hz:g} Hz")
-    run = simulate(config, [seed])
+    run, index = simulated or (simulate(config, [seed]), 0)
     names = joint_names(config.model.dof)
     files = SimFiles(
         out_dir / f"log{fmt.suffix}",
@@ -250,9 +253,9 @@ def write_simulation(
     sensors = config.sensors
     contract = TopicContract(spring=DEFAULT_SPRING_TOPIC if sensors.spring_torque else None)
     if timing is None:
-        topics = topics_of(run, 0, names, contract, sensors.motor_torque)
+        topics = topics_of(run, index, names, contract, sensors.motor_torque)
     else:
-        topics = sampled_topics(run, 0, names, contract, timing, config, seed)
+        topics = sampled_topics(run, index, names, contract, timing, config, seed)
     if clock_offset_s:  # the link driver's clock runs ahead of the motor driver's
         link = topics[0]
         offset = round(clock_offset_s * 1e9)
