@@ -180,6 +180,7 @@ def identify(
             f" automatic choice stays at or above {EPSILON_MIN_STEPS:g} steps)",
         )
     chain = Chain(gains, epsilon, step, passes=obs.passes, realization=Realization.FILTER)
+    floor = hold_bias(epsilon, step)  # the relative part of every E's σ the hold can leave
     boundary = chain.boundary_layer_s()
     trim = math.ceil(boundary / step)
     usable = [s for s in segments if s.samples > 4 * trim]
@@ -231,7 +232,6 @@ def identify(
         motor_fits = regression.fit_motor_side(
             source, names, rotor_inertia, noise, limits, step, option_sets, lag, cubic, fine
         )
-        floor = hold_bias(epsilon, step)
         fitted = tuple(_floored(e, floor) for e in motor_fits.estimates)
         # The deflection's zero offset, corrected before every nonlinear use of q_e.
         offsets = motor_fits.offsets
@@ -260,7 +260,7 @@ def identify(
         estimates[Method.LINK] = _floored(link_side.regress(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
             None if fine is None else fine.terms,  # taken from the motor side's terms
-        ), hold_bias(epsilon, step))  # fmt: skip
+        ), floor)  # fmt: skip
         references[joint.Relation.LINK] = estimates[Method.LINK]
         clocks = _clock_offsets(estimates[Method.LINK])
         if motor is not None and clocks:
@@ -271,7 +271,7 @@ def identify(
             again = regression.fit_motor_side(source, names, rotor_inertia, noise, limits,
                                               step, option_sets[1:], lag, cubic,
                                               clock_s=clocks).estimates  # fmt: skip
-            again = tuple(_floored(e, hold_bias(epsilon, step)) for e in again)
+            again = tuple(_floored(e, floor) for e in again)
             for k, i in enumerate(sorted(clocks)):
                 motor[i] = joint.MotorSide(again[0][k], again[-1][k])
         estimates[Method.PAPER_FULL] = (
@@ -286,7 +286,7 @@ def identify(
         say("joint torque sensors")
         estimates[Method.SPRING] = _floored(spring_side.regress(
             usable, chain, trim, rotor_inertia, noise, limits, cubic, offsets
-        ), hold_bias(epsilon, step))  # fmt: skip
+        ), floor)  # fmt: skip
         references[joint.Relation.SPRING] = estimates[Method.SPRING]
     if references:
         estimates[Method.JOINT] = joint.combine(motor, references)
@@ -337,8 +337,8 @@ def _against(
     their block spread is ten times smaller (docs/identification.md)."""
     out = []
     for e, r in zip(estimates, reference, strict=True):
-        known = e.stiffness is not None and r.stiffness is not None
-        out.append(e.widened(abs(e.stiffness - r.stiffness)) if known else e)  # type: ignore[operator]
+        value, other = e.stiffness, r.stiffness
+        out.append(e if value is None or other is None else e.widened(abs(value - other)))
     return tuple(out)
 
 

@@ -62,6 +62,7 @@ class MotorSideTerms:
         return MotorSideTerms(**arrays, lengths=lengths)
 
     def segment_lengths(self) -> tuple[int, ...]:
+        """Rows of each stacked segment (one segment: all rows)."""
         return self.lengths or (self.deflection.shape[0],)
 
     def joint(self, i: int) -> MotorSideTerms:
