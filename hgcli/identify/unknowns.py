@@ -7,6 +7,7 @@ has a number for. Adding an unknown means adding its regressor and an entry here
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import Enum
 from types import MappingProxyType
@@ -136,10 +137,15 @@ def cell(quantity: Quantity | None, unknown: Unknown) -> str:
         return "—"
     info = UNKNOWNS[unknown]
     value = quantity.value * info.display_scale
-    if info.fmt.endswith("f"):
-        value = round(value, int(info.fmt[1:-1])) + 0.0  # no "-0.00"
-    text = format(value, info.fmt)
-    if info.table_std and quantity.std is not None:
-        std = quantity.std * info.display_scale
-        text += f" ± {std:{info.fmt}}" if info.display_scale != 1.0 else f" ± {std:.2g}"
+    std = None if quantity.std is None else quantity.std * info.display_scale
+    fmt = info.fmt
+    if fmt.endswith("f"):
+        decimals = int(fmt[1:-1])
+        if std is not None and std > 0:  # σ below the column's resolution: two digits of σ
+            decimals = max(decimals, min(9, 1 - math.floor(math.log10(std))))
+        fmt = f".{decimals}f"
+        value = round(value, decimals) + 0.0  # no "-0.00"
+    text = format(value, fmt)
+    if info.table_std and std is not None:
+        text += f" ± {std:{fmt}}" if info.display_scale != 1.0 else f" ± {std:.2g}"
     return text
