@@ -285,8 +285,7 @@ class JointFit:
 
 OFFSET_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
 MAX_CLOCK_SHIFT_S = 0.01  # larger first-order offsets are not re-sampled by
-DELAY_PASSES = 6  # at most; the delay's iteration stops once a step is below DELAY_TOLERANCE_S
-DELAY_TOLERANCE_S = 1e-7
+DELAY_PASSES = 2
 NONLINEAR_SPRING = "the residual shows a nonlinear spring"  # how the warning begins
 NONLINEARITY_SIGNIFICANCE = 5.0  # |k3| / σ above which a linear fit warns
 NONLINEARITY_MIN_STIFFENING = 0.02  # ... and the spring stiffens by this much at the largest q_e
@@ -454,11 +453,7 @@ def _fit_joint(
 
     The relation J s²Gθ + b sGθ + f G sgn = G u + E G q_e (+ k3 G q_e³), with a known J
     moved to the target ``J s²Gθ − G u`` and the optional unknowns as further columns.
-    Passes before the last only move the delay (plain least squares, no covariance),
-    until a step is below DELAY_TOLERANCE_S: the delay enters through its first-order
-    column, so each pass is one Gauss-Newton step, and two (as before) left it
-    unconverged on logs with a torque scale and clock offset as well (coverage of its
-    95% interval 83%, with up to six 92%: benchmarks/all_at_once.py).
+    Passes before the last only move the delay (plain least squares, no covariance).
     None when the terms are not finite.
     """
     fit_j = known_j is None or options.free_inertia
@@ -476,8 +471,6 @@ def _fit_joint(
         if not np.isfinite(step):
             break
         delay += step
-        if abs(step) < DELAY_TOLERANCE_S:
-            break
     design = pool.design(names, inertia, delay)
     if not pool.pool.finite(*design):
         return None
