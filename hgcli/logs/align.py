@@ -205,19 +205,30 @@ class _Bridged:
     spans: tuple[tuple[int, int], ...]  # (last real stamp before, first after)
 
 
-def _bridge(one: _Series, held: IntArray, union_ns: IntArray) -> tuple[_Series, _Bridged]:
+def _holes(one: _Series) -> tuple[IntArray, IntArray]:
+    """(index of the last real sample before each short dropout, samples missing in it)."""
+    stamps = one.stamps_ns
+    if stamps.size < 4:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    steps = np.diff(stamps)
+    missing = np.rint(steps / one.period_ns).astype(np.int64) - 1
+    holes = np.flatnonzero((steps > GAP_FACTOR * one.period_ns) & (missing <= BRIDGE_MAX_SAMPLES))
+    return holes, missing[holes]
+
+
+def _bridge(
+    one: _Series, found: tuple[IntArray, IntArray], held: IntArray, union_ns: IntArray
+) -> tuple[_Series, _Bridged]:
     """``one`` with its short dropouts filled (rule 3): angles (and every column not in
     ``held``) by the cubic through the two real samples either side, the ``held`` columns
     (a zero-order-held torque) by their last value. The filled stamps are the other
     topics' stamps inside the hole where they number the missing samples, else evenly
     spaced."""
     stamps, values = one.stamps_ns, one.values
-    steps = np.diff(stamps)
-    missing = np.rint(steps / one.period_ns).astype(np.int64) - 1
-    holes = np.flatnonzero((steps > GAP_FACTOR * one.period_ns) & (missing <= BRIDGE_MAX_SAMPLES))
-    if holes.size == 0 or stamps.size < 4:
+    holes, missing = found  # (:func:`_holes`)
+    if holes.size == 0:
         return one, _Bridged(0, ())
-    m = np.maximum(missing[holes], 1)
+    m = np.maximum(missing, 1)
     hole = np.repeat(np.arange(holes.size), m)  # the hole of each filled sample
     k = np.arange(hole.size) - np.repeat(np.cumsum(m) - m, m) + 1  # 1..m within its hole
     before, after = stamps[holes], stamps[holes + 1]
@@ -229,7 +240,7 @@ def _bridge(one: _Series, held: IntArray, union_ns: IntArray) -> tuple[_Series, 
     filled_ns = np.where(shared[hole], taken, evenly)
     # Cubic (Lagrange) through 4 real samples around each hole: a spline's order at
     # a few holes' cost, rather than a spline through every sample of the topic.
-    base = np.clip(holes - 1, 0, stamps.size - 4)[hole]
+    base = np.clip(holes - 1, 0, stamps.size - 4)[hole]  # (a series with holes has ≥ 4 samples)
     nodes = base[:, None] + np.arange(4)
     t = (stamps[nodes] - before[hole][:, None]) * 1e-9
     x = ((filled_ns - before[hole]) * 1e-9)[:, None]
@@ -260,14 +271,18 @@ def _held(places: Mapping[Signal, tuple[int, slice]], torque_zoh: bool) -> dict[
 def _bridged(series: list[_Series], held: Mapping[int, IntArray], origin_ns: int,
              warnings: list[str]) -> tuple[list[_Series], dict[str, int]]:  # fmt: skip
     """Every series with its short dropouts bridged (rule 3), and the count per topic."""
+    counts = {one.topic: 0 for one in series}
+    found = [_holes(one) for one in series]
+    if not any(holes.size for holes, _ in found):
+        return series, counts  # (the usual case: no union of the topics' stamps to form)
     union = series[0].stamps_ns
     for one in series[1:]:
         if not np.array_equal(union, one.stamps_ns):
             union = np.union1d(union, one.stamps_ns)
-    out, counts = [], {}
+    out = []
+    none = np.zeros(0, dtype=np.int64)
     for g, one in enumerate(series):
-        none = np.zeros(0, dtype=np.int64)
-        filled, done = _bridge(one, held.get(g, none), union)
+        filled, done = _bridge(one, found[g], held.get(g, none), union)
         out.append(filled)
         counts[one.topic] = done.samples
         if done.samples:
