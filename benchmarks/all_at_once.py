@@ -1,6 +1,6 @@
 """Every nuisance at once: do the 95% intervals of E and of each nuisance still cover?
 
-    python benchmarks/all_at_once.py [--seeds 24] [--duration 20] [--docs]
+    python benchmarks/all_at_once.py [--seeds 144] [--duration 20] [--workers 2] [--docs]
 
 The 2-link arm with the worst of what real logs bring, all in one log, written as an
 MCAP by ``hgobs simulate``'s own writer and identified by ``hgobs identify``'s path
@@ -9,7 +9,7 @@ torque = 1.08 × acting + 0.3 N·m, the link clock 1.5 ms ahead, motor encoders 
 0.02 / −0.01 rad off, 2^16 / 2^18 counts/rev encoders, torque noise 2% of peak, viscous
 and Coulomb friction, 0.5% of single messages lost per topic, two 100 ms bursts lost,
 and the motor topic listing the joints reversed with an extra joint on the link topic.
-The seeds' runs are simulated in one vectorized batch.
+The seeds' runs are simulated in vectorized batches, one per worker process.
 
 Per unknown: how often its 95% interval (E: the reported ``stiffness_ci95``; the
 nuisances: ±1.96σ) holds the truth, over joints × seeds (calibrated: 0.90-0.99 for
@@ -23,7 +23,8 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-from dataclasses import replace
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -73,16 +74,20 @@ def truths(config: SimConfig, i: int) -> dict[Unknown, float]:
     }
 
 
-def study(
-    seeds: int, duration_s: float, cubic: bool = False
-) -> tuple[dict[Unknown, dict[str, float]], dict[str, int]]:
+@dataclass(frozen=True)
+class JointOutcome:
+    """One joint of one log: per unknown (z, covered) or None (no σ), and what it warned."""
+
+    found: dict[Unknown, tuple[float, bool] | None]
+    nonlinear_warning: bool
+    used_percent: int
+
+
+def _outcomes(numbers: list[int], duration_s: float, cubic: bool) -> list[JointOutcome]:
+    """The joints of the logs of seeds ``numbers`` (simulated in one batch)."""
     config, timing = scenario(duration_s, cubic)
-    numbers = list(range(3000, 3000 + seeds))
     run = simulate(config, numbers)
-    z: dict[Unknown, list[float]] = {u: [] for u in truths(config, 0)}
-    covered: dict[Unknown, list[bool]] = {u: [] for u in z}
-    without_std: dict[Unknown, int] = dict.fromkeys(z, 0)
-    counts = {"joints": 0, "nonlinear warnings": 0, "used samples min %": 100}
+    out = []
     with tempfile.TemporaryDirectory() as tmp:
         for b, seed in enumerate(numbers):
             files = write_simulation(Path(tmp) / str(seed), config, seed, "planar2",
@@ -92,37 +97,54 @@ def study(
             report = identify_log(files.log, robot, IdentifySettings(), robot.topics)
             total = max(report.log.samples.values())
             used = round(100 * report.log.used_samples / total)
-            counts["used samples min %"] = min(counts["used samples min %"], used)
             for i, joint in enumerate(report.result.joints):
-                counts["joints"] += 1
-                counts["nonlinear warnings"] += any("nonlinear" in w for w in joint.warnings)
+                found: dict[Unknown, tuple[float, bool] | None] = {}
                 for unknown, truth in truths(config, i).items():
-                    found = joint.get(unknown)
-                    if found is None or found.std is None or not found.std > 0:
-                        without_std[unknown] += 1
+                    q = joint.get(unknown)
+                    if q is None or q.std is None or not q.std > 0:
+                        found[unknown] = None
                         continue
-                    z[unknown].append((found.value - truth) / found.std)
                     if unknown is Unknown.STIFFNESS and joint.stiffness_ci95 is not None:
                         low, high = joint.stiffness_ci95
-                        covered[unknown].append(low <= truth <= high)
+                        inside = low <= truth <= high
                     else:
-                        covered[unknown].append(abs(found.value - truth) <= 1.96 * found.std)
+                        inside = abs(q.value - truth) <= 1.96 * q.std
+                    found[unknown] = ((q.value - truth) / q.std, inside)
+                warned = any("nonlinear" in w for w in joint.warnings)
+                out.append(JointOutcome(found, warned, used))
+    return out
+
+
+def study(
+    seeds: int, duration_s: float, cubic: bool = False, workers: int = 1
+) -> tuple[dict[Unknown, dict[str, float]], dict[str, int]]:
+    """The table over ``seeds`` logs, their chunks run in ``workers`` processes."""
+    numbers = list(range(3000, 3000 + seeds))
+    chunks = [numbers[k::workers] for k in range(workers) if numbers[k::workers]]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        parts = pool.map(_outcomes, chunks, [duration_s] * len(chunks), [cubic] * len(chunks))
+        joints = [j for part in parts for j in part]
     table = {}
-    for unknown in z:
-        values = np.array(z[unknown])
+    for unknown in truths(scenario(duration_s)[0], 0):
+        pairs = [j.found[unknown] for j in joints]
+        z = np.array([p[0] for p in pairs if p is not None])
+        covered = [p[1] for p in pairs if p is not None]
         table[unknown] = {
-            "n": float(values.size),
-            "coverage": float(np.mean(covered[unknown])) if values.size else float("nan"),
-            "mean z": float(np.mean(values)) if values.size else float("nan"),
-            "rms z": float(np.sqrt(np.mean(values**2))) if values.size else float("nan"),
-            "no σ": float(without_std[unknown]),
+            "n": float(z.size),
+            "coverage": float(np.mean(covered)) if z.size else float("nan"),
+            "mean z": float(np.mean(z)) if z.size else float("nan"),
+            "rms z": float(np.sqrt(np.mean(z**2))) if z.size else float("nan"),
+            "no σ": float(sum(p is None for p in pairs)),
         }
+    counts = {"joints": len(joints),
+              "nonlinear warnings": sum(j.nonlinear_warning for j in joints),
+              "used samples min %": min(j.used_percent for j in joints)}  # fmt: skip
     return table, counts
 
 
-def nonlinear_warnings(seeds: int, duration_s: float) -> str:
+def nonlinear_warnings(seeds: int, duration_s: float, workers: int) -> str:
     """The same logs with a spring about 20% stiffer at its largest deflection."""
-    counts = study(seeds, duration_s, cubic=True)[1]
+    counts = study(seeds, duration_s, cubic=True, workers=workers)[1]
     return (f"With springs about 20% stiffer at the largest deflection (k3 = {STIFFER[0]:g},"
             f" {STIFFER[1]:g} N·m/rad³), the same logs warn of a nonlinear spring on"
             f" {counts['nonlinear warnings']} of {counts['joints']} joints.")  # fmt: skip
@@ -132,7 +154,7 @@ def markdown(table: dict[Unknown, dict[str, float]], counts: dict[str, int]) -> 
     rows = ["| unknown | intervals | 95% coverage | mean z | RMS z | reported without σ |",
             "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
     for unknown, r in table.items():
-        rows.append(f"| {header(unknown)} | {r['n']:.0f} | {r['coverage']:.0%} |"
+        rows.append(f"| {header(unknown)} | {r['n']:.0f} | {r['coverage']:.1%} |"
                     f" {r['mean z']:+.2f} | {r['rms z']:.2f} | {r['no σ']:.0f} |")  # fmt: skip
     rows.append("")
     rows.append(f"Nonlinear-spring warnings on these linear springs: {counts['nonlinear warnings']}"
@@ -143,14 +165,15 @@ def markdown(table: dict[Unknown, dict[str, float]], counts: dict[str, int]) -> 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=24)
+    parser.add_argument("--seeds", type=int, default=144)
     parser.add_argument("--duration", type=float, default=20.0)
+    parser.add_argument("--workers", type=int, default=2, help="processes (the logs split)")
     parser.add_argument("--docs", action="store_true", help="write the table into docs")
     args = parser.parse_args()
-    table, counts = study(args.seeds, args.duration)
+    table, counts = study(args.seeds, args.duration, workers=args.workers)
     command = f"python benchmarks/all_at_once.py --seeds {args.seeds} --duration {args.duration:g}"
     text = f"Generated by `{command}`.\n\n{markdown(table, counts)}"
-    text += " " + nonlinear_warnings(args.seeds, args.duration)
+    text += " " + nonlinear_warnings(args.seeds, args.duration, args.workers)
     publish(text, "nuisances.md", "all-at-once", args.docs)
     return 0
 

@@ -79,6 +79,8 @@ def report_dict(report: Report) -> dict[str, Any]:
         "hgobs_version": __version__,
         "robot": report.robot.name,
         "robot_file": report.robot.path,
+        "robot_source": report.robot.origin.value,
+        "joints_from": report.robot.origin.joints_from,
         "method": result.method.value,
         "units": UNITS,
         "log": asdict(report.log),
@@ -111,6 +113,8 @@ CSV_COLUMNS = (
     *(f"{m.value.replace('-', '_')}_{c}" for m in OTHER_METHODS
       for c in UNKNOWNS[Unknown.STIFFNESS].csv_columns(Unknown.STIFFNESS)),
     "warnings",
+    "robot_file",
+    "robot_source",
 )  # fmt: skip
 
 
@@ -135,7 +139,8 @@ def csv_text(report: Report) -> str:
             e.trust_reason, e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
             *(v for m in OTHER_METHODS for v in other(m, i)),
-            "; ".join(e.warnings),
+            "; ".join(e.warnings), None if report.robot.path is None else str(report.robot.path),
+            report.robot.origin.value,
         ]  # fmt: skip
         writer.writerow([csv_cell(v) for v in row])
     return out.getvalue()

@@ -108,7 +108,8 @@ def preflight(
     from hgcli.observer.epsilon import noise_level
     from hgcli.workflow import robot_signals
 
-    signals, _, _ = robot_signals(log, robot, contract, window=window)
+    read = robot_signals(log, robot, contract, window=window)
+    signals, robot = read.signals, read.robot
     found = tuple(
         SignalFound(signal, s.label, s.count, _rate(s), _units(signal, robot))
         for signal, s in signals.items()

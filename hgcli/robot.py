@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import sys
 from dataclasses import dataclass, field, replace
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -71,22 +72,45 @@ class JointSpec:
         return self.motor_name or self.name
 
 
+class RobotOrigin(Enum):
+    """Where the robot description came from; the value is the JSON's ``robot_source``."""
+
+    OPTION = "option"  # --robot (or a batch manifest's robot column)
+    BESIDE_LOG = "beside-log"  # robot.toml found beside the log (or inside its bag folder)
+    LOG = "log"  # no robot file: the joints are the names the log's topics share
+
+    @property
+    def joints_from(self) -> str:
+        """Where the joints were named, for people."""
+        return "the log's topics" if self is RobotOrigin.LOG else "the robot file"
+
+
 @dataclass(frozen=True)
 class Robot:
-    """A parsed robot file."""
+    """A robot description: a parsed robot file, or (``origin`` LOG, ``path`` None) the
+    joints the log names, with nothing else known."""
 
     name: str
-    path: Path
+    path: Path | None
     joints: tuple[JointSpec, ...]
     urdf: Path | None = None
     topics: TopicContract = field(default_factory=TopicContract)
     epsilon_s: float | None = None
     torque_hold: Hold = Hold.ZOH
     gravity_mps2: tuple[float, float, float] = (0.0, 0.0, -9.81)  # in the URDF's base frame
+    origin: RobotOrigin = RobotOrigin.OPTION
 
     @property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
+
+    @property
+    def description(self) -> str:
+        """Which description this is, for people: the file, and how it was found."""
+        if self.origin is RobotOrigin.LOG or self.path is None:
+            return "no robot file: the joints the log's topics share"
+        found = ", found beside the log" if self.origin is RobotOrigin.BESIDE_LOG else ""
+        return f"robot file {self.path}{found}"
 
     @property
     def rotor_inertia(self) -> tuple[float | None, ...]:
@@ -208,7 +232,7 @@ def _signals(raw: Any, topics_raw: dict[str, Any], path: Path) -> tuple[tuple[Si
     return tuple(out)
 
 
-def load_robot(path: Path) -> Robot:
+def load_robot(path: Path, origin: RobotOrigin = RobotOrigin.OPTION) -> Robot:
     """Parse and validate a robot file; every problem is a one-line RobotFileError."""
     path = Path(path)
     try:
@@ -297,6 +321,7 @@ def load_robot(path: Path) -> Robot:
             observer.get("torque_hold", Hold.ZOH.value), Hold, "[observer] torque_hold", path
         ),
         gravity_mps2=(float(gravity[0]), float(gravity[1]), float(gravity[2])),
+        origin=origin,
     )
 
 

@@ -18,7 +18,8 @@ from hgcli.logs.reader import ProgressFn, read_signals
 from hgcli.logs.units import to_link_side
 from hgcli.observer.chain import Hold, Passes
 from hgcli.outputs import check_outputs
-from hgcli.robot import Robot, load_robot
+from hgcli.robot import Robot, RobotOrigin
+from hgcli.robot_source import WHAT_A_ROBOT_FILE_ADDS, joints_from_log, robot_for
 from hgcli.signals import JointSignals, SignalSamples, Window
 
 StageFn = Callable[[str], None]  # told the name of each step as it starts
@@ -68,26 +69,44 @@ class Report:
         return bool(self.log.data_loss)
 
 
+@dataclass(frozen=True)
+class RobotSignals:
+    """What was read for a robot: its signals, named by joint and on the link side;
+    what reading found; the log's first stamp [ns]; the robot, its joints named by the
+    log where it has no robot file; and notes on what was left out."""
+
+    signals: dict[Signal, SignalSamples]
+    scan: Scan
+    origin_ns: int
+    robot: Robot
+    notes: tuple[str, ...] = ()
+
+
 def robot_signals(
     log_path: Path,
     robot: Robot,
     contract: TopicContract | None = None,
     progress: ProgressFn | None = None,
     window: Window | None = None,
-) -> tuple[dict[Signal, SignalSamples], Scan, int]:
-    """The robot's signals from the log, named by joint and on the link side (the part in
-    ``window``), what reading found, and the log's first stamp [ns]."""
+) -> RobotSignals:
+    """The robot's signals from the log (the part in ``window``, seconds from its start);
+    a robot without a file (:mod:`hgcli.robot_source`) gets the joints the log names."""
     contract = contract or robot.topics
     sources = contract.sources()
     _check_sources(sources, robot)
     optional = frozenset(s for s in (Signal.MOTOR_TORQUE, Signal.SPRING_TORQUE)
                          if not contract.explicit(s))  # fmt: skip
     read = read_signals(log_path, sources, contract.time_source, progress, optional)
+    notes: tuple[str, ...] = ()
+    if robot.origin is RobotOrigin.LOG:
+        joints, notes = joints_from_log(read.signals, log_path)
+        robot = replace(robot, joints=joints)
+        notes += (WHAT_A_ROBOT_FILE_ADDS,)
     signals = to_link_side(_named(read.signals, robot, log_path), robot.joints, log_path)
     origin = int(min(t.stamps_ns.min() for t in signals.values()))
     if window is not None and not window.whole:
         signals = _windowed(signals, origin, window, log_path)
-    return signals, read.scan, origin
+    return RobotSignals(signals, read.scan, origin, robot, notes)
 
 
 def identify_log(
@@ -101,7 +120,8 @@ def identify_log(
 ) -> Report:
     """Identify every joint of ``robot`` from the log at ``log_path`` (the part of it in
     ``window``, seconds from its first stamp); ``stage`` is told each step's name."""
-    signals, scan, origin = robot_signals(log_path, robot, contract, progress, window)
+    read = robot_signals(log_path, robot, contract, progress, window)
+    signals, scan, origin, robot = read.signals, read.scan, read.origin_ns, read.robot
     window = window or Window()
     losses = tuple(loss.describe(origin) for loss in scan.losses)
     zoh = settings.observer.torque_hold is Hold.ZOH
@@ -138,6 +158,7 @@ def identify_log(
         )
         if scan.remedy:
             warnings.append(f"to repair the file: {scan.remedy}")
+    warnings += read.notes
     warnings += scan.notes
     warnings += dynamics.notes if dynamics is not None else ()
     warnings += aligned.warnings
@@ -300,24 +321,26 @@ class IdentifyOptions:
 
 def identify_file(
     log_path: Path,
-    robot_path: Path,
+    robot_path: Path | None,
     options: IdentifyOptions,
     progress: ProgressFn | None = None,
     outputs: Mapping[str, Path | None] | None = None,
     stage: StageFn | None = None,
 ) -> tuple[Report, IdentifySettings]:
     """``hgobs identify`` up to the results: the one path of the CLI and the batch runner.
+    Without ``robot_path``, the robot file beside the log, else the log's joints
+    (:mod:`hgcli.robot_source`).
 
     ``outputs`` (option -> path) are checked against the inputs before any work
     (:func:`hgcli.outputs.check_outputs`)."""
     if not Path(log_path).exists():
         raise UsageError(log_path, "no such log file or directory")
-    if Path(robot_path).is_dir():
+    if robot_path is not None and Path(robot_path).is_dir():
         raise UsageError(robot_path, "is a directory, not a robot file")
-    if not Path(robot_path).is_file():
+    if robot_path is not None and not Path(robot_path).is_file():
         raise UsageError(robot_path, "no such robot file")
-    robot = load_robot(robot_path)
-    check_outputs(outputs or {}, [log_path, robot_path, robot.urdf])
+    robot = robot_for(Path(log_path), robot_path)
+    check_outputs(outputs or {}, [log_path, robot.path, robot.urdf])
     settings = options.settings(robot)
     window = options.checked_window()
     report = identify_log(log_path, robot, settings, options.contract(robot), progress, window,

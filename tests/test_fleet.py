@@ -191,6 +191,32 @@ def test_logs_without_a_manifest_and_recordings(fleet: Path, tmp_path: Path, bat
         assert document["batch"]["recorded_at"] == batched[name]["batch"]["recorded_at"]
 
 
+def test_a_manifest_may_leave_the_robot_column_empty(
+    fleet: Path, tmp_path: Path, batch_run
+) -> None:  # type: ignore[no-untyped-def]
+    """No robot in the row and no --robot: robot.toml beside the log is used (the same
+    result as the batch with --robot), and a log alone is identified from its own joints."""
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(fleet / "r02_2026-01-05.mcap", alone / "r09_2026-01-05.mcap")
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("log,robot_id,robot\n"
+                        f"{fleet / 'r02_2026-01-05.mcap'},r02,\n"
+                        f"{alone / 'r09_2026-01-05.mcap'},r09,\n")  # fmt: skip
+    result = runner.invoke(app, ["batch", "--manifest", str(manifest), "--out-dir",
+                                 str(tmp_path / "out"), "--workers", "1"])  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    found = _results(tmp_path / "out")
+    beside = found["r02_2026-01-05.mcap"]
+    assert beside["robot_source"] == "beside-log"
+    assert beside["robot_file"] == str((fleet / "robot.toml").resolve())
+    assert beside["joints"] == _results(batch_run[0])["r02_2026-01-05.mcap"]["joints"]
+    own = found["r09_2026-01-05.mcap"]
+    assert (own["robot_source"], own["robot_file"]) == ("log", None)
+    assert [j["name"] for j in own["joints"]] == ["joint1", "joint2"]
+    assert all(j["stiffness"] > 0 for j in own["joints"])
+
+
 def test_manifest_problems_are_one_line_errors(tmp_path: Path) -> None:
     manifest = tmp_path / "m.csv"
     manifest.write_text("path,robot\nx.mcap,r.toml\n")

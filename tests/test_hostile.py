@@ -59,8 +59,8 @@ def test_an_epsilon_the_log_cannot_support_is_refused(planar2_files, epsilon: st
 
 def test_an_epsilon_the_estimate_depends_on_is_said(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """ε = 1 ms on the fixture: E is 1.1 N·m/rad (13σ of its fit) off the truth 900 and
-    moves 10σ at 2ε, so it is said (its reported σ includes the hold mismatch, 1% of E at
-    ε = h); at the automatic 4 ms it is not."""
+    moves 10σ at 2ε, so it is said (its reported σ includes the hold mismatch's, 1%/√3 of
+    E at ε = h); at the automatic 4 ms it is not."""
     import json
 
     args = ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "-q"]

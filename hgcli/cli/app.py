@@ -142,7 +142,16 @@ def identify(
             show_default=False,
         ),
     ],
-    robot: Annotated[Path, typer.Option("--robot", "-r", help="Robot description (TOML).")],
+    robot: Annotated[
+        Path | None,
+        typer.Option(
+            "--robot",
+            "-r",
+            help="Robot description (TOML); default: robot.toml beside the log, else the"
+            " joints the log's topics share (motor side only, every rotor inertia estimated).",
+            show_default=False,
+        ),
+    ] = None,
     out: Annotated[Path | None, typer.Option(help="Write results as JSON here.")] = None,
     csv: Annotated[Path | None, typer.Option(help="Write one CSV row per joint here.")] = None,
     method: Annotated[
@@ -485,7 +494,12 @@ def batch(
     ] = None,
     robot: Annotated[
         Path | None,
-        typer.Option("--robot", "-r", help="Robot file (for logs / rows without one)."),
+        typer.Option(
+            "--robot",
+            "-r",
+            help="Robot file for logs / rows without one (default: robot.toml beside each log,"
+            " else the joints the log names).",
+        ),
     ] = None,
     workers: Annotated[int, typer.Option(help="Worker processes of the local Dask cluster.")] = 2,
     scheduler: Annotated[

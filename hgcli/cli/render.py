@@ -52,9 +52,9 @@ def print_report(report: Report, console: Console) -> None:
     if (start, end) != (None, None):
         grid += f", window {start or 0.0:g} to {'end' if end is None else f'{end:g} s'}"
     console.print(
-        f"[bold]{shown(report.robot.name)}[/bold]  {shown(str(log.path))} ({log.container})  "
-        f"{log.duration_s:.3f} s, {log.used_samples} samples at {1.0 / obs.sample_step_s:.6g} Hz"
-        f"{grid}{pieces}"
+        f"[bold]{shown(report.robot.name)}[/bold] ({shown(report.robot.description)})  "
+        f"{shown(str(log.path))} ({log.container})  {log.duration_s:.3f} s, {log.used_samples}"
+        f" samples at {1.0 / obs.sample_step_s:.6g} Hz{grid}{pieces}"
     )
     auto = "auto" if obs.epsilon_auto else "set"
     console.print(

@@ -34,11 +34,14 @@ def stat_signature(path: Path) -> str:
     return "|".join(parts)
 
 
-def content_key(log: Path, robot: Path, urdf: Path | None, options: str) -> str:
-    """32 hex digits naming the result of identifying ``log`` with these inputs."""
+def content_key(log: Path, robot: Path | None, urdf: Path | None, options: str) -> str:
+    """32 hex digits naming the result of identifying ``log`` with these inputs (``robot``
+    None: no robot file, the joints the log names)."""
     digest = hashlib.blake2b(digest_size=16)
     digest.update(f"hgobs {__version__}\n{options}\n".encode())
-    inputs = [("log", *f) for f in _files(log)] + [("robot", *_files(robot)[0])]
+    inputs = [("log", *f) for f in _files(log)]
+    if robot is not None:
+        inputs.append(("robot", *_files(robot)[0]))
     if urdf is not None:
         inputs.append(("urdf", *_files(urdf)[0]))
     for role, name, file in inputs:

@@ -2,9 +2,10 @@
 
 A manifest has a header row with at least ``log`` and ``robot_id``; optional columns
 ``start_s``, ``end_s`` (the part of the log to use [s from its start], as ``identify
---start/--end``), ``robot`` (robot file for that row) and ``recorded_at`` (ISO 8601
-date or date-time,
-UTC unless it says otherwise). Relative paths are relative to the manifest's folder.
+--start/--end``), ``robot`` (robot file for that row; empty, or no column: ``--robot``,
+else as ``identify`` without one: robot.toml beside the log, else the joints the log
+names) and ``recorded_at`` (ISO 8601 date or date-time, UTC unless it says otherwise).
+Relative paths are relative to the manifest's folder.
 Without a manifest, a log's robot id is its file name up to the first ``_`` (or the
 whole stem: ``r07_2026-03-02.mcap`` → ``r07``) and ``recorded_at`` is the log's first
 sample, filled in once the log has been read.
@@ -33,7 +34,7 @@ class FleetEntry:
 
     log: Path
     robot_id: str
-    robot: Path  # robot file
+    robot: Path | None  # robot file; None: robot.toml beside the log, else the log's joints
     recorded_at: datetime | None  # None: the log's start time, once read
     window: Window = field(default_factory=Window)  # start_s, end_s [s from the log's start]
 
@@ -58,10 +59,9 @@ def parse_time(text: str, where: str) -> datetime:
 
 
 def from_paths(logs: Sequence[Path], robot: Path | None) -> list[FleetEntry]:
-    """Entries for logs named on the command line (all with the one ``--robot``)."""
-    if robot is None:
-        raise UsageError(None, "logs given without a manifest need --robot ROBOT.toml")
-    return [FleetEntry(Path(log).absolute(), robot_id_from_name(Path(log)), robot.absolute(), None)
+    """Entries for logs named on the command line (all with the one ``--robot``, if any)."""
+    robot = None if robot is None else robot.absolute()
+    return [FleetEntry(Path(log).absolute(), robot_id_from_name(Path(log)), robot, None)
             for log in logs]  # fmt: skip
 
 
@@ -90,9 +90,6 @@ def read_manifest(path: Path, robot: Path | None) -> list[FleetEntry]:
         where = f"{path}: row {number}"
         if not row.get("log") or not row.get("robot_id"):
             raise UsageError(None, f"{where}: log and robot_id must not be empty")
-        robot_file = Path(row["robot"]) if row.get("robot") else robot
-        if robot_file is None:
-            raise UsageError(None, f"{where}: no robot file (a robot column or --robot)")
         stamp = row.get("recorded_at")
         window = Window(_seconds(row.get("start_s"), "start_s", where),
                         _seconds(row.get("end_s"), "end_s", where))  # fmt: skip
@@ -100,9 +97,11 @@ def read_manifest(path: Path, robot: Path | None) -> list[FleetEntry]:
             FleetEntry(
                 log=_resolve(base, row["log"]),
                 robot_id=row["robot_id"],
-                robot=_resolve(base, str(robot_file))
+                robot=_resolve(base, row["robot"])
                 if row.get("robot")
-                else robot_file.absolute(),
+                else None
+                if robot is None
+                else robot.absolute(),
                 recorded_at=parse_time(stamp, where) if stamp else None,
                 window=window,
             )

@@ -22,7 +22,8 @@ from hgcli.errors import ClusterError, HgobsError, LogError, UsageError
 from hgcli.fleet import keys, store
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.task import FailureKind, Outcome, kind_of, run_entry
-from hgcli.robot import Robot, load_robot
+from hgcli.robot import Robot
+from hgcli.robot_source import beside, robot_for
 from hgcli.workflow import IdentifyOptions
 
 
@@ -60,14 +61,14 @@ class _Planned:
     key: str
 
 
-def _slot(entry: FleetEntry, options: IdentifyOptions) -> str:
-    return f"{entry.log.resolve()}\n{entry.robot.resolve()}\n{options!r}"
+def _slot(entry: FleetEntry, robot: Robot, options: IdentifyOptions) -> str:
+    used = "-" if robot.path is None else robot.path.resolve()
+    return f"{entry.log.resolve()}\n{used}\n{options!r}"
 
 
-def _signature(entry: FleetEntry, urdf: Path | None) -> str:
-    parts = [keys.stat_signature(entry.log), keys.stat_signature(entry.robot)]
-    if urdf is not None:
-        parts.append(keys.stat_signature(urdf))
+def _signature(entry: FleetEntry, robot: Robot) -> str:
+    parts = [keys.stat_signature(entry.log)]
+    parts += [keys.stat_signature(f) for f in (robot.path, robot.urdf) if f is not None]
     return "||".join(parts)
 
 
@@ -76,7 +77,7 @@ def plan(
 ) -> tuple[list[_Planned], list[dict[str, Any]], list[Outcome]]:
     """(to run, results already done, entries that fail before any task: missing files)."""
     pending, done, failed = [], [], []
-    robots: dict[Path, Robot] = {}  # a fleet shares few robot files
+    robots: dict[Path | None, Robot] = {}  # a fleet shares few robot files
     hashed: dict[tuple[str, str], str] = {}  # (slot, stats) -> key: each log hashed once
     for entry in entries:
         try:
@@ -84,22 +85,25 @@ def plan(
                 raise LogError(entry.log, "no such log file or directory")
             if not (entry.log.is_file() or entry.log.is_dir()):  # FIFO, device: would hang
                 raise LogError(entry.log, "is not a regular file or a bag folder")
-            if entry.robot not in robots:
-                robots[entry.robot] = load_robot(entry.robot)
-            robot = robots[entry.robot]
+            # The robot file named, else the one beside the log, else none (the log's
+            # joints): as identify_file will find it, for the key.
+            robot_file = entry.robot or beside(entry.log)
+            if robot_file not in robots:
+                robots[robot_file] = robot_for(entry.log, robot_file)
+            robot = robots[robot_file]
         except HgobsError as err:  # before any task: this entry fails, the fleet goes on
             failed.append(Outcome(entry, "", None, (kind_of(err), err.message), 0.0))
             continue
         options = entry.options(config.options)
-        slot = _slot(entry, options)
-        signature = _signature(entry, robot.urdf)
+        slot = _slot(entry, robot, options)
+        signature = _signature(entry, robot)
         known = index.get(slot)
         if known is not None and known.get("signature") == signature:
             key = known["key"]
         elif (slot, signature) in hashed:
             key = hashed[(slot, signature)]
         else:
-            key = keys.content_key(entry.log, entry.robot, robot.urdf, repr(options))
+            key = keys.content_key(entry.log, robot.path, robot.urdf, repr(options))
         hashed[(slot, signature)] = key
         stored = store.load_result(store.result_path(config.out_dir, entry, key))
         if stored is not None and stored["batch"].get("signature") == signature:

@@ -23,7 +23,7 @@ from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Passes, Realization
-from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon, hold_bias
+from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon, hold_bias, hold_bias_std
 from hgcli.observer.gains import ChainGains
 from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, JointSignals
 
@@ -94,18 +94,19 @@ def _at_double_epsilon(
     terms = regression.MotorSideTerms.concatenate(  # ``usable`` is offset-corrected already
         [regression.filtered_terms(s, doubled, hold, wide) for s in coarse]
     )
-    return _epsilon_warnings(at_e, fit(terms), epsilon, hold_bias(epsilon, step))
+    return _epsilon_warnings(at_e, fit(terms), epsilon, step)
 
 
 def _epsilon_warnings(
     at_e: tuple[JointEstimate, ...],
     at_2e: tuple[JointEstimate, ...],
     epsilon: float,
-    floor: float,
+    step: float,
 ) -> dict[str, str]:
     """Per joint, a warning when the motor side's E moves between a user's ε and 2ε by
-    more than the fit's own uncertainty (its σ without the hold-mismatch ``floor``, which
-    a small ε makes large): the observer's bias at that ε then shows in the estimate."""
+    more than the fit's own uncertainty (its σ without the hold mismatch's, which a small
+    ε makes large): the observer's bias at that ε then shows in the estimate."""
+    floor, bound = hold_bias_std(epsilon, step), hold_bias(epsilon, step)
     out = {}
     for a, b in zip(at_e, at_2e, strict=True):
         if a.stiffness is None or b.stiffness is None or not a.stiffness_std:
@@ -119,7 +120,7 @@ def _epsilon_warnings(
                 f"ε = {epsilon * 1e3:.4g} ms (set by the user): the motor side's stiffness moves"
                 f" by {moved:+.4g} N·m/rad ({abs(moved) / own:.1f}σ of its fit) at 2ε; the"
                 " estimate depends on ε (its σ includes the hold mismatch this ε can leave,"
-                f" {floor:.1e} of E; the automatic choice avoids this)"
+                f" up to {bound:.1e} of E; the automatic choice avoids this)"
             )
     return out
 
@@ -180,7 +181,7 @@ def identify(
             f" automatic choice stays at or above {EPSILON_MIN_STEPS:g} steps)",
         )
     chain = Chain(gains, epsilon, step, passes=obs.passes, realization=Realization.FILTER)
-    floor = hold_bias(epsilon, step)  # the relative part of every E's σ the hold can leave
+    floor = hold_bias_std(epsilon, step)  # the relative σ of E's error the hold can leave
     boundary = chain.boundary_layer_s()
     trim = math.ceil(boundary / step)
     usable = [s for s in segments if s.samples > 4 * trim]
@@ -323,8 +324,8 @@ def identify(
 
 
 def _floored(estimates: Sequence[JointEstimate], floor: float) -> tuple[JointEstimate, ...]:
-    """Each E's σ with what the hold mismatch can leave, ``floor`` · |E| (relative,
-    :func:`~hgcli.observer.epsilon.hold_bias`), in quadrature."""
+    """Each E's σ with the σ of what the hold mismatch can leave, ``floor`` · |E|
+    (relative, :func:`~hgcli.observer.epsilon.hold_bias_std`), in quadrature."""
     return tuple(e.widened(floor * abs(e.stiffness or 0.0)) for e in estimates)
 
 

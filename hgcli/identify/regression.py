@@ -374,11 +374,13 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     i, step_s, name, known_j = pool.i, pool.step_s, context.name, context.known_j
     limits, offsets = context.limits, context.offsets
     known = context.clock_shift_s
-    joint = _fit_joint(pool, known_j, options, clock=True)
+    # A clock offset known from the link side (σ of µs) is held: a clock column here
+    # would share the θ̇ direction with the delay and soak up its error (σ of 0.2 ms).
+    joint = _fit_joint(pool, known_j, options, clock=not known)
     if joint is not None and known:
         joint = replace(joint, clock_shift_s=known)
     clock_fit = joint
-    shift = _clock_offset(joint)
+    shift = None if known else _clock_offset(joint)
     used = pool  # the terms of the final fit
     if joint is not None and shift is not None:
         # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
@@ -387,7 +389,7 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
         if refit is not None:
             joint = clock_fit = replace(refit, clock_shift_s=known + shift)
             used = shifted
-    elif joint is not None and not _clock_significant(joint):
+    elif joint is not None and not known and not _clock_significant(joint):
         # No clock offset to speak of: fit without its column, which otherwise costs
         # the viscous friction its precision (b and δ share the θ̇ direction).
         joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
@@ -654,11 +656,13 @@ def _estimate(
     c, c_std = clock_fit.coef("clock") or 0.0, clock_fit.std("clock") or 0.0
     e_clock, e_clock_std = clock_fit.coef("stiffness") or 0.0, clock_fit.std("stiffness") or 0.0
     offset = clock_fit.clock_shift_s + c / e_clock if e_clock else float("nan")
-    offset_std = (
+    offset_std: float | None = (
         float(np.hypot(c_std / e_clock, offset * e_clock_std / e_clock))
         if e_clock
         else float("nan")
     )
+    if "clock" not in clock_fit.columns:  # held where the link side gave it: not estimated
+        offset, offset_std = clock_fit.clock_shift_s, None
     viscous = float(fitted.coef[joint.columns["viscous"]])
     if "clock" in joint.columns:  # applied: b' = b − Eδ
         viscous += float(fitted.coef[joint.columns["clock"]])

@@ -28,12 +28,16 @@ noise-free simulated logs (1-3 links, multi-sine excitation, ZOH torque) the
 regression's relative error is C (h/ε)⁴ with C = 9e-3 for one link and at most
 that for more (2.4e-4 at ε = 2.5 h, 3.6e-5 at 4 h, 6.9e-6 at 6 h, 8.3e-7 at 10 h),
 while the residual-based σ is 10 to 20 times smaller there, since the residual
-holds no noise. :func:`hold_bias` is that bound with C = 1e-2; E's σ includes it
-in quadrature (on a noisy log it is negligible: 4e-5 of E at ε = 4 h).
+holds no noise. :func:`hold_bias` is that bound with C = 1e-2. Known only to lie
+within ±B, the error is counted as a rectangular distribution on [−B, B], whose σ is
+B/√3 (:func:`hold_bias_std`, the usual rule for a bounded systematic error): E's σ
+includes that in quadrature. (With B itself, 2-link logs' E covered the truth in every
+one of 96 intervals, RMS z 0.60: their C is 7 times smaller than one link's.)
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,6 +55,11 @@ HOLD_BIAS_SCALE = 1e-2  # C of the hold-mismatch bound C (h/ε)⁴ (measured, se
 def hold_bias(epsilon_s: float, step_s: float) -> float:
     """Relative error of E the hold mismatch can leave at ε [s] and step h [s]: C (h/ε)⁴."""
     return HOLD_BIAS_SCALE * (step_s / epsilon_s) ** 4
+
+
+def hold_bias_std(epsilon_s: float, step_s: float) -> float:
+    """The relative σ of E's hold-mismatch error: :func:`hold_bias` / √3 (uniform within it)."""
+    return hold_bias(epsilon_s, step_s) / math.sqrt(3.0)
 
 
 @dataclass(frozen=True)

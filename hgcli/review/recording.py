@@ -52,6 +52,8 @@ def _summary_markdown(report: Report) -> str:
     lines = [
         f"# {report.robot.name}: {report.log.path.name}",
         "",
+        f"Robot description: {report.robot.description}.",
+        "",
         f"{report.log.container}, {report.log.duration_s:.3f} s, {report.log.used_samples}"
         f" samples at {1.0 / obs.sample_step_s:.6g} Hz, {report.log.segments} segment(s)",
         "",
@@ -88,6 +90,8 @@ def _properties(report: Report) -> dict[str, Any]:
     joints = report.result.joints
     return {
         "robot": report.robot.name,
+        "robot_file": "" if report.robot.path is None else str(report.robot.path),
+        "robot_source": report.robot.origin.value,
         "log_path": str(report.log.path),
         "hgobs_version": __version__,
         "method": report.result.method.value,
