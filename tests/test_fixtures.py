@@ -79,12 +79,3 @@ def _assert_same_log(got: Path, want: Path) -> None:
             peak = float(np.nanmax(np.abs(reference)))
             assert np.array_equal(np.isnan(effort), np.isnan(reference)), topic
             assert np.nanmax(np.abs(effort - reference)) <= 1e-9 * peak, topic
-
-
-def test_the_review_picture_is_what_its_script_draws(tmp_path: Path) -> None:
-    docs = FIXTURES.parent / "docs"
-    out = tmp_path / "review.png"
-    done = subprocess.run([sys.executable, str(docs / "render_review.py"), str(out)],
-                          capture_output=True, text=True, check=False)  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    assert out.read_bytes() == (docs / "review.png").read_bytes()

@@ -136,6 +136,77 @@ def test_properties_summary_blueprint_and_id(
     assert rr.chunk.RrdReader(other_rrd).recordings()[0].recording_id != store.recording_id
 
 
+def _blueprint_views(path: Path) -> dict[str, tuple[str, str, list[str]]]:
+    """The default blueprint stored in the recording: view id -> (name, origin, query)."""
+    reader = rr.chunk.RrdReader(path)
+    (blueprint,) = reader.blueprints()
+    views: dict[str, dict[str, object]] = {}
+    for chunk in reader.stream(store=blueprint).to_chunks():
+        entity = chunk.entity_path
+        if not entity.startswith("/view/"):
+            continue
+        batch = chunk.to_record_batch()
+        view = views.setdefault(entity.split("/")[2], {})
+        for column, key in (("ViewBlueprint:display_name", "name"),
+                            ("ViewBlueprint:space_origin", "origin"),
+                            ("ViewContents:query", "query")):  # fmt: skip
+            if column in batch.schema.names:
+                view[key] = batch.column(column).to_pylist()[-1]
+    return {k: (v["name"][0], v["origin"][0], list(v["query"]))  # type: ignore[index]
+            for k, v in views.items()}  # fmt: skip
+
+
+def _matches(query: list[str], origin: str, entity: str) -> bool:
+    """Whether Rerun's entity filter ``query`` (lines "+ path" / "- path", "+" by default;
+    ``$origin`` substituted; a trailing ``/**`` takes the subtree, else the exact path;
+    nothing else is a wildcard) includes ``entity``: the most specific matching rule wins."""
+    best: tuple[int, bool] | None = None
+    for line in query:
+        line = line.strip()
+        include = not line.startswith("-")
+        path = line.lstrip("+-").strip().replace("$origin", origin.rstrip("/"))
+        path = "/" + path.strip("/") if path.strip("/") else "/"
+        if path.endswith("/**"):
+            root = path[: -len("/**")] or "/"
+            hit = entity == root or entity.startswith(root.rstrip("/") + "/")
+            specificity = 2 * root.count("/")
+        else:
+            hit, specificity = entity == path, 2 * path.count("/") + 1
+        if hit and (best is None or specificity >= best[0]):
+            best = (specificity, include)
+    return best is not None and best[1]
+
+
+@pytest.mark.parametrize("robot_file", [True, False])
+def test_every_view_of_the_default_blueprint_shows_logged_entities(  # type: ignore[no-untyped-def]
+    recording: Path, planar2_files, tmp_path: Path, robot_file: bool
+) -> None:
+    """Each view's contents, evaluated by Rerun's documented filter rules, match an entity
+    the recording logs (the stiffness panel's `/joints/*/...` matched none: `*` inside a
+    path is not a wildcard). Also on a log without any robot file (no URDF, no J)."""
+    if not robot_file:
+        alone = tmp_path / "alone"
+        alone.mkdir()
+        shutil.copy(planar2_files.log, alone / "log.mcap")
+        recording = tmp_path / "alone.rrd"
+        result = runner.invoke(app, ["identify", str(alone / "log.mcap"), "--rrd",
+                                     str(recording), "-q"])  # fmt: skip
+        assert result.exit_code == 0, result.stderr
+    logged = [e for e in _chunks(recording) if not e.startswith("/__")]
+    views = _blueprint_views(recording)
+    names = [name for name, _, _ in views.values()]
+    assert len(views) == 3 * len(JOINTS) + 1 + robot_file  # per joint 3 plots; summary, robot
+    assert any("stiffness" in n for n in names)
+    assert any("q_e = q − θ − c" in n for n in names)
+    for name, origin, query in views.values():
+        assert any(_matches(query, origin, e) for e in logged), (name, query)
+    # The rules as evaluated here reject what Rerun's do (so a regression shows):
+    assert not any(_matches(["/joints/*/stiffness_nm_per_rad"], "/", e) for e in logged)
+    assert not _matches(
+        ["$origin/**", "- /joints/joint1/**"], "/joints", "/joints/joint1/torque_nm"
+    )
+
+
 def test_the_urdf_robot_is_replayed(recording: Path, planar2_files) -> None:  # type: ignore[no-untyped-def]
     chunks = _chunks(recording)
     link = read_joint_states(planar2_files.log, ["/joint_states"]).topics["/joint_states"]
@@ -164,6 +235,8 @@ def test_gaps_are_marked(planar2_files, tmp_path: Path) -> None:  # type: ignore
     stamps, texts = _timed(_chunks(out)["/events"], "TextLog:text")
     assert stamps.tolist() == [int(motor.stamps_ns[1999])]
     assert "gap of 0.301 s" in texts[0][0]
+    events = [(o, q) for n, o, q in _blueprint_views(out).values() if n.startswith("events")]
+    assert events == [("/events", ["$origin/**"])]  # a panel only where there are events
 
 
 def test_spawn_without_a_display_only_says_so(planar2_files, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]

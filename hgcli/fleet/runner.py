@@ -248,9 +248,13 @@ def _run_on_dask(
     if config.scheduler is None:
         # The scheduler's HTTP server on a free port: on Dask's default (8787) a second
         # cluster would warn "Port 8787 is already in use" (dashboard_address=None keeps it).
+        # Its processes' logs below CRITICAL are held back: a worker whose heartbeat finds
+        # the scheduler gone (an interrupted batch on a loaded machine) logs a traceback at
+        # ERROR; what fails in a task is reported through its outcome, a lost worker
+        # through its future.
         cluster = LocalCluster(
             n_workers=config.workers, threads_per_worker=1, processes=True,
-            dashboard_address=":0", silence_logs=logging.ERROR,
+            dashboard_address=":0", silence_logs=logging.CRITICAL,
         )  # fmt: skip
         client = Client(cluster)
     else:

@@ -33,7 +33,8 @@ import numpy as np
 from hgcli import __version__
 from hgcli.atomic import atomic_path
 from hgcli.errors import HgobsError
-from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.identify.result import JointEstimate
+from hgcli.identify.settings import IdentifySettings
 from hgcli.identify.unknowns import UNKNOWNS, Unknown, cell, header
 from hgcli.review.series import ReviewSeries, build, recording_id
 from hgcli.signals import FloatArray, IntArray
@@ -48,40 +49,51 @@ class RecordingError(HgobsError):
 
 
 def _summary_markdown(report: Report) -> str:
-    obs = report.result.observer
+    """What the JSON's headline says, in narrow tables (the panel is a third of the window
+    wide; a column per joint): E ± σ, the trusted side and whether the sides agree, every
+    method's E ± σ, the nuisances with their units, the warnings."""
+    obs, result, log = report.result.observer, report.result, report.log
+    joints = result.joints
+    names = " | ".join(e.name for e in joints)
+    rule = "|---|" + "---:|" * len(joints)
+
+    def stiffness(e: JointEstimate) -> str:
+        if e.stiffness is None:
+            return "—"
+        return f"{e.stiffness:.7g}" + (
+            "" if e.stiffness_std is None else f" ± {e.stiffness_std:.2g}"
+        )
+
+    def agree(e: JointEstimate) -> str:
+        return "—" if e.sides_agree is None else ("yes" if e.sides_agree else "no")
+
     lines = [
-        f"# {report.robot.name}: {report.log.path.name}",
+        f"# {report.robot.name}: {log.path.name}",
         "",
-        f"Robot description: {report.robot.description}.",
+        f"{report.robot.description}; {log.container}, {log.duration_s:.3f} s, {log.used_samples}"
+        f" samples at {1.0 / obs.sample_step_s:.6g} Hz, {log.segments} segment(s); ε ="
+        f" {obs.epsilon_s * 1e3:.3g} ms ({'auto' if obs.epsilon_auto else 'set'}), {obs.passes},"
+        f" torque hold {obs.torque_hold}.",
         "",
-        f"{report.log.container}, {report.log.duration_s:.3f} s, {report.log.used_samples}"
-        f" samples at {1.0 / obs.sample_step_s:.6g} Hz, {report.log.segments} segment(s)",
-        "",
-        f"Observer: ε = {obs.epsilon_s * 1e3:.3g} ms ({'auto' if obs.epsilon_auto else 'set'}),"
-        f" {obs.passes}, torque hold {obs.torque_hold}. Headline method:"
-        f" `{report.result.method.value}`.",
+        f"| method `{result.method.value}` | {names} |",
+        rule,
+        "| E ± 1σ [N·m/rad] | " + " | ".join(stiffness(e) for e in joints) + " |",
+        "| trusted side | " + " | ".join(e.trusted_side or "—" for e in joints) + " |",
+        "| sides agree | " + " | ".join(agree(e) for e in joints) + " |",
         "",
     ]
-    joints = report.result.joints
-    shown = [u for u in UNKNOWNS if u is not Unknown.STIFFNESS and any(e.get(u) for e in joints)]
-    others = [m for m in Method if m in report.result.estimates and m is not report.result.method]
-    headers = ["joint", "E [N·m/rad]", "±1σ", "trusted", *(f"{header(u)}" for u in shown)]
-    headers += [f"{m.value} E" for m in others]
-    lines += ["| " + " | ".join(headers) + " |", "|---|" + "---:|" * (len(headers) - 1)]
-
-    def num(value: float | None, fmt: str) -> str:
-        return "—" if value is None else format(value, fmt)
-
-    for i, e in enumerate(joints):
-        cells = [e.name, num(e.stiffness, ".7g"), num(e.stiffness_std, ".2g")]
-        cells += [e.trusted_side or "—", *(cell(e.get(u), u) for u in shown)]
-        cells += [num(report.result.estimates[m][i].stiffness, ".5g") for m in others]
-        lines.append("| " + " | ".join(cells) + " |")
-    reasons = [f"- {e.name}: {e.trust_reason}" for e in joints if e.trust_reason]
-    if reasons:
-        lines += ["", "## Trusted side", "", *reasons]
+    lines += [f"- {e.name}: {e.trust_reason}" for e in joints if e.trust_reason]
+    lines += ["", f"| E ± 1σ [N·m/rad] | {names} |", rule]
+    lines += [f"| {m.value} | " + " | ".join(stiffness(e) for e in found) + " |"
+              for m, found in result.estimates.items() if m is not result.method]  # fmt: skip
+    shown = [u for u in UNKNOWNS if any(e.get(u) is not None for e in joints)]
+    nuisances = [u for u in shown if u is not Unknown.STIFFNESS]
+    if nuisances:
+        lines += ["", f"| method `{result.method.value}` | {names} |", rule]
+        lines += [f"| {header(u)} | " + " | ".join(cell(e.get(u), u) for e in joints) + " |"
+                  for u in nuisances]  # fmt: skip
     if report.warnings:
-        lines += ["", "## Warnings", "", *[f"- {w}" for w in report.warnings]]
+        lines += ["", "**Warnings**", "", *[f"- {w}" for w in report.warnings]]
     return "\n".join(lines) + "\n"
 
 
@@ -128,12 +140,36 @@ def _band(
     return np.asarray(ends, dtype=np.int64), np.tile(row, (len(ends), 1))
 
 
-def _blueprint(joints: Sequence[str], with_robot: bool) -> Any:
+DEFLECTION_TITLE = "deflection q_e = q − θ − c [rad] (link − motor: > 0 when the link leads)"
+STIFFNESS_RANGE = 0.1  # the stiffness panel shows E (1 ± this): the pointwise Ê(t) spikes
+
+
+@dataclass(frozen=True)
+class ReviewLayout:
+    """What the default blueprint shows: per joint its name and headline E [N·m/rad]
+    (None: not identified), the robot's reach [m] (None: no URDF), events or not."""
+
+    joints: tuple[tuple[str, float | None], ...]
+    reach_m: float | None
+    events: bool
+
+
+def _blueprint(layout: ReviewLayout) -> Any:
+    """A tab per joint (torque, deflection, stiffness); beside them the summary, the robot
+    framed by its reach and the events. Every view's contents name logged entities
+    exactly (a ``*`` inside a path is no wildcard in Rerun's filters); side panels are
+    collapsed so that the plots have the window."""
     import rerun.blueprint as rrb
 
     tabs = []
-    for name in joints:
+    for name, stiffness in layout.joints:
         base = f"/joints/{name}"
+        axis = (
+            None
+            if stiffness is None
+            else rrb.ScalarAxis(range=(stiffness * (1 - STIFFNESS_RANGE),
+                                       stiffness * (1 + STIFFNESS_RANGE)))
+        )  # fmt: skip
         tabs.append(
             rrb.Vertical(
                 rrb.TimeSeriesView(
@@ -142,31 +178,51 @@ def _blueprint(joints: Sequence[str], with_robot: bool) -> Any:
                     contents=[f"{base}/torque_nm"],
                 ),
                 rrb.TimeSeriesView(
-                    name=f"{name}: deflection [rad]",
+                    name=f"{name}: {DEFLECTION_TITLE}",
                     origin=base,
                     contents=[f"{base}/deflection_rad"],
+                ),
+                rrb.TimeSeriesView(
+                    name=f"{name}: stiffness [N·m/rad]: pointwise Ê(t), estimate ± 2σ",
+                    origin=base,
+                    contents=[
+                        f"{base}/stiffness_nm_per_rad",
+                        f"{base}/stiffness_band_nm_per_rad",
+                        f"{base}/stiffness_paper_band_nm_per_rad",
+                    ],
+                    axis_y=axis,
                 ),
                 name=name,
             )
         )
-    stiffness = rrb.TimeSeriesView(
-        name="stiffness [N·m/rad]: pointwise Ê(t), estimate ± 2σ",
-        origin="/joints",
-        contents=[
-            "/joints/*/stiffness_nm_per_rad",
-            "/joints/*/stiffness_band_nm_per_rad",
-            "/joints/*/stiffness_paper_band_nm_per_rad",
-        ],
-    )
-    side: list[Any] = [stiffness]
-    if with_robot:
-        side.append(rrb.Spatial3DView(name="robot", origin="/", contents=["/robot/**"]))
-    side.append(rrb.TextDocumentView(name="summary", origin="/summary"))
-    side.append(rrb.TextLogView(name="events", origin="/events"))
+    side: list[Any] = [rrb.TextDocumentView(name="summary", origin="/summary")]
+    shares = [3.0]
+    if layout.reach_m is not None:
+        r = layout.reach_m
+        eye = rrb.EyeControls3D(position=(0.25 * r, -1.7 * r, 0.2 * r),
+                                look_target=(0, 0, -0.2 * r), eye_up=(0, 0, 1))  # fmt: skip
+        side.append(rrb.Spatial3DView(name="robot", origin="/", contents=["/robot/**"],
+                                      eye_controls=eye, background=[48, 52, 58]))  # fmt: skip
+        shares.append(1.5)
+    if layout.events:
+        side.append(rrb.TextLogView(name="events: gaps, dropped samples", origin="/events"))
+        shares.append(1.0)
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Tabs(*tabs), rrb.Vertical(*side), column_shares=[3, 2]),
-        collapse_panels=False,
+        rrb.Horizontal(
+            rrb.Tabs(*tabs), rrb.Vertical(*side, row_shares=shares), column_shares=[3, 2]
+        ),
+        collapse_panels=True,
     )
+
+
+def reach_m(urdf: Path) -> float:
+    """How far the robot can reach from its base [m], about: twice the sum of the joint
+    origins' distances (the last link's length is not a joint's), at least 0.2 m."""
+    import rerun as rr
+
+    tree = rr.urdf.UrdfTree.from_file_path(urdf, entity_path_prefix="robot")
+    total = sum(float(np.linalg.norm(j.origin_xyz)) for j in tree.joints())
+    return max(2.0 * total, 0.2)
 
 
 @contextlib.contextmanager
@@ -243,7 +299,9 @@ def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> 
     with atomic_path(path) as temporary, ThreadPoolExecutor(max_workers=1) as pool:
         pending = pool.submit(build, report, settings)
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=identifier, send_properties=True)
-        rec.save(temporary, default_blueprint=_blueprint(names, urdf is not None))
+        layout = ReviewLayout(tuple((e.name, e.stiffness) for e in report.result.joints),
+                        None if urdf is None else reach_m(urdf), bool(report.events))  # fmt: skip
+        rec.save(temporary, default_blueprint=_blueprint(layout))
         rec.send_recording_name(f"{report.robot.name}: {report.log.path.name}")
         rec.send_recording_start_time_nanos(int(stamps[0]))
         rec.send_property("hgobs", rr.AnyValues(**_properties(report)))
@@ -267,7 +325,7 @@ def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> 
             base = f"joints/{joint.name}"
             send(f"{base}/angle_rad", np.column_stack([joint.link_rad, joint.motor_rad]),
                  ["link", "motor"])  # fmt: skip
-            send(f"{base}/deflection_rad", joint.deflection_rad, ["q_e = q − θ − c"])
+            send(f"{base}/deflection_rad", joint.deflection_rad, ["q_e = q − θ − c (link − motor)"])
             send(f"{base}/velocity_rad_per_s",
                  np.column_stack([joint.motor_velocity, joint.link_velocity]),
                  ["motor (observer)", "link (observer)"])  # fmt: skip
