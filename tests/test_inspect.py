@@ -128,3 +128,29 @@ def test_inspect_imports_neither_the_estimator_nor_scipy(planar2_files) -> None:
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60)  # fmt: skip
     assert "HEAVY []" in done.stderr, done.stderr
+
+
+def test_short_dropouts_are_told_apart_from_gaps(tmp_path: Path) -> None:
+    """Lost messages of at most 3 samples (which identify bridges) are dropouts; longer
+    holes are gaps (where the observer restarts)."""
+    link, motor = _topics()
+    keep = np.ones(link.count, dtype=bool)
+    keep[[100, 700, 701, 702]] = False  # one sample, then three: both bridged by identify
+    keep[1500:1504] = False  # four: a gap
+    holed = TopicSamples(link.topic, link.names, link.stamps_ns[keep], link.position[keep],
+                         link.effort[keep])  # fmt: skip
+    path = tmp_path / "log.mcap"
+    write_log(path, [holed, motor])
+    document = _inspect(path)
+    timing = {t["topic"]: t["header_stamp"] for t in document["topics"]}["/joint_states"]
+    assert [b - a for a, b in timing["dropouts_ns"]] == [4_000_000, 8_000_000]
+    assert [b - a for a, b in timing["gaps_ns"]] == [10_000_000]
+    result = runner.invoke(app, ["inspect", str(path)])
+    assert result.exit_code == 0, result.stderr
+    assert "dropouts: at most 3 missing samples, which identify bridges" in result.stdout
+
+
+def test_inspect_names_the_robot_file_beside_the_log(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    result = runner.invoke(app, ["inspect", str(planar2_files.log)])
+    assert result.exit_code == 0, result.stderr
+    assert f"robot file beside the log: {planar2_files.robot}" in result.stdout

@@ -19,7 +19,7 @@ import typer
 from hgcli import __version__
 from hgcli.errors import HgobsError, UsageError
 from hgcli.identify.methods import Method, described  # pure Python: --help stays quick
-from hgcli.text import printable
+from hgcli.text import printable, shown
 
 EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
 
@@ -295,6 +295,7 @@ def inspect(
     from rich.console import Console
 
     from hgcli.logs.inventory import inventory
+    from hgcli.robot_source import beside
 
     from .progress import reading_progress
     from .render_log import inventory_json, print_inventory, print_preflight
@@ -318,6 +319,9 @@ def inspect(
             print_inventory(found, console)
             if checked is not None:
                 print_preflight(checked, console)
+            elif (found_robot := beside(log)) is not None:
+                console.print(f"robot file beside the log: {shown(str(found_robot))} (identify"
+                              " uses it; --robot FILE also checks the log against it)")  # fmt: skip
         for warning in checked.warnings if checked is not None else ():
             _warn(f"{log}: {printable(warning)}")
         for loss in found.data_loss:

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 from rich.console import Console
 from rich.table import Table
 
-from hgcli.logs.align import TopicTiming
+from hgcli.logs.align import BRIDGE_MAX_SAMPLES, TopicTiming
 from hgcli.logs.inventory import Inventory
 from hgcli.text import shown
 
@@ -49,7 +49,9 @@ def print_inventory(found: Inventory, console: Console) -> None:
     if starts:
         console.print(f"log time {_iso(min(starts))} to {_iso(max(ends))}")
     table = Table()
-    for column in ("topic", "type", "encoding", "messages", "rate Hz", "jitter", "gaps", "order"):
+    columns = ("topic", "type", "encoding", "messages", "rate Hz", "jitter", "gaps", "dropouts",
+               "order")  # fmt: skip
+    for column in columns:
         table.add_column(column, justify="right" if column in ("messages", "rate Hz") else "left")
     for t in found.topics:
         timing = t.header_timing or t.log_timing
@@ -57,7 +59,7 @@ def print_inventory(found: Inventory, console: Console) -> None:
         table.add_row(
             shown(t.topic), shown(t.msgtype or "(no schema)"), shown(t.encoding), str(t.count),
             rate, jitter,
-            str(len(timing.gaps)), _order(timing),
+            str(len(timing.gaps)), str(len(timing.dropouts)), _order(timing),
         )  # fmt: skip
     console.print(table)
     log_origin = min(starts) if starts else 0
@@ -81,6 +83,9 @@ def print_inventory(found: Inventory, console: Console) -> None:
         console.print(f"note: {shown(note)}")
     if any(t.header_timing is not None for t in found.topics):
         console.print("rates, jitter, gaps and order of JointState topics are from header.stamp")
+    if any((t.header_timing or t.log_timing).dropouts for t in found.topics):
+        console.print(f"dropouts: at most {BRIDGE_MAX_SAMPLES} missing samples, which identify"
+                      " bridges; gaps: longer, where the observer restarts")  # fmt: skip
 
 
 def _iso(stamp_ns: int) -> str:
@@ -148,6 +153,7 @@ def inventory_json(found: Inventory, checked: Preflight | None = None) -> str:
             "out_of_order": t.out_of_order,
             "duplicates": t.duplicates,
             "gaps_ns": [list(g) for g in t.gaps],
+            "dropouts_ns": [list(g) for g in t.dropouts],
         }
 
     document: dict[str, object] = {

@@ -76,6 +76,9 @@ class TopicTiming:
     out_of_order: int  # samples stamped earlier than one before them in the file
     duplicates: int  # samples whose stamp equals another's
     gaps: tuple[tuple[int, int], ...]  # (last stamp before, first stamp after) [ns]
+    # Dropouts of at most BRIDGE_MAX_SAMPLES missing samples, which identify bridges
+    # (rule 3), apart from ``gaps``: the longer ones, where the observer restarts.
+    dropouts: tuple[tuple[int, int], ...] = ()
 
     @staticmethod
     def of(stamps_ns: IntArray) -> TopicTiming:
@@ -93,8 +96,11 @@ class TopicTiming:
         median = float(np.median(positive))
         jitter = float(np.median(np.abs(positive - median)) / median)
         at = np.flatnonzero(steps > GAP_FACTOR * median)
-        gaps = tuple((int(ordered[i]), int(ordered[i + 1])) for i in at)
-        return TopicTiming(count, median * 1e-9, jitter, out_of_order, duplicates, gaps)
+        short = np.rint(steps[at] / median) - 1 <= BRIDGE_MAX_SAMPLES
+        spans = [(int(ordered[i]), int(ordered[i + 1])) for i in at]
+        gaps = tuple(g for g, s in zip(spans, short, strict=True) if not s)
+        dropouts = tuple(g for g, s in zip(spans, short, strict=True) if s)
+        return TopicTiming(count, median * 1e-9, jitter, out_of_order, duplicates, gaps, dropouts)
 
 
 @dataclass(frozen=True)
