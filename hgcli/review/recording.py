@@ -215,12 +215,10 @@ def _blueprint(layout: ReviewLayout) -> Any:
     )
 
 
-def reach_m(urdf: Path) -> float:
-    """How far the robot can reach from its base [m], about: twice the sum of the joint
-    origins' distances (the last link's length is not a joint's), at least 0.2 m."""
-    import rerun as rr
-
-    tree = rr.urdf.UrdfTree.from_file_path(urdf, entity_path_prefix="robot")
+def reach_m(tree: Any) -> float:
+    """How far the robot of ``tree`` (rerun's ``UrdfTree``) reaches from its base [m],
+    about: twice the sum of the joint origins' distances (the last link's length is not a
+    joint's), at least 0.2 m."""
     total = sum(float(np.linalg.norm(j.origin_xyz)) for j in tree.joints())
     return max(2.0 * total, 0.2)
 
@@ -294,13 +292,16 @@ def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> 
 
     identifier = recording_id(report.segments)
     urdf = report.robot.urdf
+    tree = (
+        None if urdf is None else rr.urdf.UrdfTree.from_file_path(urdf, entity_path_prefix="robot")
+    )
     names = report.robot.joint_names
     stamps = np.concatenate([s.stamps_ns for s in report.segments])
     with atomic_path(path) as temporary, ThreadPoolExecutor(max_workers=1) as pool:
         pending = pool.submit(build, report, settings)
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=identifier, send_properties=True)
         layout = ReviewLayout(tuple((e.name, e.stiffness) for e in report.result.joints),
-                        None if urdf is None else reach_m(urdf), bool(report.events))  # fmt: skip
+                        None if tree is None else reach_m(tree), bool(report.events))  # fmt: skip
         rec.save(temporary, default_blueprint=_blueprint(layout))
         rec.send_recording_name(f"{report.robot.name}: {report.log.path.name}")
         rec.send_recording_start_time_nanos(int(stamps[0]))
@@ -313,7 +314,7 @@ def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> 
         time = rr.TimeColumn(TIMELINE, timestamp=stamps.astype("datetime64[ns]"))
         if urdf is not None:
             link = np.concatenate([s.link_rad for s in report.segments])
-            _send_robot(rec, urdf, names, link, time)
+            _send_robot(rec, urdf, tree, names, link, time)
         series = pending.result()
 
         def send(entity: str, values: FloatArray, names: list[str]) -> None:
@@ -411,13 +412,13 @@ def joint_quaternions(
 
 
 def _send_robot(
-    rec: Any, urdf: Path, names: Sequence[str], link_rad: FloatArray, time: Any
+    rec: Any, urdf: Path, tree: Any, names: Sequence[str], link_rad: FloatArray, time: Any
 ) -> None:
-    """The URDF's links and, per sample, each joint's transform from the link angle [rad]."""
+    """The URDF's links (``tree``, parsed from ``urdf``) and, per sample, each joint's
+    transform from the link angle [rad]."""
     import pyarrow as pa
     import rerun as rr
 
-    tree = rr.urdf.UrdfTree.from_file_path(urdf, entity_path_prefix="robot")
     missing = [name for name in names if tree.get_joint_by_name(name) is None]
     if missing:
         listed = ", ".join(missing)
