@@ -244,6 +244,19 @@ def _start(*command: str) -> subprocess.Popen[bytes]:
     return subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+def _scheduler_address(path: Path, timeout_s: float = 60.0) -> str:
+    """The address a `dask scheduler` writes to its scheduler file, once the file holds
+    it whole (the scheduler writes it in place: it can exist and still be empty)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return str(json.loads(path.read_text())["address"])
+        except (OSError, ValueError, KeyError):
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+
+
 def test_separate_scheduler_and_worker_processes(fleet: Path, tmp_path: Path, batch_run) -> None:  # type: ignore[no-untyped-def]
     """The multi-machine path on localhost: `dask scheduler`, two `dask worker`s."""
     dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
@@ -251,10 +264,7 @@ def test_separate_scheduler_and_worker_processes(fleet: Path, tmp_path: Path, ba
     processes = [_start(*dask, "--scheduler-file", str(address_file), "--port", "0",
                         "--dashboard-address", ":0")]  # fmt: skip
     try:
-        deadline = time.monotonic() + 60
-        while not address_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        address = json.loads(address_file.read_text())["address"]
+        address = _scheduler_address(address_file)
         for _ in range(2):
             processes.append(_start(sys.executable, "-m", "distributed.cli.dask_worker",
                                     address, "--nthreads", "1", "--no-dashboard"))  # fmt: skip
@@ -513,10 +523,7 @@ def test_a_scheduler_without_workers_ends_the_batch(fleet: Path, tmp_path: Path)
     scheduler = _start(*dask, "--scheduler-file", str(address_file), "--port", "0",
                        "--no-dashboard")  # fmt: skip
     try:
-        deadline = time.monotonic() + 60
-        while not address_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        address = json.loads(address_file.read_text())["address"]
+        address = _scheduler_address(address_file)
         entries = from_paths([next(fleet.glob("r01_*.mcap"))], fleet / "robot.toml")
         config = BatchConfig(tmp_path / "o", IdentifyOptions(), scheduler=address,
                              no_workers_s=2.0)  # fmt: skip
