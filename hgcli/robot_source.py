@@ -31,14 +31,18 @@ def beside(log: Path) -> Path | None:
     return found[0] if found else None
 
 
+def robot_file_for(log: Path, robot_file: Path | None) -> Path | None:
+    """The robot file a log is identified with: the one given, else the one beside it."""
+    return robot_file if robot_file is not None else beside(log)
+
+
 def robot_for(log: Path, robot_file: Path | None) -> Robot:
     """The robot file given, else the one beside the log, else a description whose joints
     the log will name (:func:`joints_from_log`, once its topics are read)."""
-    if robot_file is not None:
-        return load_robot(robot_file, RobotOrigin.OPTION)
-    found = beside(log)
+    found = robot_file_for(log, robot_file)
     if found is not None:
-        return load_robot(found, RobotOrigin.BESIDE_LOG)
+        origin = RobotOrigin.OPTION if robot_file is not None else RobotOrigin.BESIDE_LOG
+        return load_robot(found, origin)
     stem = log.name if log.is_dir() else log.stem
     return Robot(name=stem or "robot", path=None, joints=(), origin=RobotOrigin.LOG)
 

@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 UNIFORM_STEP_TOLERANCE = 0.01  # largest relative deviation of a step from the median step
 

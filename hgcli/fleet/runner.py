@@ -23,7 +23,7 @@ from hgcli.fleet import keys, store
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.task import FailureKind, Outcome, kind_of, run_entry
 from hgcli.robot import Robot
-from hgcli.robot_source import beside, robot_for
+from hgcli.robot_source import robot_file_for, robot_for
 from hgcli.workflow import IdentifyOptions
 
 
@@ -85,11 +85,10 @@ def plan(
                 raise LogError(entry.log, "no such log file or directory")
             if not (entry.log.is_file() or entry.log.is_dir()):  # FIFO, device: would hang
                 raise LogError(entry.log, "is not a regular file or a bag folder")
-            # The robot file named, else the one beside the log, else none (the log's
-            # joints): as identify_file will find it, for the key.
-            robot_file = entry.robot or beside(entry.log)
+            # The robot file identify_file will use (None: the log's joints), for the key.
+            robot_file = robot_file_for(entry.log, entry.robot)
             if robot_file not in robots:
-                robots[robot_file] = robot_for(entry.log, robot_file)
+                robots[robot_file] = robot_for(entry.log, entry.robot)
             robot = robots[robot_file]
         except HgobsError as err:  # before any task: this entry fails, the fleet goes on
             failed.append(Outcome(entry, "", None, (kind_of(err), err.message), 0.0))

@@ -51,6 +51,7 @@ from hgcli.errors import BadSamplesError, MissingJointError
 from hgcli.logs.contract import Signal
 from hgcli.signals import (
     UNIFORM_STEP_TOLERANCE,
+    BoolArray,
     FloatArray,
     IntArray,
     JointSignals,
@@ -95,8 +96,9 @@ class TopicTiming:
             return TopicTiming(count, float("nan"), float("nan"), out_of_order, duplicates, ())
         median = float(np.median(positive))
         jitter = float(np.median(np.abs(positive - median)) / median)
-        at = np.flatnonzero(steps > GAP_FACTOR * median)
-        short = np.rint(steps[at] / median) - 1 <= BRIDGE_MAX_SAMPLES
+        dropout, short = _dropouts(steps, median)
+        at = np.flatnonzero(dropout)
+        short = short[at]
         spans = [(int(ordered[i]), int(ordered[i + 1])) for i in at]
         gaps = tuple(g for g, s in zip(spans, short, strict=True) if not s)
         dropouts = tuple(g for g, s in zip(spans, short, strict=True) if s)
@@ -211,15 +213,21 @@ class _Bridged:
     spans: tuple[tuple[int, int], ...]  # (last real stamp before, first after)
 
 
+def _dropouts(steps: IntArray, period: float) -> tuple[BoolArray, BoolArray]:
+    """Per step between stamps [ns]: a dropout (over GAP_FACTOR periods), and one short
+    enough to bridge (at most BRIDGE_MAX_SAMPLES missing; meaningful where a dropout)."""
+    return steps > GAP_FACTOR * period, np.rint(steps / period) - 1 <= BRIDGE_MAX_SAMPLES
+
+
 def _holes(one: _Series) -> tuple[IntArray, IntArray]:
     """(index of the last real sample before each short dropout, samples missing in it)."""
     stamps = one.stamps_ns
     if stamps.size < 4:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     steps = np.diff(stamps)
-    missing = np.rint(steps / one.period_ns).astype(np.int64) - 1
-    holes = np.flatnonzero((steps > GAP_FACTOR * one.period_ns) & (missing <= BRIDGE_MAX_SAMPLES))
-    return holes, missing[holes]
+    dropout, short = _dropouts(steps, one.period_ns)
+    holes = np.flatnonzero(dropout & short)
+    return holes, np.rint(steps[holes] / one.period_ns).astype(np.int64) - 1
 
 
 def _bridge(

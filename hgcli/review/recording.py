@@ -86,8 +86,8 @@ def _summary_markdown(report: Report) -> str:
     lines += ["", f"| E ± 1σ [N·m/rad] | {names} |", rule]
     lines += [f"| {m.value} | " + " | ".join(stiffness(e) for e in found) + " |"
               for m, found in result.estimates.items() if m is not result.method]  # fmt: skip
-    shown = [u for u in UNKNOWNS if any(e.get(u) is not None for e in joints)]
-    nuisances = [u for u in shown if u is not Unknown.STIFFNESS]
+    present = {u for e in joints for u in e.quantities}
+    nuisances = [u for u in UNKNOWNS if u in present and u is not Unknown.STIFFNESS]
     if nuisances:
         lines += ["", f"| method `{result.method.value}` | {names} |", rule]
         lines += [f"| {header(u)} | " + " | ".join(cell(e.get(u), u) for e in joints) + " |"
