@@ -21,12 +21,14 @@ constants, rotor inertias, the base's gravity) is commented with what to check.
 from __future__ import annotations
 
 import json
+import os
 import re
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
 from hgcli.errors import LogError, RobotFileError, UsageError
+from hgcli.files import regular_file
 from hgcli.logs.container import Connection, Scan
 from hgcli.logs.contract import Signal
 from hgcli.logs.jointstate import MalformedMessageError, RawBatch
@@ -34,6 +36,7 @@ from hgcli.logs.messages import Walk, walk
 from hgcli.logs.msgtypes import (
     DYNAMIC_JOINT_STATE,
     JOINT_STATE,
+    DefinitionRefusedError,
     MessageTypeError,
     message_type,
     normalized,
@@ -89,8 +92,19 @@ class Candidate:
 
 
 def _quoted(text: str) -> str:
-    """A TOML basic string (JSON's escapes are TOML's: quotes, backslashes, controls)."""
-    return json.dumps(text, ensure_ascii=False)
+    """A TOML basic string. JSON's escapes are TOML's (quotes, backslashes, C0 controls);
+    DEL, C1 controls (U+009B is a terminal's CSI) and every other character that is not
+    printable (a right-to-left override) are escaped too: TOML forbids DEL raw, and the
+    draft is read on a terminal."""
+    return "".join(
+        c if c.isprintable() or c in '"\\' else _escape(c)
+        for c in json.dumps(text, ensure_ascii=False)
+    )
+
+
+def _escape(char: str) -> str:
+    code = ord(char)
+    return f"\\u{code:04X}" if code <= 0xFFFF else f"\\U{code:08X}"
 
 
 def _key(text: str) -> str:
@@ -100,10 +114,11 @@ def _key(text: str) -> str:
 
 def urdf_joints(urdf: Path) -> tuple[str, tuple[str, ...]]:
     """(robot name, movable joints in file order) of a URDF (checked like the robot file's)."""
-    from hgcli.robot import _check_urdf
+    from hgcli.robot import MAX_URDF_BYTES, _check_urdf
 
-    if not urdf.is_file():
+    if not os.path.lexists(urdf):
         raise UsageError(urdf, "no such URDF")
+    regular_file(urdf, RobotFileError, "a URDF", MAX_URDF_BYTES)
     _check_urdf(urdf)
     try:
         root = ElementTree.fromstring(urdf.read_bytes())
@@ -129,10 +144,14 @@ def _first_messages(log: Path) -> tuple[Scan, dict[str, tuple[Connection, bytes]
     return scan, first
 
 
-def _walked(conn: Connection, payload: bytes) -> tuple[str, Walk] | None:
+def _walked(log: Path, conn: Connection, payload: bytes) -> tuple[str, Walk] | None:
+    """The first message's fields; None for a type hgobs does not know (left out of the
+    draft). A definition beyond the bounds is the log's error, said as identify says it."""
     try:
         mtype = message_type(conn)
         return mtype.name, walk(payload, mtype, conn.encoding == "ros1")
+    except DefinitionRefusedError as err:
+        raise LogError(log, f"topic {printable(conn.topic)}: {err}") from None
     except (MessageTypeError, MalformedMessageError):
         return None
 
@@ -154,7 +173,7 @@ def candidates(log: Path, joints: int | None) -> tuple[dict[Signal, list[Candida
     found: dict[Signal, list[Candidate]] = {s: [] for s in Signal}
     name_arrays: list[tuple[str, tuple[str, ...]]] = []
     for topic, (conn, payload) in sorted(first.items()):
-        walked = _walked(conn, payload)
+        walked = _walked(log, conn, payload)
         if walked is None:
             continue
         typename, w = walked
@@ -236,9 +255,12 @@ def draft(urdf: Path | None, log: Path | None) -> str:
     if not joints:
         raise LogError(log, "no joint names in the log's JointState or DynamicJointState"
                             " messages; give --urdf")  # fmt: skip
+    joints = tuple(dict.fromkeys(joints))  # a name twice would be two [joints.x] tables
+    # Paths are the user's text: shown escaped, so a newline in one cannot start a TOML line.
     lines = [
-        f"# Draft robot file from `hgobs robot init`{' --urdf ' + str(urdf) if urdf else ''}"
-        f"{' --log ' + str(log) if log else ''}.",
+        f"# Draft robot file from `hgobs robot init`"
+        f"{' --urdf ' + printable(str(urdf)) if urdf else ''}"
+        f"{' --log ' + printable(str(log)) if log else ''}.",
         "# Check every line; then `hgobs inspect LOG --robot THIS_FILE` says whether the log fits.",
         f"name = {_quoted(name)}",
     ]

@@ -65,5 +65,9 @@ class OutputError(HgobsError):
     """An output could not be written (the disk is full, the folder went away, ...)."""
 
 
+class RecordingError(HgobsError):
+    """The review recording cannot be made (e.g. the URDF does not match the robot file)."""
+
+
 class ClusterError(HgobsError):
     """The Dask cluster a batch was pointed at cannot be used."""

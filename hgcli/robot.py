@@ -23,6 +23,7 @@ Joint order is the file's order. Unknown keys are errors (they are usually typos
 from __future__ import annotations
 
 import math
+import os
 import sys
 from dataclasses import dataclass, field, replace
 from enum import Enum
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from hgcli.errors import RobotFileError
+from hgcli.files import regular_file
 from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
 from hgcli.observer.chain import Hold
 
@@ -142,6 +144,7 @@ def _check_keys(table: dict[str, Any], allowed: set[str], where: str, path: Path
         )
 
 
+MAX_ROBOT_FILE_BYTES = 1 << 20  # a robot file is a page of TOML
 MAX_URDF_BYTES = 16 * 2**20  # a robot's URDF is kilobytes; meshes live in other files
 MAX_URDF_JOINTS = 512  # robots have tens; pinocchio's parser recurses once per link
 
@@ -149,11 +152,7 @@ MAX_URDF_JOINTS = 512  # robots have tens; pinocchio's parser recurses once per 
 def _check_urdf(urdf: Path) -> None:
     """Bound what the URDF parsers are given: its size, its joints, no DTD (an entity
     expansion would multiply it in memory); one line each."""
-    size = urdf.stat().st_size
-    if size > MAX_URDF_BYTES:
-        raise RobotFileError(
-            urdf, f"is {size / 2**20:.0f} MiB; a URDF over {MAX_URDF_BYTES >> 20} MiB is refused"
-        )
+    regular_file(urdf, RobotFileError, "a URDF", MAX_URDF_BYTES)
     text = urdf.read_bytes()
     if b"<!DOCTYPE" in text.upper() or b"<!ENTITY" in text.upper():
         raise RobotFileError(urdf, "has a DTD (<!DOCTYPE/<!ENTITY>); a URDF needs none")
@@ -236,11 +235,12 @@ def load_robot(path: Path, origin: RobotOrigin = RobotOrigin.OPTION) -> Robot:
     """Parse and validate a robot file; every problem is a one-line RobotFileError."""
     path = Path(path)
     try:
+        regular_file(path, RobotFileError, "a robot file", MAX_ROBOT_FILE_BYTES)
+    except RobotFileError as err:
+        missing = err.problem == "does not exist"
+        raise RobotFileError(path, "no such robot file" if missing else err.problem) from None
+    try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise RobotFileError(path, "no such robot file") from err
-    except IsADirectoryError as err:
-        raise RobotFileError(path, "is a directory, not a robot file") from err
     except UnicodeDecodeError as err:
         raise RobotFileError(path, "is not UTF-8 text") from err
     except tomllib.TOMLDecodeError as err:
@@ -282,9 +282,13 @@ def load_robot(path: Path, origin: RobotOrigin = RobotOrigin.OPTION) -> Robot:
         )
     urdf = None
     if "urdf" in raw:
-        urdf = (path.parent / _string(raw["urdf"], "urdf", path)).resolve()
-        if not urdf.is_file():
-            raise RobotFileError(path, f"urdf {raw['urdf']!r} does not exist (looked for {urdf})")
+        given = path.parent / _string(raw["urdf"], "urdf", path)
+        urdf = Path(os.path.realpath(given))  # never raises, unlike resolve() on a loop
+        try:
+            regular_file(given, RobotFileError, "a URDF", MAX_URDF_BYTES)
+        except RobotFileError as err:  # said of the key that names it
+            raise RobotFileError(path, f"urdf {_shown(raw['urdf'])} {err.problem}"
+                                       f" (looked for {urdf})") from None  # fmt: skip
         _check_urdf(urdf)
     gravity = raw.get("gravity", [0.0, 0.0, -9.81])
     if not isinstance(gravity, list) or len(gravity) != 3:

@@ -11,6 +11,16 @@ import math
 from typing import Any
 
 FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+MAX_LINE = 600  # characters of one error or warning line: the file, the problem, a quote
+
+
+def clipped(text: str, limit: int = MAX_LINE) -> str:
+    """``text`` cut to ``limit`` characters, saying how much was left out: a message that
+    quotes a log's or file's content (a 50 MB definition, a million joint names) stays a
+    line a person reads."""
+    if len(text) <= limit:
+        return text
+    return f"{text[: limit - 40]}… ({len(text) - limit + 40} more characters)"
 
 
 def printable(text: str) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -337,8 +338,8 @@ def identify_file(
         raise UsageError(log_path, "no such log file or directory")
     if robot_path is not None and Path(robot_path).is_dir():
         raise UsageError(robot_path, "is a directory, not a robot file")
-    if robot_path is not None and not Path(robot_path).is_file():
-        raise UsageError(robot_path, "no such robot file")
+    if robot_path is not None and not os.path.lexists(robot_path):
+        raise UsageError(robot_path, "no such robot file")  # else load_robot says what it is
     robot = robot_for(Path(log_path), robot_path)
     check_outputs(outputs or {}, [log_path, robot.path, robot.urdf])
     settings = options.settings(robot)

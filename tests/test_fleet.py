@@ -415,9 +415,9 @@ def test_report_draws_any_robot_id_and_a_drifting_joint_where_it_is_now() -> Non
 
 
 def test_a_batch_with_nothing_identified_does_not_pass(tmp_path: Path) -> None:
-    from hgcli.fleet.store import write_tables
+    from hgcli.fleet.store import Tables, write_tables
 
-    write_tables(tmp_path, [])
+    write_tables(tmp_path, Tables())
     result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
     assert result.exit_code == 1
     assert "nothing to report: no joint of any log was identified" in result.stderr
@@ -505,11 +505,11 @@ def test_manifest_edits_are_honoured_on_resume(fleet: Path, batch_run, tmp_path:
         writer.writerows(rows)
     entries = read_manifest(edited, fleet / "robot.toml")
     config = BatchConfig(out_dir=out, options=IdentifyOptions())
-    pending, done, _ = plan(entries, config, store.load_index(out))
+    work = plan(entries, config, store.load_index(out))
     first = Path(rows[0]["log"]).name
-    (document,) = [d for d in done if Path(d["batch"]["log"]).name == first]
+    (document,) = [d for d in work.done if Path(d["batch"]["log"]).name == first]
     assert document["batch"]["recorded_at"] == "2031-01-01T00:00:00+00:00"
-    assert not [p for p in pending if p.entry.log.name == first]  # not identified again
+    assert not [p for p in work.pending if p.entry.log.name == first]  # not identified again
 
 
 def test_a_scheduler_without_workers_ends_the_batch(fleet: Path, tmp_path: Path) -> None:

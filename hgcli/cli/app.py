@@ -19,7 +19,7 @@ import typer
 from hgcli import __version__
 from hgcli.errors import HgobsError, UsageError
 from hgcli.identify.methods import Method, described  # pure Python: --help stays quick
-from hgcli.text import printable, shown
+from hgcli.text import clipped, printable, shown
 
 EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
 
@@ -74,23 +74,25 @@ class TimeChoice(str, Enum):
 
 
 def _error(message: str) -> None:
-    sys.stderr.write(f"hgobs: error: {printable(message)}\n")
+    sys.stderr.write(f"hgobs: error: {clipped(printable(message))}\n")
 
 
 def _wrote(path: Path, quiet: bool) -> None:
-    """Say where an output went (on stderr: stdout holds the results)."""
-    if not quiet:
+    """Say where an output went (on stderr: stdout holds the results, or is the output)."""
+    from hgcli.atomic import STDOUT
+
+    if not quiet and str(path) != STDOUT:
         sys.stderr.write(f"hgobs: wrote {printable(str(path))}\n")
 
 
 def _say(message: str, quiet: bool = False) -> None:
     """A line for the user on stderr (stdout holds results), not with -q."""
     if not quiet:
-        sys.stderr.write(f"hgobs: {printable(message)}\n")
+        sys.stderr.write(f"hgobs: {clipped(printable(message))}\n")
 
 
 def _warn(message: str) -> None:
-    sys.stderr.write(f"hgobs: warning: {printable(message)}\n")
+    sys.stderr.write(f"hgobs: warning: {clipped(printable(message))}\n")
 
 
 @contextlib.contextmanager
@@ -152,8 +154,12 @@ def identify(
             show_default=False,
         ),
     ] = None,
-    out: Annotated[Path | None, typer.Option(help="Write results as JSON here.")] = None,
-    csv: Annotated[Path | None, typer.Option(help="Write one CSV row per joint here.")] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Write results as JSON here (- : standard output).")
+    ] = None,
+    csv: Annotated[
+        Path | None, typer.Option(help="Write one CSV row per joint here (- : standard output).")
+    ] = None,
     method: Annotated[
         Method,
         typer.Option(
@@ -206,6 +212,7 @@ def identify(
     from hgcli.identify.settings import Spring
     from hgcli.logs.contract import TimeSource
     from hgcli.observer.chain import Hold, Passes
+    from hgcli.outputs import writes_stdout
     from hgcli.signals import Window
     from hgcli.workflow import IdentifyOptions, identify_file
 
@@ -232,9 +239,10 @@ def identify(
         for warning in report.warnings:  # each names the log, as batch's and inspect's do
             _warn(f"{log}: {warning}")
         if not quiet:  # first, so that a failing write at the end loses no result
-            print_report(
-                report, Console(highlight=False, width=None if sys.stdout.isatty() else 160)
-            )
+            # on stderr when an output is standard output (`--out - | jq`)
+            screen = sys.stderr if writes_stdout(outputs) else sys.stdout
+            width = None if screen.isatty() else 160
+            print_report(report, Console(highlight=False, width=width, file=screen))
         if out is not None:
             write_json(report, out)
             _wrote(out, quiet)
@@ -556,6 +564,9 @@ def batch(
             f" now, {summary.failed} failed; results in {out_dir}"
         )
         typer.echo(line, err=True)
+        if summary.duplicates:
+            _warn(f"{summary.duplicates} manifest rows repeat an earlier row (the same robot id,"
+                  " log, robot file and window): identified and counted once")  # fmt: skip
         if summary.interrupted:
             _error(f"interrupted: the {summary.done} logs finished are kept; run again to resume")
             raise typer.Exit(EXIT_INTERRUPTED)

@@ -8,6 +8,7 @@ from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING
 
 from hgcli.logs.reader import ProgressFn
+from hgcli.text import printable
 
 if TYPE_CHECKING:
     from hgcli.fleet.task import Outcome
@@ -133,8 +134,10 @@ def batch_progress(
         bar.update(task, completed=state["done"], counts=counts())
         if enabled and not tty:
             what = "ok" if outcome.failure is None else outcome.failure[0].value
-            console.print(f"[{counts()}] {outcome.entry.robot_id} {outcome.entry.log}: {what}"
-                          f" ({outcome.seconds:.1f} s)")  # fmt: skip
+            # ids and paths are the manifest's text: shown escaped, never as rich markup
+            robot_id, log = printable(outcome.entry.robot_id), printable(str(outcome.entry.log))
+            console.print(f"[{counts()}] {robot_id} {log}: {what} ({outcome.seconds:.1f} s)",
+                          markup=False)  # fmt: skip
 
     with bar:
         yield on_plan, on_result

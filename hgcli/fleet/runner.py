@@ -48,6 +48,7 @@ class BatchSummary:
     done: int  # identified in this run (with or without a failure)
     failed: int  # entries with a failure row (this run's and skipped ones)
     interrupted: bool = False
+    duplicates: int = 0  # manifest rows repeating an earlier one: identified and counted once
 
 
 ProgressFn = Callable[[Outcome], None]  # called once per finished task
@@ -72,13 +73,27 @@ def _signature(entry: FleetEntry, robot: Robot) -> str:
     return "||".join(parts)
 
 
+@dataclass(frozen=True)
+class Plan:
+    """What a batch does: entries to run, results already done, entries that fail before
+    any task (missing files), and how many rows repeat an earlier one."""
+
+    pending: list[_Planned]
+    done: list[dict[str, Any]]
+    failed: list[Outcome]
+    duplicates: int
+
+
 def plan(
     entries: Sequence[FleetEntry], config: BatchConfig, index: dict[str, dict[str, str]]
-) -> tuple[list[_Planned], list[dict[str, Any]], list[Outcome]]:
-    """(to run, results already done, entries that fail before any task: missing files)."""
+) -> Plan:
+    """Sort the entries into a :class:`Plan`. A row naming the same robot id, log, robot
+    file and window as an earlier one is that row again: counting it twice would shrink
+    the fleet's σ of that robot's level by √2 for no new data."""
     pending, done, failed = [], [], []
     robots: dict[Path | None, Robot] = {}  # a fleet shares few robot files
     hashed: dict[tuple[str, str], str] = {}  # (slot, stats) -> key: each log hashed once
+    seen: set[tuple[str, str]] = set()  # (robot id, slot)
     for entry in entries:
         try:
             if not entry.log.exists():
@@ -95,6 +110,9 @@ def plan(
             continue
         options = entry.options(config.options)
         slot = _slot(entry, robot, options)
+        if (entry.robot_id, slot) in seen:
+            continue
+        seen.add((entry.robot_id, slot))
         signature = _signature(entry, robot)
         known = index.get(slot)
         if known is not None and known.get("signature") == signature:
@@ -109,7 +127,8 @@ def plan(
             done.append(store.relabelled(stored, entry))
         else:
             pending.append(_Planned(entry, slot, signature, key))
-    return pending, done, failed
+    duplicates = len(entries) - len(pending) - len(done) - len(failed)
+    return Plan(pending, done, failed, duplicates)
 
 
 def run_batch(
@@ -142,36 +161,43 @@ def _run_batch(
     on_result: ProgressFn | None,
 ) -> BatchSummary:
     index = store.load_index(config.out_dir)
-    pending, documents, failed = plan(entries, config, index)
+    work = plan(entries, config, index)
+    unique = len(entries) - work.duplicates
     if on_plan is not None:
-        on_plan(len(entries), len(documents))
-    finished: list[Outcome] = []
+        on_plan(unique, len(work.done))
+    # Each result becomes its table rows at once: memory grows by rows, not documents.
+    tables = store.Tables()
+    for document in work.done:
+        tables.add(document)
+    finished = 0
     interrupted = False
 
     def record(planned: _Planned, outcome: Outcome) -> None:
+        nonlocal finished
         if outcome.cacheable:
-            documents.append(store.save(config.out_dir, outcome, planned.signature))
+            tables.add(store.save(config.out_dir, outcome, planned.signature))
             index[planned.slot] = {"signature": planned.signature, "key": planned.key}
             store.save_index(config.out_dir, index)
         else:  # in this run's tables, not in the store: the next run tries it again
-            documents.append(store.document_of(outcome, ""))
-        finished.append(outcome)
+            tables.add(store.document_of(outcome, ""))
+        finished += 1
         if on_result is not None:
             on_result(outcome)
 
-    if pending:
+    if work.pending:
         try:
-            _run_on_dask(pending, config, record)
+            _run_on_dask(work.pending, config, record)
         except KeyboardInterrupt:
             interrupted = True
-    documents.extend(store.document_of(o, "") for o in failed)  # not stored: re-checked
-    store.write_tables(config.out_dir, documents)
-    failures = sum(1 for d in documents if d["batch"].get("failure"))
-    return BatchSummary(len(entries), len(entries) - len(pending) - len(failed),
-                        len(finished), failures, interrupted)  # fmt: skip
+    for outcome in work.failed:  # not stored: re-checked next run
+        tables.add(store.document_of(outcome, ""))
+    store.write_tables(config.out_dir, tables)
+    return BatchSummary(unique, len(work.done), finished, tables.failed_logs, interrupted,
+                        work.duplicates)  # fmt: skip
 
 
 POLL_S = 0.5  # how often the client looks at the tasks' state while waiting
+IN_FLIGHT_PER_WORKER = 2  # tasks submitted per worker: one running, one queued behind it
 
 
 def _collect(
@@ -179,11 +205,23 @@ def _collect(
     futures: dict[Any, _Planned],
     config: BatchConfig,
     record: Callable[[_Planned, Outcome], None],
+    submit: Callable[[], tuple[Any, _Planned] | None],
 ) -> None:
-    """Record each task as it finishes; a task running longer than the timeout on its
-    worker fails (its worker is restarted, which stops it); a scheduler that has no
-    worker for ``no_workers_s`` ends the batch (ClusterError) instead of waiting on."""
+    """Record each task as it finishes and submit the next in its place (``submit``:
+    None when none is left); a task running longer than the timeout on its worker fails
+    (its worker is restarted, which stops it); a scheduler that has no worker for
+    ``no_workers_s`` ends the batch (ClusterError) instead of waiting on."""
     from dask.distributed import wait
+
+    def finished(future: Any, outcome: Outcome) -> None:
+        planned = futures.pop(future)
+        waiting.discard(future)
+        future.release()  # the cluster lets go of its result
+        record(planned, outcome)
+        following = submit()
+        if following is not None:
+            futures[following[0]] = following[1]
+            waiting.add(following[0])
 
     waiting = set(futures)
     started: dict[str, float] = {}  # task key -> when it was first seen running
@@ -202,7 +240,7 @@ def _collect(
                 outcome = Outcome(planned.entry, planned.key, None,
                                   (FailureKind.INTERNAL, f"the task failed on its worker: {err!r}"),
                                   0.0, False)  # fmt: skip
-            record(planned, outcome)
+            finished(future, outcome)
         now = time.monotonic()
         if config.timeout_s is not None and waiting:
             running = {key: worker for worker, keys_ in client.processing().items()
@@ -215,12 +253,11 @@ def _collect(
                         expired.append(future)
             for future in expired:
                 planned = futures[future]
-                waiting.discard(future)
                 future.cancel()
                 problem = f"took longer than --timeout {config.timeout_s:g} s on its worker"
-                record(planned, Outcome(planned.entry, planned.key, None,
-                                        (FailureKind.TIMEOUT, problem),
-                                        now - started[future.key], False))  # fmt: skip
+                finished(future, Outcome(planned.entry, planned.key, None,
+                                         (FailureKind.TIMEOUT, problem),
+                                         now - started[future.key], False))  # fmt: skip
             stuck = sorted({running[f.key] for f in expired})
             if stuck:
                 client.restart_workers(stuck)
@@ -270,16 +307,28 @@ def _run_on_dask(
         serves = "dashboard" in client.scheduler_info().get("services", {})
         if config.on_cluster is not None and serves and pages:
             config.on_cluster(client.dashboard_link)
-        futures = {}
-        for planned in pending:
+        queue = list(reversed(pending))
+        # A bounded number of tasks in flight: every submitted task holds its arguments
+        # and, once done, its result in the cluster until its future is let go; all of a
+        # 10 000-log fleet at once grew the client by ~3 MB per finished log.
+        slots = max(IN_FLIGHT_PER_WORKER * max(len(client.scheduler_info().get("workers", {})),
+                                               config.workers), 2)  # fmt: skip
+
+        def submit() -> tuple[Any, _Planned] | None:
+            if not queue:
+                return None
+            planned = queue.pop()
             result = store.result_path(config.out_dir, planned.entry, planned.key)
             rrd = result.with_suffix(".rrd") if config.rrd else None
             options = planned.entry.options(config.options)
             log_stats = keys.stat_signature(planned.entry.log)
             future = client.submit(run_entry, planned.entry, planned.key, options, rrd,
                                    log_stats, pure=False)  # fmt: skip
-            futures[future] = planned
-        _collect(client, futures, config, record)
+            return future, planned
+
+        first = [submit() for _ in range(min(slots, len(queue)))]
+        futures = dict(f for f in first if f is not None)
+        _collect(client, futures, config, record, submit)
     finally:
         client.close()
         if cluster is not None:

@@ -20,6 +20,7 @@ import io
 import json
 import re
 from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -208,19 +209,36 @@ def _csv(rows: Sequence[dict[str, Any]], columns: Sequence[str]) -> str:
     return out.getvalue()
 
 
-def write_tables(out_dir: Path, documents: Sequence[dict[str, Any]]) -> None:
+@dataclass
+class Tables:
+    """The fleet tables' rows, gathered one result document at a time (a document is let
+    go once its rows are taken: a batch's memory grows by rows, not by results)."""
+
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    failures: list[dict[str, str]] = field(default_factory=list)
+
+    def add(self, document: dict[str, Any]) -> None:
+        self.rows += fleet_rows([document])
+        self.failures += failure_rows([document])
+
+    @property
+    def failed_logs(self) -> int:
+        return len(self.failures)
+
+
+def write_tables(out_dir: Path, tables: Tables) -> None:
     """fleet.csv, fleet.parquet and failures.csv from the current entries' results."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    rows = fleet_rows(documents)
+    rows = tables.rows
     names = [c for c, _ in FLEET_COLUMNS]
     write_text(out_dir / "fleet.csv", _csv(rows, names))
     schema = pa.schema([(c, getattr(pa, t)()) for c, t in FLEET_COLUMNS])
     table = pa.Table.from_pylist(rows, schema=schema)
     with atomic_path(out_dir / "fleet.parquet") as tmp:
         pq.write_table(table, tmp)
-    write_text(out_dir / "failures.csv", _csv(failure_rows(documents), FAILURE_COLUMNS))
+    write_text(out_dir / "failures.csv", _csv(tables.failures, FAILURE_COLUMNS))
 
 
 def read_failures(out_dir: Path) -> list[Failure]:

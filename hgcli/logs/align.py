@@ -171,6 +171,9 @@ def _ranges(stamps_ns: IntArray, origin_ns: int, limit: int = 3, join_ns: int = 
     return f"t = {shown}{more}"
 
 
+MAX_MAGNITUDE = 1e12  # [rad, N·m]: beyond any measurement, far below float64 overflow
+
+
 def _clean(topic: str, stamps: IntArray, values: FloatArray, origin_ns: int,
            warnings: list[str], events: list[Event]) -> _Series:  # fmt: skip
     timing = TopicTiming.of(stamps)
@@ -189,10 +192,16 @@ def _clean(topic: str, stamps: IntArray, values: FloatArray, origin_ns: int,
             " kept the first of each"
         )
         stamps, values = stamps[first], values[first]
-    finite = np.all(np.isfinite(values), axis=1)
+    # A magnitude no angle [rad] or torque [N·m] reaches is screened like ±inf: 1e308
+    # passes isfinite and overflows the first square the estimator takes.
+    with np.errstate(invalid="ignore"):
+        finite = np.all(np.abs(values) <= MAX_MAGNITUDE, axis=1)  # False for NaN too
     if not finite.all():
+        dropped = values[~finite]
+        beyond = bool(np.any(np.isfinite(dropped) & (np.abs(dropped) > MAX_MAGNITUDE)))
+        huge = f" or magnitudes over {MAX_MAGNITUDE:.0e}" if beyond else ""
         warnings.append(
-            f"{topic}: dropped {int((~finite).sum())} samples with NaN/Inf values"
+            f"{topic}: dropped {int((~finite).sum())} samples with NaN/Inf values{huge}"
             f" ({_ranges(stamps[~finite], origin_ns)}); each hole is a dropout: bridged if"
             f" at most {BRIDGE_MAX_SAMPLES} samples, else a gap the observer restarts after"
         )

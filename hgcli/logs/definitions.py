@@ -25,7 +25,7 @@ from hgcli.logs.jointstate import (
     RawBatch,
     decode,
 )
-from hgcli.logs.msgtypes import MessageTypeError, parse_definition
+from hgcli.logs.msgtypes import FieldDefs, MessageTypeError, message_type
 from hgcli.logs.ros2_msgs import joint_state_schema
 
 JOINT_STATE_TYPES = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
@@ -83,12 +83,14 @@ def decoder_for(conn: Connection) -> Decoder:
             f"topic {conn.topic}: no message definition stored; decoded as the standard"
             f" {TYPENAME} of the rosbags {_STANDARD[encoding]} typestore",
         )
-    parsed = _parse(conn)
-    standard = {name: store.fielddefs[name] for name in parsed if name in store.fielddefs}
-    if TYPENAME in parsed and all(parsed[name] == standard.get(name) for name in parsed):
+    fields = _fields(conn)
+    if TYPENAME in fields and all(
+        name in store.fielddefs and list(store.fielddefs[name][1]) == list(defs)
+        for name, defs in fields.items()
+    ):
         return Decoder(encoding, "")
     custom = get_typestore(Stores.EMPTY)
-    custom.register(parsed)
+    custom.register({name: ([], defs) for name, defs in fields.items()})
     if encoding is Encoding.CDR:
 
         def deserialize(raw: bytes) -> Any:
@@ -117,9 +119,11 @@ def _fields_only(text: str) -> tuple[str, ...]:
 _STANDARD_ROS2_TEXT = _fields_only(joint_state_schema())
 
 
-def _parse(conn: Connection) -> dict[str, Any]:
+def _fields(conn: Connection) -> FieldDefs:
+    """The stored definition's types, checked against the bounds every definition meets
+    (:func:`hgcli.logs.msgtypes.message_type`: no recursion, bounded depth and size)."""
     try:
-        return parse_definition(conn, TYPENAME)
+        return message_type(conn).fields
     except MessageTypeError as err:
         raise MalformedMessageError(str(err)) from err
 

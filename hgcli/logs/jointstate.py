@@ -134,6 +134,16 @@ class Cursor:
             raw = raw[:-1] if raw.endswith(b"\0") else raw
         return raw.decode("utf-8", errors="replace")
 
+    def finish(self) -> None:
+        """Refuse bytes after the last field: ROS 1 has none, CDR at most the 3 that pad
+        a message to 4 bytes (rosbags' rule). A payload longer than its definition says
+        is not that type, whatever its first fields look like."""
+        left = len(self.payload) - self.pos
+        if left > (3 if self.aligned else 0):
+            raise MalformedMessageError(
+                f"payload of {len(self.payload)} bytes has {left} bytes after its last field"
+            )
+
     def float64s(self) -> tuple[int, int]:
         n = self.count(len(self.payload) // 8)
         if n:
@@ -166,10 +176,13 @@ def _layout(payload: bytes, encoding: Encoding) -> _Layout:
     position_at, position_count = cur.float64s()
     velocity_at, velocity_count = cur.float64s()
     effort_at, effort_count = cur.float64s()
+    cur.finish()
     if position_count != len(names):
         raise MalformedMessageError(f"{len(names)} joint names but {position_count} positions")
     if effort_count not in (0, len(names)):
         raise MalformedMessageError(f"{len(names)} joint names but {effort_count} efforts")
+    if velocity_count not in (0, len(names)):  # parallel arrays, or empty (the message's rule)
+        raise MalformedMessageError(f"{len(names)} joint names but {velocity_count} velocities")
     return _Layout(
         length=len(payload), endian=cur.endian, sec_at=sec_at, nsec_at=nsec_at,
         sec_signed=signed, names=names, position_at=position_at,

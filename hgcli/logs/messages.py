@@ -55,6 +55,7 @@ from hgcli.logs.msgtypes import (
 )
 from hgcli.logs.rows import Rows, matches, rows_of
 from hgcli.signals import FloatArray, IntArray
+from hgcli.text import printable
 
 Key = tuple[str | int, ...]  # a field's place: names of fields, indices of array elements
 MAX_TEMPLATES = 8  # layouts tried per payload length before walking messages one by one
@@ -90,7 +91,10 @@ class _Walker(Cursor):
 
     def message(self, typename: str, key: Key) -> None:
         self.out.types[key] = typename
-        for name, desc in self.mtype.fields[typename]:
+        fields = self.mtype.fields[typename]
+        if not fields and not self.ros1:  # CDR gives an empty type one uint8 (the ROS 2 IDL)
+            self.take(1)
+        for name, desc in fields:
             self.value(desc, (*key, name))
 
     def value(self, desc: FieldDesc, key: Key) -> None:
@@ -101,7 +105,16 @@ class _Walker(Cursor):
             self.message(normalized(detail), key)
         else:
             inner, size = detail
-            n = size if kind == ARRAY else self.count(len(self.payload))
+            # An array's count is bounded by the bytes left before anything is walked or
+            # allocated: each element takes at least its type's smallest encoding.
+            least = self._least(inner)
+            left = len(self.payload) - self.pos
+            n = size if kind == ARRAY else self.count(left // least)
+            if n * least > left:
+                raise MalformedMessageError(
+                    f"payload of {len(self.payload)} bytes ends inside field {_dotted(key)}"
+                    f" ({n} elements)"
+                )
             if inner[0] == BASE and inner[1][0] in PRIMITIVES:
                 code = PRIMITIVES[inner[1][0]]
                 width = int(code[1])
@@ -111,6 +124,15 @@ class _Walker(Cursor):
             else:
                 for i in range(n):
                     self.value(inner, (*key, i))
+
+    def _least(self, desc: FieldDesc) -> int:
+        """The smallest encoding of one element [bytes], at least 1."""
+        kind, detail = desc
+        if kind == NAME:
+            return max(1, self.mtype.sizes.get(normalized(detail), 1))
+        if kind == BASE:
+            return 4 if detail[0] == "string" else int(PRIMITIVES.get(detail[0], "x1")[1])
+        return 4 if kind != ARRAY else max(1, self._least(detail[0]) * int(detail[1]))
 
     def base_value(self, typename: str, key: Key) -> None:
         if typename == "string":
@@ -130,10 +152,17 @@ class _Walker(Cursor):
 
 
 def walk(payload: bytes, mtype: MessageType, ros1: bool) -> Walk:
-    """Offsets of every field of one payload (raises :class:`MalformedMessageError`)."""
+    """Offsets of every field of one payload (raises :class:`MalformedMessageError`, also
+    for a payload the type does not consume exactly: a definition that disagrees with
+    its messages would shift every later field)."""
     walker = _Walker(payload, mtype, ros1)
     walker.message(mtype.name, ())
+    walker.finish()
     return walker.out
+
+
+def _dotted(key: Key) -> str:
+    return ".".join(map(str, key))
 
 
 class PickError(ValueError):
@@ -208,11 +237,21 @@ def _locate(w: Walk, mtype: MessageType, pick: Pick) -> _Located:
 
 def _locate_interface(w: Walk, pick: Pick) -> _Located:
     joints, depends = _string_array(w, ("joint_names",))
+    entries = sum(1 for k in w.types if len(k) == 2 and k[0] == "interface_values")
+    if entries != len(joints):  # parallel arrays: the j-th entry is the j-th joint's
+        raise MalformedMessageError(
+            f"{len(joints)} joint_names but {entries} interface_values entries"
+        )
     names: list[str] = []
     columns: list[tuple[int, str]] = []
     offered: set[str] = set()
     for j, joint in enumerate(joints):
         interfaces, used = _string_array(w, ("interface_values", j, "interface_names"))
+        count = w.numbers[("interface_values", j, "values")][2]
+        if count != len(interfaces):
+            raise MalformedMessageError(
+                f"joint {printable(joint)}: {len(interfaces)} interface_names but {count} values"
+            )
         depends += used
         offered.update(interfaces)
         if pick.field in interfaces:
@@ -373,8 +412,16 @@ def _getter(mtype: MessageType, pick: Pick) -> Getter:
 
         def interface_values(m: Any) -> tuple[tuple[str, ...] | None, FloatArray]:
             joints, found = [], []
-            for joint, entry in zip(m.joint_names, m.interface_values, strict=False):
+            if len(m.joint_names) != len(m.interface_values):
+                raise MalformedMessageError(
+                    f"{len(m.joint_names)} joint_names but"
+                    f" {len(m.interface_values)} interface_values"
+                )
+            for joint, entry in zip(m.joint_names, m.interface_values, strict=True):
                 offered = list(entry.interface_names)
+                if len(offered) != len(entry.values):
+                    raise MalformedMessageError(f"{len(offered)} interface_names but"
+                                                f" {len(entry.values)} values")  # fmt: skip
                 if wanted in offered:
                     joints.append(str(joint))
                     found.append(float(entry.values[offered.index(wanted)]))

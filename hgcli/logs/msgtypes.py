@@ -7,15 +7,26 @@ it refers to but does not define (and connections without a definition) come
 from rosbags' standard typestore for the encoding (ROS 2 Humble, ROS 1
 Noetic). The result is a plain table of field definitions that the decoder of
 :mod:`hgcli.logs.messages` walks; nothing here reads payloads.
+
+A definition is the log's word, not ours, so it is bounded before anything decodes by
+it (docs/security.md): at most ``MAX_DEFINITION_BYTES`` of text and ``MAX_TYPES``
+types, no type that includes itself (directly or through others: ROS forbids it, and
+a walker would recurse for ever), types nested at most ``MAX_DEPTH`` deep, and no array
+of a type that holds no data (its elements cost no payload bytes, so no payload could
+bound their count). Every type's smallest encoding [bytes] is computed once
+(:func:`minimal_sizes`): a decoder refuses an array before it allocates for it when the
+payload is too short to hold its elements.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 from typing import Any
 
 from hgcli.logs.container import Connection
+from hgcli.text import clipped
 
 # rosbags' Nodetype values (rosbags.typesys.base.Nodetype): BASE, NAME, ARRAY, SEQUENCE
 BASE, NAME, ARRAY, SEQUENCE = 1, 2, 3, 4
@@ -38,8 +49,21 @@ FieldDefs = Mapping[str, list[tuple[str, FieldDesc]]]
 _STANDARD = {"cdr": "ros2_humble", "ros1": "ros1_noetic"}
 
 
+MAX_DEFINITION_BYTES = 1 << 20  # a real one is a few KB; rosbags' parser is not bounded
+MAX_TYPES = 1000  # distinct types one definition may bring
+MAX_DEPTH = 32  # types nested inside each other (real messages: under 10)
+# Elements of a fixed array of strings or messages: rosbags' code generator writes a line of
+# Python per element (a fixed E[2147483647] never finishes generating). Real types: < 100.
+MAX_FIXED_ELEMENTS = 1024
+
+
 class MessageTypeError(ValueError):
     """A type or definition hgobs cannot decode (the message says why)."""
+
+
+class DefinitionRefusedError(MessageTypeError):
+    """A stored definition beyond the bounds: recursive, too deep, too large, or with an
+    array no payload can bound. Never a quirk to step over: the log's author must fix it."""
 
 
 def normalized(msgtype: str) -> str:
@@ -55,6 +79,9 @@ class MessageType:
     name: str
     fields: FieldDefs  # type name -> [(field name, rosbags field description)]
     from_log: bool  # False: the standard typestore's definition (the log stores none)
+    ros1: bool = False
+    # Smallest encoding of each type [bytes] (minimal_sizes): bounds arrays before a walk.
+    sizes: Mapping[str, int] = dataclass_field(default_factory=dict)
 
     def top(self) -> list[tuple[str, FieldDesc]]:
         return self.fields[self.name]
@@ -126,12 +153,24 @@ def parse_definition(conn: Connection, name: str) -> dict[str, Any]:
     ``name`` the type it defines); raises :class:`MessageTypeError`."""
     from rosbags.typesys import TypesysError, get_types_from_idl, get_types_from_msg
 
+    size = len(conn.definition.encode("utf-8", errors="replace"))
+    if size > MAX_DEFINITION_BYTES:
+        raise DefinitionRefusedError(
+            f"stored definition of {name} is {size / 2**20:.1f} MiB; over"
+            f" {MAX_DEFINITION_BYTES >> 20} MiB is refused"
+        )
     try:
         if conn.definition_format == "ros2idl":
             return dict(get_types_from_idl(conn.definition))
         return dict(get_types_from_msg(conn.definition, name))
     except TypesysError as err:
-        raise MessageTypeError(f"stored definition of {name} does not parse: {err}") from err
+        # rosbags quotes the whole text: the start of its reason says enough
+        reason = clipped(" ".join(str(err).split()), 200)
+        raise MessageTypeError(f"stored definition of {name} does not parse: {reason}") from None
+    except RecursionError:  # its parser recurses per nested construct
+        raise DefinitionRefusedError(
+            f"stored definition of {name} nests too deep to parse"
+        ) from None
 
 
 def message_type(conn: Connection) -> MessageType:
@@ -166,8 +205,84 @@ def message_type(conn: Connection) -> MessageType:
                     f" {standard} typestore"
                 )
             defs[typename] = list(known[typename][1])
+        if len(seen) > MAX_TYPES:
+            raise DefinitionRefusedError(
+                f"type {name} uses more than {MAX_TYPES} types; that many are refused"
+            )
         pending += [t for _, d in defs[typename] for t in _named(d)]
-    return MessageType(name, defs, bool(conn.definition.strip()))
+    ros1 = conn.encoding == "ros1"
+    sizes = minimal_sizes(defs, name, ros1)
+    return MessageType(name, defs, bool(conn.definition.strip()), ros1, sizes)
+
+
+def minimal_sizes(defs: FieldDefs, top: str, ros1: bool) -> dict[str, int]:
+    """The smallest encoding [bytes] of ``top`` and every type it uses, alignment aside
+    (a lower bound); raises :class:`DefinitionRefusedError` for a type that includes
+    itself, nesting deeper than MAX_DEPTH or an array of a type that holds no data.
+
+    Iterative (an explicit stack), so a hostile chain of types costs no recursion. An
+    empty type is one uint8 in CDR (``structure_needs_at_least_one_member``, as rosbags
+    and the ROS 2 IDL have it) and nothing in ROS 1."""
+    sizes: dict[str, int] = {}
+    path: list[str] = []  # the types being sized, outermost first
+    stack: list[tuple[str, bool]] = [(top, False)]
+    while stack:
+        typename, done = stack.pop()
+        if done:
+            path.pop()
+            sizes[typename] = _size_of(defs, typename, sizes, ros1)
+            continue
+        if typename in sizes:
+            continue
+        if typename in path:
+            cycle = " → ".join([*path[path.index(typename) :], typename])
+            raise DefinitionRefusedError(f"type {typename} includes itself ({cycle})")
+        if typename not in defs:
+            raise MessageTypeError(f"type {typename} is not defined")
+        if len(path) >= MAX_DEPTH:
+            raise DefinitionRefusedError(
+                f"type {top} nests types more than {MAX_DEPTH} deep (at {typename});"
+                " deeper ones are refused"
+            )
+        path.append(typename)
+        stack.append((typename, True))
+        stack += [(t, False) for _, d in defs[typename] for t in _named(d)]
+    return sizes
+
+
+def _size_of(defs: FieldDefs, typename: str, sizes: Mapping[str, int], ros1: bool) -> int:
+    total = 0
+    for name, desc in defs[typename]:
+        kind, detail = desc
+        if kind in (ARRAY, SEQUENCE):
+            inner = _element_size(detail[0], sizes, ros1)
+            if inner == 0:
+                raise DefinitionRefusedError(
+                    f"field {name} of {typename} is an array of {spelled(detail[0])}, a type"
+                    " that holds no data: no payload bounds its length"
+                )
+            numbers = detail[0][0] == BASE and detail[0][1][0] in PRIMITIVES
+            if kind == ARRAY and not numbers and int(detail[1]) > MAX_FIXED_ELEMENTS:
+                raise DefinitionRefusedError(
+                    f"field {name} of {typename} is a fixed array of {detail[1]}"
+                    f" {spelled(detail[0])}; more than {MAX_FIXED_ELEMENTS} are refused"
+                )
+            total += 4 if kind == SEQUENCE else inner * int(detail[1])
+        else:
+            total += _element_size(desc, sizes, ros1)
+    return total if defs[typename] or ros1 else 1
+
+
+def _element_size(desc: FieldDesc, sizes: Mapping[str, int], ros1: bool) -> int:
+    kind, detail = desc
+    if kind == NAME:
+        return sizes[normalized(detail)]
+    if kind == BASE:
+        if detail[0] == "string":
+            return 4  # its length; CDR's NUL comes with a non-empty count
+        return int(PRIMITIVES.get(detail[0], "x1")[1])
+    inner = _element_size(detail[0], sizes, ros1)  # a nested array (IDL)
+    return 4 if kind == SEQUENCE else inner * int(detail[1])
 
 
 def _named(desc: FieldDesc) -> list[str]:

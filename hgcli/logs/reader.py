@@ -110,6 +110,7 @@ class _Accumulator:
         self.names: list[str] = []
         self.parts: list[tuple[IntArray, list[int], FloatArray, FloatArray | None]] = []
         self.malformed = 0
+        self.why = ""  # the first malformed message's problem
         # Preallocated output while every block has the first block's names (its size is
         # the container's message count; see _fill): one copy from the batch, none after.
         self.expected = 0
@@ -120,9 +121,10 @@ class _Accumulator:
         """Decode ``batch`` into this topic, malformed messages dropped and counted."""
         if not self.parts and self.filled is None:
             self.expected = scan.expected.get(self.topic, 0)
-        blocks, bad = _decode_isolating(decoder, batch)
+        blocks, bad, why = _decode_isolating(decoder, batch)
         self.add(batch, blocks)
         self.malformed += bad
+        self.why = self.why or why
 
     def add(self, batch: RawBatch, blocks: list[JointStateBlock]) -> None:
         for block in blocks:  # keep file order within each block
@@ -222,7 +224,7 @@ class _Accumulator:
         return out
 
 
-def _decode_isolating(decoder: Decoder, batch: RawBatch) -> tuple[list[JointStateBlock], int]:
+def _decode_isolating(decoder: Decoder, batch: RawBatch) -> tuple[list[JointStateBlock], int, str]:
     """Decode a JointState batch, dropping malformed messages (:func:`_isolating`)."""
 
     def one_row(block: JointStateBlock, i: int) -> JointStateBlock:
@@ -252,7 +254,7 @@ def read_joint_states(
             progress(scan.bytes_done, scan.bytes_total)
     for acc in accumulators.values():
         if acc.malformed:
-            scan.lose(f"{acc.malformed} malformed messages on {acc.topic} dropped")
+            scan.lose(_dropped(acc.malformed, acc.topic, acc.why))
     readable = [t for t, acc in accumulators.items() if acc.parts or acc.count]
     _check_present(path, scan, topics, readable)
     return LogRead({t: acc.samples() for t, acc in accumulators.items()}, scan)
@@ -274,6 +276,7 @@ class _Fields:
         self.parts: list[tuple[IntArray, tuple[tuple[tuple[str, ...] | None, FloatArray], ...]]]
         self.parts = []
         self.malformed = 0
+        self.why = ""
         self.unstamped = False  # a type without a header, stamped with the log time
 
     def add(self, batch: RawBatch, blocks: list[FieldBlock]) -> None:
@@ -312,22 +315,30 @@ class _Fields:
 
 def _isolating(
     decode: Callable[[RawBatch], list[Any]], batch: RawBatch, one_row: Callable[[Any, int], Any]
-) -> tuple[list[Any], int]:
-    """Decode a batch; on a malformed message decode one by one and drop the bad ones."""
+) -> tuple[list[Any], int, str]:
+    """Decode a batch; on a malformed message decode one by one and drop the bad ones:
+    (blocks, how many were dropped, the first one's problem)."""
     try:
-        return decode(batch), 0
+        return decode(batch), 0, ""
     except MalformedMessageError:
         pass
     blocks: list[Any] = []
-    bad = 0
+    bad, why = 0, ""
     for i in range(batch.count):
         one = RawBatch(batch.data, batch.offsets[i : i + 1], batch.lengths[i : i + 1],
                        batch.log_time_ns[i : i + 1])  # fmt: skip
         try:
             blocks += [one_row(block, i) for block in decode(one)]
-        except MalformedMessageError:
+        except MalformedMessageError as err:
             bad += 1
-    return blocks, bad
+            why = why or str(err)
+    return blocks, bad, why
+
+
+def _dropped(count: int, topic: str, why: str) -> str:
+    """The data-loss line for malformed messages, with the first one's problem: where every
+    message is dropped, that problem is the stored definition's disagreement with them."""
+    return f"{count} malformed messages on {topic} dropped (the first: {why})"
 
 
 def _joint_state_picks(conn: Connection, picks: Sequence[Pick]) -> bool:
@@ -369,21 +380,22 @@ def read_signals(
         else:
             fa = fields.setdefault(topic, _Fields(topic, picks[topic], time_source))
             try:
-                field_blocks, bad = _isolating(found.decode, batch, _one_field_row)
+                field_blocks, bad, why = _isolating(found.decode, batch, _one_field_row)
             except PickError as err:  # found in the messages, not the type (an interface)
                 raise LogError(path, f"topic {topic}: {err}") from err
             fa.add(batch, field_blocks)
             fa.malformed += bad
+            fa.why = fa.why or why
         if progress is not None:
             progress(scan.bytes_done, scan.bytes_total)
     if set(joint_states) & set(fields):
         mixed = sorted(set(joint_states) & set(fields))
         raise LogError(path, f"topic {mixed[0]} holds messages of more than one type")
-    malformed = [(a.topic, a.malformed) for a in joint_states.values()]
-    malformed += [(f.topic, f.malformed) for f in fields.values()]
-    for topic, bad in malformed:
+    malformed = [(a.topic, a.malformed, a.why) for a in joint_states.values()]
+    malformed += [(f.topic, f.malformed, f.why) for f in fields.values()]
+    for topic, bad, why in malformed:
         if bad:
-            scan.lose(f"{bad} malformed messages on {topic} dropped")
+            scan.lose(_dropped(bad, topic, why))
     for fa in fields.values():
         if fa.unstamped:
             scan.notes.append(f"topic {fa.topic}: its type has no header; samples are stamped"

@@ -16,11 +16,13 @@ import sqlite3
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from hgcli.logs.container import Connection, Scan
 from hgcli.logs.jointstate import RawBatch
+from hgcli.text import printable
 
 Wanted = Callable[[Connection], bool]
 FileReader = Callable[[Path, Scan, Wanted], Iterator[tuple[Connection, RawBatch]]]
@@ -30,18 +32,47 @@ FETCH_ROWS = 20_000  # rows per sqlite fetch; bounds memory
 RECOVERED_RUN = 1_000  # readable rows in a row after which scanning resumes
 
 
+MAX_METADATA_BYTES = 4 << 20  # metadata.yaml of a bag of thousands of files: a few 100 KB
+
+
 def _metadata(directory: Path, scan: Scan) -> dict[str, object] | None:
+    """metadata.yaml's ``rosbag2_bagfile_information``, or None (with a note) when it is
+    missing, unreadable or beyond the bounds: over MAX_METADATA_BYTES, or with YAML
+    aliases (rosbag2 writes none; expanded, 1.5 KB of them become gigabytes)."""
     meta = directory / "metadata.yaml"
     if not meta.is_file():
+        return None
+    size = meta.stat().st_size
+    if size > MAX_METADATA_BYTES:
+        scan.notes.append(f"{meta} is {size >> 20} MiB, over hgobs' limit of"
+                          f" {MAX_METADATA_BYTES >> 20} MiB; read the storage files")  # fmt: skip
         return None
     import yaml
 
     try:
-        info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
-    except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as err:
+        document = yaml.load(meta.read_text(encoding="utf-8"), Loader=_no_alias_loader())
+        info = document["rosbag2_bagfile_information"]
+    except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError, RecursionError) as err:
         scan.notes.append(f"{meta} is unreadable ({type(err).__name__}); read the storage files")
         return None
     return info if isinstance(info, dict) else None
+
+
+def _no_alias_loader() -> type:
+    import yaml
+
+    class Loader(yaml.SafeLoader):  # type: ignore[misc]  # PyYAML ships no types
+        """PyYAML's safe loader refusing aliases (``*name``) before it expands any."""
+
+        def compose_node(self, parent: Any, index: Any) -> Any:
+            if self.check_event(yaml.AliasEvent):
+                event = self.peek_event()
+                raise yaml.composer.ComposerError(
+                    None, None, "aliases are refused", event.start_mark
+                )
+            return super().compose_node(parent, index)
+
+    return Loader
 
 
 def _storage_files(directory: Path) -> list[Path]:
@@ -76,11 +107,21 @@ def read_directory(
             )
         names = info.get("relative_file_paths") or []
         files = [_listed(directory, str(n)) for n in names] if isinstance(names, list) else []
+        inside = directory.resolve()
+        outside = [f for f in files if not f.resolve().is_relative_to(inside)]
+        shown = ", ".join(printable(str(f)) for f in outside[:5])
+        if outside:  # a bag is its folder: a path out of it is damage or a trap, not data
+            scan.lose(f"metadata.yaml lists storage files outside the bag folder, not read:"
+                      f" {shown}{' ...' if len(outside) > 5 else ''}")  # fmt: skip
+            files = [f for f in files if f not in outside]
         absent = [f for f in files if not f.is_file()]
         if absent:
             names = ", ".join(f.name for f in absent)
             scan.lose(f"storage files listed in metadata.yaml are missing: {names}")
         files = [f for f in files if f.is_file()] or _storage_files(directory)
+        if not files and outside:
+            raise scan.fail("metadata.yaml lists only storage files outside the bag folder,"
+                            f" not read: {shown}")  # fmt: skip
         if not files:
             raise scan.fail("metadata.yaml lists no storage file that exists")
     for file in files:

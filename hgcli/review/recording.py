@@ -32,20 +32,17 @@ import numpy as np
 
 from hgcli import __version__
 from hgcli.atomic import atomic_path
-from hgcli.errors import HgobsError
+from hgcli.errors import OutputError, RecordingError
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings
 from hgcli.identify.unknowns import UNKNOWNS, Unknown, cell, header
+from hgcli.review.meshes import vet
 from hgcli.review.series import ReviewSeries, build, recording_id
 from hgcli.signals import FloatArray, IntArray
 from hgcli.workflow import Report
 
 TIMELINE = "stamp"
 APPLICATION_ID = "hgobs"
-
-
-class RecordingError(HgobsError):
-    """The recording cannot be written (e.g. the URDF does not match the robot file)."""
 
 
 def _summary_markdown(report: Report) -> str:
@@ -227,44 +224,15 @@ def reach_m(tree: Any) -> float:
 def _rerun_quiet() -> Iterator[None]:
     """Rerun's own log lines (Rust, coloured, on stderr: "WARN re_importer::importer_urdf:
     Could not resolve package URI ...") held back unless the user set RUST_LOG; what they
-    would say about the URDF, hgobs says itself (:func:`mesh_warnings`)."""
+    would say about the URDF or a failed write, hgobs says itself (:mod:`.meshes`, an
+    :class:`OutputError`)."""
     previous = os.environ.get("RUST_LOG")
-    os.environ.setdefault("RUST_LOG", "error")
+    os.environ.setdefault("RUST_LOG", "off")
     try:
         yield
     finally:
         if previous is None:
             os.environ.pop("RUST_LOG", None)
-
-
-def mesh_warnings(urdf: Path) -> list[str]:
-    """One line per mesh of ``urdf`` the recording cannot show: a ``package://`` URI no
-    package path resolves (ROS_PACKAGE_PATH, AMENT_PREFIX_PATH), or a file not there."""
-    import xml.etree.ElementTree as ElementTree
-
-    try:
-        root = ElementTree.fromstring(urdf.read_bytes())
-    except (OSError, ElementTree.ParseError):
-        return []
-    roots = [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-    roots += [Path(p) / "share" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
-              if p]  # fmt: skip
-    out = []
-    for link in root.iter("link"):
-        for mesh in link.iter("mesh"):
-            name = mesh.get("filename", "")
-            if name.startswith("package://"):
-                package, _, rest = name[len("package://") :].partition("/")
-                found = any((r / package / rest).is_file() for r in roots)
-                why = "no ROS_PACKAGE_PATH or AMENT_PREFIX_PATH entry holds that package"
-            else:
-                file = Path(name.removeprefix("file://"))
-                found = (file if file.is_absolute() else urdf.parent / file).is_file()
-                why = "no such file"
-            if not found:
-                out.append(f"{urdf}: the recording shows link {link.get('name')} without its mesh"
-                           f" {name} ({why})")  # fmt: skip
-    return out
 
 
 @dataclass(frozen=True)
@@ -286,17 +254,47 @@ def write_recording(path: Path, report: Report, settings: IdentifySettings) -> R
 
 
 def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> Recorded:
-    from concurrent.futures import ThreadPoolExecutor
+    import tempfile
 
     import rerun as rr
 
     identifier = recording_id(report.segments)
     urdf = report.robot.urdf
-    tree = (
-        None if urdf is None else rr.urdf.UrdfTree.from_file_path(urdf, entity_path_prefix="robot")
-    )
+    vetted = None if urdf is None else vet(urdf)
     names = report.robot.joint_names
     stamps = np.concatenate([s.stamps_ns for s in report.segments])
+    with tempfile.TemporaryDirectory(prefix="hgobs-urdf-") as folder:
+        tree = None
+        if urdf is not None and vetted is not None:  # rerun reads the vetted copy only
+            copy = Path(folder) / urdf.name
+            copy.write_text(vetted.text, encoding="utf-8")
+            try:
+                tree = rr.urdf.UrdfTree.from_file_path(copy, entity_path_prefix="robot")
+            except RuntimeError as err:  # its own parser is stricter than pinocchio's
+                raise RecordingError(urdf, f"Rerun cannot read the URDF: {err}") from None
+        try:
+            _send(path, report, settings, identifier, urdf, tree, names, stamps)
+        except RuntimeError as err:  # rerun's file writer stopped: a full disk, a size limit
+            raise OutputError(path, f"cannot be written: Rerun's file writer stopped ({err})"
+                              " — is the disk full?") from None  # fmt: skip
+    return Recorded(identifier, () if vetted is None else vetted.warnings)
+
+
+def _send(
+    path: Path,
+    report: Report,
+    settings: IdentifySettings,
+    identifier: str,
+    urdf: Path | None,
+    tree: Any,
+    names: Sequence[str],
+    stamps: IntArray,
+) -> None:
+    """Every entity of the recording, into ``path`` (atomically)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import rerun as rr
+
     with atomic_path(path) as temporary, ThreadPoolExecutor(max_workers=1) as pool:
         pending = pool.submit(build, report, settings)
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=identifier, send_properties=True)
@@ -358,7 +356,6 @@ def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> 
         _send_events(rec, series)
         rec.flush()
         rec.disconnect()
-    return Recorded(identifier, tuple(mesh_warnings(urdf)) if urdf is not None else ())
 
 
 def _send_events(rec: Any, series: ReviewSeries) -> None:
