@@ -15,7 +15,9 @@ from pathlib import Path
 from hgcli.errors import HgobsError
 
 
-def regular_file(path: Path, error: type[HgobsError], what: str, max_bytes: int) -> int:
+def regular_file(
+    path: Path, error: type[HgobsError], what: str, max_bytes: int | None = None
+) -> int:
     """The size [bytes] of the regular file ``path``; else raises ``error`` saying why:
     missing, a directory, a FIFO or device, a symbolic link loop, or over ``max_bytes``.
     ``what`` names the kind of file ("a URDF")."""
@@ -31,7 +33,7 @@ def regular_file(path: Path, error: type[HgobsError], what: str, max_bytes: int)
         raise error(path, f"is a directory, not {what}")
     if not stat.S_ISREG(info.st_mode):
         raise error(path, f"is not a regular file (a FIFO or a device), not {what}")
-    if info.st_size > max_bytes:
+    if max_bytes is not None and info.st_size > max_bytes:
         raise error(path, f"is {info.st_size / 2**20:.0f} MiB; {what} over"
                           f" {max_bytes >> 20} MiB is refused")  # fmt: skip
     return info.st_size

@@ -285,7 +285,7 @@ def load_robot(path: Path, origin: RobotOrigin = RobotOrigin.OPTION) -> Robot:
         given = path.parent / _string(raw["urdf"], "urdf", path)
         urdf = Path(os.path.realpath(given))  # never raises, unlike resolve() on a loop
         try:
-            regular_file(given, RobotFileError, "a URDF", MAX_URDF_BYTES)
+            regular_file(given, RobotFileError, "a URDF")  # its size: _check_urdf, of itself
         except RobotFileError as err:  # said of the key that names it
             raise RobotFileError(path, f"urdf {_shown(raw['urdf'])} {err.problem}"
                                        f" (looked for {urdf})") from None  # fmt: skip

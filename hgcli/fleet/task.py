@@ -23,10 +23,13 @@ from hgcli.errors import (
     LogError,
     MissingJointError,
     MissingTopicError,
+    OutputError,
+    RecordingError,
     RobotFileError,
     UsageError,
 )
 from hgcli.fleet.manifest import FleetEntry
+from hgcli.text import clipped
 from hgcli.workflow import IdentifyOptions, identify_file
 
 
@@ -43,6 +46,7 @@ class FailureKind(Enum):
     DATA_LOSS = "data-loss"  # identified from what was readable; part of the log lost
     USAGE = "usage"
     TIMEOUT = "timeout"  # ran longer than --timeout (not stored: tried again next time)
+    OUTPUT = "output"  # a result could not be written (a full disk; not stored)
     INTERNAL = "internal"  # a bug: the message holds the traceback's last line
 
 
@@ -53,6 +57,8 @@ _KINDS: tuple[tuple[type[HgobsError], FailureKind], ...] = (
     (BadSamplesError, FailureKind.BAD_SAMPLES),
     (LogError, FailureKind.UNREADABLE_LOG),
     (RobotFileError, FailureKind.ROBOT_FILE),
+    (RecordingError, FailureKind.ROBOT_FILE),  # its URDF does not fit the robot file
+    (OutputError, FailureKind.OUTPUT),
     (IdentificationError, FailureKind.UNIDENTIFIABLE),
     (UsageError, FailureKind.USAGE),
 )
@@ -76,7 +82,8 @@ class Outcome:
 
     @property
     def cacheable(self) -> bool:
-        return self.cached and (self.failure is None or self.failure[0] is not FailureKind.INTERNAL)
+        transient = (FailureKind.INTERNAL, FailureKind.OUTPUT)
+        return self.cached and (self.failure is None or self.failure[0] not in transient)
 
 
 def run_entry(
@@ -115,7 +122,8 @@ def run_entry(
         unchanged = not planned or stat_signature(entry.log) == planned  # keyed what was read
         return Outcome(entry, key, document, failure, time.perf_counter() - start, unchanged)
     except HgobsError as err:
-        return Outcome(entry, key, None, (kind_of(err), err.message), time.perf_counter() - start)
+        problem = clipped(err.message)  # a 50 MB definition quoted whole is no table cell
+        return Outcome(entry, key, None, (kind_of(err), problem), time.perf_counter() - start)
     except Exception as err:  # a bug must not stop the fleet; it is reported as one
         last = traceback.format_exception_only(type(err), err)[-1].strip()
         return Outcome(entry, key, None, (FailureKind.INTERNAL, last), time.perf_counter() - start)

@@ -49,6 +49,7 @@ from hgcli.logs.msgtypes import (
     PRIMITIVES,
     FieldDesc,
     MessageType,
+    element_size,
     is_numeric,
     is_string_array,
     normalized,
@@ -107,7 +108,7 @@ class _Walker(Cursor):
             inner, size = detail
             # An array's count is bounded by the bytes left before anything is walked or
             # allocated: each element takes at least its type's smallest encoding.
-            least = self._least(inner)
+            least = max(1, element_size(inner, self.mtype.sizes))
             left = len(self.payload) - self.pos
             n = size if kind == ARRAY else self.count(left // least)
             if n * least > left:
@@ -124,15 +125,6 @@ class _Walker(Cursor):
             else:
                 for i in range(n):
                     self.value(inner, (*key, i))
-
-    def _least(self, desc: FieldDesc) -> int:
-        """The smallest encoding of one element [bytes], at least 1."""
-        kind, detail = desc
-        if kind == NAME:
-            return max(1, self.mtype.sizes.get(normalized(detail), 1))
-        if kind == BASE:
-            return 4 if detail[0] == "string" else int(PRIMITIVES.get(detail[0], "x1")[1])
-        return 4 if kind != ARRAY else max(1, self._least(detail[0]) * int(detail[1]))
 
     def base_value(self, typename: str, key: Key) -> None:
         if typename == "string":

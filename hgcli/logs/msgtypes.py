@@ -255,7 +255,7 @@ def _size_of(defs: FieldDefs, typename: str, sizes: Mapping[str, int], ros1: boo
     for name, desc in defs[typename]:
         kind, detail = desc
         if kind in (ARRAY, SEQUENCE):
-            inner = _element_size(detail[0], sizes, ros1)
+            inner = element_size(detail[0], sizes)
             if inner == 0:
                 raise DefinitionRefusedError(
                     f"field {name} of {typename} is an array of {spelled(detail[0])}, a type"
@@ -269,11 +269,12 @@ def _size_of(defs: FieldDefs, typename: str, sizes: Mapping[str, int], ros1: boo
                 )
             total += 4 if kind == SEQUENCE else inner * int(detail[1])
         else:
-            total += _element_size(desc, sizes, ros1)
+            total += element_size(desc, sizes)
     return total if defs[typename] or ros1 else 1
 
 
-def _element_size(desc: FieldDesc, sizes: Mapping[str, int], ros1: bool) -> int:
+def element_size(desc: FieldDesc, sizes: Mapping[str, int]) -> int:
+    """The smallest encoding [bytes] of one value of ``desc`` (``sizes``: each type's)."""
     kind, detail = desc
     if kind == NAME:
         return sizes[normalized(detail)]
@@ -281,7 +282,7 @@ def _element_size(desc: FieldDesc, sizes: Mapping[str, int], ros1: bool) -> int:
         if detail[0] == "string":
             return 4  # its length; CDR's NUL comes with a non-empty count
         return int(PRIMITIVES.get(detail[0], "x1")[1])
-    inner = _element_size(detail[0], sizes, ros1)  # a nested array (IDL)
+    inner = element_size(detail[0], sizes)  # a nested array (IDL)
     return 4 if kind == SEQUENCE else inner * int(detail[1])
 
 
