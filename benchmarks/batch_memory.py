@@ -18,17 +18,12 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from docs_table import publish
 
-PEAK = (
-    "import sys\nfrom hgcli.cli.app import main\nsys.argv = ['hgobs', *sys.argv[1:]]\n"
-    "try:\n    main()\nexcept SystemExit as done:\n    code = done.code\n"
-    "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
-    "print('PEAK', code, int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
-)
+sys.path.insert(0, str(Path(__file__).parents[1]))
+from tests.peak import peak_run
 
 
 def batch(folder: Path, logs: int, source: Path, robot: Path) -> tuple[float, float]:
@@ -44,17 +39,12 @@ def batch(folder: Path, logs: int, source: Path, robot: Path) -> tuple[float, fl
             copy = copies / f"r{i:04d}_log.mcap"
             shutil.copyfile(source, copy)
             writer.writerow([copy, f"r{i:04d}", "2026-01-01"])
-    start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", PEAK, "batch", "--manifest", str(manifest),
-                           "--robot", str(robot), "--out-dir", str(folder / f"out-{logs}"),
-                           "--workers", "2", "-q"], capture_output=True, text=True,
-                          check=False)  # fmt: skip
-    seconds = time.perf_counter() - start
-    last = [line for line in done.stderr.splitlines() if line.startswith("PEAK")][-1]
-    _, code, peak = last.split()
-    if code != "0":
-        raise SystemExit(f"batch of {logs} logs exited {code}: {done.stderr[-2000:]}")
-    return int(peak) / 2**20, seconds
+    done = peak_run(["batch", "--manifest", str(manifest), "--robot", str(robot),
+                     "--out-dir", str(folder / f"out-{logs}"), "--workers", "2", "-q"],
+                    timeout_s=3600)  # fmt: skip
+    if done.exit_code != 0:
+        raise SystemExit(f"batch of {logs} logs exited {done.exit_code}: {done.output[-2000:]}")
+    return done.peak_bytes / 2**20, done.seconds
 
 
 def main() -> None:

@@ -12,10 +12,8 @@ hostile run under 300 MB peak (VmHWM) and 5 s.
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from docs_table import publish
@@ -23,7 +21,8 @@ from docs_table import publish
 ROOT = Path(__file__).parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tests.test_hostile_files import (  # noqa: E402  (the tests' own crafting)
+from tests.peak import peak_run  # noqa: E402  (the tests' own helpers)
+from tests.test_hostile_files import (  # noqa: E402
     HEADER_TYPES,
     JOINT_STATE,
     RECURSIVE,
@@ -33,23 +32,12 @@ from tests.test_hostile_files import (  # noqa: E402  (the tests' own crafting)
 )
 
 FIXTURE = ROOT / "fixtures" / "planar2"
-PEAK = (
-    "import sys\nfrom hgcli.cli.app import main\nsys.argv = ['hgobs', *sys.argv[1:]]\n"
-    "try:\n    main()\nexcept SystemExit as done:\n    code = done.code\n"
-    "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
-    "print('PEAK', code, int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
-)
 
 
 def run(args: list[str]) -> tuple[int, float, float]:
     """(exit code, peak resident memory [MiB], wall time [s]) of one fresh hgobs process."""
-    start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", PEAK, *args], capture_output=True, text=True,
-                          timeout=600, check=False)  # fmt: skip
-    seconds = time.perf_counter() - start
-    last = [line for line in done.stderr.splitlines() if line.startswith("PEAK")][-1]
-    _, code, peak = last.split()
-    return int(code), int(peak) / 2**20, seconds
+    done = peak_run(args, timeout_s=600)
+    return done.exit_code, done.peak_bytes / 2**20, done.seconds
 
 
 def crafted(folder: Path) -> dict[str, Path]:

@@ -34,6 +34,7 @@ from hgcli.errors import RobotFileError
 from hgcli.files import regular_file
 from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
 from hgcli.observer.chain import Hold
+from hgcli.text import printable
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -240,10 +241,15 @@ def load_robot(path: Path, origin: RobotOrigin = RobotOrigin.OPTION) -> Robot:
         missing = err.problem == "does not exist"
         raise RobotFileError(path, "no such robot file" if missing else err.problem) from None
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        raw = tomllib.loads(text)
     except UnicodeDecodeError as err:
         raise RobotFileError(path, "is not UTF-8 text") from err
     except tomllib.TOMLDecodeError as err:
+        if "<robot" in text[:4096] and text.lstrip("\ufeff \t\r\n").startswith("<"):
+            raise RobotFileError(path, "is a URDF, not a robot file; `hgobs robot init --urdf"
+                                       f" {printable(str(path))} > robot.toml` drafts one that"
+                                       " names it") from None  # fmt: skip
         raise RobotFileError(path, f"malformed TOML: {err}") from err
     _check_keys(raw, _TOP_KEYS, "the top level", path)
     if "name" not in raw:

@@ -186,28 +186,17 @@ def _bomb(path: Path, mib: int) -> None:
 
 def test_a_decompression_bomb_costs_no_memory(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """16 KB claiming a 512 MiB chunk: refused before decompression, peak memory bounded."""
-    import subprocess
-    import sys
+    from tests.peak import peak_run
 
     path = tmp_path / "bomb.mcap"
     _bomb(path, 512)
     assert path.stat().st_size < 20_000
-    code = (
-        "import sys\nfrom hgcli.cli.app import main\n"
-        "sys.argv = ['hgobs', *sys.argv[1:]]\n"
-        "try:\n    main()\nexcept SystemExit as done:\n    code = done.code\n"
-        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
-        "print(code, int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
-    )
     for args in (["inspect", str(path)], ["identify", str(path), "--robot",
                                           str(planar2_files.robot)]):  # fmt: skip
-        done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True,
-                              text=True, timeout=120)  # fmt: skip
-        *lines, last = done.stderr.strip().splitlines()
-        exit_code, peak = map(int, last.split())
-        assert exit_code in (1, 3), done.stderr
-        assert "over hgobs' limit of 64 MiB per chunk" in "\n".join(lines)
-        assert peak < 300 * 2**20, f"{args[0]}: peak {peak / 2**20:.0f} MiB"
+        run = peak_run(args)
+        assert run.exit_code in (1, 3), run.output
+        assert "over hgobs' limit of 64 MiB per chunk" in run.output
+        assert run.peak_bytes < 300 * 2**20, f"{args[0]}: peak {run.peak_bytes / 2**20:.0f} MiB"
 
 
 def test_fifos_and_devices_are_refused_not_read(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

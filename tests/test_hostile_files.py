@@ -24,6 +24,7 @@ import tomllib
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
+from tests.peak import peak_run
 
 runner = CliRunner()
 SEPARATOR = "=" * 80
@@ -334,23 +335,6 @@ def test_recursive_definitions_in_bags_are_one_line(tmp_path: Path, container: s
         assert problem in line, (args, line)
 
 
-def _peak(args: list[str]) -> tuple[int, int, str]:
-    """(exit code, peak resident memory [bytes], stdout and stderr) of one hgobs run in
-    its own process."""
-    code = (
-        "import sys\nfrom hgcli.cli.app import main\n"
-        "sys.argv = ['hgobs', *sys.argv[1:]]\n"
-        "try:\n    main()\nexcept SystemExit as done:\n    code = done.code\n"
-        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
-        "print(code, int(hwm.split()[1]) * 1024, file=sys.stderr)\n"
-    )
-    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
-                          timeout=120)  # fmt: skip
-    *lines, last = done.stderr.strip().splitlines()
-    exit_code, peak = map(int, last.split())
-    return exit_code, peak, done.stdout + "\n".join(lines)
-
-
 def test_tiny_hostile_files_cost_little_memory(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """2^31 elements of an empty type, in MCAP and a ROS 1 bag, and a 1.5 KB YAML bomb in
     a rosbag2 metadata.yaml: each under 300 MB and a few seconds, one line."""
@@ -368,7 +352,8 @@ def test_tiny_hostile_files_cost_little_memory(planar2_files, tmp_path: Path) ->
             ["robot", "init", "--log", str(mcap)], ["identify", str(bag), "--robot", robot],
             ["inspect", str(folder)]]  # fmt: skip
     for args in runs:
-        exit_code, peak, stderr = _peak(args)
+        run = peak_run(args)
+        exit_code, peak, stderr = run.exit_code, run.peak_bytes, run.output
         assert peak < 300 * 2**20, f"{args}: peak {peak / 2**20:.0f} MiB"
         assert "Traceback" not in stderr
         if args[0] == "inspect" and args[1] == str(folder):

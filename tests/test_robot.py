@@ -65,6 +65,10 @@ def test_written_file_reads_back(tmp_path: Path) -> None:
             "torque_hold must be one of",
         ),
         ("name = 3\n[joints.a]\n", "name must be a non-empty string"),
+        (
+            '<?xml version="1.0"?>\n<robot name="r"><link name="a"/></robot>\n',
+            "is a URDF, not a robot file; `hgobs robot init --urdf .*bad.toml > robot.toml`",
+        ),
     ],
 )
 def test_bad_files_say_what_is_wrong(tmp_path: Path, text: str, message: str) -> None:
