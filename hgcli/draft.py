@@ -27,10 +27,13 @@ import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
-from hgcli.errors import LogError, RobotFileError, UsageError
+import numpy as np
+
+from hgcli.errors import HgobsError, LogError, RobotFileError, UsageError
 from hgcli.files import regular_file
+from hgcli.identify.plausibility import MIN_CORRELATION, MotionRatio
 from hgcli.logs.container import Connection, Scan
-from hgcli.logs.contract import Signal
+from hgcli.logs.contract import Signal, Source
 from hgcli.logs.jointstate import MalformedMessageError, RawBatch
 from hgcli.logs.messages import Walk, walk
 from hgcli.logs.msgtypes import (
@@ -276,13 +279,71 @@ def draft(urdf: Path | None, log: Path | None) -> str:
             continue
         lines += [c.line(signal, i > 0) for i, c in enumerate(options)]
     motors = found[Signal.MOTOR_ANGLE][0].names if found[Signal.MOTOR_ANGLE] else None
+    entries = {joint: next((m for m in motors or () if m != joint and m.startswith(joint)),
+                           None) for joint in joints}  # fmt: skip
+    ratios = _ratios(log, found, entries) if log is not None else {}
     for joint in joints:
         lines += ["", f"[joints.{_key(joint)}]", "# rotor_inertia = 0.0  # J [kg·m²], link side;"
                   " left out, it is estimated"]  # fmt: skip
-        entry = next((m for m in motors or () if m != joint and m.startswith(joint)), None)
+        entry = entries[joint]
         if entry is not None:
-            lines += [f"motor_name = {_quoted(entry)}  # its entry in the motor signals",
-                      "# gear_ratio = 1.0  # N if the motor angle is the rotor's",
-                      "# motor_sign = 1  # -1 if the motor turns against the joint",
-                      "# torque_constant = 1.0  # N·m/A if the torque is a current"]  # fmt: skip
+            lines.append(f"motor_name = {_quoted(entry)}  # its entry in the motor signals")
+        if entry is not None or joint in ratios:
+            lines += _units_lines(ratios.get(joint))
     return "\n".join(lines) + "\n"
+
+
+def _units_lines(found: MotionRatio | None) -> list[str]:
+    """gear_ratio and motor_sign: estimated where the motor angle moves N× (or −1×) the
+    link angle, else the commented defaults."""
+    torque = "# torque_constant = 1.0  # N·m/A if the torque is a current"
+    if found is None or not abs(found.correlation) >= MIN_CORRELATION:
+        return ["# gear_ratio = 1.0  # N if the motor angle is the rotor's",
+                "# motor_sign = 1  # -1 if the motor turns against the joint", torque]  # fmt: skip
+    how = (f"estimated from the log: the motor angle moves {found.ratio:+.4g}× the link angle"
+           f" (correlation {abs(found.correlation):.3f})")  # fmt: skip
+    ratio = abs(found.ratio)
+    gear = (f"gear_ratio = {ratio:.4g}  # {how}; use the gearbox's exact ratio" if ratio > 1.5
+            else "# gear_ratio = 1.0  # N if the motor angle is the rotor's")  # fmt: skip
+    sign = (f"motor_sign = -1  # {how}" if found.ratio < 0
+            else "# motor_sign = 1  # -1 if the motor turns against the joint")  # fmt: skip
+    return [gear, sign, torque]
+
+
+def _ratios(
+    log: Path, found: dict[Signal, list[Candidate]], entries: dict[str, str | None]
+) -> dict[str, MotionRatio]:
+    """Per joint, how the best motor-angle candidate moves with the best link-angle one
+    over the whole log (the motor entry matched by name, ``entries``); {} when the log has
+    no such pair or it cannot be read."""
+    from hgcli.identify.plausibility import motion_ratio
+    from hgcli.logs.reader import read_signals
+
+    if not found[Signal.LINK_ANGLE] or not found[Signal.MOTOR_ANGLE]:
+        return {}
+    link, motor = found[Signal.LINK_ANGLE][0], found[Signal.MOTOR_ANGLE][0]
+    if link.names is None or motor.names is None:
+        return {}
+    sources = {Signal.LINK_ANGLE: Source(link.topic, link.field),
+               Signal.MOTOR_ANGLE: Source(motor.topic, motor.field)}  # fmt: skip
+    try:
+        read = read_signals(log, sources).signals
+    except HgobsError:
+        return {}
+    q, theta = read[Signal.LINK_ANGLE], read[Signal.MOTOR_ANGLE]
+    out = {}
+    for joint, entry in entries.items():
+        name = entry if entry is not None else joint
+        if q.names is None or theta.names is None or joint not in q.names or name not in (
+                theta.names):  # fmt: skip
+            continue
+        link_rad = q.values[:, q.names.index(joint)]
+        motor_rad = np.interp(
+            q.stamps_ns, theta.stamps_ns, theta.values[:, theta.names.index(name)]
+        )
+        keep = np.isfinite(link_rad) & np.isfinite(motor_rad)
+        if keep.sum() < 10:
+            continue
+        centred = link_rad[keep] - link_rad[keep].mean(), motor_rad[keep] - motor_rad[keep].mean()
+        out[joint] = motion_ratio(*centred)
+    return out

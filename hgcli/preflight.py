@@ -59,6 +59,7 @@ class JointFit:
     deflection_noise_rad: float
     torque_noise_nm: float | None
     predicted_stiffness_std: float | None  # N·m/rad, motor side, a lower bound
+    implausible: str | None = None  # why no elastic joint has these angles (units, gear, sign)
 
     @property
     def excitation(self) -> float:
@@ -66,6 +67,8 @@ class JointFit:
         return self.deflection_rms_rad / self.deflection_noise_rad
 
     def warning(self) -> str | None:
+        if self.implausible is not None:
+            return None  # said as this joint's problem, not as a lack of excitation
         if self.excitation < ExcitationLimits().min_deflection_snr:
             return (f"{self.name}: the deflection's RMS ({self.deflection_rms_rad:.3g} rad) is only"
                     f" {self.excitation:.2g}x its noise ({self.deflection_noise_rad:.3g} rad): too"
@@ -82,6 +85,23 @@ class Preflight:
     duration_s: float
     used_samples: int
     warnings: tuple[str, ...]
+
+    @property
+    def problems(self) -> tuple[str, ...]:
+        """``joint: why`` for every joint no stiffness can come from as the file stands."""
+        return tuple(f"{j.name}: {j.implausible}" for j in self.joints if j.implausible)
+
+    @property
+    def verdict(self) -> str:
+        """One line: whether identify can run on this log with this robot file."""
+        if self.problems:
+            names = ", ".join(j.name for j in self.joints if j.implausible)
+            return f"verdict: the log does not fit the robot file ({names}: see the errors)"
+        weak = [j.name for j in self.joints if j.warning() is not None]
+        if weak:
+            names = ", ".join(weak)
+            return f"verdict: the log fits, but {names} may get no stiffness (see the warnings)"
+        return "verdict: the log fits the robot file"
 
 
 def _units(signal: Signal, robot: Robot) -> str:
@@ -104,6 +124,7 @@ def preflight(
     log: Path, robot: Robot, contract: TopicContract | None = None, window: Window | None = None
 ) -> Preflight:
     """Read the robot's signals from ``log`` and size up each joint (module docstring)."""
+    from hgcli.identify.plausibility import implausible
     from hgcli.identify.regression import deflection_noise
     from hgcli.observer.epsilon import noise_level
     from hgcli.workflow import robot_signals
@@ -130,7 +151,8 @@ def preflight(
             torque_noise = float(u_noise[k])
             if rms > 0 and torque_noise > 0:  # noise-free torque: nothing to predict from
                 predicted = torque_noise / (rms * math.sqrt(centred.size))
-        joints.append(JointFit(name, rms, float(noise[k]), torque_noise, predicted))
+        joints.append(JointFit(name, rms, float(noise[k]), torque_noise, predicted,
+                               implausible(segments, k)))  # fmt: skip
     warnings = [*aligned.warnings, *(w for j in joints if (w := j.warning()) is not None)]
     first, last = aligned.segments[0], aligned.segments[-1]
     duration = float(last.stamps_ns[-1] - first.stamps_ns[0]) * 1e-9

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from hgcli.errors import DamagedLogError, HgobsError, LogError, UsageError
 from hgcli.identify.pipeline import identify
-from hgcli.identify.result import Identification
+from hgcli.identify.result import Identification, JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, Spring
 from hgcli.logs.align import Event, align
 from hgcli.logs.container import Scan
@@ -142,6 +142,7 @@ def identify_log(
         result = identify(
             aligned.segments, robot.rotor_inertia, settings, aligned.resampled, dynamics, stage
         )
+        result = _refuse_implausible(result, aligned.segments, robot.rotor_inertia)
     except HgobsError as err:
         problem = err.problem
         if losses:
@@ -188,6 +189,29 @@ def identify_log(
     ]
     events = tuple(sorted([*aligned.events, *lost], key=lambda e: e.start_ns))
     return Report(robot, summary, result, tuple(warnings), aligned.segments, events)
+
+
+def _refuse_implausible(
+    result: Identification, segments: Sequence[JointSignals], inertia: Sequence[float | None]
+) -> Identification:
+    """No method's number for a joint whose angles no elastic joint has (a gear ratio,
+    sign or unit missing: :mod:`hgcli.identify.plausibility`), only the reason: its fits
+    would read the error as a nonlinear spring or too little excitation."""
+    from hgcli.identify.plausibility import implausible
+
+    reasons = {k: why for k in range(len(segments[0].names))
+               if (why := implausible(segments, k)) is not None}  # fmt: skip
+    if not reasons:
+        return result
+    estimates = {
+        method: tuple(
+            JointEstimate.refused(e.name, method, e.excitation, reasons[k], inertia[k])
+            if k in reasons else e
+            for k, e in enumerate(found)
+        )
+        for method, found in result.estimates.items()
+    }  # fmt: skip
+    return replace(result, estimates=estimates)
 
 
 def _estimate_warnings(result: Identification) -> list[str]:

@@ -267,8 +267,15 @@ def test_robot_init_drafts_a_valid_robot_file(both, tmp_path: Path, layout: Layo
     assert set(guessed) - set(truth) <= ({Signal.SPRING_TORQUE}
                                          if layout is Layout.VENDOR_STATE else set())  # fmt: skip
     assert [j.motor_entry for j in drafted.joints] == [j.motor_entry for j in simulated.joints]
-    if layout is Layout.ROTOR_UNITS:  # gear ratios and torque constants: only the user knows
-        assert "# gear_ratio = 1.0" in result.stdout
+    if layout is Layout.ROTOR_UNITS:  # gear ratio and sign from the log; the torque constant
+        # only the user knows (a current is not a torque until it is given)
+        truth = {j.name: j.units for j in simulated.joints}
+        for joint in drafted.joints:
+            ratio = joint.units.gear_ratio
+            assert abs(ratio - truth[joint.name].gear_ratio) < 0.03 * truth[joint.name].gear_ratio
+            assert joint.units.sign == truth[joint.name].sign
+        assert "# torque_constant = 1.0" in result.stdout
+        assert "estimated from the log: the motor angle moves" in result.stdout
         return
     out = tmp_path / "result.json"
     identified = runner.invoke(app, ["identify", str(files.log), "--robot", str(draft), "-q",
@@ -398,3 +405,48 @@ def test_topic_options_move_the_signals_of_the_robot_file(both) -> None:  # type
     assert sources[Signal.MOTOR_ANGLE] == Source("/left/state", "theta")
     assert sources[Signal.MOTOR_TORQUE] == Source("/left/state", "tau_m")
     assert IdentifyOptions().contract(robot).sources() == robot.topics.sources()
+
+
+def _without(key: str, text: str) -> str:
+    return "\n".join(line for line in text.splitlines() if not line.startswith(key)) + "\n"
+
+
+@pytest.mark.parametrize(
+    ("edit", "every_joint", "problem"),
+    [
+        (lambda t: _without("gear_ratio", t), True,
+         "a gear ratio is missing; if the motor angle is the rotor's, set gear_ratio to the"
+         " gearbox's exact ratio"),
+        (lambda t: t.replace("motor_sign = -1", "motor_sign = 1"), False,
+         "set motor_sign = -1 in [joints.joint2] (the motor turns against the joint)"),
+    ],
+    ids=["gear-ratio", "motor-sign"],
+)  # fmt: skip
+def test_a_missing_gear_ratio_or_sign_is_named(  # type: ignore[no-untyped-def]
+    both, tmp_path: Path, edit, every_joint: bool, problem: str
+) -> None:
+    """Rotor-unit motor angles read without their gear ratio (a q_e RMS of radians) or
+    sign: identify gives such a joint no number, inspect --robot exits 1 with a verdict,
+    each naming the robot-file key; never "nonlinear spring" or "too little excitation"."""
+    files = both[Layout.ROTOR_UNITS]
+    robot = tmp_path / "robot.toml"
+    text = edit(files.robot.read_text())
+    robot.write_text(text.replace('urdf = "', f'urdf = "{files.log.parent}/'))
+    signs = {j.name: j.units.sign for j in load_robot(files.robot).joints}
+    wrong = [name for name, sign in signs.items() if every_joint or sign < 0]
+    identified = runner.invoke(app, ["identify", str(files.log), "--robot", str(robot), "-q"])
+    assert identified.exit_code == 1, identified.stderr
+    errors = [line for line in identified.stderr.splitlines() if "no stiffness" in line]
+    assert len(errors) == len(wrong), identified.stderr
+    for line, name in zip(errors, wrong, strict=True):
+        assert f"{name}: no stiffness: the deflection q − θ has an RMS of" in line
+        assert problem in line
+    assert "nonlinear spring" not in identified.stderr
+    assert "too little excitation" not in identified.stderr
+    inspected = runner.invoke(app, ["inspect", str(files.log), "--robot", str(robot)])
+    assert inspected.exit_code == 1, inspected.stderr
+    assert "verdict: the log does not fit the robot file" in inspected.stdout
+    assert sum("hgobs: error:" in line for line in inspected.stderr.splitlines()) == len(wrong)
+    fits = runner.invoke(app, ["inspect", str(files.log), "--robot", str(files.robot)])
+    assert fits.exit_code == 0, fits.stderr
+    assert "verdict: the log fits the robot file" in fits.stdout

@@ -334,6 +334,10 @@ def inspect(
             _warn(f"{log}: {printable(warning)}")
         for loss in found.data_loss:
             _warn(f"{log}: data loss: {loss}")
+        for problem in checked.problems if checked is not None else ():
+            _error(f"{log}: {problem}")
+        if checked is not None and checked.problems:  # the robot file must change first
+            raise typer.Exit(1)
         if found.data_loss:
             raise typer.Exit(EXIT_DATA_LOSS)
 

@@ -121,6 +121,7 @@ def print_preflight(checked: Preflight, console: Console) -> None:
         "motor-side σ_E: least squares with white torque noise, a lower bound;"
         " `hgobs identify` reports the calibrated σ (the link side may do better)"
     )
+    console.print(shown(checked.verdict))
 
 
 def _preflight_json(checked: Preflight) -> dict[str, object]:
@@ -135,6 +136,8 @@ def _preflight_json(checked: Preflight) -> dict[str, object]:
                     "motor_side_stiffness_std_lower_bound": j.predicted_stiffness_std}
                    for j in checked.joints],
         "warnings": list(checked.warnings),
+        "problems": list(checked.problems),
+        "verdict": checked.verdict,
     }  # fmt: skip
 
 
