@@ -182,6 +182,7 @@ def candidates(log: Path, joints: int | None) -> tuple[dict[Signal, list[Candida
         typename, w = walked
         if typename == JOINT_STATE:
             names = _strings(w, ("name",))
+            _bounded(log, topic, names)
             name_arrays.append((topic, names))
             motorish = bool(_MOTORISH.search(topic)) or all(_MOTORISH.search(n) for n in names)
             sensors = bool(_SENSORISH.search(topic)) and not motorish
@@ -194,6 +195,7 @@ def candidates(log: Path, joints: int | None) -> tuple[dict[Signal, list[Candida
             continue
         if typename == DYNAMIC_JOINT_STATE:
             joint_names = _strings(w, ("joint_names",))
+            _bounded(log, topic, joint_names)
             name_arrays.append((topic, joint_names))
             having: dict[str, list[str]] = {}  # interface -> the joints that have it
             for j, joint in enumerate(joint_names):
@@ -220,6 +222,16 @@ def candidates(log: Path, joints: int | None) -> tuple[dict[Signal, list[Candida
     for signal in Signal:
         found[signal].sort(key=lambda c: c.rank)
     return found, _joints(found, name_arrays)
+
+
+def _bounded(log: Path, topic: str, names: tuple[str, ...]) -> None:
+    """Refuse a name array no robot has: the draft matches joints to motor entries by
+    prefix, pairwise (100 000 names would take minutes), and a robot has tens."""
+    from hgcli.robot import MAX_URDF_JOINTS
+
+    if len(names) > MAX_URDF_JOINTS:
+        raise LogError(log, f"topic {printable(topic)} names {len(names)} joints; a draft takes"
+                            f" at most {MAX_URDF_JOINTS} (a robot has tens)")  # fmt: skip
 
 
 def _joints(

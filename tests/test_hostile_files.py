@@ -559,3 +559,26 @@ def test_rosbag2_storage_paths_outside_the_folder_are_not_read(tmp_path: Path) -
     assert result.exit_code != 0
     assert "storage files outside the bag folder, not read: " in result.stderr
     assert "elsewhere.db3" in result.stderr
+
+
+def test_a_log_of_a_hundred_thousand_joints_is_one_short_line(planar2_files,  # type: ignore[no-untyped-def]
+                                                              tmp_path: Path) -> None:  # fmt: skip
+    """The robot file's joints are not among 100 000 logged ones: the line that lists the
+    log's joints is cut, not megabytes long, and comes in seconds (the names' union was a
+    list search per name: 40 000 names took 57 s); a draft refuses so many names."""
+    from hgcli.logs.writers import write_log
+    from hgcli.signals import TopicSamples
+
+    n, count = 100_000, 3
+    stamps = 1_700_000_000_000_000_000 + np.arange(count, dtype=np.int64) * 1_000_000
+    names = tuple(f"j{i}" for i in range(n))
+    topics = [TopicSamples(t, names, stamps, np.zeros((count, n)), np.zeros((count, n)))
+              for t in ("/joint_states", "/motor_states")]  # fmt: skip
+    log = tmp_path / "wide.mcap"
+    write_log(log, topics)
+    line = _one_line(_identify(log, planar2_files.robot), 1)
+    assert "joint joint1, joint2 of the robot file is not in" in line
+    assert "more characters)" in line
+    assert len(line) < 700
+    drafted = _one_line(runner.invoke(app, ["robot", "init", "--log", str(log)]), 1)
+    assert "names 100000 joints; a draft takes at most 512 (a robot has tens)" in drafted

@@ -108,6 +108,8 @@ class _Accumulator:
         self.topic = topic
         self.time_source = time_source
         self.names: list[str] = []
+        self.column: dict[str, int] = {}  # name -> its index in names (a list search per
+        # name made a message of 100 000 names cost minutes)
         self.parts: list[tuple[IntArray, list[int], FloatArray, FloatArray | None]] = []
         self.malformed = 0
         self.why = ""  # the first malformed message's problem
@@ -134,9 +136,10 @@ class _Accumulator:
 
     def _add_block(self, batch: RawBatch, block: JointStateBlock, order: IntArray | None) -> None:
         for name in block.names:
-            if name not in self.names:
+            if name not in self.column:
+                self.column[name] = len(self.names)
                 self.names.append(name)
-        columns = [self.names.index(n) for n in block.names]
+        columns = [self.column[n] for n in block.names]
         if self.time_source is TimeSource.HEADER:
             stamps = block.header_ns
         else:
@@ -301,14 +304,16 @@ class _Fields:
             )
         if all(n == named[0] for n in named):
             return stamps, named[0], np.concatenate([p[1][k][1] for p in self.parts])
-        union: list[str] = []
+        column: dict[str, int] = {}  # the union of names, in order of appearance
         for names in named:
-            union += [n for n in names or () if n not in union]
+            for n in names or ():
+                column.setdefault(n, len(column))
+        union = list(column)
         out = np.full((stamps.size, len(union)), np.nan)
         row = 0
         for names, part in zip(named, self.parts, strict=True):
             values = part[1][k][1]
-            out[row : row + values.shape[0], [union.index(n) for n in names or ()]] = values
+            out[row : row + values.shape[0], [column[n] for n in names or ()]] = values
             row += values.shape[0]
         return stamps, tuple(union), out
 
