@@ -275,6 +275,8 @@ def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> 
         try:
             _send(path, report, settings, identifier, urdf, tree, names, stamps)
         except RuntimeError as err:  # rerun's file writer stopped: a full disk, a size limit
+            if "writer" not in str(err).lower():  # not the sink's: a bug, keep its traceback
+                raise
             raise OutputError(path, f"cannot be written: Rerun's file writer stopped ({err})"
                               " — is the disk full?") from None  # fmt: skip
     return Recorded(identifier, () if vetted is None else vetted.warnings)
