@@ -8,7 +8,13 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from hgcli.errors import DamagedLogError, HgobsError, LogError, UsageError
+from hgcli.errors import (
+    DamagedLogError,
+    HgobsError,
+    LogError,
+    MissingTopicError,
+    UsageError,
+)
 from hgcli.identify.pipeline import identify
 from hgcli.identify.result import Identification, JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, Spring
@@ -22,6 +28,7 @@ from hgcli.outputs import check_outputs
 from hgcli.robot import Robot, RobotOrigin
 from hgcli.robot_source import WHAT_A_ROBOT_FILE_ADDS, joints_from_log, robot_for
 from hgcli.signals import JointSignals, SignalSamples, Window
+from hgcli.text import printable
 
 StageFn = Callable[[str], None]  # told the name of each step as it starts
 
@@ -97,7 +104,17 @@ def robot_signals(
     _check_sources(sources, robot)
     optional = frozenset(s for s in (Signal.MOTOR_TORQUE, Signal.SPRING_TORQUE)
                          if not contract.explicit(s))  # fmt: skip
-    read = read_signals(log_path, sources, contract.time_source, progress, optional)
+    try:
+        read = read_signals(log_path, sources, contract.time_source, progress, optional)
+    except MissingTopicError as err:
+        if robot.origin is not RobotOrigin.LOG:
+            raise
+        # Without a robot file only the JointState contract is known: say how to describe
+        # the topics this log has instead.
+        raise MissingTopicError(err.path, f"{err.problem}; without a robot file hgobs reads"
+                                " JointState on /joint_states and /motor_states: `hgobs robot"
+                                f" init --log {printable(str(log_path))} > robot.toml` drafts"
+                                " one for this log's topics") from None  # fmt: skip
     notes: tuple[str, ...] = ()
     if robot.origin is RobotOrigin.LOG:
         joints, notes = joints_from_log(read.signals, log_path)

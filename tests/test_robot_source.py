@@ -114,6 +114,23 @@ def test_topics_that_name_no_joint_in_common_say_what_each_carries(tmp_path: Pat
     assert not (tmp_path / "r.json").exists()
 
 
+def test_a_log_without_joint_states_and_no_robot_file_points_at_robot_init(
+    tmp_path: Path,
+) -> None:
+    """A vendor's state message only: without a robot file there is nothing to read, and
+    the line says which command drafts the file that would describe it."""
+    files = write_simulation(tmp_path / "vendor", arm_config(2, noisy=False, duration_s=2.0),
+                             seed=1, name="planar2", layout=Layout.VENDOR_STATE)  # fmt: skip
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(files.log, alone / "log.mcap")
+    result = _identify(alone / "log.mcap", tmp_path / "r.json")
+    assert result.exit_code == 1
+    (line,) = result.stderr.strip().splitlines()
+    assert "no topic /joint_states, /motor_states (topics in the log: /robot_state" in line
+    assert f"`hgobs robot init --log {alone / 'log.mcap'} > robot.toml` drafts one" in line
+
+
 def test_a_bag_folder_looks_inside_itself_then_beside_itself(tmp_path: Path) -> None:
     from hgcli.robot_source import beside
 
