@@ -54,10 +54,6 @@ class Target:
     kind: Kind
     real: Path
 
-    @property
-    def shown(self) -> str:
-        return "standard output" if self.kind is Kind.STDOUT else str(self.given)
-
 
 def target(path: Path | str) -> Target:
     """Classify an output path (raises :class:`UsageError` for one hgobs never writes)."""

@@ -30,8 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from hgcli.errors import HgobsError, LogError, RobotFileError, UsageError
-from hgcli.files import regular_file
-from hgcli.identify.plausibility import MIN_CORRELATION, MotionRatio
+from hgcli.identify.plausibility import GEARED, MIN_CORRELATION, MotionRatio
 from hgcli.logs.container import Connection, Scan
 from hgcli.logs.contract import Signal, Source
 from hgcli.logs.jointstate import MalformedMessageError, RawBatch
@@ -117,12 +116,11 @@ def _key(text: str) -> str:
 
 def urdf_joints(urdf: Path) -> tuple[str, tuple[str, ...]]:
     """(robot name, movable joints in file order) of a URDF (checked like the robot file's)."""
-    from hgcli.robot import MAX_URDF_BYTES, _check_urdf
+    from hgcli.robot import _check_urdf
 
     if not os.path.lexists(urdf):
         raise UsageError(urdf, "no such URDF")
-    regular_file(urdf, RobotFileError, "a URDF", MAX_URDF_BYTES)
-    _check_urdf(urdf)
+    _check_urdf(urdf)  # a regular file within the bounds, else one line
     try:
         root = ElementTree.fromstring(urdf.read_bytes())
     except ElementTree.ParseError as err:
@@ -305,21 +303,22 @@ def draft(urdf: Path | None, log: Path | None) -> str:
     return "\n".join(lines) + "\n"
 
 
+_GEAR = "# gear_ratio = 1.0  # N if the motor angle is the rotor's"
+_SIGN = "# motor_sign = 1  # -1 if the motor turns against the joint"
+_TORQUE = "# torque_constant = 1.0  # N·m/A if the torque is a current"
+
+
 def _units_lines(found: MotionRatio | None) -> list[str]:
     """gear_ratio and motor_sign: estimated where the motor angle moves N× (or −1×) the
     link angle, else the commented defaults."""
-    torque = "# torque_constant = 1.0  # N·m/A if the torque is a current"
     if found is None or not abs(found.correlation) >= MIN_CORRELATION:
-        return ["# gear_ratio = 1.0  # N if the motor angle is the rotor's",
-                "# motor_sign = 1  # -1 if the motor turns against the joint", torque]  # fmt: skip
+        return [_GEAR, _SIGN, _TORQUE]
     how = (f"estimated from the log: the motor angle moves {found.ratio:+.4g}× the link angle"
            f" (correlation {abs(found.correlation):.3f})")  # fmt: skip
     ratio = abs(found.ratio)
-    gear = (f"gear_ratio = {ratio:.4g}  # {how}; use the gearbox's exact ratio" if ratio > 1.5
-            else "# gear_ratio = 1.0  # N if the motor angle is the rotor's")  # fmt: skip
-    sign = (f"motor_sign = -1  # {how}" if found.ratio < 0
-            else "# motor_sign = 1  # -1 if the motor turns against the joint")  # fmt: skip
-    return [gear, sign, torque]
+    gear = f"gear_ratio = {ratio:.4g}  # {how}; use the gearbox's exact ratio"
+    return [gear if ratio > GEARED else _GEAR, f"motor_sign = -1  # {how}" if found.ratio < 0
+            else _SIGN, _TORQUE]  # fmt: skip
 
 
 def _ratios(

@@ -235,11 +235,9 @@ def _signals(raw: Any, topics_raw: dict[str, Any], path: Path) -> tuple[tuple[Si
 def load_robot(path: Path, origin: RobotOrigin = RobotOrigin.OPTION) -> Robot:
     """Parse and validate a robot file; every problem is a one-line RobotFileError."""
     path = Path(path)
-    try:
-        regular_file(path, RobotFileError, "a robot file", MAX_ROBOT_FILE_BYTES)
-    except RobotFileError as err:
-        missing = err.problem == "does not exist"
-        raise RobotFileError(path, "no such robot file" if missing else err.problem) from None
+    if not os.path.lexists(path):
+        raise RobotFileError(path, "no such robot file")
+    regular_file(path, RobotFileError, "a robot file", MAX_ROBOT_FILE_BYTES)
     try:
         text = path.read_text(encoding="utf-8")
         raw = tomllib.loads(text)

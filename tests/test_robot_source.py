@@ -96,13 +96,19 @@ def test_a_robot_file_beside_the_log_is_used_and_named(planar2_files, tmp_path: 
     assert b["joints_from"] == "the robot file"
 
 
-def test_topics_that_name_no_joint_in_common_say_what_each_carries(tmp_path: Path) -> None:
-    """The motors' own JointState (entries joint1_motor, ...) and no robot file to map them."""
-    files = write_simulation(tmp_path / "rotor", arm_config(2, noisy=False, duration_s=2.0),
-                             seed=1, name="planar2", layout=Layout.ROTOR_UNITS)  # fmt: skip
+def _log_alone(tmp_path: Path, layout: Layout) -> Path:
+    """A folder holding only a 2-s simulated log in ``layout`` (no robot file beside it)."""
+    files = write_simulation(tmp_path / "sim", arm_config(2, noisy=False, duration_s=2.0),
+                             seed=1, name="planar2", layout=layout)  # fmt: skip
     alone = tmp_path / "alone"
     alone.mkdir()
     shutil.copy(files.log, alone / "log.mcap")
+    return alone
+
+
+def test_topics_that_name_no_joint_in_common_say_what_each_carries(tmp_path: Path) -> None:
+    """The motors' own JointState (entries joint1_motor, ...) and no robot file to map them."""
+    alone = _log_alone(tmp_path, Layout.ROTOR_UNITS)
     result = _identify(alone / "log.mcap", tmp_path / "r.json")
     assert result.exit_code != 0
     lines = result.stderr.strip().splitlines()
@@ -119,11 +125,7 @@ def test_a_log_without_joint_states_and_no_robot_file_points_at_robot_init(
 ) -> None:
     """A vendor's state message only: without a robot file there is nothing to read, and
     the line says which command drafts the file that would describe it."""
-    files = write_simulation(tmp_path / "vendor", arm_config(2, noisy=False, duration_s=2.0),
-                             seed=1, name="planar2", layout=Layout.VENDOR_STATE)  # fmt: skip
-    alone = tmp_path / "alone"
-    alone.mkdir()
-    shutil.copy(files.log, alone / "log.mcap")
+    alone = _log_alone(tmp_path, Layout.VENDOR_STATE)
     result = _identify(alone / "log.mcap", tmp_path / "r.json")
     assert result.exit_code == 1
     (line,) = result.stderr.strip().splitlines()

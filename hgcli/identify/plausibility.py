@@ -27,6 +27,7 @@ from hgcli.signals import FloatArray, JointSignals
 
 MAX_DEFLECTION_RMS_RAD = 0.2  # no elastic joint deflects this far in RMS
 MIN_CORRELATION = 0.9  # |correlation| of motor motion that follows the link's
+GEARED = 1.5  # |ratio| beyond which the motor angle is read as the rotor's
 
 
 @dataclass(frozen=True)
@@ -80,7 +81,7 @@ def implausible(segments: Sequence[JointSignals], k: int) -> str | None:
     moves = f"the motor angle moves {ratio:+.4g}× the link angle"
     if abs(ratio + 1) < 0.1:
         return f"{said}: {moves}: set motor_sign = -1 in {key} (the motor turns against the joint)"
-    if abs(ratio) > 1.5:
+    if abs(ratio) > GEARED:
         sign = ", motor_sign = -1" if ratio < 0 else ""
         return (f"{said}: {moves}: a gear ratio is missing; if the motor angle is the"
                 f" rotor's, set gear_ratio to the gearbox's exact ratio (about"

@@ -79,7 +79,6 @@ class MessageType:
     name: str
     fields: FieldDefs  # type name -> [(field name, rosbags field description)]
     from_log: bool  # False: the standard typestore's definition (the log stores none)
-    ros1: bool = False
     # Smallest encoding of each type [bytes] (minimal_sizes): bounds arrays before a walk.
     sizes: Mapping[str, int] = dataclass_field(default_factory=dict)
 
@@ -210,9 +209,8 @@ def message_type(conn: Connection) -> MessageType:
                 f"type {name} uses more than {MAX_TYPES} types; that many are refused"
             )
         pending += [t for _, d in defs[typename] for t in _named(d)]
-    ros1 = conn.encoding == "ros1"
-    sizes = minimal_sizes(defs, name, ros1)
-    return MessageType(name, defs, bool(conn.definition.strip()), ros1, sizes)
+    sizes = minimal_sizes(defs, name, ros1=conn.encoding == "ros1")
+    return MessageType(name, defs, bool(conn.definition.strip()), sizes)
 
 
 def minimal_sizes(defs: FieldDefs, top: str, ros1: bool) -> dict[str, int]:

@@ -107,9 +107,9 @@ class _Accumulator:
     def __init__(self, topic: str, time_source: TimeSource) -> None:
         self.topic = topic
         self.time_source = time_source
-        self.names: list[str] = []
-        self.column: dict[str, int] = {}  # name -> its index in names (a list search per
-        # name made a message of 100 000 names cost minutes)
+        # joint name -> its column, in order of appearance (a list searched per name made a
+        # message of 100 000 names cost minutes)
+        self.column: dict[str, int] = {}
         self.parts: list[tuple[IntArray, list[int], FloatArray, FloatArray | None]] = []
         self.malformed = 0
         self.why = ""  # the first malformed message's problem
@@ -136,9 +136,7 @@ class _Accumulator:
 
     def _add_block(self, batch: RawBatch, block: JointStateBlock, order: IntArray | None) -> None:
         for name in block.names:
-            if name not in self.column:
-                self.column[name] = len(self.names)
-                self.names.append(name)
+            self.column.setdefault(name, len(self.column))
         columns = [self.column[n] for n in block.names]
         if self.time_source is TimeSource.HEADER:
             stamps = block.header_ns
@@ -169,7 +167,7 @@ class _Accumulator:
                            has_effort)  # fmt: skip
         out_stamps, out_position, out_effort = self.filled
         if (
-            list(names) != self.names
+            names != tuple(self.column)
             or self.count + n > self.expected
             or (effort is not None and out_effort is None)
         ):
@@ -200,8 +198,8 @@ class _Accumulator:
             k = self.count
             position = position_all[:k]
             effort = np.full(position.shape, np.nan) if effort_all is None else effort_all[:k]
-            return TopicSamples(self.topic, tuple(self.names), stamps_all[:k], position, effort)
-        width = len(self.names)
+            return TopicSamples(self.topic, tuple(self.column), stamps_all[:k], position, effort)
+        width = len(self.column)
         stamps = np.concatenate([p[0] for p in self.parts])
         whole = list(range(width))
         uniform = all(p[1] == whole for p in self.parts)
@@ -213,7 +211,7 @@ class _Accumulator:
             effort = np.concatenate([p[3] for p in self.parts if p[3] is not None])
         else:
             effort = self._scatter(width, [(p[1], p[3]) for p in self.parts])
-        return TopicSamples(self.topic, tuple(self.names), stamps, position, effort)
+        return TopicSamples(self.topic, tuple(self.column), stamps, position, effort)
 
     def _scatter(self, width: int, parts: list[tuple[list[int], FloatArray | None]]) -> FloatArray:
         """NaN-filled (T, width) with each part's columns written into its rows."""
