@@ -15,7 +15,7 @@
     time_source = "header"       # or "log"
     [observer]                   # optional
     epsilon_s = 0.005            # high gain ε [s]; default: chosen from the data
-    torque_hold = "zoh"          # or "foh"
+    torque_hold = "auto"         # or "zoh" (a held command), "foh" (a sampled torque)
 
 Joint order is the file's order. Unknown keys are errors (they are usually typos).
 """
@@ -32,8 +32,8 @@ from typing import Any
 
 from hgcli.errors import RobotFileError
 from hgcli.files import regular_file
+from hgcli.identify.settings import TorqueHold
 from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
-from hgcli.observer.chain import Hold
 from hgcli.text import printable
 
 if sys.version_info >= (3, 11):
@@ -99,7 +99,7 @@ class Robot:
     urdf: Path | None = None
     topics: TopicContract = field(default_factory=TopicContract)
     epsilon_s: float | None = None
-    torque_hold: Hold = Hold.ZOH
+    torque_hold: TorqueHold = TorqueHold.AUTO
     gravity_mps2: tuple[float, float, float] = (0.0, 0.0, -9.81)  # in the URDF's base frame
     origin: RobotOrigin = RobotOrigin.OPTION
 
@@ -196,7 +196,7 @@ def _string(value: Any, where: str, path: Path) -> str:
     return value
 
 
-def _choice(value: Any, enum: type[Hold] | type[TimeSource], where: str, path: Path) -> Any:
+def _choice(value: Any, enum: type[TorqueHold] | type[TimeSource], where: str, path: Path) -> Any:
     options = [m.value for m in enum]
     if value not in options:
         raise RobotFileError(path, f"{where} must be one of {', '.join(options)}, not {value!r}")
@@ -326,7 +326,10 @@ def load_robot(path: Path, origin: RobotOrigin = RobotOrigin.OPTION) -> Robot:
         topics=topics,
         epsilon_s=None if epsilon is None else _positive(epsilon, "[observer] epsilon_s", path),
         torque_hold=_choice(
-            observer.get("torque_hold", Hold.ZOH.value), Hold, "[observer] torque_hold", path
+            observer.get("torque_hold", TorqueHold.AUTO.value),
+            TorqueHold,
+            "[observer] torque_hold",
+            path,
         ),
         gravity_mps2=(float(gravity[0]), float(gravity[1]), float(gravity[2])),
         origin=origin,
@@ -337,7 +340,7 @@ def robot_toml(
     name: str,
     joints: tuple[JointSpec, ...],
     urdf: str | None = None,
-    torque_hold: Hold | None = None,
+    torque_hold: TorqueHold | None = None,
     spring_topic: str | None = None,
     signals: tuple[tuple[Signal, Source], ...] = (),
 ) -> str:

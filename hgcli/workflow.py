@@ -17,13 +17,19 @@ from hgcli.errors import (
 )
 from hgcli.identify.pipeline import identify
 from hgcli.identify.result import Identification, JointEstimate
-from hgcli.identify.settings import IdentifySettings, Method, ObserverSettings, Spring
+from hgcli.identify.settings import (
+    IdentifySettings,
+    Method,
+    ObserverSettings,
+    Spring,
+    TorqueHold,
+)
 from hgcli.logs.align import Event, align
 from hgcli.logs.container import Scan
 from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
 from hgcli.logs.reader import ProgressFn, read_signals
 from hgcli.logs.units import to_link_side
-from hgcli.observer.chain import Hold, Passes
+from hgcli.observer.chain import Passes
 from hgcli.outputs import check_outputs
 from hgcli.robot import Robot, RobotOrigin
 from hgcli.robot_source import WHAT_A_ROBOT_FILE_ADDS, joints_from_log, robot_for
@@ -142,7 +148,8 @@ def identify_log(
     signals, scan, origin, robot = read.signals, read.scan, read.origin_ns, read.robot
     window = window or Window()
     losses = tuple(loss.describe(origin) for loss in scan.losses)
-    zoh = settings.observer.torque_hold is Hold.ZOH
+    # (bridged and resampled as a held command unless it is said to be sampled)
+    zoh = settings.observer.torque_hold is not TorqueHold.FOH
     say = stage or (lambda _: None)
     dynamics = None
     if robot.urdf is not None:
@@ -309,7 +316,7 @@ class IdentifyOptions:
     spring: Spring = Spring.LINEAR
     passes: Passes = Passes.FORWARD_BACKWARD
     epsilon_s: float | None = None
-    torque_hold: Hold | None = None
+    torque_hold: TorqueHold | None = None
     link_topic: str | None = None
     motor_topic: str | None = None
     time_source: TimeSource | None = None

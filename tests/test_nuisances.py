@@ -82,6 +82,45 @@ def test_torque_transport_delay_is_estimated_and_corrected() -> None:
         )
 
 
+@pytest.mark.parametrize(("sampled", "delay_s"), [(False, 0.003), (True, 0.0), (False, 0.0)])
+def test_the_torque_hold_is_found_from_the_log_and_the_delay_follows(
+    sampled: bool, delay_s: float
+) -> None:
+    """A held command 3 ms late and a sampled torque (a measured current) with none: the
+    default (``--torque-hold auto``) tells them apart, each delay within 3σ. (What no log
+    tells apart, a sampled torque logged late from a held one, is in docs/nuisances.md.)"""
+    from hgcli.observer.chain import Hold
+
+    config = replace(arm_config(2, noisy=True, duration_s=6.0), torque_delay_s=delay_s,
+                     torque_sampled=sampled)  # fmt: skip
+    result = identify([measured(simulate(config, [4]))], config.model.rotor_inertia,
+                      IdentifySettings())  # fmt: skip
+    observer = result.observer
+    assert observer.torque_hold == (Hold.FOH if sampled else Hold.ZOH).value
+    assert observer.torque_hold_basis.startswith("sampled" if sampled else "held")
+    assert "from the log" in observer.torque_hold_basis
+    for estimate, truth in zip(result.joints, config.model.stiffness, strict=True):
+        assert estimate.stiffness is not None
+        assert abs(estimate.stiffness - truth) < 0.01 * truth
+        delay, delay_std = estimated(estimate, Unknown.TORQUE_DELAY)
+        assert abs(delay - delay_s) < 3 * delay_std, (estimate.name, delay, delay_std)
+
+
+def test_a_sampled_torque_taken_as_held_shows_half_a_sample_early() -> None:
+    """The bias ``auto`` avoids: ``--torque-hold zoh`` on a sampled torque puts its
+    delay near −h/2, many σ from the true 0."""
+    from hgcli.identify.settings import ObserverSettings, TorqueHold
+
+    config = replace(arm_config(2, noisy=True, duration_s=6.0), torque_sampled=True)
+    held = IdentifySettings(observer=ObserverSettings(torque_hold=TorqueHold.ZOH))
+    result = identify([measured(simulate(config, [4]))], config.model.rotor_inertia, held)
+    assert result.observer.torque_hold_basis == "set by the robot file or --torque-hold"
+    for estimate in result.joints:
+        delay, delay_std = estimated(estimate, Unknown.TORQUE_DELAY)
+        assert abs(delay + 0.0005) < 3 * delay_std
+        assert abs(delay) > 5 * delay_std
+
+
 @pytest.fixture(scope="module")
 def clean():  # type: ignore[no-untyped-def]
     """The noisy 2-link log without delay or clock offset, identified once."""

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 from hgcli.errors import RobotFileError
+from hgcli.identify.settings import TorqueHold
 from hgcli.logs.contract import TimeSource
-from hgcli.observer.chain import Hold
 from hgcli.robot import JointSpec, load_robot, robot_toml
 
 GOOD = """
@@ -37,7 +37,7 @@ def test_good_file(tmp_path: Path) -> None:
     assert robot.topics.motor == "/drive/state"
     assert robot.topics.time_source is TimeSource.LOG
     assert robot.epsilon_s == 0.005
-    assert robot.torque_hold is Hold.FOH
+    assert robot.torque_hold is TorqueHold.FOH
 
 
 def test_written_file_reads_back(tmp_path: Path) -> None:

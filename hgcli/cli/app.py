@@ -46,6 +46,7 @@ class PassesChoice(str, Enum):
 
 
 class HoldChoice(str, Enum):
+    auto = "auto"
     zoh = "zoh"
     foh = "foh"
 
@@ -181,7 +182,8 @@ def identify(
     torque_hold: Annotated[
         HoldChoice | None,
         typer.Option(
-            help="How logged torque acted between samples; default: robot file, else zoh."
+            help="How the logged torque acted between samples: zoh (a held command), foh (a"
+            " sampled measurement), auto (decided from the log); default: robot file, else auto."
         ),
     ] = None,
     link_topic: Annotated[str | None, typer.Option(help="Link-angle JointState topic.")] = None,
@@ -209,9 +211,9 @@ def identify(
     from rich.console import Console
 
     from hgcli.export import write_csv, write_json
-    from hgcli.identify.settings import Spring
+    from hgcli.identify.settings import Spring, TorqueHold
     from hgcli.logs.contract import TimeSource
-    from hgcli.observer.chain import Hold, Passes
+    from hgcli.observer.chain import Passes
     from hgcli.outputs import writes_stdout
     from hgcli.signals import Window
     from hgcli.workflow import IdentifyOptions, identify_file
@@ -225,7 +227,7 @@ def identify(
             spring=Spring(spring.value),
             passes=Passes(passes.value),
             epsilon_s=epsilon,
-            torque_hold=Hold(torque_hold.value) if torque_hold else None,
+            torque_hold=TorqueHold(torque_hold.value) if torque_hold else None,
             link_topic=link_topic,
             motor_topic=motor_topic,
             time_source=TimeSource(time_source.value) if time_source else None,
@@ -403,6 +405,14 @@ def simulate(
     torque_delay: Annotated[
         float, typer.Option(help="The drive applies the logged torque this much later [s].")
     ] = 0.0,
+    sampled_torque: Annotated[
+        bool,
+        typer.Option(
+            "--sampled-torque",
+            help="Log samples of a continuous torque (a measured current or sensor) instead"
+            " of the held command a digital drive applies.",
+        ),
+    ] = False,
     clock_offset: Annotated[
         float, typer.Option(help="The link topic's clock runs this much ahead [s].")
     ] = 0.0,
@@ -481,7 +491,8 @@ def simulate(
         sensors = replace(config.sensors, torque_scale=torque_scale,
                           torque_offset_nm=torque_offset, motor_offset_rad=offsets,
                           motor_torque=not no_torque, spring_torque=spring_torque)  # fmt: skip
-        config = replace(config, torque_delay_s=torque_delay, sensors=sensors)
+        config = replace(config, torque_delay_s=torque_delay, sensors=sensors,
+                         torque_sampled=sampled_torque)  # fmt: skip
         prepare_folder(out_dir, force)
         with stages() as stage:
             files = write_simulation(

@@ -59,7 +59,8 @@ def print_report(report: Report, console: Console) -> None:
     auto = "auto" if obs.epsilon_auto else "set"
     console.print(
         f"observer: ε = {obs.epsilon_s * 1e3:.3g} ms ({auto}), poles at "
-        f"{-1.0 / obs.epsilon_s:.4g} 1/s, {obs.passes}, torque hold {obs.torque_hold}"
+        f"{-1.0 / obs.epsilon_s:.4g} 1/s, {obs.passes}, torque hold {obs.torque_hold}:"
+        f" {shown(obs.torque_hold_basis)}"
     )
     others = [m for m in Method if m in result.estimates and m is not result.method]
     joints = result.joints

@@ -10,6 +10,7 @@ import numpy as np
 
 from hgcli.errors import BadSamplesError, IdentificationError, UsageError
 from hgcli.identify import joint, link_side, paper, regression, spring_side
+from hgcli.identify.hold import HoldDecision, decided
 from hgcli.identify.methods import Needs, lacking
 from hgcli.identify.offset import DeflectionOffsets
 from hgcli.identify.result import (
@@ -167,7 +168,13 @@ def identify(
     if any(abs(h - step) > 1e-6 * step for h in steps):
         raise BadSamplesError(None, "segments have different sample steps")
     obs = settings.observer
-    hold = Hold.FOH if resampled else obs.torque_hold
+    fixed = obs.torque_hold.fixed()
+    hold = Hold.FOH if resampled else (fixed or Hold.ZOH)  # auto: held until the log says
+    decision = HoldDecision(hold, (
+        "set by the robot file or --torque-hold" if fixed is not None
+        else "smooth: resampled onto a common grid" if resampled
+        else "held (not tested: no motor torque)"
+    ), fixed is not None)  # fmt: skip
     gains = obs.immersion_gains
     auto = obs.epsilon_s is None
     longest = max(segments, key=lambda s: s.samples)
@@ -233,6 +240,15 @@ def identify(
         motor_fits = regression.fit_motor_side(
             source, names, rotor_inertia, noise, limits, step, option_sets, lag, cubic, fine
         )
+        if fixed is None and not resampled:
+            decision = decided(motor_fits.estimates[0], step)
+            if decision.hold is not hold:  # a sampled torque: its fits again, with FOH
+                say("motor side of a sampled torque")
+                hold = decision.hold
+                source = replace(source, hold=hold)
+                motor_fits = regression.fit_motor_side(source, names, rotor_inertia, noise,
+                                                       limits, step, option_sets, lag, cubic,
+                                                       fine)  # fmt: skip
         fitted = tuple(_floored(e, floor) for e in motor_fits.estimates)
         # The deflection's zero offset, corrected before every nonlinear use of q_e.
         offsets = motor_fits.offsets
@@ -314,6 +330,7 @@ def identify(
         immersion_poles=gains.poles,
         passes=obs.passes.value,
         torque_hold=hold.value,
+        torque_hold_basis=decision.basis,
         boundary_layer_s=boundary,
         sample_step_s=step,
         segments=len(segments),

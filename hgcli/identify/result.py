@@ -230,6 +230,7 @@ class ObserverReport:
     immersion_poles: tuple[complex, ...]
     passes: str
     torque_hold: str
+    torque_hold_basis: str  # "set", or how the log decided it (hgcli.identify.hold)
     boundary_layer_s: float
     sample_step_s: float
     segments: int = 1  # gap-free stretches the observer ran over

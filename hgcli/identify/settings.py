@@ -13,6 +13,18 @@ from hgcli.observer.chain import Hold, Passes
 from hgcli.observer.gains import ChainGains, default_gains
 
 
+class TorqueHold(Enum):
+    """How the logged torque is taken to act between samples."""
+
+    AUTO = "auto"  # decided from the log (:mod:`hgcli.identify.hold`)
+    ZOH = "zoh"  # held: a drive's command
+    FOH = "foh"  # sampled: a measured current or torque sensor, linear between samples
+
+    def fixed(self) -> Hold | None:
+        """The filter's hold, None when the log decides."""
+        return None if self is TorqueHold.AUTO else Hold(self.value)
+
+
 class Spring(Enum):
     """The spring law fitted: τ = E q_e, or τ = k1 q_e + k3 q_e³ (E = k1)."""
 
@@ -28,7 +40,7 @@ class ObserverSettings:
     velocity_gains: ChainGains = field(default_factory=lambda: default_gains(2))
     immersion_gains: ChainGains = field(default_factory=lambda: default_gains(3))
     passes: Passes = Passes.FORWARD_BACKWARD
-    torque_hold: Hold = Hold.ZOH  # how the logged torque acted between samples
+    torque_hold: TorqueHold = TorqueHold.AUTO  # how the logged torque acted between samples
 
 
 @dataclass(frozen=True)
@@ -52,4 +64,11 @@ class IdentifySettings:
     limits: ExcitationLimits = field(default_factory=ExcitationLimits)
 
 
-__all__ = ["ExcitationLimits", "IdentifySettings", "Method", "ObserverSettings", "Spring"]
+__all__ = [
+    "ExcitationLimits",
+    "IdentifySettings",
+    "Method",
+    "ObserverSettings",
+    "Spring",
+    "TorqueHold",
+]

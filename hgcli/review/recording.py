@@ -70,7 +70,7 @@ def _summary_markdown(report: Report) -> str:
         f"{report.robot.description}; {log.container}, {log.duration_s:.3f} s, {log.used_samples}"
         f" samples at {1.0 / obs.sample_step_s:.6g} Hz, {log.segments} segment(s); ε ="
         f" {obs.epsilon_s * 1e3:.3g} ms ({'auto' if obs.epsilon_auto else 'set'}), {obs.passes},"
-        f" torque hold {obs.torque_hold}.",
+        f" torque hold {obs.torque_hold} ({obs.torque_hold_basis}).",
         "",
         f"| method `{result.method.value}` | {names} |",
         rule,
@@ -107,6 +107,7 @@ def _properties(report: Report) -> dict[str, Any]:
         "epsilon_s": obs.epsilon_s,
         "passes": obs.passes,
         "torque_hold": obs.torque_hold,
+        "torque_hold_basis": obs.torque_hold_basis,
         "sample_step_s": obs.sample_step_s,
         "joint": [e.name for e in joints],
         "stiffness_nm_per_rad": [np.nan if e.stiffness is None else e.stiffness for e in joints],

@@ -15,10 +15,10 @@ import numpy as np
 from hgcli import __version__
 from hgcli.atomic import write_text
 from hgcli.errors import UsageError
+from hgcli.identify.settings import TorqueHold
 from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, Signal, Source, TopicContract
 from hgcli.logs.message_topics import MessageTopic
 from hgcli.logs.writers import LogFormat, write_log
-from hgcli.observer.chain import Hold
 from hgcli.robot import JointSpec, MotorUnits, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.messages import dynamic_joint_states, vendor_state
@@ -116,6 +116,8 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
         "excitation": asdict(config.excitation),
         "controller": asdict(config.controller),
         "integrator": {"method": "rk4", "substeps_per_sample": run.substeps},
+        "torque_delay_s": config.torque_delay_s,
+        "torque_sampled": config.torque_sampled,  # samples of a continuous torque, not held
         "hgobs_version": __version__,
     }
 
@@ -282,7 +284,7 @@ def write_simulation(
         timing.link.jitter == timing.motor.jitter == 0.0
         and timing.link.rate_hz == timing.motor.rate_hz == config.sample_rate_hz
     )
-    hold = None if on_grid else Hold.FOH
+    hold = None if on_grid else TorqueHold.FOH  # resampled on a common grid: smooth
     spring = None if signals else contract.spring
     write_text(files.robot, robot_toml(name, specs, files.urdf.name, hold, spring, signals))
     record = truth_record(config, seed, name, run)

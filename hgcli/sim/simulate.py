@@ -2,15 +2,19 @@
 
 Integration is classical fixed-step RK4, vectorized over a batch of runs (one per
 seed), with the controller's torque held constant over each sample period
-(zero-order hold, as a digital drive applies it). The step is a fraction of the
-fastest mode's period (``|λ| h ≤ 0.1``), so the integration error is far below
-the accuracy identification is tested to (checked by energy conservation).
+(zero-order hold, as a digital drive applies it). With ``torque_sampled`` the
+controller runs in continuous time instead (its law evaluated at every RK4 stage, the
+reference interpolated linearly between samples) and the log holds *samples* of that
+continuous torque, as a drive's measured current or a torque sensor gives them.
+The step is a fraction of the fastest mode's period (``|λ| h ≤ 0.1``), so the
+integration error is far below the accuracy identification is tested to (checked by
+energy conservation).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,6 +56,7 @@ class SimConfig:
     max_step_rate: float = 0.1  # |λ_max| h of the integrator
     unforced: bool = False  # no controller: free motion from a deflected start
     torque_delay_s: float = 0.0  # the logged torque acts this much later (whole samples) [s]
+    torque_sampled: bool = False  # log samples of a continuous torque, not a held command
 
     @property
     def samples(self) -> int:
@@ -75,7 +80,8 @@ class SimRun:
     link_rad: FloatArray
     motor_velocity: FloatArray  # rad/s
     link_velocity: FloatArray  # rad/s
-    torque_nm: FloatArray  # commanded at t_k; applied over [t_k+d, t_k+1+d), d the delay
+    torque_nm: FloatArray  # held: commanded at t_k, applied over [t_k+d, t_k+1+d), d the
+    # delay; sampled: the continuous applied torque at t_k + d
     measured_motor_rad: FloatArray
     measured_link_rad: FloatArray
     measured_torque_nm: FloatArray
@@ -90,11 +96,19 @@ class SimRun:
         return np.asarray((self.stamps_ns - self.stamps_ns[0]) * 1e-9)
 
 
-def _rk4(dyn: ElasticDynamics, x: FloatArray, u: FloatArray, h: float) -> FloatArray:
-    k1 = dyn.derivative(x, u)
-    k2 = dyn.derivative(x + 0.5 * h * k1, u)
-    k3 = dyn.derivative(x + 0.5 * h * k2, u)
-    k4 = dyn.derivative(x + h * k3, u)
+TorqueLaw = Callable[[FloatArray, float], FloatArray]  # (state, t [s]) -> torque [N·m]
+
+
+def _held(u: FloatArray) -> TorqueLaw:
+    """The law of a torque held at ``u`` [N·m] whatever the state and time."""
+    return lambda _x, _t: u
+
+
+def _rk4(dyn: ElasticDynamics, x: FloatArray, u: TorqueLaw, t: float, h: float) -> FloatArray:
+    k1 = dyn.derivative(x, u(x, t))
+    k2 = dyn.derivative(x + 0.5 * h * k1, u(x + 0.5 * h * k1, t + 0.5 * h))
+    k3 = dyn.derivative(x + 0.5 * h * k2, u(x + 0.5 * h * k2, t + 0.5 * h))
+    k4 = dyn.derivative(x + h * k3, u(x + h * k3, t + h))
     return np.asarray(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
 
 
@@ -124,7 +138,11 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
     dyn = ElasticDynamics.of(config.model)
     n, batch, samples = config.model.dof, len(seeds), config.samples
     h = 1.0 / config.sample_rate_hz
-    t = np.arange(samples, dtype=float) * h
+    lag = round(config.torque_delay_s * config.sample_rate_hz)  # transport delay [samples]
+    # A sampled torque logged d early is the applied torque d after each stamp: the run
+    # goes on for the delay's samples so the last stamps have theirs.
+    run_samples = samples + (lag if config.torque_sampled else 0)
+    t = np.arange(run_samples, dtype=float) * h
     rngs = [np.random.default_rng(seed) for seed in seeds]
     offset = config.offset()
     q_ref = np.stack([config.excitation.reference(t, offset, rng) for rng in rngs])
@@ -142,18 +160,34 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
     substeps = max(1, math.ceil(rate * h / config.max_step_rate))
     hs = h / substeps
 
-    states = np.empty((batch, samples, 4 * n))
-    torque = np.zeros((batch, samples, n))
-    lag = round(config.torque_delay_s * config.sample_rate_hz)  # transport delay [samples]
-    for k in range(samples):
+    def law(x: FloatArray, time_s: float) -> FloatArray:
+        """The PD law in continuous time, the reference linear between samples."""
+        if config.unforced:
+            return np.zeros((batch, n))
+        k = min(int(time_s / h), run_samples - 2)
+        a = time_s / h - k
+        ref = (1 - a) * theta_ref[:, k] + a * theta_ref[:, k + 1]
+        feed = (1 - a) * g_ref[:, k] + a * g_ref[:, k + 1]
+        return np.asarray(kp * (ref - x[:, :n]) - kd * x[:, 2 * n : 3 * n] + feed)
+
+    states = np.empty((batch, run_samples, 4 * n))
+    torque = np.zeros((batch, run_samples, n))
+    for k in range(run_samples):
         states[:, k] = state
         if not config.unforced:
             theta, dtheta = state[:, :n], state[:, 2 * n : 3 * n]
             torque[:, k] = kp * (theta_ref[:, k] - theta) - kd * dtheta + g_ref[:, k]
-        if k + 1 < samples:
-            applied = torque[:, max(k - lag, 0)]
+        if k + 1 < run_samples:
+            if config.torque_sampled:
+                for i in range(substeps):
+                    state = _rk4(dyn, state, law, k * h + i * hs, hs)
+                continue
+            held = _held(torque[:, max(k - lag, 0)])
             for _ in range(substeps):
-                state = _rk4(dyn, state, applied, hs)
+                state = _rk4(dyn, state, held, 0.0, hs)
+    if config.torque_sampled:  # logged at t_k: the torque that acts at t_k + d
+        states, torque = states[:, :samples], torque[:, lag : lag + samples]
+        t = t[:samples]
 
     theta, q, dtheta, dq = (states[..., i * n : (i + 1) * n] for i in range(4))
     sensors = config.sensors

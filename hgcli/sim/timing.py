@@ -96,7 +96,11 @@ def sampled_topics(
     ) + motor_offset(config)
     h = grid_t[1] - grid_t[0]
     step = np.clip(np.floor(motor_t / h + 1e-9).astype(np.int64), 0, grid_t.size - 1)
-    torque = sensors.torque_scale * run.torque_nm[index][step] + sensors.torque_offset_nm
+    if config.torque_sampled:  # samples of a continuous torque (nearly linear over a step)
+        acting = np.column_stack([np.interp(motor_t, grid_t, u) for u in run.torque_nm[index].T])
+    else:  # a command held until the next one
+        acting = run.torque_nm[index][step]
+    torque = sensors.torque_scale * acting + sensors.torque_offset_nm
     if sensors.torque_noise_fraction > 0:
         sigma = sensors.torque_noise_fraction * np.abs(run.torque_nm[index]).max()
         torque = torque + rng.normal(0.0, sigma, torque.shape)

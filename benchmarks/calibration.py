@@ -1,0 +1,105 @@
+"""Is E's σ calibrated, arm by arm? RMS z and coverage over many simulated logs.
+
+    python benchmarks/calibration.py [--seeds 16] [--duration 8] [--links 1,2,3] [--docs]
+
+Per arm size (planar arms, URDF given so every relation runs) and noise case — noise-free,
+the acceptance noise (encoders 2^19/2^20 counts/rev, 0.3 % torque noise, friction) and 1 %
+torque noise — and per method (the default ``joint``, the motor-side ``regression``, the
+``link-side``): the normalized error z = (Ê − E)/σ over every joint and seed, its RMS
+(calibrated: 1; the acceptance band 0.75-1.3), the largest |z|, and how often the 95 %
+interval holds the truth. Held and sampled torques alternate over the seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from compare_methods import configuration, signals_of
+from docs_table import write_table
+
+from hgcli.identify.pipeline import identify
+from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.model.dynamics import load_link_dynamics
+from hgcli.sim.simulate import SimConfig, simulate
+from hgcli.sim.urdf import planar_urdf
+
+METHODS = (Method.JOINT, Method.REGRESSION, Method.LINK)
+CASES = ("noise-free", "acceptance noise", "1 % torque noise")
+
+
+def case_config(links: int, case: str, duration_s: float) -> SimConfig:
+    config = configuration(links, case != "noise-free", duration_s)
+    if case == "1 % torque noise":
+        config = replace(config, sensors=replace(config.sensors, torque_noise_fraction=0.01))
+    return config
+
+
+def study(links: int, case: str, seeds: int, duration_s: float) -> dict[Method, list[float]]:
+    """z of every joint and seed, per method."""
+    config = case_config(links, case, duration_s)
+    truth = np.asarray(config.model.stiffness)
+    names = tuple(f"joint{i + 1}" for i in range(links))
+    z: dict[Method, list[float]] = {m: [] for m in METHODS}
+    with tempfile.TemporaryDirectory() as tmp:
+        urdf = Path(tmp) / "arm.urdf"
+        urdf.write_text(planar_urdf("arm", config.model.arm, names))
+        dynamics = load_link_dynamics(urdf, names)
+        for sampled in (False, True):
+            batch = [7000 + 2 * k + sampled for k in range(seeds // 2)]
+            run = simulate(replace(config, torque_sampled=sampled), batch)
+            for b in range(len(batch)):
+                result = identify([signals_of(run, b)], config.model.rotor_inertia,
+                                  IdentifySettings(), dynamics=dynamics)  # fmt: skip
+                for m in METHODS:
+                    for est, t in zip(result.estimates[m], truth, strict=True):
+                        if est.stiffness is None or not est.stiffness_std:
+                            z[m].append(float("nan"))
+                            continue
+                        z[m].append((est.stiffness - t) / est.stiffness_std)
+    return z
+
+
+def summary(z: list[float]) -> tuple[float, float, float, int]:
+    """(RMS z, max |z|, share with |z| ≤ 1.96, refused)."""
+    values = np.asarray(z)
+    ok = values[np.isfinite(values)]
+    if not ok.size:
+        return float("nan"), float("nan"), float("nan"), values.size
+    rms = float(np.sqrt(np.mean(ok**2)))
+    return rms, float(np.abs(ok).max()), float(np.mean(np.abs(ok) <= 1.96)), values.size - ok.size
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=16)
+    parser.add_argument("--duration", type=float, default=8.0)
+    parser.add_argument("--links", default="1,2,3")
+    parser.add_argument("--cases", default=",".join(CASES))
+    parser.add_argument("--docs", action="store_true", help="update docs/identification.md")
+    args = parser.parse_args()
+    rows = []
+    for links in (int(n) for n in args.links.split(",")):
+        for case in args.cases.split(","):
+            z = study(links, case, args.seeds, args.duration)
+            for m in METHODS:
+                rms, worst, coverage, refused = summary(z[m])
+                row = (f"{links}", case, m.value, f"{len(z[m])}", f"{rms:.2f}", f"{worst:.1f}",
+                       f"{100 * coverage:.0f} %", f"{refused}")  # fmt: skip
+                print(" | ".join(row), flush=True)
+                rows.append(row)
+    header = ("links", "noise", "method", "intervals", "RMS z", "max abs z", "coverage 95 %",
+              "refused")  # fmt: skip
+    if args.docs:
+        write_table(Path("docs/identification.md"), "calibration", header, rows)
+
+
+if __name__ == "__main__":
+    main()
