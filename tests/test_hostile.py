@@ -58,9 +58,10 @@ def test_an_epsilon_the_log_cannot_support_is_refused(planar2_files, epsilon: st
 
 
 def test_an_epsilon_the_estimate_depends_on_is_said(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
-    """ε = 1 ms on the fixture: E is 1.1 N·m/rad (13σ of its fit) off the truth 900 and
-    moves 10σ at 2ε, so it is said (its reported σ includes the hold mismatch's, 1%/√3 of
-    E at ε = h); at the automatic 4 ms it is not."""
+    """ε = 1 ms (one sample) on the fixture: the motor side's E moves by many σ of that
+    move's noise at 2ε on both joints, so it is said, and σ holds what the ε check found
+    (E stays within 3σ of the truth for every method that ran); at the automatic 4 ms
+    nothing is said."""
     import json
 
     args = ["identify", str(planar2_files.log), "--robot", str(planar2_files.robot), "-q"]
@@ -68,11 +69,17 @@ def test_an_epsilon_the_estimate_depends_on_is_said(planar2_files, tmp_path: Pat
     tight = runner.invoke(app, [*args, "--epsilon", "0.001", "--out", str(out)])
     assert tight.exit_code == 0, tight.stderr
     said = [w for w in tight.stderr.splitlines() if "moves by" in w]
-    assert len(said) == 1, tight.stderr
-    assert "joint1: ε = 1 ms (set by the user)" in said[0]
-    assert "the estimate depends on ε" in said[0]
-    joint1 = json.loads(out.read_text())["joints"][0]
-    assert any("ε = 1 ms (set by the user)" in w for w in joint1["warnings"])
+    assert [w.split(": ")[4] for w in said] == ["joint1", "joint2"], tight.stderr
+    assert all("ε = 1 ms (set by the user)" in w for w in said)
+    assert all("the estimate depends on ε" in w for w in said)
+    truth = json.loads(planar2_files.truth.read_text())["joints"]
+    for joint, true in zip(json.loads(out.read_text())["joints"], truth, strict=True):
+        assert any("ε = 1 ms (set by the user)" in w for w in joint["warnings"])
+        for method in ("joint", "regression", "link-side"):
+            found = joint["methods"][method]
+            assert found["stiffness_systematic"] > 0, method
+            error = found["stiffness"] - true["stiffness"]
+            assert abs(error) <= 3 * found["stiffness_std"], (joint["name"], method, error)
     chosen = runner.invoke(app, [*args, "--epsilon", "0.004"])
     assert chosen.exit_code == 0, chosen.stderr
     assert "moves by" not in chosen.stderr

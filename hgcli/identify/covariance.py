@@ -21,6 +21,8 @@ the filtered residual's autocorrelation has long negative lobes.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,6 +49,16 @@ class Fit:
     rows: int
     target_ss: float  # Σ (y − ȳ)² of the target
     residual: FloatArray | None = None  # the residual samples, where formed
+    # Φ (K, p), complex: each coefficient's share of the block-summed scores' transform at
+    # the K frequencies, in its unit, so Cov = Re(Φᴴ Φ) / K. Fits over the same rows and
+    # blocks at the same K combine: the σ of a linear combination of their coefficients
+    # is :func:`combined_std` (how the ε check and the offset spread tell noise from bias).
+    influence: FloatArray | None = None
+
+    @property
+    def frequencies(self) -> int:
+        """K, the frequencies the covariance averages over (0 where not kept)."""
+        return 0 if self.influence is None else int(self.influence.shape[0])
 
     @property
     def std(self) -> FloatArray:
@@ -75,6 +87,26 @@ class Fit:
     def half_width(self, level: float = 0.95) -> FloatArray:
         """Half-width of the two-sided ``level`` confidence interval of each coefficient."""
         return np.asarray(t_quantile(0.5 + level / 2.0, self.dof) * self.std)
+
+
+def combined_std(terms: Sequence[tuple[Fit, float]], coefficient: int = 0) -> float:
+    """σ of Σ w β̂[coefficient] over ``terms`` (fit, w): fits of the same rows, blocked
+    alike and at the same K, so their scores' transforms add frequency by frequency."""
+    first = terms[0][0]
+    total = np.zeros(first.frequencies, dtype=complex)
+    for fitted, weight in terms:
+        if fitted.influence is None or fitted.frequencies != first.frequencies:
+            raise ValueError("fits to combine need their influence at the same frequencies")
+        total += weight * fitted.influence[:, coefficient]
+    return float(np.sqrt(np.sum(np.abs(total) ** 2) / max(first.frequencies, 1)))
+
+
+def beyond_noise(difference: float, noise_std: float, sigmas: float = 1.0) -> float:
+    """The part of a difference between two estimates that its noise does not explain:
+    √max(0, d² − (k σ_d)²). With k = 1 its square estimates the bias² without bias
+    (E[d²] = bias² + σ_d²), cut at 0; under noise alone E[d² − σ_d²]⁺ is 0.48 σ_d². With
+    k = 2, what lies beyond the 95 % band of the noise: 0.08 σ_d² under noise alone."""
+    return math.sqrt(max(difference**2 - (sigmas * noise_std) ** 2, 0.0))
 
 
 def t_quantile(probability: float, dof: float) -> float:
@@ -161,12 +193,15 @@ def sandwich(
     rows: int,
     target_ss: float,
     residual: FloatArray | None = None,
+    spectrum: FloatArray | None = None,
 ) -> Fit:
     """The :class:`Fit` of unit-scaled columns (``coef_s``, (XᵀX)⁻¹ ``gram_inv`` and S
-    ``meat`` of X / ``scale``): coefficients and both covariances back in their units."""
+    ``meat`` of X / ``scale``): coefficients and both covariances back in their units;
+    ``spectrum`` (K, p), the scaled scores' transform S is made of, gives the influence."""
     p = coef_s.size
     unscale = np.outer(1.0 / scale, 1.0 / scale)
     textbook = gram_inv * residual_ss / max(rows - p, 1)
+    influence = None if spectrum is None else spectrum @ gram_inv / scale
     return Fit(
         coef=coef_s / scale,
         cov=gram_inv @ meat @ gram_inv * unscale,
@@ -177,6 +212,7 @@ def sandwich(
         rows=rows,
         target_ss=target_ss,
         residual=residual,
+        influence=influence,
     )
 
 

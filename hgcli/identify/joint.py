@@ -366,6 +366,8 @@ def _solution(
         stiffness_std_textbook=pooled.stiffness_std_textbook,
         stiffness_dof=pooled.stiffness_dof,
         stiffness_offset_spread=pooled.stiffness_offset_spread,
+        stiffness_systematic=pooled.stiffness_systematic,
+        epsilon_check=pooled.epsilon_check,
         side_disagreement_sigma=agree_sigma,
         sides_agree=None if len(available) < 2 else set(available) == set(trusted),
         trusted_side=_side(trusted),
@@ -439,13 +441,17 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
         low, high = only.stiffness_ci95 or (math.nan, math.nan)
         return only, (high - low) / 2.0
     values, stds = np.array([_stiffness(e) for e in estimates]).T
-    # Weights from each σ's statistical part; the part an unapplied deflection offset
-    # adds (a possible shift, not noise) is carried through the weighted mean linearly.
+    # Weights from each σ without the part an unapplied deflection offset adds (a possible
+    # shift, not noise), which is carried through the weighted mean linearly. What the
+    # ε check found differs from relation to relation (each its own discretization), so it
+    # weighs as noise does; its share of the pooled σ is reported.
     spreads = np.array([e.stiffness_offset_spread for e in estimates])
+    systematic = np.array([e.stiffness_systematic for e in estimates])
     statistical = np.sqrt(np.maximum(stds**2 - spreads**2, (1e-6 * stds) ** 2))
     weights = statistical**-2.0
     stiffness = float(weights @ values / weights.sum())
     shift = float(weights @ spreads / weights.sum())
+    bias = float(np.sqrt(np.sum((weights * systematic) ** 2)) / weights.sum())
     std = float(np.hypot(weights.sum() ** -0.5, shift))
     if widen:
         std = float(np.hypot(std, (values.max() - values.min()) / 2.0))
@@ -457,6 +463,8 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
         stiffness_std_textbook=None,
         stiffness_dof=min(e.stiffness_dof or 1 for e in estimates),
         stiffness_offset_spread=shift,
+        stiffness_systematic=bias,
+        epsilon_check=None,  # (each relation's own is in its method's estimate)
     )
     return pooled, half
 

@@ -29,12 +29,13 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from hgcli.identify.covariance import Fit
+from hgcli.identify.covariance import Fit, beyond_noise, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
-from hgcli.identify.offset import DeflectionOffsets, detected
+from hgcli.identify.offset import SPREAD_SIGMAS, DeflectionOffsets, detected
 from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE, MotorSideTerms
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
+    EpsilonCheck,
     Evidence,
     Excitation,
     JointEstimate,
@@ -95,6 +96,10 @@ class DeflectionTerms:
             out.append(values)
         return DeflectionTerms(*out)
 
+    def rows(self, which: FloatArray) -> DeflectionTerms:
+        """The rows ``which`` (a mask or indices) of every term."""
+        return DeflectionTerms(*(getattr(self, f.name)[which] for f in fields(self)))
+
     def pool(self, torque: FloatArray, i: int, step_s: float, cubic: bool) -> Pool:
         """Joint ``i``'s target G τ and regressors as a pool (:mod:`hgcli.identify.moments`):
         the trial, final and offset fits of the joint read it."""
@@ -116,13 +121,30 @@ REGRESSORS = {  # column of a fit -> (pool column, sign)
 
 
 def _fit(
-    pool: Pool, clock: bool, cubic: bool, constant: bool, residual: bool = False
+    pool: Pool,
+    clock: bool,
+    cubic: bool,
+    constant: bool,
+    residual: bool = False,
+    frequencies: int = 0,
 ) -> tuple[Fit, list[str]]:
-    """The fit of G τ on −G q_e [, 1] [, −G q_e³] [, −sG θ], and the columns' names."""
+    """The fit of G τ on −G q_e [, 1] [, −G q_e³] [, −sG θ], and the columns' names
+    (``frequencies``: K at least, :meth:`~hgcli.identify.moments.Pool.fit`)."""
     optional = (("constant", constant), ("cubic", cubic), ("clock", clock))
     names = ["stiffness"] + [name for name, wanted in optional if wanted]
     design = np.column_stack([REGRESSORS[n][1] * pool.unit(REGRESSORS[n][0]) for n in names])
-    return pool.fit(design, pool.unit("torque"), residual), names
+    return pool.fit(design, pool.unit("torque"), residual, frequencies), names
+
+
+def _spread(pool: Pool, clock: bool, cubic: bool, known: Fit) -> float:
+    """How far the fit with a deflection-offset constant puts E from ``known`` (the fit
+    without it) beyond what the noise moves it by, both at the larger K of the two."""
+    with_constant = _fit(pool, clock, cubic, True)[0]
+    k = max(known.frequencies, with_constant.frequencies)
+    one = _fit(pool, clock, cubic, False, frequencies=k)[0]
+    two = _fit(pool, clock, cubic, True, frequencies=k)[0]
+    noise = combined_std([(two, 1.0), (one, -1.0)])
+    return beyond_noise(float(two.coef[0] - one.coef[0]), noise, SPREAD_SIGMAS)
 
 
 def deflection_terms(
@@ -225,6 +247,10 @@ def regress(
     gravity = [dynamics.gravity_torque(s.link_rad) for s in usable]
     torque = torque_terms(usable, dynamics, chain, trim, every, gravity)
     torque_2 = torque_terms(usable, dynamics, coarse, trim, every, gravity)
+    # The ε check (module docs): the rows the 4ε chain has settled on, and its terms there.
+    inner = np.concatenate([_settled(s.samples, trim, every, 2 * trim) for s in usable])
+    quad = replace(chain, epsilon_s=4 * chain.epsilon_s)
+    torque_4 = torque_terms(usable, dynamics, quad, trim, every, gravity)[inner]
     del gravity  # (every sample's g(q): 200 MB on a 60-minute 7-joint log)
     n = dynamics.dof
     shift = np.zeros(n)
@@ -264,6 +290,8 @@ def regress(
         e_fine, e_rough = float(fitted.coef[0]), float(fitted_2.coef[0])
         correction = (e_fine - e_rough) / 3.0
         e_hat = e_fine + correction
+        # σ of the extrapolation (4 E_ε − E_2ε) / 3 from both fits' scores (same rows)
+        noise = combined_std([(fitted, 4.0 / 3.0), (fitted_2, -1.0 / 3.0)])
         # c from the fit that carries the constant: the final one where it is applied,
         # else the same design with it, whose E the headline σ must cover too.
         if constant[i]:
@@ -272,8 +300,16 @@ def regress(
             holder = trial[i][0]
         else:
             holder = _fit(pools[i], clock[i], cubic, True)[0]
-        spread = 0.0 if constant[i] else float(holder.coef[0]) - e_fine
-        std = float(np.hypot(np.hypot(fitted.std[0], correction), spread))
+        spread = 0.0 if constant[i] else _spread(pools[i], clock[i], cubic, fitted)
+        quad_terms = deflection_terms(usable, quad, trim, every, shift, [i]).rows(inner)
+        check = _epsilon_check(
+            (fine.rows(inner).pool(torque[inner], i, step, cubic),
+             coarse_terms.rows(inner).pool(torque_2[inner, i : i + 1], 0, step, cubic),
+             quad_terms.pool(torque_4[:, i : i + 1], 0, step, cubic)),
+            clock[i], cubic, constant[i],
+        )  # fmt: skip
+        systematic = 0.0 if check is None else check.systematic
+        std = float(np.hypot(np.hypot(noise, spread), systematic))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
         if reason is not None:
             estimates.append(
@@ -310,9 +346,27 @@ def regress(
             changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(fitted.coef[j]) + k3_fix, k3_std)
         lag = round(CORRELATION_LAG_EPSILONS * chain.epsilon_s / step)
         evidence = Evidence.of(fitted, e_fine, excitation.deflection_std_rad, lag)
-        estimates.append(
-            replace(
-                estimate.updated(changes), evidence=evidence, stiffness_offset_spread=abs(spread)
-            )
-        )
+        estimate = replace(estimate.updated(changes), evidence=evidence,
+                           stiffness_offset_spread=spread, stiffness_systematic=systematic,
+                           epsilon_check=check)  # fmt: skip
+        estimates.append(estimate)
     return tuple(estimates)
+
+
+def _settled(samples: int, trim: int, every: int, settle: int) -> FloatArray:
+    """Which of a segment's rows (every ``every``-th from ``trim`` to ``samples − trim``)
+    lie ``settle`` samples or more from both ends."""
+    grid = np.arange(trim, samples - trim, every)
+    return np.asarray((grid >= settle) & (grid < samples - settle))
+
+
+def _epsilon_check(pools: Sequence[Pool], clock: bool, cubic: bool,
+                   constant: bool) -> EpsilonCheck | None:  # fmt: skip
+    """The extrapolated E at ε against the one at 2ε (of fits at ε, 2ε and 4ε on the
+    same rows, ``pools``): the move (4 E_ε − 5 E_2ε + E_4ε) / 3 and its noise."""
+    fits = [_fit(pool, clock, cubic, constant)[0] for pool in pools]
+    if not all(np.all(np.isfinite(f.coef)) for f in fits):
+        return None
+    weights = (4.0 / 3.0, -5.0 / 3.0, 1.0 / 3.0)
+    moved = float(sum(w * f.coef[0] for w, f in zip(weights, fits, strict=True)))
+    return EpsilonCheck(moved, combined_std(list(zip(fits, weights, strict=True))))

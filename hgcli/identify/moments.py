@@ -187,12 +187,16 @@ class Pool:
         gram_s, rhs_s, scale, _ = self._scaled(a, c, used)
         return np.asarray(np.linalg.pinv(gram_s) @ rhs_s / scale)
 
-    def fit(self, a: FloatArray, c: FloatArray, residual: bool = False) -> Fit:
+    def fit(
+        self, a: FloatArray, c: FloatArray, residual: bool = False, frequencies: int = 0
+    ) -> Fit:
         """:func:`hgcli.identify.covariance.fit` of y = Z c on X = Z A from the statistics;
         with ``residual`` the residual samples are formed too (else ``Fit.residual`` is
-        None)."""
+        None). ``frequencies``: K, if more than the design's own (fits to be combined by
+        :func:`~hgcli.identify.covariance.combined_std` must share it)."""
         a, c = self._padded(a, c)
-        frequencies = frequencies_for(self.rows, self.step_s, a.shape[1])
+        frequencies = max(frequencies, frequencies_for(self.rows, self.step_s, a.shape[1]))
+        frequencies = min(frequencies, max(self.rows // 4, 1))
         key = (frequencies, *blocking(self.rows, self.step_s, frequencies))
         used = self._used(a, c)
         self._last_key = key
@@ -213,7 +217,7 @@ class Pool:
         mean = float(self._sums[used] @ c[used]) / self.rows
         target_ss = float(c[used] @ gram @ c[used]) - self.rows * mean**2
         return sandwich(coef_s, scale, gram_inv, meat, condition, frequencies, max(ss, 0.0),
-                        self.rows, target_ss, samples)  # fmt: skip
+                        self.rows, target_ss, samples, spectrum)  # fmt: skip
 
 
 def _block_spectrum(

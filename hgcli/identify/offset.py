@@ -20,7 +20,10 @@ mismatch (seen at 5.8σ, 0.6 of the noise floor, on the shipped fixture). An off
 small is below what the data resolve from that mismatch, yet on a stiff joint it still
 moves E (3 µrad moved a 1500 N·m/rad joint's E by 0.1%): so where it is not applied,
 E's σ is widened in quadrature by the difference between the fits with and without the
-constant. The offset is reported with its σ either way.
+constant, beyond the 95 % band of what noise alone moves it by (``SPREAD_SIGMAS`` = 2 σ
+of the difference, from both fits' scores: the two fits share every sample, so most of
+a noisy log's difference is noise, and counting it widened the 1-link motor side's σ
+1.7-fold, RMS z 0.59). The offset is reported with its σ either way.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from hgcli.signals import FloatArray
 
 OFFSET_SIGNIFICANCE = 5.0  # |c| / σ above which an offset is applied ...
 # ... and above the deflection noise floor (hgcli.identify.regression.deflection_noise)
+SPREAD_SIGMAS = 2.0  # E's move with the constant counts beyond this many σ of its noise
 
 
 def detected(value_rad: float, std_rad: float, floor_rad: float) -> bool:

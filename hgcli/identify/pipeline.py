@@ -23,9 +23,8 @@ from hgcli.identify.result import (
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics
-from hgcli.observer.chain import Chain, Hold, Passes, Realization
-from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon, hold_bias, hold_bias_std
-from hgcli.observer.gains import ChainGains
+from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon
 from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, JointSignals
 
 
@@ -69,59 +68,29 @@ def check_grid(signals: JointSignals) -> float:
 NO_TORQUE = f"no {Needs.TORQUE.value} (its effort is empty): this relation needs it"
 
 
-# A move of E between a user's ε and 2ε is said beyond both: 2σ (the 95% half-width) and
-# 0.01% of E (noise-free logs have tiny σ; such a move matters to no one).
+# A move of E between a user's ε and 2ε is said beyond both: 2σ of the move's noise (the
+# 95% half-width) and 0.01% of E (noise-free logs have tiny σ; such a move matters to no one).
 EPSILON_SENSITIVITY_SIGMAS = 2.0
 EPSILON_SENSITIVITY_RELATIVE = 1e-4
 
 
-def _at_double_epsilon(
-    usable: Sequence[JointSignals],
-    at_e: tuple[JointEstimate, ...],
-    gains: ChainGains,
-    epsilon: float,
-    step: float,
-    passes: Passes,
-    hold: Hold,
-    fit: Callable[[regression.MotorSideTerms], tuple[JointEstimate, ...]],
-) -> dict[str, str]:
-    """The motor side refitted with the observer at 2ε, and the warnings of
-    :func:`_epsilon_warnings` (a user's ε is checked; the automatic one is chosen)."""
-    doubled = Chain(gains, 2 * epsilon, step, passes=passes, realization=Realization.FILTER)
-    wide = math.ceil(doubled.boundary_layer_s() / step)
-    coarse = [s for s in usable if s.samples > 4 * wide]
-    if not coarse:
-        return {}
-    terms = regression.MotorSideTerms.concatenate(  # ``usable`` is offset-corrected already
-        [regression.filtered_terms(s, doubled, hold, wide) for s in coarse]
-    )
-    return _epsilon_warnings(at_e, fit(terms), epsilon, step)
-
-
-def _epsilon_warnings(
-    at_e: tuple[JointEstimate, ...],
-    at_2e: tuple[JointEstimate, ...],
-    epsilon: float,
-    step: float,
-) -> dict[str, str]:
-    """Per joint, a warning when the motor side's E moves between a user's ε and 2ε by
-    more than the fit's own uncertainty (its σ without the hold mismatch's, which a small
-    ε makes large): the observer's bias at that ε then shows in the estimate."""
-    floor, bound = hold_bias_std(epsilon, step), hold_bias(epsilon, step)
+def _epsilon_warnings(estimates: Sequence[JointEstimate], epsilon: float) -> dict[str, str]:
+    """Per joint, a warning where a user's ε leaves the motor side's E depending on ε: its
+    :class:`~hgcli.identify.result.EpsilonCheck` moved beyond its noise (the automatic
+    choice keeps that move small; either way it is part of σ)."""
     out = {}
-    for a, b in zip(at_e, at_2e, strict=True):
-        if a.stiffness is None or b.stiffness is None or not a.stiffness_std:
+    for e in estimates:
+        check, value = e.epsilon_check, e.stiffness
+        if check is None or value is None:
             continue
-        own = math.sqrt(max(a.stiffness_std**2 - (floor * a.stiffness) ** 2, 0.0))
-        own = own or a.stiffness_std
-        moved = b.stiffness - a.stiffness
-        if abs(moved) > max(EPSILON_SENSITIVITY_SIGMAS * own,
-                            EPSILON_SENSITIVITY_RELATIVE * abs(a.stiffness)):  # fmt: skip
-            out[a.name] = (
+        if abs(check.moved) > max(EPSILON_SENSITIVITY_SIGMAS * check.noise,
+                                  EPSILON_SENSITIVITY_RELATIVE * abs(value)):  # fmt: skip
+            sigmas = abs(check.moved) / check.noise if check.noise > 0 else float("inf")
+            out[e.name] = (
                 f"ε = {epsilon * 1e3:.4g} ms (set by the user): the motor side's stiffness moves"
-                f" by {moved:+.4g} N·m/rad ({abs(moved) / own:.1f}σ of its fit) at 2ε; the"
-                " estimate depends on ε (its σ includes the hold mismatch this ε can leave,"
-                f" up to {bound:.1e} of E; the automatic choice avoids this)"
+                f" by {-check.moved:+.4g} N·m/rad ({sigmas:.1f}σ of the move's noise) at 2ε;"
+                f" the estimate depends on ε (σ includes {e.stiffness_systematic:.2g} N·m/rad"
+                " for it; the automatic choice avoids this)"
             )
     return out
 
@@ -188,7 +157,7 @@ def identify(
             f" automatic choice stays at or above {EPSILON_MIN_STEPS:g} steps)",
         )
     chain = Chain(gains, epsilon, step, passes=obs.passes, realization=Realization.FILTER)
-    floor = hold_bias_std(epsilon, step)  # the relative σ of E's error the hold can leave
+    coarse = replace(chain, epsilon_s=2 * epsilon)  # the ε check's (regression.epsilon_check)
     boundary = chain.boundary_layer_s()
     trim = math.ceil(boundary / step)
     usable = [s for s in segments if s.samples > 4 * trim]
@@ -237,9 +206,9 @@ def identify(
             fine = link_side.FromMotorSide([s.samples for s in usable], trim,
                                            link_side.stride(chain), len(names))  # fmt: skip
         source = regression.MotorSideSource(tuple(usable), chain, hold, trim)
-        motor_fits = regression.fit_motor_side(
-            source, names, rotor_inertia, noise, limits, step, option_sets, lag, cubic, fine
-        )
+        motor_fits = regression.fit_motor_side(source, names, rotor_inertia, noise, limits,
+                                               step, option_sets, lag, cubic, fine,
+                                               coarse=coarse)  # fmt: skip
         if fixed is None and not resampled:
             decision = decided(motor_fits.estimates[0], step)
             if decision.hold is not hold:  # a sampled torque: its fits again, with FOH
@@ -248,19 +217,14 @@ def identify(
                 source = replace(source, hold=hold)
                 motor_fits = regression.fit_motor_side(source, names, rotor_inertia, noise,
                                                        limits, step, option_sets, lag, cubic,
-                                                       fine)  # fmt: skip
-        fitted = tuple(_floored(e, floor) for e in motor_fits.estimates)
+                                                       fine, coarse=coarse)  # fmt: skip
+        fitted = motor_fits.estimates
         # The deflection's zero offset, corrected before every nonlinear use of q_e.
         offsets = motor_fits.offsets
         if np.any(offsets.detected):
             usable = [s.deflection_corrected(offsets.applied_rad) for s in usable]
         estimates[Method.REGRESSION] = fitted[0]
-        sensitivity = {} if auto else _at_double_epsilon(
-            usable, estimates[Method.REGRESSION], gains, epsilon, step, obs.passes, hold,
-            lambda t: regression.regress(t, names, rotor_inertia, noise, limits, step,
-                                                  regression.FitOptions(cubic=cubic), offsets,
-                                                  lag),
-        )  # fmt: skip
+        sensitivity = {} if auto else _epsilon_warnings(fitted[0], epsilon)
         estimates[Method.PAPER] = _against(paper.aggregate(
             usable, rotor_inertia, chain, hold, trim, noise, limits
         ), estimates[Method.REGRESSION])  # fmt: skip
@@ -274,10 +238,18 @@ def identify(
     references: dict[joint.Relation, tuple[JointEstimate, ...]] = {}
     if dynamics is not None:
         say("link side (URDF dynamics)")
-        estimates[Method.LINK] = _floored(link_side.regress(
-            usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
+        estimates[Method.LINK] = link_side.regress(
+            usable,
+            dynamics,
+            chain,
+            trim,
+            rotor_inertia,
+            noise,
+            limits,
+            cubic,
+            offsets,
             None if fine is None else fine.terms,  # taken from the motor side's terms
-        ), floor)  # fmt: skip
+        )
         references[joint.Relation.LINK] = estimates[Method.LINK]
         clocks = _clock_offsets(estimates[Method.LINK])
         if motor is not None and clocks:
@@ -287,8 +259,7 @@ def identify(
             say("motor side with the link side's clock offset")
             again = regression.fit_motor_side(source, names, rotor_inertia, noise, limits,
                                               step, option_sets[1:], lag, cubic,
-                                              clock_s=clocks).estimates  # fmt: skip
-            again = tuple(_floored(e, floor) for e in again)
+                                              clock_s=clocks, coarse=coarse).estimates  # fmt: skip
             for k, i in enumerate(sorted(clocks)):
                 motor[i] = joint.MotorSide(again[0][k], again[-1][k])
         estimates[Method.PAPER_FULL] = (
@@ -301,9 +272,9 @@ def identify(
         )  # fmt: skip
     if spring:
         say("joint torque sensors")
-        estimates[Method.SPRING] = _floored(spring_side.regress(
+        estimates[Method.SPRING] = spring_side.regress(
             usable, chain, trim, rotor_inertia, noise, limits, cubic, offsets
-        ), floor)  # fmt: skip
+        )
         references[joint.Relation.SPRING] = estimates[Method.SPRING]
     if references:
         estimates[Method.JOINT] = joint.combine(motor, references)
@@ -338,12 +309,6 @@ def identify(
         resampled=resampled,
     )
     return Identification(method, report, estimates)
-
-
-def _floored(estimates: Sequence[JointEstimate], floor: float) -> tuple[JointEstimate, ...]:
-    """Each E's σ with the σ of what the hold mismatch can leave, ``floor`` · |E|
-    (relative, :func:`~hgcli.observer.epsilon.hold_bias_std`), in quadrature."""
-    return tuple(e.widened(floor * abs(e.stiffness or 0.0)) for e in estimates)
 
 
 def _against(

@@ -27,10 +27,10 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit
+from hgcli.identify.covariance import Fit, beyond_noise, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
-from hgcli.identify.offset import DeflectionOffsets, detected
-from hgcli.identify.result import Evidence, Excitation, JointEstimate, given
+from hgcli.identify.offset import SPREAD_SIGMAS, DeflectionOffsets, detected
+from hgcli.identify.result import EpsilonCheck, Evidence, Excitation, JointEstimate, given
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
@@ -60,6 +60,10 @@ class MotorSideTerms:
         lengths = tuple(n for p in parts for n in p.segment_lengths())
         arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in TERM_ARRAYS}
         return MotorSideTerms(**arrays, lengths=lengths)
+
+    def rows(self, which: slice) -> MotorSideTerms:
+        """The rows ``which`` (within one segment) as terms of one segment."""
+        return MotorSideTerms(**{name: getattr(self, name)[which] for name in TERM_ARRAYS})
 
     def segment_lengths(self) -> tuple[int, ...]:
         """Rows of each stacked segment (one segment: all rows)."""
@@ -410,7 +414,7 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
         with_offset = _fit_joint(used, known_j, replace(options, constant=True),
                                  "clock" in joint.columns, joint.delay_s, 1)  # fmt: skip
         if with_offset is not None and (e_with := with_offset.coef("stiffness")):
-            spread = abs(e_with - float(e_hat or 0.0))
+            spread = _beyond_noise(used, joint, with_offset)
             kappa, kappa_std = with_offset.coef("constant"), with_offset.std("constant")
             if kappa is not None and kappa_std is not None:
                 prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
@@ -422,6 +426,17 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     if options.check_linearity and not options.cubic and estimate.identified:
         estimate = _check_linearity(estimate, pool, known_j, options)
     return estimate
+
+
+def _beyond_noise(pool: JointPool, a: JointFit, b: JointFit) -> float:
+    """How far apart two fits of one pool put E [N·m/rad], less what the noise moves it
+    by (:func:`~hgcli.identify.covariance.beyond_noise`): both refitted at the larger K
+    of the two so their scores combine (:func:`~hgcli.identify.covariance.combined_std`)."""
+    k = max(a.fit.frequencies, b.fit.frequencies)
+    one, two = pool.pool.fit(*a.design, frequencies=k), pool.pool.fit(*b.design, frequencies=k)
+    i, j = a.columns["stiffness"], b.columns["stiffness"]
+    noise = combined_std([(one, 1.0), (two, -1.0)], i) if i == j else float("inf")
+    return beyond_noise(float(one.coef[i] - two.coef[j]), noise, SPREAD_SIGMAS)
 
 
 def _clock_significant(joint: JointFit) -> bool:
@@ -514,14 +529,67 @@ class MotorSideSource:
     hold: Hold
     trim: int
 
-    def joint(self, i: int, offset_rad: float = 0.0) -> MotorSideTerms:
-        """Joint ``i``'s terms, (T, 1) each, segments stacked; of q_e − ``offset_rad``."""
-        parts = [s.column(i) for s in self.segments]
+    def joint(
+        self, i: int, offset_rad: float = 0.0, chain: Chain | None = None, trim: int = 0
+    ) -> MotorSideTerms:
+        """Joint ``i``'s terms, (T, 1) each, segments stacked; of q_e − ``offset_rad``;
+        through ``chain`` and trimmed by ``trim`` where given (then of the segments
+        longer than four such trims)."""
+        chain, trim = chain or self.chain, trim or self.trim
+        parts = [s.column(i) for s in self.segments if s.samples > 4 * trim]
         if offset_rad:
             parts = [s.deflection_corrected(np.array([offset_rad])) for s in parts]
         return MotorSideTerms.concatenate(
-            [filtered_terms(s, self.chain, self.hold, self.trim) for s in parts]
+            [filtered_terms(s, chain, self.hold, trim) for s in parts]
         )
+
+
+def epsilon_check(
+    terms: MotorSideTerms,
+    source: MotorSideSource,
+    i: int,
+    offset_rad: float,
+    coarse: Chain,
+    estimate: JointEstimate,
+    known_j: float | None,
+    options: FitOptions,
+    clock_s: float = 0.0,
+) -> EpsilonCheck | None:
+    """E at ε against E at 2ε (``coarse``) on the same rows, with the same design and
+    delay, and the σ of that move from the noise alone (docs/identification.md, what σ
+    contains).
+
+    ``terms``: joint ``i``'s terms at ε, of q_e − ``offset_rad`` (and taken ``clock_s``
+    earlier), from ``source``'s segments; those shorter than four boundary layers of 2ε
+    are left out of both fits.
+    None where no segment is that long or a fit has no finite data.
+    """
+    delay = estimate.value(Unknown.TORQUE_DELAY)
+    if not estimate.identified or delay is None:
+        return None
+    wide = math.ceil(coarse.boundary_layer_s() / coarse.step_s)
+    margin = wide - source.trim
+    fine, start = [], 0
+    for segment, rows in zip(source.segments, terms.segment_lengths(), strict=True):
+        if segment.samples > 4 * wide:
+            fine.append(terms.rows(slice(start + margin, start + rows - margin)))
+        start += rows
+    if not fine:
+        return None
+    rough = source.joint(i, offset_rad, coarse, wide)
+    rough = rough.clock_shifted(clock_s, coarse.step_s) if clock_s else rough
+    names = ["stiffness", "viscous", "coulomb"]
+    free = known_j is None or options.free_inertia
+    names += ["inertia"] * free + ["cubic"] * options.cubic + ["constant"] * options.constant
+    fits = []
+    for part in (MotorSideTerms.concatenate(fine), rough):
+        pool = JointPool(part, 0, source.chain.step_s)
+        design = pool.design([*names, "delay"], 0.0 if free else known_j or 0.0, delay)
+        if not pool.pool.finite(*design):
+            return None
+        fits.append(pool.pool.fit(*design))
+    moved = float(fits[0].coef[0] - fits[1].coef[0])
+    return EpsilonCheck(moved, combined_std([(fits[0], 1.0), (fits[1], -1.0)]))
 
 
 @dataclass(frozen=True)
@@ -544,6 +612,7 @@ def fit_motor_side(
     cubic: bool = False,
     keep: Callable[[int, MotorSideTerms], None] | None = None,
     clock_s: Mapping[int, float] | None = None,
+    coarse: Chain | None = None,
 ) -> MotorSideFits:
     """The motor side of every joint, one joint at a time: its terms filtered once, its
     deflection offset estimated (:func:`preliminary_offset`) and where detected its terms
@@ -554,6 +623,9 @@ def fit_motor_side(
     side), only those joints, their terms taken that much earlier first
     (:meth:`MotorSideTerms.clock_shifted`): the delay, torque scale and friction then
     need not share the θ̇ direction with a clock column the motor side cannot resolve.
+
+    With ``coarse`` (the chain at 2ε) every estimate carries its :func:`epsilon_check`
+    and E's σ its systematic part.
     """
     n = len(names)
     value, std = np.zeros(n), np.full(n, np.nan)
@@ -570,14 +642,21 @@ def fit_motor_side(
         pool = JointPool(terms, 0, step_s)
         with pool.pool.kept():
             value[i], std[i] = preliminary_offset(pool, rotor_inertia[i], cubic)
+        applied = 0.0
         if detected(float(value[i]), float(std[i]), float(deflection_noise[i])):
-            terms = taken(float(value[i]))
+            applied = float(value[i])
+            terms = taken(applied)
             pool = JointPool(terms, 0, step_s)
         offsets = _one(DeflectionOffsets(value, std, deflection_noise), i)
         context = _Joint(pool, name, rotor_inertia[i], float(deflection_noise[i]), limits,
                          offsets, correlation_lag, known)  # fmt: skip
         joint = _each(context, option_sets, bool(offsets.detected[0]))
         for k, estimate in enumerate(joint):
+            if coarse is not None:
+                options = replace(option_sets[k], constant=option_sets[k].constant or bool(applied))
+                check = epsilon_check(terms, source, i, applied, coarse, estimate,
+                                      rotor_inertia[i], options, known)  # fmt: skip
+                estimate = estimate.checked(check)
             out[k].append(estimate)
         if keep is not None:
             keep(i, terms)

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from hgcli.identify.covariance import Fit
+from hgcli.identify.covariance import Fit, beyond_noise
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 
@@ -79,6 +79,24 @@ class Evidence:
         )
 
 
+@dataclass(frozen=True)
+class EpsilonCheck:
+    """How E moves when the observer's ε is doubled (same rows, same design) [N·m/rad].
+
+    The relation is exact for any ε once every term passes the same filter, but for what
+    the discretization leaves: the torque held while the angles are interpolated, an
+    error that falls as ε⁻⁴ (docs/identification.md). E at 2ε then carries 1/16 of the
+    error at ε, so the move is 15/16 of it, plus noise of σ ``noise``."""
+
+    moved: float  # E at ε minus E at 2ε
+    noise: float  # σ of that move from the noise alone (the two fits' scores together)
+
+    @property
+    def systematic(self) -> float:
+        """The error at ε the move shows beyond its noise: 16/15 √max(0, moved² − noise²)."""
+        return 16.0 / 15.0 * beyond_noise(self.moved, self.noise)
+
+
 CORRELATION_LAG_EPSILONS = 20.0
 MAX_MISFIT = 0.25  # a residual over a quarter of the spring torque: the model is wrong
 STRUCTURED_MISFIT = 0.05  # ... or over 5% and following the motion
@@ -105,7 +123,11 @@ class JointEstimate:
     stiffness_std_textbook: float | None = None  # σ²(XᵀX)⁻¹ (regression); not calibrated
     stiffness_dof: int | None = None  # degrees of freedom of stiffness_std (Student's t)
     stiffness_offset_spread: float = 0.0  # part of stiffness_std (in quadrature) [N·m/rad]:
-    # how far the fit with a deflection-offset constant that was not applied puts E
+    # how far the fit with a deflection-offset constant that was not applied puts E,
+    # beyond what the noise moves it by
+    stiffness_systematic: float = 0.0  # part of stiffness_std (in quadrature) [N·m/rad]:
+    # the discretization's error at ε that the ε check shows (EpsilonCheck.systematic)
+    epsilon_check: EpsilonCheck | None = None  # where the relation was fitted at 2ε too
     side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
     sides_agree: bool | None = None  # joint: the relations agree within their uncertainty
     evidence: Evidence | None = None  # of this method's own fit (regression, link, spring)
@@ -138,6 +160,13 @@ class JointEstimate:
                         value + (interval[1] - value) * factor)  # fmt: skip
         widened = self.updated({Unknown.STIFFNESS: Quantity(found.value, std)})
         return replace(widened, stiffness_ci95=interval)
+
+    def checked(self, check: EpsilonCheck | None) -> JointEstimate:
+        """A copy carrying ``check``, E's σ widened by its systematic part."""
+        if check is None:
+            return self
+        part = check.systematic
+        return replace(self.widened(part), epsilon_check=check, stiffness_systematic=part)
 
     def updated(self, changes: Mapping[Unknown, Quantity | None]) -> JointEstimate:
         """A copy with ``changes`` applied (None removes an unknown)."""

@@ -23,21 +23,13 @@ second derivative of a third-order chain (n = 3, k = 2): ``ε* = (2 δ / Φ̄)^(
   simulated logs). Above 20 ms the chain would filter away the joint resonances
   that carry most of the information about E.
 
-What the hold mismatch leaves at the chosen ε bounds how precise E can be: on
-noise-free simulated logs (1-3 links, multi-sine excitation, ZOH torque) the
-regression's relative error is C (h/ε)⁴ with C = 9e-3 for one link and at most
-that for more (2.4e-4 at ε = 2.5 h, 3.6e-5 at 4 h, 6.9e-6 at 6 h, 8.3e-7 at 10 h),
-while the residual-based σ is 10 to 20 times smaller there, since the residual
-holds no noise. :func:`hold_bias` is that bound with C = 1e-2. Known only to lie
-within ±B, the error is counted as a rectangular distribution on [−B, B], whose σ is
-B/√3 (:func:`hold_bias_std`, the usual rule for a bounded systematic error): E's σ
-includes that in quadrature. (With B itself, 2-link logs' E covered the truth in every
-one of 96 intervals, RMS z 0.60: their C is 7 times smaller than one link's.)
+What the hold mismatch leaves at the chosen ε is not bounded here but measured on each
+log: every relation is fitted at 2ε too, and the move of E, beyond its noise, is part
+of E's σ (:class:`hgcli.identify.result.EpsilonCheck`, docs/identification.md).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,17 +41,6 @@ from hgcli.signals import FloatArray
 EPSILON_MAX_S = 0.02
 EPSILON_MIN_STEPS = 4.0
 PILOT_EPSILON_STEPS = 10.0
-HOLD_BIAS_SCALE = 1e-2  # C of the hold-mismatch bound C (h/ε)⁴ (measured, see above)
-
-
-def hold_bias(epsilon_s: float, step_s: float) -> float:
-    """Relative error of E the hold mismatch can leave at ε [s] and step h [s]: C (h/ε)⁴."""
-    return HOLD_BIAS_SCALE * (step_s / epsilon_s) ** 4
-
-
-def hold_bias_std(epsilon_s: float, step_s: float) -> float:
-    """The relative σ of E's hold-mismatch error: :func:`hold_bias` / √3 (uniform within it)."""
-    return hold_bias(epsilon_s, step_s) / math.sqrt(3.0)
 
 
 @dataclass(frozen=True)
