@@ -174,12 +174,20 @@ def long_run_covariance(
     factors, to 0.01 s). Only the first ``blocks`` blocks enter S (default: every whole
     block; :func:`blocking` leaves out the few that make the FFT length slow).
     """
+    spectrum = score_spectrum(scores, frequencies, block, blocks)
+    return np.asarray(np.real(spectrum.T @ np.conj(spectrum)) / frequencies)
+
+
+def score_spectrum(
+    scores: FloatArray, frequencies: int, block: int = 1, blocks: int | None = None
+) -> FloatArray:
+    """The block-summed scores' transform at the ``frequencies`` lowest non-zero
+    frequencies, (K, p) complex: what S of :func:`long_run_covariance` is made of."""
     count = scores.shape[0] // block if blocks is None else blocks
     scores = scores[: count * block]
     if block > 1:
         scores = scores.reshape(-1, block, scores.shape[1]).sum(axis=1)
-    spectrum = np.fft.rfft(scores, axis=0)[1 : frequencies + 1]
-    return np.asarray(np.real(spectrum.T @ np.conj(spectrum)) / frequencies)
+    return np.asarray(np.fft.rfft(scores, axis=0)[1 : frequencies + 1])
 
 
 def sandwich(
@@ -216,8 +224,9 @@ def sandwich(
     )
 
 
-def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
-    """Least squares of ``y`` on the columns of ``x`` (samples ``step_s`` apart)."""
+def fit(x: FloatArray, y: FloatArray, step_s: float, frequencies: int = 0) -> Fit:
+    """Least squares of ``y`` on the columns of ``x`` (samples ``step_s`` apart); the
+    covariance over at least ``frequencies`` frequencies (fits to combine share K)."""
     scale = np.sqrt(np.sum(x**2, axis=0))
     scale = np.where(scale > 0, scale, 1.0)
     xs = x / scale
@@ -226,10 +235,12 @@ def fit(x: FloatArray, y: FloatArray, step_s: float) -> Fit:
     singular = np.linalg.svd(xs, compute_uv=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
     gram_inv = np.linalg.pinv(xs.T @ xs)
-    frequencies = frequencies_for(x.shape[0], step_s, x.shape[1])
+    frequencies = max(frequencies, frequencies_for(x.shape[0], step_s, x.shape[1]))
+    frequencies = min(frequencies, max(x.shape[0] // 4, 1))
     block, blocks = blocking(x.shape[0], step_s, frequencies)
-    meat = long_run_covariance(xs * residual[:, None], frequencies, block, blocks)
+    spectrum = score_spectrum(xs * residual[:, None], frequencies, block, blocks)
+    meat = np.real(spectrum.T @ np.conj(spectrum)) / frequencies
     centred = y - y.mean()
     return sandwich(np.asarray(coef_s, dtype=float), scale, gram_inv, meat, condition, frequencies,
                     float(residual @ residual), x.shape[0], float(centred @ centred),
-                    residual)  # fmt: skip
+                    residual, spectrum)  # fmt: skip

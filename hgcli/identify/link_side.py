@@ -251,6 +251,7 @@ def regress(
     inner = np.concatenate([_settled(s.samples, trim, every, 2 * trim) for s in usable])
     quad = replace(chain, epsilon_s=4 * chain.epsilon_s)
     torque_4 = torque_terms(usable, dynamics, quad, trim, every, gravity)[inner]
+    halved = _HalfRate.of(usable, dynamics, chain, trim, every)
     del gravity  # (every sample's g(q): 200 MB on a 60-minute 7-joint log)
     n = dynamics.dof
     shift = np.zeros(n)
@@ -308,6 +309,9 @@ def regress(
              quad_terms.pool(torque_4[:, i : i + 1], 0, step, cubic)),
             clock[i], cubic, constant[i],
         )  # fmt: skip
+        if check is not None and halved is not None:
+            at_half = halved.extrapolated(i, shift, clock[i], cubic, constant[i])
+            check = replace(check, half_rate_moved=at_half - e_hat)
         systematic = 0.0 if check is None else check.systematic
         std = float(np.hypot(np.hypot(noise, spread), systematic))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
@@ -351,6 +355,59 @@ def regress(
                            epsilon_check=check)  # fmt: skip
         estimates.append(estimate)
     return tuple(estimates)
+
+
+@dataclass(frozen=True)
+class _HalfRate:
+    """The link side at half the sample rate (every other sample, the same ε): where the
+    discretization's error is 16 times the full rate's (:class:`EpsilonCheck`)."""
+
+    segments: tuple[JointSignals, ...]
+    chain: Chain
+    trim: int
+    every: int
+    torque: FloatArray  # at ε, every joint
+    torque_2: FloatArray  # at 2ε
+
+    @classmethod
+    def of(
+        cls, segments: Sequence[JointSignals], dynamics: LinkDynamics, chain: Chain, trim: int,
+        every: int,
+    ) -> _HalfRate | None:  # fmt: skip
+        """None where ε is below two steps of the halved rate or no segment is long enough."""
+        half = replace(chain, step_s=2 * chain.step_s)
+        if chain.epsilon_s < 2 * half.step_s:
+            return None
+        trim, every = max(trim // 2, 1), max(every // 2, 1)
+        decimated = tuple(_every_other(s) for s in segments if s.samples > 4 * trim)
+        if not decimated:
+            return None
+        gravity = [dynamics.gravity_torque(s.link_rad) for s in decimated]
+        coarse = replace(half, epsilon_s=2 * chain.epsilon_s)
+        return cls(decimated, half, trim, every,
+                   torque_terms(decimated, dynamics, half, trim, every, gravity),
+                   torque_terms(decimated, dynamics, coarse, trim, every, gravity))  # fmt: skip
+
+    def extrapolated(self, i: int, shift: FloatArray, clock: bool, cubic: bool,
+                     constant: bool) -> float:  # fmt: skip
+        """Joint ``i``'s (4 E_ε − E_2ε) / 3 at half the rate, with the full rate's design."""
+        step = self.every * self.chain.step_s
+        values = []
+        for chain, torque in ((self.chain, self.torque), (replace(
+                self.chain, epsilon_s=2 * self.chain.epsilon_s), self.torque_2)):  # fmt: skip
+            terms = deflection_terms(self.segments, chain, self.trim, self.every, shift, [i])
+            values.append(float(_fit(terms.pool(torque[:, i : i + 1], 0, step, cubic), clock,
+                                     cubic, constant)[0].coef[0]))  # fmt: skip
+        return (4.0 * values[0] - values[1]) / 3.0
+
+
+def _every_other(signals: JointSignals) -> JointSignals:
+    """Every other sample of ``signals`` (half the rate)."""
+    return JointSignals(
+        signals.names, signals.stamps_ns[::2], signals.link_rad[::2], signals.motor_rad[::2],
+        None if signals.torque_nm is None else signals.torque_nm[::2],
+        None if signals.spring_nm is None else signals.spring_nm[::2],
+    )  # fmt: skip
 
 
 def _settled(samples: int, trim: int, every: int, settle: int) -> FloatArray:

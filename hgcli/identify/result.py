@@ -81,20 +81,31 @@ class Evidence:
 
 @dataclass(frozen=True)
 class EpsilonCheck:
-    """How E moves when the observer's ε is doubled (same rows, same design) [N·m/rad].
+    """How E moves when the observer's ε is doubled (same rows, same design) [N·m/rad],
+    and for the link side also when the sample rate is halved.
 
     The relation is exact for any ε once every term passes the same filter, but for what
     the discretization leaves: the torque held while the angles are interpolated, an
-    error that falls as ε⁻⁴ (docs/identification.md). E at 2ε then carries 1/16 of the
-    error at ε, so the move is 15/16 of it, plus noise of σ ``noise``."""
+    error H that falls as (h/ε)⁴ (docs/identification.md). E at 2ε then carries 1/16 of
+    H, so the move is 15/16 H, plus noise of σ ``noise``. The link side's extrapolated E
+    also keeps an error A that grows with ε (the rigid-body terms' variation over the
+    pass band, beyond the ε² its extrapolation removes), which can cancel H in that move;
+    there H is read from the fit at half the sample rate (every other sample, same ε),
+    which carries 16 H: ``half_rate_moved`` = 15 H, its noise a fifteenth of the fits'.
+    The rest of the ε move is A's, A(ε) = −(that rest)/15 for an ε⁴ term."""
 
-    moved: float  # E at ε minus E at 2ε
-    noise: float  # σ of that move from the noise alone (the two fits' scores together)
+    moved: float  # E at ε minus E at 2ε (link side: both extrapolated)
+    noise: float  # σ of that move from the noise alone (the fits' scores together)
+    half_rate_moved: float | None = None  # link side: E at half the rate minus E
 
     @property
     def systematic(self) -> float:
-        """The error at ε the move shows beyond its noise: 16/15 √max(0, moved² − noise²)."""
-        return 16.0 / 15.0 * beyond_noise(self.moved, self.noise)
+        """The error at ε the checks show beyond noise [N·m/rad]."""
+        if self.half_rate_moved is None:
+            return 16.0 / 15.0 * beyond_noise(self.moved, self.noise)
+        hold = self.half_rate_moved / 15.0
+        rest = beyond_noise(self.moved - 15.0 / 16.0 * hold, self.noise) / 15.0
+        return math.hypot(hold, rest)
 
 
 CORRELATION_LAG_EPSILONS = 20.0

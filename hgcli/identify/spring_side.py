@@ -25,8 +25,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from hgcli.identify.covariance import fit
-from hgcli.identify.offset import DeflectionOffsets, detected
+from hgcli.identify.covariance import beyond_noise, combined_std, fit
+from hgcli.identify.offset import SPREAD_SIGMAS, DeflectionOffsets, detected
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
     Evidence,
@@ -96,7 +96,15 @@ def regress(
         index = {column: k for k, column in enumerate(columns)}
         excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
         e_hat = float(fitted.coef[STIFFNESS])
-        spread = float(trial.coef[STIFFNESS]) - e_hat  # 0 where the offset is applied
+        spread = 0.0  # where the offset is not applied: the trial's pull beyond noise
+        if not keep:
+            k = max(trial.frequencies, fitted.frequencies)
+            designs = (columns, {**columns, "constant": np.ones(rate.shape[0])})
+            one, two = (fit(np.column_stack(list(c.values())), torque[:, i], chain.step_s, k)
+                        for c in designs)  # fmt: skip
+            noise = combined_std([(two, 1.0), (one, -1.0)], STIFFNESS)
+            spread = beyond_noise(float(two.coef[STIFFNESS] - one.coef[STIFFNESS]), noise,
+                                  SPREAD_SIGMAS)  # fmt: skip
         std = float(np.hypot(fitted.std[STIFFNESS], spread))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
         if reason is not None:
@@ -124,8 +132,6 @@ def regress(
             changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(coef[k]), float(sd[k]))
         evidence = Evidence.of(fitted, e_hat, excitation.deflection_std_rad, lag)
         estimates.append(
-            replace(
-                estimate.updated(changes), evidence=evidence, stiffness_offset_spread=abs(spread)
-            )
+            replace(estimate.updated(changes), evidence=evidence, stiffness_offset_spread=spread)
         )
     return tuple(estimates)
