@@ -250,8 +250,10 @@ def _joints(
     return names
 
 
-def draft(urdf: Path | None, log: Path | None) -> str:
-    """The text of a commented draft robot file (raises UsageError without inputs)."""
+def draft(urdf: Path | None, log: Path | None, written_to: Path | None = None) -> str:
+    """The text of a commented draft robot file (raises UsageError without inputs); the
+    URDF's path relative to the file ``written_to``, else absolute (printed: its place is
+    not known)."""
     if urdf is None and log is None:
         raise UsageError(None, "give --urdf, --log or both")
     name, joints = "robot", tuple[str, ...]()
@@ -278,7 +280,15 @@ def draft(urdf: Path | None, log: Path | None) -> str:
         f"name = {_quoted(name)}",
     ]
     if urdf is not None:
-        lines.append(f"urdf = {_quoted(str(urdf.resolve()))}  # absolute, or relative to this file")
+        where = str(urdf.resolve())
+        if written_to is not None:  # as robot files name it: relative to the file's folder
+            where = os.path.relpath(urdf.resolve(), written_to.resolve().parent)
+        how = (
+            "relative to this file"
+            if written_to is not None
+            else "absolute, or relative to this file"
+        )
+        lines.append(f"urdf = {_quoted(where)}  # {how}")
     lines += ["# gravity [m/s²] in the URDF's base frame: check it for a wall or ceiling mount",
               "gravity = [0.0, 0.0, -9.81]", "", "[signals]"]  # fmt: skip
     for signal in Signal:

@@ -24,6 +24,11 @@ UNITS = {
     "side_disagreement_sigma": "1 (|torque_scale - 1| / its sigma)",
     "stiffness_offset_spread": "N*m/rad (the part of stiffness_std, in quadrature, that a"
     " deflection offset too small to apply could move E by)",
+    "unchecked": "assumptions E rests on that nothing in the log or robot file could check:"
+    " torque_scale (the logged torque acts as logged), urdf (its masses and inertias),"
+    " sensor_scale (the joint torque sensors' calibration)",
+    "stiffness_systematic": "N*m/rad (the part of stiffness_std, in quadrature, that the"
+    " epsilon check shows the discretization leaves)",
     "residual_rms_nm": "N*m",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",
@@ -106,6 +111,7 @@ CSV_COLUMNS = (
     "sides_agree",
     "trusted_side",
     "trust_reason",
+    "unchecked",
     "residual_rms_nm",
     "r_squared",
     "deflection_std_rad",
@@ -136,7 +142,7 @@ def csv_text(report: Report) -> str:
             e.name, e.method.value,
             *(v for q in quantities for v in ((None, None) if q is None else (q.value, q.std))),
             ci[0], ci[1], e.side_disagreement_sigma, e.sides_agree, e.trusted_side,
-            e.trust_reason, e.residual_rms_nm,
+            e.trust_reason, "; ".join(e.unchecked), e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
             *(v for m in OTHER_METHODS for v in other(m, i)),
             "; ".join(e.warnings), None if report.robot.path is None else str(report.robot.path),

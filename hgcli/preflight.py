@@ -80,11 +80,12 @@ class JointFit:
 class Preflight:
     """What ``inspect --robot`` reports."""
 
-    signals: tuple[SignalFound, ...]
+    signals: tuple[SignalFound, ...]  # those with data
     joints: tuple[JointFit, ...]
     duration_s: float
     used_samples: int
     warnings: tuple[str, ...]
+    empty: tuple[SignalFound, ...] = ()  # read, but every value empty (NaN): no data
 
     @property
     def problems(self) -> tuple[str, ...]:
@@ -135,6 +136,7 @@ def preflight(
         SignalFound(signal, s.label, s.count, _rate(s), _units(signal, robot))
         for signal, s in signals.items()
     )
+    empty = tuple(f for f in found if not np.isfinite(signals[f.signal].values).any())
     aligned = align(signals, robot.joint_names, log)
     segments = aligned.segments
     noise = np.median([deflection_noise(seg) for seg in segments], axis=0)  # as identify does
@@ -156,4 +158,6 @@ def preflight(
     warnings = [*aligned.warnings, *(w for j in joints if (w := j.warning()) is not None)]
     first, last = aligned.segments[0], aligned.segments[-1]
     duration = float(last.stamps_ns[-1] - first.stamps_ns[0]) * 1e-9
-    return Preflight(found, tuple(joints), duration, aligned.used_samples, tuple(warnings))
+    with_data = tuple(f for f in found if f not in empty)
+    return Preflight(with_data, tuple(joints), duration, aligned.used_samples, tuple(warnings),
+                     empty)  # fmt: skip

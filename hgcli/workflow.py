@@ -166,7 +166,7 @@ def identify_log(
         result = identify(
             aligned.segments, robot.rotor_inertia, settings, aligned.resampled, dynamics, stage
         )
-        result = _refuse_implausible(result, aligned.segments, robot.rotor_inertia)
+        result = _withheld(_refuse_implausible(result, aligned.segments, robot.rotor_inertia))
     except HgobsError as err:
         problem = err.problem
         if losses:
@@ -235,6 +235,17 @@ def _refuse_implausible(
         )
         for method, found in result.estimates.items()
     }  # fmt: skip
+    return replace(result, estimates=estimates)
+
+
+def _withheld(result: Identification) -> Identification:
+    """Every method's estimate of a joint the headline method gives no number, without
+    numbers: the tool stands behind none of them (its reasons stay in the warnings)."""
+    refused = {e.name for e in result.joints if not e.identified}
+    if not refused:
+        return result
+    estimates = {method: tuple(e.withheld() if e.name in refused else e for e in found)
+                 for method, found in result.estimates.items()}  # fmt: skip
     return replace(result, estimates=estimates)
 
 

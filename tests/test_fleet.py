@@ -15,12 +15,14 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
+from hgcli.identify.settings import IdentifySettings
 from hgcli.sim.fleet import FleetSpec, write_fleet
 
 runner = CliRunner()
@@ -154,7 +156,7 @@ def test_report_flags_exactly_the_soft_and_the_drifting_joints(batch_run) -> Non
     assert runner.invoke(app, ["fleet", "report", str(out), "--fail-on", "outlier"]).exit_code == 4
     bad = runner.invoke(app, ["fleet", "report", str(out), "--fail-on", "nonsense"])
     assert bad.exit_code == 2
-    assert "--fail-on takes outlier, drift and/or failure" in bad.stderr
+    assert "--fail-on takes outlier, drift, failure and/or suspect" in bad.stderr
     # The failed logs are in the verdict, the page and on the command line, and can fail it.
     failed = {(f["robot_id"], f["kind"]) for f in verdict["failures"]}
     assert {kind for _, kind in failed} == {"unreadable-log", "damaged-log", "unidentifiable"}
@@ -616,3 +618,56 @@ def test_report_plots_draw_the_threshold_every_robot_and_where_drift_is_now() ->
     (now,) = [line for line in left.get_lines() if line.get_label() == "now (drifting)"]
     assert abs(float(now.get_ydata()[0]) - 855.0) < 1.0
     plt.close(fig)
+
+
+def test_a_fleet_with_a_suspect_signal_does_not_pass_and_shows_each_robot(tmp_path: Path) -> None:
+    """Two robots, one log each, whose drives log 0.90 and 1.08 of the acting torque: every
+    joint trusts the link side and suspects the torque signal. The report fails on it (not
+    on an outlier or drift, neither of which two single-log robots can test, and it says
+    so), and shows per robot its E, trusted side and warnings."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from hgcli.export import report_dict
+    from hgcli.fleet.store import fleet_rows
+    from hgcli.robot import load_robot
+    from hgcli.sim.output import write_simulation
+    from hgcli.workflow import identify_log
+
+    from .conftest import arm_config
+
+    documents = []
+    for robot, scale in (("r1", 0.90), ("r2", 1.08)):
+        config = arm_config(2, noisy=True, duration_s=4.0)
+        config = replace(config, sensors=replace(config.sensors, torque_scale=scale))
+        files = write_simulation(tmp_path / robot, config, 3, "planar2")
+        report = identify_log(files.log, load_robot(files.robot), IdentifySettings())
+        document = report_dict(report)
+        document["batch"] = {"robot_id": robot, "log": str(files.log), "key": "k",
+                             "recorded_at": f"2026-03-0{robot[1]}T10:00:00Z"}  # fmt: skip
+        documents.append(document)
+    rows = fleet_rows(documents)
+    assert {r["trusted_side"] for r in rows} == {"link"}
+    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "fleet.parquet")
+    result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
+    assert result.exit_code == 0, result.stderr
+    verdict = json.loads((tmp_path / "verdict.json").read_text())
+    assert verdict["passed"] is False
+    assert verdict["flags"]["outlier"] == verdict["flags"]["drift"] == []
+    suspects = {(s["robot_id"], s["joint"]) for s in verdict["flags"]["suspect"]}
+    assert suspects == {(r, j) for r in ("r1", "r2") for j in ("joint1", "joint2")}
+    assert any("only 2 robots" in t for t in verdict["not_tested"])
+    assert any(
+        t.startswith("drift of 4 of 4 robot joints: 1 log at most") for t in verdict["not_tested"]
+    )
+    page = (tmp_path / "report.html").read_text()
+    assert "FAIL: 0 outliers, 0 drifting joints, 0 failed logs, 4 joint logs suspecting" in page
+    assert "not tested: " in page
+    assert "Per robot (latest log)" in page
+    assert page.count("suspect the torque signal") >= 4
+    for robot in verdict["robots"]:
+        assert robot["trusted_side"] == "link"
+        assert robot["stiffness"] is not None
+    assert result.stderr.count("hgobs: warning: suspect: ") == 4
+    failing = runner.invoke(app, ["fleet", "report", str(tmp_path), "--fail-on", "suspect"])
+    assert failing.exit_code == 4

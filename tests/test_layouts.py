@@ -4,6 +4,7 @@ trajectory gives the same stiffness as in the JointState contract, in every cont
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 from pathlib import Path
 
@@ -286,6 +287,25 @@ def test_robot_init_drafts_a_valid_robot_file(both, tmp_path: Path, layout: Layo
     assert all(w.startswith(f"hgobs: warning: {files.log}: ") for w in warnings), warnings
 
 
+def test_robot_init_out_names_the_urdf_relative_to_the_file(both, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """``--out`` writes the draft (never over an input) with the URDF's path relative to
+    it, so the folder of both can move; printed, the path is absolute."""
+    files = both[Layout.JOINT_STATES]
+    draft = tmp_path / "configs" / "robot.toml"
+    draft.parent.mkdir()
+    args = ["robot", "init", "--urdf", str(files.urdf), "--log", str(files.log)]
+    result = runner.invoke(app, [*args, "--out", str(draft)])
+    assert result.exit_code == 0, result.stderr
+    expected = os.path.relpath(files.urdf.resolve(), draft.parent.resolve())
+    assert f'urdf = "{expected}"  # relative to this file' in draft.read_text()
+    assert load_robot(draft).urdf == files.urdf.resolve()
+    printed = runner.invoke(app, args).stdout
+    assert f'urdf = "{files.urdf.resolve()}"' in printed
+    refused = runner.invoke(app, [*args, "--out", str(files.urdf)])
+    assert refused.exit_code == 2
+    assert "would overwrite an input" in refused.stderr
+
+
 def test_robot_init_from_a_log_alone_takes_the_joints_both_sides_carry(both) -> None:  # type: ignore[no-untyped-def]
     for layout, joints in ((Layout.JOINT_STATES, "joint1, joint2"),
                            (Layout.DYNAMIC_JOINT_STATES, "joint2, joint1")):  # fmt: skip
@@ -320,6 +340,25 @@ def test_inspect_with_a_robot_file_says_whether_the_log_fits(both, layout: Layou
         bound = joint["motor_side_stiffness_std_lower_bound"]
         assert estimate.stiffness_std / 3 < bound <= estimate.stiffness_std
     assert fit["warnings"] == []
+
+
+def test_inspect_lists_no_signal_without_data(tmp_path: Path) -> None:
+    """Drives that log no torque (empty effort): the table lists the angles only and says
+    which signal was read without data; the JSON likewise."""
+    import json
+
+    config = arm_config(2, noisy=True, duration_s=2.0)
+    files = write_simulation(tmp_path, replace(config, sensors=replace(
+        config.sensors, motor_torque=False)), 1, "planar2")  # fmt: skip
+    args = ["inspect", str(files.log), "--robot", str(files.robot)]
+    table = runner.invoke(app, args)
+    assert table.exit_code == 0, table.stderr
+    assert "no data (every value empty): motor_torque (/motor_states effort)" in table.stdout
+    assert "│ motor_torque" not in table.stdout
+    fit = json.loads(runner.invoke(app, [*args, "--json"]).stdout)["robot_fit"]
+    assert [s["signal"] for s in fit["signals"]] == ["link_angle", "motor_angle"]
+    assert fit["signals_without_data"] == [{"signal": "motor_torque",
+                                            "source": "/motor_states effort"}]  # fmt: skip
 
 
 def test_inspect_with_a_robot_file_warns_of_a_still_robot(tmp_path: Path) -> None:

@@ -143,6 +143,36 @@ def test_no_torque_with_a_urdf_uses_the_link_side(tmp_path: Path) -> None:
             assert any("no motor torque" in w for w in estimate.warnings)
     # One line says it for every method and joint.
     assert sum("no motor torque" in w for w in report.warnings) == 1
+    # Nothing else tests the URDF the number rests on, and the number says so.
+    assert all(joint.unchecked == ("urdf",) for joint in report.result.joints)
+
+
+def test_each_number_names_the_assumptions_nothing_checked(plain_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Motor and link sides agreeing check each other (nothing unchecked); the motor side
+    alone rests on the torque's scale, in the JSON, the CSV and the table."""
+    import csv
+
+    both = _identify(plain_files)
+    for joint in both.result.joints:
+        assert joint.trusted_side == "both"
+        assert joint.unchecked == ()
+    for estimate in both.result.estimates[Method.REGRESSION]:
+        assert estimate.unchecked == ("torque_scale",)
+    for estimate in both.result.estimates[Method.PAPER_FULL]:
+        assert estimate.unchecked == ("torque_scale", "urdf")
+    robot = tmp_path / "no-urdf.toml"
+    robot.write_text(
+        plain_files.robot.read_text().replace(f'urdf = "{plain_files.urdf.name}"\n', "")
+    )
+    out, table = tmp_path / "r.json", tmp_path / "r.csv"
+    result = runner.invoke(app, ["identify", str(plain_files.log), "--robot", str(robot),
+                                 "--out", str(out), "--csv", str(table)])  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    assert "unchecked" in result.stdout
+    assert "torque scale" in result.stdout
+    for joint in json.loads(out.read_text())["joints"]:
+        assert joint["unchecked"] == ["torque_scale"]
+    assert [row["unchecked"] for row in csv.DictReader(table.open())] == ["torque_scale"] * 2
 
 
 def test_no_torque_and_no_urdf_is_one_clear_line(tmp_path: Path) -> None:
@@ -246,7 +276,9 @@ def test_the_recording_shows_the_offset_and_the_trusted_side(tmp_path: Path) -> 
 
 def test_an_undecidable_joint_gets_no_number_and_exit_1(plain_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """Masses 30% off and no rotor inertia in the robot file: a torque-scale error and a
-    wrong URDF look alike, so no headline number; the results are still written."""
+    wrong URDF look alike, so no headline number, and no method's number either (each
+    relation's E is what the sides disagree about); the results are still written, with
+    the log's excitation and every reason."""
     robot = _robot_with(plain_files, tmp_path, masses=(3.0 * 1.3, 2.0 * 0.7))
     text = "\n".join(line for line in robot.read_text().splitlines()
                      if not line.startswith("rotor_inertia"))  # fmt: skip
@@ -259,13 +291,32 @@ def test_an_undecidable_joint_gets_no_number_and_exit_1(plain_files, tmp_path: P
     assert [line.split(": ")[3] for line in errors] == ["joint1", "joint2"]
     assert all("add rotor_inertia" in line for line in errors)
     document = json.loads(out.read_text())
+    kept = {"name", "method", "identified", "excitation", "warnings", "trusted_side",
+            "trust_reason", "sides_agree", "methods"}  # fmt: skip
     for joint in document["joints"]:
-        assert joint["stiffness"] is None
-        assert joint["stiffness_std"] is None
-        assert joint["viscous_friction"] is None
         assert joint["trusted_side"] == "none"
-        assert joint["methods"]["regression"]["stiffness"] is not None  # each relation's own
-        assert joint["methods"]["link-side"]["stiffness"] is not None
+        for record in (joint, *joint["methods"].values()):
+            assert record["identified"] is False
+            numbers = {k: v for k, v in record.items() if k not in kept and v is not None}
+            assert numbers == {}, (joint["name"], record["method"])
+        assert joint["excitation"]["deflection_std_rad"] > 0  # the log's, not an estimate
+        assert joint["warnings"]
+    csv_out = tmp_path / "r.csv"
+    again = runner.invoke(app, ["identify", str(plain_files.log), "--robot", str(robot),
+                                "--csv", str(csv_out)])  # fmt: skip
+    assert again.exit_code == 1
+    import csv
+
+    for row in csv.DictReader(csv_out.open()):
+        estimates = {
+            k: v
+            for k, v in row.items()
+            if k.endswith(("nm_per_rad", "_std", "sigma", "r_squared", "rms_nm")) and v
+        }
+        assert estimates == {}, row["joint"]
+    table = again.stdout
+    assert "joint1" in table
+    assert "—" in table
 
 
 def test_an_offset_too_small_to_apply_is_covered_by_sigma(stiff, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

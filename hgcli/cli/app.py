@@ -607,12 +607,28 @@ def robot_init(
         Path | None,
         typer.Option(help="A log of the robot: its topics, fields, names.", show_default=False),
     ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="Write the draft here (the URDF named relative to it) instead of printing it.",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
     """Print a commented draft robot file: joints, and each signal's candidate sources."""
+    from hgcli.atomic import write_text
     from hgcli.draft import draft
+    from hgcli.outputs import check_outputs
 
     with _reporting_errors():
-        typer.echo(draft(urdf, log), nl=False)
+        if out is not None:
+            check_outputs({"--out": out}, [urdf, log])
+        text = draft(urdf, log, out)
+        if out is None:
+            typer.echo(text, nl=False)
+        else:
+            write_text(out, text)
+            sys.stderr.write(f"wrote {printable(str(out))}\n")
 
 
 @fleet_app.command("report")
@@ -624,7 +640,7 @@ def fleet_report(
         str | None,
         typer.Option(
             help="Exit 4 when any of these flags is raised: outlier,drift,failure (a log of"
-            " the batch gave no result)."
+            " the batch gave no result),suspect (a log's warnings suspect a signal or model)."
         ),
     ] = None,
     outlier_sigma: Annotated[
@@ -644,11 +660,10 @@ def fleet_report(
 
     with _reporting_errors():
         flags = {f.strip() for f in (fail_on or "").split(",") if f.strip()}
-        unknown = flags - {"outlier", "drift", "failure"}
+        unknown = flags - {"outlier", "drift", "failure", "suspect"}
         if unknown:
-            raise UsageError(
-                None, f"--fail-on takes outlier, drift and/or failure, not {', '.join(unknown)}"
-            )
+            raise UsageError(None, "--fail-on takes outlier, drift, failure and/or suspect,"
+                                   f" not {', '.join(sorted(unknown))}")  # fmt: skip
         thresholds = Thresholds(outlier_sigma, min_deviation, min_drift)
         verdict = analyse(read_fleet(out_dir), thresholds, read_failures(out_dir))
         write_report(out_dir, verdict)
@@ -664,6 +679,10 @@ def fleet_report(
                 rate = f"{d.slope_per_week:+.4g} ± {d.slope_std_per_week:.2g} N·m/rad per week"
                 _warn(f"drift: {d.robot_id} {d.joint}:"
                       f" {100 * d.relative_per_week:+.2f}%/week ({rate})")  # fmt: skip
+        for x in verdict.suspects:
+            _warn(f"suspect: {x.robot_id} {x.joint} {x.log}: {x.warnings}")
+        for what in verdict.untested:
+            _warn(f"not tested: {what}")
         typer.echo(f"wrote {out_dir / 'report.html'} and {out_dir / 'verdict.json'}")
         if not verdict.rows_used:
             raise HgobsError(out_dir, "nothing to report: no joint of any log was identified"
@@ -672,6 +691,7 @@ def fleet_report(
             ("outlier" in flags and verdict.outliers)
             or ("drift" in flags and any(d.flagged for d in verdict.drifts))
             or ("failure" in flags and verdict.failures)
+            or ("suspect" in flags and verdict.suspects)
         )
         if raised:
             raise typer.Exit(EXIT_FLAGGED)

@@ -105,6 +105,9 @@ def print_preflight(checked: Preflight, console: Console) -> None:
     for s in checked.signals:
         table.add_row(s.signal.value, shown(s.label), str(s.samples), f"{s.rate_hz:.1f}", s.units)
     console.print(table)
+    if checked.empty:
+        said = ", ".join(f"{s.signal.value} ({shown(s.label)})" for s in checked.empty)
+        console.print(f"no data (every value empty): {said}")
     joints = Table()
     for column in ("joint", "q_e RMS mrad", "q_e noise mrad", "excitation", "u noise N·m",
                    "motor-side σ_E N·m/rad"):  # fmt: skip
@@ -130,6 +133,8 @@ def _preflight_json(checked: Preflight) -> dict[str, object]:
         "used_samples": checked.used_samples,
         "signals": [{"signal": s.signal.value, "source": s.label, "samples": s.samples,
                      "rate_hz": s.rate_hz, "units": s.units} for s in checked.signals],
+        "signals_without_data": [{"signal": s.signal.value, "source": s.label}
+                                 for s in checked.empty],
         "joints": [{"name": j.name, "deflection_rms_rad": j.deflection_rms_rad,
                     "deflection_noise_rad": j.deflection_noise_rad,
                     "excitation": j.excitation, "torque_noise_nm": j.torque_noise_nm,

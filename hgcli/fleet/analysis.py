@@ -107,6 +107,34 @@ class Failure:
 
 
 @dataclass(frozen=True)
+class RobotJoint:
+    """One robot's joint as its latest log gives it, and what its logs said."""
+
+    robot_id: str
+    joint: str
+    logs: int
+    recorded_at: str  # of the latest log
+    stiffness: float | None  # N·m/rad, the latest log's (None: no number)
+    stiffness_std: float | None
+    trusted_side: str
+    unchecked: str  # assumptions the number rests on unchecked, "; "-joined
+    warnings: tuple[str, ...]  # of every log of this robot's joint, each once
+
+
+@dataclass(frozen=True)
+class Suspect:
+    """A log whose identification suspects a signal or a model (its warnings say whom)."""
+
+    robot_id: str
+    joint: str
+    log: str
+    warnings: str
+
+
+SUSPECTS = "suspect "  # how identify's warnings that suspect a signal or model say it
+
+
+@dataclass(frozen=True)
 class Verdict:
     thresholds: Thresholds
     joints: tuple[JointFleet, ...]
@@ -118,12 +146,17 @@ class Verdict:
     rows_excluded: int  # rows without a usable stiffness (status not ok)
     notes: tuple[str, ...]
     failures: tuple[Failure, ...] = ()
+    robots: tuple[RobotJoint, ...] = ()
+    suspects: tuple[Suspect, ...] = ()
+    untested: tuple[str, ...] = ()  # tests that could not run, and why
 
     @property
     def passed(self) -> bool:
-        """No outlier, no flagged drift, no failed log, and something to judge."""
+        """No outlier, no flagged drift, no failed log, no log that suspects a signal or
+        model, and something to judge."""
         drifting = any(d.flagged for d in self.drifts)
-        return bool(self.rows_used) and not (self.outliers or drifting or self.failures)
+        flagged = self.outliers or drifting or self.failures or self.suspects
+        return bool(self.rows_used) and not flagged
 
 
 def _time(text: str) -> datetime:
@@ -221,5 +254,41 @@ def analyse(
             if abs(z) > thresholds.outlier_sigma and abs(relative) > thresholds.min_deviation:
                 outliers.append(Outlier(lv.robot_id, joint, lv.level, lv.level_std, centre,
                                         spread, z, relative))  # fmt: skip
+    untested = [f"outliers of {j.joint}: only {j.robots} robots (needs {thresholds.min_robots})"
+                for j in joints if j.robots < thresholds.min_robots]  # fmt: skip
+    short = [s for s in series if len(s.weeks) < thresholds.min_logs_for_drift]
+    if short:
+        most = max(len(s.weeks) for s in short)
+        untested.append(f"drift of {len(short)} of {len(series)} robot joints: {most} log"
+                        f"{'s' if most != 1 else ''} at most (needs"
+                        f" {thresholds.min_logs_for_drift})")  # fmt: skip
+    robots, suspects = _robots(rows)
     return Verdict(thresholds, tuple(joints), tuple(levels), tuple(outliers), tuple(drifts),
-                   tuple(series), used, excluded, tuple(notes), tuple(failures))  # fmt: skip
+                   tuple(series), used, excluded, tuple(notes), tuple(failures), robots,
+                   suspects, tuple(untested))  # fmt: skip
+
+
+def _robots(rows: Iterable[dict[str, Any]]) -> tuple[tuple[RobotJoint, ...], tuple[Suspect, ...]]:
+    """Per robot and joint its latest log's number and every log's warnings; and every
+    log whose warnings suspect a signal or model."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    suspects = []
+    for row in rows:
+        groups.setdefault((row["robot_id"], row["joint"]), []).append(row)
+        if SUSPECTS in (row.get("warnings") or ""):
+            suspects.append(Suspect(row["robot_id"], row["joint"], row["log"], row["warnings"]))
+    out = []
+    for (robot, joint), found in sorted(groups.items()):
+        found.sort(key=lambda r: _time(r["recorded_at"]) if r.get("recorded_at") else _EARLY)
+        latest = found[-1]
+        said = dict.fromkeys(w for r in found for w in (r.get("warnings") or "").split("; ") if w)
+        ok = latest.get("status") == "ok"
+        out.append(RobotJoint(
+            robot, joint, len(found), latest.get("recorded_at") or "",
+            latest.get("stiffness") if ok else None, latest.get("stiffness_std") if ok else None,
+            latest.get("trusted_side") or "", latest.get("unchecked") or "", tuple(said),
+        ))  # fmt: skip
+    return tuple(out), tuple(suspects)
+
+
+_EARLY = datetime(1, 1, 1, tzinfo=timezone.utc)

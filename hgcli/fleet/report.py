@@ -35,7 +35,13 @@ def verdict_dict(verdict: Verdict, provenance: dict[str, str] | None = None) -> 
                 {"robot_id": d.robot_id, "joint": d.joint} for d in verdict.drifts if d.flagged
             ],
             "failure": [{"robot_id": f.robot_id, "log": f.log} for f in verdict.failures],
+            "suspect": [
+                {"robot_id": x.robot_id, "joint": x.joint, "log": x.log} for x in verdict.suspects
+            ],
         },
+        "not_tested": list(verdict.untested),
+        "robots": [asdict(r) for r in verdict.robots],
+        "suspects": [asdict(x) for x in verdict.suspects],
         "failures": [asdict(f) for f in verdict.failures],
         "joints": [asdict(j) for j in verdict.joints],
         "outliers": [asdict(o) for o in verdict.outliers],
@@ -71,6 +77,8 @@ def _figures(verdict: Verdict) -> list[tuple[str, str]]:
 def figures(verdict: Verdict, plt: Any) -> list[tuple[str, Any]]:
     """(joint, matplotlib figure) per joint: the robots' levels beside the fleet's median,
     the thresholds and where drifting joints are now; each robot's stiffness over time."""
+    import matplotlib.dates as mdates
+
     flagged_out = {(o.robot_id, o.joint) for o in verdict.outliers}
     drifting = {(d.robot_id, d.joint): d for d in verdict.drifts if d.flagged}
     th = verdict.thresholds
@@ -118,7 +126,10 @@ def figures(verdict: Verdict, plt: Any) -> list[tuple[str, Any]]:
         right.set_title(f"{fleet.joint}: stiffness over time; flagged drift red")
         if drifting:
             right.legend(fontsize=8)
-        fig.autofmt_xdate()
+        # Dates, or hours where every log is of one day, never a crowd of full stamps.
+        locator = mdates.AutoDateLocator(maxticks=8)
+        right.xaxis.set_major_locator(locator)
+        right.xaxis.set_major_formatter(mdates.ConciseDateFormatter(locator))
         images.append((fleet.joint, fig))
     return images
 
@@ -141,10 +152,13 @@ def report_html(verdict: Verdict, provenance: dict[str, str] | None = None) -> s
     if not verdict.rows_used:
         banner = "FAIL: nothing to report (no joint of any log was identified)"
     elif verdict.passed:
-        banner = "PASS: no outlier, no drift, no failed log"
+        banner = "PASS: no outlier, no drift, no failed log, no suspect signal or model"
     else:
         banner = (f"FAIL: {len(verdict.outliers)} outliers, {drifting} drifting joints,"
-                  f" {len(verdict.failures)} failed logs")  # fmt: skip
+                  f" {len(verdict.failures)} failed logs, {len(verdict.suspects)} joint logs"
+                  " suspecting a signal or model")  # fmt: skip
+    if verdict.untested:
+        banner += "; not tested: " + "; ".join(verdict.untested)
     colour = "#2a7a2a" if verdict.passed else "#b22222"
     inputs = "".join(f"<li>{html.escape(k)}: {html.escape(v)}</li>"
                      for k, v in (provenance or {}).items())  # fmt: skip
@@ -160,6 +174,19 @@ def report_html(verdict: Verdict, provenance: dict[str, str] | None = None) -> s
           f"{d.slope_std_per_week:.2g}", f"{100 * d.relative_per_week:+.3f}", f"{d.t:+.1f}",
           "DRIFT" if d.flagged else ""] for d in verdict.drifts],
     )  # fmt: skip
+    robots = _table(
+        ["robot", "joint", "logs", "latest", "E N·m/rad", "±σ", "trusted", "unchecked",
+         "warnings"],
+        [[r.robot_id, r.joint, str(r.logs), r.recorded_at,
+          "—" if r.stiffness is None else f"{r.stiffness:.6g}",
+          "—" if r.stiffness_std is None else f"{r.stiffness_std:.2g}",
+          r.trusted_side or "—", r.unchecked or "—", "; ".join(r.warnings) or "—"]
+         for r in verdict.robots],
+    )  # fmt: skip
+    suspects = _table(
+        ["robot", "joint", "log", "warnings"],
+        [[x.robot_id, x.joint, x.log, x.warnings] for x in verdict.suspects],
+    )
     joints = _table(
         ["joint", "robots", "centre N·m/rad", "spread N·m/rad"],
         [[j.joint, str(j.robots), f"{j.centre:.6g}", f"{j.spread:.3g}"] for j in verdict.joints],
@@ -187,6 +214,8 @@ drifting joints.</b></p>
 {100 * th.min_deviation:g}% of the median. Drift: slope significant at
 {100 * th.drift_level:g}% (two-sided t) and faster than
 {100 * th.min_drift_per_week:g}%/week.</p>
+<h2>Per robot (latest log)</h2>{robots}
+<h2>Logs that suspect a signal or model</h2>{suspects}
 <h2>Per joint</h2>{joints}
 <h2>Outliers</h2>{outliers}
 <h2>Drift</h2>{drifts}

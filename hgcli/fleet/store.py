@@ -46,6 +46,8 @@ FLEET_COLUMNS: tuple[tuple[str, str], ...] = (  # (column, pyarrow type)
     ("stiffness_ci95_high", "float64"),
     *((UNKNOWNS[u].key(u), "float64") for u in UNKNOWNS if u is not Unknown.STIFFNESS),
     ("sides_agree", "bool_"),
+    ("trusted_side", "string"),
+    ("unchecked", "string"),  # assumptions the number rests on unchecked, "; "-joined
     ("residual_rms_nm", "float64"),
     ("r_squared", "float64"),
     ("excitation_snr", "float64"),
@@ -178,6 +180,8 @@ def fleet_rows(documents: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
                     "stiffness_ci95_low": ci[0],
                     "stiffness_ci95_high": ci[1],
                     **{c: joint.get(c) for c in _FROM_ESTIMATE},
+                    "trusted_side": joint.get("trusted_side"),
+                    "unchecked": "; ".join(joint.get("unchecked", [])),
                     "residual_rms_nm": joint.get("residual_rms_nm"),
                     "r_squared": joint.get("r_squared"),
                     "excitation_snr": (joint.get("excitation") or {}).get("snr"),

@@ -309,7 +309,14 @@ def _consistent(value: float, std: float, expected: float, expected_std: float) 
 
 def trusts_motor(trusted_side: str) -> bool:
     """Whether a ``trusted_side`` includes the motor side (its torque taken as acting)."""
-    return trusted_side == "both" or Relation.MOTOR.value in trusted_side.split("+")
+    return Relation.MOTOR in trusted_relations(trusted_side)
+
+
+def trusted_relations(trusted_side: str) -> frozenset[Relation]:
+    """The relations a ``trusted_side`` names (:func:`_side`'s inverse)."""
+    if trusted_side == "both":
+        return frozenset({Relation.MOTOR, Relation.LINK})
+    return frozenset(r for r in Relation if r.value in trusted_side.split("+"))
 
 
 def _side(relations: frozenset[Relation]) -> str:

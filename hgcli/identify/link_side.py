@@ -29,9 +29,9 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from hgcli.identify.covariance import Fit, beyond_noise, combined_std
+from hgcli.identify.covariance import Fit, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
-from hgcli.identify.offset import SPREAD_SIGMAS, DeflectionOffsets, detected
+from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE, MotorSideTerms
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
@@ -144,7 +144,7 @@ def _spread(pool: Pool, clock: bool, cubic: bool, known: Fit) -> float:
     one = _fit(pool, clock, cubic, False, frequencies=k)[0]
     two = _fit(pool, clock, cubic, True, frequencies=k)[0]
     noise = combined_std([(two, 1.0), (one, -1.0)])
-    return beyond_noise(float(two.coef[0] - one.coef[0]), noise, SPREAD_SIGMAS)
+    return pull(float(two.coef[0] - one.coef[0]), noise)
 
 
 def deflection_terms(

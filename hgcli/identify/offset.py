@@ -20,24 +20,38 @@ mismatch (seen at 5.8σ, 0.6 of the noise floor, on the shipped fixture). An off
 small is below what the data resolve from that mismatch, yet on a stiff joint it still
 moves E (3 µrad moved a 1500 N·m/rad joint's E by 0.1%): so where it is not applied,
 E's σ is widened in quadrature by the difference between the fits with and without the
-constant, beyond the 95 % band of what noise alone moves it by (``SPREAD_SIGMAS`` = 2 σ
-of the difference, from both fits' scores: the two fits share every sample, so most of
-a noisy log's difference is noise, and counting it widened the 1-link motor side's σ
-1.7-fold, RMS z 0.59). The offset is reported with its σ either way.
+constant (:func:`pull`): beyond the 95 % band of what noise alone moves it by
+(``SPREAD_SIGMAS`` = 2 σ of the difference, from both fits' scores: the two fits share
+every sample, so most of a noisy log's difference is noise, and counting it widened the
+1-link motor side's σ 1.7-fold, RMS z 0.59), and as a rectangular distribution of that
+half-width (σ = half-width/√3): the offset lies anywhere between none and what the fit
+with the constant says, and where there is none (every simulated log without offsets)
+that fit's constant is the model's mean mismatch, which on gravity-loaded joints made
+their σ 5-20 times their error (3-link arms, acceptance noise). The offset is reported
+with its σ either way.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hgcli.identify.covariance import beyond_noise
 from hgcli.signals import FloatArray
 
 OFFSET_SIGNIFICANCE = 5.0  # |c| / σ above which an offset is applied ...
 # ... and above the deflection noise floor (hgcli.identify.regression.deflection_noise)
 SPREAD_SIGMAS = 2.0  # E's move with the constant counts beyond this many σ of its noise
+
+
+def pull(difference: float, noise_std: float) -> float:
+    """The σ [E's unit] an unapplied offset adds to E: the ``difference`` of the fits with
+    and without the constant beyond ``SPREAD_SIGMAS`` of its noise, over √3 (module
+    docstring)."""
+    return beyond_noise(difference, noise_std, SPREAD_SIGMAS) / math.sqrt(3.0)
 
 
 def detected(value_rad: float, std_rad: float, floor_rad: float) -> bool:

@@ -10,6 +10,7 @@ import numpy as np
 
 from hgcli.errors import BadSamplesError, IdentificationError, UsageError
 from hgcli.identify import joint, link_side, paper, regression, spring_side
+from hgcli.identify.assumptions import unchecked
 from hgcli.identify.hold import HoldDecision, decided
 from hgcli.identify.methods import Needs, lacking
 from hgcli.identify.offset import DeflectionOffsets
@@ -294,6 +295,8 @@ def identify(
     if method not in estimates:  # (a method that ran refuses its joints with the reason)
         needs = " and ".join(n.value for n in lacking(method, have))
         raise IdentificationError(None, f"method {method.value} needs {needs}")
+    estimates = {m: tuple(replace(e, unchecked=tuple(a.value for a in unchecked(e)))
+                          for e in found) for m, found in estimates.items()}  # fmt: skip
     report = ObserverReport(
         epsilon_s=float(epsilon),
         epsilon_auto=auto,

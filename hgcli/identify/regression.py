@@ -27,9 +27,9 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit, beyond_noise, combined_std
+from hgcli.identify.covariance import Fit, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
-from hgcli.identify.offset import SPREAD_SIGMAS, DeflectionOffsets, detected
+from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.result import EpsilonCheck, Evidence, Excitation, JointEstimate, given
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
@@ -436,7 +436,7 @@ def _beyond_noise(pool: JointPool, a: JointFit, b: JointFit) -> float:
     one, two = pool.pool.fit(*a.design, frequencies=k), pool.pool.fit(*b.design, frequencies=k)
     i, j = a.columns["stiffness"], b.columns["stiffness"]
     noise = combined_std([(one, 1.0), (two, -1.0)], i) if i == j else float("inf")
-    return beyond_noise(float(one.coef[i] - two.coef[j]), noise, SPREAD_SIGMAS)
+    return pull(float(one.coef[i] - two.coef[j]), noise)
 
 
 def _clock_significant(joint: JointFit) -> bool:

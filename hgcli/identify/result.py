@@ -144,6 +144,7 @@ class JointEstimate:
     evidence: Evidence | None = None  # of this method's own fit (regression, link, spring)
     trusted_side: str | None = None  # joint: motor, link, spring, both, ..., none
     trust_reason: str | None = None  # joint: one line on why
+    unchecked: tuple[str, ...] = ()  # assumptions E rests on unchecked (identify.assumptions)
     warnings: tuple[str, ...] = ()
 
     def get(self, unknown: Unknown) -> Quantity | None:
@@ -222,6 +223,20 @@ class JointEstimate:
             stiffness_std_textbook=std_textbook, stiffness_dof=dof,
         )  # fmt: skip
 
+    def withheld(self) -> JointEstimate:
+        """This estimate without any number of its own: what a joint whose headline method
+        gives no number shows for every method (its warnings, the log's excitation and
+        the robot file's J stay)."""
+        nan = float("nan")
+        return replace(
+            self,
+            quantities=given(_given_inertia(self)),
+            residual_rms_nm=nan, r_squared=nan, stiffness_ci95=None,
+            stiffness_std_textbook=None, stiffness_dof=None, stiffness_offset_spread=nan,
+            stiffness_systematic=nan, epsilon_check=None, side_disagreement_sigma=None,
+            evidence=None, unchecked=(),
+        )  # fmt: skip
+
     @classmethod
     def refused(
         cls,
@@ -240,6 +255,8 @@ class JointEstimate:
             residual_rms_nm=nan,
             r_squared=nan,
             excitation=excitation,
+            stiffness_offset_spread=nan,
+            stiffness_systematic=nan,
             warnings=(reason,),
         )
 
@@ -253,6 +270,12 @@ def stiffness_refusal(
     if not stiffness > limits.min_significance * std:
         return f"stiffness {stiffness:.4g} ± {std:.2g} N·m/rad is not significantly positive"
     return None
+
+
+def _given_inertia(estimate: JointEstimate) -> float | None:
+    """The rotor inertia the robot file gave (a quantity without σ), or None."""
+    found = estimate.get(Unknown.ROTOR_INERTIA)
+    return found.value if found is not None and found.std is None else None
 
 
 def given(rotor_inertia: float | None) -> dict[Unknown, Quantity]:

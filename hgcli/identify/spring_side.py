@@ -25,8 +25,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from hgcli.identify.covariance import beyond_noise, combined_std, fit
-from hgcli.identify.offset import SPREAD_SIGMAS, DeflectionOffsets, detected
+from hgcli.identify.covariance import combined_std, fit
+from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
     Evidence,
@@ -103,8 +103,7 @@ def regress(
             one, two = (fit(np.column_stack(list(c.values())), torque[:, i], chain.step_s, k)
                         for c in designs)  # fmt: skip
             noise = combined_std([(two, 1.0), (one, -1.0)], STIFFNESS)
-            spread = beyond_noise(float(two.coef[STIFFNESS] - one.coef[STIFFNESS]), noise,
-                                  SPREAD_SIGMAS)  # fmt: skip
+            spread = pull(float(two.coef[STIFFNESS] - one.coef[STIFFNESS]), noise)
         std = float(np.hypot(fitted.std[STIFFNESS], spread))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
         if reason is not None:

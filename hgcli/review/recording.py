@@ -77,6 +77,7 @@ def _summary_markdown(report: Report) -> str:
         "| E ± 1σ [N·m/rad] | " + " | ".join(stiffness(e) for e in joints) + " |",
         "| trusted side | " + " | ".join(e.trusted_side or "—" for e in joints) + " |",
         "| sides agree | " + " | ".join(agree(e) for e in joints) + " |",
+        "| unchecked | " + " | ".join(", ".join(e.unchecked) or "—" for e in joints) + " |",
         "",
     ]
     lines += [f"- {e.name}: {e.trust_reason}" for e in joints if e.trust_reason]

@@ -1,0 +1,60 @@
+"""What a number rests on that nothing in the log or robot file could check.
+
+Each relation that identifies E takes something as given: the motor side the logged
+torque's scale (a torque constant, a current in the wrong unit), the link side the
+URDF's masses and inertias, the joint torque sensors their calibration. A second
+relation tests the first: where the motor and link sides agree, neither the torque's
+scale nor the URDF can be wrong by more than their σ without the other showing it
+(docs/nuisances.md, the joint solution). A number from one relation alone rests on its
+assumption unchecked, and says so (JSON ``unchecked``, the table, the CSV).
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+from hgcli.identify.joint import Relation, trusted_relations
+from hgcli.identify.result import JointEstimate
+from hgcli.identify.settings import Method
+
+
+class Assumption(Enum):
+    """An assumption a relation's E rests on; the value is its JSON name."""
+
+    TORQUE_SCALE = "torque_scale"  # the logged motor torque is the acting one
+    URDF = "urdf"  # the URDF's masses, inertias (and the gravity vector)
+    SENSOR_SCALE = "sensor_scale"  # the joint torque sensors read the joint's torque
+
+    @property
+    def shown(self) -> str:
+        """Its name in the table."""
+        return {"torque_scale": "torque scale", "urdf": "URDF",
+                "sensor_scale": "sensor scale"}[self.value]  # fmt: skip
+
+
+RESTS_ON = {  # each relation's own assumption
+    Relation.MOTOR: Assumption.TORQUE_SCALE,
+    Relation.LINK: Assumption.URDF,
+    Relation.SPRING: Assumption.SENSOR_SCALE,
+}
+ALONE = {  # the relations a method's number comes from, where it is not the joint solution
+    Method.REGRESSION: frozenset({Relation.MOTOR}),
+    Method.PAPER: frozenset({Relation.MOTOR}),
+    Method.LINK: frozenset({Relation.LINK}),
+    Method.SPRING: frozenset({Relation.SPRING}),
+}
+
+
+def unchecked(estimate: JointEstimate) -> tuple[Assumption, ...]:
+    """The assumptions ``estimate``'s E rests on unchecked (none where not identified)."""
+    if not estimate.identified:
+        return ()
+    if estimate.method is Method.PAPER_FULL:  # one relation, both sides' assumptions
+        return (Assumption.TORQUE_SCALE, Assumption.URDF)
+    if estimate.method is Method.JOINT:
+        relations = trusted_relations(estimate.trusted_side or "")
+    else:
+        relations = ALONE[estimate.method]
+    if len(relations) != 1:
+        return ()  # two relations that agree check each other
+    return (RESTS_ON[next(iter(relations))],)
