@@ -7,7 +7,9 @@ the acceptance noise (encoders 2^19/2^20 counts/rev, 0.3 % torque noise, frictio
 torque noise — and per method (the default ``joint``, the motor-side ``regression``, the
 ``link-side``): the normalized error z = (Ê − E)/σ over every joint and seed, its RMS
 (calibrated: 1; the acceptance band 0.75-1.3), the largest |z|, and how often the 95 %
-interval holds the truth. Held and sampled torques alternate over the seeds.
+interval holds the truth; and the RMS z of σ less its allowance for an offset too small
+to apply (``stiffness_offset_spread``: wide on these offset-free logs by design,
+docs/identification.md). Held and sampled torques alternate over the seeds.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from compare_methods import configuration, signals_of
-from docs_table import write_table
+from docs_table import publish
 
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
@@ -42,12 +44,14 @@ def case_config(links: int, case: str, duration_s: float) -> SimConfig:
     return config
 
 
-def study(links: int, case: str, seeds: int, duration_s: float) -> dict[Method, list[float]]:
-    """z of every joint and seed, per method."""
+def study(
+    links: int, case: str, seeds: int, duration_s: float
+) -> dict[Method, list[tuple[float, float]]]:
+    """(z, z of σ less the offset allowance) of every joint and seed, per method."""
     config = case_config(links, case, duration_s)
     truth = np.asarray(config.model.stiffness)
     names = tuple(f"joint{i + 1}" for i in range(links))
-    z: dict[Method, list[float]] = {m: [] for m in METHODS}
+    z: dict[Method, list[tuple[float, float]]] = {m: [] for m in METHODS}
     with tempfile.TemporaryDirectory() as tmp:
         urdf = Path(tmp) / "arm.urdf"
         urdf.write_text(planar_urdf("arm", config.model.arm, names))
@@ -61,20 +65,24 @@ def study(links: int, case: str, seeds: int, duration_s: float) -> dict[Method, 
                 for m in METHODS:
                     for est, t in zip(result.estimates[m], truth, strict=True):
                         if est.stiffness is None or not est.stiffness_std:
-                            z[m].append(float("nan"))
+                            z[m].append((float("nan"), float("nan")))
                             continue
-                        z[m].append((est.stiffness - t) / est.stiffness_std)
+                        own = np.sqrt(est.stiffness_std**2 - est.stiffness_offset_spread**2)
+                        error = est.stiffness - t
+                        z[m].append((error / est.stiffness_std, error / own))
     return z
 
 
-def summary(z: list[float]) -> tuple[float, float, float, int]:
-    """(RMS z, max |z|, share with |z| ≤ 1.96, refused)."""
+def summary(z: list[tuple[float, float]]) -> tuple[float, float, float, float, int]:
+    """(RMS z, max |z|, share with |z| ≤ 1.96, RMS z without the offset allowance, refused)."""
     values = np.asarray(z)
-    ok = values[np.isfinite(values)]
+    ok = values[np.isfinite(values[:, 0])]
     if not ok.size:
-        return float("nan"), float("nan"), float("nan"), values.size
-    rms = float(np.sqrt(np.mean(ok**2)))
-    return rms, float(np.abs(ok).max()), float(np.mean(np.abs(ok) <= 1.96)), values.size - ok.size
+        return float("nan"), float("nan"), float("nan"), float("nan"), len(values)
+    rms = float(np.sqrt(np.mean(ok[:, 0] ** 2)))
+    own = float(np.sqrt(np.mean(ok[:, 1] ** 2)))
+    coverage = float(np.mean(np.abs(ok[:, 0]) <= 1.96))
+    return rms, float(np.abs(ok[:, 0]).max()), coverage, own, len(values) - len(ok)
 
 
 def main() -> None:
@@ -85,20 +93,22 @@ def main() -> None:
     parser.add_argument("--cases", default=",".join(CASES))
     parser.add_argument("--docs", action="store_true", help="update docs/identification.md")
     args = parser.parse_args()
-    rows = []
+    lines = [
+        "| links | noise | method | intervals | RMS z | max abs z | coverage 95 % |"
+        " RMS z without the offset allowance |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for links in (int(n) for n in args.links.split(",")):
         for case in args.cases.split(","):
             z = study(links, case, args.seeds, args.duration)
             for m in METHODS:
-                rms, worst, coverage, refused = summary(z[m])
-                row = (f"{links}", case, m.value, f"{len(z[m])}", f"{rms:.2f}", f"{worst:.1f}",
-                       f"{100 * coverage:.0f} %", f"{refused}")  # fmt: skip
-                print(" | ".join(row), flush=True)
-                rows.append(row)
-    header = ("links", "noise", "method", "intervals", "RMS z", "max abs z", "coverage 95 %",
-              "refused")  # fmt: skip
-    if args.docs:
-        write_table(Path("docs/identification.md"), "calibration", header, rows)
+                rms, worst, coverage, own, refused = summary(z[m])
+                lines.append(
+                    f"| {links} | {case} | {m.value} | {len(z[m]) - refused} |"
+                    f" {rms:.2f} | {worst:.1f} | {100 * coverage:.0f} % | {own:.2f} |"
+                )
+                print(lines[-1], flush=True)
+    publish("\n".join(lines), "identification.md", "calibration", args.docs)
 
 
 if __name__ == "__main__":

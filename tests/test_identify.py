@@ -112,23 +112,57 @@ def test_naive_regression_is_biased_and_consistent_filtering_is_not() -> None:
 
 
 def test_stiffness_std_is_calibrated_over_many_noisy_seeds() -> None:
-    # 60 seeds x 2 joints = 120 intervals. A calibrated 95% interval covers the truth
-    # 90-99% of the time; the textbook least-squares σ does not come close.
+    # 60 seeds x 2 joints = 120 intervals, held and sampled torques alternating. A
+    # calibrated σ has normalized errors of RMS 1 (0.75-1.3 allows for 120 of them and for
+    # what the ε check adds) and a 95% interval that covers the truth 90-99% of the time;
+    # the textbook least-squares σ does not come close.
     config = arm_config(2, noisy=True, duration_s=6.0)
     seeds = tuple(range(100, 160))
-    run = simulated(2, True, seeds, 6.0)
-    covered, textbook_covered, total = 0, 0, 0
-    for b in range(len(seeds)):
-        result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings())
+    runs = (simulated(2, True, seeds[::2], 6.0),
+            simulate(replace(config, torque_sampled=True), list(seeds[1::2])))  # fmt: skip
+    z, covered, textbook_covered = [], 0, 0
+    for run in runs:
+        for b in range(run.link_rad.shape[0]):
+            result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings())
+            for e, truth in zip(result.joints, config.model.stiffness, strict=True):
+                assert e.stiffness_ci95 is not None
+                assert e.stiffness_std is not None
+                assert e.stiffness_std_textbook is not None
+                low, high = e.stiffness_ci95
+                covered += low <= truth <= high
+                textbook_covered += abs(e.stiffness - truth) <= 1.96 * e.stiffness_std_textbook
+                z.append((e.stiffness - truth) / e.stiffness_std)
+    rms = float(np.sqrt(np.mean(np.square(z))))
+    assert 0.75 <= rms <= 1.3, rms
+    assert 0.90 <= covered / len(z) <= 0.99
+    assert textbook_covered / len(z) < 0.7
+
+
+def test_the_joint_solution_is_calibrated_on_three_links(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """12 noisy 3-link logs with a URDF (36 intervals): the default method's σ less its
+    allowance for an offset too small to apply (which covers an offset the log cannot tell
+    from the model's own mean mismatch, and so is wide on offset-free logs) has RMS z in
+    0.75-1.3; the whole interval covers the truth at least 90% of the time."""
+    from .conftest import planar_dynamics
+
+    config = arm_config(3, noisy=True, duration_s=6.0)
+    run = simulated(3, True, tuple(range(300, 312)), 6.0)
+    dynamics = planar_dynamics(tmp_path, 3)
+    z, covered = [], 0
+    for b in range(run.link_rad.shape[0]):
+        result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings(),
+                          dynamics=dynamics)  # fmt: skip
+        assert result.method is Method.JOINT
         for e, truth in zip(result.joints, config.model.stiffness, strict=True):
+            assert e.stiffness is not None
+            assert e.stiffness_std is not None
             assert e.stiffness_ci95 is not None
-            assert e.stiffness_std_textbook is not None
-            low, high = e.stiffness_ci95
-            covered += low <= truth <= high
-            textbook_covered += abs(e.stiffness - truth) <= 1.96 * e.stiffness_std_textbook
-            total += 1
-    assert 0.90 <= covered / total <= 0.99
-    assert textbook_covered / total < 0.7
+            covered += e.stiffness_ci95[0] <= truth <= e.stiffness_ci95[1]
+            own = math.sqrt(e.stiffness_std**2 - e.stiffness_offset_spread**2)
+            z.append((e.stiffness - truth) / own)
+    rms = float(np.sqrt(np.mean(np.square(z))))
+    assert 0.75 <= rms <= 1.3, rms
+    assert covered / len(z) >= 0.90
 
 
 def test_no_excitation_gives_a_warning_and_no_number() -> None:

@@ -67,9 +67,9 @@ def print_report(report: Report, console: Console) -> None:
     auto = "auto" if obs.epsilon_auto else "set"
     console.print(
         f"observer: ε = {obs.epsilon_s * 1e3:.3g} ms ({auto}), poles at "
-        f"{-1.0 / obs.epsilon_s:.4g} 1/s, {obs.passes}, torque hold {obs.torque_hold}:"
-        f" {shown(obs.torque_hold_basis)}"
+        f"{-1.0 / obs.epsilon_s:.4g} 1/s, {obs.passes}, torque hold {obs.torque_hold}"
     )
+    console.print(f"torque hold {obs.torque_hold}: {shown(obs.torque_hold_basis)}")
     others = [m for m in Method if m in result.estimates and m is not result.method]
     joints = result.joints
     stiffness: list[Cell] = [
@@ -98,4 +98,7 @@ def print_report(report: Report, console: Console) -> None:
         for e in joints:
             table.add_row(shown(e.name), *(text(e) for _, text in cells_shown))
         console.print(table)
-    console.print("σ: autocorrelation-consistent 1σ; 95% intervals in the JSON/CSV output")
+    console.print(
+        "σ: 1σ of the noise (autocorrelation-consistent) and of what the ε check finds the"
+        " discretization leaves; 95% intervals in the JSON/CSV output"
+    )

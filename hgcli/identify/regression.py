@@ -414,7 +414,7 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
         with_offset = _fit_joint(used, known_j, replace(options, constant=True),
                                  "clock" in joint.columns, joint.delay_s, 1)  # fmt: skip
         if with_offset is not None and (e_with := with_offset.coef("stiffness")):
-            spread = _beyond_noise(used, joint, with_offset)
+            spread = _offset_allowance(used, joint, with_offset)
             kappa, kappa_std = with_offset.coef("constant"), with_offset.std("constant")
             if kappa is not None and kappa_std is not None:
                 prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
@@ -428,10 +428,10 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     return estimate
 
 
-def _beyond_noise(pool: JointPool, a: JointFit, b: JointFit) -> float:
-    """How far apart two fits of one pool put E [N·m/rad], less what the noise moves it
-    by (:func:`~hgcli.identify.covariance.beyond_noise`): both refitted at the larger K
-    of the two so their scores combine (:func:`~hgcli.identify.covariance.combined_std`)."""
+def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
+    """What an unapplied offset adds to E's σ [N·m/rad] (:func:`~hgcli.identify.offset.pull`)
+    from fits ``a`` without and ``b`` with its constant, both refitted at the larger K of
+    the two so their scores combine (:func:`~hgcli.identify.covariance.combined_std`)."""
     k = max(a.fit.frequencies, b.fit.frequencies)
     one, two = pool.pool.fit(*a.design, frequencies=k), pool.pool.fit(*b.design, frequencies=k)
     i, j = a.columns["stiffness"], b.columns["stiffness"]
@@ -544,29 +544,17 @@ class MotorSideSource:
         )
 
 
-def epsilon_check(
+def epsilon_pools(
     terms: MotorSideTerms,
     source: MotorSideSource,
     i: int,
     offset_rad: float,
     coarse: Chain,
-    estimate: JointEstimate,
-    known_j: float | None,
-    options: FitOptions,
     clock_s: float = 0.0,
-) -> EpsilonCheck | None:
-    """E at ε against E at 2ε (``coarse``) on the same rows, with the same design and
-    delay, and the σ of that move from the noise alone (docs/identification.md, what σ
-    contains).
-
-    ``terms``: joint ``i``'s terms at ε, of q_e − ``offset_rad`` (and taken ``clock_s``
-    earlier), from ``source``'s segments; those shorter than four boundary layers of 2ε
-    are left out of both fits.
-    None where no segment is that long or a fit has no finite data.
-    """
-    delay = estimate.value(Unknown.TORQUE_DELAY)
-    if not estimate.identified or delay is None:
-        return None
+) -> tuple[JointPool, JointPool] | None:
+    """The ε check's pools (:func:`epsilon_check`): joint ``i``'s ``terms`` at ε (of q_e −
+    ``offset_rad``, taken ``clock_s`` earlier) and its terms at 2ε (``coarse``), on the
+    same rows: of the segments longer than four boundary layers of 2ε (None if none is)."""
     wide = math.ceil(coarse.boundary_layer_s() / coarse.step_s)
     margin = wide - source.trim
     fine, start = [], 0
@@ -578,12 +566,27 @@ def epsilon_check(
         return None
     rough = source.joint(i, offset_rad, coarse, wide)
     rough = rough.clock_shifted(clock_s, coarse.step_s) if clock_s else rough
+    step = source.chain.step_s
+    return JointPool(MotorSideTerms.concatenate(fine), 0, step), JointPool(rough, 0, step)
+
+
+def epsilon_check(
+    pools: tuple[JointPool, JointPool],
+    estimate: JointEstimate,
+    known_j: float | None,
+    options: FitOptions,
+) -> EpsilonCheck | None:
+    """E at ε against E at 2ε on the same rows (``pools``: :func:`epsilon_pools`), with
+    ``estimate``'s design and delay, and the σ of that move from the noise alone
+    (docs/identification.md, what σ contains). None where a fit has no finite data."""
+    delay = estimate.value(Unknown.TORQUE_DELAY)
+    if not estimate.identified or delay is None:
+        return None
     names = ["stiffness", "viscous", "coulomb"]
     free = known_j is None or options.free_inertia
     names += ["inertia"] * free + ["cubic"] * options.cubic + ["constant"] * options.constant
     fits = []
-    for part in (MotorSideTerms.concatenate(fine), rough):
-        pool = JointPool(part, 0, source.chain.step_s)
+    for pool in pools:
         design = pool.design([*names, "delay"], 0.0 if free else known_j or 0.0, delay)
         if not pool.pool.finite(*design):
             return None
@@ -651,12 +654,13 @@ def fit_motor_side(
         context = _Joint(pool, name, rotor_inertia[i], float(deflection_noise[i]), limits,
                          offsets, correlation_lag, known)  # fmt: skip
         joint = _each(context, option_sets, bool(offsets.detected[0]))
+        checks = None if coarse is None else epsilon_pools(terms, source, i, applied, coarse,
+                                                            known)  # fmt: skip
         for k, estimate in enumerate(joint):
-            if coarse is not None:
+            if checks is not None:
                 options = replace(option_sets[k], constant=option_sets[k].constant or bool(applied))
-                check = epsilon_check(terms, source, i, applied, coarse, estimate,
-                                      rotor_inertia[i], options, known)  # fmt: skip
-                estimate = estimate.checked(check)
+                estimate = estimate.checked(epsilon_check(checks, estimate, rotor_inertia[i],
+                                                          options))  # fmt: skip
             out[k].append(estimate)
         if keep is not None:
             keep(i, terms)
