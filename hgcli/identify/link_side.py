@@ -15,10 +15,12 @@ acceleration state differently from its position state, which biased E by −1.7
 
 That remaining error grows as ε² (measured: −1.6e-4, −6.2e-4, −2.5e-3 of E at 4, 8
 and 16 ms), so E is fitted at ε and at 2ε on the same samples and extrapolated to
-ε → 0 (Richardson): E = E_ε + (E_ε − E_2ε)/3. Its σ adds the size of that correction
-in quadrature to the autocorrelation-consistent σ of the fit at ε
-(:mod:`hgcli.identify.covariance`), so the interval covers what the extrapolation
-may leave.
+ε → 0 (Richardson): E = E_ε + (E_ε − E_2ε)/3, its noise σ from both fits' scores
+together (:func:`hgcli.identify.covariance.combined_std`). What the extrapolation leaves
+is measured on the log and added to σ (:class:`hgcli.identify.result.EpsilonCheck`): the
+discretization's (h/ε)⁴ part from the same fits at half the sample rate, the part that
+grows with ε from the extrapolated E at ε against the one at 2ε (fits at ε, 2ε and 4ε on
+the rows the 4ε chain has settled on).
 """
 
 from __future__ import annotations
@@ -137,8 +139,8 @@ def _fit(
 
 
 def _spread(pool: Pool, clock: bool, cubic: bool, known: Fit) -> float:
-    """How far the fit with a deflection-offset constant puts E from ``known`` (the fit
-    without it) beyond what the noise moves it by, both at the larger K of the two."""
+    """What an unapplied offset adds to E's σ (:func:`~hgcli.identify.offset.pull`): the
+    fit with its constant against ``known`` (without), both at the larger K of the two."""
     with_constant = _fit(pool, clock, cubic, True)[0]
     k = max(known.frequencies, with_constant.frequencies)
     one = _fit(pool, clock, cubic, False, frequencies=k)[0]

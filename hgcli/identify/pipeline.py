@@ -141,10 +141,10 @@ def identify(
     fixed = obs.torque_hold.fixed()
     hold = Hold.FOH if resampled else (fixed or Hold.ZOH)  # auto: held until the log says
     decision = HoldDecision(hold, (
-        "set by the robot file or --torque-hold" if fixed is not None
-        else "smooth: resampled onto a common grid" if resampled
+        "smooth: resampled onto a common grid" if resampled
+        else "set by the robot file or --torque-hold" if fixed is not None
         else "held (not tested: no motor torque)"
-    ), fixed is not None)  # fmt: skip
+    ), resampled or fixed is not None)  # fmt: skip
     gains = obs.immersion_gains
     auto = obs.epsilon_s is None
     longest = max(segments, key=lambda s: s.samples)

@@ -245,6 +245,9 @@ class Recorded:
     warnings: tuple[str, ...]
 
 
+FLUSH_TIMEOUT_S = 120.0  # what the file writer may take after the last entity [s]
+
+
 def write_recording(path: Path, report: Report, settings: IdentifySettings) -> Recorded:
     """Write the review recording of ``report`` to ``path`` atomically.
 
@@ -277,8 +280,9 @@ def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> 
         try:
             _send(path, report, settings, identifier, urdf, tree, names, stamps)
         except RuntimeError as err:  # rerun's file writer stopped: a full disk, a size limit
-            if "writer" not in str(err).lower():  # not the sink's: a bug, keep its traceback
-                raise
+            said = str(err).lower()
+            if "writer" not in said and "flush timed out" not in said:  # not the sink's: a
+                raise  # bug, keep its traceback
             raise OutputError(path, f"cannot be written: Rerun's file writer stopped ({err})"
                               " — is the disk full?") from None  # fmt: skip
     return Recorded(identifier, () if vetted is None else vetted.warnings)
@@ -358,7 +362,9 @@ def _send(
                 rec.send_columns(f"{base}/{entity}", indexes=[band_time],
                                  columns=rr.Scalars.columns(scalars=band[1]))  # fmt: skip
         _send_events(rec, series)
-        rec.flush()
+        # Bounded: where the file writer died (a full disk) the flush could wait for ever
+        # (seen once: the size-limit test hung for 300 s on a loaded CI machine).
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         rec.disconnect()
 
 
