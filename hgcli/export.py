@@ -7,6 +7,7 @@ import io
 import json
 import math
 from dataclasses import asdict
+from enum import Enum
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,9 @@ UNITS = {
     " sensor_scale (the joint torque sensors' calibration)",
     "stiffness_systematic": "N*m/rad (the part of stiffness_std, in quadrature, that the"
     " epsilon check shows the discretization leaves)",
+    "epsilon_check": "N*m/rad (moved: E at epsilon minus E at 2 epsilon on the same rows;"
+    " noise: the sigma of that move; half_rate_moved, link side: E at half the sample rate"
+    " minus E)",
     "residual_rms_nm": "N*m",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",
@@ -47,7 +51,7 @@ def _clean(value: Any) -> Any:
         return {str(k): _clean(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_clean(v) for v in value]
-    if isinstance(value, Method):
+    if isinstance(value, Enum):  # a method, an assumption: its JSON name
         return value.value
     if isinstance(value, Path):
         return str(value)
@@ -142,7 +146,7 @@ def csv_text(report: Report) -> str:
             e.name, e.method.value,
             *(v for q in quantities for v in ((None, None) if q is None else (q.value, q.std))),
             ci[0], ci[1], e.side_disagreement_sigma, e.sides_agree, e.trusted_side,
-            e.trust_reason, "; ".join(e.unchecked), e.residual_rms_nm,
+            e.trust_reason, "; ".join(a.value for a in e.unchecked), e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
             *(v for m in OTHER_METHODS for v in other(m, i)),
             "; ".join(e.warnings), None if report.robot.path is None else str(report.robot.path),

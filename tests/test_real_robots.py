@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
+from hgcli.identify.result import Assumption
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
 from hgcli.robot import load_robot
@@ -144,7 +145,7 @@ def test_no_torque_with_a_urdf_uses_the_link_side(tmp_path: Path) -> None:
     # One line says it for every method and joint.
     assert sum("no motor torque" in w for w in report.warnings) == 1
     # Nothing else tests the URDF the number rests on, and the number says so.
-    assert all(joint.unchecked == ("urdf",) for joint in report.result.joints)
+    assert all(joint.unchecked == (Assumption.URDF,) for joint in report.result.joints)
 
 
 def test_each_number_names_the_assumptions_nothing_checked(plain_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
@@ -157,9 +158,9 @@ def test_each_number_names_the_assumptions_nothing_checked(plain_files, tmp_path
         assert joint.trusted_side == "both"
         assert joint.unchecked == ()
     for estimate in both.result.estimates[Method.REGRESSION]:
-        assert estimate.unchecked == ("torque_scale",)
+        assert estimate.unchecked == (Assumption.TORQUE_SCALE,)
     for estimate in both.result.estimates[Method.PAPER_FULL]:
-        assert estimate.unchecked == ("torque_scale", "urdf")
+        assert estimate.unchecked == (Assumption.TORQUE_SCALE, Assumption.URDF)
     robot = tmp_path / "no-urdf.toml"
     robot.write_text(
         plain_files.robot.read_text().replace(f'urdf = "{plain_files.urdf.name}"\n', "")

@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.table import Table
 
 from hgcli.identify.methods import METHODS, Method
-from hgcli.identify.result import JointEstimate
+from hgcli.identify.result import Assumption, JointEstimate
 from hgcli.identify.unknowns import UNKNOWNS, Group, Unknown, cell, header
 from hgcli.text import shown
 from hgcli.workflow import Report
@@ -17,13 +17,6 @@ from hgcli.workflow import Report
 
 def _num(value: float | None, fmt: str = ".5g") -> str:
     return "—" if value is None or not math.isfinite(value) else format(value, fmt)
-
-
-def _unchecked(estimate: JointEstimate) -> str:
-    """The assumptions the joint's E rests on unchecked, as the table names them."""
-    from hgcli.identify.assumptions import Assumption
-
-    return ", ".join(Assumption(a).shown for a in estimate.unchecked) or "—"
 
 
 Cell = tuple[str, Callable[[JointEstimate], str], bool]  # header, value, shown
@@ -77,7 +70,7 @@ def print_report(report: Report, console: Console) -> None:
         ("±1σ", lambda e: _num(e.stiffness_std, ".2g"), True),
         *_unknown_cells(joints, Group.STIFFNESS),
         ("trusted", lambda e: e.trusted_side or "—", any(e.trusted_side for e in joints)),
-        ("unchecked", _unchecked, any(e.unchecked for e in joints)),
+        ("unchecked", lambda e: Assumption.listed(e.unchecked), any(e.unchecked for e in joints)),
         *((SHORT[m], _other(result.estimates[m]), True) for m in others),
     ]
     nuisances: list[Cell] = [

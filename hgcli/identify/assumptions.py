@@ -11,26 +11,9 @@ assumption unchecked, and says so (JSON ``unchecked``, the table, the CSV).
 
 from __future__ import annotations
 
-from enum import Enum
-
 from hgcli.identify.joint import Relation, trusted_relations
-from hgcli.identify.result import JointEstimate
+from hgcli.identify.result import Assumption, JointEstimate
 from hgcli.identify.settings import Method
-
-
-class Assumption(Enum):
-    """An assumption a relation's E rests on; the value is its JSON name."""
-
-    TORQUE_SCALE = "torque_scale"  # the logged motor torque is the acting one
-    URDF = "urdf"  # the URDF's masses, inertias (and the gravity vector)
-    SENSOR_SCALE = "sensor_scale"  # the joint torque sensors read the joint's torque
-
-    @property
-    def shown(self) -> str:
-        """Its name in the table."""
-        return {"torque_scale": "torque scale", "urdf": "URDF",
-                "sensor_scale": "sensor scale"}[self.value]  # fmt: skip
-
 
 RESTS_ON = {  # each relation's own assumption
     Relation.MOTOR: Assumption.TORQUE_SCALE,

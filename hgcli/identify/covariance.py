@@ -22,7 +22,7 @@ the filtered residual's autocorrelation has long negative lobes.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,17 +48,17 @@ class Fit:
     residual_ss: float  # Σ e² of the residual [target unit²]
     rows: int
     target_ss: float  # Σ (y − ȳ)² of the target
-    residual: FloatArray | None = None  # the residual samples, where formed
     # Φ (K, p), complex: each coefficient's share of the block-summed scores' transform at
     # the K frequencies, in its unit, so Cov = Re(Φᴴ Φ) / K. Fits over the same rows and
     # blocks at the same K combine: the σ of a linear combination of their coefficients
     # is :func:`combined_std` (how the ε check and the offset spread tell noise from bias).
-    influence: FloatArray | None = None
+    influence: FloatArray
+    residual: FloatArray | None = None  # the residual samples, where formed
 
     @property
     def frequencies(self) -> int:
-        """K, the frequencies the covariance averages over (0 where not kept)."""
-        return 0 if self.influence is None else int(self.influence.shape[0])
+        """K, the frequencies the covariance averages over."""
+        return int(self.influence.shape[0])
 
     @property
     def std(self) -> FloatArray:
@@ -95,10 +95,19 @@ def combined_std(terms: Sequence[tuple[Fit, float]], coefficient: int = 0) -> fl
     first = terms[0][0]
     total = np.zeros(first.frequencies, dtype=complex)
     for fitted, weight in terms:
-        if fitted.influence is None or fitted.frequencies != first.frequencies:
+        if fitted.frequencies != first.frequencies:
             raise ValueError("fits to combine need their influence at the same frequencies")
         total += weight * fitted.influence[:, coefficient]
     return float(np.sqrt(np.sum(np.abs(total) ** 2) / max(first.frequencies, 1)))
+
+
+def same_frequencies(a: Fit, b: Fit, again: Callable[[int], tuple[Fit, Fit]]) -> tuple[Fit, Fit]:
+    """``a`` and ``b`` at one K, as :func:`combined_std` needs them: themselves where they
+    share it (K depends on the coefficients only for short logs), else ``again`` (the two
+    fits made again at a given K) at the larger."""
+    if a.frequencies == b.frequencies:
+        return a, b
+    return again(max(a.frequencies, b.frequencies))
 
 
 def beyond_noise(difference: float, noise_std: float, sigmas: float = 1.0) -> float:
@@ -115,9 +124,10 @@ def t_quantile(probability: float, dof: float) -> float:
     return float(special.stdtrit(dof, probability))
 
 
-def frequencies_for(samples: int, step_s: float, coefficients: int = 1) -> int:
+def frequencies_for(samples: int, step_s: float, coefficients: int = 1, at_least: int = 0) -> int:
     """How many Fourier frequencies S is averaged over: those covering ``BAND_HZ``, and
-    at least ``FREQUENCIES_PER_COEFFICIENT`` per coefficient.
+    at least ``FREQUENCIES_PER_COEFFICIENT`` per coefficient (and ``at_least``: fits to
+    be combined by :func:`combined_std` share one K), at most a quarter of the samples.
 
     The p×p matrix S is estimated from 2K real degrees of freedom; with K near p it is
     nearly singular in some direction and the σ's tails are heavy (measured on 8-s
@@ -126,7 +136,7 @@ def frequencies_for(samples: int, step_s: float, coefficients: int = 1) -> int:
     residual is broadband up to 1/ε), so widening the band for short logs is safe.
     """
     k = round(BAND_HZ * samples * step_s)
-    k = max(k, MIN_FREQUENCIES, FREQUENCIES_PER_COEFFICIENT * coefficients)
+    k = max(k, MIN_FREQUENCIES, FREQUENCIES_PER_COEFFICIENT * coefficients, at_least)
     return int(min(k, samples // 4))
 
 
@@ -155,34 +165,26 @@ def fast_length(n: int) -> int:
 
 
 def blocking(rows: int, step_s: float, frequencies: int) -> tuple[int, int]:
-    """(block length [rows], blocks) of :func:`long_run_covariance` for ``rows`` scores:
+    """(block length [rows], blocks) of :func:`score_spectrum` for ``rows`` scores:
     blocks of at most BLOCK_S and at least 4 per frequency, a fast FFT length of them."""
     block = max(1, min(int(BLOCK_S / step_s), rows // (4 * frequencies)))
     return block, fast_length(rows // block)
 
 
-def long_run_covariance(
+def score_spectrum(
     scores: FloatArray, frequencies: int, block: int = 1, blocks: int | None = None
 ) -> FloatArray:
-    """``S`` of the module docstring: mean periodogram over the lowest frequencies.
+    """The scores' transform at the ``frequencies`` lowest non-zero frequencies, (K, p)
+    complex: S of the module docstring is Re(ΦᴴΦ)/K of it, the mean periodogram.
 
     Only frequencies up to ``BAND_HZ`` are needed, so the scores are first summed over
     blocks of ``block`` consecutive samples (at most ``BLOCK_S`` long): at frequency ω
     the block sum is the samples' DFT times a common phase and sinc(ωL/2), which is
     above 0.9998 up to 1 Hz for L = 10 ms. The FFT then runs on 1/block of the rows
     (measured: a 10-minute 1 kHz fit went from 0.1-0.75 s, depending on how the length
-    factors, to 0.01 s). Only the first ``blocks`` blocks enter S (default: every whole
+    factors, to 0.01 s). Only the first ``blocks`` blocks enter (default: every whole
     block; :func:`blocking` leaves out the few that make the FFT length slow).
     """
-    spectrum = score_spectrum(scores, frequencies, block, blocks)
-    return np.asarray(np.real(spectrum.T @ np.conj(spectrum)) / frequencies)
-
-
-def score_spectrum(
-    scores: FloatArray, frequencies: int, block: int = 1, blocks: int | None = None
-) -> FloatArray:
-    """The block-summed scores' transform at the ``frequencies`` lowest non-zero
-    frequencies, (K, p) complex: what S of :func:`long_run_covariance` is made of."""
     count = scores.shape[0] // block if blocks is None else blocks
     scores = scores[: count * block]
     if block > 1:
@@ -194,22 +196,20 @@ def sandwich(
     coef_s: FloatArray,
     scale: FloatArray,
     gram_inv: FloatArray,
-    meat: FloatArray,
+    spectrum: FloatArray,
     condition: float,
-    frequencies: int,
     residual_ss: float,
     rows: int,
     target_ss: float,
     residual: FloatArray | None = None,
-    spectrum: FloatArray | None = None,
 ) -> Fit:
-    """The :class:`Fit` of unit-scaled columns (``coef_s``, (XᵀX)⁻¹ ``gram_inv`` and S
-    ``meat`` of X / ``scale``): coefficients and both covariances back in their units;
-    ``spectrum`` (K, p), the scaled scores' transform S is made of, gives the influence."""
-    p = coef_s.size
+    """The :class:`Fit` of unit-scaled columns (``coef_s``, (XᵀX)⁻¹ ``gram_inv`` and the
+    scores' transform ``spectrum`` (K, p) of X / ``scale``, :func:`score_spectrum`):
+    coefficients, both covariances and the influence back in their units."""
+    p, frequencies = coef_s.size, spectrum.shape[0]
+    meat = np.real(spectrum.T @ np.conj(spectrum)) / frequencies
     unscale = np.outer(1.0 / scale, 1.0 / scale)
     textbook = gram_inv * residual_ss / max(rows - p, 1)
-    influence = None if spectrum is None else spectrum @ gram_inv / scale
     return Fit(
         coef=coef_s / scale,
         cov=gram_inv @ meat @ gram_inv * unscale,
@@ -220,7 +220,7 @@ def sandwich(
         rows=rows,
         target_ss=target_ss,
         residual=residual,
-        influence=influence,
+        influence=spectrum @ gram_inv / scale,
     )
 
 
@@ -235,12 +235,10 @@ def fit(x: FloatArray, y: FloatArray, step_s: float, frequencies: int = 0) -> Fi
     singular = np.linalg.svd(xs, compute_uv=False)
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
     gram_inv = np.linalg.pinv(xs.T @ xs)
-    frequencies = max(frequencies, frequencies_for(x.shape[0], step_s, x.shape[1]))
-    frequencies = min(frequencies, max(x.shape[0] // 4, 1))
+    frequencies = frequencies_for(x.shape[0], step_s, x.shape[1], frequencies)
     block, blocks = blocking(x.shape[0], step_s, frequencies)
     spectrum = score_spectrum(xs * residual[:, None], frequencies, block, blocks)
-    meat = np.real(spectrum.T @ np.conj(spectrum)) / frequencies
     centred = y - y.mean()
-    return sandwich(np.asarray(coef_s, dtype=float), scale, gram_inv, meat, condition, frequencies,
+    return sandwich(np.asarray(coef_s, dtype=float), scale, gram_inv, spectrum, condition,
                     float(residual @ residual), x.shape[0], float(centred @ centred),
-                    residual, spectrum)  # fmt: skip
+                    residual)  # fmt: skip

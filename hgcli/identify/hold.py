@@ -36,8 +36,7 @@ class HoldDecision:
     """The hold the torque is filtered with, and one line on why."""
 
     hold: Hold
-    basis: str
-    clear: bool = True
+    basis: str  # says "not clear at this noise" where the delay is within 3σ of −h/4
 
 
 def decided(held: Sequence[JointEstimate], step_s: float) -> HoldDecision:
@@ -46,7 +45,7 @@ def decided(held: Sequence[JointEstimate], step_s: float) -> HoldDecision:
               if (q := e.get(Unknown.TORQUE_DELAY)) is not None and q.std
               and math.isfinite(q.value) and math.isfinite(q.std)]  # fmt: skip
     if not delays:
-        return HoldDecision(Hold.ZOH, "held (no joint's delay was estimated to test it)", False)
+        return HoldDecision(Hold.ZOH, "held (no joint's delay was estimated to test it)")
     weights = [1.0 / s**2 for _, s in delays]
     delay = sum(w * d for w, (d, _) in zip(weights, delays, strict=True)) / sum(weights)
     std = 1.0 / math.sqrt(sum(weights))
@@ -55,6 +54,6 @@ def decided(held: Sequence[JointEstimate], step_s: float) -> HoldDecision:
     shown = f"{delay * 1e3:+.3f} ± {std * 1e3:.3f} ms"
     if delay < -step_s / 4:
         why = f"{how}: taken as held it would act {shown} after its stamp, before it is logged"
-        return HoldDecision(Hold.FOH, f"sampled ({why})", clear)
+        return HoldDecision(Hold.FOH, f"sampled ({why})")
     sample = f"a sample would show {-step_s / 2 * 1e3:.3f} ms"
-    return HoldDecision(Hold.ZOH, f"held ({how}: it acts {shown} after its stamp; {sample})", clear)
+    return HoldDecision(Hold.ZOH, f"held ({how}: it acts {shown} after its stamp; {sample})")

@@ -31,7 +31,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from hgcli.identify.covariance import Fit, combined_std
+from hgcli.identify.covariance import Fit, combined_std, same_frequencies
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE, MotorSideTerms
@@ -98,22 +98,27 @@ class DeflectionTerms:
             out.append(values)
         return DeflectionTerms(*out)
 
-    def rows(self, which: FloatArray) -> DeflectionTerms:
-        """The rows ``which`` (a mask or indices) of every term."""
-        return DeflectionTerms(*(getattr(self, f.name)[which] for f in fields(self)))
-
-    def pool(self, torque: FloatArray, i: int, step_s: float, cubic: bool) -> Pool:
+    def pool(
+        self,
+        torque: FloatArray,
+        i: int,
+        step_s: float,
+        cubic: bool,
+        rows: FloatArray | slice = slice(None),
+    ) -> Pool:
         """Joint ``i``'s target G τ and regressors as a pool (:mod:`hgcli.identify.moments`):
-        the trial, final and offset fits of the joint read it."""
+        the trial, final and offset fits of the joint read it; of the ``rows`` only (a
+        mask: the ε check's), each column taken when the pool needs it, not copied whole."""
+        count = int(np.count_nonzero(rows)) if isinstance(rows, np.ndarray) else torque.shape[0]
         columns: dict[str, ColumnFn] = {
-            "torque": lambda: np.asarray(torque[:, i]),
-            "deflection": lambda: np.asarray(self.deflection[:, i]),
-            "ones": lambda: np.ones(torque.shape[0]),
-            "motor_velocity": lambda: np.asarray(self.motor_velocity[:, i]),
+            "torque": lambda: np.asarray(torque[rows, i]),
+            "deflection": lambda: np.asarray(self.deflection[rows, i]),
+            "ones": lambda: np.ones(count),
+            "motor_velocity": lambda: np.asarray(self.motor_velocity[rows, i]),
         }
         if cubic:
-            columns["deflection_cubed"] = lambda: np.asarray(self.deflection_cubed[:, i])
-        return Pool(torque.shape[0], step_s, columns)
+            columns["deflection_cubed"] = lambda: np.asarray(self.deflection_cubed[rows, i])
+        return Pool(count, step_s, columns)
 
 
 REGRESSORS = {  # column of a fit -> (pool column, sign)
@@ -138,15 +143,14 @@ def _fit(
     return pool.fit(design, pool.unit("torque"), residual, frequencies), names
 
 
-def _spread(pool: Pool, clock: bool, cubic: bool, known: Fit) -> float:
+def _spread(pool: Pool, clock: bool, cubic: bool, without: Fit, with_constant: Fit) -> float:
     """What an unapplied offset adds to E's σ (:func:`~hgcli.identify.offset.pull`): the
-    fit with its constant against ``known`` (without), both at the larger K of the two."""
-    with_constant = _fit(pool, clock, cubic, True)[0]
-    k = max(known.frequencies, with_constant.frequencies)
-    one = _fit(pool, clock, cubic, False, frequencies=k)[0]
-    two = _fit(pool, clock, cubic, True, frequencies=k)[0]
-    noise = combined_std([(two, 1.0), (one, -1.0)])
-    return pull(float(two.coef[0] - one.coef[0]), noise)
+    fits of ``pool`` with and without its constant, at one K."""
+    one, two = same_frequencies(without, with_constant, lambda k: (
+        _fit(pool, clock, cubic, False, frequencies=k)[0],
+        _fit(pool, clock, cubic, True, frequencies=k)[0],
+    ))  # fmt: skip
+    return pull(float(two.coef[0] - one.coef[0]), combined_std([(two, 1.0), (one, -1.0)]))
 
 
 def deflection_terms(
@@ -252,7 +256,7 @@ def regress(
     # The ε check (module docs): the rows the 4ε chain has settled on, and its terms there.
     inner = np.concatenate([_settled(s.samples, trim, every, 2 * trim) for s in usable])
     quad = replace(chain, epsilon_s=4 * chain.epsilon_s)
-    torque_4 = torque_terms(usable, dynamics, quad, trim, every, gravity)[inner]
+    torque_4 = torque_terms(usable, dynamics, quad, trim, every, gravity)
     halved = _HalfRate.of(usable, dynamics, chain, trim, every)
     del gravity  # (every sample's g(q): 200 MB on a 60-minute 7-joint log)
     n = dynamics.dof
@@ -303,12 +307,12 @@ def regress(
             holder = trial[i][0]
         else:
             holder = _fit(pools[i], clock[i], cubic, True)[0]
-        spread = 0.0 if constant[i] else _spread(pools[i], clock[i], cubic, fitted)
-        quad_terms = deflection_terms(usable, quad, trim, every, shift, [i]).rows(inner)
+        spread = 0.0 if constant[i] else _spread(pools[i], clock[i], cubic, fitted, holder)
+        quad_terms = deflection_terms(usable, quad, trim, every, shift, [i])
         check = _epsilon_check(
-            (fine.rows(inner).pool(torque[inner], i, step, cubic),
-             coarse_terms.rows(inner).pool(torque_2[inner, i : i + 1], 0, step, cubic),
-             quad_terms.pool(torque_4[:, i : i + 1], 0, step, cubic)),
+            (fine.pool(torque, i, step, cubic, inner),
+             coarse_terms.pool(torque_2[:, i : i + 1], 0, step, cubic, inner),
+             quad_terms.pool(torque_4[:, i : i + 1], 0, step, cubic, inner)),
             clock[i], cubic, constant[i],
         )  # fmt: skip
         if check is not None and halved is not None:

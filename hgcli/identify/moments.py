@@ -195,8 +195,7 @@ class Pool:
         None). ``frequencies``: K, if more than the design's own (fits to be combined by
         :func:`~hgcli.identify.covariance.combined_std` must share it)."""
         a, c = self._padded(a, c)
-        frequencies = max(frequencies, frequencies_for(self.rows, self.step_s, a.shape[1]))
-        frequencies = min(frequencies, max(self.rows // 4, 1))
+        frequencies = frequencies_for(self.rows, self.step_s, a.shape[1], frequencies)
         key = (frequencies, *blocking(self.rows, self.step_s, frequencies))
         used = self._used(a, c)
         self._last_key = key
@@ -213,11 +212,10 @@ class Pool:
         ss = float(samples @ samples if samples is not None else local @ gram @ local)
         spectral = self._spectral[key][0][:, used][:, :, used]
         spectrum = np.einsum("mp,kmn,n->kp", a_s[used], spectral, local)
-        meat = np.real(spectrum.T @ np.conj(spectrum)) / frequencies
         mean = float(self._sums[used] @ c[used]) / self.rows
         target_ss = float(c[used] @ gram @ c[used]) - self.rows * mean**2
-        return sandwich(coef_s, scale, gram_inv, meat, condition, frequencies, max(ss, 0.0),
-                        self.rows, target_ss, samples, spectrum)  # fmt: skip
+        return sandwich(coef_s, scale, gram_inv, spectrum, condition, max(ss, 0.0), self.rows,
+                        target_ss, samples)  # fmt: skip
 
 
 def _block_spectrum(
@@ -227,7 +225,7 @@ def _block_spectrum(
     each pair (i, j) of the columns ``rows`` (m, T); (pairs, K).
 
     Only the first ``blocks`` blocks enter, as in
-    :func:`hgcli.identify.covariance.long_run_covariance`. The block sums are one batched
+    :func:`hgcli.identify.covariance.score_spectrum`. The block sums are one batched
     matrix product of the columns in some pair's first place against those in its second
     (measured on 10 minutes at 1 kHz: 23 ms for all pairs of 10 columns, a sixth of
     forming the products pair by pair), the transforms one FFT along contiguous rows.

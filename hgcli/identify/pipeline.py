@@ -144,7 +144,7 @@ def identify(
         "smooth: resampled onto a common grid" if resampled
         else "set by the robot file or --torque-hold" if fixed is not None
         else "held (not tested: no motor torque)"
-    ), resampled or fixed is not None)  # fmt: skip
+    ))  # fmt: skip
     gains = obs.immersion_gains
     auto = obs.epsilon_s is None
     longest = max(segments, key=lambda s: s.samples)
@@ -212,7 +212,9 @@ def identify(
                                                coarse=coarse)  # fmt: skip
         if fixed is None and not resampled:
             decision = decided(motor_fits.estimates[0], step)
-            if decision.hold is not hold:  # a sampled torque: its fits again, with FOH
+            # A sampled torque: its fits again, with FOH. (Deciding from a pilot fit first
+            # would filter every joint once more for the held torques of most drives.)
+            if decision.hold is not hold:
                 say("motor side of a sampled torque")
                 hold = decision.hold
                 source = replace(source, hold=hold)
@@ -240,17 +242,9 @@ def identify(
     if dynamics is not None:
         say("link side (URDF dynamics)")
         estimates[Method.LINK] = link_side.regress(
-            usable,
-            dynamics,
-            chain,
-            trim,
-            rotor_inertia,
-            noise,
-            limits,
-            cubic,
-            offsets,
+            usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
             None if fine is None else fine.terms,  # taken from the motor side's terms
-        )
+        )  # fmt: skip
         references[joint.Relation.LINK] = estimates[Method.LINK]
         clocks = _clock_offsets(estimates[Method.LINK])
         if motor is not None and clocks:
@@ -295,8 +289,8 @@ def identify(
     if method not in estimates:  # (a method that ran refuses its joints with the reason)
         needs = " and ".join(n.value for n in lacking(method, have))
         raise IdentificationError(None, f"method {method.value} needs {needs}")
-    estimates = {m: tuple(replace(e, unchecked=tuple(a.value for a in unchecked(e)))
-                          for e in found) for m, found in estimates.items()}  # fmt: skip
+    estimates = {m: tuple(replace(e, unchecked=unchecked(e)) for e in found)
+                 for m, found in estimates.items()}  # fmt: skip
     report = ObserverReport(
         epsilon_s=float(epsilon),
         epsilon_auto=auto,

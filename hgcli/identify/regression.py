@@ -27,7 +27,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit, combined_std
+from hgcli.identify.covariance import Fit, combined_std, same_frequencies
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.result import EpsilonCheck, Evidence, Excitation, JointEstimate, given
@@ -430,10 +430,11 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
 
 def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
     """What an unapplied offset adds to E's σ [N·m/rad] (:func:`~hgcli.identify.offset.pull`)
-    from fits ``a`` without and ``b`` with its constant, both refitted at the larger K of
-    the two so their scores combine (:func:`~hgcli.identify.covariance.combined_std`)."""
-    k = max(a.fit.frequencies, b.fit.frequencies)
-    one, two = pool.pool.fit(*a.design, frequencies=k), pool.pool.fit(*b.design, frequencies=k)
+    from fits ``a`` without and ``b`` with its constant, at one K so their scores combine
+    (:func:`~hgcli.identify.covariance.combined_std`)."""
+    one, two = same_frequencies(a.fit, b.fit, lambda k: (
+        pool.pool.fit(*a.design, frequencies=k), pool.pool.fit(*b.design, frequencies=k)
+    ))  # fmt: skip
     i, j = a.columns["stiffness"], b.columns["stiffness"]
     noise = combined_std([(one, 1.0), (two, -1.0)], i) if i == j else float("inf")
     return pull(float(one.coef[i] - two.coef[j]), noise)
@@ -473,12 +474,8 @@ def _fit_joint(
     Passes before the last only move the delay (plain least squares, no covariance).
     None when the terms are not finite.
     """
-    fit_j = known_j is None or options.free_inertia
-    names = ["stiffness", "viscous", "coulomb"]
-    names += ["inertia"] * fit_j + ["cubic"] * options.cubic
-    names += ["constant"] * options.constant + ["delay"] + ["clock"] * clock
+    names, inertia = _columns(known_j, options, clock)
     columns = {name: k for k, name in enumerate(names)}
-    inertia = 0.0 if fit_j else known_j or 0.0
     delay = delay_s
     for _ in range(passes - 1):
         design = pool.design(names, inertia, delay)
@@ -493,6 +490,15 @@ def _fit_joint(
         return None
     joint = JointFit(pool.pool.fit(*design), delay, design, columns)
     return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
+
+
+def _columns(known_j: float | None, options: FitOptions, clock: bool) -> tuple[list[str], float]:
+    """A joint fit's columns, and the J moved to its target (0 where J is a column)."""
+    fit_j = known_j is None or options.free_inertia
+    names = ["stiffness", "viscous", "coulomb"]
+    names += ["inertia"] * fit_j + ["cubic"] * options.cubic
+    names += ["constant"] * options.constant + ["delay"] + ["clock"] * clock
+    return names, 0.0 if fit_j else known_j or 0.0
 
 
 def preliminary_offset(
@@ -582,12 +588,10 @@ def epsilon_check(
     delay = estimate.value(Unknown.TORQUE_DELAY)
     if not estimate.identified or delay is None:
         return None
-    names = ["stiffness", "viscous", "coulomb"]
-    free = known_j is None or options.free_inertia
-    names += ["inertia"] * free + ["cubic"] * options.cubic + ["constant"] * options.constant
+    names, inertia = _columns(known_j, options, clock=False)
     fits = []
     for pool in pools:
-        design = pool.design([*names, "delay"], 0.0 if free else known_j or 0.0, delay)
+        design = pool.design(names, inertia, delay)
         if not pool.pool.finite(*design):
             return None
         fits.append(pool.pool.fit(*design))

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from enum import Enum
 
 import numpy as np
 from numpy.typing import NDArray
@@ -79,6 +80,25 @@ class Evidence:
         )
 
 
+class Assumption(Enum):
+    """An assumption a relation's E rests on; the value is its JSON name."""
+
+    TORQUE_SCALE = "torque_scale"  # the logged motor torque is the acting one
+    URDF = "urdf"  # the URDF's masses, inertias (and the gravity vector)
+    SENSOR_SCALE = "sensor_scale"  # the joint torque sensors read the joint's torque
+
+    @property
+    def shown(self) -> str:
+        """Its name in the table."""
+        return {"torque_scale": "torque scale", "urdf": "URDF",
+                "sensor_scale": "sensor scale"}[self.value]  # fmt: skip
+
+    @staticmethod
+    def listed(assumptions: Sequence[Assumption]) -> str:
+        """Assumptions as a table cell names them ("—" for none)."""
+        return ", ".join(a.shown for a in assumptions) or "—"
+
+
 @dataclass(frozen=True)
 class EpsilonCheck:
     """How E moves when the observer's ε is doubled (same rows, same design) [N·m/rad],
@@ -144,7 +164,7 @@ class JointEstimate:
     evidence: Evidence | None = None  # of this method's own fit (regression, link, spring)
     trusted_side: str | None = None  # joint: motor, link, spring, both, ..., none
     trust_reason: str | None = None  # joint: one line on why
-    unchecked: tuple[str, ...] = ()  # assumptions E rests on unchecked (identify.assumptions)
+    unchecked: tuple[Assumption, ...] = ()  # rested on unchecked (identify.assumptions)
     warnings: tuple[str, ...] = ()
 
     def get(self, unknown: Unknown) -> Quantity | None:
@@ -293,7 +313,7 @@ class ObserverReport:
     immersion_poles: tuple[complex, ...]
     passes: str
     torque_hold: str
-    torque_hold_basis: str  # "set", or how the log decided it (hgcli.identify.hold)
+    torque_hold_basis: str  # set, resampled, or how the log decided (hgcli.identify.hold)
     boundary_layer_s: float
     sample_step_s: float
     segments: int = 1  # gap-free stretches the observer ran over

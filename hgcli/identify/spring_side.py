@@ -20,12 +20,12 @@ spring is k1 q_e + k3 q_e³ (E = k1). The covariance is autocorrelation-consiste
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
 
-from hgcli.identify.covariance import combined_std, fit
+from hgcli.identify.covariance import Fit, combined_std, fit, same_frequencies
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
@@ -98,10 +98,9 @@ def regress(
         e_hat = float(fitted.coef[STIFFNESS])
         spread = 0.0  # where the offset is not applied: the trial's pull beyond noise
         if not keep:
-            k = max(trial.frequencies, fitted.frequencies)
-            designs = (columns, {**columns, "constant": np.ones(rate.shape[0])})
-            one, two = (fit(np.column_stack(list(c.values())), torque[:, i], chain.step_s, k)
-                        for c in designs)  # fmt: skip
+            again = _without_and_with(np.column_stack(list(columns.values())), torque[:, i],
+                                      chain.step_s)  # fmt: skip
+            one, two = same_frequencies(fitted, trial, again)
             noise = combined_std([(two, 1.0), (one, -1.0)], STIFFNESS)
             spread = pull(float(two.coef[STIFFNESS] - one.coef[STIFFNESS]), noise)
         std = float(np.hypot(fitted.std[STIFFNESS], spread))
@@ -134,3 +133,16 @@ def regress(
             replace(estimate.updated(changes), evidence=evidence, stiffness_offset_spread=spread)
         )
     return tuple(estimates)
+
+
+def _without_and_with(
+    design: FloatArray, target: FloatArray, step_s: float
+) -> Callable[[int], tuple[Fit, Fit]]:
+    """The fits of ``target`` on ``design`` without and with a constant column, at a K."""
+
+    def again(frequencies: int) -> tuple[Fit, Fit]:
+        constant = np.column_stack([design, np.ones(design.shape[0])])
+        return (fit(design, target, step_s, frequencies),
+                fit(constant, target, step_s, frequencies))  # fmt: skip
+
+    return again

@@ -33,7 +33,7 @@ import numpy as np
 from hgcli import __version__
 from hgcli.atomic import atomic_path
 from hgcli.errors import OutputError, RecordingError
-from hgcli.identify.result import JointEstimate
+from hgcli.identify.result import Assumption, JointEstimate
 from hgcli.identify.settings import IdentifySettings
 from hgcli.identify.unknowns import UNKNOWNS, Unknown, cell, header
 from hgcli.review.meshes import vet
@@ -77,7 +77,7 @@ def _summary_markdown(report: Report) -> str:
         "| E ± 1σ [N·m/rad] | " + " | ".join(stiffness(e) for e in joints) + " |",
         "| trusted side | " + " | ".join(e.trusted_side or "—" for e in joints) + " |",
         "| sides agree | " + " | ".join(agree(e) for e in joints) + " |",
-        "| unchecked | " + " | ".join(", ".join(e.unchecked) or "—" for e in joints) + " |",
+        "| unchecked | " + " | ".join(Assumption.listed(e.unchecked) for e in joints) + " |",
         "",
     ]
     lines += [f"- {e.name}: {e.trust_reason}" for e in joints if e.trust_reason]

@@ -160,6 +160,10 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
     substeps = max(1, math.ceil(rate * h / config.max_step_rate))
     hs = h / substeps
 
+    def pd(ref: FloatArray, feed: FloatArray, x: FloatArray) -> FloatArray:
+        """The controller's torque [N·m] towards ``ref`` with feed-forward ``feed``."""
+        return np.asarray(kp * (ref - x[:, :n]) - kd * x[:, 2 * n : 3 * n] + feed)
+
     def law(x: FloatArray, time_s: float) -> FloatArray:
         """The PD law in continuous time, the reference linear between samples."""
         if config.unforced:
@@ -167,16 +171,14 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
         k = min(int(time_s / h), run_samples - 2)
         a = time_s / h - k
         ref = (1 - a) * theta_ref[:, k] + a * theta_ref[:, k + 1]
-        feed = (1 - a) * g_ref[:, k] + a * g_ref[:, k + 1]
-        return np.asarray(kp * (ref - x[:, :n]) - kd * x[:, 2 * n : 3 * n] + feed)
+        return pd(ref, (1 - a) * g_ref[:, k] + a * g_ref[:, k + 1], x)
 
     states = np.empty((batch, run_samples, 4 * n))
     torque = np.zeros((batch, run_samples, n))
     for k in range(run_samples):
         states[:, k] = state
         if not config.unforced:
-            theta, dtheta = state[:, :n], state[:, 2 * n : 3 * n]
-            torque[:, k] = kp * (theta_ref[:, k] - theta) - kd * dtheta + g_ref[:, k]
+            torque[:, k] = pd(theta_ref[:, k], g_ref[:, k], state)
         if k + 1 < run_samples:
             if config.torque_sampled:
                 for i in range(substeps):
