@@ -39,8 +39,8 @@ def configuration(links: int, noisy: bool, duration_s: float) -> SimConfig:
         return config
     model = replace(
         config.model,
-        viscous_friction=(0.5, 0.3, 0.1)[:links],
-        coulomb_friction=(0.4, 0.2, 0.1)[:links],
+        viscous_friction=(0.5, 0.3, *[0.1] * links)[:links],
+        coulomb_friction=(0.4, 0.2, *[0.1] * links)[:links],
     )
     return replace(config, model=model, sensors=Sensors(2**19, 2**20, 0.003))
 

@@ -33,6 +33,8 @@ UNITS = {
     "epsilon_check": "N*m/rad (moved: E at epsilon minus E at 2 epsilon on the same rows;"
     " noise: the sigma of that move; half_rate_moved, link side: E at half the sample rate"
     " minus E)",
+    "stiffness_pooling_scale": "1 (joint: S = sqrt(chi2 / (N - 1)) >= 1 that the pooled"
+    " relations' sigma was scaled by where they differ beyond their sigma)",
     "residual_rms_nm": "N*m",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",

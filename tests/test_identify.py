@@ -138,28 +138,31 @@ def test_stiffness_std_is_calibrated_over_many_noisy_seeds() -> None:
     assert textbook_covered / len(z) < 0.7
 
 
-def test_the_joint_solution_is_calibrated_on_three_links(tmp_path) -> None:  # type: ignore[no-untyped-def]
-    """12 noisy 3-link logs with a URDF (36 intervals): the default method's σ less its
-    allowance for an offset too small to apply (which covers an offset the log cannot tell
-    from the model's own mean mismatch, and so is wide on offset-free logs) has RMS z in
-    0.75-1.3; the whole interval covers the truth at least 90% of the time."""
+@pytest.mark.parametrize("links", [2, 3])
+def test_the_joint_solution_is_calibrated_with_a_urdf(links: int, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """12 noisy logs with a URDF (held and sampled torques alternating; 24 and 36
+    intervals): the default method, which pools the motor and link sides, has RMS z in
+    0.75-1.3 and its 95 % interval covers the truth at least 90 % of the time. (Before the
+    offset allowance was taken of E as reported, it was 0.74 and 0.62 here.)"""
     from .conftest import planar_dynamics
 
-    config = arm_config(3, noisy=True, duration_s=6.0)
-    run = simulated(3, True, tuple(range(300, 312)), 6.0)
-    dynamics = planar_dynamics(tmp_path, 3)
+    config = arm_config(links, noisy=True, duration_s=6.0)
+    seeds = tuple(range(300, 312))
+    runs = (simulated(links, True, seeds[::2], 6.0),
+            simulate(replace(config, torque_sampled=True), list(seeds[1::2])))  # fmt: skip
+    dynamics = planar_dynamics(tmp_path, links)
     z, covered = [], 0
-    for b in range(run.link_rad.shape[0]):
-        result = identify([measured(run, b)], config.model.rotor_inertia, IdentifySettings(),
-                          dynamics=dynamics)  # fmt: skip
-        assert result.method is Method.JOINT
-        for e, truth in zip(result.joints, config.model.stiffness, strict=True):
-            assert e.stiffness is not None
-            assert e.stiffness_std is not None
-            assert e.stiffness_ci95 is not None
-            covered += e.stiffness_ci95[0] <= truth <= e.stiffness_ci95[1]
-            own = math.sqrt(e.stiffness_std**2 - e.stiffness_offset_spread**2)
-            z.append((e.stiffness - truth) / own)
+    for run in runs:
+        for b in range(run.link_rad.shape[0]):
+            result = identify([measured(run, b)], config.model.rotor_inertia,
+                              IdentifySettings(), dynamics=dynamics)  # fmt: skip
+            assert result.method is Method.JOINT
+            for e, truth in zip(result.joints, config.model.stiffness, strict=True):
+                assert e.stiffness is not None
+                assert e.stiffness_std is not None
+                assert e.stiffness_ci95 is not None
+                covered += e.stiffness_ci95[0] <= truth <= e.stiffness_ci95[1]
+                z.append((e.stiffness - truth) / e.stiffness_std)
     rms = float(np.sqrt(np.mean(np.square(z))))
     assert 0.75 <= rms <= 1.3, rms
     assert covered / len(z) >= 0.90

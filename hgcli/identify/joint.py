@@ -36,8 +36,15 @@ Which relations to believe is decided per joint from the evidence each carries:
    called out as more than a torque-constant error (a drive does not log 18 times its
    torque: current or rotor-side units are likelier).
 
-The trusted relations' E are pooled by inverse variance (their errors are independent:
-torque noise, the model's, the sensor's). ``trusted_side`` names them (``motor``,
+The trusted relations' E are pooled by inverse variance (their noise is independent:
+torque noise, the model's, the sensor's). Where they differ by more than their σ allow
+(χ² of the pooled mean over N − 1 above 1, yet within the agreement of 2.), their σ
+cannot all be right, and the pooled σ is scaled by S = √(χ²/(N − 1)), the Particle
+Data Group's rule for averaging inconsistent measurements: on noise-free simulated
+logs, whose errors are all systematic, the sampled torque's motor side errs by up to
+4 times what its ε check finds (an error of the torque's linear interpolation, which
+falls as h² and not with ε), and the pooled RMS z was 1.6 without S, 1.0-1.3 with it.
+``trusted_side`` names them (``motor``,
 ``link``, ``spring``, ``both`` for motor + link, ``motor+spring``, ...; ``none``).
 """
 
@@ -375,6 +382,7 @@ def _solution(
         stiffness_offset_spread=pooled.stiffness_offset_spread,
         stiffness_systematic=pooled.stiffness_systematic,
         epsilon_check=pooled.epsilon_check,
+        stiffness_pooling_scale=pooled.stiffness_pooling_scale,
         side_disagreement_sigma=agree_sigma,
         sides_agree=None if len(available) < 2 else set(available) == set(trusted),
         trusted_side=_side(trusted),
@@ -459,7 +467,10 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
     stiffness = float(weights @ values / weights.sum())
     shift = float(weights @ spreads / weights.sum())
     bias = float(np.sqrt(np.sum((weights * systematic) ** 2)) / weights.sum())
-    std = float(np.hypot(weights.sum() ** -0.5, shift))
+    # Relations that differ beyond their σ: S = √(χ²/(N − 1)) when over 1 (module docs).
+    chi2 = float(weights @ (values - stiffness) ** 2)
+    scale = max(1.0, math.sqrt(chi2 / (len(values) - 1)))
+    std = float(np.hypot(scale * weights.sum() ** -0.5, shift))
     if widen:
         std = float(np.hypot(std, (values.max() - values.min()) / 2.0))
     ratios = [_ci_ratio(e) for e in estimates]
@@ -472,6 +483,7 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
         stiffness_offset_spread=shift,
         stiffness_systematic=bias,
         epsilon_check=None,  # (each relation's own is in its method's estimate)
+        stiffness_pooling_scale=scale,
     )
     return pooled, half
 

@@ -25,13 +25,14 @@ the rows the 4ε chain has settled on).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from hgcli.identify.covariance import Fit, combined_std, same_frequencies
+from hgcli.identify.covariance import Fit, beyond_noise, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE, MotorSideTerms
@@ -143,14 +144,74 @@ def _fit(
     return pool.fit(design, pool.unit("torque"), residual, frequencies), names
 
 
-def _spread(pool: Pool, clock: bool, cubic: bool, without: Fit, with_constant: Fit) -> float:
-    """What an unapplied offset adds to E's σ (:func:`~hgcli.identify.offset.pull`): the
-    fits of ``pool`` with and without its constant, at one K."""
-    one, two = same_frequencies(without, with_constant, lambda k: (
-        _fit(pool, clock, cubic, False, frequencies=k)[0],
-        _fit(pool, clock, cubic, True, frequencies=k)[0],
-    ))  # fmt: skip
-    return pull(float(two.coef[0] - one.coef[0]), combined_std([(two, 1.0), (one, -1.0)]))
+@dataclass(frozen=True)
+class _Extrapolated:
+    """A design's fits at ε and 2ε on the same rows and at one K, with the constant column
+    (``held``) and, where it is not applied, without it (``free``): what E and c are
+    extrapolated from to ε → 0, (4 β_ε − β_2ε)/3, as the headline is."""
+
+    held: tuple[Fit, Fit]
+    free: tuple[Fit, Fit] | None
+
+    WEIGHTS = (4.0 / 3.0, -1.0 / 3.0)
+
+    @classmethod
+    def of(cls, pools: tuple[Pool, Pool], clock: bool, cubic: bool, applied: bool,
+           made: Sequence[Fit] = ()) -> _Extrapolated:  # fmt: skip
+        """``made``: fits already made, in the order free at ε, 2ε, held at ε, 2ε (held
+        only where ``applied``); made again at one K where theirs differ."""
+        kinds = (True,) if applied else (False, True)
+        fits = list(made)
+        while not fits or len({f.frequencies for f in fits}) > 1:  # at one K, the largest
+            k = max((f.frequencies for f in fits), default=0)
+            fits = [_fit(p, clock, cubic, c, frequencies=k)[0] for c in kinds for p in pools]
+        held = (fits[-2], fits[-1])
+        return cls(held, None if applied else (fits[0], fits[1]))
+
+    def offset(self) -> tuple[float, float]:
+        """c = κ/E [rad] extrapolated, and its noise σ."""
+        e = float(self.held[0].coef[0])
+        terms = list(zip(self.held, self.WEIGHTS, strict=True))
+        value = sum(w * float(f.coef[1]) for f, w in terms) / e
+        return value, combined_std(terms, 1) / abs(e)
+
+    def constant_move(self) -> tuple[float, float]:
+        """How much the extrapolated E moves with the constant as a column, and the move's
+        noise σ (:func:`_spread`)."""
+        if self.free is None:
+            return 0.0, 0.0
+        weights = (*self.WEIGHTS, *(-w for w in self.WEIGHTS))
+        terms = list(zip((*self.held, *self.free), weights, strict=True))
+        moved = sum(w * float(f.coef[0]) for f, w in terms)
+        return moved, combined_std(terms)
+
+
+def _without_hold(
+    full: tuple[float, float], half: tuple[float, float] | None
+) -> tuple[float, float]:
+    """A quantity (value, noise σ) with the discretization's hold error taken out, from its
+    value at the full and, where it runs, at half the sample rate, where that error is 16
+    times larger (:class:`EpsilonCheck`): (16 x_full − x_half)/15. The two noises are
+    taken as independent (every other sample is shared)."""
+    if half is None:
+        return full
+    value = (16.0 * full[0] - half[0]) / 15.0
+    return value, math.hypot(16.0 / 15.0 * full[1], half[1] / 15.0)
+
+
+def _spread(full: _Extrapolated, half: _Extrapolated | None) -> float:
+    """What an unapplied offset adds to E's σ (:func:`~hgcli.identify.offset.pull`): how
+    far the constant moves E as it is reported (extrapolated to ε → 0), with the hold
+    error taken out (:func:`_without_hold`).
+
+    Not of the fits at ε alone: there the constant takes the part of the relation's ε²
+    error that a constant can hold (it grows 4-fold from ε to 2ε, as that error does),
+    which moved E by 10-50 times its noise σ on offset-free 3-link logs; and the
+    extrapolated constant still held 0.5 µrad of the hold error (16-fold at half the
+    rate), 5σ from zero, moving E by 3-6 σ. A real offset is the same at every ε and rate.
+    """
+    moved = _without_hold(full.constant_move(), None if half is None else half.constant_move())
+    return pull(*moved)
 
 
 def deflection_terms(
@@ -307,7 +368,13 @@ def regress(
             holder = trial[i][0]
         else:
             holder = _fit(pools[i], clock[i], cubic, True)[0]
-        spread = 0.0 if constant[i] else _spread(pools[i], clock[i], cubic, fitted, holder)
+        at_half = None if halved is None else halved.pools(i, shift, cubic)
+        made = (fitted, fitted_2) if constant[i] else (
+            fitted, fitted_2, holder, _fit(coarse_pool, clock[i], cubic, True)[0])  # fmt: skip
+        full = _Extrapolated.of((pools[i], coarse_pool), clock[i], cubic, constant[i], made)
+        slow = None if at_half is None else _Extrapolated.of(at_half, clock[i], cubic,
+                                                             constant[i])  # fmt: skip
+        spread = 0.0 if constant[i] else _spread(full, slow)
         quad_terms = deflection_terms(usable, quad, trim, every, shift, [i])
         check = _epsilon_check(
             (fine.pool(torque, i, step, cubic, inner),
@@ -315,9 +382,9 @@ def regress(
              quad_terms.pool(torque_4[:, i : i + 1], 0, step, cubic, inner)),
             clock[i], cubic, constant[i],
         )  # fmt: skip
-        if check is not None and halved is not None:
-            at_half = halved.extrapolated(i, shift, clock[i], cubic, constant[i])
-            check = replace(check, half_rate_moved=at_half - e_hat)
+        if check is not None and at_half is not None:
+            e_half = _extrapolated(at_half, clock[i], cubic, constant[i])
+            check = replace(check, half_rate_moved=e_half - e_hat)
         systematic = 0.0 if check is None else check.systematic
         std = float(np.hypot(np.hypot(noise, spread), systematic))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
@@ -336,15 +403,14 @@ def regress(
         c, c_std = float(carrier.coef[-1]), float(carrier.std[-1])
         offset = shift[i] + c / e_hat
         offset_std = float(np.hypot(c_std / e_hat, c * std / e_hat**2))
-        k = 1  # the constant's column (after E's)
-        c_hat, c_std = (
-            float(holder.coef[k] / holder.coef[0]),
-            float(holder.std[k] / abs(holder.coef[0])),
-        )
-        if constant[i]:  # extrapolated to ε → 0 as E is (its bias grows as ε²: 2.7 µrad at
-            # ε = 4 ms, 10 µrad at 8 ms on a simulated joint with σ 0.3 µrad)
-            c_fix = (c_hat - float(fitted_2.coef[k] / fitted_2.coef[0])) / 3.0
-            c_hat, c_std = c_hat + c_fix, float(np.hypot(c_std, c_fix))
+        # c extrapolated to ε → 0 as E is (its bias grows as ε²: 2.7 µrad at ε = 4 ms,
+        # 10 µrad at 8 ms on a simulated joint with σ 0.3 µrad), and its hold error: the
+        # part beyond noise of what half the rate adds to it, in σ.
+        c_hat, c_std = full.offset()
+        if slow is not None:
+            c_half, c_half_noise = slow.offset()
+            hold = beyond_noise((c_half - c_hat) / 15.0, math.hypot(c_std, c_half_noise) / 15.0)
+            c_std = math.hypot(c_std, hold)
         changes = {
             Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
             Unknown.DEFLECTION_OFFSET: Quantity(float(applied[i] + c_hat), c_std),
@@ -394,17 +460,22 @@ class _HalfRate:
                    torque_terms(decimated, dynamics, half, trim, every, gravity),
                    torque_terms(decimated, dynamics, coarse, trim, every, gravity))  # fmt: skip
 
-    def extrapolated(self, i: int, shift: FloatArray, clock: bool, cubic: bool,
-                     constant: bool) -> float:  # fmt: skip
-        """Joint ``i``'s (4 E_ε − E_2ε) / 3 at half the rate, with the full rate's design."""
+    def pools(self, i: int, shift: FloatArray, cubic: bool) -> tuple[Pool, Pool]:
+        """Joint ``i``'s pools at ε and 2ε at half the rate."""
         step = self.every * self.chain.step_s
-        values = []
-        for chain, torque in ((self.chain, self.torque), (replace(
-                self.chain, epsilon_s=2 * self.chain.epsilon_s), self.torque_2)):  # fmt: skip
-            terms = deflection_terms(self.segments, chain, self.trim, self.every, shift, [i])
-            values.append(float(_fit(terms.pool(torque[:, i : i + 1], 0, step, cubic), clock,
-                                     cubic, constant)[0].coef[0]))  # fmt: skip
-        return (4.0 * values[0] - values[1]) / 3.0
+        coarse = replace(self.chain, epsilon_s=2 * self.chain.epsilon_s)
+        return tuple(  # type: ignore[return-value]
+            deflection_terms(self.segments, chain, self.trim, self.every, shift, [i]).pool(
+                torque[:, i : i + 1], 0, step, cubic
+            )
+            for chain, torque in ((self.chain, self.torque), (coarse, self.torque_2))
+        )
+
+
+def _extrapolated(pools: tuple[Pool, Pool], clock: bool, cubic: bool, constant: bool) -> float:
+    """(4 E_ε − E_2ε) / 3 of the pools at ε and 2ε."""
+    fine, rough = (float(_fit(p, clock, cubic, constant)[0].coef[0]) for p in pools)
+    return (4.0 * fine - rough) / 3.0
 
 
 def _every_other(signals: JointSignals) -> JointSignals:

@@ -26,9 +26,11 @@ every sample, so most of a noisy log's difference is noise, and counting it wide
 1-link motor side's σ 1.7-fold, RMS z 0.59), and as a rectangular distribution of that
 half-width (σ = half-width/√3): the offset lies anywhere between none and what the fit
 with the constant says, and where there is none (every simulated log without offsets)
-that fit's constant is the model's mean mismatch, which on gravity-loaded joints made
-their σ 5-20 times their error (3-link arms, acceptance noise). The offset is reported
-with its σ either way.
+that fit's constant is the model's mean mismatch. Each relation takes the difference
+of E as it reports it: the link side of its ε-extrapolated E with the hold error taken
+out (:func:`hgcli.identify.link_side._spread`), since at ε alone the constant held the
+relation's ε² error and made gravity-loaded joints' σ 5-20 times their error (3-link
+arms, acceptance noise). The offset is reported with its σ either way.
 """
 
 from __future__ import annotations

@@ -72,6 +72,7 @@ NO_TORQUE = f"no {Needs.TORQUE.value} (its effort is empty): this relation needs
 # A move of E between a user's ε and 2ε is said beyond both: 2σ of the move's noise (the
 # 95% half-width) and 0.01% of E (noise-free logs have tiny σ; such a move matters to no one).
 EPSILON_SENSITIVITY_SIGMAS = 2.0
+CLOCK_DISAGREEMENT = 2.0  # σ of their difference: the motor side's clock column is suspect
 EPSILON_SENSITIVITY_RELATIVE = 1e-4
 
 
@@ -246,7 +247,7 @@ def identify(
             None if fine is None else fine.terms,  # taken from the motor side's terms
         )  # fmt: skip
         references[joint.Relation.LINK] = estimates[Method.LINK]
-        clocks = _clock_offsets(estimates[Method.LINK])
+        clocks = {} if motor is None else _clock_offsets(estimates[Method.LINK], motor)
         if motor is not None and clocks:
             # The link side resolves a clock offset the motor side cannot (there it shares
             # the θ̇ direction with b and the delay): the motor side's fits for the joint
@@ -322,14 +323,26 @@ def _against(
     return tuple(out)
 
 
-def _clock_offsets(link: Sequence[JointEstimate]) -> dict[int, float]:
-    """Joint index → the link clock's offset [s] where the link side detected one."""
+def _clock_offsets(
+    link: Sequence[JointEstimate], motor: Sequence[joint.MotorSide]
+) -> dict[int, float]:
+    """Joint index → the link clock's offset [s] where the link side detected one, or
+    where the motor side's own (σ about 1000 times the link side's) is 2σ from it: there
+    the motor side's clock column holds something else, and b with it (b' = b − Eδ: a
+    spurious −0.65 ± 0.15 ms made b −0.08 for 0.5 N·m·s/rad on one of 24 simulated logs)."""
     out = {}
     for i, e in enumerate(link):
         found = e.get(Unknown.LINK_CLOCK_OFFSET)
         if found is None or found.std is None or not math.isfinite(found.value):
             continue
+        if abs(found.value) > regression.MAX_CLOCK_SHIFT_S:
+            continue
         significant = abs(found.value) >= regression.OFFSET_SIGNIFICANCE * found.std
-        if significant and abs(found.value) <= regression.MAX_CLOCK_SHIFT_S:
-            out[i] = found.value
+        own = motor[i].anchored.get(Unknown.LINK_CLOCK_OFFSET)
+        disagrees = (
+            own is not None and own.std is not None and math.isfinite(own.value)
+            and abs(own.value - found.value) > CLOCK_DISAGREEMENT * math.hypot(own.std, found.std)
+        )  # fmt: skip
+        if significant or disagrees:
+            out[i] = found.value if significant else 0.0
     return out

@@ -30,7 +30,14 @@ import numpy as np
 from hgcli.identify.covariance import Fit, combined_std, same_frequencies
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
-from hgcli.identify.result import EpsilonCheck, Evidence, Excitation, JointEstimate, given
+from hgcli.identify.result import (
+    EpsilonCheck,
+    Evidence,
+    Excitation,
+    JointEstimate,
+    NuisanceMove,
+    given,
+)
 from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
@@ -201,6 +208,11 @@ REGRESSORS = {  # column of a fit -> (pool column, sign); "delay" is −sG u at 
     "cubic": ("deflection_cubed", 1.0), "constant": ("ones", -1.0),
     "clock": ("deflection_rate", 1.0),
 }  # fmt: skip
+CHECKED_NUISANCES = {  # column of a fit -> the unknown whose σ its ε check widens
+    "viscous": Unknown.VISCOUS_FRICTION, "coulomb": Unknown.COULOMB_FRICTION,
+    "inertia": Unknown.ROTOR_INERTIA, "cubic": Unknown.CUBIC_STIFFNESS,
+    "constant": Unknown.DEFLECTION_OFFSET, "delay": Unknown.TORQUE_DELAY,
+}  # fmt: skip
 
 
 class JointPool:
@@ -357,7 +369,7 @@ class _Joint:
     limits: ExcitationLimits
     offsets: DeflectionOffsets | None
     correlation_lag: int
-    clock_shift_s: float = 0.0  # the pool's terms were taken this much earlier (known clock)
+    clock_shift_s: float | None = None  # known clock: the pool's terms taken this much earlier
 
 
 def _each(
@@ -380,24 +392,24 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     known = context.clock_shift_s
     # A clock offset known from the link side (σ of µs) is held: a clock column here
     # would share the θ̇ direction with the delay and soak up its error (σ of 0.2 ms).
-    joint = _fit_joint(pool, known_j, options, clock=not known)
-    if joint is not None and known:
+    joint = _fit_joint(pool, known_j, options, clock=known is None)
+    if joint is not None and known is not None:
         joint = replace(joint, clock_shift_s=known)
     clock_fit = joint
-    shift = None if known else _clock_offset(joint)
+    shift = None if known is not None else _clock_offset(joint)
     used = pool  # the terms of the final fit
     if joint is not None and shift is not None:
         # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
         shifted = JointPool(pool.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
         refit = _fit_joint(shifted, known_j, options, True, joint.delay_s, 1)
         if refit is not None:
-            joint = clock_fit = replace(refit, clock_shift_s=known + shift)
+            joint = clock_fit = replace(refit, clock_shift_s=shift)
             used = shifted
-    elif joint is not None and not known and not _clock_significant(joint):
+    elif joint is not None and known is None and not _clock_significant(joint):
         # No clock offset to speak of: fit without its column, which otherwise costs
         # the viscous friction its precision (b and δ share the θ̇ direction).
         joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
-        joint = joint if joint is None else replace(joint, clock_shift_s=known)
+        joint = joint if joint is None else replace(joint, clock_shift_s=0.0)
     condition = joint.fit.condition if joint is not None else float("inf")
     excitation = Excitation.of(pool.deflection, context.deflection_noise, condition)
     e_hat = joint.coef("stiffness") if joint is not None else None
@@ -596,7 +608,19 @@ def epsilon_check(
             return None
         fits.append(pool.pool.fit(*design))
     moved = float(fits[0].coef[0] - fits[1].coef[0])
-    return EpsilonCheck(moved, combined_std([(fits[0], 1.0), (fits[1], -1.0)]))
+    e_hat = float(fits[0].coef[0])
+    nuisances = []
+    for k, name in enumerate(names):
+        unknown = CHECKED_NUISANCES.get(name)
+        if unknown is None:
+            continue
+        # (the constant as c = κ/E [rad], the deflection offset it reports)
+        scale = 1.0 / abs(e_hat) if name == "constant" else 1.0
+        move = float(fits[0].coef[k] - fits[1].coef[k]) * scale
+        noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], k) * scale
+        nuisances.append(NuisanceMove(unknown, move, noise))
+    noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)])
+    return EpsilonCheck(moved, noise, nuisances=tuple(nuisances))
 
 
 @dataclass(frozen=True)
@@ -639,9 +663,11 @@ def fit_motor_side(
     out: list[list[JointEstimate]] = [[] for _ in option_sets]
     chosen = range(n) if clock_s is None else sorted(clock_s)
     for i in chosen:
-        name, known = names[i], 0.0 if clock_s is None else clock_s[i]
+        name, known = names[i], None if clock_s is None else clock_s[i]
 
-        def taken(offset_rad: float = 0.0, i: int = i, known: float = known) -> MotorSideTerms:
+        def taken(
+            offset_rad: float = 0.0, i: int = i, known: float | None = known
+        ) -> MotorSideTerms:
             terms = source.joint(i, offset_rad)
             return terms.clock_shifted(known, step_s) if known else terms
 
@@ -659,7 +685,7 @@ def fit_motor_side(
                          offsets, correlation_lag, known)  # fmt: skip
         joint = _each(context, option_sets, bool(offsets.detected[0]))
         checks = None if coarse is None else epsilon_pools(terms, source, i, applied, coarse,
-                                                            known)  # fmt: skip
+                                                            known or 0.0)  # fmt: skip
         for k, estimate in enumerate(joint):
             if checks is not None:
                 options = replace(option_sets[k], constant=option_sets[k].constant or bool(applied))

@@ -100,6 +100,15 @@ class Assumption(Enum):
 
 
 @dataclass(frozen=True)
+class NuisanceMove:
+    """How a nuisance moves when ε is doubled (:class:`EpsilonCheck`), in its unit."""
+
+    unknown: Unknown
+    moved: float  # at ε minus at 2ε
+    noise: float  # σ of that move from the noise alone
+
+
+@dataclass(frozen=True)
 class EpsilonCheck:
     """How E moves when the observer's ε is doubled (same rows, same design) [N·m/rad],
     and for the link side also when the sample rate is halved.
@@ -117,6 +126,12 @@ class EpsilonCheck:
     moved: float  # E at ε minus E at 2ε (link side: both extrapolated)
     noise: float  # σ of that move from the noise alone (the fits' scores together)
     half_rate_moved: float | None = None  # link side: E at half the rate minus E
+    nuisances: tuple[NuisanceMove, ...] = ()  # motor side: every other fitted unknown's
+
+    def nuisance_systematic(self) -> dict[Unknown, float]:
+        """Each nuisance's error at ε beyond noise, by the same law as E's (one
+        discretization error moves every coefficient of the fit), in its unit."""
+        return {m.unknown: 16.0 / 15.0 * beyond_noise(m.moved, m.noise) for m in self.nuisances}
 
     @property
     def systematic(self) -> float:
@@ -159,6 +174,8 @@ class JointEstimate:
     stiffness_systematic: float = 0.0  # part of stiffness_std (in quadrature) [N·m/rad]:
     # the discretization's error at ε that the ε check shows (EpsilonCheck.systematic)
     epsilon_check: EpsilonCheck | None = None  # where the relation was fitted at 2ε too
+    stiffness_pooling_scale: float = 1.0  # joint: S ≥ 1 its pooled σ was scaled by, where
+    # the relations differ beyond their σ (hgcli.identify.joint)
     side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
     sides_agree: bool | None = None  # joint: the relations agree within their uncertainty
     evidence: Evidence | None = None  # of this method's own fit (regression, link, spring)
@@ -198,7 +215,13 @@ class JointEstimate:
         if check is None:
             return self
         part = check.systematic
-        return replace(self.widened(part), epsilon_check=check, stiffness_systematic=part)
+        widened = {
+            unknown: Quantity(found.value, math.hypot(found.std, extra))
+            for unknown, extra in check.nuisance_systematic().items()
+            if (found := self.get(unknown)) is not None and found.std is not None
+        }
+        return replace(self.widened(part).updated(widened), epsilon_check=check,
+                       stiffness_systematic=part)  # fmt: skip
 
     def updated(self, changes: Mapping[Unknown, Quantity | None]) -> JointEstimate:
         """A copy with ``changes`` applied (None removes an unknown)."""
@@ -254,7 +277,7 @@ class JointEstimate:
             residual_rms_nm=nan, r_squared=nan, stiffness_ci95=None,
             stiffness_std_textbook=None, stiffness_dof=None, stiffness_offset_spread=nan,
             stiffness_systematic=nan, epsilon_check=None, side_disagreement_sigma=None,
-            evidence=None, unchecked=(),
+            evidence=None, unchecked=(), stiffness_pooling_scale=nan,
         )  # fmt: skip
 
     @classmethod
@@ -277,6 +300,7 @@ class JointEstimate:
             excitation=excitation,
             stiffness_offset_spread=nan,
             stiffness_systematic=nan,
+            stiffness_pooling_scale=nan,
             warnings=(reason,),
         )
 
