@@ -35,7 +35,7 @@ from scipy.interpolate import CubicSpline
 from hgcli.identify.covariance import Fit, beyond_noise, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
-from hgcli.identify.regression import MAX_CLOCK_SHIFT_S, OFFSET_SIGNIFICANCE, MotorSideTerms
+from hgcli.identify.regression import CLOCK_SIGNIFICANCE, MAX_CLOCK_SHIFT_S, MotorSideTerms
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
     EpsilonCheck,
@@ -328,7 +328,7 @@ def regress(
     applied = offsets.applied_rad
     pools = [fine.pool(torque, i, step, cubic) for i in range(n)]
     trial = [_fit(pools[i], True, cubic, True) for i in range(n)]
-    clock = [abs(f.coef[-1]) >= OFFSET_SIGNIFICANCE * f.std[-1] for f, _ in trial]
+    clock = [abs(f.coef[-1]) >= CLOCK_SIGNIFICANCE * f.std[-1] for f, _ in trial]
     constant = [
         bool(offsets.detected[i])
         or detected(

@@ -337,7 +337,7 @@ def _clock_offsets(
             continue
         if abs(found.value) > regression.MAX_CLOCK_SHIFT_S:
             continue
-        significant = abs(found.value) >= regression.OFFSET_SIGNIFICANCE * found.std
+        significant = abs(found.value) >= regression.CLOCK_SIGNIFICANCE * found.std
         own = motor[i].anchored.get(Unknown.LINK_CLOCK_OFFSET)
         disagrees = (
             own is not None and own.std is not None and math.isfinite(own.value)

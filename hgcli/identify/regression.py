@@ -299,7 +299,7 @@ class JointFit:
         return None if index is None else float(self.fit.std[index])
 
 
-OFFSET_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
+CLOCK_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
 MAX_CLOCK_SHIFT_S = 0.01  # larger first-order offsets are not re-sampled by
 DELAY_PASSES = 2
 NONLINEAR_SPRING = "the residual shows a nonlinear spring"  # how the warning begins
@@ -454,7 +454,7 @@ def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
 
 def _clock_significant(joint: JointFit) -> bool:
     k = joint.columns["clock"]
-    return bool(abs(joint.fit.coef[k]) >= OFFSET_SIGNIFICANCE * joint.fit.std[k])
+    return bool(abs(joint.fit.coef[k]) >= CLOCK_SIGNIFICANCE * joint.fit.std[k])
 
 
 def _clock_offset(joint: JointFit | None) -> float | None:
