@@ -226,3 +226,26 @@ def test_a_stiffening_spring_is_said_where_the_torque_is_scaled(tmp_path: Path) 
         said = [w for w in joint.warnings if "nonlinear spring" in w]
         assert len(said) == 1, joint.warnings
         assert "stiffer at the largest deflection" in said[0]
+
+
+def test_a_spurious_motor_side_clock_does_not_reach_the_friction(tmp_path: Path) -> None:
+    """With a URDF the link side resolves the clock offset (σ of tens of ns). On this
+    1-link log without any, the motor side alone keeps a clock column of −0.65 ± 0.15 ms
+    and its b' = b − Eδ comes out near 0 for a true 0.5 N·m·s/rad; the joint solution
+    refits the motor side with the link side's clock where the two differ by 2σ."""
+    config = replace(arm_config(1, noisy=True), torque_sampled=True)
+    run = simulate(config, [7013])
+    result = identify([measured(run)], config.model.rotor_inertia, IdentifySettings(),
+                      dynamics=planar_dynamics(tmp_path, 1))  # fmt: skip
+    alone, _ = estimated(result.estimates[Method.REGRESSION][0], Unknown.LINK_CLOCK_OFFSET)
+    alone_b, alone_b_std = estimated(result.estimates[Method.REGRESSION][0],
+                                     Unknown.VISCOUS_FRICTION)  # fmt: skip
+    truth = config.model.viscous_friction[0]
+    assert abs(alone) > 3e-4  # the motor side's own clock: what this test is about
+    assert abs(alone_b - truth) > 10 * alone_b_std
+    joint = result.joints[0]
+    b, b_std = estimated(joint, Unknown.VISCOUS_FRICTION)
+    assert abs(b - truth) < 3 * b_std
+    clock = joint.get(Unknown.LINK_CLOCK_OFFSET)
+    assert clock is not None
+    assert abs(clock.value) < 1e-6

@@ -38,8 +38,8 @@ Which relations to believe is decided per joint from the evidence each carries:
 
 The trusted relations' E are pooled by inverse variance (their noise is independent:
 torque noise, the model's, the sensor's). Where they differ by more than their σ allow
-(χ² of the pooled mean over N − 1 above 1, yet within the agreement of 2.), their σ
-cannot all be right, and the pooled σ is scaled by S = √(χ²/(N − 1)), the Particle
+(χ² of the pooled mean over N − 1 above 1, yet within the agreement of point 2), their
+σ cannot all be right, and the pooled σ is scaled by S = √(χ²/(N − 1)), the Particle
 Data Group's rule for averaging inconsistent measurements: on noise-free simulated
 logs, whose errors are all systematic, the sampled torque's motor side errs by up to
 4 times what its ε check finds (an error of the torque's linear interpolation, which

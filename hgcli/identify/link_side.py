@@ -464,12 +464,12 @@ class _HalfRate:
         """Joint ``i``'s pools at ε and 2ε at half the rate."""
         step = self.every * self.chain.step_s
         coarse = replace(self.chain, epsilon_s=2 * self.chain.epsilon_s)
-        return tuple(  # type: ignore[return-value]
-            deflection_terms(self.segments, chain, self.trim, self.every, shift, [i]).pool(
-                torque[:, i : i + 1], 0, step, cubic
-            )
-            for chain, torque in ((self.chain, self.torque), (coarse, self.torque_2))
-        )
+
+        def at(chain: Chain, torque: FloatArray) -> Pool:
+            terms = deflection_terms(self.segments, chain, self.trim, self.every, shift, [i])
+            return terms.pool(torque[:, i : i + 1], 0, step, cubic)
+
+        return at(self.chain, self.torque), at(coarse, self.torque_2)
 
 
 def _extrapolated(pools: tuple[Pool, Pool], clock: bool, cubic: bool, constant: bool) -> float:

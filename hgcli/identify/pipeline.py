@@ -72,8 +72,8 @@ NO_TORQUE = f"no {Needs.TORQUE.value} (its effort is empty): this relation needs
 # A move of E between a user's ε and 2ε is said beyond both: 2σ of the move's noise (the
 # 95% half-width) and 0.01% of E (noise-free logs have tiny σ; such a move matters to no one).
 EPSILON_SENSITIVITY_SIGMAS = 2.0
-CLOCK_DISAGREEMENT = 2.0  # σ of their difference: the motor side's clock column is suspect
 EPSILON_SENSITIVITY_RELATIVE = 1e-4
+CLOCK_DISAGREEMENT = 2.0  # σ of their difference: the motor side's clock column is suspect
 
 
 def _epsilon_warnings(estimates: Sequence[JointEstimate], epsilon: float) -> dict[str, str]:
