@@ -130,6 +130,34 @@ def test_a_wrong_model_leaves_the_motor_side_trusted(plain_files, tmp_path: Path
     assert any("suspect the URDF" in w for w in report.warnings)
 
 
+def test_a_scaled_torque_without_a_urdf_is_caught_by_the_robot_files_inertia(
+    tmp_path: Path,
+) -> None:
+    """No URDF, J in the robot file: the motor side fitted with J free gives s_J = sJ/J.
+    A torque logged at 1.08 × the acting one makes s_J 1.08: the joint gets no number
+    (the torque or J is off, and nothing tells which), exit 1; at 1.0 the number stands,
+    with s_J as its torque scale."""
+    for scale, good in ((1.0, True), (1.08, False)):
+        files = write_simulation(tmp_path / str(scale), _config(torque_scale=scale), 5,
+                                 "planar2")  # fmt: skip
+        robot = files.robot.parent / "no-urdf.toml"
+        robot.write_text(files.robot.read_text().replace(f'urdf = "{files.urdf.name}"\n', ""))
+        out = tmp_path / f"{scale}.json"
+        result = runner.invoke(app, ["identify", str(files.log), "--robot", str(robot),
+                                     "--out", str(out)])  # fmt: skip
+        joints = json.loads(out.read_text())["joints"]
+        if good:
+            assert result.exit_code == 0, result.stderr
+            for joint in joints:
+                assert joint["stiffness"] is not None
+                assert abs(joint["torque_scale"] - 1.0) < 3 * joint["torque_scale_std"]
+                assert joint["unchecked"] == ["torque_scale"]  # J resolves only 2 %
+        else:
+            assert result.exit_code == 1
+            assert "rotor inertia is 1.08" in result.stderr
+            assert all(joint["stiffness"] is None for joint in joints)
+
+
 def test_no_torque_with_a_urdf_uses_the_link_side(tmp_path: Path) -> None:
     files = write_simulation(tmp_path, _config(motor_torque=False), 5, "planar2")
     report = _identify(files)

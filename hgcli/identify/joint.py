@@ -309,6 +309,40 @@ def _tie(
     )
 
 
+def inertia_checked(motor: MotorSide) -> JointEstimate:
+    """The motor side alone (no URDF, no sensors), checked by the robot file's J: the fit
+    with J free gives s_J = sJ / J_file, reported as its torque scale. Where s_J is not 1
+    (beyond 3σ and ``INERTIA_TOLERANCE``) the torque is scaled by s_J or the file's J is
+    off, and nothing without a second relation tells which: the joint gets no number
+    (a torque logged at 0.90 or 1.08 of the acting one moved E by −9.5 % / +8 % at
+    25σ / 100σ with nothing said). J resolves a scale only to ``INERTIA_TOLERANCE``
+    (J's own accuracy), so the number still rests on the torque scale (``unchecked``)."""
+    estimate, inertia = motor.anchored, motor.inertia_scale
+    if inertia is None or not estimate.identified:
+        return estimate
+    s_j, s_j_std = inertia
+    checked = estimate.updated({Unknown.TORQUE_SCALE: Quantity(s_j, s_j_std)})
+    if _consistent(s_j, s_j_std, 1.0, 0.0):
+        if abs(s_j - 1.0) <= 3.0 * s_j_std:
+            return checked
+        note = (
+            f"the motor side's rotor inertia is {s_j:.4f} ± {s_j_std:.2g} times the robot"
+            f" file's: within what a file's J is known to ({INERTIA_TOLERANCE:.0%}), but if the"
+            f" logged torque is scaled by that much, so is E"
+        )
+        return replace(checked, warnings=(*checked.warnings, note))
+    reason = (
+        f"the motor side's rotor inertia is {s_j:.3f} ± {s_j_std:.2g} times the robot file's:"
+        f" the logged torque is scaled by {s_j:.3f} (E with it) or the file's rotor_inertia is"
+        " off, and nothing tells which without a URDF (the link side) or joint torque sensors;"
+        " give one, or correct rotor_inertia"
+    )
+    given = estimate.value(Unknown.ROTOR_INERTIA)
+    refused = JointEstimate.refused(estimate.name, estimate.method, estimate.excitation,
+                                    reason, given)  # fmt: skip
+    return replace(refused, warnings=(*refused.warnings, *estimate.warnings))
+
+
 def _consistent(value: float, std: float, expected: float, expected_std: float) -> bool:
     spread = math.hypot(std, expected_std)
     return abs(value - expected) <= max(3.0 * spread, INERTIA_TOLERANCE * abs(expected))

@@ -204,6 +204,8 @@ def identify(
                 # reports from this fit, and a stiffening spring must still be said)
                 option_sets.append(regression.FitOptions(cubic=cubic, constant=True,
                                                          free_inertia=True))  # fmt: skip
+        elif free_j:  # the motor side alone, checked by the robot file's J
+            option_sets.append(regression.FitOptions(cubic=cubic, free_inertia=True))
         if dynamics is not None:  # the link side's deflection terms at ε, from these
             fine = link_side.FromMotorSide([s.samples for s in usable], trim,
                                            link_side.stride(chain), len(names))  # fmt: skip
@@ -228,6 +230,11 @@ def identify(
         if np.any(offsets.detected):
             usable = [s.deflection_corrected(offsets.applied_rad) for s in usable]
         estimates[Method.REGRESSION] = fitted[0]
+        if free_j and not joint_solution:
+            estimates[Method.REGRESSION] = tuple(
+                joint.inertia_checked(joint.MotorSide(a, b))
+                for a, b in zip(fitted[0], fitted[-1], strict=True)
+            )
         sensitivity = {} if auto else _epsilon_warnings(fitted[0], epsilon)
         estimates[Method.PAPER] = _against(paper.aggregate(
             usable, rotor_inertia, chain, hold, trim, noise, limits
