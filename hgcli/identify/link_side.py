@@ -32,7 +32,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from hgcli.identify.covariance import Fit, beyond_noise, combined_std
+from hgcli.identify.covariance import Fit, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.regression import CLOCK_SIGNIFICANCE, MAX_CLOCK_SHIFT_S, MotorSideTerms
@@ -147,8 +147,8 @@ def _fit(
 @dataclass(frozen=True)
 class _Extrapolated:
     """A design's fits at ε and 2ε on the same rows and at one K, with the constant column
-    (``held``) and, where it is not applied, without it (``free``): what E and c are
-    extrapolated from to ε → 0, (4 β_ε − β_2ε)/3, as the headline is."""
+    (``held``) and, where it is not applied, without it (``free``): E extrapolated to
+    ε → 0, (4 E_ε − E_2ε)/3, as the headline is, with and without the constant."""
 
     held: tuple[Fit, Fit]
     free: tuple[Fit, Fit] | None
@@ -167,13 +167,6 @@ class _Extrapolated:
             fits = [_fit(p, clock, cubic, c, frequencies=k)[0] for c in kinds for p in pools]
         held = (fits[-2], fits[-1])
         return cls(held, None if applied else (fits[0], fits[1]))
-
-    def offset(self) -> tuple[float, float]:
-        """c = κ/E [rad] extrapolated, and its noise σ."""
-        e = float(self.held[0].coef[0])
-        terms = list(zip(self.held, self.WEIGHTS, strict=True))
-        value = sum(w * float(f.coef[1]) for f, w in terms) / e
-        return value, combined_std(terms, 1) / abs(e)
 
     def constant_move(self) -> tuple[float, float]:
         """How much the extrapolated E moves with the constant as a column, and the move's
@@ -376,12 +369,14 @@ def regress(
                                                              constant[i])  # fmt: skip
         spread = 0.0 if constant[i] else _spread(full, slow)
         quad_terms = deflection_terms(usable, quad, trim, every, shift, [i])
-        check = _epsilon_check(
+        joint_pools = _Pools(
+            (pools[i], coarse_pool),
             (fine.pool(torque, i, step, cubic, inner),
              coarse_terms.pool(torque_2[:, i : i + 1], 0, step, cubic, inner),
              quad_terms.pool(torque_4[:, i : i + 1], 0, step, cubic, inner)),
-            clock[i], cubic, constant[i],
+            at_half,
         )  # fmt: skip
+        check = _epsilon_check(joint_pools.check, clock[i], cubic, constant[i])
         if check is not None and at_half is not None:
             e_half = _extrapolated(at_half, clock[i], cubic, constant[i])
             check = replace(check, half_rate_moved=e_half - e_hat)
@@ -399,21 +394,18 @@ def regress(
             fitted.r_squared,
             excitation, float(np.sqrt(fitted.cov_textbook[0, 0])), fitted.dof,
         )  # fmt: skip
-        carrier = fitted if clock[i] else trial[i][0]  # the fit with the clock column
-        c, c_std = float(carrier.coef[-1]), float(carrier.std[-1])
-        offset = shift[i] + c / e_hat
-        offset_std = float(np.hypot(c_std / e_hat, c * std / e_hat**2))
-        # c extrapolated to ε → 0 as E is (its bias grows as ε²: 2.7 µrad at ε = 4 ms,
-        # 10 µrad at 8 ms on a simulated joint with σ 0.3 µrad), and its hold error: the
-        # part beyond noise of what half the rate adds to it, in σ.
-        c_hat, c_std = full.offset()
-        if slow is not None:
-            c_half, c_half_noise = slow.offset()
-            hold = beyond_noise((c_half - c_hat) / 15.0, math.hypot(c_std, c_half_noise) / 15.0)
-            c_std = math.hypot(c_std, hold)
+        # The clock's δ = Eδ/E and c = κ/E, each from the design that carries its column
+        # (the final fit's, else the trial's: clock and constant), extrapolated to ε → 0
+        # as E is and checked as E is: on a 10-minute 7-joint log, from the fits at ε
+        # alone, c was up to 12σ and δ 13σ from their truth (c's bias grows as ε²: 2.7 µrad
+        # at ε = 4 ms, 10 µrad at 8 ms on a simulated joint with σ 0.3 µrad).
+        carrier = (True, constant[i]) if clock[i] else (True, True)
+        delta = _nuisance(joint_pools, carrier[0], cubic, carrier[1], -1, e_hat)
+        c_hat = _nuisance(joint_pools, clock[i], cubic, True, 1, e_hat)
+        offset_std = math.hypot(delta.std or 0.0, delta.value * std / e_hat)
         changes = {
-            Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
-            Unknown.DEFLECTION_OFFSET: Quantity(float(applied[i] + c_hat), c_std),
+            Unknown.LINK_CLOCK_OFFSET: Quantity(shift[i] + delta.value, offset_std),
+            Unknown.DEFLECTION_OFFSET: Quantity(float(applied[i] + c_hat.value), c_hat.std),
         }
         if cubic:  # extrapolated to ε → 0 as E is
             j = names.index("cubic")
@@ -492,6 +484,50 @@ def _settled(samples: int, trim: int, every: int, settle: int) -> FloatArray:
     lie ``settle`` samples or more from both ends."""
     grid = np.arange(trim, samples - trim, every)
     return np.asarray((grid >= settle) & (grid < samples - settle))
+
+
+def _at_one_k(pools: Sequence[Pool], clock: bool, cubic: bool, constant: bool) -> list[Fit]:
+    """One design's fits of ``pools`` (the same rows) at one K, as combined_std needs."""
+    fits = [_fit(p, clock, cubic, constant)[0] for p in pools]
+    k = max(f.frequencies for f in fits)
+    if any(f.frequencies != k for f in fits):
+        fits = [_fit(p, clock, cubic, constant, frequencies=k)[0] for p in pools]
+    return fits
+
+
+@dataclass(frozen=True)
+class _Pools:
+    """One joint's pools: at ε and 2ε (every row), the ε check's at ε, 2ε and 4ε (the
+    rows the 4ε chain has settled on) and at half the rate (ε, 2ε; None where it does
+    not run)."""
+
+    pair: tuple[Pool, Pool]
+    check: tuple[Pool, Pool, Pool]
+    half: tuple[Pool, Pool] | None
+
+
+def _nuisance(
+    pools: _Pools, clock: bool, cubic: bool, constant: bool, k: int, e_hat: float
+) -> Quantity:
+    """Coefficient ``k`` of a design over E [its unit: rad for the constant, s for the
+    clock's], extrapolated to ε → 0 as E is, its σ the noise and what the same checks as
+    E's find (:class:`EpsilonCheck`: the ε move of the extrapolation, the half rate)."""
+    scale = 1.0 / e_hat
+    pair = _at_one_k(pools.pair, clock, cubic, constant)
+    terms = list(zip(pair, (4.0 / 3.0, -1.0 / 3.0), strict=True))
+    value = sum(w * float(f.coef[k]) for f, w in terms) * scale
+    noise = combined_std(terms, k) * abs(scale)
+    check = _at_one_k(pools.check, clock, cubic, constant)
+    if not all(np.all(np.isfinite(f.coef)) for f in check):
+        return Quantity(value, noise)
+    weights = list(zip(check, (4.0 / 3.0, -5.0 / 3.0, 1.0 / 3.0), strict=True))
+    moved = sum(w * float(f.coef[k]) for f, w in weights) * scale
+    half_moved = None
+    if pools.half is not None:
+        fine, rough = (float(f.coef[k]) for f in _at_one_k(pools.half, clock, cubic, constant))
+        half_moved = (4.0 * fine - rough) / 3.0 * scale - value
+    found = EpsilonCheck(moved, combined_std(weights, k) * abs(scale), half_moved)
+    return Quantity(value, math.hypot(noise, found.systematic))
 
 
 def _epsilon_check(pools: Sequence[Pool], clock: bool, cubic: bool,
