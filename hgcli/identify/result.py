@@ -68,8 +68,13 @@ class Evidence:
         return cls(fitted.residual_rms / spring, fitted.residual_correlation(lag))
 
     def poor(self) -> bool:
-        """Whether the relation's own fit rules it out as a source of E."""
-        return self.misfit > MAX_MISFIT or (
+        """Whether the relation's own fit rules it out as a source of E: a residual over a
+        quarter of the spring torque that is not noise, or over 5 % and following the
+        motion. (Noise alone is not a model error: on a 10-minute 7-joint log the distal
+        joint's motor side left 32 % of its small spring torque as white residual,
+        correlation 0.00, its E 0.24 % precise and 0.75σ from the link side's, and was
+        ruled out with "suspect the torque signal".)"""
+        return (self.misfit > MAX_MISFIT and self.residual_correlation > NOISE_CORRELATION) or (
             self.misfit > STRUCTURED_MISFIT and self.residual_correlation > STRUCTURED_CORRELATION
         )
 
@@ -153,6 +158,7 @@ CORRELATION_LAG_EPSILONS = 20.0
 MAX_MISFIT = 0.25  # a residual over a quarter of the spring torque: the model is wrong
 STRUCTURED_MISFIT = 0.05  # ... or over 5% and following the motion
 STRUCTURED_CORRELATION = 0.8
+NOISE_CORRELATION = 0.2  # at 20ε filtered noise has forgotten itself (≈ 0): above, it is not
 
 
 @dataclass(frozen=True)
