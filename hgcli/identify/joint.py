@@ -337,10 +337,7 @@ def inertia_checked(motor: MotorSide) -> JointEstimate:
         " off, and nothing tells which without a URDF (the link side) or joint torque sensors;"
         " give one, or correct rotor_inertia"
     )
-    given = estimate.value(Unknown.ROTOR_INERTIA)
-    refused = JointEstimate.refused(estimate.name, estimate.method, estimate.excitation,
-                                    reason, given)  # fmt: skip
-    return replace(refused, warnings=(*refused.warnings, *estimate.warnings))
+    return replace(estimate.withheld(), warnings=(reason, *estimate.warnings))
 
 
 def _consistent(value: float, std: float, expected: float, expected_std: float) -> bool:

@@ -168,6 +168,11 @@ class _Extrapolated:
         held = (fits[-2], fits[-1])
         return cls(held, None if applied else (fits[0], fits[1]))
 
+    def stiffness(self, with_constant: bool) -> float:
+        """E extrapolated, (4 E_ε − E_2ε)/3, of the fits with or without the constant."""
+        fine, rough = self.held if with_constant or self.free is None else self.free
+        return (4.0 * float(fine.coef[0]) - float(rough.coef[0])) / 3.0
+
     def constant_move(self) -> tuple[float, float]:
         """How much the extrapolated E moves with the constant as a column, and the move's
         noise σ (:func:`_spread`)."""
@@ -369,17 +374,14 @@ def regress(
                                                              constant[i])  # fmt: skip
         spread = 0.0 if constant[i] else _spread(full, slow)
         quad_terms = deflection_terms(usable, quad, trim, every, shift, [i])
-        joint_pools = _Pools(
-            (pools[i], coarse_pool),
-            (fine.pool(torque, i, step, cubic, inner),
-             coarse_terms.pool(torque_2[:, i : i + 1], 0, step, cubic, inner),
-             quad_terms.pool(torque_4[:, i : i + 1], 0, step, cubic, inner)),
-            at_half,
-        )  # fmt: skip
-        check = _epsilon_check(joint_pools.check, clock[i], cubic, constant[i])
-        if check is not None and at_half is not None:
-            e_half = _extrapolated(at_half, clock[i], cubic, constant[i])
-            check = replace(check, half_rate_moved=e_half - e_hat)
+        check_pools = (
+            fine.pool(torque, i, step, cubic, inner),
+            coarse_terms.pool(torque_2[:, i : i + 1], 0, step, cubic, inner),
+            quad_terms.pool(torque_4[:, i : i + 1], 0, step, cubic, inner),
+        )
+        check = _epsilon_check(check_pools, clock[i], cubic, constant[i])
+        if check is not None and slow is not None:
+            check = replace(check, half_rate_moved=slow.stiffness(constant[i]) - e_hat)
         systematic = 0.0 if check is None else check.systematic
         std = float(np.hypot(np.hypot(noise, spread), systematic))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
@@ -399,9 +401,19 @@ def regress(
         # as E is and checked as E is: on a 10-minute 7-joint log, from the fits at ε
         # alone, c was up to 12σ and δ 13σ from their truth (c's bias grows as ε²: 2.7 µrad
         # at ε = 4 ms, 10 µrad at 8 ms on a simulated joint with σ 0.3 µrad).
-        carrier = (True, constant[i]) if clock[i] else (True, True)
-        delta = _nuisance(joint_pools, carrier[0], cubic, carrier[1], -1, e_hat)
-        c_hat = _nuisance(joint_pools, clock[i], cubic, True, 1, e_hat)
+        # (the final fits where they carry the clock column, else the trial's design)
+        pair: Sequence[Fit]
+        half_fits: Sequence[Fit] | None
+        if clock[i]:
+            carrier, pair = (True, constant[i]), (fitted, fitted_2)
+            half_fits = None if slow is None else (slow.held if constant[i] else slow.free)
+        else:
+            carrier = (True, True)
+            pair = _at_one_k((pools[i], coarse_pool), True, cubic, True)
+            half_fits = None if at_half is None else _at_one_k(at_half, True, cubic, True)
+        delta = _nuisance(pair, check_pools, half_fits, carrier, cubic, -1, e_hat)
+        c_hat = _nuisance(full.held, check_pools, None if slow is None else slow.held,
+                          (clock[i], True), cubic, 1, e_hat)  # fmt: skip
         offset_std = math.hypot(delta.std or 0.0, delta.value * std / e_hat)
         changes = {
             Unknown.LINK_CLOCK_OFFSET: Quantity(shift[i] + delta.value, offset_std),
@@ -464,12 +476,6 @@ class _HalfRate:
         return at(self.chain, self.torque), at(coarse, self.torque_2)
 
 
-def _extrapolated(pools: tuple[Pool, Pool], clock: bool, cubic: bool, constant: bool) -> float:
-    """(4 E_ε − E_2ε) / 3 of the pools at ε and 2ε."""
-    fine, rough = (float(_fit(p, clock, cubic, constant)[0].coef[0]) for p in pools)
-    return (4.0 * fine - rough) / 3.0
-
-
 def _every_other(signals: JointSignals) -> JointSignals:
     """Every other sample of ``signals`` (half the rate)."""
     return JointSignals(
@@ -495,36 +501,32 @@ def _at_one_k(pools: Sequence[Pool], clock: bool, cubic: bool, constant: bool) -
     return fits
 
 
-@dataclass(frozen=True)
-class _Pools:
-    """One joint's pools: at ε and 2ε (every row), the ε check's at ε, 2ε and 4ε (the
-    rows the 4ε chain has settled on) and at half the rate (ε, 2ε; None where it does
-    not run)."""
-
-    pair: tuple[Pool, Pool]
-    check: tuple[Pool, Pool, Pool]
-    half: tuple[Pool, Pool] | None
-
-
 def _nuisance(
-    pools: _Pools, clock: bool, cubic: bool, constant: bool, k: int, e_hat: float
+    pair: Sequence[Fit],
+    check_pools: Sequence[Pool],
+    half: Sequence[Fit] | None,
+    design: tuple[bool, bool],
+    cubic: bool,
+    k: int,
+    e_hat: float,
 ) -> Quantity:
-    """Coefficient ``k`` of a design over E [its unit: rad for the constant, s for the
-    clock's], extrapolated to ε → 0 as E is, its σ the noise and what the same checks as
-    E's find (:class:`EpsilonCheck`: the ε move of the extrapolation, the half rate)."""
+    """Coefficient ``k`` of a design (clock, constant) over E [its unit: rad for the
+    constant, s for the clock's], extrapolated to ε → 0 as E is from its fits at ε and 2ε
+    (``pair``, at one K), its σ the noise and what the same checks as E's find
+    (:class:`EpsilonCheck`): the ε move of the extrapolation (fits of ``check_pools``, at
+    ε, 2ε and 4ε on the rows the 4ε chain has settled on) and the half rate (``half``)."""
     scale = 1.0 / e_hat
-    pair = _at_one_k(pools.pair, clock, cubic, constant)
     terms = list(zip(pair, (4.0 / 3.0, -1.0 / 3.0), strict=True))
     value = sum(w * float(f.coef[k]) for f, w in terms) * scale
     noise = combined_std(terms, k) * abs(scale)
-    check = _at_one_k(pools.check, clock, cubic, constant)
+    check = _at_one_k(check_pools, design[0], cubic, design[1])
     if not all(np.all(np.isfinite(f.coef)) for f in check):
         return Quantity(value, noise)
     weights = list(zip(check, (4.0 / 3.0, -5.0 / 3.0, 1.0 / 3.0), strict=True))
     moved = sum(w * float(f.coef[k]) for f, w in weights) * scale
     half_moved = None
-    if pools.half is not None:
-        fine, rough = (float(f.coef[k]) for f in _at_one_k(pools.half, clock, cubic, constant))
+    if half is not None:
+        fine, rough = (float(f.coef[k]) for f in half)
         half_moved = (4.0 * fine - rough) / 3.0 * scale - value
     found = EpsilonCheck(moved, combined_std(weights, k) * abs(scale), half_moved)
     return Quantity(value, math.hypot(noise, found.systematic))
