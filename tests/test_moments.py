@@ -17,8 +17,8 @@ from hgcli.identify.regression import (
     JointPool,
     MotorSideSource,
     MotorSideTerms,
-    _lagged,
     _shifted,
+    coulomb_transition,
     deflection_noise,
     filtered_terms,
     fit_motor_side,
@@ -89,13 +89,15 @@ def test_columns_added_after_a_fit_keep_every_statistic_right() -> None:
 
 
 @pytest.mark.parametrize("delay_s", [0.0, 0.0004, 0.0013, -0.0007, 0.003, 0.05])
-def test_a_delay_is_the_blend_of_two_whole_sample_shifts(delay_s: float) -> None:
-    values = np.cumsum(np.random.default_rng(1).standard_normal(1_000))
-    position = delay_s / STEP_S
-    whole = math.floor(position)
-    fraction = position - whole
-    blend = (1 - fraction) * _lagged(values, whole) + fraction * _lagged(values, whole + 1)
-    np.testing.assert_allclose(blend, _shifted(values, delay_s, STEP_S), rtol=0, atol=1e-11)
+def test_a_fractional_delay_is_exact_for_a_cubic(delay_s: float) -> None:
+    # The shifts' four-point blend (regression.fractional_shifts) is cubic interpolation:
+    # a cubic in t comes out delayed exactly, away from the held ends.
+    t = np.arange(1_000) * STEP_S
+    cubic = 0.3 + 2.0 * t - 5.0 * t**2 + 4.0 * t**3
+    delayed = _shifted(cubic, delay_s, STEP_S)
+    inner = slice(abs(math.floor(delay_s / STEP_S)) + 2, -abs(math.floor(delay_s / STEP_S)) - 3)
+    expected = 0.3 + 2.0 * (t - delay_s) - 5.0 * (t - delay_s) ** 2 + 4.0 * (t - delay_s) ** 3
+    np.testing.assert_allclose(delayed[inner], expected[inner], rtol=0, atol=1e-11)
 
 
 def test_the_motor_side_joint_by_joint_equals_the_fit_of_all_joints_at_once() -> None:
@@ -113,8 +115,12 @@ def test_the_motor_side_joint_by_joint_equals_the_fit_of_all_joints_at_once() ->
     source = MotorSideSource((signals,), chain, Hold.ZOH, trim)
     per_joint = fit_motor_side(source, *args, correlation_lag=80)
     assert per_joint.offsets.detected.tolist() == [True, False]
-    # All at once: the first estimate of each joint's offset, then every joint corrected.
-    whole = filtered_terms(signals, chain, Hold.ZOH, trim)
+    # All at once: each joint's friction law as fit_motor_side chose it, the first
+    # estimate of each joint's offset, then every joint corrected.
+    transitions = [coulomb_transition(source, i, source.joint(i), j)[0]
+                   for i, j in enumerate(inertia)]  # fmt: skip
+    assert all(v > 0 for v in transitions)  # the simulator's friction is tanh(θ̇ / 0.01)
+    whole = filtered_terms(signals, chain, Hold.ZOH, trim, transitions)
     first = [
         preliminary_offset(JointPool(whole, i, signals.step_s), j) for i, j in enumerate(inertia)
     ]
@@ -127,7 +133,7 @@ def test_the_motor_side_joint_by_joint_equals_the_fit_of_all_joints_at_once() ->
         )
     )
     corrected = filtered_terms(
-        signals.deflection_corrected(offsets.applied_rad), chain, Hold.ZOH, trim
+        signals.deflection_corrected(offsets.applied_rad), chain, Hold.ZOH, trim, transitions
     )
     assert isinstance(corrected, MotorSideTerms)
     together = [

@@ -230,9 +230,10 @@ def test_a_stiffening_spring_is_said_where_the_torque_is_scaled(tmp_path: Path) 
 
 def test_a_spurious_motor_side_clock_does_not_reach_the_friction(tmp_path: Path) -> None:
     """With a URDF the link side resolves the clock offset (σ of tens of ns). On this
-    1-link log without any, the motor side alone keeps a clock column of −0.65 ± 0.15 ms
-    and its b' = b − Eδ comes out near 0 for a true 0.5 N·m·s/rad; the joint solution
-    refits the motor side with the link side's clock where the two differ by 2σ."""
+    1-link log without any, the motor side alone keeps a clock offset of about −0.6 ms,
+    and b = b' + Eδ, which shares the θ̇ direction with it, comes out 0.14 ± 0.10 for a
+    true 0.5 N·m·s/rad; the joint solution refits the motor side with the link side's
+    clock where the two differ by 2σ."""
     config = replace(arm_config(1, noisy=True), torque_sampled=True)
     run = simulate(config, [7013])
     result = identify([measured(run)], config.model.rotor_inertia, IdentifySettings(),
@@ -242,7 +243,7 @@ def test_a_spurious_motor_side_clock_does_not_reach_the_friction(tmp_path: Path)
                                      Unknown.VISCOUS_FRICTION)  # fmt: skip
     truth = config.model.viscous_friction[0]
     assert abs(alone) > 3e-4  # the motor side's own clock: what this test is about
-    assert abs(alone_b - truth) > 10 * alone_b_std
+    assert abs(alone_b - truth) > max(3 * alone_b_std, 0.5 * truth)
     joint = result.joints[0]
     b, b_std = estimated(joint, Unknown.VISCOUS_FRICTION)
     assert abs(b - truth) < 3 * b_std

@@ -4,6 +4,7 @@ torque sensors. Every case runs the default method with no flags naming the prob
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -352,7 +353,8 @@ def test_an_undecidable_joint_gets_no_number_and_exit_1(plain_files, tmp_path: P
 def test_an_offset_too_small_to_apply_is_covered_by_sigma(stiff, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """Offsets of 3 µrad (half a motor encoder count) are below what the data separate from
     the model's own mean mismatch, so they are not applied; on these stiff joints they
-    still move E by up to 0.1%, and σ is widened to cover that."""
+    still move E by up to 0.1%, and σ is widened to cover that where E moved beyond its
+    own noise."""
     plain, _ = stiff
     files = write_simulation(tmp_path, _config(STIFF, motor_offset_rad=(3e-6, -3e-6)), 7,
                              "planar2")  # fmt: skip
@@ -365,5 +367,15 @@ def test_an_offset_too_small_to_apply_is_covered_by_sigma(stiff, tmp_path: Path)
             assert shifted.stiffness_std is not None
             assert abs(shifted.stiffness - clean.stiffness) < 2e-3 * clean.stiffness
             assert abs(shifted.stiffness - clean.stiffness) < 3 * shifted.stiffness_std
-    widened = [e.stiffness_offset_spread for e in tiny.result.estimates[Method.LINK]]
-    assert all(spread > 0 for spread in widened)
+    moved = 0
+    for clean, shifted in zip(plain.result.estimates[Method.LINK],
+                              tiny.result.estimates[Method.LINK], strict=True):  # fmt: skip
+        assert clean.stiffness is not None
+        assert shifted.stiffness is not None
+        assert shifted.stiffness_std is not None
+        spread = shifted.stiffness_offset_spread
+        own = math.sqrt(shifted.stiffness_std**2 - spread**2)
+        if abs(shifted.stiffness - clean.stiffness) > 3 * own:
+            moved += 1
+            assert spread > 0
+    assert moved > 0  # the premise: some joint's E moves beyond its noise

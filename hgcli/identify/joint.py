@@ -40,7 +40,10 @@ The trusted relations' E are pooled by inverse variance (their noise is independ
 torque noise, the model's, the sensor's). Where they differ by more than their σ allow
 (χ² of the pooled mean over N − 1 above 1, yet within the agreement of point 2), their
 σ cannot all be right, and the pooled σ is scaled by S = √(χ²/(N − 1)), the Particle
-Data Group's rule for averaging inconsistent measurements: on noise-free simulated
+Data Group's rule for averaging inconsistent measurements, over the relations whose σ
+is below 3√N times the pooled σ (the rest barely weigh in the mean, and their scatter
+is theirs: a motor side 30 times less precise than the link side, 1.4σ from it, made S
+1.4 and the pooled RMS z 0.75 on 3-link logs): on noise-free simulated
 logs, whose errors are all systematic, the sampled torque's motor side errs by up to
 4 times what its ε check finds (an error of the torque's linear interpolation, which
 falls as h² and not with ε), and the pooled RMS z was 1.6 without S, 1.0-1.3 with it.
@@ -68,6 +71,7 @@ AGREEMENT_LEVEL = 0.9973  # two-sided, the "3σ" of a normal
 MIN_SCALE_ERROR = 0.005  # |s − 1| below this is not called a disagreement
 INERTIA_TOLERANCE = 0.02  # s_J within this of a hypothesis' scale is consistent with it
 SMALL_DISAGREEMENT = 0.02  # unresolved, sides this close are both kept (σ widened)
+PDG_INCLUDED = 3.0  # relations with σ above this × √N × the pooled σ do not enter S
 PLAUSIBLE_SCALE = (0.5, 2.0)  # torque scales a torque-constant error can explain
 SCALED = (  # motor-side coefficients that carry the torque scale s
     Unknown.VISCOUS_FRICTION, Unknown.COULOMB_FRICTION, Unknown.ROTOR_INERTIA,
@@ -498,9 +502,15 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
     stiffness = float(weights @ values / weights.sum())
     shift = float(weights @ spreads / weights.sum())
     bias = float(np.sqrt(np.sum((weights * systematic) ** 2)) / weights.sum())
-    # Relations that differ beyond their σ: S = √(χ²/(N − 1)) when over 1 (module docs).
-    chi2 = float(weights @ (values - stiffness) ** 2)
-    scale = max(1.0, math.sqrt(chi2 / (len(values) - 1)))
+    # Relations that differ beyond their σ: S = √(χ²/(N − 1)) when over 1, of the relations
+    # whose σ is below 3√N σ of the pool, as the PDG rule has it (module docs).
+    close = statistical < PDG_INCLUDED * math.sqrt(len(values)) * weights.sum() ** -0.5
+    scale = 1.0
+    if np.count_nonzero(close) > 1:
+        near = weights[close]
+        mean = float(near @ values[close] / near.sum())
+        chi2 = float(near @ (values[close] - mean) ** 2)
+        scale = max(1.0, math.sqrt(chi2 / (np.count_nonzero(close) - 1)))
     std = float(np.hypot(scale * weights.sum() ** -0.5, shift))
     if widen:
         std = float(np.hypot(std, (values.max() - values.min()) / 2.0))

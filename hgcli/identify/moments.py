@@ -158,11 +158,12 @@ class Pool:
         return out
 
     def _padded(self, a: FloatArray, c: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """A design made before columns were added: zero weights for those."""
-        extra = self.size - a.shape[0]
-        if extra == 0:
-            return a, c
-        return np.pad(a, ((0, extra), (0, 0))), np.pad(c, (0, extra))
+        """A design or target made before columns were added: zero weights for those."""
+        if a.shape[0] < self.size:
+            a = np.pad(a, ((0, self.size - a.shape[0]), (0, 0)))
+        if c.shape[0] < self.size:
+            c = np.pad(c, (0, self.size - c.shape[0]))
+        return a, c
 
     def _used(self, a: FloatArray, c: FloatArray) -> list[int]:
         return [int(k) for k in np.flatnonzero(np.any(a != 0, axis=1) | (c != 0))]
@@ -186,6 +187,15 @@ class Pool:
         self._ensure(used, None)
         gram_s, rhs_s, scale, _ = self._scaled(a, c, used)
         return np.asarray(np.linalg.pinv(gram_s) @ rhs_s / scale)
+
+    def residual_ss(self, a: FloatArray, c: FloatArray) -> float:
+        """The residual sum of squares of :meth:`solve`'s fit, from the Gram matrix."""
+        a, c = self._padded(a, c)
+        used = self._used(a, c)
+        self._ensure(used, None)
+        gram_s, rhs_s, scale, gram = self._scaled(a, c, used)
+        weights = (c - (a / scale) @ (np.linalg.pinv(gram_s) @ rhs_s))[used]
+        return max(float(weights @ gram @ weights), 0.0)
 
     def fit(
         self, a: FloatArray, c: FloatArray, residual: bool = False, frequencies: int = 0

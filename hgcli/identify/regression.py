@@ -52,13 +52,24 @@ class MotorSideTerms:
     motor_angle: FloatArray  # G θ [rad]
     acceleration: FloatArray  # s²G θ [rad/s²]
     velocity: FloatArray  # sG θ [rad/s]
-    coulomb_sign: FloatArray  # G sgn(θ̂̇)
+    coulomb_sign: FloatArray  # G sgn(θ̂̇) or G tanh(θ̂̇ / v): :func:`coulomb_law`
     torque: FloatArray  # G u [N·m]
     deflection: FloatArray  # G q_e [rad]
     torque_rate: FloatArray  # sG u [N·m/s]: the delay's regressor
     deflection_rate: FloatArray  # sG q_e [rad/s]: the clock offset's regressor
     deflection_cubed: FloatArray  # G q_e³ [rad³]: the cubic spring's regressor
+    # (h²/12) s²G u [N·m]: what a sampled torque adds where it moved linearly between its
+    # samples rather than smoothly (:func:`intersample_allowance`); 0 for a held torque
+    torque_curvature: FloatArray
     lengths: tuple[int, ...] | None = None  # rows of each segment stacked (None: one)
+    coulomb_velocity: tuple[float, ...] | None = None  # per joint v_f [rad/s] (None: sgn)
+    torque_sampled: bool = False  # filtered as a sample of a continuous torque (FOH)
+
+    def _like(self, arrays: Mapping[str, FloatArray], **changes: object) -> MotorSideTerms:
+        """Terms of ``arrays`` with this one's segment lengths, friction law and hold."""
+        meta = {"lengths": self.lengths, "coulomb_velocity": self.coulomb_velocity,
+                "torque_sampled": self.torque_sampled}  # fmt: skip
+        return MotorSideTerms(**arrays, **{**meta, **changes})  # type: ignore[arg-type]
 
     @staticmethod
     def concatenate(parts: Sequence[MotorSideTerms]) -> MotorSideTerms:
@@ -66,11 +77,11 @@ class MotorSideTerms:
         within each: :meth:`clock_shifted`, the torque delay's columns)."""
         lengths = tuple(n for p in parts for n in p.segment_lengths())
         arrays = {name: np.concatenate([getattr(p, name) for p in parts]) for name in TERM_ARRAYS}
-        return MotorSideTerms(**arrays, lengths=lengths)
+        return parts[0]._like(arrays, lengths=lengths)
 
     def rows(self, which: slice) -> MotorSideTerms:
         """The rows ``which`` (within one segment) as terms of one segment."""
-        return MotorSideTerms(**{name: getattr(self, name)[which] for name in TERM_ARRAYS})
+        return self._like({name: getattr(self, name)[which] for name in TERM_ARRAYS}, lengths=None)
 
     def segment_lengths(self) -> tuple[int, ...]:
         """Rows of each stacked segment (one segment: all rows)."""
@@ -79,7 +90,12 @@ class MotorSideTerms:
     def joint(self, i: int) -> MotorSideTerms:
         """Joint ``i``'s terms alone, (T, 1) each."""
         arrays = {name: getattr(self, name)[:, i : i + 1] for name in TERM_ARRAYS}
-        return MotorSideTerms(**arrays, lengths=self.lengths)
+        v = self.coulomb_velocity
+        return self._like(arrays, coulomb_velocity=None if v is None else v[i : i + 1])
+
+    def transition(self, i: int) -> float:
+        """Joint ``i``'s Coulomb transition velocity v_f [rad/s] (0: the sign)."""
+        return 0.0 if self.coulomb_velocity is None else self.coulomb_velocity[i]
 
     def clock_shifted(self, offset_s: float, step_s: float) -> MotorSideTerms:
         """The terms of the instants the link topic shows when its clock is ``offset_s`` ahead.
@@ -99,21 +115,24 @@ class MotorSideTerms:
             ])  # fmt: skip
 
         change = self.motor_angle - late(self.motor_angle)
-        return MotorSideTerms(
-            motor_angle=late(self.motor_angle),
-            acceleration=late(self.acceleration),
-            velocity=late(self.velocity),
-            coulomb_sign=late(self.coulomb_sign),
-            torque=late(self.torque),
-            deflection=self.deflection + change,
-            torque_rate=late(self.torque_rate),
-            deflection_rate=self.deflection_rate + self.velocity - late(self.velocity),
-            deflection_cubed=self.deflection_cubed + 3.0 * self.deflection**2 * change,
-            lengths=self.lengths,
-        )
+        return self._like({
+            "motor_angle": late(self.motor_angle),
+            "acceleration": late(self.acceleration),
+            "velocity": late(self.velocity),
+            "coulomb_sign": late(self.coulomb_sign),
+            "torque": late(self.torque),
+            "deflection": self.deflection + change,
+            "torque_rate": late(self.torque_rate),
+            "deflection_rate": self.deflection_rate + self.velocity - late(self.velocity),
+            "deflection_cubed": self.deflection_cubed + 3.0 * self.deflection**2 * change,
+            "torque_curvature": late(self.torque_curvature),
+        })  # fmt: skip
 
 
-TERM_ARRAYS = tuple(f.name for f in fields(MotorSideTerms) if f.name != "lengths")
+TERM_ARRAYS = tuple(
+    f.name for f in fields(MotorSideTerms)
+    if f.name not in ("lengths", "coulomb_velocity", "torque_sampled")
+)  # fmt: skip
 
 
 def _each_segment(
@@ -128,28 +147,66 @@ def _each_segment(
 
 
 def filtered_terms(
-    signals: JointSignals, chain: Chain, torque_hold: Hold, trim: int
+    signals: JointSignals,
+    chain: Chain,
+    torque_hold: Hold,
+    trim: int,
+    coulomb_velocity: float | Sequence[float] = 0.0,
 ) -> MotorSideTerms:
-    """Pass every signal of the relation through the same filter bank ``s^j G``."""
+    """Pass every signal of the relation through the same filter bank ``s^j G``; the
+    Coulomb friction's shape by :func:`coulomb_law` with ``coulomb_velocity`` [rad/s]
+    (one for every joint, or one each)."""
+    transitions = np.broadcast_to(np.asarray(coulomb_velocity, dtype=float), (len(signals.names),))
     bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
     torque_bank = replace(chain, hold=torque_hold, realization=Realization.FILTER)
     motor = bank(signals.motor_rad)
-    sign = np.sign(motor[1])
+    friction = coulomb_law(unsmoothed_velocity(motor, chain), transitions)
     keep = slice(trim, signals.samples - trim)
-    torque = torque_bank(signals.motor_torque(), 3 if torque_hold is Hold.ZOH else 2)
+    torque = torque_bank(signals.motor_torque(), 3)
     deflection = bank(signals.deflection_rad, 2)
     cubed = deflection_cubed(signals, chain, trim)
     return MotorSideTerms(
         motor_angle=motor[0][keep],
         acceleration=motor[2][keep],
         velocity=motor[1][keep],
-        coulomb_sign=bank(sign, 1)[0][keep],
+        coulomb_sign=bank(friction, 1)[0][keep],
         torque=_torque(torque, chain.step_s, torque_hold)[keep],
         deflection=deflection[0][keep],
         torque_rate=torque[1][keep],
         deflection_rate=deflection[1][keep],
         deflection_cubed=cubed,
+        torque_curvature=(0.0 if torque_hold is Hold.ZOH else chain.step_s**2 / 12.0)
+        * torque[2][keep],
+        coulomb_velocity=tuple(float(v) for v in transitions),
+        torque_sampled=torque_hold is Hold.FOH,
     )
+
+
+def coulomb_law(velocity: FloatArray, transition_rad_s: float | FloatArray) -> FloatArray:
+    """The Coulomb friction's shape: sgn(θ̇), or tanh(θ̇ / v) with a transition velocity
+    v > 0 [rad/s] (real friction, and most simulators', passes zero smoothly); ``v`` one,
+    or one per column of ``velocity``."""
+    v = np.asarray(transition_rad_s, dtype=float)
+    smooth = np.tanh(velocity / np.where(v > 0, v, 1.0))
+    return np.asarray(np.where(v > 0, smooth, np.sign(velocity)))
+
+
+def unsmoothed_velocity(motor: FloatArray, chain: Chain) -> FloatArray:
+    """The motor velocity [rad/s] with the filter's smoothing removed to order ε², for
+    the sign of the Coulomb friction.
+
+    The filter bank's gain is |G(jω)|² ≈ 1 − c ε² ω² (c from the chain's gains), so its
+    velocity reads v + c ε² v̈: a zero crossing moves by c ε² v̈ / v̇, and a sign taken
+    from it puts the friction's step there, an error that grows as ε² (the 1-link
+    delay erred −0.020, −0.032, −0.051, −0.116 ms at ε = 3, 4, 6, 8 ms). The relation
+    itself stays linear in the filtered terms; only the sign, a nonlinearity taken
+    before filtering, needs the unsmoothed velocity. v̈ is the acceleration's
+    derivative by central differences (it is smooth after the filter).
+    """
+    k = chain.gains.gains
+    c = (k[-2] / k[-1]) ** 2 - (2.0 * k[-3] / k[-1] if len(k) > 2 else 0.0)
+    jerk = np.gradient(motor[2], chain.step_s, axis=0)
+    return np.asarray(motor[1] - c * chain.epsilon_s**2 * jerk)
 
 
 def deflection_cubed(signals: JointSignals, chain: Chain, trim: int) -> FloatArray:
@@ -186,6 +243,7 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
         torque_rate=observer(signals.motor_torque())[1][keep],
         deflection_rate=observer(signals.deflection_rad)[1][keep],
         deflection_cubed=signals.deflection_rad[keep] ** 3,
+        torque_curvature=np.zeros_like(signals.deflection_rad[keep]),
     )
 
 
@@ -221,9 +279,9 @@ class JointPool:
     trial, every method's options) reads them, in O(columns²) per fit.
 
     The torque delay enters as G u and sG u shifted by whole samples: a delay of
-    (m + a) steps is the linear interpolation (1 − a) S_m + a S_{m+1} of the shifts by m
-    and m + 1 (ends held), which is :func:`_shifted` exactly, so each whole-sample shift
-    is added to the pool once and any delay between is a combination of its columns.
+    (m + a) steps is the cubic interpolation of the shifts by m − 1 … m + 2 (ends held,
+    :func:`fractional_shifts`), which is :func:`_shifted` exactly, so each whole-sample
+    shift is added to the pool once and any delay between is a combination of its columns.
     """
 
     def __init__(self, terms: MotorSideTerms, i: int, step_s: float) -> None:
@@ -243,21 +301,23 @@ class JointPool:
 
     def _torque(self, delay_s: float) -> tuple[FloatArray, FloatArray]:
         """Pool vectors of G u and sG u delayed by ``delay_s``."""
-        position = delay_s / self.step_s
-        whole = math.floor(position)
-        fraction = position - whole
-        shifts = [(whole, 1.0 - fraction)] + ([(whole + 1, fraction)] if fraction > 0 else [])
-        torque, rate = self.terms.torque[:, self.i], self.terms.torque_rate[:, self.i]
+        torque, rate = self.delayed(("torque", "torque_rate"), delay_s)
+        return torque, rate
+
+    def delayed(self, terms: Sequence[str], delay_s: float) -> list[FloatArray]:
+        """The pool vectors of the torque terms ``terms`` (fields of the terms) delayed by
+        ``delay_s``, their whole-sample shifts added to the pool where new (all before
+        any vector is made: each is as long as the pool then)."""
+        shifts = fractional_shifts(delay_s / self.step_s)
         lengths = self.terms.segment_lengths()
-        columns: dict[str, ColumnFn] = {}
-        for m, _ in shifts:
-            lag = functools.partial(_lagged, m=m)
-            columns[f"torque@{m}"] = functools.partial(_each_segment, torque, lengths, lag)
-            columns[f"torque_rate@{m}"] = functools.partial(_each_segment, rate, lengths, lag)
-        self.pool.add(columns)
-        u = sum(w * self.pool.unit(f"torque@{m}") for m, w in shifts)
-        du = sum(w * self.pool.unit(f"torque_rate@{m}") for m, w in shifts)
-        return np.asarray(u), np.asarray(du)
+        for term in terms:
+            values = getattr(self.terms, term)[:, self.i]
+            self.pool.add({
+                f"{term}@{m}": functools.partial(_each_segment, values, lengths,
+                                                 functools.partial(_lagged, m=m))
+                for m, _ in shifts
+            })  # fmt: skip
+        return [np.asarray(sum(w * self.pool.unit(f"{t}@{m}") for m, w in shifts)) for t in terms]
 
     def design(
         self, names: Sequence[str], known_inertia: float, delay_s: float
@@ -302,6 +362,8 @@ class JointFit:
 CLOCK_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
 MAX_CLOCK_SHIFT_S = 0.01  # larger first-order offsets are not re-sampled by
 DELAY_PASSES = 2
+MAX_DELAY_PASSES = 8
+DELAY_TOLERANCE_STEPS = 0.01  # of a sample: the delay's last step
 NONLINEAR_SPRING = "the residual shows a nonlinear spring"  # how the warning begins
 NONLINEARITY_SIGNIFICANCE = 5.0  # |k3| / σ above which a linear fit warns
 NONLINEARITY_MIN_STIFFENING = 0.02  # ... and the spring stiffens by this much at the largest q_e
@@ -333,7 +395,7 @@ def regress(
 
     The torque delay τ_d enters linearly to first order, u(t − τ_d) ≈ u − τ_d u̇, so its
     regressor is −sG u; the fit is then repeated with G u shifted by the estimate, which
-    removes the second-order term (two passes reach 1e-6 s on simulated delays).
+    removes the second-order term, until the step is below 1 % of a sample.
 
     A clock offset δ of the link topic (its stamps minus the motor topic's for one
     instant) makes the measured deflection q_e − δ q̇ = q_e − δ (θ̇ + q̇_e); the relation
@@ -398,14 +460,25 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     clock_fit = joint
     shift = None if known is not None else _clock_offset(joint)
     used = pool  # the terms of the final fit
+    applied = False
     if joint is not None and shift is not None:
         # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
         shifted = JointPool(pool.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
         refit = _fit_joint(shifted, known_j, options, True, joint.delay_s, 1)
         if refit is not None:
-            joint = clock_fit = replace(refit, clock_shift_s=shift)
-            used = shifted
-    elif joint is not None and known is None and not _clock_significant(joint):
+            clock_fit = replace(refit, clock_shift_s=shift)
+            # Kept only where the refined offset is still significant: the first-order
+            # one can overshoot (−0.95 ms detected, −0.41 ± 0.29 ms once re-taken, b
+            # 0.13 for 0.5 N·m·s/rad on a log without any).
+            applied = _clock_significant(clock_fit, shift)
+            if applied:
+                joint, used = clock_fit, shifted
+    if (
+        joint is not None
+        and known is None
+        and not applied
+        and (shift is not None or not _clock_significant(joint))
+    ):
         # No clock offset to speak of: fit without its column, which otherwise costs
         # the viscous friction its precision (b and δ share the θ̇ direction).
         joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
@@ -435,6 +508,9 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
         joint.fit, e_hat or 0.0, excitation.deflection_std_rad, context.correlation_lag
     )
     estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
+    transition = Quantity(pool.terms.transition(pool.i))  # a choice of model: no σ
+    estimate = estimate.updated({Unknown.COULOMB_VELOCITY: transition})
+    estimate = estimate.allowing(intersample_allowance(used, joint))
     if options.check_linearity and not options.cubic and estimate.identified:
         estimate = _check_linearity(estimate, pool, known_j, options)
     return estimate
@@ -452,9 +528,50 @@ def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
     return pull(float(one.coef[i] - two.coef[j]), noise)
 
 
-def _clock_significant(joint: JointFit) -> bool:
+def intersample_allowance(pool: JointPool, joint: JointFit) -> dict[Unknown, float]:
+    """How far each coefficient of ``joint`` [its unit] moves where a sampled torque went
+    linearly from sample to sample instead of smoothly: what its σ must allow.
+
+    Between its samples the log says nothing of a *sampled* torque. Filtered as linear
+    between them (FOH) it matches the angles' interpolation where it is smooth (the two
+    chords miss the curvature alike, a common factor 1 + h²s²/12 that the relation
+    absorbs); where it really is linear between samples (a controller's output on a
+    reference interpolated at the log's rate, as ``hgcli.sim`` makes one) the angles'
+    factor is not the torque's, and the torque wants (h²/12) s²G u added, as a held one
+    does. On noise-free logs that reading moved the delay by −2.7 µs (σ 0.2 µs), the
+    scale by 1.5e-5 and b by 0.002-0.009 N·m·s/rad, more than any check saw. Least
+    squares is linear in its target: the move is one solve with the term as target.
+    The allowance is the whole move (a torque may be either, or any mix, and the log has
+    no preference to give; as a uniform spread over [0, move], move/√3, it left the
+    pooled RMS z 0.71 and the scale's 1.5 on noise-free 2-link logs, against 0.78 and
+    1.1). Nothing for a held torque (a command is exactly held).
+    """
+    if not pool.terms.torque_sampled:
+        return {}
+    design, _ = joint.design
+    (curvature,) = pool.delayed(("torque_curvature",), joint.delay_s)
+    move = pool.pool.solve(design, -curvature)
+    e_hat = joint.coef("stiffness") or 0.0
+    out = {Unknown.STIFFNESS: abs(float(move[joint.columns["stiffness"]]))}
+    for name, k in joint.columns.items():
+        unknown = CHECKED_NUISANCES.get(name)
+        if unknown is not None:
+            scale = 1.0 / abs(e_hat) if name == "constant" and e_hat else 1.0
+            out[unknown] = abs(float(move[k])) * scale
+    if "clock" in joint.columns:  # b = b' + c
+        out[Unknown.VISCOUS_FRICTION] = abs(
+            float(move[joint.columns["viscous"]] + move[joint.columns["clock"]])
+        )
+    return out
+
+
+def _clock_significant(joint: JointFit, shift_s: float = 0.0) -> bool:
+    """Whether the clock offset, ``shift_s`` [s] the terms were taken earlier plus the
+    column's c/E, is :data:`CLOCK_SIGNIFICANCE` σ from zero."""
     k = joint.columns["clock"]
-    return bool(abs(joint.fit.coef[k]) >= CLOCK_SIGNIFICANCE * joint.fit.std[k])
+    c, c_std = float(joint.fit.coef[k]), float(joint.fit.std[k])
+    total = c + shift_s * (joint.coef("stiffness") or 0.0)  # E δ [N·m·s/rad]
+    return bool(abs(total) >= CLOCK_SIGNIFICANCE * c_std)
 
 
 def _clock_offset(joint: JointFit | None) -> float | None:
@@ -479,7 +596,10 @@ def _fit_joint(
     delay_s: float = 0.0,
     passes: int = DELAY_PASSES,
 ) -> JointFit | None:
-    """The joint's fit, the torque delay refined from ``delay_s`` over ``passes``.
+    """The joint's fit, the torque delay refined from ``delay_s`` over at least ``passes``
+    and until a step is below :data:`DELAY_TOLERANCE_STEPS` of a sample (at most
+    :data:`MAX_DELAY_PASSES`: a poorly determined delay's Gauss-Newton steps are not all
+    small at the second).
 
     The relation J s²Gθ + b sGθ + f G sgn = G u + E G q_e (+ k3 G q_e³), with a known J
     moved to the target ``J s²Gθ − G u`` and the optional unknowns as further columns.
@@ -489,7 +609,7 @@ def _fit_joint(
     names, inertia = _columns(known_j, options, clock)
     columns = {name: k for k, name in enumerate(names)}
     delay = delay_s
-    for _ in range(passes - 1):
+    for done in range(MAX_DELAY_PASSES - 1):
         design = pool.design(names, inertia, delay)
         if not pool.pool.finite(*design):
             return None
@@ -497,6 +617,8 @@ def _fit_joint(
         if not np.isfinite(step):
             break
         delay += step
+        if done + 2 >= passes and abs(step) < DELAY_TOLERANCE_STEPS * pool.step_s:
+            break
     design = pool.design(names, inertia, delay)
     if not pool.pool.finite(*design):
         return None
@@ -548,18 +670,94 @@ class MotorSideSource:
     trim: int
 
     def joint(
-        self, i: int, offset_rad: float = 0.0, chain: Chain | None = None, trim: int = 0
+        self,
+        i: int,
+        offset_rad: float = 0.0,
+        chain: Chain | None = None,
+        trim: int = 0,
+        coulomb_velocity: float = 0.0,
     ) -> MotorSideTerms:
         """Joint ``i``'s terms, (T, 1) each, segments stacked; of q_e − ``offset_rad``;
         through ``chain`` and trimmed by ``trim`` where given (then of the segments
-        longer than four such trims)."""
+        longer than four such trims); the friction's shape by ``coulomb_velocity``."""
         chain, trim = chain or self.chain, trim or self.trim
-        parts = [s.column(i) for s in self.segments if s.samples > 4 * trim]
+        parts = self._parts(i, trim)
         if offset_rad:
             parts = [s.deflection_corrected(np.array([offset_rad])) for s in parts]
         return MotorSideTerms.concatenate(
-            [filtered_terms(s, chain, self.hold, trim) for s in parts]
+            [filtered_terms(s, chain, self.hold, trim, coulomb_velocity) for s in parts]
         )
+
+    def _parts(self, i: int, trim: int) -> list[JointSignals]:
+        return [s.column(i) for s in self.segments if s.samples > 4 * trim]
+
+    def coulomb_columns(self, i: int, transitions: Sequence[float]) -> list[FloatArray]:
+        """Joint ``i``'s friction column G tanh(θ̂̇ / v), (T,), for each ``v`` [rad/s]."""
+        bank = replace(self.chain, hold=Hold.FOH, realization=Realization.FILTER)
+        columns: list[list[FloatArray]] = [[] for _ in transitions]
+        for part in self._parts(i, self.trim):
+            velocity = unsmoothed_velocity(bank(part.motor_rad), self.chain)
+            keep = slice(self.trim, part.samples - self.trim)
+            for out, v in zip(columns, transitions, strict=True):
+                out.append(bank(coulomb_law(velocity, v), 1)[0][keep, 0])
+        return [np.concatenate(c) for c in columns]
+
+
+COULOMB_TRANSITIONS = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)  # × the joint's RMS motor velocity
+COULOMB_TOLERANCE = 0.03  # of log v: v to 3 %
+
+
+def coulomb_transition(
+    source: MotorSideSource, i: int, terms: MotorSideTerms, known_j: float | None
+) -> tuple[float, FloatArray | None]:
+    """The Coulomb friction's transition velocity v [rad/s] of f tanh(θ̇ / v) that fits
+    joint ``i`` best, and its column (None: the sign, v = 0, fits best).
+
+    A sign where the friction passes zero smoothly leaves an error at every reversal
+    that the fit puts into b and f (on a simulator with f tanh(θ̇ / 0.01 rad/s): b
+    +1 %, f −1 %, 2σ on 8-s 1-link logs). v is chosen by the least-squares residual of
+    the relation (E, b, f, J, constant, delay) over a grid of :data:`COULOMB_TRANSITIONS`
+    times the joint's RMS motor velocity, refined by a bounded scalar search in log v
+    between the best one's neighbours.
+    Where the log does not tell (few reversals, noise) the residuals are alike and
+    b and f are too, whichever wins.
+    """
+    pool = JointPool(terms, 0, source.chain.step_s)
+    names, inertia = _columns(known_j, FitOptions(constant=True), clock=False)
+    speed = float(np.sqrt(np.mean(terms.velocity[:, 0] ** 2)))
+    if not speed > 0:
+        return 0.0, None
+    k = names.index("coulomb")
+    tried: dict[float, tuple[float, FloatArray | None]] = {}
+
+    def residual(v: float, column: FloatArray | None) -> float:
+        if column is not None:
+            pool.pool.add({f"coulomb@{v!r}": lambda: column})
+        a, c = pool.design(names, inertia, 0.0)
+        if column is not None:
+            a[:, k] = -pool.pool.unit(f"coulomb@{v!r}")
+        ss = pool.pool.residual_ss(a, c) if pool.pool.finite(a, c) else float("inf")
+        tried[v] = (ss, column)
+        return ss
+
+    with pool.pool.kept():
+        residual(0.0, None)
+        grid = [speed * g for g in COULOMB_TRANSITIONS]
+        for v, column in zip(grid, source.coulomb_columns(i, grid), strict=True):
+            residual(v, column)
+        best = min(range(len(grid)), key=lambda j: tried[grid[j]][0])
+        if 0 < best < len(grid) - 1:
+            from scipy.optimize import minimize_scalar
+
+            # The residual is sharp in v (×3.4 from the best v to 2.5 v): a parabola
+            # through the grid left v 35 % low, and b, f 0.8σ off on average.
+            minimize_scalar(
+                lambda x: residual(math.exp(x), source.coulomb_columns(i, [math.exp(x)])[0]),
+                bounds=(math.log(grid[best - 1]), math.log(grid[best + 1])),
+                method="bounded", options={"xatol": COULOMB_TOLERANCE},
+            )  # fmt: skip
+    v = min(tried, key=lambda v: tried[v][0])
+    return v, tried[v][1]
 
 
 def epsilon_pools(
@@ -569,10 +767,12 @@ def epsilon_pools(
     offset_rad: float,
     coarse: Chain,
     clock_s: float = 0.0,
+    coulomb_velocity: float = 0.0,
 ) -> tuple[JointPool, JointPool] | None:
     """The ε check's pools (:func:`epsilon_check`): joint ``i``'s ``terms`` at ε (of q_e −
-    ``offset_rad``, taken ``clock_s`` earlier) and its terms at 2ε (``coarse``), on the
-    same rows: of the segments longer than four boundary layers of 2ε (None if none is)."""
+    ``offset_rad``, taken ``clock_s`` earlier, friction by ``coulomb_velocity``) and its
+    terms at 2ε (``coarse``), on the same rows: of the segments longer than four boundary
+    layers of 2ε (None if none is)."""
     wide = math.ceil(coarse.boundary_layer_s() / coarse.step_s)
     margin = wide - source.trim
     fine, start = [], 0
@@ -582,7 +782,7 @@ def epsilon_pools(
         start += rows
     if not fine:
         return None
-    rough = source.joint(i, offset_rad, coarse, wide)
+    rough = source.joint(i, offset_rad, coarse, wide, coulomb_velocity)
     rough = rough.clock_shifted(clock_s, coarse.step_s) if clock_s else rough
     step = source.chain.step_s
     return JointPool(MotorSideTerms.concatenate(fine), 0, step), JointPool(rough, 0, step)
@@ -665,10 +865,24 @@ def fit_motor_side(
     for i in chosen:
         name, known = names[i], None if clock_s is None else clock_s[i]
 
+        unshifted = source.joint(i)
+        transition, column = coulomb_transition(source, i, unshifted, rotor_inertia[i])
+        if column is not None:
+            unshifted = replace(unshifted, coulomb_sign=column[:, None],
+                                coulomb_velocity=(transition,))  # fmt: skip
+
         def taken(
-            offset_rad: float = 0.0, i: int = i, known: float | None = known
+            offset_rad: float = 0.0,
+            i: int = i,
+            known: float | None = known,
+            transition: float = transition,
+            unshifted: MotorSideTerms = unshifted,
         ) -> MotorSideTerms:
-            terms = source.joint(i, offset_rad)
+            terms = (
+                source.joint(i, offset_rad, coulomb_velocity=transition)
+                if offset_rad
+                else unshifted
+            )
             return terms.clock_shifted(known, step_s) if known else terms
 
         terms = taken()
@@ -685,7 +899,7 @@ def fit_motor_side(
                          offsets, correlation_lag, known)  # fmt: skip
         joint = _each(context, option_sets, bool(offsets.detected[0]))
         checks = None if coarse is None else epsilon_pools(terms, source, i, applied, coarse,
-                                                            known or 0.0)  # fmt: skip
+                                                            known or 0.0, transition)  # fmt: skip
         for k, estimate in enumerate(joint):
             if checks is not None:
                 options = replace(option_sets[k], constant=option_sets[k].constant or bool(applied))
@@ -776,9 +990,13 @@ def _estimate(
     )
     if "clock" not in clock_fit.columns:  # held where the link side gave it: not estimated
         offset, offset_std = clock_fit.clock_shift_s, None
-    viscous = float(fitted.coef[joint.columns["viscous"]])
-    if "clock" in joint.columns:  # applied: b' = b − Eδ
-        viscous += float(fitted.coef[joint.columns["clock"]])
+    v = joint.columns["viscous"]
+    viscous, viscous_std = float(fitted.coef[v]), float(fitted.std[v])
+    if "clock" in joint.columns:  # applied: b' = b − Eδ, b = b' + c and σ of the sum
+        c = joint.columns["clock"]
+        viscous += float(fitted.coef[c])
+        variance = fitted.cov[v, v] + fitted.cov[c, c] + 2.0 * fitted.cov[v, c]
+        viscous_std = float(np.sqrt(max(variance, 0.0)))
 
     def quantity(column: str, value: float | None = None) -> Quantity | None:
         coef, std = joint.coef(column), joint.std(column)
@@ -786,7 +1004,7 @@ def _estimate(
 
     quantities = {
         Unknown.STIFFNESS: Quantity(e_hat, e_std),
-        Unknown.VISCOUS_FRICTION: quantity("viscous", viscous),
+        Unknown.VISCOUS_FRICTION: Quantity(viscous, viscous_std),
         Unknown.COULOMB_FRICTION: quantity("coulomb"),
         Unknown.ROTOR_INERTIA: quantity("inertia") or given(known_j).get(Unknown.ROTOR_INERTIA),
         Unknown.CUBIC_STIFFNESS: quantity("cubic"),
@@ -849,13 +1067,34 @@ def _lagged(values: FloatArray, m: int) -> FloatArray:
     return np.concatenate([values[-m:], np.full(-m, values[-1])])
 
 
+def fractional_shifts(position: float) -> list[tuple[int, float]]:
+    """(whole-sample shift m, weight) whose sum Σ w S_m v delays a smooth v by ``position``
+    samples: four-point (cubic) Lagrange interpolation between the whole shifts.
+
+    Not linear interpolation: its gain 1 − a(1 − a)(1 − cos ωh) at a fraction a of a
+    sample smooths whatever noise the filtered torque carries, least at whole samples, so
+    a fit's residual dips between them; where the torque is mostly noise in the pass
+    band (a 3-link arm's distal joint, 0.3 % torque noise) the delay's least squares then
+    had a local minimum either side of each sample and landed on one at random (delays
+    of +0.8 ms at 3σ on a joint without any). The cubic's gain departs from 1 by
+    O((ωh)⁴), 1e-4 at the chain's bandwidth (ε = 4h), and its residual is smooth.
+    """
+    whole = math.floor(position)
+    a = position - whole
+    if a == 0.0:
+        return [(whole, 1.0)]
+    weights = (-a * (a - 1.0) * (a - 2.0) / 6.0, (a + 1.0) * (a - 1.0) * (a - 2.0) / 2.0,
+               -(a + 1.0) * a * (a - 2.0) / 2.0, (a + 1.0) * a * (a - 1.0) / 6.0)  # fmt: skip
+    return [(whole + j - 1, w) for j, w in enumerate(weights)]
+
+
 def _shifted(values: FloatArray, delay_s: float, step_s: float) -> FloatArray:
-    """``values`` (smooth: after G) delayed by ``delay_s``: v(t − τ), by linear interpolation
-    of the filtered signal (its curvature error is far below the noise); ends held."""
+    """``values`` (smooth: after G) delayed by ``delay_s``: v(t − τ) by
+    :func:`fractional_shifts`; ends held."""
     if delay_s == 0.0:
         return values
-    t = np.arange(values.size) * step_s
-    return np.asarray(np.interp(t - delay_s, t, values))
+    shifts = fractional_shifts(delay_s / step_s)
+    return np.asarray(sum(w * _lagged(values, m) for m, w in shifts))
 
 
 def deflection_noise(signals: JointSignals) -> FloatArray:

@@ -222,18 +222,24 @@ class JointEstimate:
         widened = self.updated({Unknown.STIFFNESS: Quantity(found.value, std)})
         return replace(widened, stiffness_ci95=interval)
 
+    def allowing(self, extra: Mapping[Unknown, float]) -> JointEstimate:
+        """A copy with each unknown's σ widened by ``extra`` (its unit) in quadrature, E's
+        95 % interval with it (:meth:`widened`)."""
+        out = self.widened(extra.get(Unknown.STIFFNESS, 0.0))
+        return out.updated({
+            unknown: Quantity(found.value, math.hypot(found.std, more))
+            for unknown, more in extra.items()
+            if unknown is not Unknown.STIFFNESS
+            and (found := out.get(unknown)) is not None and found.std is not None
+        })  # fmt: skip
+
     def checked(self, check: EpsilonCheck | None) -> JointEstimate:
         """A copy carrying ``check``, E's σ widened by its systematic part."""
         if check is None:
             return self
         part = check.systematic
-        widened = {
-            unknown: Quantity(found.value, math.hypot(found.std, extra))
-            for unknown, extra in check.nuisance_systematic().items()
-            if (found := self.get(unknown)) is not None and found.std is not None
-        }
-        return replace(self.widened(part).updated(widened), epsilon_check=check,
-                       stiffness_systematic=part)  # fmt: skip
+        extra = {Unknown.STIFFNESS: part, **check.nuisance_systematic()}
+        return replace(self.allowing(extra), epsilon_check=check, stiffness_systematic=part)
 
     def updated(self, changes: Mapping[Unknown, Quantity | None]) -> JointEstimate:
         """A copy with ``changes`` applied (None removes an unknown)."""

@@ -20,6 +20,7 @@ class Unknown(Enum):
     CUBIC_STIFFNESS = "cubic_stiffness"
     VISCOUS_FRICTION = "viscous_friction"
     COULOMB_FRICTION = "coulomb_friction"
+    COULOMB_VELOCITY = "coulomb_velocity"
     ROTOR_INERTIA = "rotor_inertia"
     SPRING_DAMPING = "spring_damping"
     DEFLECTION_OFFSET = "deflection_offset"
@@ -90,6 +91,11 @@ UNKNOWNS: MappingProxyType[Unknown, UnknownInfo] = MappingProxyType(
         Unknown.COULOMB_FRICTION: UnknownInfo(
             "f", "N·m", "N*m", "", "nm",
             "Coulomb friction of the motor", fmt=".3g", table_std=False,
+        ),
+        Unknown.COULOMB_VELOCITY: UnknownInfo(
+            "v_f", "rad/s", "rad/s", "_rad_per_s", "rad_per_s",
+            "transition velocity of the Coulomb friction f tanh(velocity / v_f), 0: f sign"
+            "(velocity) (sigma null: chosen by the fit's residual)", fmt=".3g", table_std=False,
         ),
         Unknown.ROTOR_INERTIA: UnknownInfo(
             "J", "kg·m²", "kg*m^2", "", "kgm2",

@@ -30,6 +30,7 @@ import numpy as np
 
 from hgcli.identify.joint import trusts_motor
 from hgcli.identify.paper import pointwise_stiffness
+from hgcli.identify.regression import coulomb_law
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
@@ -108,7 +109,7 @@ def _predicted_torque(
     acting = (
         inertia * acceleration
         + value(Unknown.VISCOUS_FRICTION) * velocity
-        + value(Unknown.COULOMB_FRICTION) * np.sign(velocity)
+        + value(Unknown.COULOMB_FRICTION) * coulomb_law(velocity, value(Unknown.COULOMB_VELOCITY))
         - stiffness * spring
         - value(Unknown.CUBIC_STIFFNESS) * spring**3
     )
