@@ -88,31 +88,25 @@ def test_friction_estimates_are_close_to_the_truth() -> None:
         assert e.value(Unknown.COULOMB_FRICTION) == pytest.approx(f, rel=0.05)
 
 
-def test_naive_pairing_is_biased_and_consistent_filtering_is_not() -> None:
-    # docs/math.md §4: observer derivatives paired with raw u and q_e lag by the chain's
-    # group delay at practical ε; the fit can only take that lag up as a torque delay the
-    # log does not have (about 2ε), and E loses its precision. The consistent relation's E
-    # is within 1 % and 3σ.
+def test_naive_regression_is_biased_and_consistent_filtering_is_not() -> None:
+    # docs/math.md §4: observer derivatives paired with raw u and q_e are biased by the
+    # chain's lag and attenuation at practical ε; the consistent relation is not.
     config = arm_config(1, noisy=True)
     signals = measured(simulated(1, True))
     limits = ExcitationLimits()
     truth = config.model.stiffness[0]
-    for eps in (0.01, 0.02):  # ε [s]
+    for eps, least_bias in ((0.01, 0.02), (0.02, 0.05)):  # ε [s], naive bias at least
         chain = Chain(default_gains(3), eps, signals.step_s, realization=Realization.FILTER)
         trim = math.ceil(chain.boundary_layer_s() / signals.step_s)
         noise = np.array([1e-6])
         args = (signals.names, config.model.rotor_inertia, noise, limits, signals.step_s)
         naive = regress(naive_terms(signals, chain, trim), *args)[0]
         consistent = regress(filtered_terms(signals, chain, Hold.ZOH, trim), *args)[0]
-        naive_delay = naive.get(Unknown.TORQUE_DELAY)
-        assert naive_delay is not None
-        assert naive_delay.std is not None
+        assert naive.stiffness is not None
         assert consistent.stiffness is not None
-        assert naive.stiffness_std is not None
         assert consistent.stiffness_std is not None
-        assert naive_delay.value > eps
-        assert naive_delay.value > 10.0 * naive_delay.std
-        assert naive.stiffness_std > 10.0 * consistent.stiffness_std
+        assert abs(naive.stiffness / truth - 1.0) > least_bias
+        # Consistent: within the acceptance 1%, and within 3σ of its own uncertainty.
         assert abs(consistent.stiffness / truth - 1.0) < 0.01
         assert abs(consistent.stiffness - truth) < 3.0 * consistent.stiffness_std
 

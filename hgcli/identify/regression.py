@@ -58,17 +58,12 @@ class MotorSideTerms:
     torque_rate: FloatArray  # sG u [N·m/s]: the delay's regressor
     deflection_rate: FloatArray  # sG q_e [rad/s]: the clock offset's regressor
     deflection_cubed: FloatArray  # G q_e³ [rad³]: the cubic spring's regressor
-    # (h²/12) s²G u [N·m]: what a sampled torque adds where it moved linearly between its
-    # samples rather than smoothly (:func:`intersample_allowance`); 0 for a held torque
-    torque_curvature: FloatArray
     lengths: tuple[int, ...] | None = None  # rows of each segment stacked (None: one)
     coulomb_velocity: tuple[float, ...] | None = None  # per joint v_f [rad/s] (None: sgn)
-    torque_sampled: bool = False  # filtered as a sample of a continuous torque (FOH)
 
     def _like(self, arrays: Mapping[str, FloatArray], **changes: object) -> MotorSideTerms:
-        """Terms of ``arrays`` with this one's segment lengths, friction law and hold."""
-        meta = {"lengths": self.lengths, "coulomb_velocity": self.coulomb_velocity,
-                "torque_sampled": self.torque_sampled}  # fmt: skip
+        """Terms of ``arrays`` with this one's segment lengths and friction law."""
+        meta = {"lengths": self.lengths, "coulomb_velocity": self.coulomb_velocity}
         return MotorSideTerms(**arrays, **{**meta, **changes})  # type: ignore[arg-type]
 
     @staticmethod
@@ -125,13 +120,12 @@ class MotorSideTerms:
             "torque_rate": late(self.torque_rate),
             "deflection_rate": self.deflection_rate + self.velocity - late(self.velocity),
             "deflection_cubed": self.deflection_cubed + 3.0 * self.deflection**2 * change,
-            "torque_curvature": late(self.torque_curvature),
         })  # fmt: skip
 
 
 TERM_ARRAYS = tuple(
     f.name for f in fields(MotorSideTerms)
-    if f.name not in ("lengths", "coulomb_velocity", "torque_sampled")
+    if f.name not in ("lengths", "coulomb_velocity")
 )  # fmt: skip
 
 
@@ -162,7 +156,7 @@ def filtered_terms(
     motor = bank(signals.motor_rad)
     friction = coulomb_law(unsmoothed_velocity(motor, chain), transitions)
     keep = slice(trim, signals.samples - trim)
-    torque = torque_bank(signals.motor_torque(), 3)
+    torque = torque_bank(signals.motor_torque(), 3 if torque_hold is Hold.ZOH else 2)
     deflection = bank(signals.deflection_rad, 2)
     cubed = deflection_cubed(signals, chain, trim)
     return MotorSideTerms(
@@ -175,10 +169,7 @@ def filtered_terms(
         torque_rate=torque[1][keep],
         deflection_rate=deflection[1][keep],
         deflection_cubed=cubed,
-        torque_curvature=(0.0 if torque_hold is Hold.ZOH else chain.step_s**2 / 12.0)
-        * torque[2][keep],
         coulomb_velocity=tuple(float(v) for v in transitions),
-        torque_sampled=torque_hold is Hold.FOH,
     )
 
 
@@ -243,7 +234,6 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
         torque_rate=observer(signals.motor_torque())[1][keep],
         deflection_rate=observer(signals.deflection_rad)[1][keep],
         deflection_cubed=signals.deflection_rad[keep] ** 3,
-        torque_curvature=np.zeros_like(signals.deflection_rad[keep]),
     )
 
 
@@ -362,8 +352,6 @@ class JointFit:
 CLOCK_SIGNIFICANCE = 3.0  # |Eδ| / σ above which the clock offset is applied
 MAX_CLOCK_SHIFT_S = 0.01  # larger first-order offsets are not re-sampled by
 DELAY_PASSES = 2
-MAX_DELAY_PASSES = 8
-DELAY_TOLERANCE_STEPS = 0.01  # of a sample: the delay's last step
 NONLINEAR_SPRING = "the residual shows a nonlinear spring"  # how the warning begins
 NONLINEARITY_SIGNIFICANCE = 5.0  # |k3| / σ above which a linear fit warns
 NONLINEARITY_MIN_STIFFENING = 0.02  # ... and the spring stiffens by this much at the largest q_e
@@ -395,7 +383,7 @@ def regress(
 
     The torque delay τ_d enters linearly to first order, u(t − τ_d) ≈ u − τ_d u̇, so its
     regressor is −sG u; the fit is then repeated with G u shifted by the estimate, which
-    removes the second-order term, until the step is below 1 % of a sample.
+    removes the second-order term (two passes reach 1e-6 s on simulated delays).
 
     A clock offset δ of the link topic (its stamps minus the motor topic's for one
     instant) makes the measured deflection q_e − δ q̇ = q_e − δ (θ̇ + q̇_e); the relation
@@ -510,7 +498,6 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
     transition = Quantity(pool.terms.transition(pool.i))  # a choice of model: no σ
     estimate = estimate.updated({Unknown.COULOMB_VELOCITY: transition})
-    estimate = estimate.allowing(intersample_allowance(used, joint))
     if options.check_linearity and not options.cubic and estimate.identified:
         estimate = _check_linearity(estimate, pool, known_j, options)
     return estimate
@@ -526,43 +513,6 @@ def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
     i, j = a.columns["stiffness"], b.columns["stiffness"]
     noise = combined_std([(one, 1.0), (two, -1.0)], i) if i == j else float("inf")
     return pull(float(one.coef[i] - two.coef[j]), noise)
-
-
-def intersample_allowance(pool: JointPool, joint: JointFit) -> dict[Unknown, float]:
-    """How far each coefficient of ``joint`` [its unit] moves where a sampled torque went
-    linearly from sample to sample instead of smoothly: what its σ must allow.
-
-    Between its samples the log says nothing of a *sampled* torque. Filtered as linear
-    between them (FOH) it matches the angles' interpolation where it is smooth (the two
-    chords miss the curvature alike, a common factor 1 + h²s²/12 that the relation
-    absorbs); where it really is linear between samples (a controller's output on a
-    reference interpolated at the log's rate, as ``hgcli.sim`` makes one) the angles'
-    factor is not the torque's, and the torque wants (h²/12) s²G u added, as a held one
-    does. On noise-free logs that reading moved the delay by −2.7 µs (σ 0.2 µs), the
-    scale by 1.5e-5 and b by 0.002-0.009 N·m·s/rad, more than any check saw. Least
-    squares is linear in its target: the move is one solve with the term as target.
-    The allowance is the whole move (a torque may be either, or any mix, and the log has
-    no preference to give; as a uniform spread over [0, move], move/√3, it left the
-    pooled RMS z 0.71 and the scale's 1.5 on noise-free 2-link logs, against 0.78 and
-    1.1). Nothing for a held torque (a command is exactly held).
-    """
-    if not pool.terms.torque_sampled:
-        return {}
-    design, _ = joint.design
-    (curvature,) = pool.delayed(("torque_curvature",), joint.delay_s)
-    move = pool.pool.solve(design, -curvature)
-    e_hat = joint.coef("stiffness") or 0.0
-    out = {Unknown.STIFFNESS: abs(float(move[joint.columns["stiffness"]]))}
-    for name, k in joint.columns.items():
-        unknown = CHECKED_NUISANCES.get(name)
-        if unknown is not None:
-            scale = 1.0 / abs(e_hat) if name == "constant" and e_hat else 1.0
-            out[unknown] = abs(float(move[k])) * scale
-    if "clock" in joint.columns:  # b = b' + c
-        out[Unknown.VISCOUS_FRICTION] = abs(
-            float(move[joint.columns["viscous"]] + move[joint.columns["clock"]])
-        )
-    return out
 
 
 def _clock_significant(joint: JointFit, shift_s: float = 0.0) -> bool:
@@ -596,10 +546,13 @@ def _fit_joint(
     delay_s: float = 0.0,
     passes: int = DELAY_PASSES,
 ) -> JointFit | None:
-    """The joint's fit, the torque delay refined from ``delay_s`` over at least ``passes``
-    and until a step is below :data:`DELAY_TOLERANCE_STEPS` of a sample (at most
-    :data:`MAX_DELAY_PASSES`: a poorly determined delay's Gauss-Newton steps are not all
-    small at the second).
+    """The joint's fit, the torque delay refined from ``delay_s`` over ``passes``.
+
+    Not iterated to convergence: where the torque is mostly noise in the pass band (a
+    7-joint arm's distal joint, E = 50 N·m/rad) the residual's minimum itself lies ms
+    away from the true delay, and converged Gauss-Newton found it (−2.5 ms at 12σ on a log
+    without any; delay RMS z 2.8 over 56 intervals, 1.35 with two passes). Two passes
+    reach 1e-6 s where the delay is well determined.
 
     The relation J s²Gθ + b sGθ + f G sgn = G u + E G q_e (+ k3 G q_e³), with a known J
     moved to the target ``J s²Gθ − G u`` and the optional unknowns as further columns.
@@ -609,7 +562,7 @@ def _fit_joint(
     names, inertia = _columns(known_j, options, clock)
     columns = {name: k for k, name in enumerate(names)}
     delay = delay_s
-    for done in range(MAX_DELAY_PASSES - 1):
+    for _ in range(passes - 1):
         design = pool.design(names, inertia, delay)
         if not pool.pool.finite(*design):
             return None
@@ -617,8 +570,6 @@ def _fit_joint(
         if not np.isfinite(step):
             break
         delay += step
-        if done + 2 >= passes and abs(step) < DELAY_TOLERANCE_STEPS * pool.step_s:
-            break
     design = pool.design(names, inertia, delay)
     if not pool.pool.finite(*design):
         return None

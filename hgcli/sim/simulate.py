@@ -4,8 +4,8 @@ Integration is classical fixed-step RK4, vectorized over a batch of runs (one pe
 seed), with the controller's torque held constant over each sample period
 (zero-order hold, as a digital drive applies it). With ``torque_sampled`` the
 controller runs in continuous time instead (its law evaluated at every RK4 stage, the
-reference interpolated linearly between samples) and the log holds *samples* of that
-continuous torque, as a drive's measured current or a torque sensor gives them.
+reference a cubic spline through its samples) and the log holds *samples* of that
+continuous, smooth torque, as a drive's measured current or a torque sensor gives them.
 The step is a fraction of the fastest mode's period (``|λ| h ≤ 0.1``), so the
 integration error is far below the accuracy identification is tested to (checked by
 energy conservation).
@@ -164,14 +164,23 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
         """The controller's torque [N·m] towards ``ref`` with feed-forward ``feed``."""
         return np.asarray(kp * (ref - x[:, :n]) - kd * x[:, 2 * n : 3 * n] + feed)
 
+    # A continuous law follows a smooth reference: a cubic spline through the samples.
+    # (Linear between them, the torque had a kink at every sample instant, a part that
+    # is exactly linear between samples and one that is smooth, which no reading of the
+    # log's samples can take apart: a delay of −2.7 µs at 1 kHz, h², noise-free.)
+    from scipy.interpolate import CubicSpline
+
+    spline = (CubicSpline(t, np.concatenate([theta_ref, g_ref], axis=-1), axis=1).c
+              if config.torque_sampled and not config.unforced else None)  # fmt: skip
+
     def law(x: FloatArray, time_s: float) -> FloatArray:
-        """The PD law in continuous time, the reference linear between samples."""
-        if config.unforced:
+        """The PD law in continuous time on the spline of the reference."""
+        if spline is None:
             return np.zeros((batch, n))
         k = min(int(time_s / h), run_samples - 2)
-        a = time_s / h - k
-        ref = (1 - a) * theta_ref[:, k] + a * theta_ref[:, k + 1]
-        return pd(ref, (1 - a) * g_ref[:, k] + a * g_ref[:, k + 1], x)
+        a = time_s - k * h
+        both = ((spline[0, k] * a + spline[1, k]) * a + spline[2, k]) * a + spline[3, k]
+        return pd(both[..., :n], both[..., n:], x)
 
     states = np.empty((batch, run_samples, 4 * n))
     torque = np.zeros((batch, run_samples, n))
