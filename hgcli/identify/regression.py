@@ -642,16 +642,23 @@ class MotorSideSource:
     def _parts(self, i: int, trim: int) -> list[JointSignals]:
         return [s.column(i) for s in self.segments if s.samples > 4 * trim]
 
-    def coulomb_columns(self, i: int, transitions: Sequence[float]) -> list[FloatArray]:
-        """Joint ``i``'s friction column G tanh(θ̂̇ / v), (T,), for each ``v`` [rad/s]."""
+    def velocities(self, i: int) -> list[FloatArray]:
+        """Joint ``i``'s unsmoothed motor velocity [rad/s] per segment, untrimmed (T, 1)."""
         bank = replace(self.chain, hold=Hold.FOH, realization=Realization.FILTER)
-        columns: list[list[FloatArray]] = [[] for _ in transitions]
-        for part in self._parts(i, self.trim):
-            velocity = unsmoothed_velocity(bank(part.motor_rad), self.chain)
-            keep = slice(self.trim, part.samples - self.trim)
-            for out, v in zip(columns, transitions, strict=True):
-                out.append(bank(coulomb_law(velocity, v), 1)[0][keep, 0])
-        return [np.concatenate(c) for c in columns]
+        return [unsmoothed_velocity(bank(p.motor_rad, 3), self.chain)
+                for p in self._parts(i, self.trim)]  # fmt: skip
+
+    def coulomb_columns(
+        self, velocities: Sequence[FloatArray], transitions: Sequence[float]
+    ) -> list[FloatArray]:
+        """The friction column G tanh(θ̂̇ / v), (T,), of each ``v`` [rad/s], from a joint's
+        :meth:`velocities` (made once: each column is then one filter pass)."""
+        bank = replace(self.chain, hold=Hold.FOH, realization=Realization.FILTER)
+        keep = slice(self.trim, -self.trim or None)
+        return [
+            np.concatenate([bank(coulomb_law(v, t), 1)[0][keep, 0] for v in velocities])
+            for t in transitions
+        ]
 
 
 COULOMB_TRANSITIONS = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)  # × the joint's RMS motor velocity
@@ -691,10 +698,11 @@ def coulomb_transition(
         tried[v] = (ss, column)
         return ss
 
+    velocities = source.velocities(i)
     with pool.pool.kept():
         residual(0.0, None)
         grid = [speed * g for g in COULOMB_TRANSITIONS]
-        for v, column in zip(grid, source.coulomb_columns(i, grid), strict=True):
+        for v, column in zip(grid, source.coulomb_columns(velocities, grid), strict=True):
             residual(v, column)
         best = min(range(len(grid)), key=lambda j: tried[grid[j]][0])
         if 0 < best < len(grid) - 1:
@@ -703,7 +711,9 @@ def coulomb_transition(
             # The residual is sharp in v (×3.4 from the best v to 2.5 v): a parabola
             # through the grid left v 35 % low, and b, f 0.8σ off on average.
             minimize_scalar(
-                lambda x: residual(math.exp(x), source.coulomb_columns(i, [math.exp(x)])[0]),
+                lambda x: residual(
+                    math.exp(x), source.coulomb_columns(velocities, [math.exp(x)])[0]
+                ),
                 bounds=(math.log(grid[best - 1]), math.log(grid[best + 1])),
                 method="bounded", options={"xatol": COULOMB_TOLERANCE},
             )  # fmt: skip
