@@ -250,3 +250,22 @@ def test_a_spurious_motor_side_clock_does_not_reach_the_friction(tmp_path: Path)
     clock = joint.get(Unknown.LINK_CLOCK_OFFSET)
     assert clock is not None
     assert abs(clock.value) < 1e-6
+
+
+def test_the_friction_law_is_the_logs_and_b_and_f_stand_within_sigma() -> None:
+    """The simulator's Coulomb friction is f tanh(θ̇ / v_s), v_s = 0.01 rad/s. On 1-link
+    logs the motor side picks v_f near it, and b and f come out within 3σ (with a sign
+    for the tanh they were off by 1 %, 2σ, all in one direction)."""
+    config = arm_config(1, noisy=True)
+    truth = config.model
+    run = simulated(1, True, (7000, 7002, 7004, 7006))
+    for b in range(run.link_rad.shape[0]):
+        result = identify([measured(run, b)], truth.rotor_inertia, IdentifySettings())
+        motor = result.estimates[Method.REGRESSION][0]
+        chosen = motor.value(Unknown.COULOMB_VELOCITY)
+        assert chosen is not None
+        assert 0.5 * truth.coulomb_velocity_scale < chosen < 2.0 * truth.coulomb_velocity_scale
+        viscous, viscous_std = estimated(motor, Unknown.VISCOUS_FRICTION)
+        coulomb, coulomb_std = estimated(motor, Unknown.COULOMB_FRICTION)
+        assert abs(viscous - truth.viscous_friction[0]) < 3 * viscous_std
+        assert abs(coulomb - truth.coulomb_friction[0]) < 3 * coulomb_std
