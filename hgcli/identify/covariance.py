@@ -101,13 +101,12 @@ def combined_std(terms: Sequence[tuple[Fit, float]], coefficient: int = 0) -> fl
     return float(np.sqrt(np.sum(np.abs(total) ** 2) / max(first.frequencies, 1)))
 
 
-def same_frequencies(a: Fit, b: Fit, again: Callable[[int], tuple[Fit, Fit]]) -> tuple[Fit, Fit]:
-    """``a`` and ``b`` at one K, as :func:`combined_std` needs them: themselves where they
-    share it (K depends on the coefficients only for short logs), else ``again`` (the two
-    fits made again at a given K) at the larger."""
-    if a.frequencies == b.frequencies:
-        return a, b
-    return again(max(a.frequencies, b.frequencies))
+def at_one_k(fits: Sequence[Fit], again: Callable[[int], Sequence[Fit]]) -> Sequence[Fit]:
+    """``fits`` at one K, as :func:`combined_std` needs them: themselves where they share
+    it (K depends on the coefficients only for short logs), else ``again`` (the fits made
+    again at a given K) at the largest."""
+    k = max(f.frequencies for f in fits)
+    return fits if all(f.frequencies == k for f in fits) else again(k)
 
 
 def beyond_noise(difference: float, noise_std: float, sigmas: float = 1.0) -> float:

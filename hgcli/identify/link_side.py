@@ -32,7 +32,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from hgcli.identify.covariance import Fit, combined_std
+from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.regression import CLOCK_SIGNIFICANCE, MAX_CLOCK_SHIFT_S, MotorSideTerms
@@ -161,10 +161,11 @@ class _Extrapolated:
         """``made``: fits already made, in the order free at ε, 2ε, held at ε, 2ε (held
         only where ``applied``); made again at one K where theirs differ."""
         kinds = (True,) if applied else (False, True)
-        fits = list(made)
-        while not fits or len({f.frequencies for f in fits}) > 1:  # at one K, the largest
-            k = max((f.frequencies for f in fits), default=0)
-            fits = [_fit(p, clock, cubic, c, frequencies=k)[0] for c in kinds for p in pools]
+
+        def again(k: int = 0) -> list[Fit]:
+            return [_fit(p, clock, cubic, c, frequencies=k)[0] for c in kinds for p in pools]
+
+        fits = at_one_k(list(made) or again(), again)
         held = (fits[-2], fits[-1])
         return cls(held, None if applied else (fits[0], fits[1]))
 
@@ -492,13 +493,13 @@ def _settled(samples: int, trim: int, every: int, settle: int) -> FloatArray:
     return np.asarray((grid >= settle) & (grid < samples - settle))
 
 
-def _at_one_k(pools: Sequence[Pool], clock: bool, cubic: bool, constant: bool) -> list[Fit]:
-    """One design's fits of ``pools`` (the same rows) at one K, as combined_std needs."""
-    fits = [_fit(p, clock, cubic, constant)[0] for p in pools]
-    k = max(f.frequencies for f in fits)
-    if any(f.frequencies != k for f in fits):
-        fits = [_fit(p, clock, cubic, constant, frequencies=k)[0] for p in pools]
-    return fits
+def _at_one_k(pools: Sequence[Pool], clock: bool, cubic: bool, constant: bool) -> Sequence[Fit]:
+    """One design's fits of ``pools`` (the same rows) at one K (:func:`at_one_k`)."""
+
+    def again(k: int = 0) -> list[Fit]:
+        return [_fit(p, clock, cubic, constant, frequencies=k)[0] for p in pools]
+
+    return at_one_k(again(), again)
 
 
 def _nuisance(

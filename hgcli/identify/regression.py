@@ -27,7 +27,7 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit, combined_std, same_frequencies
+from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.result import (
@@ -291,23 +291,18 @@ class JointPool:
 
     def _torque(self, delay_s: float) -> tuple[FloatArray, FloatArray]:
         """Pool vectors of G u and sG u delayed by ``delay_s``."""
-        torque, rate = self.delayed(("torque", "torque_rate"), delay_s)
-        return torque, rate
-
-    def delayed(self, terms: Sequence[str], delay_s: float) -> list[FloatArray]:
-        """The pool vectors of the torque terms ``terms`` (fields of the terms) delayed by
-        ``delay_s``, their whole-sample shifts added to the pool where new (all before
-        any vector is made: each is as long as the pool then)."""
         shifts = fractional_shifts(delay_s / self.step_s)
+        torque, rate = self.terms.torque[:, self.i], self.terms.torque_rate[:, self.i]
         lengths = self.terms.segment_lengths()
-        for term in terms:
-            values = getattr(self.terms, term)[:, self.i]
-            self.pool.add({
-                f"{term}@{m}": functools.partial(_each_segment, values, lengths,
-                                                 functools.partial(_lagged, m=m))
-                for m, _ in shifts
-            })  # fmt: skip
-        return [np.asarray(sum(w * self.pool.unit(f"{t}@{m}") for m, w in shifts)) for t in terms]
+        columns: dict[str, ColumnFn] = {}
+        for m, _ in shifts:
+            lag = functools.partial(_lagged, m=m)
+            columns[f"torque@{m}"] = functools.partial(_each_segment, torque, lengths, lag)
+            columns[f"torque_rate@{m}"] = functools.partial(_each_segment, rate, lengths, lag)
+        self.pool.add(columns)
+        u = sum(w * self.pool.unit(f"torque@{m}") for m, w in shifts)
+        du = sum(w * self.pool.unit(f"torque_rate@{m}") for m, w in shifts)
+        return np.asarray(u), np.asarray(du)
 
     def design(
         self, names: Sequence[str], known_inertia: float, delay_s: float
@@ -448,7 +443,7 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     clock_fit = joint
     shift = None if known is not None else _clock_offset(joint)
     used = pool  # the terms of the final fit
-    applied = False
+    applied = False  # the clock offset re-taken and kept
     if joint is not None and shift is not None:
         # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
         shifted = JointPool(pool.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
@@ -461,11 +456,12 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
             applied = _clock_significant(clock_fit, shift)
             if applied:
                 joint, used = clock_fit, shifted
+    # The column stays where the offset was applied, or is significant but too large to
+    # re-take (then only its first-order correction is applied).
     if (
         joint is not None
         and known is None
-        and not applied
-        and (shift is not None or not _clock_significant(joint))
+        and not (applied or (shift is None and _clock_significant(joint)))
     ):
         # No clock offset to speak of: fit without its column, which otherwise costs
         # the viscous friction its precision (b and δ share the θ̇ direction).
@@ -507,7 +503,7 @@ def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
     """What an unapplied offset adds to E's σ [N·m/rad] (:func:`~hgcli.identify.offset.pull`)
     from fits ``a`` without and ``b`` with its constant, at one K so their scores combine
     (:func:`~hgcli.identify.covariance.combined_std`)."""
-    one, two = same_frequencies(a.fit, b.fit, lambda k: (
+    one, two = at_one_k((a.fit, b.fit), lambda k: (
         pool.pool.fit(*a.design, frequencies=k), pool.pool.fit(*b.design, frequencies=k)
     ))  # fmt: skip
     i, j = a.columns["stiffness"], b.columns["stiffness"]

@@ -25,7 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit, combined_std, fit, same_frequencies
+from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
@@ -100,7 +100,7 @@ def regress(
         if not keep:
             again = _without_and_with(np.column_stack(list(columns.values())), torque[:, i],
                                       chain.step_s)  # fmt: skip
-            one, two = same_frequencies(fitted, trial, again)
+            one, two = at_one_k((fitted, trial), again)
             noise = combined_std([(two, 1.0), (one, -1.0)], STIFFNESS)
             spread = pull(float(two.coef[STIFFNESS] - one.coef[STIFFNESS]), noise)
         std = float(np.hypot(fitted.std[STIFFNESS], spread))
