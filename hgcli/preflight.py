@@ -118,7 +118,7 @@ def _units(signal: Signal, robot: Robot) -> str:
 def _rate(samples: SignalSamples) -> float:
     steps = np.diff(np.sort(samples.stamps_ns))
     steps = steps[steps > 0]
-    return 1e9 / float(np.median(steps)) if steps.size else float("nan")
+    return 1e9 / float(np.median(steps.astype(float))) if steps.size else float("nan")
 
 
 def preflight(

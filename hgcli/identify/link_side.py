@@ -48,7 +48,7 @@ from hgcli.identify.settings import ExcitationLimits, Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
-from hgcli.signals import FloatArray, JointSignals
+from hgcli.signals import BoolArray, FloatArray, JointSignals
 
 
 def stride(chain: Chain) -> int:
@@ -105,7 +105,7 @@ class DeflectionTerms:
         i: int,
         step_s: float,
         cubic: bool,
-        rows: FloatArray | slice = slice(None),
+        rows: BoolArray | slice = slice(None),
     ) -> Pool:
         """Joint ``i``'s target G τ and regressors as a pool (:mod:`hgcli.identify.moments`):
         the trial, final and offset fits of the joint read it; of the ``rows`` only (a
@@ -486,7 +486,7 @@ def _every_other(signals: JointSignals) -> JointSignals:
     )  # fmt: skip
 
 
-def _settled(samples: int, trim: int, every: int, settle: int) -> FloatArray:
+def _settled(samples: int, trim: int, every: int, settle: int) -> BoolArray:
     """Which of a segment's rows (every ``every``-th from ``trim`` to ``samples − trim``)
     lie ``settle`` samples or more from both ends."""
     grid = np.arange(trim, samples - trim, every)

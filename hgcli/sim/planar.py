@@ -77,7 +77,7 @@ class PlanarArm:
 
     def gravity_weights(self) -> FloatArray:
         """``G_a = Σ_{k≥a} m_k L_ka`` [kg·m]."""
-        return np.asarray(self.link_mass_kg) @ self.lever_arms()
+        return np.asarray(np.asarray(self.link_mass_kg) @ self.lever_arms())
 
 
 @dataclass(frozen=True)
