@@ -168,6 +168,44 @@ def test_the_joint_solution_is_calibrated_with_a_urdf(links: int, tmp_path) -> N
     assert covered / len(z) >= 0.90
 
 
+@pytest.mark.parametrize("links", [1, 2, 3])
+def test_noise_free_pooled_sigma_and_nuisances_are_calibrated(links: int, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Noise-free logs with a URDF (4 held, 4 sampled torques): every error is the
+    discretization's. The motor side errs one way and the link side the other, so the
+    pooled E's error is their weighted difference, and so must its σ be: RMS z in
+    0.75-1.3 (it was 0.44 and 0.65 on 1 and 2 links with their σ pooled in quadrature).
+    Every nuisance within 3σ of the truth (on 3 links the motor side's clock column took
+    up the discretization error as a "significant" −0.34 µs, which left b 4.7σ off)."""
+    from .conftest import planar_dynamics
+
+    config = arm_config(links, noisy=False, duration_s=6.0)
+    seeds = tuple(range(400, 408))
+    runs = (simulated(links, False, seeds[::2], 6.0),
+            simulate(replace(config, torque_sampled=True), list(seeds[1::2])))  # fmt: skip
+    dynamics = planar_dynamics(tmp_path, links)
+    model = config.model
+    z = []
+    for run in runs:
+        for b in range(run.link_rad.shape[0]):
+            result = identify([measured(run, b)], model.rotor_inertia, IdentifySettings(),
+                              dynamics=dynamics)  # fmt: skip
+            for i, e in enumerate(result.joints):
+                assert e.stiffness is not None
+                assert e.stiffness_std is not None
+                z.append((e.stiffness - model.stiffness[i]) / e.stiffness_std)
+                truths = {Unknown.TORQUE_DELAY: 0.0, Unknown.LINK_CLOCK_OFFSET: 0.0,
+                          Unknown.DEFLECTION_OFFSET: 0.0, Unknown.TORQUE_OFFSET: 0.0,
+                          Unknown.TORQUE_SCALE: 1.0,
+                          Unknown.VISCOUS_FRICTION: model.viscous_friction[i],
+                          Unknown.COULOMB_FRICTION: model.coulomb_friction[i]}  # fmt: skip
+                for unknown, truth in truths.items():
+                    found = e.get(unknown)
+                    if found is not None and found.std:
+                        assert abs(found.value - truth) <= 3.0 * found.std, (e.name, unknown)
+    rms = float(np.sqrt(np.mean(np.square(z))))
+    assert 0.75 <= rms <= 1.3, rms
+
+
 def test_no_excitation_gives_a_warning_and_no_number() -> None:
     # The arm holds still against gravity: one static deflection per joint, which a
     # torque offset would fake as well as a spring does.

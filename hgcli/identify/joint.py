@@ -37,17 +37,21 @@ Which relations to believe is decided per joint from the evidence each carries:
    torque: current or rotor-side units are likelier).
 
 The trusted relations' E are pooled by inverse variance (their noise is independent:
-torque noise, the model's, the sensor's). Where they differ by more than their σ allow
-(χ² of the pooled mean over N − 1 above 1, yet within the agreement of point 2), their
-σ cannot all be right, and the pooled σ is scaled by S = √(χ²/(N − 1)), the Particle
-Data Group's rule for averaging inconsistent measurements, over the relations whose σ
-is below 3√N times the pooled σ (the rest barely weigh in the mean, and their scatter
-is theirs: a motor side 30 times less precise than the link side, 1.4σ from it, made S
-1.4 and the pooled RMS z 0.75 on 3-link logs): on noise-free simulated
-logs, whose errors are all systematic, the sampled torque's motor side errs by up to
-4 times what its ε check finds (an error of the torque's linear interpolation, which
-falls as h² and not with ε), and the pooled RMS z was 1.6 without S, 1.0-1.3 with it.
-``trusted_side`` names them (``motor``,
+torque noise, the model's, the sensor's). What each relation's ε check reads as its
+discretization error (:attr:`~hgcli.identify.result.EpsilonCheck.error`) is carried
+into the pooled σ with its sign, Σ wᵢ eᵢ / Σ wᵢ, and a tenth of each in quadrature (the
+check's own error, 0-10 % where measured): on noise-free logs the motor side errs one
+way and the link side the other (+1σ and −1σ on every 1- and 2-link seed), so the
+pooled E's error is their weighted difference, and its σ, pooled in quadrature, was
+twice that (RMS z 0.44 and 0.65; now 0.98-1.0). Under noise the signs are random and the
+two rules agree on average. Where the relations, each corrected by its check's
+reading, differ by more than their σ allow (χ² of the pooled mean over N − 1 above 1,
+yet within the agreement of point 2), their σ cannot all be right, and the pooled σ is
+scaled by S = √(χ²/(N − 1)), the Particle Data Group's rule for averaging inconsistent
+measurements, over the relations whose σ is below 3√N times the pooled σ (the rest
+barely weigh in the mean, and their scatter is theirs: a motor side 30 times less
+precise than the link side, 1.4σ from it, made S 1.4 and the pooled RMS z 0.75 on 3-link
+logs). ``trusted_side`` names them (``motor``,
 ``link``, ``spring``, ``both`` for motor + link, ``motor+spring``, ...; ``none``).
 """
 
@@ -71,6 +75,7 @@ AGREEMENT_LEVEL = 0.9973  # two-sided, the "3σ" of a normal
 MIN_SCALE_ERROR = 0.005  # |s − 1| below this is not called a disagreement
 INERTIA_TOLERANCE = 0.02  # s_J within this of a hypothesis' scale is consistent with it
 SMALL_DISAGREEMENT = 0.02  # unresolved, sides this close are both kept (σ widened)
+CHECK_ACCURACY = 0.1  # of an ε check's reading of the error it finds (module docs)
 PDG_INCLUDED = 3.0  # relations with σ above this × √N × the pooled σ do not enter S
 PLAUSIBLE_SCALE = (0.5, 2.0)  # torque scales a torque-constant error can explain
 SCALED = (  # motor-side coefficients that carry the torque scale s
@@ -492,26 +497,32 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
         return only, (high - low) / 2.0
     values, stds = np.array([_stiffness(e) for e in estimates]).T
     # Weights from each σ without the part an unapplied deflection offset adds (a possible
-    # shift, not noise), which is carried through the weighted mean linearly. What the
-    # ε check found differs from relation to relation (each its own discretization), so it
-    # weighs as noise does; its share of the pooled σ is reported.
+    # shift, not noise), which is carried through the weighted mean linearly. The ε checks'
+    # errors are carried with their sign (module docs); a systematic part without a check
+    # behind it weighs as noise does.
     spreads = np.array([e.stiffness_offset_spread for e in estimates])
     systematic = np.array([e.stiffness_systematic for e in estimates])
+    checked = np.array([e.epsilon_check is not None for e in estimates])
+    errors = np.array([e.epsilon_check.error if e.epsilon_check else 0.0 for e in estimates])
     statistical = np.sqrt(np.maximum(stds**2 - spreads**2, (1e-6 * stds) ** 2))
+    noise = np.sqrt(np.maximum(statistical**2 - systematic**2, 0.0) + ~checked * systematic**2)
     weights = statistical**-2.0
     stiffness = float(weights @ values / weights.sum())
     shift = float(weights @ spreads / weights.sum())
-    bias = float(np.sqrt(np.sum((weights * systematic) ** 2)) / weights.sum())
-    # Relations that differ beyond their σ: S = √(χ²/(N − 1)) when over 1, of the relations
-    # whose σ is below 3√N σ of the pool, as the PDG rule has it (module docs).
+    bias = float(np.hypot(weights @ errors, CHECK_ACCURACY * np.linalg.norm(weights * errors)))
+    bias /= weights.sum()
+    # Relations that differ beyond their σ, once each is corrected by its ε check's
+    # reading: S = √(χ²/(N − 1)) when over 1, of the relations whose σ is below 3√N σ of
+    # the pool, as the PDG rule has it (module docs).
     close = statistical < PDG_INCLUDED * math.sqrt(len(values)) * weights.sum() ** -0.5
     scale = 1.0
     if np.count_nonzero(close) > 1:
-        near = weights[close]
-        mean = float(near @ values[close] / near.sum())
-        chi2 = float(near @ (values[close] - mean) ** 2)
+        near, corrected = weights[close], (values - errors)[close]
+        mean = float(near @ corrected / near.sum())
+        chi2 = float(near @ (corrected - mean) ** 2)
         scale = max(1.0, math.sqrt(chi2 / (np.count_nonzero(close) - 1)))
-    std = float(np.hypot(scale * weights.sum() ** -0.5, shift))
+    spread = float(np.hypot(np.linalg.norm(weights * noise) / weights.sum(), bias))
+    std = float(np.hypot(scale * spread, shift))
     if widen:
         std = float(np.hypot(std, (values.max() - values.min()) / 2.0))
     ratios = [_ci_ratio(e) for e in estimates]

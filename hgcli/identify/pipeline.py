@@ -333,10 +333,13 @@ def _against(
 def _clock_offsets(
     link: Sequence[JointEstimate], motor: Sequence[joint.MotorSide]
 ) -> dict[int, float]:
-    """Joint index → the link clock's offset [s] where the link side detected one, or
-    where the motor side's own (σ about 1000 times the link side's) is 2σ from it: there
-    the motor side's clock column holds something else, and b with it (b' = b − Eδ: a
-    spurious −0.65 ± 0.15 ms made b −0.08 for 0.5 N·m·s/rad on one of 24 simulated logs)."""
+    """Joint index → the link clock's offset [s] where the link side detected one, where
+    the motor side's own (σ about 1000 times the link side's) is 2σ from it, or where the
+    motor side applied its own and the link side finds none: there the motor side's clock
+    column holds something else, and b with it (b' = b − Eδ: a spurious −0.65 ± 0.15 ms
+    made b −0.08 for 0.5 N·m·s/rad on one of 24 simulated logs; on noise-free 3-link logs
+    the motor side's column took up its discretization error as −0.34 ± 0.10 µs, which
+    left b and the delay 3-5σ off)."""
     out = {}
     for i, e in enumerate(link):
         found = e.get(Unknown.LINK_CLOCK_OFFSET)
@@ -350,6 +353,10 @@ def _clock_offsets(
             own is not None and own.std is not None and math.isfinite(own.value)
             and abs(own.value - found.value) > CLOCK_DISAGREEMENT * math.hypot(own.std, found.std)
         )  # fmt: skip
-        if significant or disagrees:
+        applied = (
+            own is not None and own.std is not None and math.isfinite(own.value)
+            and abs(own.value) >= regression.CLOCK_SIGNIFICANCE * own.std
+        )  # fmt: skip
+        if significant or disagrees or applied:
             out[i] = found.value if significant else 0.0
     return out

@@ -113,6 +113,10 @@ class NuisanceMove:
     noise: float  # σ of that move from the noise alone
 
 
+def _signed_beyond_noise(difference: float, noise_std: float) -> float:
+    return math.copysign(beyond_noise(difference, noise_std), difference)
+
+
 @dataclass(frozen=True)
 class EpsilonCheck:
     """How E moves when the observer's ε is doubled (same rows, same design) [N·m/rad],
@@ -147,11 +151,25 @@ class EpsilonCheck:
     @property
     def systematic(self) -> float:
         """The error at ε the checks show beyond noise [N·m/rad]."""
-        if self.half_rate_moved is None:
-            return 16.0 / 15.0 * beyond_noise(self.moved, self.noise)
-        hold = self.half_rate_moved / 15.0
-        rest = beyond_noise(self.moved - 15.0 / 16.0 * hold, self.noise) / 15.0
+        hold, rest = self._parts()
         return math.hypot(hold, rest)
+
+    @property
+    def error(self) -> float:
+        """That error with its sign (E at ε minus the truth, as the checks read it)
+        [N·m/rad]: where relations are pooled, errors of opposite sign cancel in the
+        mean, and so they must in its σ (hgcli.identify.joint)."""
+        hold, rest = self._parts()
+        return hold + rest
+
+    def _parts(self) -> tuple[float, float]:
+        """(H, A) at ε, signed: the hold error (half-rate fit) and the rest of the ε
+        move beyond noise, read by the ε⁻⁴ law (H) or the ε⁴ law (A); without a
+        half-rate fit all of the move is H's."""
+        if self.half_rate_moved is None:
+            return 16.0 / 15.0 * _signed_beyond_noise(self.moved, self.noise), 0.0
+        hold = self.half_rate_moved / 15.0
+        return hold, -_signed_beyond_noise(self.moved - 15.0 / 16.0 * hold, self.noise) / 15.0
 
 
 CORRELATION_LAG_EPSILONS = 20.0
