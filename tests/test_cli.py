@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -150,6 +151,24 @@ def test_bad_simulate_option_is_one_line(tmp_path: Path) -> None:
         app, ["simulate", str(tmp_path / "s"), "--links", "2", "--stiffness", "1,2,3"]
     )
     _assert_one_line_error(result, "--stiffness has 3 values for 2 joints")
+
+
+def test_simulate_a_harmonic_drive_writes_its_catalog_truth(tmp_path: Path) -> None:
+    out = tmp_path / "hd"
+    args = ["simulate", str(out), "--links", "1", "--duration", "2", "--spring", "catalog",
+            "--catalog-t1", "6", "--catalog-t2", "20", "--hysteresis", "0.3",
+            "--spring-torque"]  # fmt: skip
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    joint = json.loads((out / "truth.json").read_text())["joints"][0]
+    assert joint["spring_model"] == "catalog"
+    assert (joint["catalog_k1"], joint["catalog_k2"]) == pytest.approx((0.55 * 900, 0.85 * 900))
+    assert (joint["catalog_k3"], joint["catalog_t1_nm"], joint["catalog_t2_nm"]) == (900, 6, 20)
+    assert joint["hysteresis_loss_arcmin"] == pytest.approx(2 * 0.3 / 495 * 10800 / math.pi)
+    for bad, message in (([], "--spring catalog needs --catalog-t1 and --catalog-t2"),
+                         (["--catalog-t1", "5", "--catalog-t2", "3"], "0 < T1 < T2")):  # fmt: skip
+        again = ["simulate", str(tmp_path / "bad"), "--links", "1", "--spring", "catalog", *bad]
+        _assert_one_line_error(runner.invoke(app, again), message)
 
 
 def test_real_console_script(planar2_files, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]

@@ -11,6 +11,7 @@ from hgcli.sim.elastic import ElasticDynamics
 from hgcli.sim.planar import PlanarArm, PlanarDynamics
 from hgcli.sim.presets import build_config
 from hgcli.sim.simulate import Sensors, simulate
+from hgcli.sim.spring import CatalogSpring, SegmentLaw
 
 from .conftest import simulated
 
@@ -88,3 +89,51 @@ def test_fastest_rate_bounds_the_spring_mode() -> None:
     dyn = ElasticDynamics.of(config.model)
     j, e = config.model.rotor_inertia[0], config.model.stiffness[0]
     assert dyn.fastest_rate(np.zeros(1)) >= np.sqrt(e / j)
+
+
+def test_the_catalog_spring_is_continuous_odd_and_has_the_catalogs_slopes() -> None:
+    spring = CatalogSpring(k1=(550.0,), k2=(850.0,), t1_nm=(8.0,), t2_nm=(25.0,),
+                           hysteresis_nm=(0.0,))  # fmt: skip
+    law = SegmentLaw.of(spring, (1000.0,))
+    phi1, phi2 = (float(c[0]) for c in law.corners_rad)
+    assert law.elastic(np.array([phi1]))[0] == pytest.approx(8.0)
+    assert law.elastic(np.array([phi2]))[0] == pytest.approx(25.0)
+    q = np.linspace(-3 * phi2, 3 * phi2, 20001)[:, None]
+    torque = law.elastic(q)[:, 0]
+    assert np.allclose(torque, -law.elastic(-q)[:, 0])  # odd
+    slope = np.gradient(torque, q[:, 0])
+    size = np.abs(q[:, 0])
+    middle = (size > 1.1 * phi1) & (size < 0.9 * phi2)
+    for inside, k in ((size < 0.9 * phi1, 550.0), (middle, 850.0), (size > 1.1 * phi2, 1000.0)):
+        assert slope[inside] == pytest.approx(k, rel=1e-9)
+    assert np.max(np.abs(np.diff(torque))) < 1000.0 * (q[1, 0] - q[0, 0]) * 1.0001  # no jump
+    # The energy is the torque's integral, the deflection its inverse.
+    assert np.gradient(law.energy(q)[:, 0], q[:, 0])[1:-1] == pytest.approx(torque[1:-1], abs=1e-3)
+    assert law.deflection(law.elastic(q))[:, 0] == pytest.approx(q[:, 0], abs=1e-12)
+    # Equal segments are a linear spring.
+    flat = SegmentLaw.of(replace(spring, k1=(1000.0,), k2=(1000.0,)), (1000.0,))
+    assert flat.elastic(q)[:, 0] == pytest.approx(1000.0 * q[:, 0])
+
+
+def test_a_catalog_spring_conserves_energy_and_its_internal_friction_dissipates() -> None:
+    base = replace(build_config(1, 2.0, 1000.0), unforced=True)
+    spring = CatalogSpring(k1=(500.0,), k2=(700.0,), t1_nm=(3.0,), t2_nm=(9.0,),
+                           hysteresis_nm=(0.0,))  # fmt: skip
+    model = replace(base.model, catalog=spring)
+    free = simulate(replace(base, model=model), [0])
+    energy = free.energy_j[0]
+    deflection = np.abs(free.link_rad[0] - free.motor_rad[0])
+    assert deflection.max() > float(SegmentLaw.of(spring, model.stiffness).corners_rad[1][0])
+    assert deflection.min() < float(SegmentLaw.of(spring, model.stiffness).corners_rad[0][0])
+    # To a thousandth of the energy the spring was released with, not to 1e-6 as a smooth
+    # spring (above): RK4 loses its order on the steps across a corner's kink.
+    law = SegmentLaw.of(spring, model.stiffness)
+    stored = float(law.energy(free.link_rad[0, :1] - free.motor_rad[0, :1])[0, 0])
+    assert np.max(np.abs(energy - energy[0])) < 1e-3 * stored
+    lossy = replace(model, catalog=replace(spring, hysteresis_nm=(0.5,)))
+    damped = simulate(replace(base, model=lossy), [0]).energy_j[0]
+    assert np.all(np.diff(damped) <= 1e-9 * np.max(np.abs(damped)))  # never gains energy
+    assert damped[-1] < 0.5 * damped[0]
+    # Its loop at zero torque: 2 Fh / K1 wide [arcmin].
+    assert lossy.catalog is not None
+    assert lossy.catalog.loss_arcmin()[0] == pytest.approx(2 * 0.5 / 500.0 * 180 * 60 / np.pi)

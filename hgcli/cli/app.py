@@ -40,6 +40,11 @@ class SpringChoice(str, Enum):
     cubic = "cubic"
 
 
+class SimSpringChoice(str, Enum):
+    linear = "linear"
+    catalog = "catalog"
+
+
 class PassesChoice(str, Enum):
     forward = "forward"
     forward_backward = "forward-backward"
@@ -426,6 +431,32 @@ def simulate(
         str | None,
         typer.Option(help="k3 of a stiffening spring τ = E q_e + k3 q_e³ [N·m/rad³], per joint."),
     ] = None,
+    spring: Annotated[
+        SimSpringChoice,
+        typer.Option(
+            help="Spring law: linear (τ = E q_e, with --cubic-stiffness E q_e + k3 q_e³), or a"
+            " harmonic drive's catalog spring: K1 below T1, K2 to T2, K3 = --stiffness above,"
+            " plus internal friction Fh tanh(q̇_e / 1e-3 rad/s)."
+        ),
+    ] = SimSpringChoice.linear,
+    catalog_t1: Annotated[
+        str | None, typer.Option(help="Catalog spring: the torque T1 [N·m], per joint.")
+    ] = None,
+    catalog_t2: Annotated[
+        str | None, typer.Option(help="Catalog spring: the torque T2 > T1 [N·m], per joint.")
+    ] = None,
+    catalog_k1: Annotated[
+        str | None,
+        typer.Option(help="Catalog spring: K1 [N·m/rad], per joint (default 0.55 × stiffness)."),
+    ] = None,
+    catalog_k2: Annotated[
+        str | None,
+        typer.Option(help="Catalog spring: K2 [N·m/rad], per joint (default 0.85 × stiffness)."),
+    ] = None,
+    hysteresis: Annotated[
+        str | None,
+        typer.Option(help="Catalog spring: internal friction Fh [N·m], per joint (default 0)."),
+    ] = None,
     motor_offset: Annotated[
         str | None,
         typer.Option(help="Motor encoder zero offsets, link side [rad], per joint."),
@@ -456,7 +487,7 @@ def simulate(
 
     from hgcli.logs.writers import LogFormat
     from hgcli.sim.output import Layout, prepare_folder, write_simulation
-    from hgcli.sim.presets import build_config, parse_values
+    from hgcli.sim.presets import CatalogOptions, build_config, parse_values
     from hgcli.sim.timing import LogTiming, TopicTiming
 
     from .progress import stages
@@ -482,6 +513,8 @@ def simulate(
             rotor_inertia=rotor_inertia, link_mass=link_mass, link_length=link_length,
             viscous=viscous, coulomb=coulomb, link_cpr=link_cpr, motor_cpr=motor_cpr,
             torque_noise=torque_noise, amplitude=amplitude, cubic_stiffness=cubic_stiffness,
+            catalog=CatalogOptions(catalog_t1, catalog_t2, catalog_k1, catalog_k2, hysteresis)
+            if spring is SimSpringChoice.catalog else None,
         )  # fmt: skip
         if not torque_scale > 0:
             raise UsageError(None, f"--torque-scale must be positive, not {torque_scale}")

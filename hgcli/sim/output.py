@@ -21,6 +21,7 @@ from hgcli.logs.message_topics import MessageTopic
 from hgcli.logs.writers import LogFormat, write_log
 from hgcli.robot import JointSpec, MotorUnits, robot_toml
 from hgcli.signals import TopicSamples
+from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.messages import dynamic_joint_states, vendor_state
 from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, simulate
 from hgcli.sim.timing import LogTiming, sampled_topics, spring_topic
@@ -79,6 +80,33 @@ def topics_of(
     return topics
 
 
+CATALOG_UNITS = {
+    "spring_model": "linear, cubic or catalog",
+    "catalog_k1": "N*m/rad", "catalog_k2": "N*m/rad",
+    "catalog_k3": "N*m/rad (= stiffness)",
+    "catalog_t1_nm": "N*m", "catalog_t2_nm": "N*m",
+    "hysteresis_torque_nm": "N*m (internal friction Fh of Fh tanh(dq_e / v_h))",
+    "hysteresis_velocity_rad_per_s": "rad/s (v_h)",
+    "hysteresis_loss_arcmin": "arcmin (the loop's width at zero torque, 2 Fh / K1)",
+}  # fmt: skip
+
+
+def _catalog_truth(model: ElasticArm, i: int) -> dict[str, object]:
+    """Joint ``i``'s spring model and, for a catalog spring, its segments and friction."""
+    spring = model.catalog
+    if spring is None:
+        return {"spring_model": "cubic" if model.cubic_stiffness and any(model.cubic_stiffness)
+                else "linear"}  # fmt: skip
+    return {
+        "spring_model": "catalog",
+        "catalog_k1": spring.k1[i], "catalog_k2": spring.k2[i], "catalog_k3": model.stiffness[i],
+        "catalog_t1_nm": spring.t1_nm[i], "catalog_t2_nm": spring.t2_nm[i],
+        "hysteresis_torque_nm": spring.hysteresis_nm[i],
+        "hysteresis_velocity_rad_per_s": spring.hysteresis_velocity,
+        "hysteresis_loss_arcmin": spring.loss_arcmin()[i],
+    }  # fmt: skip
+
+
 def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[str, object]:
     """Everything about the simulation, true parameters first, with units in the keys."""
     model, arm = config.model, config.model.arm
@@ -90,6 +118,7 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
             "viscous_friction": model.viscous_friction[i],
             "coulomb_friction": model.coulomb_friction[i],
             "cubic_stiffness": model.cubic_stiffness[i] if model.cubic_stiffness else 0.0,
+            **_catalog_truth(model, i),
             "link_mass_kg": arm.link_mass_kg[i],
             "link_length_m": arm.link_length_m[i],
         }
@@ -103,6 +132,7 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
             "viscous_friction": "N*m*s/rad",
             "coulomb_friction": "N*m",
             "cubic_stiffness": "N*m/rad^3",
+            **CATALOG_UNITS,
         },
         "joints": joints,
         "seed": seed,

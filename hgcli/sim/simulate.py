@@ -125,12 +125,12 @@ def motor_offset(config: SimConfig) -> FloatArray:
     return np.asarray(offset, dtype=float) if offset else np.zeros(config.model.dof)
 
 
-def spring_torque(config: SimConfig, deflection_rad: FloatArray) -> FloatArray:
-    """The torque the joint applies to the link [N·m]: −E q_e − k3 q_e³ (= M q̈ + c + g)."""
-    model = config.model
-    stiffness = np.asarray(model.stiffness, dtype=float)
-    cubic = np.asarray(model.cubic_stiffness or np.zeros(model.dof), dtype=float)
-    return np.asarray(-(stiffness * deflection_rad + cubic * deflection_rad**3))
+def spring_torque(
+    config: SimConfig, deflection_rad: FloatArray, deflection_rate: FloatArray
+) -> FloatArray:
+    """The torque the joint applies to the link [N·m] (= M q̈ + c + g): −E q_e − k3 q_e³,
+    or the catalog's spring with its internal friction at the rate [rad/s]."""
+    return -ElasticDynamics.of(config.model).spring(deflection_rad, deflection_rate)
 
 
 def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
@@ -147,7 +147,7 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
     offset = config.offset()
     q_ref = np.stack([config.excitation.reference(t, offset, rng) for rng in rngs])
     g_ref = dyn.links.gravity_torque(q_ref)
-    theta_ref = q_ref + g_ref / dyn.E
+    theta_ref = q_ref + dyn.rest_deflection(g_ref)
     inertia0 = np.diag(dyn.links.mass_matrix(offset)) + dyn.J
     kp, kd = config.controller.gains(inertia0)
 
@@ -207,7 +207,7 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
         for b, rng in enumerate(rngs):
             sigma = sensors.torque_noise_fraction * np.abs(torque[b]).max()
             noisy_torque[b] += rng.normal(0.0, sigma, size=torque[b].shape)
-    spring = spring_torque(config, q - theta)
+    spring = spring_torque(config, q - theta, dq - dtheta)
     if sensors.torque_noise_fraction > 0:  # the joint torque sensor is as noisy as the drive's
         for b, rng in enumerate(rngs):
             sigma = sensors.torque_noise_fraction * np.abs(spring[b]).max()

@@ -120,7 +120,9 @@ def sampled_topics(
     if sensors.spring_torque and contract.spring is not None:
         true_theta = _hermite(link_t, grid_t, run.motor_rad[index], run.motor_velocity[index])
         true_q = _hermite(link_t, grid_t, run.link_rad[index], run.link_velocity[index])
-        spring = spring_torque(config, true_q - true_theta)
+        relative = run.link_velocity[index] - run.motor_velocity[index]  # q̇_e [rad/s]
+        rate = np.column_stack([np.interp(link_t, grid_t, column) for column in relative.T])
+        spring = spring_torque(config, true_q - true_theta, rate)
         if sensors.torque_noise_fraction > 0:
             sigma = sensors.torque_noise_fraction * np.abs(spring).max()
             spring = spring + rng.normal(0.0, sigma, spring.shape)
