@@ -91,13 +91,16 @@ def test_the_sides_agree_on_a_log_without_torque_errors(planar2_files) -> None: 
         assert joint.stiffness is not None
         assert joint.stiffness_std is not None
         assert abs(joint.stiffness - true["stiffness"]) < 4 * joint.stiffness_std
-        # Pooling both sides is at least as precise as either alone, but for the scale S
-        # where they differ beyond their σ (which cannot then all be right).
+        # Pooling both sides makes the noise part of σ at least as small as either side's
+        # σ, but for the scale S where they differ beyond their σ (which cannot then all
+        # be right). The ε checks' errors are pooled with their sign, as the mean pools
+        # them: where both sides err the same way, pooling does not shrink them.
         assert joint.stiffness_pooling_scale >= 1.0
+        noise = np.sqrt(joint.stiffness_std**2 - joint.stiffness_systematic**2)
         for method in (Method.REGRESSION, Method.LINK):
             alone = next(e for e in report.result.estimates[method] if e.name == joint.name)
             assert alone.stiffness_std is not None
-            assert joint.stiffness_std <= joint.stiffness_pooling_scale * alone.stiffness_std
+            assert noise <= joint.stiffness_pooling_scale * alone.stiffness_std
 
 
 # A spring 41% stiffer (tangent, k1 + 3 k3 q_e²) at the largest deflection of this run.
