@@ -40,12 +40,12 @@ The trusted relations' E are pooled by inverse variance (their noise is independ
 torque noise, the model's, the sensor's). What each relation's ε check reads as its
 discretization error (:attr:`~hgcli.identify.result.EpsilonCheck.error`) is carried
 into the pooled σ with its sign, Σ wᵢ eᵢ / Σ wᵢ, and a tenth of each in quadrature (the
-check's own error, 0-10 % where measured): on noise-free logs the motor side errs one
-way and the link side the other (+1σ and −1σ on every 1- and 2-link seed), so the
-pooled E's error is their weighted difference, and its σ, pooled in quadrature, was
-twice that (RMS z 0.44 and 0.65; now 0.98-1.0). Under noise the signs are random and the
-two rules agree on average. Where the relations, each corrected by its check's
-reading, differ by more than their σ allow (χ² of the pooled mean over N − 1 above 1,
+check's own error: 1-10 % on the relations measured, 50 % on one): on noise-free logs
+the motor side errs one way and the link side the other (+1σ and −1σ on every 1- and
+2-link seed), so the pooled E's error is their weighted difference, and its σ, pooled in
+quadrature, was twice that (RMS z 0.44 and 0.65; now 0.99 and 0.98). Under noise the
+signs are random and the two rules agree on average. Where the relations, each corrected
+by its check's reading, differ by more than their σ allow (χ² of the pooled mean over N − 1 above 1,
 yet within the agreement of point 2), their σ cannot all be right, and the pooled σ is
 scaled by S = √(χ²/(N − 1)), the Particle Data Group's rule for averaging inconsistent
 measurements, over the relations whose σ is below 3√N times the pooled σ (the rest

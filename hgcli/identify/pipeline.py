@@ -349,14 +349,11 @@ def _clock_offsets(
             continue
         significant = abs(found.value) >= regression.CLOCK_SIGNIFICANCE * found.std
         own = motor[i].anchored.get(Unknown.LINK_CLOCK_OFFSET)
-        disagrees = (
-            own is not None and own.std is not None and math.isfinite(own.value)
-            and abs(own.value - found.value) > CLOCK_DISAGREEMENT * math.hypot(own.std, found.std)
-        )  # fmt: skip
-        applied = (
-            own is not None and own.std is not None and math.isfinite(own.value)
-            and abs(own.value) >= regression.CLOCK_SIGNIFICANCE * own.std
-        )  # fmt: skip
-        if significant or disagrees or applied:
+        suspect = False  # the motor side's own clock column holds something else
+        if own is not None and own.std is not None and math.isfinite(own.value):
+            apart = abs(own.value - found.value)
+            suspect = (apart > CLOCK_DISAGREEMENT * math.hypot(own.std, found.std)
+                       or abs(own.value) >= regression.CLOCK_SIGNIFICANCE * own.std)  # fmt: skip
+        if significant or suspect:
             out[i] = found.value if significant else 0.0
     return out
