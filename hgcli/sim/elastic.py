@@ -137,8 +137,8 @@ class ElasticDynamics:
         spring = np.sqrt(self.E * inverse_inertia)
         friction = (self.b + self.f / self.v_s) / self.J
         if self.catalog is not None:
-            softer = np.maximum(self.catalog.k1, self.catalog.k2)
-            spring = np.maximum(spring, np.sqrt(softer * inverse_inertia))
+            lower = np.maximum(self.catalog.k1, self.catalog.k2)  # K3 is E, above
+            spring = np.maximum(spring, np.sqrt(lower * inverse_inertia))
             # Its internal friction is a damper Fh / v_h near q̇_e = 0, a mode that only
             # decays: RK4 is stable to rate·h ≈ 2.8 and follows a decay well at 1, where an
             # oscillation's phase needs the 0.1 callers step by (SimConfig.max_step_rate).

@@ -16,8 +16,8 @@ DEFAULT_LINK_MASS_KG = (3.0, 2.0, 1.5, 1.0, 0.8, 0.5, 0.3)
 DEFAULT_LINK_LENGTH_M = (0.5, 0.4, 0.3, 0.25, 0.2, 0.15, 0.1)
 DEFAULT_ROTOR_INERTIA = (0.8, 0.3, 0.1, 0.05, 0.03, 0.02, 0.01)  # kg·m², link side
 DEFAULT_STIFFNESS = (900.0, 500.0, 300.0, 200.0, 120.0, 80.0, 50.0)  # N·m/rad
-# A catalog spring's lower segments as fractions of K3, as a size-32 strain-wave gear's
-# datasheet has them (K1, K2 = 6.7e4, 1.1e5 for K3 = 1.2e5 N·m/rad: 0.56, 0.92).
+# A catalog spring's lower segments as fractions of K3, near a datasheet's (a size-32
+# strain-wave gear's K1, K2 = 6.7e4, 1.1e5 for K3 = 1.2e5 N·m/rad: 0.56, 0.92).
 DEFAULT_CATALOG_FRACTIONS = (0.55, 0.85)
 
 
