@@ -314,10 +314,17 @@ def test_ctrl_c_keeps_what_is_finished(fleet: Path, tmp_path: Path, stop: int) -
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(out.glob("results/*/*.json"))) < 3:
         time.sleep(0.05)
-    second = runner.invoke(app, command[3:])
+    # Paused while the second batch tries its folder and until the signal is pending: the
+    # remaining 24 logs take about 6 s, and a loaded machine let them all finish before
+    # the signal came (CI: "27 identified now", exit 3).
+    process.send_signal(signal.SIGSTOP)
+    try:
+        second = runner.invoke(app, command[3:])
+        process.send_signal(stop)
+    finally:
+        process.send_signal(signal.SIGCONT)
     assert second.exit_code == 2, second.stderr
     assert "another hgobs batch is writing this folder" in second.stderr
-    process.send_signal(stop)
     _, err = process.communicate(timeout=120)
     stderr = err.decode()
     assert process.returncode == 130, stderr
