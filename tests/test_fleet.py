@@ -310,13 +310,21 @@ def test_ctrl_c_keeps_what_is_finished(fleet: Path, tmp_path: Path, stop: int) -
         "--workers",
         "1",
     ]
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+    # A shell without job control starts background jobs with SIGINT ignored, and a child
+    # inherits that: the batch then ran to its end (exit 3) whatever it was sent. Its
+    # parent here handles SIGINT while it starts, so that the batch gets the default.
+    ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler) if ignored else None
+    try:
+        process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL)
+    finally:
+        if ignored:
+            signal.signal(signal.SIGINT, previous)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list(out.glob("results/*/*.json"))) < 3:
         time.sleep(0.05)
-    # Paused while the second batch tries its folder and until the signal is pending: the
-    # remaining 24 logs take about 6 s, and a loaded machine let them all finish before
-    # the signal came (CI: "27 identified now", exit 3).
+    # Paused while the second batch tries its folder (about 1 s) and until the signal is
+    # pending, so that the logs left cannot all finish first on a slow machine.
     process.send_signal(signal.SIGSTOP)
     try:
         second = runner.invoke(app, command[3:])
