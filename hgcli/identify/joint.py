@@ -45,14 +45,14 @@ the motor side errs one way and the link side the other (+1σ and −1σ on ever
 2-link seed), so the pooled E's error is their weighted difference, and its σ, pooled in
 quadrature, was twice that (RMS z 0.44 and 0.65; now 0.99 and 0.98). Under noise the
 signs are random and the two rules agree on average. Where the relations, each corrected
-by its check's reading, differ by more than their σ allow (χ² of the pooled mean over N − 1 above 1,
-yet within the agreement of point 2), their σ cannot all be right, and the pooled σ is
-scaled by S = √(χ²/(N − 1)), the Particle Data Group's rule for averaging inconsistent
-measurements, over the relations whose σ is below 3√N times the pooled σ (the rest
-barely weigh in the mean, and their scatter is theirs: a motor side 30 times less
-precise than the link side, 1.4σ from it, made S 1.4 and the pooled RMS z 0.75 on 3-link
-logs). ``trusted_side`` names them (``motor``,
-``link``, ``spring``, ``both`` for motor + link, ``motor+spring``, ...; ``none``).
+by its check's reading, differ by more than their σ allow (χ² of the pooled mean over
+N − 1 above 1, yet within the agreement of point 2), their σ cannot all be right, and the
+pooled σ is scaled by S = √(χ²/(N − 1)), the Particle Data Group's rule for averaging
+inconsistent measurements, over the relations whose σ is below 3√N times the pooled σ
+(the rest barely weigh in the mean, and their scatter is theirs: a motor side 30 times
+less precise than the link side, 1.4σ from it, made S 1.4 and the pooled RMS z 0.75 on
+3-link logs). ``trusted_side`` names them (``motor``, ``link``, ``spring``, ``both`` for
+motor + link, ``motor+spring``, ...; ``none``).
 """
 
 from __future__ import annotations
@@ -505,7 +505,8 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
     checked = np.array([e.epsilon_check is not None for e in estimates])
     errors = np.array([e.epsilon_check.error if e.epsilon_check else 0.0 for e in estimates])
     statistical = np.sqrt(np.maximum(stds**2 - spreads**2, (1e-6 * stds) ** 2))
-    noise = np.sqrt(np.maximum(statistical**2 - systematic**2, 0.0) + ~checked * systematic**2)
+    unread = np.where(checked, 0.0, systematic)  # a systematic part no check signs
+    noise = np.sqrt(np.maximum(statistical**2 - systematic**2, 0.0) + unread**2)
     weights = statistical**-2.0
     stiffness = float(weights @ values / weights.sum())
     shift = float(weights @ spreads / weights.sum())

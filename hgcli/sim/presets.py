@@ -38,18 +38,13 @@ def catalog_spring(options: CatalogOptions, stiffness: tuple[float, ...]) -> Cat
     if options.t1_nm is None or options.t2_nm is None:
         raise UsageError(None, "--spring catalog needs --catalog-t1 and --catalog-t2 [N·m]")
     low, middle = (tuple(f * k for k in stiffness) for f in DEFAULT_CATALOG_FRACTIONS)
-    spring = CatalogSpring(
+    return CatalogSpring(  # checked by the ElasticArm it goes into (build_config)
         k1=parse_values(options.k1, n, low, "catalog-k1"),
         k2=parse_values(options.k2, n, middle, "catalog-k2"),
         t1_nm=parse_values(options.t1_nm, n, (), "catalog-t1"),
         t2_nm=parse_values(options.t2_nm, n, (), "catalog-t2"),
         hysteresis_nm=parse_values(options.hysteresis_nm, n, (0.0,) * n, "hysteresis"),
     )
-    try:
-        spring.check(stiffness)
-    except ValueError as err:
-        raise UsageError(None, f"--spring catalog: {err}") from None
-    return spring
 
 
 def parse_values(

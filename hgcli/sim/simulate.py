@@ -207,7 +207,7 @@ def simulate(config: SimConfig, seeds: Sequence[int]) -> SimRun:
         for b, rng in enumerate(rngs):
             sigma = sensors.torque_noise_fraction * np.abs(torque[b]).max()
             noisy_torque[b] += rng.normal(0.0, sigma, size=torque[b].shape)
-    spring = spring_torque(config, q - theta, dq - dtheta)
+    spring = -dyn.spring(q - theta, dq - dtheta)  # spring_torque, with the dynamics at hand
     if sensors.torque_noise_fraction > 0:  # the joint torque sensor is as noisy as the drive's
         for b, rng in enumerate(rngs):
             sigma = sensors.torque_noise_fraction * np.abs(spring[b]).max()

@@ -49,9 +49,9 @@ class CatalogSpring:
                 raise ValueError(f"catalog {name} has {len(getattr(self, name))} values for {n}")
         for i in range(n):
             if not (self.k1[i] > 0 and self.k2[i] > 0):
-                raise ValueError(f"joint {i + 1}: K1 and K2 must be positive")
+                raise ValueError(f"joint {i + 1}: the catalog spring's K1 and K2 must be positive")
             if not 0 < self.t1_nm[i] < self.t2_nm[i]:
-                raise ValueError(f"joint {i + 1}: the corners need 0 < T1 < T2")
+                raise ValueError(f"joint {i + 1}: the catalog spring's corners need 0 < T1 < T2")
             if self.hysteresis_nm[i] < 0:
                 raise ValueError(f"joint {i + 1}: the internal friction must not be negative")
         if not self.hysteresis_velocity > 0:
