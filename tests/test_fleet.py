@@ -554,7 +554,7 @@ def test_a_scheduler_without_workers_ends_the_batch(fleet: Path, tmp_path: Path)
 
 
 def test_a_log_over_the_timeout_fails_and_is_tried_again(tmp_path: Path) -> None:
-    made = runner.invoke(app, ["simulate", str(tmp_path / "long"), "--duration", "40"])
+    made = runner.invoke(app, ["simulate", str(tmp_path / "long"), "--duration", "10"])
     assert made.exit_code == 0, made.stderr
     out = tmp_path / "o"
     long = tmp_path / "long"

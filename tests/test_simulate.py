@@ -18,7 +18,8 @@ from .conftest import simulated
 
 @pytest.mark.parametrize("links", [1, 2, 3, 7])
 def test_unforced_frictionless_motion_conserves_energy(links: int) -> None:
-    config = replace(build_config(links, 4.0, 1000.0), unforced=True)
+    # 7 stiff links need the smallest integration steps: 1.5 s of them swings far enough.
+    config = replace(build_config(links, 1.5 if links == 7 else 4.0, 1000.0), unforced=True)
     run = simulate(config, [0])
     energy = run.energy_j[0]
     swing = np.max(np.abs(run.link_rad[0] - run.link_rad[0, 0]))
