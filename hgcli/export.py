@@ -22,6 +22,9 @@ from hgcli.workflow import Report
 UNITS = {
     **{UNKNOWNS[u].key(u): f"{UNKNOWNS[u].unit_ascii} ({UNKNOWNS[u].meaning})" for u in Unknown},
     "stiffness_ci95": "N*m/rad (95% interval)",
+    "spring_model": "the spring law fitted: linear (stiffness E), cubic (stiffness k1 of"
+    " k1 q_e + k3 q_e^3) or catalog (stiffness is catalog_k3, the stiffness above"
+    " catalog_t2_nm)",
     "side_disagreement_sigma": "1 (|torque_scale - 1| / its sigma)",
     "stiffness_offset_spread": "N*m/rad (the part of stiffness_std, in quadrature, that a"
     " deflection offset too small to apply could move E by)",
@@ -36,6 +39,10 @@ UNITS = {
     "stiffness_pooling_scale": "1 (joint: S = sqrt(chi2 / (N - 1)) >= 1 that the pooled"
     " relations' sigma was scaled by where they differ beyond their sigma)",
     "residual_rms_nm": "N*m",
+    "spring_curve": "the spring torque measured without a spring model (J, b, f and delay"
+    " fitted: u minus the motor's inertia and friction) binned by the deflection about the"
+    " fitted zero [rad]: mean and spread [N*m] where the deflection grows (loading) and"
+    " shrinks (unloading), the fitted law at the same deflections, samples per bin",
     "deflection_*_rad": "rad",
     "epsilon_s": "s",
     "poles_per_s": "1/s",
@@ -80,8 +87,11 @@ def report_dict(report: Report) -> dict[str, Any]:
     result, obs = report.result, report.result.observer
     joints = []
     for i, headline in enumerate(result.joints):
-        record: dict[str, Any] = {"name": headline.name, **_estimate(headline)}
+        record: dict[str, Any] = {"name": headline.name, "spring_model": result.spring,
+                                  **_estimate(headline)}  # fmt: skip
         record["methods"] = {m.value: _estimate(est[i]) for m, est in result.estimates.items()}
+        curve = result.spring_curves[i] if i < len(result.spring_curves) else None
+        record["spring_curve"] = None if curve is None else asdict(curve)
         joints.append(record)
     observer = asdict(obs)
     observer["velocity_poles_per_s"] = [p / obs.epsilon_s for p in obs.velocity_poles]

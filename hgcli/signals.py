@@ -11,6 +11,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 
+ARCMIN_PER_RAD = 180.0 * 60.0 / np.pi  # a catalog's hysteresis loss is in arcmin
 UNIFORM_STEP_TOLERANCE = 0.01  # largest relative deviation of a step from the median step
 
 

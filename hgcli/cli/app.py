@@ -38,6 +38,7 @@ app = typer.Typer(
 class SpringChoice(str, Enum):
     linear = "linear"
     cubic = "cubic"
+    catalog = "catalog"
 
 
 class SimSpringChoice(str, Enum):
@@ -175,7 +176,11 @@ def identify(
         ),
     ] = Method.JOINT,
     spring: Annotated[
-        SpringChoice, typer.Option(help="Spring law: linear, or cubic τ = k1 q_e + k3 q_e³.")
+        SpringChoice,
+        typer.Option(
+            help="Spring law: linear; cubic τ = k1 q_e + k3 q_e³; or catalog, a harmonic"
+            " drive's K1/K2/K3 with corners T1/T2 and internal friction (motor side)."
+        ),
     ] = SpringChoice.linear,
     epsilon: Annotated[
         float | None,

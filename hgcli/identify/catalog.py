@@ -36,6 +36,9 @@ from hgcli.signals import FloatArray
 CORNER_GRID = 16  # quantiles of |q_e| tried for each corner
 CORNER_QUANTILES = (0.05, 0.97)  # the grid's range: each segment keeps some samples
 CORNER_TOLERANCE = 1e-3  # of log φ: the refined corners to 0.1 %
+MIN_SEGMENT_SHARE = 0.02  # of the samples, on each segment, for a place of the corners
+OUTSIDE = 1e300  # a search's value where corners cannot be (finite: Nelder-Mead's simplex
+# arithmetic turns inf into NaN)
 
 
 @dataclass(frozen=True)
@@ -70,32 +73,49 @@ def corner_steps(deflection_rad: FloatArray, corners: Corners) -> FloatArray:
     return np.stack([sign * (size > corners.phi1_rad), sign * (size > corners.phi2_rad)], axis=-1)
 
 
-def search_corners(deflection_rad: FloatArray, residual: Callable[[Corners], float]) -> Corners:
+def search_corners(
+    deflection_rad: FloatArray,
+    residual: Callable[[Corners], float],
+    start: Corners | None = None,
+) -> Corners:
     """The corners whose fit leaves the least ``residual`` (its sum of squares): every pair
-    of a grid of :data:`CORNER_GRID` quantiles of |q_e|, then Nelder-Mead in log φ from
-    the best pair. A corner outside the range the log covers cannot be placed: its
-    segment then has too few samples, which :func:`reach` tells."""
+    of a grid of :data:`CORNER_GRID` quantiles of |q_e| (or ``start`` where given), then
+    Nelder-Mead in log φ from the best pair. A corner outside the range the log covers
+    cannot be placed: its segment then has too few samples, which :func:`reach` tells."""
     from scipy.optimize import minimize
 
-    size = np.abs(np.asarray(deflection_rad, dtype=float)).ravel()
-    grid = np.unique(np.quantile(size[size > 0], np.linspace(*CORNER_QUANTILES, CORNER_GRID)))
-    if grid.size < 2:
-        raise ValueError("the deflection does not vary: no corners to place")
-    tried = {
-        (float(a), float(b)): residual(Corners(float(a), float(b)))
-        for k, a in enumerate(grid) for b in grid[k + 1:]
-    }  # fmt: skip
-    start = min(tried, key=tried.__getitem__)
+    if start is None:
+        size = np.abs(np.asarray(deflection_rad, dtype=float)).ravel()
+        quantiles = np.linspace(*CORNER_QUANTILES, CORNER_GRID)
+        grid = np.unique(np.quantile(size[size > 0], quantiles))
+        if grid.size < 2:
+            raise ValueError("the deflection does not vary: no corners to place")
+        tried = {
+            (float(a), float(b)): residual(Corners(float(a), float(b)))
+            for k, a in enumerate(grid) for b in grid[k + 1:]
+        }  # fmt: skip
+    else:
+        tried = {(start.phi1_rad, start.phi2_rad): residual(start)}
+    best = min(tried, key=tried.__getitem__)
 
     def objective(x: FloatArray) -> float:
         phi1, phi2 = math.exp(float(x[0])), math.exp(float(x[1]))
-        return residual(Corners(phi1, phi2)) if phi1 < phi2 else math.inf
+        if not phi1 < phi2 or not placeable(deflection_rad, Corners(phi1, phi2)):
+            return OUTSIDE
+        return min(residual(Corners(phi1, phi2)), OUTSIDE)
 
-    found = minimize(objective, np.log(start), method="Nelder-Mead",
+    found = minimize(objective, np.log(best), method="Nelder-Mead",
                      options={"xatol": CORNER_TOLERANCE, "fatol": 0.0, "maxiter": 200})  # fmt: skip
-    if not found.fun < tried[start]:
-        return Corners(*start)
+    if not found.fun < tried[best]:
+        return Corners(*best)
     return Corners(math.exp(float(found.x[0])), math.exp(float(found.x[1])))
+
+
+def placeable(deflection_rad: FloatArray, corners: Corners) -> bool:
+    """Whether every segment keeps :data:`MIN_SEGMENT_SHARE` of the samples: one without
+    any leaves its column zero (the fit singular), one with a handful a stiffness that a
+    handful of samples say (a search left alone put φ1 where 0.3 % were below it)."""
+    return min(reach(deflection_rad, corners)) >= MIN_SEGMENT_SHARE
 
 
 def reach(deflection_rad: FloatArray, corners: Corners) -> tuple[float, float, float]:
@@ -116,7 +136,7 @@ class CatalogTorques:
     t1_std_nm: float
     t2_nm: float
     t2_std_nm: float
-    corners: Corners  # after the Gauss-Newton step
+    phi_rad: tuple[float, float]  # the corners after the Gauss-Newton step (may cross)
 
 
 def catalog_torques(corners: Corners, coef: FloatArray, cov: FloatArray) -> CatalogTorques:
@@ -140,5 +160,5 @@ def catalog_torques(corners: Corners, coef: FloatArray, cov: FloatArray) -> Cata
     return CatalogTorques(
         t1, math.sqrt(max(float(grad_t1 @ cov @ grad_t1), 0.0)),
         t2, math.sqrt(max(float(grad_t2 @ cov @ grad_t2), 0.0)),
-        Corners(phi1, max(phi2, phi1 * (1.0 + 1e-12))),
+        (phi1, phi2),
     )  # fmt: skip

@@ -89,15 +89,19 @@ class Fit:
         return np.asarray(t_quantile(0.5 + level / 2.0, self.dof) * self.std)
 
 
-def combined_std(terms: Sequence[tuple[Fit, float]], coefficient: int = 0) -> float:
+def combined_std(terms: Sequence[tuple[Fit, float]], coefficient: int | FloatArray = 0) -> float:
     """σ of Σ w β̂[coefficient] over ``terms`` (fit, w): fits of the same rows, blocked
-    alike and at the same K, so their scores' transforms add frequency by frequency."""
+    alike and at the same K, so their scores' transforms add frequency by frequency;
+    ``coefficient`` an index, or weights of a combination of the coefficients."""
     first = terms[0][0]
     total = np.zeros(first.frequencies, dtype=complex)
     for fitted, weight in terms:
         if fitted.frequencies != first.frequencies:
             raise ValueError("fits to combine need their influence at the same frequencies")
-        total += weight * fitted.influence[:, coefficient]
+        if isinstance(coefficient, int):
+            total += weight * fitted.influence[:, coefficient]
+        else:
+            total += weight * (fitted.influence @ coefficient)
     return float(np.sqrt(np.sum(np.abs(total) ** 2) / max(first.frequencies, 1)))
 
 

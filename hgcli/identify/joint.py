@@ -120,6 +120,9 @@ class MotorSide:
         return free.value / given.value, free.std / given.value
 
 
+SCALED_TORQUE = "logged torque is scaled"  # how every warning of a scaled torque says it
+
+
 def combine(
     motor: Sequence[MotorSide] | None,
     references: Mapping[Relation, Sequence[JointEstimate]],
@@ -279,7 +282,7 @@ def _tie(
                 (
                     f"the rotor inertia fitted on the motor side is {s_j:.3f} ± {s_j_std:.2g}"
                     f" times the robot file's, as the stiffness is {scales[g][0]:.3f} times the"
-                    f" {_side(g)} side's: the logged torque is scaled"
+                    f" {_side(g)} side's: the {SCALED_TORQUE}"
                 ),
                 False,
             )
@@ -337,12 +340,12 @@ def inertia_checked(motor: MotorSide) -> JointEstimate:
         note = (
             f"the motor side's rotor inertia is {s_j:.4f} ± {s_j_std:.2g} times the robot"
             f" file's: within what a file's J is known to ({INERTIA_TOLERANCE:.0%}), but if the"
-            f" logged torque is scaled by that much, so is E"
+            f" {SCALED_TORQUE} by that much, so is E"
         )
         return replace(checked, warnings=(*checked.warnings, note))
     reason = (
         f"the motor side's rotor inertia is {s_j:.3f} ± {s_j_std:.2g} times the robot file's:"
-        f" the logged torque is scaled by {s_j:.3f} (E with it) or the file's rotor_inertia is"
+        f" the {SCALED_TORQUE} by {s_j:.3f} (E with it) or the file's rotor_inertia is"
         " off, and nothing tells which without a URDF (the link side) or joint torque sensors;"
         " give one, or correct rotor_inertia"
     )

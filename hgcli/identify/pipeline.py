@@ -22,6 +22,7 @@ from hgcli.identify.result import (
     ObserverReport,
 )
 from hgcli.identify.settings import IdentifySettings, Method, Spring
+from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
@@ -67,6 +68,11 @@ def check_grid(signals: JointSignals) -> float:
 
 
 NO_TORQUE = f"no {Needs.TORQUE.value} (its effort is empty): this relation needs it"
+# The catalog spring is fitted on the motor side; the other relations fit E q_e (or k3 q_e³)
+# and would report a number of another spring.
+CATALOG_MOTOR_ONLY = (
+    "--spring catalog is fitted on the motor side only: this relation holds a linear spring"
+)
 
 
 # A move of E between a user's ε and 2ε is said beyond both: 2σ of the move's noise (the
@@ -173,6 +179,7 @@ def identify(
     noise = np.median([regression.deflection_noise(s) for s in usable], axis=0)
     names = segments[0].names
     cubic = settings.spring is Spring.CUBIC
+    catalog = settings.spring is Spring.CATALOG
     limits = settings.limits
     torque = segments[0].torque_nm is not None
     spring = segments[0].spring_nm is not None
@@ -184,9 +191,10 @@ def identify(
             " side needs no torque)",
         )
     offsets = DeflectionOffsets.none(noise)
+    curves: tuple[SpringCurve | None, ...] = ()
     estimates: dict[Method, tuple[JointEstimate, ...]] = {}
     motor: list[joint.MotorSide] | None = None
-    joint_solution = dynamics is not None or spring
+    joint_solution = (dynamics is not None or spring) and not catalog
     say = stage or (lambda _: None)
     fine: link_side.FromMotorSide | None = None  # the link side's terms at ε, if made
     if torque:
@@ -195,17 +203,17 @@ def identify(
         # Every option set the methods need, fitted joint by joint on one set of columns:
         # the motor side alone; with a URDF or sensors also with a torque offset o, and
         # with J free (the torque-scale check; the same fit when no J is given).
-        option_sets = [regression.FitOptions(cubic=cubic)]
+        option_sets = [regression.FitOptions(spring=settings.spring)]
         free_j = any(j is not None for j in rotor_inertia)
         if joint_solution:
-            option_sets.append(regression.FitOptions(cubic=cubic, constant=True))
+            option_sets.append(regression.FitOptions(spring=settings.spring, constant=True))
             if free_j:
                 # (its linearity check too: where the torque is scaled, the joint solution
                 # reports from this fit, and a stiffening spring must still be said)
-                option_sets.append(regression.FitOptions(cubic=cubic, constant=True,
+                option_sets.append(regression.FitOptions(spring=settings.spring, constant=True,
                                                          free_inertia=True))  # fmt: skip
         elif free_j:  # the motor side alone, checked by the robot file's J
-            option_sets.append(regression.FitOptions(cubic=cubic, free_inertia=True))
+            option_sets.append(regression.FitOptions(spring=settings.spring, free_inertia=True))
         if dynamics is not None:  # the link side's deflection terms at ε, from these
             fine = link_side.FromMotorSide([s.samples for s in usable], trim,
                                            link_side.stride(chain), len(names))  # fmt: skip
@@ -214,7 +222,8 @@ def identify(
                                                step, option_sets, lag, cubic, fine,
                                                coarse=coarse)  # fmt: skip
         if fixed is None and not resampled:
-            decision = decided(motor_fits.estimates[0], step)
+            # (not from a nonlinear spring's linear fit: its delay is the misfit's)
+            decision = decided([e for e in motor_fits.estimates[0] if not _nonlinear(e)], step)
             # A sampled torque: its fits again, with FOH. (Deciding from a pilot fit first
             # would filter every joint once more for the held torques of most drives.)
             if decision.hold is not hold:
@@ -225,20 +234,24 @@ def identify(
                                                        limits, step, option_sets, lag, cubic,
                                                        fine, coarse=coarse)  # fmt: skip
         fitted = motor_fits.estimates
+        curves = motor_fits.curves
         # The deflection's zero offset, corrected before every nonlinear use of q_e.
         offsets = motor_fits.offsets
         if np.any(offsets.detected):
             usable = [s.deflection_corrected(offsets.applied_rad) for s in usable]
         estimates[Method.REGRESSION] = fitted[0]
         if free_j and not joint_solution:
+            # (not where the spring is nonlinear: a linear fit's J-free s_J is its misfit's,
+            # 1.049 ± 0.006 on a harmonic drive's log, and no torque scale)
             estimates[Method.REGRESSION] = tuple(
-                joint.inertia_checked(joint.MotorSide(a, b))
+                a if _nonlinear(a) else joint.inertia_checked(joint.MotorSide(a, b))
                 for a, b in zip(fitted[0], fitted[-1], strict=True)
             )
         sensitivity = {} if auto else _epsilon_warnings(fitted[0], epsilon)
         estimates[Method.PAPER] = _against(paper.aggregate(
             usable, rotor_inertia, chain, hold, trim, noise, limits
-        ), estimates[Method.REGRESSION])  # fmt: skip
+        ), estimates[Method.REGRESSION]) if not catalog else _refused(
+            usable, Method.PAPER, noise, rotor_inertia, CATALOG_MOTOR_ONLY)  # fmt: skip
         if joint_solution:  # the motor side with a torque offset o, J as given and free
             anchored = fitted[1]
             scaled = fitted[2] if free_j else anchored
@@ -247,7 +260,16 @@ def identify(
         for method in (Method.REGRESSION, Method.PAPER):
             estimates[method] = _refused(usable, method, noise, rotor_inertia, NO_TORQUE)
     references: dict[joint.Relation, tuple[JointEstimate, ...]] = {}
-    if dynamics is not None:
+    if catalog:
+        for method, needed in (
+            (Method.LINK, dynamics is not None),
+            (Method.PAPER_FULL, dynamics is not None),
+            (Method.SPRING, spring),
+        ):
+            if needed:
+                estimates[method] = _refused(usable, method, noise, rotor_inertia,
+                                             CATALOG_MOTOR_ONLY)  # fmt: skip
+    elif dynamics is not None:
         say("link side (URDF dynamics)")
         estimates[Method.LINK] = link_side.regress(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
@@ -273,7 +295,7 @@ def identify(
             if torque
             else _refused(usable, Method.PAPER_FULL, noise, rotor_inertia, NO_TORQUE)
         )  # fmt: skip
-    if spring:
+    if spring and not catalog:
         say("joint torque sensors")
         estimates[Method.SPRING] = spring_side.regress(
             usable, chain, trim, rotor_inertia, noise, limits, cubic, offsets
@@ -297,6 +319,7 @@ def identify(
     if method not in estimates:  # (a method that ran refuses its joints with the reason)
         needs = " and ".join(n.value for n in lacking(method, have))
         raise IdentificationError(None, f"method {method.value} needs {needs}")
+    estimates = _misfit_withheld(estimates)
     estimates = {m: tuple(replace(e, unchecked=unchecked(e)) for e in found)
                  for m, found in estimates.items()}  # fmt: skip
     report = ObserverReport(
@@ -313,7 +336,44 @@ def identify(
         segments_used=len(usable),
         resampled=resampled,
     )
-    return Identification(method, report, estimates)
+    return Identification(method, report, estimates, settings.spring, curves)
+
+
+# What a linear fit of a nonlinear spring makes up: its misfit follows the motion, and the
+# delay (sG u), the clock (sG q_e), the offsets (constants) and the torque scale (the two
+# sides' E apart) take up what they can of it (a harmonic drive's log read a 2.1 ms delay,
+# a 0.6 ms clock and −0.22 mrad offset, none of them there).
+MISFIT_NUISANCES = (Unknown.TORQUE_DELAY, Unknown.LINK_CLOCK_OFFSET, Unknown.DEFLECTION_OFFSET,
+                    Unknown.TORQUE_SCALE, Unknown.TORQUE_OFFSET)  # fmt: skip
+MISFIT_SAID = (
+    "its torque delay, link clock, offsets and torque scale are not reported: a linear"
+    " spring's misfit would pass for them"
+)
+
+
+def _nonlinear(estimate: JointEstimate) -> bool:
+    """Whether a linearity check found the joint's spring nonlinear."""
+    return any(w.startswith(regression.NONLINEAR_SPRING) for w in estimate.warnings)
+
+
+def _misfit_withheld(
+    estimates: dict[Method, tuple[JointEstimate, ...]],
+) -> dict[Method, tuple[JointEstimate, ...]]:
+    """Every method's estimates, without :data:`MISFIT_NUISANCES` (nor the warnings that
+    read them, of a scaled torque) for the joints whose spring a linearity check found
+    nonlinear: a shape mismatch is not reported as a nuisance."""
+    nonlinear = {e.name for found in estimates.values() for e in found if _nonlinear(e)}
+    if not nonlinear:
+        return estimates
+
+    def withheld(e: JointEstimate) -> JointEstimate:
+        if e.name not in nonlinear or not e.identified:
+            return e
+        kept = tuple(w for w in e.warnings if joint.SCALED_TORQUE not in w)
+        said = (*kept, MISFIT_SAID) if MISFIT_SAID not in kept else kept
+        return replace(e.updated(dict.fromkeys(MISFIT_NUISANCES)), warnings=said)
+
+    return {m: tuple(withheld(e) for e in found) for m, found in estimates.items()}
 
 
 def _against(

@@ -27,6 +27,15 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from hgcli.identify.catalog import (
+    OUTSIDE,
+    Corners,
+    basis,
+    catalog_torques,
+    corner_steps,
+    placeable,
+    search_corners,
+)
 from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
@@ -38,11 +47,12 @@ from hgcli.identify.result import (
     NuisanceMove,
     given,
 )
-from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.settings import ExcitationLimits, Method, Spring
+from hgcli.identify.spring_curve import SpringCurve, fitted_law, measured_curve
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.epsilon import noise_level
-from hgcli.signals import FloatArray, JointSignals
+from hgcli.signals import ARCMIN_PER_RAD, FloatArray, JointSignals
 
 
 @dataclass(frozen=True)
@@ -241,10 +251,18 @@ def naive_terms(signals: JointSignals, chain: Chain, trim: int) -> MotorSideTerm
 class FitOptions:
     """Which optional unknowns the motor-side fit carries."""
 
-    cubic: bool = False  # k3 of τ = k1 q_e + k3 q_e³ (``--spring cubic``)
+    spring: Spring = Spring.LINEAR  # CUBIC: k3 q_e³; CATALOG: the segments' columns
     constant: bool = False  # κ = E c + o for every joint (with a URDF: the torque offset)
     free_inertia: bool = False  # J fitted even when the robot file gives it (scale check)
     check_linearity: bool = True  # a linear fit warns when a cubic term is significant
+
+    @property
+    def cubic(self) -> bool:
+        return self.spring is Spring.CUBIC
+
+    @property
+    def catalog(self) -> bool:
+        return self.spring is Spring.CATALOG
 
 
 # The pool of one joint's fits (hgcli.identify.moments): its columns, by the terms they are.
@@ -255,11 +273,16 @@ REGRESSORS = {  # column of a fit -> (pool column, sign); "delay" is −sG u at 
     "coulomb": ("coulomb_sign", -1.0), "inertia": ("acceleration", -1.0),
     "cubic": ("deflection_cubed", 1.0), "constant": ("ones", -1.0),
     "clock": ("deflection_rate", 1.0),
+    # the catalog spring (SpringPart): K1 − K3, K2 − K3, the corners' and offset's steps, Fh
+    "segment1": ("segment1", 1.0), "segment2": ("segment2", 1.0),
+    "corner1": ("corner1", 1.0), "corner2": ("corner2", 1.0), "hysteresis": ("hysteresis", 1.0),
 }  # fmt: skip
+CATALOG_COLUMNS = ("segment1", "segment2", "hysteresis", "corner1", "corner2", "offset_step")
 CHECKED_NUISANCES = {  # column of a fit -> the unknown whose σ its ε check widens
     "viscous": Unknown.VISCOUS_FRICTION, "coulomb": Unknown.COULOMB_FRICTION,
     "inertia": Unknown.ROTOR_INERTIA, "cubic": Unknown.CUBIC_STIFFNESS,
     "constant": Unknown.DEFLECTION_OFFSET, "delay": Unknown.TORQUE_DELAY,
+    "hysteresis": Unknown.HYSTERESIS_TORQUE, "offset_step": Unknown.DEFLECTION_OFFSET,
 }  # fmt: skip
 
 
@@ -274,8 +297,10 @@ class JointPool:
     shift is added to the pool once and any delay between is a combination of its columns.
     """
 
-    def __init__(self, terms: MotorSideTerms, i: int, step_s: float) -> None:
-        self.terms, self.i, self.step_s = terms, i, step_s
+    def __init__(
+        self, terms: MotorSideTerms, i: int, step_s: float, spring: SpringPart | None = None
+    ) -> None:
+        self.terms, self.i, self.step_s, self.spring = terms, i, step_s, spring
         rows = terms.deflection.shape[0]
 
         def view(name: str) -> ColumnFn:
@@ -283,7 +308,17 @@ class JointPool:
 
         columns = {name: view(name) for name in POOL_COLUMNS}
         columns["ones"] = lambda: np.ones(rows)
+        if spring is not None:
+            made = spring.columns()
+            columns.update({name: functools.partial(made.__getitem__, name) for name in made})
         self.pool = Pool(rows, step_s, columns)
+
+    def clock_shifted(self, offset_s: float) -> JointPool:
+        """The pool of the joint's terms taken ``offset_s`` earlier
+        (:meth:`MotorSideTerms.clock_shifted`), the catalog's columns with them."""
+        spring = None if self.spring is None else self.spring.later(offset_s)
+        terms = self.terms.joint(self.i).clock_shifted(offset_s, self.step_s)
+        return JointPool(terms, 0, self.step_s, spring)
 
     @property
     def deflection(self) -> FloatArray:
@@ -304,6 +339,10 @@ class JointPool:
         du = sum(w * self.pool.unit(f"torque_rate@{m}") for m, w in shifts)
         return np.asarray(u), np.asarray(du)
 
+    def torque(self, delay_s: float) -> FloatArray:
+        """G u(t − ``delay_s``) [N·m], (T,)."""
+        return self.pool.column(self._torque(delay_s)[0])
+
     def design(
         self, names: Sequence[str], known_inertia: float, delay_s: float
     ) -> tuple[FloatArray, FloatArray]:
@@ -315,10 +354,115 @@ class JointPool:
         for name in names:
             if name == "delay":
                 columns.append(-rate)
+            elif name == "offset_step":
+                columns.append(-self._tangent())
             else:
                 column, sign = REGRESSORS[name]
                 columns.append(sign * self.pool.unit(column))
         return np.column_stack(columns), target
+
+    def _tangent(self) -> FloatArray:
+        """G K(q_e) as a pool vector: the catalog spring's tangent stiffness at each
+        deflection [N·m/rad], by the shape's last stiffnesses, which a step Δ of the
+        deflection's zero moves the spring torque by (−K Δ to first order)."""
+        if self.spring is None:
+            raise ValueError("the offset's step needs the catalog spring's columns")
+        k3, d1, d2 = self.spring.shape.tangent
+        unit = self.pool.unit
+        return np.asarray(k3 * unit("ones") + d1 * unit("share1") + d2 * unit("share2"))
+
+
+@dataclass(frozen=True)
+class SpringShape:
+    """The catalog spring's nonlinear parameters of one joint (:func:`search_spring`)."""
+
+    corners: Corners
+    offset_rad: float  # the deflection's zero the terms and the basis are taken about
+    hysteresis_velocity: float  # v_h [rad/s] of the internal friction Fh tanh(q̇_e / v_h)
+    tangent: tuple[float, float, float] = (0.0, 0.0, 0.0)  # K3, K1 − K3, K2 − K3 [N·m/rad]
+
+
+# The catalog's raw columns, each filtered by G: the basis b1, b2 (coefficients K1 − K3 and
+# K2 − K3, since b1 + b2 + b3 = q_e and E = K3 is the stiffness column's), the corners'
+# steps, the segments' indicators (the tangent's) and tanh(q̇_e / v_h).
+SPRING_COLUMNS = ("segment1", "segment2", "corner1", "corner2", "share1", "share2", "hysteresis")
+
+
+@dataclass(frozen=True)
+class SpringSignals:
+    """One joint's deflection about the spring's zero [rad] and its unsmoothed rate
+    [rad/s], per segment, untrimmed: what the catalog's columns are made of."""
+
+    deflection: tuple[FloatArray, ...]
+    rate: tuple[FloatArray, ...]
+    chain: Chain
+    trim: int
+
+    def columns(
+        self,
+        names: Sequence[str],
+        corners: Corners | None,
+        velocity: float,
+        offset_rad: float = 0.0,
+    ) -> dict[str, FloatArray]:
+        """G of each raw column ``names`` (:data:`SPRING_COLUMNS`) at ``corners`` of the
+        deflection less ``offset_rad``, and v_h = ``velocity`` [rad/s], boundary trimmed and
+        the segments stacked: one filter pass for all of them."""
+        bank = replace(self.chain, hold=Hold.FOH, realization=Realization.FILTER)
+        keep = slice(self.trim, -self.trim or None)
+        parts: dict[str, list[FloatArray]] = {name: [] for name in names}
+        for q, rate in zip(self.deflection, self.rate, strict=True):
+            raw = [_spring_column(name, q - offset_rad, rate, corners, velocity) for name in names]
+            filtered = bank(np.column_stack(raw), 1)[0][keep]
+            for k, name in enumerate(names):
+                parts[name].append(filtered[:, k])
+        return {name: np.concatenate(parts[name]) for name in names}
+
+    def samples(self) -> FloatArray:
+        """The deflection's samples [rad], trimmed as the columns are, stacked."""
+        keep = slice(self.trim, -self.trim or None)
+        return np.concatenate([q[keep] for q in self.deflection])
+
+
+def _spring_column(
+    name: str, q: FloatArray, rate: FloatArray, corners: Corners | None, velocity: float
+) -> FloatArray:
+    """The raw column ``name`` of :data:`SPRING_COLUMNS` of deflections ``q`` [rad]."""
+    if name == "hysteresis":
+        return np.asarray(np.tanh(rate / velocity))
+    if corners is None:
+        raise ValueError(f"the catalog's column {name} needs the corners")
+    size = np.abs(q)
+    if name in ("segment1", "segment2"):
+        return np.asarray(basis(q, corners)[:, int(name == "segment2")])
+    if name in ("corner1", "corner2"):
+        return np.asarray(corner_steps(q, corners)[:, int(name == "corner2")])
+    if name == "share1":
+        return np.asarray(size <= corners.phi1_rad, dtype=float)
+    return np.asarray((size > corners.phi1_rad) & (size <= corners.phi2_rad), dtype=float)
+
+
+@dataclass(frozen=True)
+class SpringPart:
+    """Where a joint pool's catalog columns come from: the shape, and the motor side's
+    source at a clock shift [s], through ``chain`` and ``trim`` (None, 0: the source's)."""
+
+    shape: SpringShape
+    source: MotorSideSource
+    i: int
+    clock_s: float = 0.0
+    chain: Chain | None = None
+    trim: int = 0
+
+    def columns(self) -> dict[str, FloatArray]:
+        signals = self.source.spring_signals(
+            self.i, self.shape.offset_rad, self.clock_s, self.chain, self.trim
+        )
+        return signals.columns(SPRING_COLUMNS, self.shape.corners, self.shape.hysteresis_velocity)
+
+    def later(self, offset_s: float) -> SpringPart:
+        """The same columns of the terms taken ``offset_s`` earlier."""
+        return replace(self, clock_s=self.clock_s + offset_s)
 
 
 @dataclass(frozen=True)
@@ -415,6 +559,8 @@ class _Joint:
     offsets: DeflectionOffsets | None
     correlation_lag: int
     clock_shift_s: float | None = None  # known clock: the pool's terms taken this much earlier
+    # the deflection about the applied zero, for the linearity check's harmonic-drive trial
+    spring: Callable[[], SpringSignals] | None = None
 
 
 def _each(
@@ -432,7 +578,7 @@ def _each(
 
 def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> JointEstimate:
     """The joint's estimate with ``options`` (:func:`regress`)."""
-    i, step_s, name, known_j = pool.i, pool.step_s, context.name, context.known_j
+    i, name, known_j = pool.i, context.name, context.known_j
     limits, offsets = context.limits, context.offsets
     known = context.clock_shift_s
     # A clock offset known from the link side (σ of µs) is held: a clock column here
@@ -446,7 +592,7 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     applied = False  # the clock offset re-taken and kept
     if joint is not None and shift is not None:
         # Re-take the motor-side terms δ̂ earlier and refit: the column keeps the rest.
-        shifted = JointPool(pool.terms.joint(i).clock_shifted(shift, step_s), 0, step_s)
+        shifted = pool.clock_shifted(shift)
         refit = _fit_joint(shifted, known_j, options, True, joint.delay_s, 1)
         if refit is not None:
             clock_fit = replace(refit, clock_shift_s=shift)
@@ -491,11 +637,12 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     evidence = Evidence.of(
         joint.fit, e_hat or 0.0, excitation.deflection_std_rad, context.correlation_lag
     )
-    estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread)
+    estimate = _estimate(name, joint, clock_fit, excitation, known_j, prior, evidence, spread,
+                         None if used.spring is None else used.spring.shape)  # fmt: skip
     transition = Quantity(pool.terms.transition(pool.i))  # a choice of model: no σ
     estimate = estimate.updated({Unknown.COULOMB_VELOCITY: transition})
-    if options.check_linearity and not options.cubic and estimate.identified:
-        estimate = _check_linearity(estimate, pool, known_j, options)
+    if options.check_linearity and options.spring is Spring.LINEAR and estimate.identified:
+        estimate = _check_linearity(estimate, pool, known_j, options, context.spring)
     return estimate
 
 
@@ -573,11 +720,16 @@ def _fit_joint(
     return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
 
 
-def _columns(known_j: float | None, options: FitOptions, clock: bool) -> tuple[list[str], float]:
-    """A joint fit's columns, and the J moved to its target (0 where J is a column)."""
+def _columns(
+    known_j: float | None, options: FitOptions, clock: bool, steps: bool = True
+) -> tuple[list[str], float]:
+    """A joint fit's columns, and the J moved to its target (0 where J is a column); the
+    catalog spring's with its corners' and offset's steps unless not ``steps``."""
     fit_j = known_j is None or options.free_inertia
     names = ["stiffness", "viscous", "coulomb"]
     names += ["inertia"] * fit_j + ["cubic"] * options.cubic
+    if options.catalog:
+        names += list(CATALOG_COLUMNS if steps else CATALOG_COLUMNS[:3])
     names += ["constant"] * options.constant + ["delay"] + ["clock"] * clock
     return names, 0.0 if fit_j else known_j or 0.0
 
@@ -638,6 +790,31 @@ class MotorSideSource:
     def _parts(self, i: int, trim: int) -> list[JointSignals]:
         return [s.column(i) for s in self.segments if s.samples > 4 * trim]
 
+    def spring_signals(
+        self,
+        i: int,
+        offset_rad: float = 0.0,
+        clock_s: float = 0.0,
+        chain: Chain | None = None,
+        trim: int = 0,
+    ) -> SpringSignals:
+        """Joint ``i``'s deflection q_e − ``offset_rad`` [rad] and its unsmoothed rate, per
+        segment; taken ``clock_s`` earlier as :meth:`MotorSideTerms.clock_shifted` takes
+        the terms: q_e + θ − θ(t − δ), θ linearly interpolated (its error h² θ̈ / 8 is
+        below the encoders' resolution at 1 kHz)."""
+        chain, trim = chain or self.chain, trim or self.trim
+        bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
+        deflections, rates = [], []
+        for part in self._parts(i, trim):
+            q = part.deflection_rad[:, 0] - offset_rad
+            if clock_s:
+                theta = part.motor_rad[:, 0]
+                rows = np.arange(theta.size, dtype=float)
+                q = q + theta - np.interp(rows - clock_s / chain.step_s, rows, theta)
+            deflections.append(q)
+            rates.append(unsmoothed_velocity(bank(q[:, None], 3), chain)[:, 0])
+        return SpringSignals(tuple(deflections), tuple(rates), chain, trim)
+
     def velocities(self, i: int) -> list[FloatArray]:
         """Joint ``i``'s unsmoothed motor velocity [rad/s] per segment, untrimmed (T, 1)."""
         bank = replace(self.chain, hold=Hold.FOH, realization=Realization.FILTER)
@@ -657,12 +834,194 @@ class MotorSideSource:
         ]
 
 
+HYSTERESIS_VELOCITIES = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)  # × the RMS deflection rate: v_h tried
+HYSTERESIS_TOLERANCE = 0.03  # of log v_h: v_h to 3 %
+
+
+def search_spring(
+    source: MotorSideSource,
+    i: int,
+    terms: MotorSideTerms,
+    known_j: float | None,
+    clock_s: float = 0.0,
+) -> SpringShape:
+    """Joint ``i``'s catalog spring shape: its corners, the deflection's zero and v_h.
+
+    Profile least squares of the motor side's relation (``terms``, of the deflection as
+    measured, taken ``clock_s`` earlier as the columns here are; delay linearized) with
+    the spring's columns b1, b2 and the internal friction: the corners over a grid
+    (:func:`search_corners`) about the zero the linear fit gives (its constant over E),
+    v_h over :data:`HYSTERESIS_VELOCITIES`, then the corners and the zero c together by
+    Nelder-Mead, and v_h again. The zero is a parameter of the spring's shape, not a
+    constant column: a zero offset shifts the curve, and K(q_e) c is not constant where
+    the stiffness changes (a Gauss-Newton step in c from 0 alone ran off to 13 mrad on a
+    log with a 2 mrad offset, its first corners placed about the wrong zero). The terms
+    need not be taken again for each c: in them c enters as −K3 c, a constant of the
+    stiffness column (:meth:`_SpringTrial._normal`)."""
+    names, inertia = _columns(known_j, FitOptions(), clock=False)
+    trial = _SpringTrial.of(source, i, terms, source.spring_signals(i, 0.0, clock_s),
+                            names, inertia)  # fmt: skip
+    pool = JointPool(terms, 0, source.chain.step_s)
+    with pool.pool.kept():
+        zero, _ = preliminary_offset(pool, known_j)
+    rms = float(np.sqrt(np.mean(np.concatenate(trial.signals.rate) ** 2)))
+    velocity = rms * HYSTERESIS_VELOCITIES[2] if rms > 0 else 1.0
+    corners = search_corners(
+        trial.signals.samples() - zero,
+        functools.partial(trial.residual, velocity=velocity, offset_rad=zero),
+    )
+    if rms > 0:
+        velocity = _hysteresis_velocity(trial, corners, zero, rms)
+    corners, zero = _corners_and_zero(trial, corners, zero, velocity)
+    if rms > 0:  # again at the zero found (chosen about the linear fit's, it erred 20-fold)
+        velocity = _hysteresis_velocity(trial, corners, zero, rms)
+    coef = trial.solve(corners, velocity, zero)
+    tangent = (float(coef[0]), float(coef[len(names)]), float(coef[len(names) + 1]))
+    return SpringShape(corners, zero, velocity, tangent)
+
+
+ZERO_TOLERANCE = 1e-3  # of the deflection's spread: the zero's precision in the search
+
+
+def _corners_and_zero(
+    trial: _SpringTrial, corners: Corners, zero: float, velocity: float
+) -> tuple[Corners, float]:
+    """The corners and the zero [rad] that leave the least residual, from ``corners`` and
+    ``zero``: Nelder-Mead in (log φ1, log φ2, c / σ_q) (c in units of the deflection's
+    spread, so one tolerance serves all three)."""
+    from scipy.optimize import minimize
+
+    deflection = trial.signals.samples()
+    unit = float(np.std(deflection)) or corners.phi1_rad
+
+    def objective(x: FloatArray) -> float:
+        phi1, phi2, c = math.exp(float(x[0])), math.exp(float(x[1])), float(x[2]) * unit
+        if not phi1 < phi2 or not placeable(deflection - c, Corners(phi1, phi2)):
+            return OUTSIDE
+        return min(trial.residual(Corners(phi1, phi2), velocity, c), OUTSIDE)
+
+    start = np.array([math.log(corners.phi1_rad), math.log(corners.phi2_rad), zero / unit])
+    simplex = np.vstack([start, start + np.diag([0.1, 0.1, 0.2])])
+    found = minimize(objective, start, method="Nelder-Mead",
+                     options={"xatol": ZERO_TOLERANCE, "fatol": 0.0, "maxiter": 400,
+                              "initial_simplex": simplex})  # fmt: skip
+    if not found.fun < objective(start):
+        return corners, zero
+    x = found.x
+    return Corners(math.exp(float(x[0])), math.exp(float(x[1]))), float(x[2]) * unit
+
+
+def _hysteresis_velocity(trial: _SpringTrial, corners: Corners, zero: float, rms: float) -> float:
+    """v_h [rad/s] of the internal friction Fh tanh(q̇_e / v_h) whose fit at ``corners``
+    leaves the least residual: the grid :data:`HYSTERESIS_VELOCITIES` × the RMS
+    deflection rate ``rms``, refined between the best one's neighbours. The residual is
+    sharp in v_h (×2.8 from the true 1 mrad/s to 3 mrad/s on a 1-link log); the grid's
+    best alone left Fh 5-13 % low at 3-6σ, and the torque delay 3σ off, which takes up
+    the friction's lag."""
+    from scipy.optimize import minimize_scalar
+
+    grid = [rms * g for g in HYSTERESIS_VELOCITIES]
+    tried = {v: trial.residual(corners, v, zero) for v in grid}
+    best = min(range(len(grid)), key=lambda k: tried[grid[k]])
+    low, high = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
+    found = minimize_scalar(
+        lambda x: trial.residual(corners, math.exp(x), zero),
+        bounds=(math.log(low), math.log(high)),
+        method="bounded", options={"xatol": HYSTERESIS_TOLERANCE},
+    )  # fmt: skip
+    refined = math.exp(float(found.x))
+    return refined if float(found.fun) < tried[grid[best]] else grid[best]
+
+
+@dataclass(frozen=True)
+class _SpringTrial:
+    """The fits of the corner search: the relation's columns without the spring's
+    segments, as samples with their Gram matrix, to which each trial's b1, b2 and
+    internal friction are added. Written out rather than added to a :class:`Pool`: a
+    pool's statistics grow with every column it holds (its Gram and block spectra padded
+    on each add: 16 of 20 s of a search of 600 trials on an 8-s log); here a trial costs
+    its three columns' filter pass and their products with the (T, p + 2) samples."""
+
+    signals: SpringSignals
+    samples: FloatArray  # (T, p + 2): the relation's p columns, ones, the target
+    gram: FloatArray  # samplesᵀ samples
+    friction: dict[float, FloatArray]  # v_h -> G tanh(q̇_e / v_h), made once each
+
+    @staticmethod
+    def of(
+        source: MotorSideSource,
+        i: int,
+        terms: MotorSideTerms,
+        signals: SpringSignals,
+        names: Sequence[str],
+        inertia: float,
+    ) -> _SpringTrial:
+        pool = JointPool(terms, 0, source.chain.step_s)
+        a, c = pool.design(names, inertia, 0.0)
+        with pool.pool.kept():
+            columns = [pool.pool.column(a[:, k]) for k in range(a.shape[1])]
+            samples = np.column_stack([*columns, np.ones(pool.pool.rows), pool.pool.column(c)])
+        return _SpringTrial(signals, samples, samples.T @ samples, {})
+
+    def _extra(self, corners: Corners, velocity: float, offset_rad: float) -> FloatArray:
+        made = self.signals.columns(["segment1", "segment2"], corners, velocity, offset_rad)
+        if velocity not in self.friction:
+            self.friction[velocity] = self.signals.columns(["hysteresis"], None, velocity)[
+                "hysteresis"
+            ]
+        return np.column_stack([made["segment1"], made["segment2"], self.friction[velocity]])
+
+    def _normal(
+        self, corners: Corners, velocity: float, offset_rad: float
+    ) -> tuple[FloatArray, FloatArray, float] | None:
+        """XᵀX, Xᵀy and yᵀy of the relation with b1, b2 at ``corners`` about the zero
+        ``offset_rad`` (the stiffness column G q_e − c) and tanh(q̇_e / ``velocity``); None
+        where a column is not finite."""
+        extra = self._extra(corners, velocity, offset_rad)
+        if not np.all(np.isfinite(extra)):
+            return None
+        p = self.samples.shape[1] - 2
+        # (relation's columns, ones, target) -> (columns with G q_e − c, target)
+        mapping = np.zeros((p + 2, p + 1))
+        mapping[:p, :p] = np.eye(p)
+        mapping[p, 0] = -offset_rad
+        mapping[p + 1, p] = 1.0
+        base = mapping.T @ self.gram @ mapping
+        cross = mapping.T @ (self.samples.T @ extra)
+        xtx = np.block([[base[:p, :p], cross[:p]], [cross[:p].T, extra.T @ extra]])
+        xty = np.concatenate([base[:p, p], cross[p]])
+        return xtx, xty, float(base[p, p])
+
+    def solve(self, corners: Corners, velocity: float, offset_rad: float) -> FloatArray:
+        """The coefficients: the relation's columns, then K1 − K3, K2 − K3, Fh."""
+        normal = self._normal(corners, velocity, offset_rad)
+        if normal is None:
+            return np.full(self.samples.shape[1] + 1, np.nan)
+        xtx, xty, _ = normal
+        scale = np.sqrt(np.where(np.diag(xtx) > 0, np.diag(xtx), 1.0))
+        return np.asarray(np.linalg.pinv(xtx / np.outer(scale, scale)) @ (xty / scale) / scale)
+
+    def residual(self, corners: Corners, velocity: float, offset_rad: float = 0.0) -> float:
+        """The fit's residual sum of squares [N²·m²]."""
+        normal = self._normal(corners, velocity, offset_rad)
+        if normal is None:
+            return float("inf")
+        xtx, xty, yty = normal
+        scale = np.sqrt(np.where(np.diag(xtx) > 0, np.diag(xtx), 1.0))
+        rhs = xty / scale
+        return max(yty - float(rhs @ np.linalg.pinv(xtx / np.outer(scale, scale)) @ rhs), 0.0)
+
+
 COULOMB_TRANSITIONS = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)  # × the joint's RMS motor velocity
 COULOMB_TOLERANCE = 0.03  # of log v: v to 3 %
 
 
 def coulomb_transition(
-    source: MotorSideSource, i: int, terms: MotorSideTerms, known_j: float | None
+    source: MotorSideSource,
+    i: int,
+    terms: MotorSideTerms,
+    known_j: float | None,
+    spring: SpringPart | None = None,
 ) -> tuple[float, FloatArray | None]:
     """The Coulomb friction's transition velocity v [rad/s] of f tanh(θ̇ / v) that fits
     joint ``i`` best, and its column (None: the sign, v = 0, fits best).
@@ -674,10 +1033,13 @@ def coulomb_transition(
     times the joint's RMS motor velocity, refined by a bounded scalar search in log v
     between the best one's neighbours.
     Where the log does not tell (few reversals, noise) the residuals are alike and
-    b and f are too, whichever wins.
+    b and f are too, whichever wins. With ``spring`` the relation holds the catalog
+    spring's columns (its zero in the shape, no constant): against a linear spring the
+    residual is the spring's shape, and v then left b and f 1-4 % off at 2-4σ.
     """
-    pool = JointPool(terms, 0, source.chain.step_s)
-    names, inertia = _columns(known_j, FitOptions(constant=True), clock=False)
+    pool = JointPool(terms, 0, source.chain.step_s, spring)
+    options = FitOptions(spring=Spring.CATALOG) if spring else FitOptions(constant=True)
+    names, inertia = _columns(known_j, options, clock=False, steps=False)
     speed = float(np.sqrt(np.mean(terms.velocity[:, 0] ** 2)))
     if not speed > 0:
         return 0.0, None
@@ -725,11 +1087,12 @@ def epsilon_pools(
     coarse: Chain,
     clock_s: float = 0.0,
     coulomb_velocity: float = 0.0,
+    shape: SpringShape | None = None,
 ) -> tuple[JointPool, JointPool] | None:
     """The ε check's pools (:func:`epsilon_check`): joint ``i``'s ``terms`` at ε (of q_e −
-    ``offset_rad``, taken ``clock_s`` earlier, friction by ``coulomb_velocity``) and its
-    terms at 2ε (``coarse``), on the same rows: of the segments longer than four boundary
-    layers of 2ε (None if none is)."""
+    ``offset_rad``, taken ``clock_s`` earlier, friction by ``coulomb_velocity``, the
+    catalog spring's columns by ``shape``) and its terms at 2ε (``coarse``), on the same
+    rows: of the segments longer than four boundary layers of 2ε (None if none is)."""
     wide = math.ceil(coarse.boundary_layer_s() / coarse.step_s)
     margin = wide - source.trim
     fine, start = [], 0
@@ -742,7 +1105,11 @@ def epsilon_pools(
     rough = source.joint(i, offset_rad, coarse, wide, coulomb_velocity)
     rough = rough.clock_shifted(clock_s, coarse.step_s) if clock_s else rough
     step = source.chain.step_s
-    return JointPool(MotorSideTerms.concatenate(fine), 0, step), JointPool(rough, 0, step)
+    # (the catalog's columns at ε trimmed by 2ε's boundary layer are the fine rows' own)
+    fine_spring = None if shape is None else SpringPart(shape, source, i, clock_s, None, wide)
+    rough_spring = None if shape is None else SpringPart(shape, source, i, clock_s, coarse, wide)
+    return (JointPool(MotorSideTerms.concatenate(fine), 0, step, fine_spring),
+            JointPool(rough, 0, step, rough_spring))  # fmt: skip
 
 
 def epsilon_check(
@@ -776,16 +1143,42 @@ def epsilon_check(
         move = float(fits[0].coef[k] - fits[1].coef[k]) * scale
         noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], k) * scale
         nuisances.append(NuisanceMove(unknown, move, noise))
+    for unknown, column in ((Unknown.CATALOG_K1, "segment1"), (Unknown.CATALOG_K2, "segment2")):
+        if column in names:  # K = K3 + (K − K3): the sum of two coefficients
+            weights = np.zeros(len(names))
+            weights[[0, names.index(column)]] = 1.0
+            move = float((fits[0].coef - fits[1].coef) @ weights)
+            noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], weights)
+            nuisances.append(NuisanceMove(unknown, move, noise))
     noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)])
     return EpsilonCheck(moved, noise, nuisances=tuple(nuisances))
 
 
 @dataclass(frozen=True)
 class MotorSideFits:
-    """Every option set's estimates, and the deflection offsets found on the way."""
+    """Every option set's estimates, the deflection offsets found on the way, and each
+    joint's measured spring curve (of the first option set's fit)."""
 
     estimates: tuple[tuple[JointEstimate, ...], ...]  # per option set, per joint
     offsets: DeflectionOffsets
+    curves: tuple[SpringCurve | None, ...] = ()
+
+
+def _curve(pool: JointPool, estimate: JointEstimate, spring: Spring) -> SpringCurve | None:
+    """The joint's measured spring curve (:mod:`hgcli.identify.spring_curve`) from its
+    final terms (about the zero they were corrected by) and ``estimate``'s J, b, f, delay."""
+    if not estimate.identified:
+        return None
+    terms, i = pool.terms, pool.i
+    inertia, viscous, coulomb, delay = (
+        estimate.value(u) or 0.0
+        for u in (Unknown.ROTOR_INERTIA, Unknown.VISCOUS_FRICTION, Unknown.COULOMB_FRICTION,
+                  Unknown.TORQUE_DELAY)
+    )  # fmt: skip
+    torque = (inertia * terms.acceleration[:, i] + viscous * terms.velocity[:, i]
+              + coulomb * terms.coulomb_sign[:, i] - pool.torque(delay))  # fmt: skip
+    return measured_curve(terms.deflection[:, i], terms.deflection_rate[:, i], torque,
+                          fitted_law(estimate, spring))  # fmt: skip
 
 
 def fit_motor_side(
@@ -818,6 +1211,8 @@ def fit_motor_side(
     n = len(names)
     value, std = np.zeros(n), np.full(n, np.nan)
     out: list[list[JointEstimate]] = [[] for _ in option_sets]
+    curves: list[SpringCurve | None] = []
+    catalog = option_sets[0].catalog  # (every option set fits the same spring)
     chosen = range(n) if clock_s is None else sorted(clock_s)
     for i in chosen:
         name, known = names[i], None if clock_s is None else clock_s[i]
@@ -842,31 +1237,58 @@ def fit_motor_side(
             )
             return terms.clock_shifted(known, step_s) if known else terms
 
-        terms = taken()
-        pool = JointPool(terms, 0, step_s)
-        with pool.pool.kept():
-            value[i], std[i] = preliminary_offset(pool, rotor_inertia[i], cubic)
-        applied = 0.0
-        if detected(float(value[i]), float(std[i]), float(deflection_noise[i])):
-            applied = float(value[i])
-            terms = taken(applied)
+        shape, offsets = None, None
+        if catalog:
+            # The spring's zero is part of its shape (search_spring): applied, never a column.
+            shape = search_spring(source, i, taken(), rotor_inertia[i], known or 0.0)
+            applied = shape.offset_rad
+            spring = SpringPart(shape, source, i, known or 0.0)
+            # The friction's transition again, now against the spring's shape.
+            again = source.joint(i, applied)
+            transition, column = coulomb_transition(
+                source, i, again.clock_shifted(known, step_s) if known else again,
+                rotor_inertia[i], spring,
+            )  # fmt: skip
+            if column is not None:
+                again = replace(again, coulomb_sign=column[:, None],
+                                coulomb_velocity=(transition,))  # fmt: skip
+            terms = again.clock_shifted(known, step_s) if known else again
+            pool = JointPool(terms, 0, step_s, spring)
+        else:
+            terms = taken()
             pool = JointPool(terms, 0, step_s)
-        offsets = _one(DeflectionOffsets(value, std, deflection_noise), i)
+            with pool.pool.kept():
+                value[i], std[i] = preliminary_offset(pool, rotor_inertia[i], cubic)
+            applied = 0.0
+            if detected(float(value[i]), float(std[i]), float(deflection_noise[i])):
+                applied = float(value[i])
+                terms = taken(applied)
+                pool = JointPool(terms, 0, step_s)
+            offsets = _one(DeflectionOffsets(value, std, deflection_noise), i)
+        drive = None if catalog else functools.partial(source.spring_signals, i, applied,
+                                                        known or 0.0)  # fmt: skip
         context = _Joint(pool, name, rotor_inertia[i], float(deflection_noise[i]), limits,
-                         offsets, correlation_lag, known)  # fmt: skip
-        joint = _each(context, option_sets, bool(offsets.detected[0]))
-        checks = None if coarse is None else epsilon_pools(terms, source, i, applied, coarse,
-                                                            known or 0.0, transition)  # fmt: skip
+                         offsets, correlation_lag, known, drive)  # fmt: skip
+        joint = _each(context, option_sets, offsets is not None and bool(offsets.detected[0]))
+        checks = (
+            None
+            if coarse is None
+            else epsilon_pools(terms, source, i, applied, coarse, known or 0.0, transition, shape)
+        )
         for k, estimate in enumerate(joint):
             if checks is not None:
-                options = replace(option_sets[k], constant=option_sets[k].constant or bool(applied))
+                options = replace(option_sets[k], constant=option_sets[k].constant
+                                  or (bool(applied) and not catalog))  # fmt: skip
                 estimate = estimate.checked(epsilon_check(checks, estimate, rotor_inertia[i],
                                                           options))  # fmt: skip
+            if catalog and estimate.identified:  # E is K3: said under the catalog's name too
+                estimate = estimate.updated({Unknown.CATALOG_K3: estimate.get(Unknown.STIFFNESS)})
             out[k].append(estimate)
+        curves.append(_curve(pool, out[0][-1], option_sets[0].spring))
         if keep is not None:
             keep(i, terms)
     estimates = tuple(tuple(e) for e in out)
-    return MotorSideFits(estimates, DeflectionOffsets(value, std, deflection_noise))
+    return MotorSideFits(estimates, DeflectionOffsets(value, std, deflection_noise), tuple(curves))
 
 
 def _one(offsets: DeflectionOffsets, i: int) -> DeflectionOffsets:
@@ -892,6 +1314,67 @@ def _deflection_offset(
     if kappa is not None and kappa_std is not None:
         return Quantity(applied + kappa / e_hat, kappa_std / e_hat)
     return None if prior is None else prior[1]
+
+
+CORNER_SIGNIFICANCE = 5.0  # |K_a − K_b| / σ below which the corner between is not placed
+CORNER_MIN_CHANGE = 0.02  # ... or |K_a − K_b| / K3 below which
+
+
+def catalog_unknowns(
+    fitted: Fit, columns: Mapping[str, int], shape: SpringShape
+) -> dict[Unknown, Quantity | None]:
+    """K1, K2, T1, T2, Fh, the loss 2 Fh / K1 [arcmin], v_h and the deflection's zero from
+    a fit with the catalog's columns (coefficients K3, K1 − K3, K2 − K3, the corners'
+    steps, Fh, the zero's step), σ by the delta method on the fit's covariance. A corner
+    between stiffnesses the log does not tell apart (:data:`CORNER_SIGNIFICANCE`) is not
+    identified: its torque is left out (None)."""
+    order = ["stiffness", "segment1", "segment2", "corner1", "corner2", "hysteresis"]
+    index = [columns[name] for name in order]
+    # (K3, d1, d2, c1, c2, Fh) -> (K1, K2, K3, c1, c2, Fh)
+    to_catalog = np.eye(6)
+    to_catalog[:3, :3] = [[1.0, 1.0, 0.0], [1.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
+    coef = to_catalog @ fitted.coef[index]
+    cov = to_catalog @ fitted.cov[np.ix_(index, index)] @ to_catalog.T
+    torques = catalog_torques(shape.corners, coef[:5], cov[:5, :5])
+    k1, fh = float(coef[0]), float(coef[5])
+
+    phi1, phi2 = torques.phi_rad
+    # A step that crosses the corners, or a middle segment narrower than its torques' σ:
+    # the fit cannot place them (a linear spring's search leaves T1 = T2 ± 0.005 N·m).
+    placed = 0.0 < phi1 < phi2 and torques.t2_nm - torques.t1_nm >= CORNER_SIGNIFICANCE * (
+        math.hypot(torques.t1_std_nm, torques.t2_std_nm)
+    )
+
+    def apart(a: int, b: int) -> bool:
+        """Whether the stiffnesses either side of a corner differ, beyond the search's own
+        selection (it places the corners where noise fits best): 5σ and 2 %."""
+        variance = cov[a, a] + cov[b, b] - 2.0 * cov[a, b]
+        difference = abs(coef[a] - coef[b])
+        return placed and bool(
+            difference >= CORNER_SIGNIFICANCE * math.sqrt(max(variance, 0.0))
+            and difference >= CORNER_MIN_CHANGE * abs(coef[2])
+        )
+
+    # loss = 2 Fh / K1 in arcmin: gradient in (K1, Fh)
+    scale = 2.0 * ARCMIN_PER_RAD
+    grad = np.zeros(6)
+    grad[0], grad[5] = -scale * fh / k1**2, scale / k1
+    step = columns.get("offset_step")
+    zero = (
+        Quantity(shape.offset_rad + float(fitted.coef[step]), float(fitted.std[step]))
+        if step is not None
+        else Quantity(shape.offset_rad, None)
+    )
+    return {
+        Unknown.CATALOG_K1: Quantity(k1, math.sqrt(cov[0, 0])),
+        Unknown.CATALOG_K2: Quantity(float(coef[1]), math.sqrt(cov[1, 1])),
+        Unknown.CATALOG_T1: Quantity(torques.t1_nm, torques.t1_std_nm) if apart(0, 1) else None,
+        Unknown.CATALOG_T2: Quantity(torques.t2_nm, torques.t2_std_nm) if apart(1, 2) else None,
+        Unknown.HYSTERESIS_TORQUE: Quantity(fh, math.sqrt(cov[5, 5])),
+        Unknown.HYSTERESIS_LOSS: Quantity(scale * fh / k1, math.sqrt(max(grad @ cov @ grad, 0.0))),
+        Unknown.HYSTERESIS_VELOCITY: Quantity(shape.hysteresis_velocity),
+        Unknown.DEFLECTION_OFFSET: zero,
+    }
 
 
 def _refusal(
@@ -930,9 +1413,11 @@ def _estimate(
     prior: tuple[float, Quantity] | None,
     evidence: Evidence,
     spread: float = 0.0,
+    shape: SpringShape | None = None,
 ) -> JointEstimate:
     """The estimate from the final fit; the clock offset from the fit that carried it;
-    E's σ widened by ``spread`` [N·m/rad] in quadrature (an offset not applied)."""
+    E's σ widened by ``spread`` [N·m/rad] in quadrature (an offset not applied); the
+    catalog spring's unknowns where the fit has its columns (``shape``: their corners)."""
     fitted = joint.fit
     k = joint.columns["stiffness"]
     e_hat, e_std = float(fitted.coef[k]), float(np.hypot(fitted.std[k], spread))
@@ -968,6 +1453,7 @@ def _estimate(
         Unknown.TORQUE_DELAY: Quantity(joint.delay_s, joint.std("delay")),
         Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
         Unknown.DEFLECTION_OFFSET: _deflection_offset(joint, e_hat, prior),
+        **({} if shape is None else catalog_unknowns(fitted, joint.columns, shape)),
     }
     return JointEstimate(
         name=name,
@@ -991,10 +1477,17 @@ def _stiffening(pool: JointPool, k1: float, k3: float) -> float:
 
 
 def _check_linearity(
-    estimate: JointEstimate, pool: JointPool, known_j: float | None, options: FitOptions
+    estimate: JointEstimate,
+    pool: JointPool,
+    known_j: float | None,
+    options: FitOptions,
+    spring: Callable[[], SpringSignals] | None = None,
 ) -> JointEstimate:
-    """Warn when a trial fit with a cubic term finds the spring clearly nonlinear."""
-    cubic = replace(options, cubic=True)
+    """Warn when a trial fit finds the spring clearly nonlinear: one with a cubic term,
+    and (``spring``: the deflection's samples) one with a harmonic drive's segments at
+    fixed corners and its internal friction (:func:`_drive_trial`); the warning names
+    the law whose trial fits better."""
+    cubic = replace(options, spring=Spring.CUBIC)
     delay = estimate.value(Unknown.TORQUE_DELAY) or 0.0
     trial = _fit_joint(pool, known_j, cubic, False, delay, 1)
     if trial is None:
@@ -1003,7 +1496,16 @@ def _check_linearity(
     k1, k3 = (float(trial.fit.coef[columns[c]]) for c in ("stiffness", "cubic"))
     k3_std = float(trial.fit.std[columns["cubic"]])
     change = _stiffening(pool, k1, k3) if k1 > 0 else 0.0
-    if abs(k3) < NONLINEARITY_SIGNIFICANCE * k3_std or abs(change) < NONLINEARITY_MIN_STIFFENING:
+    stiffening = (abs(k3) >= NONLINEARITY_SIGNIFICANCE * k3_std
+                  and abs(change) >= NONLINEARITY_MIN_STIFFENING)  # fmt: skip
+    drive = None if spring is None else _drive_trial(pool, known_j, delay, spring())
+    if (
+        drive is not None
+        and (drive.hysteretic or drive.segmented)
+        and (drive.hysteretic or not stiffening or drive.residual_ss < trial.fit.residual_ss)
+    ):
+        return replace(estimate, warnings=(*estimate.warnings, drive.warning()))
+    if not stiffening:
         return estimate
     kind = "stiffer" if change > 0 else "softer"
     warning = (
@@ -1012,6 +1514,81 @@ def _check_linearity(
         " fit it with --spring cubic"
     )
     return replace(estimate, warnings=(*estimate.warnings, warning))
+
+
+TRIAL_CORNERS = (1 / 3, 2 / 3)  # quantiles of |q_e| at which the drive trial's corners sit
+HYSTERESIS_SHARE = 0.01  # of the RMS spring torque: internal friction worth a warning
+
+
+@dataclass(frozen=True)
+class _DriveTrial:
+    """The linearity check's fit with a harmonic drive's segments and internal friction."""
+
+    stiffness: tuple[Quantity, Quantity, Quantity]  # K1, K2, K3 [N·m/rad] at fixed corners
+    friction: Quantity  # Fh [N·m]
+    residual_ss: float
+    segmented: bool  # K1 or K2 clearly apart from K3
+    hysteretic: bool  # Fh clearly there
+
+    def warning(self) -> str:
+        k = ", ".join(f"K{n + 1} = {q.value:.4g} ± {q.std or 0:.2g}"
+                      for n, q in enumerate(self.stiffness))  # fmt: skip
+        parts = []
+        if self.segmented:
+            parts.append(f"its stiffness changes with the torque ({k} N·m/rad in a trial"
+                         " with corners at a third and two thirds of the deflection)")  # fmt: skip
+        if self.hysteretic:
+            parts.append(f"it has internal friction (Fh = {self.friction.value:.3g}"
+                         f" ± {self.friction.std or 0:.2g} N·m, a hysteresis loop)")  # fmt: skip
+        return (
+            f"{NONLINEAR_SPRING}: {' and '.join(parts)}, as a harmonic drive's does; E of a"
+            " linear fit depends on the torque range the log covered, and its delay, clock"
+            " and offsets take up the misfit: fit it with --spring catalog"
+        )
+
+
+def _drive_trial(
+    pool: JointPool, known_j: float | None, delay_s: float, signals: SpringSignals
+) -> _DriveTrial | None:
+    """The joint's fit with the catalog spring's b1, b2 at corners :data:`TRIAL_CORNERS`
+    and Fh tanh(q̇_e / v_h) at v_h a hundredth of the RMS deflection rate: cheap (one
+    filter pass, no search), enough to tell a drive's spring from a linear one."""
+    q = signals.samples()
+    rate = np.concatenate(signals.rate)
+    size = np.abs(q)
+    low, high = (float(v) for v in np.quantile(size, TRIAL_CORNERS))
+    speed = float(np.sqrt(np.mean(rate**2)))
+    if not 0.0 < low < high or not speed > 0:
+        return None
+    made = signals.columns(list(CATALOG_COLUMNS[:3]), Corners(low, high),
+                           HYSTERESIS_VELOCITIES[2] * speed)  # fmt: skip
+    if not all(np.all(np.isfinite(v)) for v in made.values()):
+        return None
+    pool.pool.add({f"trial {n}": functools.partial(made.__getitem__, n) for n in made})
+    names, inertia = _columns(known_j, FitOptions(), clock=False)
+    a, c = pool.design(names, inertia, delay_s)
+    grown = pool.pool.size - c.shape[0]  # (the design was made of the pool before)
+    a = np.column_stack([np.pad(a, ((0, grown), (0, 0))),
+                         *(pool.pool.unit(f"trial {n}") for n in made)])  # fmt: skip
+    c = np.pad(c, (0, grown))
+    fitted = pool.pool.fit(a, c)
+    p = len(names)
+    k3, k3_std = float(fitted.coef[0]), float(fitted.std[0])
+    quantities = []
+    apart = False
+    for k in (p, p + 1):  # K − K3 = the segment's coefficient
+        weights = np.zeros(a.shape[1])
+        weights[[0, k]] = 1.0
+        std = math.sqrt(max(float(weights @ fitted.cov @ weights), 0.0))
+        quantities.append(Quantity(k3 + float(fitted.coef[k]), std))
+        d, d_std = float(fitted.coef[k]), float(fitted.std[k])
+        apart |= (abs(d) >= NONLINEARITY_SIGNIFICANCE * d_std
+                  and abs(d) >= NONLINEARITY_MIN_STIFFENING * abs(k3))  # fmt: skip
+    fh, fh_std = float(fitted.coef[p + 2]), float(fitted.std[p + 2])
+    torque = abs(k3) * float(np.sqrt(np.mean(q**2)))
+    hysteretic = fh >= NONLINEARITY_SIGNIFICANCE * fh_std and fh >= HYSTERESIS_SHARE * torque
+    stiffness = (quantities[0], quantities[1], Quantity(k3, k3_std))
+    return _DriveTrial(stiffness, Quantity(fh, fh_std), fitted.residual_ss, apart, hysteretic)
 
 
 def _lagged(values: FloatArray, m: int) -> FloatArray:

@@ -6,13 +6,17 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from enum import Enum
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hgcli.identify.covariance import Fit, beyond_noise
-from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.settings import ExcitationLimits, Method, Spring
 from hgcli.identify.unknowns import Quantity, Unknown
+
+if TYPE_CHECKING:
+    from hgcli.identify.spring_curve import SpringCurve
 
 
 @dataclass(frozen=True)
@@ -388,6 +392,9 @@ class Identification:
     method: Method  # the headline method
     observer: ObserverReport
     estimates: dict[Method, tuple[JointEstimate, ...]] = field(default_factory=dict)
+    spring: Spring = Spring.LINEAR  # the spring law every estimate fitted
+    # per joint, the motor side's measured torque-deflection curve (None: no motor torque)
+    spring_curves: tuple[SpringCurve | None, ...] = ()
 
     @property
     def joints(self) -> tuple[JointEstimate, ...]:

@@ -26,10 +26,13 @@ class TorqueHold(Enum):
 
 
 class Spring(Enum):
-    """The spring law fitted: τ = E q_e, or τ = k1 q_e + k3 q_e³ (E = k1)."""
+    """The spring law fitted: τ = E q_e; τ = k1 q_e + k3 q_e³ (E = k1); or a harmonic
+    drive's catalog spring, three segments K1, K2, K3 with corners T1 < T2 and internal
+    friction (E = K3: docs/harmonic-drives.md)."""
 
     LINEAR = "linear"
     CUBIC = "cubic"
+    CATALOG = "catalog"
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,14 @@ class Unknown(Enum):
 
     STIFFNESS = "stiffness"
     CUBIC_STIFFNESS = "cubic_stiffness"
+    CATALOG_K1 = "catalog_k1"
+    CATALOG_K2 = "catalog_k2"
+    CATALOG_K3 = "catalog_k3"
+    CATALOG_T1 = "catalog_t1"
+    CATALOG_T2 = "catalog_t2"
+    HYSTERESIS_TORQUE = "hysteresis_torque"
+    HYSTERESIS_LOSS = "hysteresis_loss"
+    HYSTERESIS_VELOCITY = "hysteresis_velocity"
     VISCOUS_FRICTION = "viscous_friction"
     COULOMB_FRICTION = "coulomb_friction"
     COULOMB_VELOCITY = "coulomb_velocity"
@@ -83,6 +91,43 @@ UNKNOWNS: MappingProxyType[Unknown, UnknownInfo] = MappingProxyType(
         Unknown.CUBIC_STIFFNESS: UnknownInfo(
             "k3", "N·m/rad³", "N*m/rad^3", "", "nm_per_rad3",
             "k3 of the spring torque E q_e + k3 q_e^3 (--spring cubic)", Group.STIFFNESS,
+        ),
+        Unknown.CATALOG_K1: UnknownInfo(
+            "K1", "N·m/rad", "N*m/rad", "", "nm_per_rad",
+            "catalog spring's stiffness below T1 (--spring catalog)", Group.STIFFNESS, fmt=".6g",
+        ),
+        Unknown.CATALOG_K2: UnknownInfo(
+            "K2", "N·m/rad", "N*m/rad", "", "nm_per_rad",
+            "catalog spring's stiffness between T1 and T2 (--spring catalog)", Group.STIFFNESS,
+            fmt=".6g",
+        ),
+        Unknown.CATALOG_K3: UnknownInfo(
+            "K3", "N·m/rad", "N*m/rad", "", "nm_per_rad",
+            "catalog spring's stiffness above T2, the joint's stiffness (--spring catalog)",
+            Group.STIFFNESS, fmt=".6g",
+        ),
+        Unknown.CATALOG_T1: UnknownInfo(
+            "T1", "N·m", "N*m", "_nm", "nm",
+            "spring torque at which K1 gives way to K2 (--spring catalog)", fmt=".4g",
+        ),
+        Unknown.CATALOG_T2: UnknownInfo(
+            "T2", "N·m", "N*m", "_nm", "nm",
+            "spring torque at which K2 gives way to K3 (--spring catalog)", fmt=".4g",
+        ),
+        Unknown.HYSTERESIS_TORQUE: UnknownInfo(
+            "Fh", "N·m", "N*m", "_nm", "nm",
+            "internal friction of the spring, Fh tanh(deflection rate / v_h) (--spring catalog)",
+            fmt=".3g",
+        ),
+        Unknown.HYSTERESIS_LOSS: UnknownInfo(
+            "loss", "arcmin", "arcmin", "_arcmin", "arcmin",
+            "hysteresis loss, the loop's width at zero torque 2 Fh / K1 (--spring catalog)",
+            fmt=".3g",
+        ),
+        Unknown.HYSTERESIS_VELOCITY: UnknownInfo(
+            "v_h", "rad/s", "rad/s", "_rad_per_s", "rad_per_s",
+            "deflection rate scale v_h of the internal friction (sigma null: chosen by the"
+            " fit's residual)", fmt=".3g", table_std=False,
         ),
         Unknown.VISCOUS_FRICTION: UnknownInfo(
             "b", "N·m·s/rad", "N*m*s/rad", "", "nms_per_rad",

@@ -18,14 +18,12 @@ catalog's "hysteresis loss" [arcmin].
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from hgcli.signals import FloatArray
+from hgcli.signals import ARCMIN_PER_RAD, FloatArray
 
-ARCMIN_PER_RAD = 180.0 * 60.0 / math.pi
 DEFAULT_HYSTERESIS_VELOCITY = 1e-3  # v_h [rad/s]: well below the deflection's rates
 
 

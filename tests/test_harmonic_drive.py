@@ -1,0 +1,209 @@
+"""``--spring catalog`` on simulated harmonic drives: K1/K2/K3, T1/T2 and the internal
+friction against the simulator's truth; what the default (linear) run says of them."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from hgcli.cli.app import app
+from hgcli.identify.pipeline import identify
+from hgcli.identify.regression import NONLINEAR_SPRING
+from hgcli.identify.result import JointEstimate
+from hgcli.identify.settings import IdentifySettings, Method, Spring
+from hgcli.identify.unknowns import Unknown
+from hgcli.sim.presets import CatalogOptions, build_config
+from hgcli.sim.simulate import SimConfig, SimRun, simulate
+
+from .conftest import COULOMB, NOISY_SENSORS, VISCOUS, arm_config, measured, simulated
+
+runner = CliRunner()
+CATALOG = IdentifySettings(spring=Spring.CATALOG)
+# T1 and T2 at the 20 % and 60 % quantiles of an 8-s log's spring torque, Fh 1.5 % of its
+# peak (seed 0 of the linear arm): every segment is reached, in both directions.
+DRIVES = {
+    1: CatalogOptions("2.139", "4.029", hysteresis_nm="0.109"),
+    2: CatalogOptions("4.361,0.9006", "16.05,4.08", hysteresis_nm="0.6087,0.1551"),
+}
+# The 2-link arm's internal friction passes zero over 10 mrad/s, not 1: the simulator's
+# steps shrink with Fh / v_h on the light distal link (21 s a log at 1 mrad/s).
+FAST_HYSTERESIS = 1e-2
+
+
+def drive_config(links: int, seconds: float = 8.0) -> SimConfig:
+    config = build_config(links, seconds, 1000.0, catalog=DRIVES[links])
+    model = replace(config.model, viscous_friction=VISCOUS[:links],
+                    coulomb_friction=COULOMB[:links])  # fmt: skip
+    if links > 1:
+        assert model.catalog is not None
+        model = replace(model, catalog=replace(model.catalog, hysteresis_velocity=FAST_HYSTERESIS))
+    return replace(config, model=model, sensors=NOISY_SENSORS)
+
+
+@cache
+def drive_run(links: int, seeds: tuple[int, ...], offsets: tuple[float, ...] = (),
+              delay_s: float = 0.0) -> tuple[SimConfig, SimRun]:  # fmt: skip
+    config = drive_config(links)
+    config = replace(config, torque_delay_s=delay_s,
+                     sensors=replace(config.sensors, motor_offset_rad=offsets))  # fmt: skip
+    return config, simulate(config, list(seeds))
+
+
+def truths(config: SimConfig, i: int) -> dict[Unknown, float]:
+    model = config.model
+    drive = model.catalog
+    assert drive is not None
+    offsets = config.sensors.motor_offset_rad
+    return {
+        Unknown.CATALOG_K1: drive.k1[i], Unknown.CATALOG_K2: drive.k2[i],
+        Unknown.CATALOG_K3: model.stiffness[i], Unknown.STIFFNESS: model.stiffness[i],
+        Unknown.CATALOG_T1: drive.t1_nm[i], Unknown.CATALOG_T2: drive.t2_nm[i],
+        Unknown.HYSTERESIS_TORQUE: drive.hysteresis_nm[i],
+        Unknown.TORQUE_DELAY: config.torque_delay_s,
+        Unknown.DEFLECTION_OFFSET: -offsets[i] if offsets else 0.0,
+        Unknown.VISCOUS_FRICTION: model.viscous_friction[i],
+        Unknown.COULOMB_FRICTION: model.coulomb_friction[i],
+    }  # fmt: skip
+
+
+STIFFNESSES = (Unknown.CATALOG_K1, Unknown.CATALOG_K2, Unknown.CATALOG_K3)
+NUISANCES = (Unknown.TORQUE_DELAY, Unknown.DEFLECTION_OFFSET, Unknown.VISCOUS_FRICTION,
+             Unknown.COULOMB_FRICTION)  # fmt: skip
+
+
+def z(estimate: JointEstimate, unknown: Unknown, truth: float) -> float:
+    found = estimate.get(unknown)
+    assert found is not None, (estimate.name, unknown)
+    assert found.std, (estimate.name, unknown)
+    return (found.value - truth) / found.std
+
+
+def check_drive(
+    estimate: JointEstimate, truth: dict[Unknown, float], nuisances: tuple[Unknown, ...] = NUISANCES
+) -> list[float]:
+    """The acceptance on one joint (``nuisances`` each within 3σ); returns the z of K1..K3."""
+    assert estimate.identified, estimate.warnings
+    for unknown in STIFFNESSES:  # within 2 % and 3σ
+        value = estimate.value(unknown)
+        assert value is not None
+        assert abs(value - truth[unknown]) < 0.02 * truth[unknown], (estimate.name, unknown)
+        assert abs(z(estimate, unknown, truth[unknown])) < 3.0, (estimate.name, unknown)
+    assert estimate.stiffness == estimate.value(Unknown.CATALOG_K3)  # E is K3
+    for unknown, share in ((Unknown.CATALOG_T1, 0.10), (Unknown.CATALOG_T2, 0.10),
+                           (Unknown.HYSTERESIS_TORQUE, 0.20)):  # fmt: skip
+        value = estimate.value(unknown)
+        assert value is not None, (estimate.name, unknown)
+        assert abs(value - truth[unknown]) < share * truth[unknown], (estimate.name, unknown)
+    for unknown in nuisances:
+        assert abs(z(estimate, unknown, truth[unknown])) < 3.0, (estimate.name, unknown)
+    return [z(estimate, u, truth[u]) for u in STIFFNESSES]
+
+
+def test_a_one_link_drive_is_identified_and_its_sigma_calibrated() -> None:
+    """Eight noisy 8-s logs: every catalog number within the acceptance, and the z of
+    K1..K3 together with RMS 0.75-1.3. Not the deflection's zero: its σ is too small
+    here (RMS z 1.55 over these logs, one 3.7σ off; open, docs/harmonic-drives.md)."""
+    seeds = tuple(range(100, 108))
+    config, run = drive_run(1, seeds)
+    zs = []
+    others = tuple(u for u in NUISANCES if u is not Unknown.DEFLECTION_OFFSET)
+    for b in range(len(seeds)):
+        result = identify([measured(run, b)], config.model.rotor_inertia, CATALOG)
+        zs += check_drive(result.estimates[Method.REGRESSION][0], truths(config, 0), others)
+    rms = float(np.sqrt(np.mean(np.square(zs))))
+    assert 0.75 <= rms <= 1.3, zs
+
+
+def test_two_links_with_encoder_offsets_and_a_delay() -> None:
+    """Encoders not zeroed together (−2 and +1 mrad) and a 2 ms torque delay beside the
+    drive's shape: the zero is the spring's own, and neither passes for the other."""
+    config, run = drive_run(2, (7,), offsets=(0.002, -0.001), delay_s=0.002)
+    result = identify([measured(run)], config.model.rotor_inertia, CATALOG)
+    assert result.method is Method.REGRESSION
+    for i, estimate in enumerate(result.estimates[Method.REGRESSION]):
+        check_drive(estimate, truths(config, i))
+
+
+def test_a_linear_spring_fitted_as_a_catalog_has_one_stiffness() -> None:
+    """K1 = K2 = K3 within σ, and corners between equal stiffnesses are not placed."""
+    config = arm_config(1, True)
+    run = simulated(1, True, (3,))
+    result = identify([measured(run)], config.model.rotor_inertia, CATALOG)
+    estimate = result.estimates[Method.REGRESSION][0]
+    k3 = config.model.stiffness[0]
+    for unknown in STIFFNESSES:
+        assert abs(z(estimate, unknown, k3)) < 3.0, unknown
+    assert estimate.get(Unknown.CATALOG_T1) is None
+    assert estimate.get(Unknown.CATALOG_T2) is None
+
+
+def test_the_default_run_names_the_catalog_and_reports_no_misfit_nuisance() -> None:
+    """A linear fit of a drive's spring: the warning names --spring catalog, and the delay,
+    clock, offset and torque scale the misfit makes up are not reported."""
+    config, run = drive_run(1, (100,))
+    result = identify([measured(run)], config.model.rotor_inertia, IdentifySettings())
+    for estimate in (result.joints[0], result.estimates[Method.REGRESSION][0]):
+        said = [w for w in estimate.warnings if w.startswith(NONLINEAR_SPRING)]
+        assert len(said) == 1, estimate.warnings
+        assert "--spring catalog" in said[0]
+        assert "internal friction" in said[0]
+        for unknown in (Unknown.TORQUE_DELAY, Unknown.LINK_CLOCK_OFFSET,
+                        Unknown.DEFLECTION_OFFSET, Unknown.TORQUE_SCALE):  # fmt: skip
+            assert estimate.get(unknown) is None, (estimate.method, unknown)
+        assert not any("logged torque is scaled" in w for w in estimate.warnings)
+    assert "no joint's delay" in result.observer.torque_hold_basis
+
+
+@pytest.fixture(scope="module")
+def drive_files(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("drive") / "arm"
+    options = DRIVES[1]
+    made = runner.invoke(app, [
+        "simulate", str(folder), "--links", "1", "--duration", "8", "--spring", "catalog",
+        "--catalog-t1", str(options.t1_nm), "--catalog-t2", str(options.t2_nm),
+        "--hysteresis", str(options.hysteresis_nm), "--link-cpr", str(2**19),
+        "--motor-cpr", str(2**20), "--torque-noise", "0.003",
+    ])  # fmt: skip
+    assert made.exit_code == 0, made.stderr
+    return folder
+
+
+def test_the_json_holds_the_catalog_and_the_measured_curve(
+    drive_files: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "result.json"
+    done = runner.invoke(app, ["identify", str(drive_files / "log.mcap"), "--robot",
+                               str(drive_files / "robot.toml"), "--spring", "catalog",
+                               "--out", str(out)])  # fmt: skip
+    assert done.exit_code == 0, done.stderr
+    joint = json.loads(out.read_text())["joints"][0]
+    truth = json.loads((drive_files / "truth.json").read_text())["joints"][0]
+    assert joint["spring_model"] == "catalog"
+    for key in ("catalog_k1", "catalog_k2", "catalog_k3", "catalog_t1_nm", "catalog_t2_nm",
+                "hysteresis_torque_nm", "hysteresis_loss_arcmin"):  # fmt: skip
+        std_key = key.replace("_nm", "_std_nm").replace("_arcmin", "_std_arcmin")
+        std_key = std_key if std_key != key else f"{key}_std"
+        assert joint[std_key] > 0, key
+        assert abs(joint[key] - truth[key]) < 0.2 * truth[key], key
+    assert joint["stiffness"] == joint["catalog_k3"]
+    curve = joint["spring_curve"]
+    assert len(curve["deflection_rad"]) == len(curve["fitted_nm"]) == len(curve["samples"])
+    # The loop: where the deflection grows the torque is 2 Fh above where it shrinks.
+    pairs = zip(curve["loading_nm"], curve["unloading_nm"], strict=True)
+    gaps = [up - down for up, down in pairs if up is not None and down is not None]
+    assert len(gaps) >= 10
+    assert (
+        abs(np.median(gaps) - 2 * truth["hysteresis_torque_nm"])
+        < 0.5 * truth["hysteresis_torque_nm"]
+    )
+    # The fitted law runs between the branches.
+    for up, down, fitted in zip(curve["loading_nm"], curve["unloading_nm"], curve["fitted_nm"],
+                                strict=True):  # fmt: skip
+        if up is not None and down is not None:
+            assert down - 0.2 < fitted < up + 0.2
