@@ -59,16 +59,19 @@ def _free_port() -> int:
 
 def _panels(joints: int, robot: bool) -> list[Panel]:
     """Where each panel of the default blueprint lies (hgcli.review.recording._blueprint):
-    the joint tabs on the left 3/5 (a tab bar, then three plots), the summary and the
-    robot (3 : 1.5) on the right 2/5; the fixture has no events panel."""
+    the joint tabs on the left 3/5 (a tab bar, then three rows: torque, deflection, and
+    the stiffness beside the spring curve, 3 : 2), the summary and the robot (3 : 1.5) on
+    the right 2/5; the fixture has no events panel. The spring curve's lines are coloured
+    on a white background, as a time series' are."""
     left = 3 / 5
     tab_bar = 0.03
     plots = [(tab_bar + k * (1 - tab_bar) / 3, tab_bar + (k + 1) * (1 - tab_bar) / 3)
              for k in range(3)]  # fmt: skip
-    names = ("torque", "deflection", "stiffness")
-    out = [
-        Panel(n, "TimeSeries", (0.0, a, left, b)) for n, (a, b) in zip(names, plots, strict=True)
-    ]
+    out = [Panel(n, "TimeSeries", (0.0, a, left, b))
+           for n, (a, b) in zip(("torque", "deflection"), plots, strict=False)]  # fmt: skip
+    a, b = plots[2]
+    out.append(Panel("stiffness", "TimeSeries", (0.0, a, left * 3 / 5, b)))
+    out.append(Panel("spring curve", "TimeSeries", (left * 3 / 5, a, left, b)))
     split = 3 / 4.5 if robot else 1.0
     out.append(Panel("summary", "TextDocument", (left, 0.0, 1.0, split)))
     if robot:

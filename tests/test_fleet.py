@@ -686,3 +686,21 @@ def test_a_fleet_with_a_suspect_signal_does_not_pass_and_shows_each_robot(tmp_pa
     assert result.stderr.count("hgobs: warning: suspect: ") == 4
     failing = runner.invoke(app, ["fleet", "report", str(tmp_path), "--fail-on", "suspect"])
     assert failing.exit_code == 4
+
+
+def test_a_worn_segment_of_a_harmonic_drive_is_an_outlier_of_its_own() -> None:
+    """K1 (--spring catalog) 10 % low on one robot whose K3 is the fleet's: the K1 series
+    "joint1 K1" flags it; the stiffness (K3) does not."""
+    from hgcli.fleet.analysis import analyse
+
+    fleet = []
+    for i in range(6):
+        k1 = 495.0 * (0.9 if i == 0 else 1.0) + i
+        for week in range(2):
+            row = _row(f"r{i}", week, 900.0 + i)
+            fleet.append({**row, "catalog_k1": k1, "catalog_k1_std": 1.0,
+                          "catalog_k2": 765.0 + i, "catalog_k2_std": 2.0})  # fmt: skip
+    verdict = analyse(fleet)
+    assert [(o.robot_id, o.joint) for o in verdict.outliers] == [("r0", "joint1 K1")]
+    assert {j.joint for j in verdict.joints} == {"joint1", "joint1 K1", "joint1 K2"}
+    assert verdict.rows_used == len(fleet)  # the logs, not their series

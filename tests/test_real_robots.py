@@ -322,7 +322,7 @@ def test_an_undecidable_joint_gets_no_number_and_exit_1(plain_files, tmp_path: P
     assert all("add rotor_inertia" in line for line in errors)
     document = json.loads(out.read_text())
     kept = {"name", "method", "identified", "excitation", "warnings", "trusted_side",
-            "trust_reason", "sides_agree", "methods", "unchecked"}  # fmt: skip
+            "trust_reason", "sides_agree", "methods", "unchecked", "spring_model"}  # fmt: skip
     for joint in document["joints"]:
         assert joint["trusted_side"] == "none"
         for record in (joint, *joint["methods"].values()):

@@ -195,8 +195,10 @@ def test_every_view_of_the_default_blueprint_shows_logged_entities(  # type: ign
     logged = [e for e in _chunks(recording) if not e.startswith("/__")]
     views = _blueprint_views(recording)
     names = [name for name, _, _ in views.values()]
-    assert len(views) == 3 * len(JOINTS) + 1 + robot_file  # per joint 3 plots; summary, robot
+    # per joint 3 plots and the spring curve; summary, robot
+    assert len(views) == 4 * len(JOINTS) + 1 + robot_file
     assert any("stiffness" in n for n in names)
+    assert sum("spring torque" in n and "against deflection" in n for n in names) == len(JOINTS)
     assert any("q_e = q − θ − c" in n for n in names)
     for name, origin, query in views.values():
         assert any(_matches(query, origin, e) for e in logged), (name, query)

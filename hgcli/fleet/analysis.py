@@ -232,8 +232,11 @@ def analyse(
     thresholds: Thresholds = Thresholds(),
     failures: Sequence[Failure] = (),
 ) -> Verdict:
-    """Every robot's level and drift per joint, the fleet's centre, and the flags."""
+    """Every robot's level and drift per joint, the fleet's centre, and the flags; a
+    harmonic drive's K1 and K2 (``--spring catalog``) as joints of their own, "joint1 K1",
+    so that each segment has its outliers and drift (K3 is the stiffness)."""
     series, used, excluded = collect(rows)
+    series += collect(catalog_rows(rows))[0]
     drifts = [d for d in (drift(s, thresholds) for s in series) if d is not None]
     by_key = {(d.robot_id, d.joint): d for d in drifts}
     levels = [level(s, by_key.get((s.robot_id, s.joint))) for s in series]
@@ -266,6 +269,21 @@ def analyse(
     return Verdict(thresholds, tuple(joints), tuple(levels), tuple(outliers), tuple(drifts),
                    tuple(series), used, excluded, tuple(notes), tuple(failures), robots,
                    suspects, tuple(untested))  # fmt: skip
+
+
+CATALOG_SERIES = (("K1", "catalog_k1"), ("K2", "catalog_k2"))  # (label, fleet-row key)
+
+
+def catalog_rows(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of a catalog spring's K1 and K2 as stiffness rows of joints "<joint> K1"
+    and "<joint> K2" (none where no row has them)."""
+    out = []
+    for row in rows:
+        for label, key in CATALOG_SERIES:
+            if row.get(key) is not None:
+                out.append({**row, "joint": f"{row['joint']} {label}", "stiffness": row[key],
+                            "stiffness_std": row.get(f"{key}_std")})  # fmt: skip
+    return out
 
 
 def _robots(rows: Iterable[dict[str, Any]]) -> tuple[tuple[RobotJoint, ...], tuple[Suspect, ...]]:

@@ -33,6 +33,8 @@ from hgcli.text import csv_cell
 
 INDEX = "index.json"
 
+# A harmonic drive's segments' stiffnesses: with their σ, for the fleet's outlier tests.
+SPRING_STDS = (Unknown.CATALOG_K1, Unknown.CATALOG_K2)
 FLEET_COLUMNS: tuple[tuple[str, str], ...] = (  # (column, pyarrow type)
     ("robot_id", "string"),
     ("log", "string"),
@@ -45,6 +47,7 @@ FLEET_COLUMNS: tuple[tuple[str, str], ...] = (  # (column, pyarrow type)
     ("stiffness_ci95_low", "float64"),
     ("stiffness_ci95_high", "float64"),
     *((UNKNOWNS[u].key(u), "float64") for u in UNKNOWNS if u is not Unknown.STIFFNESS),
+    *((UNKNOWNS[u].std_key(u), "float64") for u in SPRING_STDS),  # the fleet tests them too
     ("sides_agree", "bool_"),
     ("trusted_side", "string"),
     ("unchecked", "string"),  # assumptions the number rests on unchecked, "; "-joined
@@ -58,6 +61,7 @@ FLEET_COLUMNS: tuple[tuple[str, str], ...] = (  # (column, pyarrow type)
 FAILURE_COLUMNS = ("robot_id", "log", "kind", "message")
 _FROM_ESTIMATE = (  # fleet columns copied from the estimate under the same name
     *(UNKNOWNS[u].key(u) for u in UNKNOWNS if u is not Unknown.STIFFNESS),
+    *(UNKNOWNS[u].std_key(u) for u in SPRING_STDS),
     "sides_agree",
 )  # the units of each are the identify document's (hgcli.identify.unknowns)
 

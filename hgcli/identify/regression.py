@@ -1265,8 +1265,12 @@ def fit_motor_side(
                 terms = taken(applied)
                 pool = JointPool(terms, 0, step_s)
             offsets = _one(DeflectionOffsets(value, std, deflection_noise), i)
-        drive = None if catalog else functools.partial(source.spring_signals, i, applied,
-                                                        known or 0.0)  # fmt: skip
+        # (made once for every option set's linearity check)
+        drive = (
+            None
+            if catalog
+            else functools.cache(functools.partial(source.spring_signals, i, applied, known or 0.0))
+        )
         context = _Joint(pool, name, rotor_inertia[i], float(deflection_noise[i]), limits,
                          offsets, correlation_lag, known, drive)  # fmt: skip
         joint = _each(context, option_sets, offsets is not None and bool(offsets.detected[0]))

@@ -35,6 +35,7 @@ from hgcli.atomic import atomic_path
 from hgcli.errors import OutputError, RecordingError
 from hgcli.identify.result import Assumption, JointEstimate
 from hgcli.identify.settings import IdentifySettings
+from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import UNKNOWNS, Unknown, cell, header
 from hgcli.review.meshes import vet
 from hgcli.review.series import ReviewSeries, build, recording_id
@@ -146,11 +147,13 @@ STIFFNESS_RANGE = 0.1  # the stiffness panel shows E (1 ± this): the pointwise 
 @dataclass(frozen=True)
 class ReviewLayout:
     """What the default blueprint shows: per joint its name and headline E [N·m/rad]
-    (None: not identified), the robot's reach [m] (None: no URDF), events or not."""
+    (None: not identified), the robot's reach [m] (None: no URDF), events or not, and
+    the joints that have a measured spring curve."""
 
     joints: tuple[tuple[str, float | None], ...]
     reach_m: float | None
     events: bool
+    curves: frozenset[str] = frozenset()
 
 
 def _blueprint(layout: ReviewLayout) -> Any:
@@ -169,6 +172,21 @@ def _blueprint(layout: ReviewLayout) -> Any:
             else rrb.ScalarAxis(range=(stiffness * (1 - STIFFNESS_RANGE),
                                        stiffness * (1 + STIFFNESS_RANGE)))
         )  # fmt: skip
+        stiffness_view = rrb.TimeSeriesView(
+            name=f"{name}: stiffness [N·m/rad]: pointwise Ê(t), estimate ± 2σ",
+            origin=base,
+            contents=[
+                f"{base}/stiffness_nm_per_rad",
+                f"{base}/stiffness_band_nm_per_rad",
+                f"{base}/stiffness_paper_band_nm_per_rad",
+            ],
+            axis_y=axis,
+        )
+        bottom: Any = stiffness_view
+        if name in layout.curves:  # the spring's characteristic beside its stiffness
+            curve = rrb.Spatial2DView(name=f"{name}: {CURVE_TITLE}", origin=f"{base}/spring_curve",
+                                      background=[255, 255, 255])  # fmt: skip
+            bottom = rrb.Horizontal(stiffness_view, curve, column_shares=[3, 2])
         tabs.append(
             rrb.Vertical(
                 rrb.TimeSeriesView(
@@ -181,16 +199,7 @@ def _blueprint(layout: ReviewLayout) -> Any:
                     origin=base,
                     contents=[f"{base}/deflection_rad"],
                 ),
-                rrb.TimeSeriesView(
-                    name=f"{name}: stiffness [N·m/rad]: pointwise Ê(t), estimate ± 2σ",
-                    origin=base,
-                    contents=[
-                        f"{base}/stiffness_nm_per_rad",
-                        f"{base}/stiffness_band_nm_per_rad",
-                        f"{base}/stiffness_paper_band_nm_per_rad",
-                    ],
-                    axis_y=axis,
-                ),
+                bottom,
                 name=name,
             )
         )
@@ -306,8 +315,11 @@ def _send(
     with atomic_path(path) as temporary, ThreadPoolExecutor(max_workers=1) as pool:
         pending = pool.submit(build, report, settings)
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=identifier, send_properties=True)
+        curves = {e.name: c for e, c in zip(report.result.joints, report.result.spring_curves,
+                                            strict=False) if e.identified}  # fmt: skip
         layout = ReviewLayout(tuple((e.name, e.stiffness) for e in report.result.joints),
-                        None if tree is None else reach_m(tree), bool(report.events))  # fmt: skip
+                              None if tree is None else reach_m(tree), bool(report.events),
+                              frozenset(n for n, c in curves.items() if c is not None))  # fmt: skip
         rec.save(temporary, default_blueprint=_blueprint(layout))
         rec.send_recording_name(f"{report.robot.name}: {report.log.path.name}")
         rec.send_recording_start_time_nanos(int(stamps[0]))
@@ -361,11 +373,48 @@ def _send(
                 rec.log(f"{base}/{entity}", rr.SeriesLines(names=lines), static=True)
                 rec.send_columns(f"{base}/{entity}", indexes=[band_time],
                                  columns=rr.Scalars.columns(scalars=band[1]))  # fmt: skip
+        for name, curve in curves.items():
+            if curve is not None:
+                _send_curve(rec, f"joints/{name}/spring_curve", curve)
         _send_events(rec, series)
         # Bounded: where the file writer died (a full disk) the flush could wait for ever
         # (seen once: the size-limit test hung for 300 s on a loaded CI machine).
         rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         rec.disconnect()
+
+
+CURVE_TITLE = (
+    "spring torque [N·m, up] against deflection [mrad]: loading red, unloading blue,"
+    " fitted black (thin: ± spread)"
+)
+CURVE_COLORS = {"loading": (214, 39, 40), "unloading": (31, 119, 180), "fitted": (40, 40, 40)}
+
+
+def _send_curve(rec: Any, entity: str, curve: SpringCurve) -> None:
+    """The measured spring curve as lines in a 2D view: torque up (the view's y axis
+    points down, so −τ is drawn), deflection in mrad (the two ranges then compare on
+    screen), each branch's band as its mean ± spread."""
+    import rerun as rr
+
+    deflection = np.asarray(curve.deflection_rad) * 1e3
+    branches = (("loading", curve.loading_nm, curve.loading_spread_nm),
+                ("unloading", curve.unloading_nm, curve.unloading_spread_nm),
+                ("fitted", curve.fitted_nm, None))  # fmt: skip
+    for label, means, spreads in branches:
+        kept = [k for k, v in enumerate(means) if v is not None]
+        if len(kept) < 2:
+            continue
+        mean = np.array([means[k] for k in kept], dtype=float)
+        strips = [np.column_stack([deflection[kept], -mean])]
+        if spreads is not None:
+            spread = np.array([spreads[k] or 0.0 for k in kept])
+            strips += [np.column_stack([deflection[kept], -(mean + sign * spread)])
+                       for sign in (1.0, -1.0)]  # fmt: skip
+        # (negative radii are UI points, rerun's convention: rr.Radius.ui_points)
+        radii = [-2.0] + [-0.7] * (len(strips) - 1)
+        # (no labels: rerun puts them at the lines' middles, where all three cross)
+        lines = rr.LineStrips2D(strips, radii=radii, colors=CURVE_COLORS[label])
+        rec.log(f"{entity}/{label}", lines, static=True)
 
 
 def _send_events(rec: Any, series: ReviewSeries) -> None:

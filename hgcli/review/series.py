@@ -8,7 +8,9 @@ Per joint and sample (all gap-free segments, in order):
   the passes and ε that identification used) [rad/s, rad/s²];
 - measured motor torque u and the torque the identified motor-side model predicts,
 
-      û = J θ̂̈ + b θ̂̇ + f sgn(θ̂̇) − E q_e [− k3 q_e³]   (paper (2a), motor side)
+      û = J θ̂̈ + b θ̂̇ + f sgn(θ̂̇) − τ_K(q_e) [− Fh tanh(q̂̇_e / v_h)]   (paper (2a), motor side)
+
+  τ_K the fitted spring law (E q_e, k1 q_e + k3 q_e³ or the catalog's segments),
 
   with the headline estimates of E, b, f and J, logged as s·û(t + τ_d) + o with the
   estimated torque delay, offset and (where the motor side is not trusted, its
@@ -32,7 +34,8 @@ from hgcli.identify.joint import trusts_motor
 from hgcli.identify.paper import pointwise_stiffness
 from hgcli.identify.regression import coulomb_law
 from hgcli.identify.result import JointEstimate
-from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.identify.settings import IdentifySettings, Method, Spring
+from hgcli.identify.spring_curve import fitted_law
 from hgcli.identify.unknowns import Unknown
 from hgcli.logs.align import Event
 from hgcli.observer.chain import Chain, Hold, Passes, Realization
@@ -91,9 +94,11 @@ def recording_id(segments: Sequence[JointSignals]) -> str:
 
 def _predicted_torque(
     estimate: JointEstimate,
+    spring_law: Spring,
     acceleration: FloatArray,
     velocity: FloatArray,
     deflection: FloatArray,
+    deflection_rate: FloatArray,
     stamps_s: FloatArray,
 ) -> FloatArray | None:
     """The logged torque the model predicts [N·m], with the estimated nuisances:
@@ -110,9 +115,12 @@ def _predicted_torque(
         inertia * acceleration
         + value(Unknown.VISCOUS_FRICTION) * velocity
         + value(Unknown.COULOMB_FRICTION) * coulomb_law(velocity, value(Unknown.COULOMB_VELOCITY))
-        - stiffness * spring
-        - value(Unknown.CUBIC_STIFFNESS) * spring**3
+        - fitted_law(estimate, spring_law)(spring)
     )
+    if estimate.get(Unknown.HYSTERESIS_TORQUE) is not None:  # the catalog's internal friction
+        acting -= value(Unknown.HYSTERESIS_TORQUE) * np.tanh(
+            deflection_rate / (value(Unknown.HYSTERESIS_VELOCITY) or 1.0)
+        )
     delay = value(Unknown.TORQUE_DELAY)
     if delay:  # logged at t, acting at t + τ_d
         acting = np.interp(stamps_s + delay, stamps_s, acting)
@@ -172,9 +180,10 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
         q_hat = joined["q_hat"][:, i]
         informative = np.abs(q_hat) >= informative_share * np.percentile(np.abs(q_hat), 95)
         pointwise = np.where(informative, joined["pointwise"][:, i], np.nan)
+        rate = joined["link_velocity"][:, i] - joined["motor_velocity"][:, i]
         predicted = _predicted_torque(
-            estimate, joined["motor_acceleration"][:, i], joined["motor_velocity"][:, i],
-            joined["deflection"][:, i], stamps_s,
+            estimate, report.result.spring, joined["motor_acceleration"][:, i],
+            joined["motor_velocity"][:, i], joined["deflection"][:, i], rate, stamps_s,
         )  # fmt: skip
         paper = _estimates(report, Method.PAPER, i)
         joints.append(
