@@ -141,6 +141,9 @@ def test_a_linear_spring_fitted_as_a_catalog_has_one_stiffness() -> None:
         assert abs(z(estimate, unknown, k3)) < 3.0, unknown
     assert estimate.get(Unknown.CATALOG_T1) is None
     assert estimate.get(Unknown.CATALOG_T2) is None
+    (said,) = [w for w in estimate.warnings if w.startswith("catalog spring:")]
+    assert "T1 and T2 not identified" in said
+    assert "spring torque stayed within ±" in said
 
 
 def test_the_default_run_names_the_catalog_and_reports_no_misfit_nuisance() -> None:

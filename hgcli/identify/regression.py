@@ -276,8 +276,10 @@ REGRESSORS = {  # column of a fit -> (pool column, sign); "delay" is −sG u at 
     # the catalog spring (SpringPart): K1 − K3, K2 − K3, the corners' and offset's steps, Fh
     "segment1": ("segment1", 1.0), "segment2": ("segment2", 1.0),
     "corner1": ("corner1", 1.0), "corner2": ("corner2", 1.0), "hysteresis": ("hysteresis", 1.0),
+    "hysteresis_step": ("hysteresis_step", 1.0),
 }  # fmt: skip
-CATALOG_COLUMNS = ("segment1", "segment2", "hysteresis", "corner1", "corner2", "offset_step")
+CATALOG_COLUMNS = ("segment1", "segment2", "hysteresis", "corner1", "corner2", "offset_step",
+                   "hysteresis_step")  # fmt: skip
 CHECKED_NUISANCES = {  # column of a fit -> the unknown whose σ its ε check widens
     "viscous": Unknown.VISCOUS_FRICTION, "coulomb": Unknown.COULOMB_FRICTION,
     "inertia": Unknown.ROTOR_INERTIA, "cubic": Unknown.CUBIC_STIFFNESS,
@@ -385,7 +387,8 @@ class SpringShape:
 # The catalog's raw columns, each filtered by G: the basis b1, b2 (coefficients K1 − K3 and
 # K2 − K3, since b1 + b2 + b3 = q_e and E = K3 is the stiffness column's), the corners'
 # steps, the segments' indicators (the tangent's) and tanh(q̇_e / v_h).
-SPRING_COLUMNS = ("segment1", "segment2", "corner1", "corner2", "share1", "share2", "hysteresis")
+SPRING_COLUMNS = ("segment1", "segment2", "corner1", "corner2", "share1", "share2", "hysteresis",
+                  "hysteresis_step")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -430,6 +433,9 @@ def _spring_column(
     """The raw column ``name`` of :data:`SPRING_COLUMNS` of deflections ``q`` [rad]."""
     if name == "hysteresis":
         return np.asarray(np.tanh(rate / velocity))
+    if name == "hysteresis_step":  # d tanh(r / v) / d ln v: coefficient Fh Δ ln v_h
+        x = rate / velocity
+        return np.asarray(-x / np.cosh(np.clip(x, -350.0, 350.0)) ** 2)
     if corners is None:
         raise ValueError(f"the catalog's column {name} needs the corners")
     size = np.abs(q)
@@ -1164,6 +1170,27 @@ class MotorSideFits:
     curves: tuple[SpringCurve | None, ...] = ()
 
 
+def _unreached(estimate: JointEstimate, deflection: FloatArray) -> JointEstimate:
+    """The catalog estimate with a warning naming the corners it could not place and the
+    spring torque range [N·m] the log covered (by its stiffnesses at the deflection's
+    extremes): a segment beyond that range is not in the data."""
+    missing = [n for n, u in (("T1", Unknown.CATALOG_T1), ("T2", Unknown.CATALOG_T2))
+               if estimate.get(u) is None]  # fmt: skip
+    if not missing:
+        return estimate
+    k1, k2 = estimate.value(Unknown.CATALOG_K1), estimate.value(Unknown.CATALOG_K2)
+    stiffness = [k for k in (k1, k2, estimate.stiffness) if k]
+    low, high = (float(v) for v in np.percentile(deflection, (0.5, 99.5)))
+    reach = max(abs(low), abs(high)) * (max(stiffness) if stiffness else 0.0)
+    said = (
+        f"catalog spring: {' and '.join(missing)} not identified (the stiffnesses either side"
+        f" do not differ beyond their σ, or the segment between is too narrow); the log's"
+        f" spring torque stayed within ±{reach:.3g} N·m: load the joint beyond its T2 in"
+        " both directions to place every corner"
+    )
+    return replace(estimate, warnings=(*estimate.warnings, said))
+
+
 def _curve(pool: JointPool, estimate: JointEstimate, spring: Spring) -> SpringCurve | None:
     """The joint's measured spring curve (:mod:`hgcli.identify.spring_curve`) from its
     final terms (about the zero they were corrected by) and ``estimate``'s J, b, f, delay."""
@@ -1287,6 +1314,7 @@ def fit_motor_side(
                                                           options))  # fmt: skip
             if catalog and estimate.identified:  # E is K3: said under the catalog's name too
                 estimate = estimate.updated({Unknown.CATALOG_K3: estimate.get(Unknown.STIFFNESS)})
+                estimate = _unreached(estimate, terms.deflection[:, 0])
             out[k].append(estimate)
         curves.append(_curve(pool, out[0][-1], option_sets[0].spring))
         if keep is not None:
