@@ -29,14 +29,16 @@ import numpy as np
 
 from hgcli.identify.catalog import (
     OUTSIDE,
+    SPRING_COLUMNS,
     Corners,
-    basis,
-    catalog_torques,
-    corner_steps,
+    SpringShape,
+    SpringSignals,
+    catalog_unknowns,
     placeable,
     search_corners,
 )
 from hgcli.identify.covariance import Fit, at_one_k, combined_std
+from hgcli.identify.friction import coulomb_law, unsmoothed_velocity
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.result import (
@@ -52,7 +54,7 @@ from hgcli.identify.spring_curve import SpringCurve, fitted_law, measured_curve
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.epsilon import noise_level
-from hgcli.signals import ARCMIN_PER_RAD, FloatArray, JointSignals
+from hgcli.signals import FloatArray, JointSignals
 
 
 @dataclass(frozen=True)
@@ -181,33 +183,6 @@ def filtered_terms(
         deflection_cubed=cubed,
         coulomb_velocity=tuple(float(v) for v in transitions),
     )
-
-
-def coulomb_law(velocity: FloatArray, transition_rad_s: float | FloatArray) -> FloatArray:
-    """The Coulomb friction's shape: sgn(θ̇), or tanh(θ̇ / v) with a transition velocity
-    v > 0 [rad/s] (real friction, and most simulators', passes zero smoothly); ``v`` one,
-    or one per column of ``velocity``."""
-    v = np.asarray(transition_rad_s, dtype=float)
-    smooth = np.tanh(velocity / np.where(v > 0, v, 1.0))
-    return np.asarray(np.where(v > 0, smooth, np.sign(velocity)))
-
-
-def unsmoothed_velocity(motor: FloatArray, chain: Chain) -> FloatArray:
-    """The motor velocity [rad/s] with the filter's smoothing removed to order ε², for
-    the sign of the Coulomb friction.
-
-    The filter bank's gain is |G(jω)|² ≈ 1 − c ε² ω² (c from the chain's gains), so its
-    velocity reads v + c ε² v̈: a zero crossing moves by c ε² v̈ / v̇, and a sign taken
-    from it puts the friction's step there, an error that grows as ε² (the 1-link
-    delay erred −0.020, −0.032, −0.051, −0.116 ms at ε = 3, 4, 6, 8 ms). The relation
-    itself stays linear in the filtered terms; only the sign, a nonlinearity taken
-    before filtering, needs the unsmoothed velocity. v̈ is the acceleration's
-    derivative by central differences (it is smooth after the filter).
-    """
-    k = chain.gains.gains
-    c = (k[-2] / k[-1]) ** 2 - (2.0 * k[-3] / k[-1] if len(k) > 2 else 0.0)
-    jerk = np.gradient(motor[2], chain.step_s, axis=0)
-    return np.asarray(motor[1] - c * chain.epsilon_s**2 * jerk)
 
 
 def deflection_cubed(signals: JointSignals, chain: Chain, trim: int) -> FloatArray:
@@ -372,80 +347,6 @@ class JointPool:
         k3, d1, d2 = self.spring.shape.tangent
         unit = self.pool.unit
         return np.asarray(k3 * unit("ones") + d1 * unit("share1") + d2 * unit("share2"))
-
-
-@dataclass(frozen=True)
-class SpringShape:
-    """The catalog spring's nonlinear parameters of one joint (:func:`search_spring`)."""
-
-    corners: Corners
-    offset_rad: float  # the deflection's zero the terms and the basis are taken about
-    hysteresis_velocity: float  # v_h [rad/s] of the internal friction Fh tanh(q̇_e / v_h)
-    tangent: tuple[float, float, float] = (0.0, 0.0, 0.0)  # K3, K1 − K3, K2 − K3 [N·m/rad]
-
-
-# The catalog's raw columns, each filtered by G: the basis b1, b2 (coefficients K1 − K3 and
-# K2 − K3, since b1 + b2 + b3 = q_e and E = K3 is the stiffness column's), the corners'
-# steps, the segments' indicators (the tangent's) and tanh(q̇_e / v_h).
-SPRING_COLUMNS = ("segment1", "segment2", "corner1", "corner2", "share1", "share2", "hysteresis",
-                  "hysteresis_step")  # fmt: skip
-
-
-@dataclass(frozen=True)
-class SpringSignals:
-    """One joint's deflection about the spring's zero [rad] and its unsmoothed rate
-    [rad/s], per segment, untrimmed: what the catalog's columns are made of."""
-
-    deflection: tuple[FloatArray, ...]
-    rate: tuple[FloatArray, ...]
-    chain: Chain
-    trim: int
-
-    def columns(
-        self,
-        names: Sequence[str],
-        corners: Corners | None,
-        velocity: float,
-        offset_rad: float = 0.0,
-    ) -> dict[str, FloatArray]:
-        """G of each raw column ``names`` (:data:`SPRING_COLUMNS`) at ``corners`` of the
-        deflection less ``offset_rad``, and v_h = ``velocity`` [rad/s], boundary trimmed and
-        the segments stacked: one filter pass for all of them."""
-        bank = replace(self.chain, hold=Hold.FOH, realization=Realization.FILTER)
-        keep = slice(self.trim, -self.trim or None)
-        parts: dict[str, list[FloatArray]] = {name: [] for name in names}
-        for q, rate in zip(self.deflection, self.rate, strict=True):
-            raw = [_spring_column(name, q - offset_rad, rate, corners, velocity) for name in names]
-            filtered = bank(np.column_stack(raw), 1)[0][keep]
-            for k, name in enumerate(names):
-                parts[name].append(filtered[:, k])
-        return {name: np.concatenate(parts[name]) for name in names}
-
-    def samples(self) -> FloatArray:
-        """The deflection's samples [rad], trimmed as the columns are, stacked."""
-        keep = slice(self.trim, -self.trim or None)
-        return np.concatenate([q[keep] for q in self.deflection])
-
-
-def _spring_column(
-    name: str, q: FloatArray, rate: FloatArray, corners: Corners | None, velocity: float
-) -> FloatArray:
-    """The raw column ``name`` of :data:`SPRING_COLUMNS` of deflections ``q`` [rad]."""
-    if name == "hysteresis":
-        return np.asarray(np.tanh(rate / velocity))
-    if name == "hysteresis_step":  # d tanh(r / v) / d ln v: coefficient Fh Δ ln v_h
-        x = rate / velocity
-        return np.asarray(-x / np.cosh(np.clip(x, -350.0, 350.0)) ** 2)
-    if corners is None:
-        raise ValueError(f"the catalog's column {name} needs the corners")
-    size = np.abs(q)
-    if name in ("segment1", "segment2"):
-        return np.asarray(basis(q, corners)[:, int(name == "segment2")])
-    if name in ("corner1", "corner2"):
-        return np.asarray(corner_steps(q, corners)[:, int(name == "corner2")])
-    if name == "share1":
-        return np.asarray(size <= corners.phi1_rad, dtype=float)
-    return np.asarray((size > corners.phi1_rad) & (size <= corners.phi2_rad), dtype=float)
 
 
 @dataclass(frozen=True)
@@ -1341,67 +1242,6 @@ def _deflection_offset(
     if kappa is not None and kappa_std is not None:
         return Quantity(applied + kappa / e_hat, kappa_std / e_hat)
     return None if prior is None else prior[1]
-
-
-CORNER_SIGNIFICANCE = 5.0  # |K_a − K_b| / σ below which the corner between is not placed
-CORNER_MIN_CHANGE = 0.02  # ... or |K_a − K_b| / K3 below which
-
-
-def catalog_unknowns(
-    fitted: Fit, columns: Mapping[str, int], shape: SpringShape
-) -> dict[Unknown, Quantity | None]:
-    """K1, K2, T1, T2, Fh, the loss 2 Fh / K1 [arcmin], v_h and the deflection's zero from
-    a fit with the catalog's columns (coefficients K3, K1 − K3, K2 − K3, the corners'
-    steps, Fh, the zero's step), σ by the delta method on the fit's covariance. A corner
-    between stiffnesses the log does not tell apart (:data:`CORNER_SIGNIFICANCE`) is not
-    identified: its torque is left out (None)."""
-    order = ["stiffness", "segment1", "segment2", "corner1", "corner2", "hysteresis"]
-    index = [columns[name] for name in order]
-    # (K3, d1, d2, c1, c2, Fh) -> (K1, K2, K3, c1, c2, Fh)
-    to_catalog = np.eye(6)
-    to_catalog[:3, :3] = [[1.0, 1.0, 0.0], [1.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
-    coef = to_catalog @ fitted.coef[index]
-    cov = to_catalog @ fitted.cov[np.ix_(index, index)] @ to_catalog.T
-    torques = catalog_torques(shape.corners, coef[:5], cov[:5, :5])
-    k1, fh = float(coef[0]), float(coef[5])
-
-    phi1, phi2 = torques.phi_rad
-    # A step that crosses the corners, or a middle segment narrower than its torques' σ:
-    # the fit cannot place them (a linear spring's search leaves T1 = T2 ± 0.005 N·m).
-    placed = 0.0 < phi1 < phi2 and torques.t2_nm - torques.t1_nm >= CORNER_SIGNIFICANCE * (
-        math.hypot(torques.t1_std_nm, torques.t2_std_nm)
-    )
-
-    def apart(a: int, b: int) -> bool:
-        """Whether the stiffnesses either side of a corner differ, beyond the search's own
-        selection (it places the corners where noise fits best): 5σ and 2 %."""
-        variance = cov[a, a] + cov[b, b] - 2.0 * cov[a, b]
-        difference = abs(coef[a] - coef[b])
-        return placed and bool(
-            difference >= CORNER_SIGNIFICANCE * math.sqrt(max(variance, 0.0))
-            and difference >= CORNER_MIN_CHANGE * abs(coef[2])
-        )
-
-    # loss = 2 Fh / K1 in arcmin: gradient in (K1, Fh)
-    scale = 2.0 * ARCMIN_PER_RAD
-    grad = np.zeros(6)
-    grad[0], grad[5] = -scale * fh / k1**2, scale / k1
-    step = columns.get("offset_step")
-    zero = (
-        Quantity(shape.offset_rad + float(fitted.coef[step]), float(fitted.std[step]))
-        if step is not None
-        else Quantity(shape.offset_rad, None)
-    )
-    return {
-        Unknown.CATALOG_K1: Quantity(k1, math.sqrt(cov[0, 0])),
-        Unknown.CATALOG_K2: Quantity(float(coef[1]), math.sqrt(cov[1, 1])),
-        Unknown.CATALOG_T1: Quantity(torques.t1_nm, torques.t1_std_nm) if apart(0, 1) else None,
-        Unknown.CATALOG_T2: Quantity(torques.t2_nm, torques.t2_std_nm) if apart(1, 2) else None,
-        Unknown.HYSTERESIS_TORQUE: Quantity(fh, math.sqrt(cov[5, 5])),
-        Unknown.HYSTERESIS_LOSS: Quantity(scale * fh / k1, math.sqrt(max(grad @ cov @ grad, 0.0))),
-        Unknown.HYSTERESIS_VELOCITY: Quantity(shape.hysteresis_velocity),
-        Unknown.DEFLECTION_OFFSET: zero,
-    }
 
 
 def _refusal(

@@ -30,9 +30,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from hgcli.identify.friction import coulomb_law
 from hgcli.identify.joint import trusts_motor
 from hgcli.identify.paper import pointwise_stiffness
-from hgcli.identify.regression import coulomb_law
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.identify.spring_curve import fitted_law
