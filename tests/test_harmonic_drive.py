@@ -210,3 +210,13 @@ def test_the_json_holds_the_catalog_and_the_measured_curve(
                                 strict=True):  # fmt: skip
         if up is not None and down is not None:
             assert down - 0.2 < fitted < up + 0.2
+
+
+def test_simulate_takes_the_internal_frictions_rate_scale(tmp_path: Path) -> None:
+    command = ["simulate", str(tmp_path / "arm"), "--links", "1", "--duration", "2",
+               "--spring", "catalog", "--catalog-t1", "2", "--catalog-t2", "4",
+               "--hysteresis", "0.1", "--hysteresis-velocity", "0.03"]  # fmt: skip
+    made = runner.invoke(app, command)
+    assert made.exit_code == 0, made.stderr
+    truth = json.loads((tmp_path / "arm" / "truth.json").read_text())["joints"][0]
+    assert truth["hysteresis_velocity_rad_per_s"] == 0.03

@@ -462,6 +462,13 @@ def simulate(
         str | None,
         typer.Option(help="Catalog spring: internal friction Fh [N·m], per joint (default 0)."),
     ] = None,
+    hysteresis_velocity: Annotated[
+        float,
+        typer.Option(
+            help="Catalog spring: the internal friction's rate scale v_h of Fh tanh(rate / v_h)"
+            " [rad/s]; larger simulates faster (its damping Fh / v_h sets the step)."
+        ),
+    ] = 1e-3,  # hgcli.sim.spring.DEFAULT_HYSTERESIS_VELOCITY (numpy stays out of --help)
     motor_offset: Annotated[
         str | None,
         typer.Option(help="Motor encoder zero offsets, link side [rad], per joint."),
@@ -518,7 +525,8 @@ def simulate(
             rotor_inertia=rotor_inertia, link_mass=link_mass, link_length=link_length,
             viscous=viscous, coulomb=coulomb, link_cpr=link_cpr, motor_cpr=motor_cpr,
             torque_noise=torque_noise, amplitude=amplitude, cubic_stiffness=cubic_stiffness,
-            catalog=CatalogOptions(catalog_t1, catalog_t2, catalog_k1, catalog_k2, hysteresis)
+            catalog=CatalogOptions(catalog_t1, catalog_t2, catalog_k1, catalog_k2, hysteresis,
+                                   hysteresis_velocity)
             if spring is SimSpringChoice.catalog else None,
         )  # fmt: skip
         if not torque_scale > 0:

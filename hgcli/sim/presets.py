@@ -9,7 +9,7 @@ from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.excitation import MultiSine
 from hgcli.sim.planar import PlanarArm
 from hgcli.sim.simulate import Sensors, SimConfig
-from hgcli.sim.spring import CatalogSpring
+from hgcli.sim.spring import DEFAULT_HYSTERESIS_VELOCITY, CatalogSpring
 
 # Per joint, proximal first: a 7-link arm's worth of plausible values.
 DEFAULT_LINK_MASS_KG = (3.0, 2.0, 1.5, 1.0, 0.8, 0.5, 0.3)
@@ -30,6 +30,7 @@ class CatalogOptions:
     k1: str | None = None  # default DEFAULT_CATALOG_FRACTIONS[0] × stiffness
     k2: str | None = None
     hysteresis_nm: str | None = None  # default 0
+    hysteresis_velocity: float = DEFAULT_HYSTERESIS_VELOCITY  # v_h [rad/s], every joint
 
 
 def catalog_spring(options: CatalogOptions, stiffness: tuple[float, ...]) -> CatalogSpring:
@@ -44,6 +45,7 @@ def catalog_spring(options: CatalogOptions, stiffness: tuple[float, ...]) -> Cat
         t1_nm=parse_values(options.t1_nm, n, (), "catalog-t1"),
         t2_nm=parse_values(options.t2_nm, n, (), "catalog-t2"),
         hysteresis_nm=parse_values(options.hysteresis_nm, n, (0.0,) * n, "hysteresis"),
+        hysteresis_velocity=options.hysteresis_velocity,
     )
 
 
