@@ -130,6 +130,20 @@ def test_two_links_with_encoder_offsets_and_a_delay() -> None:
         check_drive(estimate, truths(config, i))
 
 
+def test_joint_torque_sensors_give_the_catalog_with_and_without_motor_torque() -> None:
+    """The sensors' relation searches its own shape: beside the motor side's, and alone
+    (no motor torque: its numbers are the headline)."""
+    config, run = drive_run(1, (104,))
+    signals = replace(measured(run), spring_nm=run.measured_spring_torque_nm[0])
+    truth = truths(config, 0)
+    for torque in (True, False):
+        logged = signals if torque else replace(signals, torque_nm=None)
+        result = identify([logged], config.model.rotor_inertia, CATALOG)
+        assert result.method is (Method.REGRESSION if torque else Method.SPRING)
+        check_drive(result.estimates[Method.SPRING][0], truth, (Unknown.DEFLECTION_OFFSET,))
+    assert result.joints[0].method is Method.SPRING
+
+
 def test_a_linear_spring_fitted_as_a_catalog_has_one_stiffness() -> None:
     """K1 = K2 = K3 within σ, and corners between equal stiffnesses are not placed."""
     config = arm_config(1, True)

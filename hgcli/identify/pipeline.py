@@ -68,10 +68,11 @@ def check_grid(signals: JointSignals) -> float:
 
 
 NO_TORQUE = f"no {Needs.TORQUE.value} (its effort is empty): this relation needs it"
-# The catalog spring is fitted on the motor side; the other relations fit E q_e (or k3 q_e³)
-# and would report a number of another spring.
+# The catalog spring is fitted on the motor side and the joint torque sensors' relation;
+# the others fit E q_e (or k3 q_e³) and would report a number of another spring.
 CATALOG_MOTOR_ONLY = (
-    "--spring catalog is fitted on the motor side only: this relation holds a linear spring"
+    "--spring catalog is fitted on the motor side and the torque sensors' relation only:"
+    " this relation holds a linear spring"
 )
 
 
@@ -264,7 +265,6 @@ def identify(
         for method, needed in (
             (Method.LINK, dynamics is not None),
             (Method.PAPER_FULL, dynamics is not None),
-            (Method.SPRING, spring),
         ):
             if needed:
                 estimates[method] = _refused(usable, method, noise, rotor_inertia,
@@ -295,6 +295,11 @@ def identify(
             if torque
             else _refused(usable, Method.PAPER_FULL, noise, rotor_inertia, NO_TORQUE)
         )  # fmt: skip
+    if spring and catalog:  # the sensors' relation, its own search: a check of the motor side
+        say("joint torque sensors (catalog spring)")
+        estimates[Method.SPRING] = spring_side.regress_catalog(
+            usable, chain, trim, rotor_inertia, noise, limits
+        )
     if spring and not catalog:
         say("joint torque sensors")
         estimates[Method.SPRING] = spring_side.regress(
@@ -313,7 +318,9 @@ def identify(
                 )  # fmt: skip
     method = settings.method
     if method is Method.JOINT and not references:
-        method = Method.REGRESSION  # the motor side is all the log and robot file support
+        # the motor side is all the log and robot file support (or, with --spring catalog,
+        # the only relation that joins its numbers; without torque, the sensors')
+        method = Method.SPRING if catalog and spring and not torque else Method.REGRESSION
     have = {n for n, ok in ((Needs.TORQUE, torque), (Needs.URDF, dynamics is not None),
                             (Needs.SENSORS, spring)) if ok}  # fmt: skip
     if method not in estimates:  # (a method that ran refuses its joints with the reason)

@@ -764,13 +764,19 @@ def search_spring(
     the stiffness changes (a Gauss-Newton step in c from 0 alone ran off to 13 mrad on a
     log with a 2 mrad offset, its first corners placed about the wrong zero). The terms
     need not be taken again for each c: in them c enters as −K3 c, a constant of the
-    stiffness column (:meth:`_SpringTrial._normal`)."""
+    stiffness column (:meth:`SpringTrial._normal`)."""
     names, inertia = _columns(known_j, FitOptions(), clock=False)
-    trial = _SpringTrial.of(source, i, terms, source.spring_signals(i, 0.0, clock_s),
+    trial = SpringTrial.of(source, i, terms, source.spring_signals(i, 0.0, clock_s),
                             names, inertia)  # fmt: skip
     pool = JointPool(terms, 0, source.chain.step_s)
     with pool.pool.kept():
         zero, _ = preliminary_offset(pool, known_j)
+    return shape_of(trial, zero)
+
+
+def shape_of(trial: SpringTrial, zero: float) -> SpringShape:
+    """The shape whose fit of ``trial``'s relation leaves the least residual, from the
+    zero ``zero`` [rad] (:func:`search_spring`, the steps after its first guess)."""
     rms = float(np.sqrt(np.mean(np.concatenate(trial.signals.rate) ** 2)))
     velocity = rms * HYSTERESIS_VELOCITIES[2] if rms > 0 else 1.0
     corners = search_corners(
@@ -783,7 +789,8 @@ def search_spring(
     if rms > 0:  # again at the zero found (chosen about the linear fit's, it erred 20-fold)
         velocity = _hysteresis_velocity(trial, corners, zero, rms)
     coef = trial.solve(corners, velocity, zero)
-    tangent = (float(coef[0]), float(coef[len(names)]), float(coef[len(names) + 1]))
+    p = trial.samples.shape[1] - 2
+    tangent = (float(coef[0]), float(coef[p]), float(coef[p + 1]))
     return SpringShape(corners, zero, velocity, tangent)
 
 
@@ -791,7 +798,7 @@ ZERO_TOLERANCE = 1e-3  # of the deflection's spread: the zero's precision in the
 
 
 def _corners_and_zero(
-    trial: _SpringTrial, corners: Corners, zero: float, velocity: float
+    trial: SpringTrial, corners: Corners, zero: float, velocity: float
 ) -> tuple[Corners, float]:
     """The corners and the zero [rad] that leave the least residual, from ``corners`` and
     ``zero``: Nelder-Mead in (log φ1, log φ2, c / σ_q) (c in units of the deflection's
@@ -818,7 +825,7 @@ def _corners_and_zero(
     return Corners(math.exp(float(x[0])), math.exp(float(x[1]))), float(x[2]) * unit
 
 
-def _hysteresis_velocity(trial: _SpringTrial, corners: Corners, zero: float, rms: float) -> float:
+def _hysteresis_velocity(trial: SpringTrial, corners: Corners, zero: float, rms: float) -> float:
     """v_h [rad/s] of the internal friction Fh tanh(q̇_e / v_h) whose fit at ``corners``
     leaves the least residual: the grid :data:`HYSTERESIS_VELOCITIES` × the RMS
     deflection rate ``rms``, refined between the best one's neighbours. The residual is
@@ -841,7 +848,7 @@ def _hysteresis_velocity(trial: _SpringTrial, corners: Corners, zero: float, rms
 
 
 @dataclass(frozen=True)
-class _SpringTrial:
+class SpringTrial:
     """The fits of the corner search: the relation's columns without the spring's
     segments, as samples with their Gram matrix, to which each trial's b1, b2 and
     internal friction are added. Written out rather than added to a :class:`Pool`: a
@@ -853,6 +860,7 @@ class _SpringTrial:
     samples: FloatArray  # (T, p + 2): the relation's p columns, ones, the target
     gram: FloatArray  # samplesᵀ samples
     friction: dict[float, FloatArray]  # v_h -> G tanh(q̇_e / v_h), made once each
+    sign: float = 1.0  # of the spring's columns in the relation (the first is G q_e's)
 
     @staticmethod
     def of(
@@ -862,13 +870,22 @@ class _SpringTrial:
         signals: SpringSignals,
         names: Sequence[str],
         inertia: float,
-    ) -> _SpringTrial:
+    ) -> SpringTrial:
         pool = JointPool(terms, 0, source.chain.step_s)
         a, c = pool.design(names, inertia, 0.0)
         with pool.pool.kept():
             columns = [pool.pool.column(a[:, k]) for k in range(a.shape[1])]
-            samples = np.column_stack([*columns, np.ones(pool.pool.rows), pool.pool.column(c)])
-        return _SpringTrial(signals, samples, samples.T @ samples, {})
+            target = pool.pool.column(c)
+        return SpringTrial.of_columns(signals, columns, target)
+
+    @staticmethod
+    def of_columns(
+        signals: SpringSignals, columns: Sequence[FloatArray], target: FloatArray,
+        sign: float = 1.0,
+    ) -> SpringTrial:  # fmt: skip
+        """The trial of a relation ``target`` = Σ β ``columns``, the first sign · G q_e."""
+        samples = np.column_stack([*columns, np.ones(target.shape[0]), target])
+        return SpringTrial(signals, samples, samples.T @ samples, {}, sign)
 
     def _extra(self, corners: Corners, velocity: float, offset_rad: float) -> FloatArray:
         made = self.signals.columns(["segment1", "segment2"], corners, velocity, offset_rad)
@@ -876,7 +893,8 @@ class _SpringTrial:
             self.friction[velocity] = self.signals.columns(["hysteresis"], None, velocity)[
                 "hysteresis"
             ]
-        return np.column_stack([made["segment1"], made["segment2"], self.friction[velocity]])
+        return self.sign * np.column_stack([made["segment1"], made["segment2"],
+                                            self.friction[velocity]])  # fmt: skip
 
     def _normal(
         self, corners: Corners, velocity: float, offset_rad: float
@@ -891,7 +909,7 @@ class _SpringTrial:
         # (relation's columns, ones, target) -> (columns with G q_e − c, target)
         mapping = np.zeros((p + 2, p + 1))
         mapping[:p, :p] = np.eye(p)
-        mapping[p, 0] = -offset_rad
+        mapping[p, 0] = -self.sign * offset_rad
         mapping[p + 1, p] = 1.0
         base = mapping.T @ self.gram @ mapping
         cross = mapping.T @ (self.samples.T @ extra)

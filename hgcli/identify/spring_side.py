@@ -25,8 +25,10 @@ from dataclasses import replace
 
 import numpy as np
 
+from hgcli.identify.catalog import SPRING_COLUMNS, catalog_unknowns
 from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
+from hgcli.identify.regression import MotorSideSource, SpringTrial, shape_of
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
     Evidence,
@@ -146,3 +148,70 @@ def _without_and_with(
                 fit(constant, target, step_s, frequencies))  # fmt: skip
 
     return again
+
+
+def regress_catalog(
+    segments: Sequence[JointSignals],
+    chain: Chain,
+    trim: int,
+    rotor_inertia: Sequence[float | None],
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+) -> tuple[JointEstimate, ...]:
+    """Per joint the catalog spring (``--spring catalog``, docs/harmonic-drives.md) from
+    the sensors' torque:
+
+        G τ_s = −K3 G(q_e − c) − (K1 − K3) G b1 − (K2 − K3) G b2 − Fh G tanh(q̇_e / v_h)
+                − d sG q_e,
+
+    the shape (corners, zero c, v_h) searched on this relation alone (the motor side's
+    search, :func:`hgcli.identify.regression.shape_of`), then one fit with the corners',
+    the zero's and v_h's Gauss-Newton columns. No constant: as on the motor side, a
+    sensor offset o_s is read into the zero (o_s / K, as the linear relation's c holds
+    o_s / E). With a constant beside the zero, the zero of a gravity-loaded joint (its
+    deflection mostly on one side) traded with the corners: 66 ± 1.8 µrad for none, T1
+    1.9 % off at 9σ, on a 1-link log; without it 2.5 ± 1.8 µrad and T1 at 2σ."""
+    deflection, rate, torque, _ = _terms(segments, chain, trim, False)
+    source = MotorSideSource(tuple(segments), chain, Hold.FOH, trim)
+    lag = round(CORRELATION_LAG_EPSILONS * chain.epsilon_s / chain.step_s)
+    estimates = []
+    for i, name in enumerate(segments[0].names):
+        signals = source.spring_signals(i)
+        base = [-deflection[:, i], -rate[:, i]]
+        shape = shape_of(SpringTrial.of_columns(signals, base, torque[:, i], sign=-1.0), 0.0)
+        made = signals.columns(SPRING_COLUMNS, shape.corners, shape.hysteresis_velocity,
+                               shape.offset_rad)  # fmt: skip
+        k3, d1, d2 = shape.tangent
+        columns = {
+            "stiffness": -(deflection[:, i] - shape.offset_rad),
+            "segment1": -made["segment1"], "segment2": -made["segment2"],
+            "hysteresis": -made["hysteresis"], "damping": -rate[:, i],
+            "corner1": -made["corner1"], "corner2": -made["corner2"],
+            "offset_step": k3 + d1 * made["share1"] + d2 * made["share2"],
+            "hysteresis_step": -made["hysteresis_step"],
+        }  # fmt: skip
+        fitted = fit(np.column_stack(list(columns.values())), torque[:, i], chain.step_s)
+        index = {column: k for k, column in enumerate(columns)}
+        excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
+        e_hat, std = float(fitted.coef[STIFFNESS]), float(fitted.std[STIFFNESS])
+        reason = stiffness_refusal(excitation, e_hat, std, limits)
+        if reason is not None:
+            estimates.append(
+                JointEstimate.refused(name, Method.SPRING, excitation, reason, rotor_inertia[i])
+            )
+            continue
+        estimate = JointEstimate.stiffness_only(
+            name, Method.SPRING, e_hat, std,
+            float(fitted.half_width(0.95)[STIFFNESS]), rotor_inertia[i], fitted.residual_rms,
+            fitted.r_squared, excitation, float(np.sqrt(fitted.cov_textbook[STIFFNESS, STIFFNESS])),
+            fitted.dof,
+        )  # fmt: skip
+        k = index["damping"]
+        changes: dict[Unknown, Quantity | None] = {
+            Unknown.SPRING_DAMPING: Quantity(float(fitted.coef[k]), float(fitted.std[k])),
+            Unknown.CATALOG_K3: Quantity(e_hat, std),
+            **catalog_unknowns(fitted, index, shape),
+        }
+        evidence = Evidence.of(fitted, e_hat, excitation.deflection_std_rad, lag)
+        estimates.append(replace(estimate.updated(changes), evidence=evidence))
+    return tuple(estimates)
