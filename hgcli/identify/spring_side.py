@@ -20,20 +20,23 @@ spring is k1 q_e + k3 q_e³ (E = k1). The covariance is autocorrelation-consiste
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
 
-from hgcli.identify.catalog import SPRING_COLUMNS, catalog_unknowns
+from hgcli.identify.catalog import SPRING_COLUMNS, SpringShape, SpringSignals, catalog_unknowns
 from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
 from hgcli.identify.regression import MotorSideSource, SpringTrial, shape_of
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
+    EpsilonCheck,
     Evidence,
     Excitation,
     JointEstimate,
+    NuisanceMove,
     stiffness_refusal,
 )
 from hgcli.identify.settings import ExcitationLimits, Method
@@ -179,17 +182,7 @@ def regress_catalog(
         signals = source.spring_signals(i)
         base = [-deflection[:, i], -rate[:, i]]
         shape = shape_of(SpringTrial.of_columns(signals, base, torque[:, i], sign=-1.0), 0.0)
-        made = signals.columns(SPRING_COLUMNS, shape.corners, shape.hysteresis_velocity,
-                               shape.offset_rad)  # fmt: skip
-        k3, d1, d2 = shape.tangent
-        columns = {
-            "stiffness": -(deflection[:, i] - shape.offset_rad),
-            "segment1": -made["segment1"], "segment2": -made["segment2"],
-            "hysteresis": -made["hysteresis"], "damping": -rate[:, i],
-            "corner1": -made["corner1"], "corner2": -made["corner2"],
-            "offset_step": k3 + d1 * made["share1"] + d2 * made["share2"],
-            "hysteresis_step": -made["hysteresis_step"],
-        }  # fmt: skip
+        columns = _catalog_columns(signals, shape, deflection[:, i], rate[:, i])
         fitted = fit(np.column_stack(list(columns.values())), torque[:, i], chain.step_s)
         index = {column: k for k, column in enumerate(columns)}
         excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
@@ -209,9 +202,76 @@ def regress_catalog(
         k = index["damping"]
         changes: dict[Unknown, Quantity | None] = {
             Unknown.SPRING_DAMPING: Quantity(float(fitted.coef[k]), float(fitted.std[k])),
-            Unknown.CATALOG_K3: Quantity(e_hat, std),
             **catalog_unknowns(fitted, index, shape),
         }
         evidence = Evidence.of(fitted, e_hat, excitation.deflection_std_rad, lag)
-        estimates.append(replace(estimate.updated(changes), evidence=evidence))
+        estimate = replace(estimate.updated(changes), evidence=evidence)
+        estimate = estimate.checked(_epsilon_check(segments, chain, i, shape))
+        estimates.append(estimate.updated({Unknown.CATALOG_K3: estimate.get(Unknown.STIFFNESS)}))
     return tuple(estimates)
+
+
+def _catalog_columns(
+    signals: SpringSignals, shape: SpringShape, deflection: FloatArray, rate: FloatArray
+) -> dict[str, FloatArray]:
+    """The sensors' relation's columns for the catalog spring (:func:`regress_catalog`),
+    named as :func:`~hgcli.identify.catalog.catalog_unknowns` reads them."""
+    made = signals.columns(SPRING_COLUMNS, shape.corners, shape.hysteresis_velocity,
+                           shape.offset_rad)  # fmt: skip
+    k3, d1, d2 = shape.tangent
+    return {
+        "stiffness": -(deflection - shape.offset_rad),
+        "segment1": -made["segment1"], "segment2": -made["segment2"],
+        "hysteresis": -made["hysteresis"], "damping": -rate,
+        "corner1": -made["corner1"], "corner2": -made["corner2"],
+        "offset_step": k3 + d1 * made["share1"] + d2 * made["share2"],
+        "hysteresis_step": -made["hysteresis_step"],
+    }  # fmt: skip
+
+
+CHECKED = {"stiffness": Unknown.STIFFNESS, "hysteresis": Unknown.HYSTERESIS_TORQUE,
+           "offset_step": Unknown.DEFLECTION_OFFSET, "damping": Unknown.SPRING_DAMPING}  # fmt: skip
+
+
+def _epsilon_check(
+    segments: Sequence[JointSignals], chain: Chain, i: int, shape: SpringShape
+) -> EpsilonCheck:
+    """Joint ``i``'s catalog fit at ε against 2ε on the same rows (those 2ε's boundary
+    layers leave), the shape held: how far the discretization moves each coefficient
+    (:class:`~hgcli.identify.result.EpsilonCheck`), K1 and K2 as sums of two."""
+    coarse = replace(chain, epsilon_s=2.0 * chain.epsilon_s)
+    wide = math.ceil(coarse.boundary_layer_s() / chain.step_s)
+    kept = [s.column(i) for s in segments if s.samples > 4 * wide]
+    source = MotorSideSource(tuple(kept), chain, Hold.FOH, wide)
+    designs = []
+    for at in (chain, coarse):
+        deflection, rate, torque, _ = _terms(kept, at, wide, False)
+        signals = source.spring_signals(0, chain=at, trim=wide)
+        columns = _catalog_columns(signals, shape, deflection[:, 0], rate[:, 0])
+        designs.append((np.column_stack(list(columns.values())), torque[:, 0]))
+    order = list(columns)
+
+    def again(frequencies: int) -> tuple[Fit, Fit]:
+        return (fit(*designs[0], chain.step_s, frequencies),
+                fit(*designs[1], chain.step_s, frequencies))  # fmt: skip
+
+    first = again(0)
+    fits = at_one_k(first, again)
+    moved = fits[0].coef - fits[1].coef
+
+    def move(weights: FloatArray) -> tuple[float, float]:
+        return float(moved @ weights), combined_std([(fits[0], 1.0), (fits[1], -1.0)], weights)
+
+    nuisances = []
+    for column, unknown in CHECKED.items():
+        if unknown is Unknown.STIFFNESS:
+            continue
+        weights = np.zeros(len(order))
+        weights[order.index(column)] = 1.0
+        nuisances.append(NuisanceMove(unknown, *move(weights)))
+    for unknown, column in ((Unknown.CATALOG_K1, "segment1"), (Unknown.CATALOG_K2, "segment2")):
+        weights = np.zeros(len(order))
+        weights[[0, order.index(column)]] = 1.0
+        nuisances.append(NuisanceMove(unknown, *move(weights)))
+    e_moved, e_noise = move(np.eye(len(order))[0])
+    return EpsilonCheck(e_moved, e_noise, nuisances=tuple(nuisances))
