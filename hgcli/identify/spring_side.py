@@ -109,18 +109,10 @@ def regress(
             noise = combined_std([(two, 1.0), (one, -1.0)], STIFFNESS)
             spread = pull(float(two.coef[STIFFNESS] - one.coef[STIFFNESS]), noise)
         std = float(np.hypot(fitted.std[STIFFNESS], spread))
-        reason = stiffness_refusal(excitation, e_hat, std, limits)
-        if reason is not None:
-            estimates.append(
-                JointEstimate.refused(name, Method.SPRING, excitation, reason, rotor_inertia[i])
-            )
+        estimate = _first_estimate(name, fitted, std, excitation, rotor_inertia[i], limits)
+        if not estimate.identified:
+            estimates.append(estimate)
             continue
-        estimate = JointEstimate.stiffness_only(
-            name, Method.SPRING, e_hat, std,
-            float(fitted.half_width(0.95)[STIFFNESS] / fitted.std[STIFFNESS]) * std,
-            rotor_inertia[i], fitted.residual_rms, fitted.r_squared, excitation,
-            float(np.sqrt(fitted.cov_textbook[STIFFNESS, STIFFNESS])), fitted.dof,
-        )  # fmt: skip
 
         coef, sd, k = fitted.coef, fitted.std, index["damping"]
         changes = {
@@ -138,6 +130,28 @@ def regress(
             replace(estimate.updated(changes), evidence=evidence, stiffness_offset_spread=spread)
         )
     return tuple(estimates)
+
+
+def _first_estimate(
+    name: str,
+    fitted: Fit,
+    std: float,
+    excitation: Excitation,
+    rotor_inertia: float | None,
+    limits: ExcitationLimits,
+) -> JointEstimate:
+    """The relation's E from ``fitted`` with σ ``std`` [N·m/rad] (its 95 % interval
+    scaled alike), or the joint's refusal."""
+    e_hat = float(fitted.coef[STIFFNESS])
+    reason = stiffness_refusal(excitation, e_hat, std, limits)
+    if reason is not None:
+        return JointEstimate.refused(name, Method.SPRING, excitation, reason, rotor_inertia)
+    return JointEstimate.stiffness_only(
+        name, Method.SPRING, e_hat, std,
+        float(fitted.half_width(0.95)[STIFFNESS] / fitted.std[STIFFNESS]) * std,
+        rotor_inertia, fitted.residual_rms, fitted.r_squared, excitation,
+        float(np.sqrt(fitted.cov_textbook[STIFFNESS, STIFFNESS])), fitted.dof,
+    )  # fmt: skip
 
 
 def _without_and_with(
@@ -187,18 +201,10 @@ def regress_catalog(
         index = {column: k for k, column in enumerate(columns)}
         excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
         e_hat, std = float(fitted.coef[STIFFNESS]), float(fitted.std[STIFFNESS])
-        reason = stiffness_refusal(excitation, e_hat, std, limits)
-        if reason is not None:
-            estimates.append(
-                JointEstimate.refused(name, Method.SPRING, excitation, reason, rotor_inertia[i])
-            )
+        estimate = _first_estimate(name, fitted, std, excitation, rotor_inertia[i], limits)
+        if not estimate.identified:
+            estimates.append(estimate)
             continue
-        estimate = JointEstimate.stiffness_only(
-            name, Method.SPRING, e_hat, std,
-            float(fitted.half_width(0.95)[STIFFNESS]), rotor_inertia[i], fitted.residual_rms,
-            fitted.r_squared, excitation, float(np.sqrt(fitted.cov_textbook[STIFFNESS, STIFFNESS])),
-            fitted.dof,
-        )  # fmt: skip
         k = index["damping"]
         changes: dict[Unknown, Quantity | None] = {
             Unknown.SPRING_DAMPING: Quantity(float(fitted.coef[k]), float(fitted.std[k])),
