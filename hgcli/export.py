@@ -92,8 +92,7 @@ def report_dict(report: Report) -> dict[str, Any]:
         record["methods"] = {m.value: _estimate(est[i]) for m, est in result.estimates.items()}
         # (an unidentified joint gets no numbers, and a curve is numbers)
         curve = result.spring_curves[i] if i < len(result.spring_curves) else None
-        shown = curve is not None and headline.identified
-        record["spring_curve"] = asdict(curve) if curve is not None and shown else None
+        record["spring_curve"] = asdict(curve) if curve and headline.identified else None
         joints.append(record)
     observer = asdict(obs)
     observer["velocity_poles_per_s"] = [p / obs.epsilon_s for p in obs.velocity_poles]

@@ -37,9 +37,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hgcli.identify.covariance import Fit
+from hgcli.identify.friction import unsmoothed_velocity
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
-from hgcli.signals import ARCMIN_PER_RAD, FloatArray
+from hgcli.signals import ARCMIN_PER_RAD, FloatArray, JointSignals
 
 CORNER_GRID = 16  # quantiles of |q_e| tried for each corner
 CORNER_QUANTILES = (0.05, 0.97)  # the grid's range: each segment keeps some samples
@@ -224,6 +225,31 @@ class SpringSignals:
         """The deflection's samples [rad], trimmed as the columns are, stacked."""
         keep = slice(self.trim, -self.trim or None)
         return np.concatenate([q[keep] for q in self.deflection])
+
+
+def spring_signals(
+    parts: Sequence[JointSignals],
+    offset_rad: float,
+    clock_s: float,
+    chain: Chain,
+    trim: int,
+) -> SpringSignals:
+    """One joint's deflection q_e − ``offset_rad`` [rad] and its unsmoothed rate, per
+    segment of ``parts`` (that joint's column alone); taken ``clock_s`` earlier as the
+    motor side takes its terms (:meth:`hgcli.identify.regression.MotorSideTerms.clock_shifted`):
+    q_e + θ − θ(t − δ), θ linearly interpolated (its error h² θ̈ / 8 is below the encoders'
+    resolution at 1 kHz). The columns go through ``chain``, trimmed by ``trim``."""
+    bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
+    deflections, rates = [], []
+    for part in parts:
+        q = part.deflection_rad[:, 0] - offset_rad
+        if clock_s:
+            theta = part.motor_rad[:, 0]
+            rows = np.arange(theta.size, dtype=float)
+            q = q + theta - np.interp(rows - clock_s / chain.step_s, rows, theta)
+        deflections.append(q)
+        rates.append(unsmoothed_velocity(bank(q[:, None], 3), chain)[:, 0])
+    return SpringSignals(tuple(deflections), tuple(rates), chain, trim)
 
 
 def _spring_column(

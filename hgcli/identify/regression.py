@@ -36,6 +36,7 @@ from hgcli.identify.catalog import (
     catalog_unknowns,
     placeable,
     search_corners,
+    spring_signals,
 )
 from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.friction import coulomb_law, unsmoothed_velocity
@@ -705,22 +706,11 @@ class MotorSideSource:
         chain: Chain | None = None,
         trim: int = 0,
     ) -> SpringSignals:
-        """Joint ``i``'s deflection q_e − ``offset_rad`` [rad] and its unsmoothed rate, per
-        segment; taken ``clock_s`` earlier as :meth:`MotorSideTerms.clock_shifted` takes
-        the terms: q_e + θ − θ(t − δ), θ linearly interpolated (its error h² θ̈ / 8 is
-        below the encoders' resolution at 1 kHz)."""
-        chain, trim = chain or self.chain, trim or self.trim
-        bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
-        deflections, rates = [], []
-        for part in self._parts(i, trim):
-            q = part.deflection_rad[:, 0] - offset_rad
-            if clock_s:
-                theta = part.motor_rad[:, 0]
-                rows = np.arange(theta.size, dtype=float)
-                q = q + theta - np.interp(rows - clock_s / chain.step_s, rows, theta)
-            deflections.append(q)
-            rates.append(unsmoothed_velocity(bank(q[:, None], 3), chain)[:, 0])
-        return SpringSignals(tuple(deflections), tuple(rates), chain, trim)
+        """Joint ``i``'s :func:`~hgcli.identify.catalog.spring_signals`, of the segments
+        longer than four trims (``chain``, ``trim``: the source's where not given)."""
+        trim = trim or self.trim
+        return spring_signals(self._parts(i, trim), offset_rad, clock_s, chain or self.chain,
+                              trim)  # fmt: skip
 
     def velocities(self, i: int) -> list[FloatArray]:
         """Joint ``i``'s unsmoothed motor velocity [rad/s] per segment, untrimmed (T, 1)."""
@@ -766,11 +756,13 @@ def search_spring(
     need not be taken again for each c: in them c enters as −K3 c, a constant of the
     stiffness column (:meth:`SpringTrial._normal`)."""
     names, inertia = _columns(known_j, FitOptions(), clock=False)
-    trial = SpringTrial.of(source, i, terms, source.spring_signals(i, 0.0, clock_s),
-                            names, inertia)  # fmt: skip
     pool = JointPool(terms, 0, source.chain.step_s)
     with pool.pool.kept():
         zero, _ = preliminary_offset(pool, known_j)
+        a, c = pool.design(names, inertia, 0.0)
+        columns = [pool.pool.column(a[:, k]) for k in range(a.shape[1])]
+        target = pool.pool.column(c)
+    trial = SpringTrial.of_columns(source.spring_signals(i, 0.0, clock_s), columns, target)
     return shape_of(trial, zero)
 
 
@@ -832,19 +824,30 @@ def _hysteresis_velocity(trial: SpringTrial, corners: Corners, zero: float, rms:
     sharp in v_h (×2.8 from the true 1 mrad/s to 3 mrad/s on a 1-link log); the grid's
     best alone left Fh 5-13 % low at 3-6σ, and the torque delay 3σ off, which takes up
     the friction's lag."""
+    grid = [rms * g for g in HYSTERESIS_VELOCITIES]
+    return refined_minimum(lambda v: trial.residual(corners, v, zero), grid, HYSTERESIS_TOLERANCE)
+
+
+def refined_minimum(
+    residual: Callable[[float], float],
+    grid: Sequence[float],
+    tolerance: float,
+    ends: bool = True,
+) -> float:
+    """The value (> 0) with the least ``residual``: of ``grid``, and of a bounded search
+    in its log between the best one's neighbours to ``tolerance`` (where the best is at an
+    end of the grid, between it and its neighbour; not at all unless ``ends``)."""
     from scipy.optimize import minimize_scalar
 
-    grid = [rms * g for g in HYSTERESIS_VELOCITIES]
-    tried = {v: trial.residual(corners, v, zero) for v in grid}
+    tried = {v: residual(v) for v in grid}
     best = min(range(len(grid)), key=lambda k: tried[grid[k]])
-    low, high = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
-    found = minimize_scalar(
-        lambda x: trial.residual(corners, math.exp(x), zero),
-        bounds=(math.log(low), math.log(high)),
-        method="bounded", options={"xatol": HYSTERESIS_TOLERANCE},
-    )  # fmt: skip
-    refined = math.exp(float(found.x))
-    return refined if float(found.fun) < tried[grid[best]] else grid[best]
+    if ends or 0 < best < len(grid) - 1:
+        low, high = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
+        found = minimize_scalar(lambda x: residual(math.exp(x)),
+                                bounds=(math.log(low), math.log(high)),
+                                method="bounded", options={"xatol": tolerance})  # fmt: skip
+        tried[math.exp(float(found.x))] = float(found.fun)
+    return min(tried, key=tried.__getitem__)
 
 
 @dataclass(frozen=True)
@@ -861,22 +864,6 @@ class SpringTrial:
     gram: FloatArray  # samplesᵀ samples
     friction: dict[float, FloatArray]  # v_h -> G tanh(q̇_e / v_h), made once each
     sign: float = 1.0  # of the spring's columns in the relation (the first is G q_e's)
-
-    @staticmethod
-    def of(
-        source: MotorSideSource,
-        i: int,
-        terms: MotorSideTerms,
-        signals: SpringSignals,
-        names: Sequence[str],
-        inertia: float,
-    ) -> SpringTrial:
-        pool = JointPool(terms, 0, source.chain.step_s)
-        a, c = pool.design(names, inertia, 0.0)
-        with pool.pool.kept():
-            columns = [pool.pool.column(a[:, k]) for k in range(a.shape[1])]
-            target = pool.pool.column(c)
-        return SpringTrial.of_columns(signals, columns, target)
 
     @staticmethod
     def of_columns(
@@ -917,24 +904,29 @@ class SpringTrial:
         xty = np.concatenate([base[:p, p], cross[p]])
         return xtx, xty, float(base[p, p])
 
-    def solve(self, corners: Corners, velocity: float, offset_rad: float) -> FloatArray:
-        """The coefficients: the relation's columns, then K1 − K3, K2 − K3, Fh."""
+    def _fit(
+        self, corners: Corners, velocity: float, offset_rad: float
+    ) -> tuple[FloatArray, float] | None:
+        """The least squares of unit-scaled columns: (coefficients, residual sum of
+        squares [N²·m²]), None where a column is not finite."""
         normal = self._normal(corners, velocity, offset_rad)
         if normal is None:
-            return np.full(self.samples.shape[1] + 1, np.nan)
-        xtx, xty, _ = normal
-        scale = np.sqrt(np.where(np.diag(xtx) > 0, np.diag(xtx), 1.0))
-        return np.asarray(np.linalg.pinv(xtx / np.outer(scale, scale)) @ (xty / scale) / scale)
-
-    def residual(self, corners: Corners, velocity: float, offset_rad: float = 0.0) -> float:
-        """The fit's residual sum of squares [N²·m²]."""
-        normal = self._normal(corners, velocity, offset_rad)
-        if normal is None:
-            return float("inf")
+            return None
         xtx, xty, yty = normal
         scale = np.sqrt(np.where(np.diag(xtx) > 0, np.diag(xtx), 1.0))
         rhs = xty / scale
-        return max(yty - float(rhs @ np.linalg.pinv(xtx / np.outer(scale, scale)) @ rhs), 0.0)
+        inverse = np.linalg.pinv(xtx / np.outer(scale, scale))
+        return np.asarray(inverse @ rhs / scale), max(yty - float(rhs @ inverse @ rhs), 0.0)
+
+    def solve(self, corners: Corners, velocity: float, offset_rad: float) -> FloatArray:
+        """The coefficients: the relation's columns, then K1 − K3, K2 − K3, Fh."""
+        found = self._fit(corners, velocity, offset_rad)
+        return np.full(self.samples.shape[1] + 1, np.nan) if found is None else found[0]
+
+    def residual(self, corners: Corners, velocity: float, offset_rad: float = 0.0) -> float:
+        """The fit's residual sum of squares [N²·m²]."""
+        found = self._fit(corners, velocity, offset_rad)
+        return float("inf") if found is None else found[1]
 
 
 COULOMB_TRANSITIONS = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)  # × the joint's RMS motor velocity
@@ -984,22 +976,11 @@ def coulomb_transition(
     velocities = source.velocities(i)
     with pool.pool.kept():
         residual(0.0, None)
-        grid = [speed * g for g in COULOMB_TRANSITIONS]
-        for v, column in zip(grid, source.coulomb_columns(velocities, grid), strict=True):
-            residual(v, column)
-        best = min(range(len(grid)), key=lambda j: tried[grid[j]][0])
-        if 0 < best < len(grid) - 1:
-            from scipy.optimize import minimize_scalar
-
-            # The residual is sharp in v (×3.4 from the best v to 2.5 v): a parabola
-            # through the grid left v 35 % low, and b, f 0.8σ off on average.
-            minimize_scalar(
-                lambda x: residual(
-                    math.exp(x), source.coulomb_columns(velocities, [math.exp(x)])[0]
-                ),
-                bounds=(math.log(grid[best - 1]), math.log(grid[best + 1])),
-                method="bounded", options={"xatol": COULOMB_TOLERANCE},
-            )  # fmt: skip
+        # The residual is sharp in v (×3.4 from the best v to 2.5 v): a parabola through
+        # the grid left v 35 % low, and b, f 0.8σ off on average; hence the search.
+        refined_minimum(lambda v: residual(v, source.coulomb_columns(velocities, [v])[0]),
+                        [speed * g for g in COULOMB_TRANSITIONS], COULOMB_TOLERANCE,
+                        ends=False)  # fmt: skip
     v = min(tried, key=lambda v: tried[v][0])
     return v, tried[v][1]
 
@@ -1169,19 +1150,21 @@ def fit_motor_side(
             unshifted = replace(unshifted, coulomb_sign=column[:, None],
                                 coulomb_velocity=(transition,))  # fmt: skip
 
+        def late(terms: MotorSideTerms, known: float | None = known) -> MotorSideTerms:
+            """``terms`` taken the known clock offset earlier (as they are without one)."""
+            return terms.clock_shifted(known, step_s) if known else terms
+
         def taken(
             offset_rad: float = 0.0,
             i: int = i,
-            known: float | None = known,
             transition: float = transition,
             unshifted: MotorSideTerms = unshifted,
         ) -> MotorSideTerms:
-            terms = (
+            return late(
                 source.joint(i, offset_rad, coulomb_velocity=transition)
                 if offset_rad
                 else unshifted
             )
-            return terms.clock_shifted(known, step_s) if known else terms
 
         shape, offsets = None, None
         if catalog:
@@ -1191,14 +1174,12 @@ def fit_motor_side(
             spring = SpringPart(shape, source, i, known or 0.0)
             # The friction's transition again, now against the spring's shape.
             again = source.joint(i, applied)
-            transition, column = coulomb_transition(
-                source, i, again.clock_shifted(known, step_s) if known else again,
-                rotor_inertia[i], spring,
-            )  # fmt: skip
+            transition, column = coulomb_transition(source, i, late(again), rotor_inertia[i],
+                                                    spring)  # fmt: skip
             if column is not None:
                 again = replace(again, coulomb_sign=column[:, None],
                                 coulomb_velocity=(transition,))  # fmt: skip
-            terms = again.clock_shifted(known, step_s) if known else again
+            terms = late(again)
             pool = JointPool(terms, 0, step_s, spring)
         else:
             terms = taken()

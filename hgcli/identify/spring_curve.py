@@ -24,7 +24,7 @@ from hgcli.identify.catalog import Corners, basis
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import Spring
 from hgcli.identify.unknowns import Unknown
-from hgcli.signals import FloatArray
+from hgcli.signals import BoolArray, FloatArray
 
 CURVE_BINS = 24  # over the deflection's 1st to 99th percentile
 CURVE_RANGE = (1.0, 99.0)
@@ -62,22 +62,27 @@ def measured_curve(
     if not high > low:
         return None
     edges = np.linspace(low, high, CURVE_BINS + 1)
-    which = np.clip(np.digitize(q, edges) - 1, 0, CURVE_BINS - 1)
     inside = (q >= low) & (q <= high)
+    which = np.clip(np.digitize(q[inside], edges) - 1, 0, CURVE_BINS - 1)
+    tau, rate = tau[inside], rate[inside]
     centres = 0.5 * (edges[:-1] + edges[1:])
 
-    def branch(keep: FloatArray) -> tuple[tuple[float | None, ...], tuple[float | None, ...]]:
-        means, spreads = [], []
-        for k in range(CURVE_BINS):
-            values = tau[keep & inside & (which == k)]
-            enough = values.size >= CURVE_MIN_SAMPLES
-            means.append(float(np.mean(values)) if enough else None)
-            spreads.append(float(np.std(values)) if enough else None)
-        return tuple(means), tuple(spreads)
+    def branch(keep: BoolArray) -> tuple[tuple[float | None, ...], tuple[float | None, ...]]:
+        """Per bin the mean and standard deviation of the samples ``keep`` selects (one
+        pass of sums, not a mask per bin)."""
+        count = np.bincount(which[keep], minlength=CURVE_BINS)
+        total = np.bincount(which[keep], tau[keep], minlength=CURVE_BINS)
+        squares = np.bincount(which[keep], tau[keep] ** 2, minlength=CURVE_BINS)
+        enough = count >= CURVE_MIN_SAMPLES
+        mean = total / np.maximum(count, 1)
+        spread = np.sqrt(np.maximum(squares / np.maximum(count, 1) - mean**2, 0.0))
+        pick = list(zip(mean, spread, enough, strict=True))
+        return (tuple(float(m) if e else None for m, _, e in pick),
+                tuple(float(v) if e else None for _, v, e in pick))  # fmt: skip
 
     loading, loading_spread = branch(rate > 0)
     unloading, unloading_spread = branch(rate < 0)
-    counts = np.bincount(which[inside], minlength=CURVE_BINS)
+    counts = np.bincount(which, minlength=CURVE_BINS)
     return SpringCurve(
         tuple(float(c) for c in centres), loading, loading_spread, unloading,
         unloading_spread, tuple(float(v) for v in law(centres)),

@@ -26,10 +26,16 @@ from dataclasses import replace
 
 import numpy as np
 
-from hgcli.identify.catalog import SPRING_COLUMNS, SpringShape, SpringSignals, catalog_unknowns
+from hgcli.identify.catalog import (
+    SPRING_COLUMNS,
+    SpringShape,
+    SpringSignals,
+    catalog_unknowns,
+    spring_signals,
+)
 from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
-from hgcli.identify.regression import MotorSideSource, SpringTrial, shape_of
+from hgcli.identify.regression import SpringTrial, shape_of
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
     EpsilonCheck,
@@ -189,11 +195,10 @@ def regress_catalog(
     deflection mostly on one side) traded with the corners: 66 ± 1.8 µrad for none, T1
     1.9 % off at 9σ, on a 1-link log; without it 2.5 ± 1.8 µrad and T1 at 2σ."""
     deflection, rate, torque, _ = _terms(segments, chain, trim, False)
-    source = MotorSideSource(tuple(segments), chain, Hold.FOH, trim)
     lag = round(CORRELATION_LAG_EPSILONS * chain.epsilon_s / chain.step_s)
     estimates = []
     for i, name in enumerate(segments[0].names):
-        signals = source.spring_signals(i)
+        signals = spring_signals([s.column(i) for s in segments], 0.0, 0.0, chain, trim)
         base = [-deflection[:, i], -rate[:, i]]
         shape = shape_of(SpringTrial.of_columns(signals, base, torque[:, i], sign=-1.0), 0.0)
         columns = _catalog_columns(signals, shape, deflection[:, i], rate[:, i])
@@ -235,8 +240,11 @@ def _catalog_columns(
     }  # fmt: skip
 
 
-CHECKED = {"stiffness": Unknown.STIFFNESS, "hysteresis": Unknown.HYSTERESIS_TORQUE,
-           "offset_step": Unknown.DEFLECTION_OFFSET, "damping": Unknown.SPRING_DAMPING}  # fmt: skip
+CHECKED = {
+    "hysteresis": Unknown.HYSTERESIS_TORQUE,
+    "offset_step": Unknown.DEFLECTION_OFFSET,
+    "damping": Unknown.SPRING_DAMPING,
+}  # column -> the nuisance its ε check widens
 
 
 def _epsilon_check(
@@ -248,11 +256,10 @@ def _epsilon_check(
     coarse = replace(chain, epsilon_s=2.0 * chain.epsilon_s)
     wide = math.ceil(coarse.boundary_layer_s() / chain.step_s)
     kept = [s.column(i) for s in segments if s.samples > 4 * wide]
-    source = MotorSideSource(tuple(kept), chain, Hold.FOH, wide)
     designs = []
     for at in (chain, coarse):
         deflection, rate, torque, _ = _terms(kept, at, wide, False)
-        signals = source.spring_signals(0, chain=at, trim=wide)
+        signals = spring_signals(kept, 0.0, 0.0, at, wide)
         columns = _catalog_columns(signals, shape, deflection[:, 0], rate[:, 0])
         designs.append((np.column_stack(list(columns.values())), torque[:, 0]))
     order = list(columns)
@@ -270,8 +277,6 @@ def _epsilon_check(
 
     nuisances = []
     for column, unknown in CHECKED.items():
-        if unknown is Unknown.STIFFNESS:
-            continue
         weights = np.zeros(len(order))
         weights[order.index(column)] = 1.0
         nuisances.append(NuisanceMove(unknown, *move(weights)))
