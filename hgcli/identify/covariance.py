@@ -205,17 +205,23 @@ def sandwich(
     rows: int,
     target_ss: float,
     residual: FloatArray | None = None,
+    bread: FloatArray | None = None,
 ) -> Fit:
     """The :class:`Fit` of unit-scaled columns (``coef_s``, (XᵀX)⁻¹ ``gram_inv`` and the
     scores' transform ``spectrum`` (K, p) of X / ``scale``, :func:`score_spectrum`):
-    coefficients, both covariances and the influence back in their units."""
+    coefficients, both covariances and the influence back in their units.
+
+    An instrumental-variables fit (:meth:`hgcli.identify.moments.Pool.fit`) gives its
+    ``bread`` (WᵀX)⁻¹ (W the instruments) and the scores of W; ``gram_inv`` is then
+    (WᵀX)⁻¹ WᵀW (XᵀW)⁻¹, the textbook covariance's shape."""
     p, frequencies = coef_s.size, spectrum.shape[0]
+    bread = gram_inv if bread is None else bread
     meat = np.real(spectrum.T @ np.conj(spectrum)) / frequencies
     unscale = np.outer(1.0 / scale, 1.0 / scale)
     textbook = gram_inv * residual_ss / max(rows - p, 1)
     return Fit(
         coef=coef_s / scale,
-        cov=gram_inv @ meat @ gram_inv * unscale,
+        cov=bread @ meat @ bread.T * unscale,
         cov_textbook=textbook * unscale,
         condition=condition,
         dof=max(2 * frequencies - p, 1),
@@ -223,7 +229,7 @@ def sandwich(
         rows=rows,
         target_ss=target_ss,
         residual=residual,
-        influence=spectrum @ gram_inv / scale,
+        influence=spectrum @ bread.T / scale,
     )
 
 

@@ -180,8 +180,13 @@ class Pool:
         scale = np.where(scale > 0, scale, 1.0)
         return xtx / np.outer(scale, scale), xty / scale, scale, gram
 
-    def solve(self, a: FloatArray, c: FloatArray) -> FloatArray:
-        """Plain least-squares coefficients of y = Z c on X = Z A (no covariance)."""
+    def solve(
+        self, a: FloatArray, c: FloatArray, instruments: FloatArray | None = None
+    ) -> FloatArray:
+        """Coefficients of y = Z c on X = Z A (no covariance): least squares, or with
+        ``instruments`` W = Z B the instrumental-variables estimate (:meth:`fit`)."""
+        if instruments is not None:
+            return self.fit(a, c, instruments=instruments).coef
         a, c = self._padded(a, c)
         used = self._used(a, c)
         self._ensure(used, None)
@@ -198,34 +203,60 @@ class Pool:
         return max(float(weights @ gram @ weights), 0.0)
 
     def fit(
-        self, a: FloatArray, c: FloatArray, residual: bool = False, frequencies: int = 0
+        self,
+        a: FloatArray,
+        c: FloatArray,
+        residual: bool = False,
+        frequencies: int = 0,
+        instruments: FloatArray | None = None,
     ) -> Fit:
         """:func:`hgcli.identify.covariance.fit` of y = Z c on X = Z A from the statistics;
         with ``residual`` the residual samples are formed too (else ``Fit.residual`` is
         None). ``frequencies``: K, if more than the design's own (fits to be combined by
-        :func:`~hgcli.identify.covariance.combined_std` must share it)."""
+        :func:`~hgcli.identify.covariance.combined_std` must share it).
+
+        With ``instruments`` B (m×p) the estimate is the instrumental-variables one,
+        β̂ = (WᵀX)⁻¹ Wᵀy with W = Z B, its covariance (WᵀX)⁻¹ S_W (XᵀW)⁻¹ from the scores
+        w_t e_t: a column that carries noise of the target's own (a noisy torque's rate)
+        is then paired with one that does not, and neither its estimate nor its σ takes
+        that noise for information (B = A: least squares)."""
         a, c = self._padded(a, c)
+        b = a if instruments is None else self._padded(instruments, c)[0]
         frequencies = frequencies_for(self.rows, self.step_s, a.shape[1], frequencies)
         key = (frequencies, *blocking(self.rows, self.step_s, frequencies))
-        used = self._used(a, c)
+        used = sorted(set(self._used(a, c)) | set(self._used(b, np.zeros_like(c))))
         self._last_key = key
         self._ensure(used, key)
         gram_s, rhs_s, scale, gram = self._scaled(a, c, used)
         eigen = np.linalg.eigvalsh(gram_s)
         condition = float(np.sqrt(eigen[-1] / eigen[0])) if eigen[0] > 0 else float("inf")
-        gram_inv = np.asarray(np.linalg.pinv(gram_s), dtype=float)
-        coef_s = gram_inv @ rhs_s
         a_s = a / scale
+        if instruments is None:
+            b_s, gram_inv = a_s, np.asarray(np.linalg.pinv(gram_s), dtype=float)
+            bread, coef_s = gram_inv, gram_inv @ rhs_s
+        else:
+            b_s = b / _norms(b[used], gram)
+            cross = b_s[used].T @ gram @ a_s[used]  # WᵀX of unit-scaled columns
+            bread = np.asarray(np.linalg.pinv(cross), dtype=float)
+            coef_s = bread @ (b_s[used].T @ gram @ c[used])
+            gram_inv = bread @ (b_s[used].T @ gram @ b_s[used]) @ bread.T
         weights = c - a_s @ coef_s  # the residual is Z @ weights
         samples = self.column(weights) if residual else None
         local = weights[used]
         ss = float(samples @ samples if samples is not None else local @ gram @ local)
         spectral = self._spectral[key][0][:, used][:, :, used]
-        spectrum = np.einsum("mp,kmn,n->kp", a_s[used], spectral, local)
+        spectrum = np.einsum("mp,kmn,n->kp", b_s[used], spectral, local)
         mean = float(self._sums[used] @ c[used]) / self.rows
         target_ss = float(c[used] @ gram @ c[used]) - self.rows * mean**2
         return sandwich(coef_s, scale, gram_inv, spectrum, condition, max(ss, 0.0), self.rows,
-                        target_ss, samples)  # fmt: skip
+                        target_ss, samples, bread)  # fmt: skip
+
+
+def _norms(weights: FloatArray, gram: FloatArray) -> FloatArray:
+    """‖Z w‖ of each column of ``weights`` (used rows of the pool, against its ``gram``);
+    1 where a column is zero."""
+    norms = np.sqrt(np.maximum(np.einsum("mp,mn,np->p", weights, gram, weights), 0.0))
+    return np.where(norms > 0, norms, 1.0)
 
 
 def _block_spectrum(

@@ -254,6 +254,11 @@ REGRESSORS = {  # column of a fit -> (pool column, sign); "delay" is −sG u at 
     "corner1": ("corner1", 1.0), "corner2": ("corner2", 1.0), "hysteresis": ("hysteresis", 1.0),
     "hysteresis_step": ("hysteresis_step", 1.0),
 }  # fmt: skip
+RATES = {"jerk": "acceleration", "coulomb_rate": "coulomb_sign"}  # pool column -> d/dt of term
+DERIVATIVES = {  # pool column -> the pool column of its rate (the delay's instrument)
+    "acceleration": "jerk", "velocity": "acceleration", "coulomb_sign": "coulomb_rate",
+    "deflection": "deflection_rate",
+}  # fmt: skip
 CATALOG_COLUMNS = ("segment1", "segment2", "hysteresis", "corner1", "corner2", "offset_step",
                    "hysteresis_step")  # fmt: skip
 CHECKED_NUISANCES = {  # column of a fit -> the unknown whose σ its ε check widens
@@ -286,6 +291,8 @@ class JointPool:
 
         columns = {name: view(name) for name in POOL_COLUMNS}
         columns["ones"] = lambda: np.ones(rows)
+        for name in RATES:
+            columns[name] = functools.partial(self._rate, RATES[name])
         if spring is not None:
             made = spring.columns()
             columns.update({name: functools.partial(made.__getitem__, name) for name in made})
@@ -339,6 +346,44 @@ class JointPool:
                 columns.append(sign * self.pool.unit(column))
         return np.column_stack(columns), target
 
+    def _rate(self, name: str) -> FloatArray:
+        """d/dt of the term ``name`` [its unit/s], central differences within each segment:
+        an instrument only (:meth:`instruments`), where its error costs efficiency, not bias."""
+        values = np.asarray(getattr(self.terms, name)[:, self.i])
+        lengths = self.terms.segment_lengths()
+        return _each_segment(values, lengths, lambda v: np.gradient(v, self.step_s))
+
+    def instrumented(
+        self, names: Sequence[str], known_inertia: float, delay_s: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(A, c, B): :meth:`design` and its instruments, each column its own but the
+        delay's, whose instrument is the torque rate the motion predicts.
+
+        The delay's column −sG u(t − τ_d) carries the logged torque's noise, and so does
+        the target: least squares reads the noise's own rate as information on τ_d (its
+        Gram entry Σ (sG n)², which a shift of pure noise never changes), so the delay's σ
+        was too small and its passes fell short where the torque is mostly noise in the
+        pass band (a 3-link arm's distal joint: delay RMS z 1.9). The relation predicts
+        G u = J s²Gθ + b sGθ + f G sgn − E G q_e − … from the encoders alone (coefficients
+        by a least-squares solve of this design); the rate of that prediction is the
+        delay's instrument: free of the torque's noise, and near the column's own signal
+        part, so the instrumental-variables fit keeps the column's information on τ_d and
+        none of the noise's. Terms without a rate here (the cubic, catalog and clock
+        columns) are left out of the prediction: the instrument stays valid, a little
+        less efficient.
+        """
+        a, c = self.design(names, known_inertia, delay_s)
+        coef = self.pool.solve(a, c)
+        rate = known_inertia * self.pool.unit("jerk")
+        for k, name in enumerate(names):
+            column, sign = REGRESSORS.get(name, ("", 0.0))
+            derivative = DERIVATIVES.get(column)
+            if derivative is not None and np.isfinite(coef[k]):
+                rate = rate - coef[k] * sign * self.pool.unit(derivative)
+        b = a.copy()
+        b[:, list(names).index("delay")] = -rate
+        return a, c, b
+
     def _tangent(self) -> FloatArray:
         """G K(q_e) as a pool vector: the catalog spring's tangent stiffness at each
         deflection [N·m/rad], by the shape's last stiffnesses, which a step Δ of the
@@ -381,11 +426,17 @@ class JointFit:
     delay_s: float
     design: tuple[FloatArray, FloatArray]  # (A, c) over its pool
     columns: dict[str, int]  # unknown -> column of fit.coef
+    instruments: FloatArray | None = None  # B over its pool (JointPool.instrumented)
     clock_shift_s: float = 0.0  # the motor-side terms were taken this much earlier
+
+    def refit(self, pool: JointPool, residual: bool = False, frequencies: int = 0) -> Fit:
+        """The same fit again (from the pool it came from), with its residual samples
+        formed or at ``frequencies``."""
+        return pool.pool.fit(*self.design, residual, frequencies, self.instruments)
 
     def with_residual(self, pool: JointPool) -> JointFit:
         """The same fit with its residual samples formed (from the pool it came from)."""
-        return replace(self, fit=pool.pool.fit(*self.design, residual=True))
+        return replace(self, fit=self.refit(pool, residual=True))
 
     def coef(self, name: str) -> float | None:
         index = self.columns.get(name)
@@ -559,7 +610,7 @@ def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
     from fits ``a`` without and ``b`` with its constant, at one K so their scores combine
     (:func:`~hgcli.identify.covariance.combined_std`)."""
     one, two = at_one_k((a.fit, b.fit), lambda k: (
-        pool.pool.fit(*a.design, frequencies=k), pool.pool.fit(*b.design, frequencies=k)
+        a.refit(pool, frequencies=k), b.refit(pool, frequencies=k)
     ))  # fmt: skip
     i, j = a.columns["stiffness"], b.columns["stiffness"]
     noise = combined_std([(one, 1.0), (two, -1.0)], i) if i == j else float("inf")
@@ -614,17 +665,19 @@ def _fit_joint(
     columns = {name: k for k, name in enumerate(names)}
     delay = delay_s
     for _ in range(passes - 1):
-        design = pool.design(names, inertia, delay)
-        if not pool.pool.finite(*design):
+        a, c = pool.design(names, inertia, delay)
+        if not pool.pool.finite(a, c):
             return None
-        step = float(pool.pool.solve(*design)[columns["delay"]])
+        a, c, b = pool.instrumented(names, inertia, delay)
+        step = float(pool.pool.solve(a, c, b)[columns["delay"]])
         if not np.isfinite(step):
             break
         delay += step
-    design = pool.design(names, inertia, delay)
-    if not pool.pool.finite(*design):
+    a, c = pool.design(names, inertia, delay)
+    if not pool.pool.finite(a, c):
         return None
-    joint = JointFit(pool.pool.fit(*design), delay, design, columns)
+    a, c, b = pool.instrumented(names, inertia, delay)
+    joint = JointFit(pool.pool.fit(a, c, instruments=b), delay, (a, c), columns, b)
     return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
 
 
@@ -1033,10 +1086,10 @@ def epsilon_check(
     names, inertia = _columns(known_j, options, clock=False)
     fits = []
     for pool in pools:
-        design = pool.design(names, inertia, delay)
-        if not pool.pool.finite(*design):
+        if not pool.pool.finite(*pool.design(names, inertia, delay)):
             return None
-        fits.append(pool.pool.fit(*design))
+        a, c, b = pool.instrumented(names, inertia, delay)
+        fits.append(pool.pool.fit(a, c, instruments=b))
     moved = float(fits[0].coef[0] - fits[1].coef[0])
     e_hat = float(fits[0].coef[0])
     nuisances = []
