@@ -21,7 +21,15 @@ from hgcli.identify.unknowns import Unknown
 from hgcli.sim.presets import CatalogOptions, build_config
 from hgcli.sim.simulate import SimConfig, SimRun, simulate
 
-from .conftest import COULOMB, NOISY_SENSORS, VISCOUS, arm_config, measured, simulated
+from .conftest import (
+    COULOMB,
+    NOISY_SENSORS,
+    VISCOUS,
+    arm_config,
+    measured,
+    planar_dynamics,
+    simulated,
+)
 
 runner = CliRunner()
 CATALOG = IdentifySettings(spring=Spring.CATALOG)
@@ -84,22 +92,27 @@ def z(estimate: JointEstimate, unknown: Unknown, truth: float) -> float:
     return (found.value - truth) / found.std
 
 
-def check_drive(
-    estimate: JointEstimate, truth: dict[Unknown, float], nuisances: tuple[Unknown, ...] = NUISANCES
-) -> list[float]:
-    """The acceptance on one joint (``nuisances`` each within 3σ); returns the z of K1..K3."""
+def check_accuracy(estimate: JointEstimate, truth: dict[Unknown, float]) -> None:
+    """K1..K3 within 2 %, T1/T2 within 10 %, Fh within 20 %, and E is K3."""
     assert estimate.identified, estimate.warnings
-    for unknown in STIFFNESSES:  # within 2 % and 3σ
-        value = estimate.value(unknown)
-        assert value is not None
-        assert abs(value - truth[unknown]) < 0.02 * truth[unknown], (estimate.name, unknown)
-        assert abs(z(estimate, unknown, truth[unknown])) < 3.0, (estimate.name, unknown)
-    assert estimate.stiffness == estimate.value(Unknown.CATALOG_K3)  # E is K3
-    for unknown, share in ((Unknown.CATALOG_T1, 0.10), (Unknown.CATALOG_T2, 0.10),
-                           (Unknown.HYSTERESIS_TORQUE, 0.20)):  # fmt: skip
+    shares = {Unknown.CATALOG_K1: 0.02, Unknown.CATALOG_K2: 0.02, Unknown.CATALOG_K3: 0.02,
+              Unknown.CATALOG_T1: 0.10, Unknown.CATALOG_T2: 0.10,
+              Unknown.HYSTERESIS_TORQUE: 0.20}  # fmt: skip
+    for unknown, share in shares.items():
         value = estimate.value(unknown)
         assert value is not None, (estimate.name, unknown)
         assert abs(value - truth[unknown]) < share * truth[unknown], (estimate.name, unknown)
+    assert estimate.stiffness == estimate.value(Unknown.CATALOG_K3)
+
+
+def check_drive(
+    estimate: JointEstimate, truth: dict[Unknown, float], nuisances: tuple[Unknown, ...] = NUISANCES
+) -> list[float]:
+    """The acceptance on one joint (K1..K3 and ``nuisances`` each within 3σ besides
+    :func:`check_accuracy`); returns the z of K1..K3."""
+    check_accuracy(estimate, truth)
+    for unknown in STIFFNESSES:
+        assert abs(z(estimate, unknown, truth[unknown])) < 3.0, (estimate.name, unknown)
     for unknown in nuisances:
         assert abs(z(estimate, unknown, truth[unknown])) < 3.0, (estimate.name, unknown)
     return [z(estimate, u, truth[u]) for u in STIFFNESSES]
@@ -142,6 +155,23 @@ def test_joint_torque_sensors_give_the_catalog_with_and_without_motor_torque() -
         assert result.method is (Method.REGRESSION if torque else Method.SPRING)
         check_drive(result.estimates[Method.SPRING][0], truth, (Unknown.DEFLECTION_OFFSET,))
     assert result.joints[0].method is Method.SPRING
+
+
+def test_the_link_side_gives_the_catalog_from_the_urdf(tmp_path: Path) -> None:
+    """With a URDF the link side searches its own shape on the URDF's spring torque, an
+    independent reading of the drive beside the motor side's (the headline). Its σ is
+    not asserted: K1..K3 read 0.1 % low at up to 3σ on these logs (RMS z 1.40 over 8,
+    docs/harmonic-drives.md). The paper's full model holds a linear spring: refused."""
+    config, run = drive_run(1, (104,))
+    result = identify([measured(run)], config.model.rotor_inertia, CATALOG,
+                      dynamics=planar_dynamics(tmp_path, 1))  # fmt: skip
+    assert result.method is Method.REGRESSION
+    truth = truths(config, 0)
+    check_accuracy(result.estimates[Method.LINK][0], truth)
+    check_drive(result.estimates[Method.REGRESSION][0], truth)
+    (full,) = result.estimates[Method.PAPER_FULL]
+    assert not full.identified
+    assert any("holds a linear spring" in w for w in full.warnings)
 
 
 def test_a_linear_spring_fitted_as_a_catalog_has_one_stiffness() -> None:

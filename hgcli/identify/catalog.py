@@ -200,6 +200,10 @@ class SpringSignals:
     rate: tuple[FloatArray, ...]
     chain: Chain
     trim: int
+    every: int = 1  # rows kept: every ``every``-th after the trim (the link side's stride)
+
+    def _keep(self, samples: int) -> slice:
+        return slice(self.trim, samples - self.trim, self.every)
 
     def columns(
         self,
@@ -212,19 +216,17 @@ class SpringSignals:
         deflection less ``offset_rad``, and v_h = ``velocity`` [rad/s], boundary trimmed and
         the segments stacked: one filter pass for all of them."""
         bank = replace(self.chain, hold=Hold.FOH, realization=Realization.FILTER)
-        keep = slice(self.trim, -self.trim or None)
         parts: dict[str, list[FloatArray]] = {name: [] for name in names}
         for q, rate in zip(self.deflection, self.rate, strict=True):
             raw = [_spring_column(name, q - offset_rad, rate, corners, velocity) for name in names]
-            filtered = bank(np.column_stack(raw), 1)[0][keep]
+            filtered = bank(np.column_stack(raw), 1)[0][self._keep(q.size)]
             for k, name in enumerate(names):
                 parts[name].append(filtered[:, k])
         return {name: np.concatenate(parts[name]) for name in names}
 
     def samples(self) -> FloatArray:
         """The deflection's samples [rad], trimmed as the columns are, stacked."""
-        keep = slice(self.trim, -self.trim or None)
-        return np.concatenate([q[keep] for q in self.deflection])
+        return np.concatenate([q[self._keep(q.size)] for q in self.deflection])
 
 
 def spring_signals(
@@ -233,12 +235,14 @@ def spring_signals(
     clock_s: float,
     chain: Chain,
     trim: int,
+    every: int = 1,
 ) -> SpringSignals:
     """One joint's deflection q_e − ``offset_rad`` [rad] and its unsmoothed rate, per
     segment of ``parts`` (that joint's column alone); taken ``clock_s`` earlier as the
     motor side takes its terms (:meth:`hgcli.identify.regression.MotorSideTerms.clock_shifted`):
     q_e + θ − θ(t − δ), θ linearly interpolated (its error h² θ̈ / 8 is below the encoders'
-    resolution at 1 kHz). The columns go through ``chain``, trimmed by ``trim``."""
+    resolution at 1 kHz). The columns go through ``chain``, trimmed by ``trim``, and keep
+    every ``every``-th row."""
     bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
     deflections, rates = [], []
     for part in parts:
@@ -249,7 +253,7 @@ def spring_signals(
             q = q + theta - np.interp(rows - clock_s / chain.step_s, rows, theta)
         deflections.append(q)
         rates.append(unsmoothed_velocity(bank(q[:, None], 3), chain)[:, 0])
-    return SpringSignals(tuple(deflections), tuple(rates), chain, trim)
+    return SpringSignals(tuple(deflections), tuple(rates), chain, trim, every)
 
 
 def _spring_column(

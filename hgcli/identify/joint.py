@@ -67,7 +67,7 @@ import numpy as np
 
 from hgcli.identify.covariance import t_quantile
 from hgcli.identify.regression import NONLINEAR_SPRING
-from hgcli.identify.result import JointEstimate
+from hgcli.identify.result import CHECK_ACCURACY, JointEstimate
 from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
 
@@ -75,7 +75,6 @@ AGREEMENT_LEVEL = 0.9973  # two-sided, the "3σ" of a normal
 MIN_SCALE_ERROR = 0.005  # |s − 1| below this is not called a disagreement
 INERTIA_TOLERANCE = 0.02  # s_J within this of a hypothesis' scale is consistent with it
 SMALL_DISAGREEMENT = 0.02  # unresolved, sides this close are both kept (σ widened)
-CHECK_ACCURACY = 0.1  # of an ε check's reading of the error it finds (module docs)
 PDG_INCLUDED = 3.0  # relations with σ above this × √N × the pooled σ do not enter S
 PLAUSIBLE_SCALE = (0.5, 2.0)  # torque scales a torque-constant error can explain
 SCALED = (  # motor-side coefficients that carry the torque scale s

@@ -32,6 +32,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from hgcli.identify import catalog_relation
+from hgcli.identify.catalog_relation import SpringTorque
 from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
 from hgcli.identify.offset import DeflectionOffsets, detected, pull
@@ -80,6 +82,41 @@ def torque_terms(
         q, dq, ddq = (x[keep] for x in bank(segment.link_rad))
         parts.append(dynamics.inertial_torque(q, dq, ddq) + bank(g, 1)[0][keep])
     return np.concatenate(parts)
+
+
+def spring_torque(dynamics: LinkDynamics) -> SpringTorque:
+    """The link side's spring torque G[M q̈ + c + g] as the catalog relation reads it
+    (:data:`~hgcli.identify.catalog_relation.SpringTorque`)."""
+
+    def torque(segments: Sequence[JointSignals], chain: Chain, trim: int, every: int) -> FloatArray:
+        gravity = [dynamics.gravity_torque(s.link_rad) for s in segments]
+        return torque_terms(segments, dynamics, chain, trim, every, gravity)
+
+    return torque
+
+
+def regress_catalog(
+    segments: Sequence[JointSignals],
+    dynamics: LinkDynamics,
+    chain: Chain,
+    trim: int,
+    rotor_inertia: Sequence[float | None],
+    deflection_noise: FloatArray,
+    limits: ExcitationLimits,
+) -> tuple[JointEstimate, ...]:
+    """Per joint the catalog spring (``--spring catalog``) from G τ_link,i, the relation
+    of the joint torque sensors with the URDF's torque for theirs
+    (:mod:`hgcli.identify.catalog_relation`), on every :func:`stride`-th row.
+
+    Not extrapolated to ε → 0 as the linear link side is: its error that grows as ε²
+    (1.6e-4 of E at 4 ms) is read by the ε check into σ, by the law of an error that
+    falls with ε, 3.2 times too wide; against the σ of K1..K3 on a noisy log (0.2-1 %)
+    it is small. No clock offset is fitted here (the motor side's catalog fit has one).
+    """
+    return catalog_relation.regress_catalog(
+        segments, chain, trim, stride(chain), spring_torque(dynamics), Method.LINK,
+        rotor_inertia, deflection_noise, limits,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -530,7 +567,7 @@ def _nuisance(
         fine, rough = (float(f.coef[k]) for f in half)
         half_moved = (4.0 * fine - rough) / 3.0 * scale - value
     found = EpsilonCheck(moved, combined_std(weights, k) * abs(scale), half_moved)
-    return Quantity(value, math.hypot(noise, found.systematic))
+    return Quantity(value, math.hypot(noise, found.signed_systematic))
 
 
 def _epsilon_check(pools: Sequence[Pool], clock: bool, cubic: bool,

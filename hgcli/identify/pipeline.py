@@ -68,11 +68,11 @@ def check_grid(signals: JointSignals) -> float:
 
 
 NO_TORQUE = f"no {Needs.TORQUE.value} (its effort is empty): this relation needs it"
-# The catalog spring is fitted on the motor side and the joint torque sensors' relation;
-# the others fit E q_e (or k3 q_e³) and would report a number of another spring.
-CATALOG_MOTOR_ONLY = (
-    "--spring catalog is fitted on the motor side and the torque sensors' relation only:"
-    " this relation holds a linear spring"
+# The catalog spring is fitted on the motor side, the link side and the joint torque
+# sensors' relation; the paper's methods fit E q_e and would report another spring's number.
+LINEAR_ONLY = (
+    "--spring catalog is fitted on the motor side, the link side and the torque sensors'"
+    " relation only: this relation holds a linear spring"
 )
 
 
@@ -252,7 +252,7 @@ def identify(
         estimates[Method.PAPER] = _against(paper.aggregate(
             usable, rotor_inertia, chain, hold, trim, noise, limits
         ), estimates[Method.REGRESSION]) if not catalog else _refused(
-            usable, Method.PAPER, noise, rotor_inertia, CATALOG_MOTOR_ONLY)  # fmt: skip
+            usable, Method.PAPER, noise, rotor_inertia, LINEAR_ONLY)  # fmt: skip
         if joint_solution:  # the motor side with a torque offset o, J as given and free
             anchored = fitted[1]
             scaled = fitted[2] if free_j else anchored
@@ -261,14 +261,13 @@ def identify(
         for method in (Method.REGRESSION, Method.PAPER):
             estimates[method] = _refused(usable, method, noise, rotor_inertia, NO_TORQUE)
     references: dict[joint.Relation, tuple[JointEstimate, ...]] = {}
-    if catalog:
-        for method, needed in (
-            (Method.LINK, dynamics is not None),
-            (Method.PAPER_FULL, dynamics is not None),
-        ):
-            if needed:
-                estimates[method] = _refused(usable, method, noise, rotor_inertia,
-                                             CATALOG_MOTOR_ONLY)  # fmt: skip
+    if catalog and dynamics is not None:  # the URDF's spring torque, its own shape search
+        say("link side (URDF dynamics, catalog spring)")
+        estimates[Method.LINK] = link_side.regress_catalog(
+            usable, dynamics, chain, trim, rotor_inertia, noise, limits
+        )
+        estimates[Method.PAPER_FULL] = _refused(usable, Method.PAPER_FULL, noise, rotor_inertia,
+                                                LINEAR_ONLY)  # fmt: skip
     elif dynamics is not None:
         say("link side (URDF dynamics)")
         estimates[Method.LINK] = link_side.regress(

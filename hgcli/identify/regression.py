@@ -569,8 +569,11 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
         and not (applied or (shift is None and _clock_significant(joint)))
     ):
         # No clock offset to speak of: fit without its column, which otherwise costs
-        # the viscous friction its precision (b and δ share the θ̇ direction).
-        joint = _fit_joint(pool, known_j, options, False, joint.delay_s, 1)
+        # the viscous friction its precision (b and δ share the θ̇ direction). Its delay
+        # afresh, not from the clock trial's: where the motor's inertial torque is small
+        # beside the spring's, the delay's and the clock's columns are nearly one and the
+        # trial's delay can be tens of ms out (its σ says so), too far for one pass.
+        joint = _fit_joint(pool, known_j, options, False)
         joint = joint if joint is None else replace(joint, clock_shift_s=0.0)
     condition = joint.fit.condition if joint is not None else float("inf")
     excitation = Excitation.of(pool.deflection, context.deflection_noise, condition)

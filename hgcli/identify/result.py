@@ -121,6 +121,11 @@ def _signed_beyond_noise(difference: float, noise_std: float) -> float:
     return math.copysign(beyond_noise(difference, noise_std), difference)
 
 
+# How well an ε check reads the error it finds, as a share of its reading: 1-10 %
+# measured on simulated logs (hgcli.identify.joint's module docs; 50 % on one motor side).
+CHECK_ACCURACY = 0.1
+
+
 @dataclass(frozen=True)
 class EpsilonCheck:
     """How E moves when the observer's ε is doubled (same rows, same design) [N·m/rad],
@@ -157,6 +162,16 @@ class EpsilonCheck:
         """The error at ε the checks show beyond noise [N·m/rad]."""
         hold, rest = self._parts()
         return math.hypot(hold, rest)
+
+    @property
+    def signed_systematic(self) -> float:
+        """What the checks leave uncertain where their parts are read with their signs:
+        the signed error, and a :data:`CHECK_ACCURACY` of each part in quadrature. Where
+        H and A cancel (the link side's deflection offset on a 2-link arm's distal joint:
+        H +0.13, A −0.12 µrad, its error within its noise of 0.05) the sum of their
+        magnitudes is no error the estimate carries [unit of the checked coefficient]."""
+        hold, rest = self._parts()
+        return math.hypot(hold + rest, CHECK_ACCURACY * math.hypot(hold, rest))
 
     @property
     def error(self) -> float:
@@ -304,6 +319,29 @@ class JointEstimate:
             residual_rms_nm=residual_rms_nm, r_squared=r_squared, excitation=excitation,
             stiffness_ci95=(stiffness - half_width_95, stiffness + half_width_95),
             stiffness_std_textbook=std_textbook, stiffness_dof=dof,
+        )  # fmt: skip
+
+    @classmethod
+    def of_fit(
+        cls,
+        name: str,
+        method: Method,
+        fitted: Fit,
+        std: float,
+        excitation: Excitation,
+        rotor_inertia: float | None,
+        limits: ExcitationLimits,
+    ) -> JointEstimate:
+        """A relation's E from ``fitted`` (its first column) with σ ``std`` [N·m/rad], the
+        95 % interval scaled alike; or the joint's refusal (:func:`stiffness_refusal`)."""
+        e_hat = float(fitted.coef[0])
+        reason = stiffness_refusal(excitation, e_hat, std, limits)
+        if reason is not None:
+            return cls.refused(name, method, excitation, reason, rotor_inertia)
+        return cls.stiffness_only(
+            name, method, e_hat, std, float(fitted.half_width(0.95)[0] / fitted.std[0]) * std,
+            rotor_inertia, fitted.residual_rms, fitted.r_squared, excitation,
+            float(np.sqrt(fitted.cov_textbook[0, 0])), fitted.dof,
         )  # fmt: skip
 
     def withheld(self) -> JointEstimate:
