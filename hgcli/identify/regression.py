@@ -348,16 +348,17 @@ class JointPool:
 
     def _rate(self, name: str) -> FloatArray:
         """d/dt of the term ``name`` [its unit/s], central differences within each segment:
-        an instrument only (:meth:`instruments`), where its error costs efficiency, not bias."""
+        an instrument only (:meth:`instrumented`), where its error costs efficiency, not bias."""
         values = np.asarray(getattr(self.terms, name)[:, self.i])
         lengths = self.terms.segment_lengths()
         return _each_segment(values, lengths, lambda v: np.gradient(v, self.step_s))
 
     def instrumented(
         self, names: Sequence[str], known_inertia: float, delay_s: float
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
         """(A, c, B): :meth:`design` and its instruments, each column its own but the
-        delay's, whose instrument is the torque rate the motion predicts.
+        delay's, whose instrument is the torque rate the motion predicts; None where the
+        columns are not finite.
 
         The delay's column −sG u(t − τ_d) carries the logged torque's noise, and so does
         the target: least squares reads the noise's own rate as information on τ_d (its
@@ -373,6 +374,8 @@ class JointPool:
         less efficient.
         """
         a, c = self.design(names, known_inertia, delay_s)
+        if not self.pool.finite(a, c):
+            return None
         coef = self.pool.solve(a, c)
         rate = known_inertia * self.pool.unit("jerk")
         for k, name in enumerate(names):
@@ -668,18 +671,17 @@ def _fit_joint(
     columns = {name: k for k, name in enumerate(names)}
     delay = delay_s
     for _ in range(passes - 1):
-        a, c = pool.design(names, inertia, delay)
-        if not pool.pool.finite(a, c):
+        design = pool.instrumented(names, inertia, delay)
+        if design is None:
             return None
-        a, c, b = pool.instrumented(names, inertia, delay)
-        step = float(pool.pool.solve(a, c, b)[columns["delay"]])
+        step = float(pool.pool.solve(*design)[columns["delay"]])
         if not np.isfinite(step):
             break
         delay += step
-    a, c = pool.design(names, inertia, delay)
-    if not pool.pool.finite(a, c):
+    design = pool.instrumented(names, inertia, delay)
+    if design is None:
         return None
-    a, c, b = pool.instrumented(names, inertia, delay)
+    a, c, b = design
     joint = JointFit(pool.pool.fit(a, c, instruments=b), delay, (a, c), columns, b)
     return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
 
@@ -1089,9 +1091,10 @@ def epsilon_check(
     names, inertia = _columns(known_j, options, clock=False)
     fits = []
     for pool in pools:
-        if not pool.pool.finite(*pool.design(names, inertia, delay)):
+        design = pool.instrumented(names, inertia, delay)
+        if design is None:
             return None
-        a, c, b = pool.instrumented(names, inertia, delay)
+        a, c, b = design
         fits.append(pool.pool.fit(a, c, instruments=b))
     moved = float(fits[0].coef[0] - fits[1].coef[0])
     e_hat = float(fits[0].coef[0])
