@@ -35,6 +35,7 @@ from hgcli.identify.covariance import Fit, blocking, frequencies_for, sandwich
 from hgcli.signals import FloatArray
 
 ColumnFn = Callable[[], FloatArray]  # makes one column (T,) again when needed
+SPECTRUM_COLUMNS = 4  # new columns whose block spectra are formed together
 
 
 class Pool:
@@ -136,11 +137,17 @@ class Pool:
             fresh = [a for a in range(len(needed)) if not local[a].all()]  # new columns
             pairs = [(a, b) for a in fresh for b in range(len(needed))
                      if not local[a, b] and (b not in fresh or b >= a)]  # fmt: skip
-            spectrum = _block_spectrum(z, pairs, frequencies, block, blocks)  # (pairs, K)
-            for (a, b), row in zip(pairs, spectrum, strict=True):
-                i, j = needed[a], needed[b]
-                values[:, i, j] = values[:, j, i] = row  # z_i z_j = z_j z_i
-                known[i, j] = known[j, i] = True
+            # A few first columns at a time: the block sums of all pairs at once are
+            # (blocks × first × second) and the transforms (pairs × blocks), 1 GB at peak
+            # on a 10-minute 7-joint log when a fit brought in many new columns together.
+            for start in range(0, len(fresh), SPECTRUM_COLUMNS):
+                group = set(fresh[start : start + SPECTRUM_COLUMNS])
+                chunk = [(a, b) for a, b in pairs if a in group]
+                spectrum = _block_spectrum(z, chunk, frequencies, block, blocks)  # (pairs, K)
+                for (a, b), row in zip(chunk, spectrum, strict=True):
+                    i, j = needed[a], needed[b]
+                    values[:, i, j] = values[:, j, i] = row  # z_i z_j = z_j z_i
+                    known[i, j] = known[j, i] = True
             self._spectral[spectral] = (values, known)
 
     def finite(self, a: FloatArray, c: FloatArray) -> bool:

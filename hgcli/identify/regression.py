@@ -289,10 +289,16 @@ class JointPool:
         def view(name: str) -> ColumnFn:
             return lambda: np.asarray(getattr(terms, name)[:, i])
 
+        def rate(name: str) -> ColumnFn:
+            # (of ``terms``, not of ``self``: a column that held the pool would make a cycle
+            # that kept every joint's terms alive until the collector ran, 1.9 GB against
+            # 1.0 GB on a 10-minute 7-joint log)
+            return lambda: _rate(np.asarray(getattr(terms, name)[:, i]),
+                                 terms.segment_lengths(), step_s)  # fmt: skip
+
         columns = {name: view(name) for name in POOL_COLUMNS}
         columns["ones"] = lambda: np.ones(rows)
-        for name in RATES:
-            columns[name] = functools.partial(self._rate, RATES[name])
+        columns.update({name: rate(term) for name, term in RATES.items()})
         if spring is not None:
             made = spring.columns()
             columns.update({name: functools.partial(made.__getitem__, name) for name in made})
@@ -345,13 +351,6 @@ class JointPool:
                 column, sign = REGRESSORS[name]
                 columns.append(sign * self.pool.unit(column))
         return np.column_stack(columns), target
-
-    def _rate(self, name: str) -> FloatArray:
-        """d/dt of the term ``name`` [its unit/s], central differences within each segment:
-        an instrument only (:meth:`instrumented`), where its error costs efficiency, not bias."""
-        values = np.asarray(getattr(self.terms, name)[:, self.i])
-        lengths = self.terms.segment_lengths()
-        return _each_segment(values, lengths, lambda v: np.gradient(v, self.step_s))
 
     def instrumented(
         self, names: Sequence[str], known_inertia: float, delay_s: float
@@ -1532,6 +1531,13 @@ def _drive_trial(
     hysteretic = fh >= NONLINEARITY_SIGNIFICANCE * fh_std and fh >= HYSTERESIS_SHARE * torque
     stiffness = (quantities[0], quantities[1], Quantity(k3, k3_std))
     return _DriveTrial(stiffness, Quantity(fh, fh_std), fitted.residual_ss, apart, hysteretic)
+
+
+def _rate(values: FloatArray, lengths: Sequence[int], step_s: float) -> FloatArray:
+    """d/dt of ``values`` [their unit/s], central differences within each segment: an
+    instrument only (:meth:`JointPool.instrumented`), where its error costs efficiency,
+    not bias."""
+    return _each_segment(values, lengths, lambda v: np.asarray(np.gradient(v, step_s)))
 
 
 def _lagged(values: FloatArray, m: int) -> FloatArray:
