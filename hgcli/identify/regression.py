@@ -16,6 +16,11 @@ lagged, attenuated acceleration with raw u and q_e (the *naive* regression) does
 not, and biases E by tens of percent at practical ε. Unknowns per joint are
 ``(E, b, f)`` and also J when the robot file leaves it out. The covariance is
 autocorrelation-consistent (:mod:`hgcli.identify.covariance`).
+
+The torque delay τ_d enters as u(t − τ_d) ≈ u − τ_d u̇, the column −sG u. It carries
+the logged torque's noise as the target does, so the fits are instrumental-variables
+ones: the delay's column is paired with the torque rate the encoders predict,
+J s³Gθ + b s²Gθ + f sG sgn − E sG q_e (:meth:`JointPool.instrumented`).
 """
 
 from __future__ import annotations
