@@ -174,20 +174,23 @@ def test_the_link_side_gives_the_catalog_from_the_urdf(tmp_path: Path) -> None:
     assert any("holds a linear spring" in w for w in full.warnings)
 
 
-def test_a_linear_spring_fitted_as_a_catalog_has_one_stiffness() -> None:
-    """K1 = K2 = K3 within σ, and corners between equal stiffnesses are not placed."""
+def test_a_linear_spring_fitted_as_a_catalog_has_one_stiffness(tmp_path: Path) -> None:
+    """K1 = K2 = K3 within σ, and corners between equal stiffnesses are not placed: on
+    the motor side and on the link side."""
     config = arm_config(1, True)
     run = simulated(1, True, (3,))
-    result = identify([measured(run)], config.model.rotor_inertia, CATALOG)
-    estimate = result.estimates[Method.REGRESSION][0]
+    result = identify([measured(run)], config.model.rotor_inertia, CATALOG,
+                      dynamics=planar_dynamics(tmp_path, 1))  # fmt: skip
     k3 = config.model.stiffness[0]
-    for unknown in STIFFNESSES:
-        assert abs(z(estimate, unknown, k3)) < 3.0, unknown
-    assert estimate.get(Unknown.CATALOG_T1) is None
-    assert estimate.get(Unknown.CATALOG_T2) is None
-    (said,) = [w for w in estimate.warnings if w.startswith("catalog spring:")]
-    assert "T1 and T2 not identified" in said
-    assert "spring torque stayed within ±" in said
+    for method in (Method.REGRESSION, Method.LINK):
+        estimate = result.estimates[method][0]
+        for unknown in STIFFNESSES:
+            assert abs(z(estimate, unknown, k3)) < 3.0, (method, unknown)
+        assert estimate.get(Unknown.CATALOG_T1) is None
+        assert estimate.get(Unknown.CATALOG_T2) is None
+        (said,) = [w for w in estimate.warnings if w.startswith("catalog spring:")]
+        assert "T1 and T2 not identified" in said
+        assert "spring torque stayed within ±" in said
 
 
 def test_the_default_run_names_the_catalog_and_reports_no_misfit_nuisance() -> None:

@@ -38,6 +38,7 @@ import numpy as np
 
 from hgcli.identify.covariance import Fit
 from hgcli.identify.friction import unsmoothed_velocity
+from hgcli.identify.result import JointEstimate
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.signals import ARCMIN_PER_RAD, FloatArray, JointSignals
@@ -336,3 +337,24 @@ def catalog_unknowns(
         Unknown.HYSTERESIS_VELOCITY: Quantity(shape.hysteresis_velocity),
         Unknown.DEFLECTION_OFFSET: zero,
     }
+
+
+def unreached(estimate: JointEstimate, deflection: FloatArray) -> JointEstimate:
+    """The catalog estimate with a warning naming the corners it could not place and the
+    spring torque range [N·m] the log covered (by its stiffnesses at the deflection's
+    extremes): a segment beyond that range is not in the data."""
+    missing = [n for n, u in (("T1", Unknown.CATALOG_T1), ("T2", Unknown.CATALOG_T2))
+               if estimate.get(u) is None]  # fmt: skip
+    if not missing:
+        return estimate
+    k1, k2 = estimate.value(Unknown.CATALOG_K1), estimate.value(Unknown.CATALOG_K2)
+    stiffness = [k for k in (k1, k2, estimate.stiffness) if k]
+    low, high = (float(v) for v in np.percentile(deflection, (0.5, 99.5)))
+    reach = max(abs(low), abs(high)) * (max(stiffness) if stiffness else 0.0)
+    said = (
+        f"catalog spring: {' and '.join(missing)} not identified (the stiffnesses either side"
+        f" do not differ beyond their σ, or the segment between is too narrow); the log's"
+        f" spring torque stayed within ±{reach:.3g} N·m: load the joint beyond its T2 in"
+        " both directions to place every corner"
+    )
+    return replace(estimate, warnings=(*estimate.warnings, said))

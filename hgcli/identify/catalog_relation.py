@@ -27,7 +27,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from hgcli.identify.catalog import SPRING_COLUMNS, SpringShape, SpringSignals, catalog_unknowns
+from hgcli.identify.catalog import (
+    SPRING_COLUMNS,
+    SpringShape,
+    SpringSignals,
+    catalog_unknowns,
+    unreached,
+)
 from hgcli.identify.catalog import spring_signals as signals_of
 from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
 from hgcli.identify.regression import SpringTrial, shape_of
@@ -109,7 +115,8 @@ def regress_catalog(
         evidence = Evidence.of(fitted, float(fitted.coef[0]), excitation.deflection_std_rad, lag)
         estimate = replace(estimate.updated(changes), evidence=evidence)
         estimate = estimate.checked(check.epsilon_check(i, shape))
-        estimates.append(estimate.updated({Unknown.CATALOG_K3: estimate.get(Unknown.STIFFNESS)}))
+        estimate = estimate.updated({Unknown.CATALOG_K3: estimate.get(Unknown.STIFFNESS)})
+        estimates.append(unreached(estimate, deflection[:, i] - shape.offset_rad))
     return tuple(estimates)
 
 

@@ -42,6 +42,7 @@ from hgcli.identify.catalog import (
     placeable,
     search_corners,
     spring_signals,
+    unreached,
 )
 from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.friction import coulomb_law, unsmoothed_velocity
@@ -1133,27 +1134,6 @@ class MotorSideFits:
     curves: tuple[SpringCurve | None, ...] = ()
 
 
-def _unreached(estimate: JointEstimate, deflection: FloatArray) -> JointEstimate:
-    """The catalog estimate with a warning naming the corners it could not place and the
-    spring torque range [N·m] the log covered (by its stiffnesses at the deflection's
-    extremes): a segment beyond that range is not in the data."""
-    missing = [n for n, u in (("T1", Unknown.CATALOG_T1), ("T2", Unknown.CATALOG_T2))
-               if estimate.get(u) is None]  # fmt: skip
-    if not missing:
-        return estimate
-    k1, k2 = estimate.value(Unknown.CATALOG_K1), estimate.value(Unknown.CATALOG_K2)
-    stiffness = [k for k in (k1, k2, estimate.stiffness) if k]
-    low, high = (float(v) for v in np.percentile(deflection, (0.5, 99.5)))
-    reach = max(abs(low), abs(high)) * (max(stiffness) if stiffness else 0.0)
-    said = (
-        f"catalog spring: {' and '.join(missing)} not identified (the stiffnesses either side"
-        f" do not differ beyond their σ, or the segment between is too narrow); the log's"
-        f" spring torque stayed within ±{reach:.3g} N·m: load the joint beyond its T2 in"
-        " both directions to place every corner"
-    )
-    return replace(estimate, warnings=(*estimate.warnings, said))
-
-
 def _curve(pool: JointPool, estimate: JointEstimate, spring: Spring) -> SpringCurve | None:
     """The joint's measured spring curve (:mod:`hgcli.identify.spring_curve`) from its
     final terms (about the zero they were corrected by) and ``estimate``'s J, b, f, delay."""
@@ -1272,7 +1252,7 @@ def fit_motor_side(
                                                           options))  # fmt: skip
             if catalog and estimate.identified:  # E is K3: said under the catalog's name too
                 estimate = estimate.updated({Unknown.CATALOG_K3: estimate.get(Unknown.STIFFNESS)})
-                estimate = _unreached(estimate, terms.deflection[:, 0])
+                estimate = unreached(estimate, terms.deflection[:, 0])
             out[k].append(estimate)
         curves.append(_curve(pool, out[0][-1], option_sets[0].spring))
         if keep is not None:
