@@ -662,9 +662,12 @@ def _fit_joint(
     """The joint's fit, the torque delay refined from ``delay_s`` over ``passes``.
 
     Not iterated to convergence: where the torque is mostly noise in the pass band (a
-    7-joint arm's distal joint, E = 50 N·m/rad) the residual's minimum itself lies ms
-    away from the true delay, and converged Gauss-Newton found it (−2.5 ms at 12σ on a log
-    without any; delay RMS z 2.8 over 56 intervals, 1.35 with two passes). Two passes
+    7-joint arm's distal joint, E = 50 N·m/rad) least squares' own minimum lay ms away
+    from the true delay, and converged Gauss-Newton found it (−2.5 ms at 12σ on a log
+    without any; delay RMS z 2.8 over 56 intervals, 1.35 with two passes). With the
+    delay's instrument (:meth:`JointPool.instrumented`) four passes still gave the motor
+    side's delay an RMS z of 2.19 against 1.08 with two (112 intervals, 7-link logs with
+    1 % torque noise): where the delay is barely determined the steps wander. Two passes
     reach 1e-6 s where the delay is well determined.
 
     The relation J s²Gθ + b sGθ + f G sgn = G u + E G q_e (+ k3 G q_e³), with a known J
