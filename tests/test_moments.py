@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from hgcli.identify.covariance import fit
+from hgcli.identify.covariance import blocking, fit, frequencies_for, score_spectrum
 from hgcli.identify.moments import Pool
 from hgcli.identify.offset import DeflectionOffsets, detected
 from hgcli.identify.regression import (
@@ -86,6 +86,43 @@ def test_columns_added_after_a_fit_keep_every_statistic_right() -> None:
     a2[0, 0], a2[5, 1], a2[4, 2] = 1.0, 1.0, 1.0
     c2 = np.eye(6)[:, 3] - 0.5 * np.eye(6)[:, 5]
     _assert_same(pool.fit(a2, c2), fit(everything @ a2, everything @ c2, STEP_S))
+
+
+def test_an_instrumented_fit_equals_the_one_of_the_samples_and_drops_the_noise() -> None:
+    """A regressor that carries noise of the target's own (as the delay's −sG u does):
+    least squares takes the shared noise for signal, the instrumental-variables fit with
+    an instrument free of it does not; the pool's IV estimate and covariance are those of
+    (WᵀX)⁻¹ Wᵀy and (WᵀX)⁻¹ S_W (XᵀW)⁻¹ from the samples."""
+    rows = 20_000
+    z = _columns(rows, 3, seed=5)
+    rng = np.random.default_rng(6)
+    shared = signal.lfilter([0.2], [1, -0.8], rng.standard_normal(rows))
+    signal_part = z[:, 0]
+    noisy = signal_part + shared  # the regressor: signal plus the noise the target carries
+    instrument = signal_part + 0.3 * z[:, 2]  # correlated with the signal, not the noise
+    target = 2.0 * signal_part + 0.5 * z[:, 1] + 0.5 * shared
+    columns = np.column_stack([noisy, z[:, 1], instrument, target])
+    pool = Pool(rows, STEP_S, {f"c{k}": (lambda k=k: columns[:, k]) for k in range(4)})
+    a = np.zeros((4, 2))
+    a[0, 0], a[1, 1] = 1.0, 1.0
+    b = np.zeros((4, 2))
+    b[2, 0], b[1, 1] = 1.0, 1.0
+    c = np.eye(4)[:, 3]
+    plain, instrumented = pool.fit(a, c), pool.fit(a, c, instruments=b)
+    # least squares reads 2 + 0.5 var(shared) / var(noisy) on the noisy column, far off
+    assert abs(plain.coef[0] - 2.0) > 10 * plain.std[0]
+    assert abs(instrumented.coef[0] - 2.0) < 3 * instrumented.std[0]
+    x, w, y = columns @ a, columns @ b, columns @ c
+    coef = np.linalg.solve(w.T @ x, w.T @ y)
+    np.testing.assert_allclose(instrumented.coef, coef, rtol=1e-9)
+    frequencies = frequencies_for(rows, STEP_S, 2)
+    scores = score_spectrum(w * (y - x @ coef)[:, None], frequencies,
+                            *blocking(rows, STEP_S, frequencies))  # fmt: skip
+    bread = np.linalg.inv(w.T @ x)
+    cov = bread @ (np.real(scores.T @ np.conj(scores)) / frequencies) @ bread.T
+    np.testing.assert_allclose(instrumented.cov, cov, rtol=1e-7)
+    np.testing.assert_allclose(pool.solve(a, c, b), coef, rtol=1e-9)
+    _assert_same(pool.fit(a, c, instruments=a), plain)  # W = X: least squares
 
 
 @pytest.mark.parametrize("delay_s", [0.0, 0.0004, 0.0013, -0.0007, 0.003, 0.05])
