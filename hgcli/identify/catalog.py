@@ -36,9 +36,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hgcli.identify.covariance import Fit
+from hgcli.identify.covariance import Fit, combined_std
 from hgcli.identify.friction import unsmoothed_velocity
-from hgcli.identify.result import JointEstimate
+from hgcli.identify.result import JointEstimate, NuisanceMove
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.signals import ARCMIN_PER_RAD, FloatArray, JointSignals
@@ -358,3 +358,18 @@ def unreached(estimate: JointEstimate, deflection: FloatArray) -> JointEstimate:
         " both directions to place every corner"
     )
     return replace(estimate, warnings=(*estimate.warnings, said))
+
+
+def segment_moves(fits: tuple[Fit, Fit], names: Sequence[str]) -> list[NuisanceMove]:
+    """How K1 and K2 move from the first fit to the second, where the fits' columns
+    ``names`` hold their segments: K = K3 + (K − K3), the stiffness column (first) plus
+    the segment's, their σ from both fits' scores (an ε check's, :class:`EpsilonCheck`)."""
+    moves = []
+    for unknown, column in ((Unknown.CATALOG_K1, "segment1"), (Unknown.CATALOG_K2, "segment2")):
+        if column in names:
+            weights = np.zeros(len(names))
+            weights[[0, list(names).index(column)]] = 1.0
+            move = float((fits[0].coef - fits[1].coef) @ weights)
+            noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], weights)
+            moves.append(NuisanceMove(unknown, move, noise))
+    return moves

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -32,6 +32,7 @@ from hgcli.identify.catalog import (
     SpringShape,
     SpringSignals,
     catalog_unknowns,
+    segment_moves,
     unreached,
 )
 from hgcli.identify.catalog import spring_signals as signals_of
@@ -138,20 +139,17 @@ def _catalog_columns(
     }  # fmt: skip
 
 
+@dataclass(frozen=True)
 class _CheckTerms:
     """The ε check's terms, once for every joint: the segments long enough for the 2ε
     chain's boundary layers, and at ε and 2ε the deflection terms and spring torque on
     the rows that chain has settled on."""
 
-    def __init__(
-        self,
-        kept: Sequence[JointSignals],
-        chains: tuple[Chain, Chain],
-        wide: int,
-        every: int,
-        terms: Sequence[tuple[FloatArray, FloatArray, FloatArray]],
-    ) -> None:
-        self.kept, self.chains, self.wide, self.every, self.terms = kept, chains, wide, every, terms
+    kept: Sequence[JointSignals]
+    chains: tuple[Chain, Chain]
+    wide: int  # rows trimmed at each end of a segment
+    every: int
+    terms: Sequence[tuple[FloatArray, FloatArray, FloatArray]]  # (G q_e, sG q_e, G τ_s) each
 
     @classmethod
     def of(
@@ -183,20 +181,13 @@ class _CheckTerms:
             return (fit(*designs[0], step, frequencies),
                     fit(*designs[1], step, frequencies))  # fmt: skip
 
-        fits = at_one_k(again(0), again)
-        moved = fits[0].coef - fits[1].coef
+        first, second = at_one_k(again(0), again)
 
-        def move(weights: FloatArray) -> tuple[float, float]:
-            return float(moved @ weights), combined_std([(fits[0], 1.0), (fits[1], -1.0)], weights)
+        def move(k: int) -> tuple[float, float]:
+            return (float(first.coef[k] - second.coef[k]),
+                    combined_std([(first, 1.0), (second, -1.0)], k))  # fmt: skip
 
-        nuisances = []
-        for column, unknown in CHECKED.items():
-            weights = np.zeros(len(order))
-            weights[order.index(column)] = 1.0
-            nuisances.append(NuisanceMove(unknown, *move(weights)))
-        for unknown, column in ((Unknown.CATALOG_K1, "segment1"), (Unknown.CATALOG_K2, "segment2")):
-            weights = np.zeros(len(order))
-            weights[[0, order.index(column)]] = 1.0
-            nuisances.append(NuisanceMove(unknown, *move(weights)))
-        e_moved, e_noise = move(np.eye(len(order))[0])
-        return EpsilonCheck(e_moved, e_noise, nuisances=tuple(nuisances))
+        nuisances = [NuisanceMove(unknown, *move(order.index(column)))
+                     for column, unknown in CHECKED.items()]  # fmt: skip
+        nuisances += segment_moves((first, second), order)
+        return EpsilonCheck(*move(0), nuisances=tuple(nuisances))

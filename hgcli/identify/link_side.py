@@ -84,13 +84,15 @@ def torque_terms(
     return np.concatenate(parts)
 
 
-def spring_torque(dynamics: LinkDynamics) -> SpringTorque:
+def spring_torque(dynamics: LinkDynamics, segments: Sequence[JointSignals]) -> SpringTorque:
     """The link side's spring torque G[M q̈ + c + g] as the catalog relation reads it
-    (:data:`~hgcli.identify.catalog_relation.SpringTorque`)."""
+    (:data:`~hgcli.identify.catalog_relation.SpringTorque`), for ``segments`` or some of
+    them: g(q) of each is evaluated once (the relation asks at ε and for its check at ε
+    and 2ε; only the filters differ)."""
+    gravity = {id(s): dynamics.gravity_torque(s.link_rad) for s in segments}
 
-    def torque(segments: Sequence[JointSignals], chain: Chain, trim: int, every: int) -> FloatArray:
-        gravity = [dynamics.gravity_torque(s.link_rad) for s in segments]
-        return torque_terms(segments, dynamics, chain, trim, every, gravity)
+    def torque(parts: Sequence[JointSignals], chain: Chain, trim: int, every: int) -> FloatArray:
+        return torque_terms(parts, dynamics, chain, trim, every, [gravity[id(s)] for s in parts])
 
     return torque
 
@@ -114,7 +116,7 @@ def regress_catalog(
     it is small. No clock offset is fitted here (the motor side's catalog fit has one).
     """
     return catalog_relation.regress_catalog(
-        segments, chain, trim, stride(chain), spring_torque(dynamics), Method.LINK,
+        segments, chain, trim, stride(chain), spring_torque(dynamics, segments), Method.LINK,
         rotor_inertia, deflection_noise, limits,
     )  # fmt: skip
 

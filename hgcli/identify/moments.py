@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -175,6 +176,11 @@ class Pool:
     def _used(self, a: FloatArray, c: FloatArray) -> list[int]:
         return [int(k) for k in np.flatnonzero(np.any(a != 0, axis=1) | (c != 0))]
 
+    def _both_used(self, a: FloatArray, c: FloatArray, b: FloatArray | None) -> list[int]:
+        """The columns the design, target and instruments (if any) use."""
+        used = self._used(a, c)
+        return used if b is None else sorted(set(used) | set(self._used(b, np.zeros_like(c))))
+
     def _scaled(
         self, a: FloatArray, c: FloatArray, used: list[int]
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -192,13 +198,12 @@ class Pool:
     ) -> FloatArray:
         """Coefficients of y = Z c on X = Z A (no covariance): least squares, or with
         ``instruments`` W = Z B the instrumental-variables estimate (:meth:`fit`)."""
-        if instruments is not None:
-            return self.fit(a, c, instruments=instruments).coef
         a, c = self._padded(a, c)
-        used = self._used(a, c)
+        b = None if instruments is None else self._padded(instruments, c)[0]
+        used = self._both_used(a, c, b)
         self._ensure(used, None)
-        gram_s, rhs_s, scale, _ = self._scaled(a, c, used)
-        return np.asarray(np.linalg.pinv(gram_s) @ rhs_s / scale)
+        gram_s, rhs_s, scale, gram = self._scaled(a, c, used)
+        return np.asarray(_estimate(a / scale, b, c, used, gram, gram_s, rhs_s).coef_s / scale)
 
     def residual_ss(self, a: FloatArray, c: FloatArray) -> float:
         """The residual sum of squares of :meth:`solve`'s fit, from the Gram matrix."""
@@ -228,25 +233,18 @@ class Pool:
         is then paired with one that does not, and neither its estimate nor its σ takes
         that noise for information (B = A: least squares)."""
         a, c = self._padded(a, c)
-        b = a if instruments is None else self._padded(instruments, c)[0]
+        b = None if instruments is None else self._padded(instruments, c)[0]
         frequencies = frequencies_for(self.rows, self.step_s, a.shape[1], frequencies)
         key = (frequencies, *blocking(self.rows, self.step_s, frequencies))
-        used = sorted(set(self._used(a, c)) | set(self._used(b, np.zeros_like(c))))
+        used = self._both_used(a, c, b)
         self._last_key = key
         self._ensure(used, key)
         gram_s, rhs_s, scale, gram = self._scaled(a, c, used)
         eigen = np.linalg.eigvalsh(gram_s)
         condition = float(np.sqrt(eigen[-1] / eigen[0])) if eigen[0] > 0 else float("inf")
         a_s = a / scale
-        if instruments is None:
-            b_s, gram_inv = a_s, np.asarray(np.linalg.pinv(gram_s), dtype=float)
-            bread, coef_s = gram_inv, gram_inv @ rhs_s
-        else:
-            b_s = b / _norms(b[used], gram)
-            cross = b_s[used].T @ gram @ a_s[used]  # WᵀX of unit-scaled columns
-            bread = np.asarray(np.linalg.pinv(cross), dtype=float)
-            coef_s = bread @ (b_s[used].T @ gram @ c[used])
-            gram_inv = bread @ (b_s[used].T @ gram @ b_s[used]) @ bread.T
+        found = _estimate(a_s, b, c, used, gram, gram_s, rhs_s)
+        coef_s, b_s, bread, gram_inv = found.coef_s, found.b_s, found.bread, found.gram_inv
         weights = c - a_s @ coef_s  # the residual is Z @ weights
         samples = self.column(weights) if residual else None
         local = weights[used]
@@ -257,6 +255,37 @@ class Pool:
         target_ss = float(c[used] @ gram @ c[used]) - self.rows * mean**2
         return sandwich(coef_s, scale, gram_inv, spectrum, condition, max(ss, 0.0), self.rows,
                         target_ss, samples, bread)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Estimate:
+    """Coefficients of unit-scaled columns and what the covariance needs of them."""
+
+    coef_s: FloatArray
+    b_s: FloatArray  # the instruments, unit-scaled (X's own columns for least squares)
+    bread: FloatArray  # (WᵀX)⁻¹
+    gram_inv: FloatArray  # (WᵀX)⁻¹ WᵀW (XᵀW)⁻¹: (XᵀX)⁻¹ for least squares
+
+
+def _estimate(
+    a_s: FloatArray,
+    b: FloatArray | None,
+    c: FloatArray,
+    used: list[int],
+    gram: FloatArray,
+    gram_s: FloatArray,
+    rhs_s: FloatArray,
+) -> _Estimate:
+    """Least squares of the unit-scaled design ``a_s`` (its XᵀX ``gram_s``, Xᵀy ``rhs_s``),
+    or with instruments ``b`` the instrumental-variables estimate (:meth:`Pool.fit`);
+    ``gram`` the pool's Gram matrix of the ``used`` columns."""
+    if b is None:
+        gram_inv = np.asarray(np.linalg.pinv(gram_s), dtype=float)
+        return _Estimate(gram_inv @ rhs_s, a_s, gram_inv, gram_inv)
+    b_s = b / _norms(b[used], gram)
+    bread = np.asarray(np.linalg.pinv(b_s[used].T @ gram @ a_s[used]), dtype=float)
+    coef_s = bread @ (b_s[used].T @ gram @ c[used])
+    return _Estimate(coef_s, b_s, bread, bread @ (b_s[used].T @ gram @ b_s[used]) @ bread.T)
 
 
 def _norms(weights: FloatArray, gram: FloatArray) -> FloatArray:

@@ -41,6 +41,7 @@ from hgcli.identify.catalog import (
     catalog_unknowns,
     placeable,
     search_corners,
+    segment_moves,
     spring_signals,
     unreached,
 )
@@ -1116,13 +1117,7 @@ def epsilon_check(
         move = float(fits[0].coef[k] - fits[1].coef[k]) * scale
         noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], k) * scale
         nuisances.append(NuisanceMove(unknown, move, noise))
-    for unknown, column in ((Unknown.CATALOG_K1, "segment1"), (Unknown.CATALOG_K2, "segment2")):
-        if column in names:  # K = K3 + (K − K3): the sum of two coefficients
-            weights = np.zeros(len(names))
-            weights[[0, names.index(column)]] = 1.0
-            move = float((fits[0].coef - fits[1].coef) @ weights)
-            noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], weights)
-            nuisances.append(NuisanceMove(unknown, move, noise))
+    nuisances += segment_moves((fits[0], fits[1]), names)
     noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)])
     return EpsilonCheck(moved, noise, nuisances=tuple(nuisances))
 
