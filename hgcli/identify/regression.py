@@ -854,6 +854,8 @@ def shape_of(trial: SpringTrial, zero: float) -> SpringShape:
 
 
 ZERO_TOLERANCE = 1e-3  # of the deflection's spread: the zero's precision in the search
+SEARCH_RESTARTS = 4  # Nelder-Mead runs at most, each from where the last stopped
+RESTART_GAIN = 1e-6  # of the residual: a run that gains less ends the search
 
 
 def _corners_and_zero(
@@ -874,13 +876,23 @@ def _corners_and_zero(
         return min(trial.residual(Corners(phi1, phi2), velocity, c), OUTSIDE)
 
     start = np.array([math.log(corners.phi1_rad), math.log(corners.phi2_rad), zero / unit])
-    simplex = np.vstack([start, start + np.diag([0.1, 0.1, 0.2])])
-    found = minimize(objective, start, method="Nelder-Mead",
-                     options={"xatol": ZERO_TOLERANCE, "fatol": 0.0, "maxiter": 400,
-                              "initial_simplex": simplex})  # fmt: skip
-    if not found.fun < objective(start):
+    x, best = start, objective(start)
+    # Nelder-Mead with fatol = 0 runs to maxiter, and from a zero far from the spring's
+    # (the linear fit's, 1.25 mrad off on a harmonic drive's log) its simplex had shrunk
+    # on the way and stopped 0.49 mrad short, the corners placed about it (T1, T2 at
+    # 5-6σ). A fresh simplex from the point reached, until one gains nothing.
+    for _ in range(SEARCH_RESTARTS):
+        simplex = np.vstack([x, x + np.diag([0.1, 0.1, 0.2])])
+        found = minimize(objective, x, method="Nelder-Mead",
+                         options={"xatol": ZERO_TOLERANCE, "fatol": 0.0, "maxiter": 400,
+                                  "initial_simplex": simplex})  # fmt: skip
+        if not found.fun < best * (1.0 - RESTART_GAIN):
+            if found.fun < best:
+                x, best = found.x, float(found.fun)
+            break
+        x, best = found.x, float(found.fun)
+    if x is start:
         return corners, zero
-    x = found.x
     return Corners(math.exp(float(x[0])), math.exp(float(x[1]))), float(x[2]) * unit
 
 
