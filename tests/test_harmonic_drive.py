@@ -144,34 +144,79 @@ def test_two_links_with_encoder_offsets_and_a_delay() -> None:
 
 
 def test_joint_torque_sensors_give_the_catalog_with_and_without_motor_torque() -> None:
-    """The sensors' relation searches its own shape: beside the motor side's, and alone
-    (no motor torque: its numbers are the headline)."""
+    """The sensors' relation searches its own shape: beside the motor side's (the joint
+    solution reports the motor side's, the sensors' its check), and alone (no motor
+    torque: the sensors' numbers are the headline)."""
     config, run = drive_run(1, (104,))
     signals = replace(measured(run), spring_nm=run.measured_spring_torque_nm[0])
     truth = truths(config, 0)
     for torque in (True, False):
         logged = signals if torque else replace(signals, torque_nm=None)
         result = identify([logged], config.model.rotor_inertia, CATALOG)
-        assert result.method is (Method.REGRESSION if torque else Method.SPRING)
-        check_drive(result.estimates[Method.SPRING][0], truth, (Unknown.DEFLECTION_OFFSET,))
-    assert result.joints[0].method is Method.SPRING
+        assert result.method is Method.JOINT
+        sensors = result.estimates[Method.SPRING][0]
+        check_drive(sensors, truth, (Unknown.DEFLECTION_OFFSET,))
+        headline = result.joints[0]
+        assert headline.trusted_side == ("motor+spring" if torque else "spring")
+        reported = result.estimates[Method.REGRESSION][0] if torque else sensors
+        for unknown in (*STIFFNESSES, Unknown.CATALOG_T1, Unknown.CATALOG_T2):
+            assert headline.get(unknown) == reported.get(unknown), unknown
+    scale = headline.get(Unknown.TORQUE_SCALE)
+    assert scale is None  # (no motor torque: no scale to read)
 
 
 def test_the_link_side_gives_the_catalog_from_the_urdf(tmp_path: Path) -> None:
     """With a URDF the link side searches its own shape on the URDF's spring torque, an
-    independent reading of the drive beside the motor side's (the headline). Its σ is
-    not asserted: K1..K3 read 0.1 % low at up to 3σ on these logs (RMS z 1.40 over 8,
-    docs/harmonic-drives.md). The paper's full model holds a linear spring: refused."""
+    independent reading of the drive beside the motor side's; the joint solution trusts
+    both where their K1, K2, K3 agree, reports the motor side's catalog and reads the
+    torque scale from their K3. The link side's σ is not asserted: K1..K3 read 0.1 % low
+    at up to 3σ on these logs (RMS z 1.40 over 8, docs/harmonic-drives.md). The paper's
+    full model holds a linear spring: refused."""
     config, run = drive_run(1, (104,))
     result = identify([measured(run)], config.model.rotor_inertia, CATALOG,
                       dynamics=planar_dynamics(tmp_path, 1))  # fmt: skip
-    assert result.method is Method.REGRESSION
+    assert result.method is Method.JOINT
     truth = truths(config, 0)
     check_accuracy(result.estimates[Method.LINK][0], truth)
-    check_drive(result.estimates[Method.REGRESSION][0], truth)
+    motor = result.estimates[Method.REGRESSION][0]
+    check_drive(motor, truth)
+    headline = result.joints[0]
+    assert headline.trusted_side == "both"
+    for unknown in (*STIFFNESSES, Unknown.CATALOG_T1, Unknown.CATALOG_T2,
+                    Unknown.HYSTERESIS_TORQUE, Unknown.TORQUE_DELAY):  # fmt: skip
+        assert headline.get(unknown) == motor.get(unknown), unknown
+    assert abs(z(headline, Unknown.TORQUE_SCALE, 1.0)) < 3.0
     (full,) = result.estimates[Method.PAPER_FULL]
     assert not full.identified
     assert any("holds a linear spring" in w for w in full.warnings)
+
+
+@pytest.mark.parametrize("scale", [0.9, 1.08])
+def test_a_scaled_torque_is_told_by_the_rotor_inertia_not_taken_for_the_spring(
+    tmp_path: Path, scale: float
+) -> None:
+    """The logged torque 0.9 or 1.08 times the acting one, a URDF and J: the motor side's
+    K1..K3 are off by the scale, its J-free fit's s_J says the torque is to blame, and the
+    joint solution reports the link side's catalog with the torque scale within 3σ.
+    Without J nothing tells a torque-constant error from a wrong URDF: no number, and the
+    reason names rotor_inertia."""
+    config, run = drive_run(1, (104,))
+    signals = measured(run)
+    assert signals.torque_nm is not None
+    logged = replace(signals, torque_nm=scale * signals.torque_nm)
+    dynamics = planar_dynamics(tmp_path, 1)
+    result = identify([logged], config.model.rotor_inertia, CATALOG, dynamics=dynamics)
+    headline, link = result.joints[0], result.estimates[Method.LINK][0]
+    assert headline.trusted_side == "link"
+    assert "logged torque is scaled" in headline.trust_reason
+    check_accuracy(headline, truths(config, 0))
+    for unknown in (*STIFFNESSES, Unknown.CATALOG_T1, Unknown.CATALOG_T2):
+        assert headline.get(unknown) == link.get(unknown), unknown
+    assert abs(z(headline, Unknown.TORQUE_SCALE, scale)) < 3.0
+    unknown_j = identify([logged], (None,), CATALOG, dynamics=dynamics).joints[0]
+    assert not unknown_j.identified
+    assert "rotor_inertia" in unknown_j.trust_reason
+    assert unknown_j.get(Unknown.CATALOG_K1) is None
 
 
 def test_a_linear_spring_fitted_as_a_catalog_has_one_stiffness(tmp_path: Path) -> None:

@@ -77,6 +77,12 @@ INERTIA_TOLERANCE = 0.02  # s_J within this of a hypothesis' scale is consistent
 SMALL_DISAGREEMENT = 0.02  # unresolved, sides this close are both kept (σ widened)
 PDG_INCLUDED = 3.0  # relations with σ above this × √N × the pooled σ do not enter S
 PLAUSIBLE_SCALE = (0.5, 2.0)  # torque scales a torque-constant error can explain
+# A catalog spring (--spring catalog) is compared by its three stiffnesses, and the joint
+# solution reports one relation's shape whole: the corners are placed about its zero.
+CATALOG_COMPARED = (Unknown.CATALOG_K1, Unknown.CATALOG_K2, Unknown.STIFFNESS)
+CATALOG_SHAPE = (Unknown.STIFFNESS, Unknown.CATALOG_K1, Unknown.CATALOG_K2, Unknown.CATALOG_K3,
+                 Unknown.CATALOG_T1, Unknown.CATALOG_T2, Unknown.HYSTERESIS_TORQUE,
+                 Unknown.HYSTERESIS_LOSS, Unknown.HYSTERESIS_VELOCITY)  # fmt: skip
 SCALED = (  # motor-side coefficients that carry the torque scale s
     Unknown.VISCOUS_FRICTION, Unknown.COULOMB_FRICTION, Unknown.ROTOR_INERTIA,
     Unknown.CUBIC_STIFFNESS,
@@ -90,6 +96,10 @@ class Relation(Enum):
     LINK = "link"
     SPRING = "spring"
 
+
+# Whose catalog spring the joint solution reports: the motor side's (its σ calibrated,
+# RMS z 0.95 on 1-link logs), the sensors', the link side's (K 0.1 % low at its σ: docs).
+PREFERENCE = (Relation.MOTOR, Relation.SPRING, Relation.LINK)
 
 SUSPECT = {  # what a relation's failure points at
     Relation.MOTOR: "the torque signal, its constant or the rotor inertia",
@@ -125,17 +135,20 @@ SCALED_TORQUE = "logged torque is scaled"  # how every warning of a scaled torqu
 def combine(
     motor: Sequence[MotorSide] | None,
     references: Mapping[Relation, Sequence[JointEstimate]],
+    catalog: bool = False,
 ) -> tuple[JointEstimate, ...]:
     """Per joint, the joint solution (module docstring); ``references``: the link-side
-    and joint-torque-sensor estimates, where the log and robot file allow them."""
+    and joint-torque-sensor estimates, where the log and robot file allow them; with
+    ``catalog`` the relations' catalog springs (compared, not pooled)."""
     count = len(motor) if motor is not None else len(next(iter(references.values())))
     return tuple(
         _nonlinearity_said(
-            _combine(None if motor is None else motor[i], {r: e[i] for r, e in references.items()}),
+            _combine(None if motor is None else motor[i], {r: e[i] for r, e in references.items()},
+                     catalog),
             None if motor is None else motor[i],
         )
         for i in range(count)
-    )
+    )  # fmt: skip
 
 
 def _nonlinearity_said(solution: JointEstimate, motor: MotorSide | None) -> JointEstimate:
@@ -160,7 +173,7 @@ def _relation_estimate(
 
 
 def _combine(
-    motor: MotorSide | None, references: Mapping[Relation, JointEstimate]
+    motor: MotorSide | None, references: Mapping[Relation, JointEstimate], catalog: bool
 ) -> JointEstimate:
     relations = ([Relation.MOTOR] if motor is not None else []) + list(references)
     estimates = {r: _relation_estimate(r, motor, references) for r in relations}
@@ -185,7 +198,7 @@ def _combine(
     if not candidates:
         reason = "no relation is usable: " + "; ".join(notes)
         return _none(template, motor, reason, notes, sides_agree=None)
-    trusted, reason, widen = _choose(candidates, motor)
+    trusted, reason, widen = _choose(candidates, motor, catalog)
     if trusted is None:
         return _none(template, motor, reason, notes, sides_agree=False)
     for relation in candidates:
@@ -194,27 +207,40 @@ def _combine(
                 f"the {relation.value} side disagrees with the trusted {_side(trusted)} side"
                 f" ({reason}): suspect {SUSPECT[relation]}"
             )
-    return _solution(candidates, trusted, motor, relations, reason, notes, widen)
+    return _solution(candidates, trusted, motor, relations, reason, notes, widen, catalog)
 
 
-def _agree(a: JointEstimate, b: JointEstimate) -> tuple[bool, float]:
-    """Whether two relations' E agree, and by how many σ of their ratio they differ."""
-    ratio, ratio_std = _ratio(a, b)
-    sigmas = abs(ratio - 1.0) / ratio_std if ratio_std > 0 else math.inf
+def _agree(a: JointEstimate, b: JointEstimate, catalog: bool) -> bool:
+    """Whether two relations' E agree (with ``catalog``: each of K1, K2, K3)."""
     dofs = [e.stiffness_dof for e in (a, b) if e.stiffness_dof is not None]
     limit = t_quantile(0.5 + AGREEMENT_LEVEL / 2.0, min(dofs)) if dofs else 3.0
-    return sigmas <= limit or abs(ratio - 1.0) <= MIN_SCALE_ERROR, sigmas
+    for unknown in CATALOG_COMPARED if catalog else (Unknown.STIFFNESS,):
+        ratio, ratio_std = _ratio(a, b, unknown)
+        sigmas = abs(ratio - 1.0) / ratio_std if ratio_std > 0 else math.inf
+        if sigmas > limit and abs(ratio - 1.0) > MIN_SCALE_ERROR:
+            return False
+    return True
 
 
-def _ratio(a: JointEstimate, b: JointEstimate) -> tuple[float, float]:
-    """E_a / E_b and its σ."""
-    (ea, sa), (eb, sb) = _stiffness(a), _stiffness(b)
+def _ratio(
+    a: JointEstimate, b: JointEstimate, unknown: Unknown = Unknown.STIFFNESS
+) -> tuple[float, float]:
+    """E_a / E_b (or another stiffness' ratio) and its σ."""
+    (ea, sa), (eb, sb) = _stiffness(a, unknown), _stiffness(b, unknown)
     ratio = ea / eb
     return ratio, abs(ratio) * math.hypot(sa / ea, sb / eb)
 
 
+def _reference(estimates: Mapping[Relation, JointEstimate], catalog: bool) -> JointEstimate:
+    """The relations' E as one: pooled, or with ``catalog`` the preferred relation's
+    (catalog springs are compared, not pooled: module docstring)."""
+    if catalog:
+        return estimates[next(r for r in PREFERENCE if r in estimates)]
+    return _pool(list(estimates.values()))[0]
+
+
 def _choose(
-    candidates: Mapping[Relation, JointEstimate], motor: MotorSide | None
+    candidates: Mapping[Relation, JointEstimate], motor: MotorSide | None, catalog: bool
 ) -> tuple[frozenset[Relation] | None, str, bool]:
     """The trusted relations (or None), why, and whether they disagree (σ then widened)."""
     names = list(candidates)
@@ -224,13 +250,16 @@ def _choose(
         groups = [
             frozenset(g)
             for g in itertools.combinations(names, size)
-            if all(_agree(candidates[a], candidates[b])[0] for a, b in itertools.combinations(g, 2))
+            if all(
+                _agree(candidates[a], candidates[b], catalog)
+                for a, b in itertools.combinations(g, 2)
+            )
         ]
         if len(groups) == 1 and size > 1:
             agreeing = " and ".join(r.value for r in sorted(groups[0], key=names.index))
             return groups[0], f"the {agreeing} sides agree", False
         if groups:
-            return _tie(groups, candidates, motor)
+            return _tie(groups, candidates, motor, catalog)
     raise AssertionError("a single relation always agrees with itself")
 
 
@@ -238,6 +267,7 @@ def _tie(
     groups: Sequence[frozenset[Relation]],
     candidates: Mapping[Relation, JointEstimate],
     motor: MotorSide | None,
+    catalog: bool,
 ) -> tuple[frozenset[Relation] | None, str, bool]:
     """Decide between equally large sets of agreeing relations (module docstring, 3-4)."""
     with_motor = [g for g in groups if Relation.MOTOR in g]
@@ -247,7 +277,8 @@ def _tie(
         return None, f"the {listed} sides disagree and nothing tells which is right", False
     scaled = candidates[Relation.MOTOR]
     inertia = motor.inertia_scale
-    scales = {g: _ratio(scaled, _pool([candidates[r] for r in g])[0]) for g in without}
+    scales = {g: _ratio(scaled, _reference({r: candidates[r] for r in g}, catalog))
+              for g in without}  # fmt: skip
     if inertia is not None:
         s_j, s_j_std = inertia
         consistent = [g for g in without if _consistent(s_j, s_j_std, *scales[g])]
@@ -382,23 +413,26 @@ def _solution(
     reason: str,
     notes: list[str],
     widen: bool = False,
+    catalog: bool = False,
 ) -> JointEstimate:
     """The headline estimate from the trusted relations (of the ``available`` ones); with
     ``widen`` (they disagree, beyond their σ but within what the evidence resolves) σ
-    spans their E."""
+    spans their E; with ``catalog`` the preferred relation's catalog spring, the others
+    its checks."""
     use_motor = Relation.MOTOR in trusted
     parts = dict(candidates)
     if use_motor and motor is not None and motor.anchored.identified:
         parts[Relation.MOTOR] = motor.anchored  # with the robot file's J: s = 1 is trusted
     parts = {r: e for r, e in parts.items() if r in trusted}
-    pooled, half = _pool(list(parts.values()), widen)
+    pooled, half = _preferred(parts, widen) if catalog else _pool(list(parts.values()), widen)
+    shape: tuple[Unknown, ...] = CATALOG_SHAPE if catalog else (Unknown.STIFFNESS,)
     base = parts.get(Relation.MOTOR) or next(iter(parts.values()))
-    changes: dict[Unknown, Quantity | None] = {Unknown.STIFFNESS: pooled.get(Unknown.STIFFNESS)}
+    changes: dict[Unknown, Quantity | None] = {u: pooled.get(u) for u in shape}
     agree_sigma = None
     scaled = candidates.get(Relation.MOTOR)
     refs = [r for r in trusted if r is not Relation.MOTOR]
     if scaled is not None and refs:
-        reference = _pool([candidates[r] for r in refs])[0]
+        reference = _reference({r: candidates[r] for r in refs}, catalog)
         scale, scale_std = _ratio(scaled, reference)
         agree_sigma = abs(scale - 1.0) / scale_std if scale_std > 0 else None
         changes[Unknown.TORQUE_SCALE] = Quantity(scale, scale_std)
@@ -412,7 +446,8 @@ def _solution(
     if clock is not None:
         changes[Unknown.LINK_CLOCK_OFFSET] = clock
     motor_fit = parts.get(Relation.MOTOR) or scaled
-    if motor_fit is not None and Relation.LINK in trusted:
+    # (a catalog motor side fits no constant beside the zero: no o to read, docs)
+    if motor_fit is not None and Relation.LINK in trusted and not catalog:
         changes[Unknown.TORQUE_OFFSET] = _torque_offset(motor_fit, candidates[Relation.LINK])
     stiffness = _stiffness(pooled)[0]
     return replace(
@@ -543,11 +578,28 @@ def _pool(estimates: Sequence[JointEstimate], widen: bool = False) -> tuple[Join
     return pooled, half
 
 
-def _stiffness(estimate: JointEstimate) -> tuple[float, float]:
-    """(E, σ) of an identified estimate [N·m/rad]."""
-    if estimate.stiffness is None or estimate.stiffness_std is None:
-        raise ValueError(f"{estimate.name}: no stiffness")
-    return estimate.stiffness, estimate.stiffness_std
+def _preferred(parts: Mapping[Relation, JointEstimate], widen: bool) -> tuple[JointEstimate, float]:
+    """The preferred trusted relation's estimate and its 95% half-width; with ``widen`` the
+    σ of K1, K2, K3 each widened by half the relations' spread."""
+    chosen = _reference(parts, catalog=True)
+    if widen:
+        spread = {}
+        for unknown in (*CATALOG_COMPARED, Unknown.CATALOG_K3):
+            values = [v for e in parts.values() if (v := e.value(unknown)) is not None]
+            spread[unknown] = (max(values) - min(values)) / 2.0 if values else 0.0
+        chosen = chosen.allowing(spread)
+    low, high = chosen.stiffness_ci95 or (math.nan, math.nan)
+    return chosen, (high - low) / 2.0
+
+
+def _stiffness(
+    estimate: JointEstimate, unknown: Unknown = Unknown.STIFFNESS
+) -> tuple[float, float]:
+    """(E, σ) of an identified estimate [N·m/rad] (or of another stiffness)."""
+    found = estimate.get(unknown)
+    if found is None or found.std is None:
+        raise ValueError(f"{estimate.name}: no {unknown.value}")
+    return found.value, found.std
 
 
 def _ci_ratio(estimate: JointEstimate) -> float | None:

@@ -195,7 +195,7 @@ def identify(
     curves: tuple[SpringCurve | None, ...] = ()
     estimates: dict[Method, tuple[JointEstimate, ...]] = {}
     motor: list[joint.MotorSide] | None = None
-    joint_solution = (dynamics is not None or spring) and not catalog
+    joint_solution = dynamics is not None or spring
     say = stage or (lambda _: None)
     fine: link_side.FromMotorSide | None = None  # the link side's terms at ε, if made
     if torque:
@@ -206,14 +206,14 @@ def identify(
         # with J free (the torque-scale check; the same fit when no J is given).
         option_sets = [regression.FitOptions(spring=settings.spring)]
         free_j = any(j is not None for j in rotor_inertia)
-        if joint_solution:
+        if joint_solution and not catalog:
             option_sets.append(regression.FitOptions(spring=settings.spring, constant=True))
             if free_j:
                 # (its linearity check too: where the torque is scaled, the joint solution
                 # reports from this fit, and a stiffening spring must still be said)
                 option_sets.append(regression.FitOptions(spring=settings.spring, constant=True,
                                                          free_inertia=True))  # fmt: skip
-        elif free_j:  # the motor side alone, checked by the robot file's J
+        elif free_j:  # the motor side alone (or a catalog's), checked by the robot file's J
             option_sets.append(regression.FitOptions(spring=settings.spring, free_inertia=True))
         if dynamics is not None:  # the link side's deflection terms at ε, from these
             fine = link_side.FromMotorSide([s.samples for s in usable], trim,
@@ -254,8 +254,9 @@ def identify(
         ), estimates[Method.REGRESSION]) if not catalog else _refused(
             usable, Method.PAPER, noise, rotor_inertia, LINEAR_ONLY)  # fmt: skip
         if joint_solution:  # the motor side with a torque offset o, J as given and free
-            anchored = fitted[1]
-            scaled = fitted[2] if free_j else anchored
+            # (a catalog's fits no o: its zero holds it, docs/harmonic-drives.md)
+            anchored = fitted[0 if catalog else 1]
+            scaled = fitted[-1] if free_j else anchored
             motor = [joint.MotorSide(a, b) for a, b in zip(anchored, scaled, strict=True)]
     else:
         for method in (Method.REGRESSION, Method.PAPER):
@@ -266,6 +267,7 @@ def identify(
         estimates[Method.LINK] = link_side.regress_catalog(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits
         )
+        references[joint.Relation.LINK] = estimates[Method.LINK]
         estimates[Method.PAPER_FULL] = _refused(usable, Method.PAPER_FULL, noise, rotor_inertia,
                                                 LINEAR_ONLY)  # fmt: skip
     elif dynamics is not None:
@@ -299,6 +301,7 @@ def identify(
         estimates[Method.SPRING] = spring_side.regress_catalog(
             usable, chain, trim, rotor_inertia, noise, limits
         )
+        references[joint.Relation.SPRING] = estimates[Method.SPRING]
     if spring and not catalog:
         say("joint torque sensors")
         estimates[Method.SPRING] = spring_side.regress(
@@ -306,7 +309,7 @@ def identify(
         )
         references[joint.Relation.SPRING] = estimates[Method.SPRING]
     if references:
-        estimates[Method.JOINT] = joint.combine(motor, references)
+        estimates[Method.JOINT] = joint.combine(motor, references, catalog)
     if torque and not auto:
         for key in (Method.REGRESSION, Method.JOINT):
             if key in estimates:
@@ -317,9 +320,7 @@ def identify(
                 )  # fmt: skip
     method = settings.method
     if method is Method.JOINT and not references:
-        # the motor side is all the log and robot file support (or, with --spring catalog,
-        # the only relation that joins its numbers; without torque, the sensors')
-        method = Method.SPRING if catalog and spring and not torque else Method.REGRESSION
+        method = Method.REGRESSION  # the motor side is all the log and robot file support
     have = {n for n, ok in ((Needs.TORQUE, torque), (Needs.URDF, dynamics is not None),
                             (Needs.SENSORS, spring)) if ok}  # fmt: skip
     if method not in estimates:  # (a method that ran refuses its joints with the reason)

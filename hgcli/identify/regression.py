@@ -806,7 +806,6 @@ def search_spring(
     source: MotorSideSource,
     i: int,
     terms: MotorSideTerms,
-    known_j: float | None,
     clock_s: float = 0.0,
 ) -> SpringShape:
     """Joint ``i``'s catalog spring shape: its corners, the deflection's zero and v_h.
@@ -821,11 +820,16 @@ def search_spring(
     the stiffness changes (a Gauss-Newton step in c from 0 alone ran off to 13 mrad on a
     log with a 2 mrad offset, its first corners placed about the wrong zero). The terms
     need not be taken again for each c: in them c enters as −K3 c, a constant of the
-    stiffness column (:meth:`SpringTrial._normal`)."""
-    names, inertia = _columns(known_j, FitOptions(), clock=False)
+    stiffness column (:meth:`SpringTrial._normal`).
+
+    J is a column here even where the robot file gives it: the shape is the deflection's,
+    and with J free a torque-scale error scales every coefficient alike and leaves it
+    where it is. (With a logged torque 1.08 times the acting one and J held, the search
+    bent the spring to take up the misfit: K1 1451 for 495 N·m/rad, no T1 placed.)"""
+    names, inertia = _columns(None, FitOptions(), clock=False)
     pool = JointPool(terms, 0, source.chain.step_s)
     with pool.pool.kept():
-        zero, _ = preliminary_offset(pool, known_j)
+        zero, _ = preliminary_offset(pool, None)
         a, c = pool.design(names, inertia, 0.0)
         columns = [pool.pool.column(a[:, k]) for k in range(a.shape[1])]
         target = pool.pool.column(c)
@@ -1222,7 +1226,7 @@ def fit_motor_side(
         shape, offsets = None, None
         if catalog:
             # The spring's zero is part of its shape (search_spring): applied, never a column.
-            shape = search_spring(source, i, taken(), rotor_inertia[i], known or 0.0)
+            shape = search_spring(source, i, taken(), known or 0.0)
             applied = shape.offset_rad
             spring = SpringPart(shape, source, i, known or 0.0)
             # The friction's transition again, now against the spring's shape.
