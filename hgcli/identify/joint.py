@@ -53,6 +53,10 @@ inconsistent measurements, over the relations whose σ is below 3√N times the 
 less precise than the link side, 1.4σ from it, made S 1.4 and the pooled RMS z 0.75 on
 3-link logs). ``trusted_side`` names them (``motor``, ``link``, ``spring``, ``both`` for
 motor + link, ``motor+spring``, ...; ``none``).
+
+A catalog spring (``--spring catalog``) is decided the same way on K1, K2 and K3 each,
+and not pooled: the headline reports one trusted relation's spring whole (its corners
+are placed about its own zero), the first of :data:`PREFERENCE` (docs/harmonic-drives.md).
 """
 
 from __future__ import annotations
