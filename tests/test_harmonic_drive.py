@@ -118,19 +118,26 @@ def check_drive(
     return [z(estimate, u, truth[u]) for u in STIFFNESSES]
 
 
-def test_a_one_link_drive_is_identified_and_its_sigma_calibrated() -> None:
-    """Eight noisy 8-s logs: every catalog number within the acceptance, and the z of
-    K1..K3 together with RMS 0.75-1.3. Not the deflection's zero: its σ is too small
-    here (RMS z 1.55 over these logs, one 3.7σ off; open, docs/harmonic-drives.md)."""
+def test_a_one_link_drive_is_identified_and_its_sigma_calibrated(tmp_path: Path) -> None:
+    """Eight noisy 8-s logs with the URDF: every catalog number within the acceptance on
+    the motor side and on the link side, and the z of K1..K3 together with RMS 0.75-1.3
+    on each. Not the motor side's deflection zero: its σ is too small there (RMS z 1.66
+    over these logs; open, docs/harmonic-drives.md); the link side's is the joint's."""
     seeds = tuple(range(100, 108))
     config, run = drive_run(1, seeds)
-    zs = []
+    dynamics = planar_dynamics(tmp_path, 1)
+    zs: dict[Method, list[float]] = {Method.REGRESSION: [], Method.LINK: []}
     others = tuple(u for u in NUISANCES if u is not Unknown.DEFLECTION_OFFSET)
     for b in range(len(seeds)):
-        result = identify([measured(run, b)], config.model.rotor_inertia, CATALOG)
-        zs += check_drive(result.estimates[Method.REGRESSION][0], truths(config, 0), others)
-    rms = float(np.sqrt(np.mean(np.square(zs))))
-    assert 0.75 <= rms <= 1.3, zs
+        result = identify([measured(run, b)], config.model.rotor_inertia, CATALOG,
+                          dynamics=dynamics)  # fmt: skip
+        truth = truths(config, 0)
+        zs[Method.REGRESSION] += check_drive(result.estimates[Method.REGRESSION][0], truth, others)
+        zs[Method.LINK] += check_drive(result.estimates[Method.LINK][0], truth,
+                                       (Unknown.DEFLECTION_OFFSET,))  # fmt: skip
+    for method, found in zs.items():
+        rms = float(np.sqrt(np.mean(np.square(found))))
+        assert 0.75 <= rms <= 1.3, (method, found)
 
 
 def test_two_links_with_encoder_offsets_and_a_delay() -> None:
@@ -169,8 +176,7 @@ def test_the_link_side_gives_the_catalog_from_the_urdf(tmp_path: Path) -> None:
     """With a URDF the link side searches its own shape on the URDF's spring torque, an
     independent reading of the drive beside the motor side's; the joint solution trusts
     both where their K1, K2, K3 agree, reports the motor side's catalog and reads the
-    torque scale from their K3. The link side's σ is not asserted: K1..K3 read 0.1 % low
-    at up to 3σ on these logs (RMS z 1.40 over 8, docs/harmonic-drives.md). The paper's
+    torque scale from their K3 (the link side's calibration: the test above). The paper's
     full model holds a linear spring: refused."""
     config, run = drive_run(1, (104,))
     result = identify([measured(run)], config.model.rotor_inertia, CATALOG,

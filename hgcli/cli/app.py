@@ -179,7 +179,7 @@ def identify(
         SpringChoice,
         typer.Option(
             help="Spring law: linear; cubic τ = k1 q_e + k3 q_e³; or catalog, a harmonic"
-            " drive's K1/K2/K3 with corners T1/T2 and internal friction (motor side)."
+            " drive's K1/K2/K3 with corners T1/T2 and internal friction."
         ),
     ] = SpringChoice.linear,
     epsilon: Annotated[

@@ -41,7 +41,7 @@ from hgcli.identify.friction import unsmoothed_velocity
 from hgcli.identify.result import JointEstimate, NuisanceMove
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
-from hgcli.signals import ARCMIN_PER_RAD, FloatArray, JointSignals
+from hgcli.signals import ARCMIN_PER_RAD, BoolArray, FloatArray, JointSignals
 
 CORNER_GRID = 16  # quantiles of |q_e| tried for each corner
 CORNER_QUANTILES = (0.05, 0.97)  # the grid's range: each segment keeps some samples
@@ -185,6 +185,17 @@ class SpringShape:
     tangent: tuple[float, float, float] = (0.0, 0.0, 0.0)  # K3, K1 − K3, K2 − K3 [N·m/rad]
 
 
+# Where q̇_e reverses, the internal friction flips while the joint sticks (q̇_e ≈ 0 for a
+# while, the friction ramping from −Fh to Fh), and the column tanh(q̇_e / v_h) takes that
+# instant from a rate the filter has smoothed over ε: the spring torque's relations leave
+# the rows this many ε either side of each reversal out. Measured on 8 noisy 1-link logs
+# (the link side; with the simulator's own q̇_e instead the error is gone, K within
+# 0.002 %): K1..K3 read 0.10/0.16/0.09 % low, RMS z 1.55/1.21/1.43 with every row; with
+# ±3ε (19 % of the rows) 0.03/0.05/0.02 %, RMS z 1.11/0.85/0.93; with ±6ε (36 %) σ grew
+# wider than the errors. (A column for a common shift of the reversals, and one shift per
+# reversal, were tried before: both left K1 0.1 % off.)
+REVERSAL_WIDTH_EPSILONS = 3.0
+
 # The catalog's raw columns, each filtered by G: the basis b1, b2 (coefficients K1 − K3 and
 # K2 − K3, since b1 + b2 + b3 = q_e and E = K3 is the stiffness column's), the corners'
 # steps, the segments' indicators (the tangent's) and tanh(q̇_e / v_h).
@@ -228,6 +239,21 @@ class SpringSignals:
     def samples(self) -> FloatArray:
         """The deflection's samples [rad], trimmed as the columns are, stacked."""
         return np.concatenate([q[self._keep(q.size)] for q in self.deflection])
+
+    def near_reversals(self, width_s: float) -> BoolArray:
+        """The rows (trimmed and stacked as the columns are) within ``width_s`` [s] of a
+        reversal of the deflection, a sign change of its unsmoothed rate: where the
+        internal friction's column is not the spring's (:data:`REVERSAL_WIDTH_EPSILONS`)."""
+        reach = round(width_s / (self.every * self.chain.step_s))
+        near = []
+        for rate in self.rate:
+            kept = rate[self._keep(rate.size)]
+            flips = np.flatnonzero(np.diff(np.sign(kept)) != 0)
+            edges = np.zeros(kept.size + 1, dtype=int)
+            np.add.at(edges, np.maximum(flips - reach, 0), 1)
+            np.add.at(edges, np.minimum(flips + reach + 1, kept.size), -1)
+            near.append(np.cumsum(edges[:-1]) > 0)
+        return np.concatenate(near)
 
 
 def spring_signals(

@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hgcli.identify.catalog import (
+    REVERSAL_WIDTH_EPSILONS,
     SPRING_COLUMNS,
     SpringShape,
     SpringSignals,
@@ -97,10 +98,13 @@ def regress_catalog(
     estimates = []
     for i, name in enumerate(segments[0].names):
         signals = signals_of([s.column(i) for s in segments], 0.0, 0.0, chain, trim, every)
+        kept = _kept(signals)
         base = [-deflection[:, i], -rate[:, i]]
-        shape = shape_of(SpringTrial.of_columns(signals, base, target[:, i], sign=-1.0), 0.0)
+        trial = SpringTrial.of_columns(signals, base, target[:, i], sign=-1.0, kept=kept)
+        shape = shape_of(trial, 0.0)
         columns = _catalog_columns(signals, shape, deflection[:, i], rate[:, i])
-        fitted = fit(np.column_stack(list(columns.values())), target[:, i], step)
+        fitted = fit(np.column_stack(list(columns.values())) * kept[:, None],
+                     target[:, i] * kept, step)  # fmt: skip
         index = {column: k for k, column in enumerate(columns)}
         excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
         estimate = JointEstimate.of_fit(name, method, fitted, float(fitted.std[0]), excitation,
@@ -119,6 +123,14 @@ def regress_catalog(
         estimate = estimate.updated({Unknown.CATALOG_K3: estimate.get(Unknown.STIFFNESS)})
         estimates.append(unreached(estimate, deflection[:, i] - shape.offset_rad))
     return tuple(estimates)
+
+
+def _kept(signals: SpringSignals) -> FloatArray:
+    """1 for the rows the fits use, 0 for those near a reversal of the deflection
+    (:data:`~hgcli.identify.catalog.REVERSAL_WIDTH_EPSILONS`): left out as zeros, so the
+    rows stay a series one step apart for the covariance's spectra."""
+    width = REVERSAL_WIDTH_EPSILONS * signals.chain.epsilon_s
+    return np.asarray(~signals.near_reversals(width), dtype=float)
 
 
 def _catalog_columns(
@@ -170,10 +182,13 @@ class _CheckTerms:
             return None
         parts = [s.column(i) for s in self.kept]
         designs = []
+        kept = None  # the rows the fit at ε keeps, for both (one set of rows)
         for at, (deflection, rate, torque) in zip(self.chains, self.terms, strict=True):
             signals = signals_of(parts, 0.0, 0.0, at, self.wide, self.every)
+            kept = _kept(signals) if kept is None else kept
             columns = _catalog_columns(signals, shape, deflection[:, i], rate[:, i])
-            designs.append((np.column_stack(list(columns.values())), torque[:, i]))
+            designs.append((np.column_stack(list(columns.values())) * kept[:, None],
+                            torque[:, i] * kept))  # fmt: skip
         order = list(columns)
         step = self.every * self.chains[0].step_s
 

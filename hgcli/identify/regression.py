@@ -947,15 +947,19 @@ class SpringTrial:
     gram: FloatArray  # samplesᵀ samples
     friction: dict[float, FloatArray]  # v_h -> G tanh(q̇_e / v_h), made once each
     sign: float = 1.0  # of the spring's columns in the relation (the first is G q_e's)
+    kept: FloatArray | None = None  # 1 for the rows fitted, 0 for those left out
 
     @staticmethod
     def of_columns(
         signals: SpringSignals, columns: Sequence[FloatArray], target: FloatArray,
-        sign: float = 1.0,
+        sign: float = 1.0, kept: FloatArray | None = None,
     ) -> SpringTrial:  # fmt: skip
-        """The trial of a relation ``target`` = Σ β ``columns``, the first sign · G q_e."""
+        """The trial of a relation ``target`` = Σ β ``columns``, the first sign · G q_e;
+        ``kept``: the rows' weights (0 leaves a row out)."""
         samples = np.column_stack([*columns, np.ones(target.shape[0]), target])
-        return SpringTrial(signals, samples, samples.T @ samples, {}, sign)
+        if kept is not None:
+            samples = samples * kept[:, None]
+        return SpringTrial(signals, samples, samples.T @ samples, {}, sign, kept)
 
     def _extra(self, corners: Corners, velocity: float, offset_rad: float) -> FloatArray:
         made = self.signals.columns(["segment1", "segment2"], corners, velocity, offset_rad)
@@ -963,8 +967,9 @@ class SpringTrial:
             self.friction[velocity] = self.signals.columns(["hysteresis"], None, velocity)[
                 "hysteresis"
             ]
-        return self.sign * np.column_stack([made["segment1"], made["segment2"],
-                                            self.friction[velocity]])  # fmt: skip
+        extra = self.sign * np.column_stack([made["segment1"], made["segment2"],
+                                             self.friction[velocity]])  # fmt: skip
+        return extra if self.kept is None else extra * self.kept[:, None]
 
     def _normal(
         self, corners: Corners, velocity: float, offset_rad: float
