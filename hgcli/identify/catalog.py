@@ -255,6 +255,12 @@ class SpringSignals:
             near.append(np.cumsum(edges[:-1]) > 0)
         return np.concatenate(near)
 
+    def kept(self) -> FloatArray:
+        """The rows' weights for the fits of a relation with the internal friction: 0
+        within :data:`REVERSAL_WIDTH_EPSILONS` ε of a reversal of the deflection, else 1."""
+        width = REVERSAL_WIDTH_EPSILONS * self.chain.epsilon_s
+        return np.asarray(~self.near_reversals(width), dtype=float)
+
 
 def spring_signals(
     parts: Sequence[JointSignals],

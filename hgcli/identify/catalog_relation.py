@@ -28,7 +28,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hgcli.identify.catalog import (
-    REVERSAL_WIDTH_EPSILONS,
     SPRING_COLUMNS,
     SpringShape,
     SpringSignals,
@@ -98,7 +97,7 @@ def regress_catalog(
     estimates = []
     for i, name in enumerate(segments[0].names):
         signals = signals_of([s.column(i) for s in segments], 0.0, 0.0, chain, trim, every)
-        kept = _kept(signals)
+        kept = signals.kept()  # (as zeros: the rows stay one series for the spectra)
         base = [-deflection[:, i], -rate[:, i]]
         trial = SpringTrial.of_columns(signals, base, target[:, i], sign=-1.0, kept=kept)
         shape = shape_of(trial, 0.0)
@@ -123,14 +122,6 @@ def regress_catalog(
         estimate = estimate.updated({Unknown.CATALOG_K3: estimate.get(Unknown.STIFFNESS)})
         estimates.append(unreached(estimate, deflection[:, i] - shape.offset_rad))
     return tuple(estimates)
-
-
-def _kept(signals: SpringSignals) -> FloatArray:
-    """1 for the rows the fits use, 0 for those near a reversal of the deflection
-    (:data:`~hgcli.identify.catalog.REVERSAL_WIDTH_EPSILONS`): left out as zeros, so the
-    rows stay a series one step apart for the covariance's spectra."""
-    width = REVERSAL_WIDTH_EPSILONS * signals.chain.epsilon_s
-    return np.asarray(~signals.near_reversals(width), dtype=float)
 
 
 def _catalog_columns(
@@ -185,7 +176,7 @@ class _CheckTerms:
         kept = None  # the rows the fit at ε keeps, for both (one set of rows)
         for at, (deflection, rate, torque) in zip(self.chains, self.terms, strict=True):
             signals = signals_of(parts, 0.0, 0.0, at, self.wide, self.every)
-            kept = _kept(signals) if kept is None else kept
+            kept = signals.kept() if kept is None else kept
             columns = _catalog_columns(signals, shape, deflection[:, i], rate[:, i])
             designs.append((np.column_stack(list(columns.values())) * kept[:, None],
                             torque[:, i] * kept))  # fmt: skip
