@@ -7,7 +7,9 @@ joint identifies), written as MCAP with a 7-link URDF. Timed, best of ``--repeat
 * identify: ``identify_log`` (read, align, observer, every method; the URDF brings in
   the link side);
 * recording: building the review series and writing the .rrd (send_columns, URDF,
-  per-sample joint transforms, blueprint) — what ``--rrd`` adds.
+  joint transforms, blueprint) — what ``--rrd`` adds: by default each series' envelope
+  and every sample near events and large residuals (hgcli.review.decimate), and with
+  ``--rrd-full`` every sample.
 
     python benchmarks/recording.py [--minutes 10] [--repeat 2] [--write-docs]
 """
@@ -83,28 +85,35 @@ def main() -> None:
         make_log(args.minutes, out)
     robot = load_robot(robot_path)
     settings = IdentifySettings()
-    t_identify, t_record, size = [], [], 0
+    t_identify: list[float] = []
+    t_record: dict[bool, list[float]] = {False: [], True: []}
+    size = {False: 0, True: 0}
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(args.repeat):
             start = time.perf_counter()
             report = identify_log(log, robot, settings)
             t_identify.append(time.perf_counter() - start)
-            start = time.perf_counter()
-            write_recording(Path(tmp) / "fit.rrd", report, settings)
-            t_record.append(time.perf_counter() - start)
-            size = (Path(tmp) / "fit.rrd").stat().st_size
+            for full in (False, True):
+                start = time.perf_counter()
+                write_recording(Path(tmp) / "fit.rrd", report, settings, full=full)
+                t_record[full].append(time.perf_counter() - start)
+                size[full] = (Path(tmp) / "fit.rrd").stat().st_size
     errors = [abs(e.stiffness - s) / s for e, s in zip(report.result.joints, STIFFNESS, strict=True)
               if e.stiffness is not None]  # fmt: skip
-    a, b = min(t_identify), min(t_record)
+    a = min(t_identify)
+    b, c = min(t_record[False]), min(t_record[True])
     table = "\n".join(
         [
             f"{args.minutes:g}-minute log, 7 joints, 1 kHz ({report.log.used_samples} samples per"
-            f" joint), with a 7-link URDF; recording {size / 1e6:.0f} MB.",
+            f" joint), with a 7-link URDF.",
             "",
-            "| step | time [s] | ratio to identify |",
-            "|---|---:|---:|",
-            f"| identify (read, align, observer; every method the URDF allows) | {a:.2f} | 1 |",
-            f"| `--rrd`: review series + recording | {b:.2f} | {b / a:.2f}x |",
+            "| step | time [s] | ratio to identify | recording [MB] |",
+            "|---|---:|---:|---:|",
+            f"| identify (read, align, observer; every method the URDF allows) | {a:.2f} | 1 | |",
+            f"| `--rrd`: review series + recording (envelope) | {b:.2f} | {b / a:.2f}x |"
+            f" {size[False] / 1e6:.0f} |",
+            f"| `--rrd --rrd-full`: every sample | {c:.2f} | {c / a:.2f}x |"
+            f" {size[True] / 1e6:.0f} |",
             "",
             f"(identification of this analytic log: worst stiffness error {max(errors):.1e})",
         ]

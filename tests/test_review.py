@@ -305,3 +305,71 @@ def test_rerun_says_nothing_raw_and_a_missing_mesh_is_one_warning(
     (line,) = done.stderr.splitlines()
     assert line.startswith(f"hgobs: warning: {tmp_path / 'planar2.urdf'}: the recording shows link")
     assert "without its mesh package://arm_description/meshes/link.stl" in line
+
+
+@pytest.fixture(scope="module")
+def long_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, dict[str, int]]:
+    """A noisy 1-link 20-s log (over the length a recording keeps whole) with a 0.3-s gap
+    and one torque sample 30 N·m off: (log, robot file, the stamps [ns] of both)."""
+    from hgcli.sim.output import write_simulation
+
+    from .conftest import arm_config
+
+    out = tmp_path_factory.mktemp("long")
+    files = write_simulation(out, arm_config(1, noisy=True, duration_s=20.0), seed=5, name="one")
+    topics = read_joint_states(files.log, ["/joint_states", "/motor_states"]).topics
+    link, motor = topics["/joint_states"], topics["/motor_states"]
+    keep = np.ones(motor.count, dtype=bool)
+    keep[12_000:12_300] = False
+    effort = motor.effort.copy()
+    effort[6_000, 0] += 30.0
+    log = out / "edited.mcap"
+    write_log(log, [link, TopicSamples(motor.topic, motor.names, motor.stamps_ns[keep],
+                                       motor.position[keep], effort[keep])])  # fmt: skip
+    marks = {"gap": int(motor.stamps_ns[11_999]), "spike": int(motor.stamps_ns[6_000])}
+    return log, files.robot, marks
+
+
+def test_a_long_log_keeps_its_envelope_and_every_sample_where_it_matters(
+    long_log: tuple[Path, Path, dict[str, int]], tmp_path: Path
+) -> None:
+    """By default each series keeps its min/max envelope (its extremes among them) and
+    every sample within 0.5 s of the gap and 0.1 s of the torque spike; --rrd-full keeps
+    every sample. Both verify with rerun's own tool."""
+    log, robot, marks = long_log
+    decimated, full = tmp_path / "default.rrd", tmp_path / "full.rrd"
+    _record(log, robot, decimated)
+    _record(log, robot, full, "--rrd-full")
+    rerun_cli = shutil.which("rerun")
+    assert rerun_cli is not None
+    for recording in (decimated, full):
+        proc = subprocess.run([rerun_cli, "rrd", "verify", str(recording)], capture_output=True,
+                              text=True, check=False)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    assert decimated.stat().st_size < 0.5 * full.stat().st_size
+    few, every = _chunks(decimated), _chunks(full)
+    for entity in ("angle_rad", "deflection_rad", "velocity_rad_per_s",
+                   "acceleration_rad_per_s2", "torque_nm", "stiffness_nm_per_rad"):  # fmt: skip
+        path = f"/joints/joint1/{entity}"
+        kept, values = _timed(few[path], "Scalars:scalars")
+        all_stamps, all_values = _timed(every[path], "Scalars:scalars")
+        assert kept.size < all_stamps.size, entity  # (5 samples a bin here: few left out)
+        assert np.all(np.isin(kept, all_stamps)), entity  # the log's own stamps
+        got, truth = np.array(values, dtype=float), np.array(all_values, dtype=float)
+        assert np.array_equal(np.nanmax(got, axis=0), np.nanmax(truth, axis=0)), entity
+        assert np.array_equal(np.nanmin(got, axis=0), np.nanmin(truth, axis=0)), entity
+        for at, window in ((marks["gap"], 0.5e9), (marks["spike"], 0.1e9)):
+            close = all_stamps[np.abs(all_stamps - at) <= window]
+            assert close.size > 50, (entity, at)
+            assert np.all(np.isin(close, kept)), (entity, at)
+    (props,) = few["/__properties/hgobs"]
+    assert "min/max envelope" in props.column("series_samples").to_pylist()[0][0]
+    (props,) = every["/__properties/hgobs"]
+    assert props.column("series_samples").to_pylist()[0] == ["every sample"]
+
+
+def test_rrd_full_needs_rrd(planar2_files) -> None:  # type: ignore[no-untyped-def]
+    result = runner.invoke(app, ["identify", str(planar2_files.log), "--robot",
+                                 str(planar2_files.robot), "--rrd-full", "-q"])  # fmt: skip
+    assert result.exit_code == 2
+    assert "--rrd-full needs --rrd PATH" in result.stderr

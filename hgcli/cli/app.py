@@ -213,6 +213,15 @@ def identify(
     rrd: Annotated[
         Path | None, typer.Option(help="Write a Rerun recording (.rrd) to review the fit.")
     ] = None,
+    rrd_full: Annotated[
+        bool,
+        typer.Option(
+            "--rrd-full",
+            help="Keep every sample in the recording (by default a log over 16 000 samples"
+            " keeps each series' min/max envelope and every sample near events and large"
+            " residuals).",
+        ),
+    ] = False,
     spawn: Annotated[
         bool, typer.Option(help="Open the recording in the Rerun viewer, if one can run here.")
     ] = False,
@@ -245,6 +254,8 @@ def identify(
         )
         if spawn and rrd is None:
             raise UsageError(None, "--spawn needs --rrd PATH (the recording to open)")
+        if rrd_full and rrd is None:
+            raise UsageError(None, "--rrd-full needs --rrd PATH (the recording to write)")
         outputs = {"--out": out, "--csv": csv, "--rrd": rrd}
         with identify_progress(enabled=not quiet) as (progress, stage):
             report, settings = identify_file(log, robot, options, progress, outputs, stage)
@@ -265,7 +276,7 @@ def identify(
             from hgcli.review.recording import write_recording
 
             with working("writing the recording", enabled=not quiet):
-                recorded = write_recording(rrd, report, settings)
+                recorded = write_recording(rrd, report, settings, full=rrd_full)
             for warning in recorded.warnings:
                 _warn(warning)
             _wrote(rrd, quiet)

@@ -1,8 +1,10 @@
 """Write a fit's review series as a Rerun recording (.rrd) with a default blueprint.
 
-Every series is sent whole with ``send_columns`` (one Arrow chunk per entity, no
-per-sample ``log`` calls) on the timeline ``stamp``: the samples' own integer
-nanosecond stamps, exactly. Entity paths (docs/review.md):
+Every series is sent with ``send_columns`` (one Arrow chunk per entity, no per-sample
+``log`` calls) on the timeline ``stamp``: the samples' own integer nanosecond stamps,
+exactly. A long log's series keep their min/max envelope and every sample near events
+and large residuals (:mod:`hgcli.review.decimate`); ``full`` keeps every sample. Entity
+paths (docs/review.md):
 
     /summary                                  results and settings (Markdown)
     /events                                   gaps, dropped samples, data loss
@@ -21,6 +23,7 @@ nanosecond stamps, exactly. Entity paths (docs/review.md):
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 from collections.abc import Iterator, Sequence
@@ -37,9 +40,10 @@ from hgcli.identify.result import Assumption, JointEstimate
 from hgcli.identify.settings import IdentifySettings
 from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import UNKNOWNS, Unknown, cell, header
+from hgcli.review import decimate
 from hgcli.review.meshes import vet
 from hgcli.review.series import ReviewSeries, build, recording_id
-from hgcli.signals import FloatArray, IntArray
+from hgcli.signals import BoolArray, FloatArray, IntArray
 from hgcli.workflow import Report
 
 TIMELINE = "stamp"
@@ -257,17 +261,22 @@ class Recorded:
 FLUSH_TIMEOUT_S = 120.0  # what the file writer may take after the last entity [s]
 
 
-def write_recording(path: Path, report: Report, settings: IdentifySettings) -> Recorded:
-    """Write the review recording of ``report`` to ``path`` atomically.
+def write_recording(
+    path: Path, report: Report, settings: IdentifySettings, full: bool = False
+) -> Recorded:
+    """Write the review recording of ``report`` to ``path`` atomically; with ``full``
+    every sample of every series, else a long log's envelope (:mod:`~hgcli.review.decimate`).
 
     The observer-based series are computed in a worker thread while the robot's joint
     transforms go out, so rerun's encoder (a native thread) works while NumPy does.
     """
     with _rerun_quiet():
-        return _write_recording(path, report, settings)
+        return _write_recording(path, report, settings, full)
 
 
-def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> Recorded:
+def _write_recording(
+    path: Path, report: Report, settings: IdentifySettings, full: bool
+) -> Recorded:
     import tempfile
 
     import rerun as rr
@@ -287,7 +296,7 @@ def _write_recording(path: Path, report: Report, settings: IdentifySettings) -> 
             except RuntimeError as err:  # its own parser is stricter than pinocchio's
                 raise RecordingError(urdf, f"Rerun cannot read the URDF: {err}") from None
         try:
-            _send(path, report, settings, identifier, urdf, tree, names, stamps)
+            _send(path, report, settings, identifier, urdf, tree, names, stamps, full)
         except RuntimeError as err:  # rerun's file writer stopped: a full disk, a size limit
             said = str(err).lower()
             if "writer" not in said and "flush timed out" not in said:  # not the sink's: a
@@ -306,6 +315,7 @@ def _send(
     tree: Any,
     names: Sequence[str],
     stamps: IntArray,
+    full: bool,
 ) -> None:
     """Every entity of the recording, into ``path`` (atomically)."""
     from concurrent.futures import ThreadPoolExecutor
@@ -323,42 +333,60 @@ def _send(
         rec.save(temporary, default_blueprint=_blueprint(layout))
         rec.send_recording_name(f"{report.robot.name}: {report.log.path.name}")
         rec.send_recording_start_time_nanos(int(stamps[0]))
-        rec.send_property("hgobs", rr.AnyValues(**_properties(report)))
+        whole = full or decimate.whole(stamps.size)
+        properties = {**_properties(report), "series_samples": decimate.described(whole)}
+        rec.send_property("hgobs", rr.AnyValues(**properties))
         rec.log(
             "summary",
             rr.TextDocument(_summary_markdown(report), media_type=rr.MediaType.MARKDOWN),
             static=True,
         )
-        time = rr.TimeColumn(TIMELINE, timestamp=stamps.astype("datetime64[ns]"))
+        # (every sample near an event: a gap, dropped or lost samples)
+        at = np.array([t for e in report.events for t in (e.start_ns, e.end_ns)], np.int64)
+        events = decimate.near(stamps, at, decimate.EVENT_WINDOW_S)
+
+        every = rr.TimeColumn(TIMELINE, timestamp=stamps.astype("datetime64[ns]"))
+
+        def timed(rows: IntArray | None) -> Any:
+            if rows is None:
+                return every
+            return rr.TimeColumn(TIMELINE, timestamp=stamps[rows].astype("datetime64[ns]"))
+
         if urdf is not None:
             link = np.concatenate([s.link_rad for s in report.segments])
-            _send_robot(rec, urdf, tree, names, link, time)
+            shown = None if whole else decimate.even(stamps, decimate.ROBOT_RATE_HZ, events)
+            _send_robot(rec, urdf, tree, names, link if shown is None else link[shown],
+                        timed(shown))  # fmt: skip
         series = pending.result()
 
-        def send(entity: str, values: FloatArray, names: list[str]) -> None:
+        def send(entity: str, values: FloatArray, names: list[str], kept: BoolArray) -> None:
             rec.log(entity, rr.SeriesLines(names=names), static=True)
             column = values.reshape(values.shape[0], -1)
-            rec.send_columns(entity, indexes=[time], columns=rr.Scalars.columns(scalars=column))
+            rows = None if whole else decimate.rows(stamps, column, kept)
+            rec.send_columns(entity, indexes=[timed(rows)], columns=rr.Scalars.columns(
+                scalars=column if rows is None else column[rows]))  # fmt: skip
 
         for joint in series.joints:
             base = f"joints/{joint.name}"
-            send(f"{base}/angle_rad", np.column_stack([joint.link_rad, joint.motor_rad]),
+            kept = events | decimate.large_residual(stamps, joint.residual_nm)
+            emit = functools.partial(send, kept=kept)
+            emit(f"{base}/angle_rad", np.column_stack([joint.link_rad, joint.motor_rad]),
                  ["link", "motor"])  # fmt: skip
-            send(f"{base}/deflection_rad", joint.deflection_rad, ["q_e = q − θ − c (link − motor)"])
-            send(f"{base}/velocity_rad_per_s",
+            emit(f"{base}/deflection_rad", joint.deflection_rad, ["q_e = q − θ − c (link − motor)"])
+            emit(f"{base}/velocity_rad_per_s",
                  np.column_stack([joint.motor_velocity, joint.link_velocity]),
                  ["motor (observer)", "link (observer)"])  # fmt: skip
-            send(f"{base}/acceleration_rad_per_s2",
+            emit(f"{base}/acceleration_rad_per_s2",
                  np.column_stack([joint.motor_acceleration, joint.link_acceleration]),
                  ["motor (observer)", "link (observer)"])  # fmt: skip
             if joint.predicted_torque_nm is None or joint.residual_nm is None:
-                send(f"{base}/torque_nm", joint.torque_nm, ["measured"])
+                emit(f"{base}/torque_nm", joint.torque_nm, ["measured"])
             else:
-                send(f"{base}/torque_nm",
+                emit(f"{base}/torque_nm",
                      np.column_stack([joint.torque_nm, joint.predicted_torque_nm,
                                       joint.residual_nm]),
                      ["measured", "predicted (identified model)", "residual"])  # fmt: skip
-            send(f"{base}/stiffness_nm_per_rad", joint.pointwise_stiffness, ["paper Ê(t)"])
+            emit(f"{base}/stiffness_nm_per_rad", joint.pointwise_stiffness, ["paper Ê(t)"])
             for entity, label, estimate, std in (
                 ("stiffness_band_nm_per_rad", report.result.method.value,
                  joint.stiffness, joint.stiffness_std),
