@@ -191,9 +191,10 @@ class SpringShape:
 # the rows this many ε either side of each reversal out. Measured on 8 noisy 1-link logs
 # (the link side; with the simulator's own q̇_e instead the error is gone, K within
 # 0.002 %): K1..K3 read 0.10/0.16/0.09 % low, RMS z 1.55/1.21/1.43 with every row; with
-# ±3ε (19 % of the rows) 0.03/0.05/0.02 %, RMS z 1.11/0.85/0.93; with ±6ε (36 %) σ grew
-# wider than the errors. (A column for a common shift of the reversals, and one shift per
-# reversal, were tried before: both left K1 0.1 % off.)
+# ±3ε (19 % of the rows; the search, the fit and its ε check) 0.03/0.05/0.02 %, RMS z
+# 1.02/0.44/0.94; with ±6ε (36 %) σ grew wider than the errors. (A column for a common
+# shift of the reversals, and one shift per reversal, were tried before: both left K1
+# 0.1 % off. On the motor side the same rows out made K1 worse: 2-link RMS z 1.37.)
 REVERSAL_WIDTH_EPSILONS = 3.0
 
 # The catalog's raw columns, each filtered by G: the basis b1, b2 (coefficients K1 − K3 and
