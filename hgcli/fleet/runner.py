@@ -288,10 +288,19 @@ def _run_on_dask(
         # the scheduler gone (an interrupted batch on a loaded machine) logs a traceback at
         # ERROR; what fails in a task is reported through its outcome, a lost worker
         # through its future.
-        cluster = LocalCluster(
-            n_workers=config.workers, threads_per_worker=1, processes=True,
-            dashboard_address=":0", silence_logs=logging.CRITICAL,
-        )  # fmt: skip
+        import dask
+
+        # Not Dask's MALLOC_TRIM_THRESHOLD_ for the workers: a fixed trim threshold turns
+        # off glibc's adaptive mmap threshold, so every large array freed went back to
+        # the kernel and the next one page-faulted in again: a 10-minute 7-joint log took
+        # 60 s (29 s of it in the kernel) instead of 32 s (docs/fleet.md).
+        environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+        environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+            cluster = LocalCluster(
+                n_workers=config.workers, threads_per_worker=1, processes=True,
+                dashboard_address=":0", silence_logs=logging.CRITICAL,
+            )  # fmt: skip
         client = Client(cluster)
     else:
         try:
