@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 from docs_table import publish
+from installed import compile_package
 from ingest import DATA
 
 from hgcli.logs.contract import TopicContract
@@ -168,6 +169,7 @@ def main() -> int:
                              " holds 5 GB)")  # fmt: skip
     parser.add_argument("--write-docs", action="store_true")
     args = parser.parse_args()
+    compile_package()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for case in args.cases.split(","):

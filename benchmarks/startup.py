@@ -2,8 +2,8 @@
 
 Times (best of ``--repeat`` fresh processes): ``hgobs --help``, ``hgobs inspect`` on a
 ROS 1 bag of a few KB, and the floor: a typer command with one Path argument that
-imports numpy and rich and prints an empty table (typer imports pydantic when it parses
-a parameter, so no typer command starts faster). Target: ``inspect`` ≤ 0.35 s here.
+imports numpy and rich and prints an empty table. Target: ``inspect`` ≤ 0.35 s here
+(typer is kept below 0.29, which imports pydantic at start-up: pyproject.toml).
 
     python benchmarks/startup.py [--repeat 10] [--write-docs]
 """
@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 from docs_table import publish
+from installed import compile_package
 
 from hgcli.logs.writers import LogFormat, write_log
 from hgcli.signals import TopicSamples
@@ -51,6 +52,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=10)
     parser.add_argument("--write-docs", action="store_true")
     args = parser.parse_args()
+    compile_package()
     with tempfile.TemporaryDirectory() as tmp:
         n = 6
         stamps = 1_700_000_000_000_000_000 + np.arange(n, dtype=np.int64) * 1_000_000
