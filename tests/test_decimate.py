@@ -13,7 +13,7 @@ def test_the_envelope_keeps_each_bins_extremes_of_each_column_and_nothing_twice(
     values = rng.normal(size=(stamps.size, 2))
     values[12_345, 0], values[67_890, 1] = 50.0, -50.0  # one spike in each column
     values[500:900, 1] = np.nan  # a stretch without data
-    rows = decimate.envelope(stamps, values, bins=1000)
+    rows = decimate.Bins.of(stamps, bins=1000).envelope(values)
     assert np.array_equal(rows, np.unique(rows))  # sorted, once each
     assert {12_345, 67_890} <= set(rows.tolist())
     assert rows.size <= 1000 * (1 + 2 * 2)  # each bin's first row, and a min and a max each

@@ -257,6 +257,10 @@ def identify(
         if rrd_full and rrd is None:
             raise UsageError(None, "--rrd-full needs --rrd PATH (the recording to write)")
         outputs = {"--out": out, "--csv": csv, "--rrd": rrd}
+        if rrd is not None:
+            from hgcli.review.recording import prefetch
+
+            prefetch()
         with identify_progress(enabled=not quiet) as (progress, stage):
             report, settings = identify_file(log, robot, options, progress, outputs, stage)
         for warning in report.warnings:  # each names the log, as batch's and inspect's do

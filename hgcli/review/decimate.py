@@ -18,6 +18,8 @@ any log. Pure NumPy: knows nothing of rerun.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from hgcli.signals import BoolArray, FloatArray, IntArray
@@ -70,29 +72,50 @@ def large_residual(stamps_ns: IntArray, residual: FloatArray | None) -> BoolArra
     return near(stamps_ns, stamps_ns[spikes], RESIDUAL_WINDOW_S)
 
 
-def envelope(stamps_ns: IntArray, values: FloatArray, bins: int = BINS) -> IntArray:
-    """The rows of ``values`` (T,) or (T, k) at each column's least and greatest finite
-    value in each of ``bins`` equal stretches of ``stamps_ns`` (sorted), in time order."""
-    column = values.reshape(values.shape[0], -1)
-    span = max(int(stamps_ns[-1] - stamps_ns[0]), 1)
-    which = np.minimum((stamps_ns - stamps_ns[0]) * bins // span, bins - 1)
-    starts = np.flatnonzero(np.r_[True, which[1:] != which[:-1]])  # each bin's first row
-    kept = [starts]
-    for k in range(column.shape[1]):
-        x = column[:, k]
-        for fill, reduce in ((np.inf, np.minimum), (-np.inf, np.maximum)):
-            filled = np.where(np.isfinite(x), x, fill)
-            extreme = np.repeat(reduce.reduceat(filled, starts), np.diff(np.r_[starts, x.size]))
-            hits = np.flatnonzero((filled == extreme) & np.isfinite(x))
-            # the first hit of each bin
-            _, first = np.unique(which[hits], return_index=True)
-            kept.append(hits[first])
-    return np.unique(np.concatenate(kept))
+@dataclass(frozen=True)
+class Bins:
+    """The envelope's :data:`BINS` equal stretches of a log's time, laid out once for every
+    series of the log (they share its stamps)."""
 
+    starts: IntArray  # each non-empty bin's first row
+    ordinal: IntArray  # (T,) each row's bin among the non-empty ones
 
-def rows(stamps_ns: IntArray, values: FloatArray, full: BoolArray) -> IntArray:
-    """The rows a series ``values`` (T, k) keeps: its envelope and the ``full`` rows."""
-    return np.unique(np.concatenate([envelope(stamps_ns, values), np.flatnonzero(full)]))
+    @classmethod
+    def of(cls, stamps_ns: IntArray, bins: int = BINS) -> Bins:
+        """The bins of ``stamps_ns`` (sorted)."""
+        span = max(int(stamps_ns[-1] - stamps_ns[0]), 1)
+        which = np.minimum((stamps_ns - stamps_ns[0]) * bins // span, bins - 1)
+        first = np.r_[True, which[1:] != which[:-1]]
+        return cls(np.flatnonzero(first), np.cumsum(first) - 1)
+
+    def envelope(self, values: FloatArray) -> IntArray:
+        """The rows of ``values`` (T,) or (T, k) at each column's least and greatest
+        finite value in each bin (the first such row of a bin), in time order."""
+        return np.flatnonzero(self._marked(values))
+
+    def rows(self, values: FloatArray, full: BoolArray) -> IntArray:
+        """The rows a series ``values`` (T, k) keeps: its envelope and the ``full`` rows."""
+        return np.flatnonzero(self._marked(values) | full)
+
+    def _marked(self, values: FloatArray) -> BoolArray:
+        # (a mask, not np.unique of the rows: 0.3 s less on a 10-minute 7-joint log)
+        column = values.reshape(values.shape[0], -1)
+        marked = np.zeros(column.shape[0], dtype=bool)
+        marked[self.starts] = True
+        for k in range(column.shape[1]):
+            x = column[:, k]
+            finite = np.isfinite(x)
+            whole = bool(finite.all())  # the common case: no fill, no filter
+            for fill, reduce in ((np.inf, np.minimum), (-np.inf, np.maximum)):
+                filled = x if whole else np.where(finite, x, fill)
+                extreme = reduce.reduceat(filled, self.starts)
+                hits = np.flatnonzero(filled == extreme[self.ordinal])
+                if not whole:
+                    hits = hits[finite[hits]]
+                # the first hit of each bin (hits and their bins ascend: no sort needed)
+                bins = self.ordinal[hits]
+                marked[hits[np.r_[True, bins[1:] != bins[:-1]]]] = True
+        return marked
 
 
 def even(stamps_ns: IntArray, rate_hz: float, full: BoolArray) -> IntArray:

@@ -250,6 +250,24 @@ def _rerun_quiet() -> Iterator[None]:
             os.environ.pop("RUST_LOG", None)
 
 
+def prefetch() -> None:
+    """Start importing rerun in a background thread, to overlap the identification.
+
+    ``import rerun`` takes 0.6-1 s of a fresh process, as long as reading a 10-minute log
+    (docs/benchmarks.md); the identification's NumPy and SciPy work releases the GIL, so
+    on a second core the import is nearly free, and :func:`write_recording`'s own import
+    then finds it done (Python's import lock makes it wait for an unfinished one). A
+    failing import is left to that one to report.
+    """
+    import threading
+
+    def load() -> None:
+        with contextlib.suppress(Exception):
+            import rerun  # noqa: F401
+
+    threading.Thread(target=load, name="hgobs-import-rerun", daemon=True).start()
+
+
 @dataclass(frozen=True)
 class Recorded:
     """What :func:`write_recording` made: the recording's id, and what it could not show."""
@@ -334,6 +352,7 @@ def _send(
         rec.send_recording_name(f"{report.robot.name}: {report.log.path.name}")
         rec.send_recording_start_time_nanos(int(stamps[0]))
         whole = full or decimate.whole(stamps.size)
+        bins = None if whole else decimate.Bins.of(stamps)
         properties = {**_properties(report), "series_samples": decimate.described(whole)}
         rec.send_property("hgobs", rr.AnyValues(**properties))
         rec.log(
@@ -362,7 +381,7 @@ def _send(
         def send(entity: str, values: FloatArray, names: list[str], kept: BoolArray) -> None:
             rec.log(entity, rr.SeriesLines(names=names), static=True)
             column = values.reshape(values.shape[0], -1)
-            rows = None if whole else decimate.rows(stamps, column, kept)
+            rows = None if bins is None else bins.rows(column, kept)
             rec.send_columns(entity, indexes=[timed(rows)], columns=rr.Scalars.columns(
                 scalars=column if rows is None else column[rows]))  # fmt: skip
 

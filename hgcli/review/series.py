@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import uuid
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -150,53 +151,64 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
     headline = report.result.joints
     inertia = np.array([e.value(Unknown.ROTOR_INERTIA) or np.nan for e in headline])
     offset = np.array([e.value(Unknown.DEFLECTION_OFFSET) or 0.0 for e in headline])
-    parts: list[dict[str, FloatArray]] = []
+    total = sum(s.samples for s in report.segments)
+    # Joint-major (N, T) and filled segment by segment: each joint's series is one
+    # contiguous row, and no concatenation copies them again (0.58 s of 1.56 s on a
+    # 10-minute 7-joint log, as a concatenation of (T, N) parts).
+    keys = ("link", "motor", "deflection", "motor_velocity", "link_velocity",
+            "motor_acceleration", "link_acceleration", "torque", "pointwise", "q_hat")  # fmt: skip
+    joined = {key: np.empty((len(headline), total)) for key in keys}
     bounds, start = [], 0
-    for measured in report.segments:
-        segment = measured.deflection_corrected(offset)  # q_e less its estimated zero offset
-        motor = replace(chain, hold=Hold.FOH)(segment.motor_rad)
-        link = replace(chain, hold=Hold.FOH)(segment.link_rad)
-        if segment.torque_nm is None:  # no torque logged: no pointwise inverse either
-            torque = np.full(segment.link_rad.shape, np.nan)
-            pointwise, q_hat = torque, np.asarray(link[0] - motor[0])
-        else:
-            torque = segment.torque_nm
-            pointwise, q_hat = pointwise_stiffness(segment, inertia, chain, hold, motor, link)
-        parts.append(
-            {
+    angles = replace(chain, hold=Hold.FOH)
+    # The motor and link chains of a segment on two threads (lfilter releases the GIL):
+    # the build is most of what --rrd adds, and the recording's own thread mostly waits.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for measured in report.segments:
+            segment = measured.deflection_corrected(offset)  # q_e less its estimated zero
+            motor_run = pool.submit(angles, segment.motor_rad)
+            link = angles(segment.link_rad)
+            motor = motor_run.result()
+            if segment.torque_nm is None:  # no torque logged: no pointwise inverse either
+                torque = np.full(segment.link_rad.shape, np.nan)
+                pointwise, q_hat = torque, np.asarray(link[0] - motor[0])
+            else:
+                torque = segment.torque_nm
+                pointwise, q_hat = pointwise_stiffness(segment, inertia, chain, hold, motor, link)
+            part = {
                 "link": measured.link_rad, "motor": measured.motor_rad,
                 "deflection": segment.deflection_rad, "motor_velocity": motor[1],
                 "link_velocity": link[1], "motor_acceleration": motor[2],
                 "link_acceleration": link[2], "torque": torque,
                 "pointwise": pointwise, "q_hat": q_hat,
-            }
-        )  # fmt: skip
-        bounds.append((start, start + segment.samples))
-        start += segment.samples
-    joined = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+            }  # fmt: skip
+            stop = start + segment.samples
+            for key in keys:
+                joined[key][:, start:stop] = part[key].T
+            bounds.append((start, stop))
+            start = stop
     stamps_s = np.concatenate([s.stamps_ns for s in report.segments]) * 1e-9
     joints = []
     for i, estimate in enumerate(headline):
-        q_hat = joined["q_hat"][:, i]
+        q_hat = joined["q_hat"][i]
         informative = np.abs(q_hat) >= informative_share * np.percentile(np.abs(q_hat), 95)
-        pointwise = np.where(informative, joined["pointwise"][:, i], np.nan)
-        rate = joined["link_velocity"][:, i] - joined["motor_velocity"][:, i]
+        pointwise = np.where(informative, joined["pointwise"][i], np.nan)
+        rate = joined["link_velocity"][i] - joined["motor_velocity"][i]
         predicted = _predicted_torque(
-            estimate, report.result.spring, joined["motor_acceleration"][:, i],
-            joined["motor_velocity"][:, i], joined["deflection"][:, i], rate, stamps_s,
+            estimate, report.result.spring, joined["motor_acceleration"][i],
+            joined["motor_velocity"][i], joined["deflection"][i], rate, stamps_s,
         )  # fmt: skip
         paper = _estimates(report, Method.PAPER, i)
         joints.append(
             JointSeries(
                 name=estimate.name,
-                link_rad=joined["link"][:, i],
-                motor_rad=joined["motor"][:, i],
-                deflection_rad=joined["deflection"][:, i],
-                motor_velocity=joined["motor_velocity"][:, i],
-                link_velocity=joined["link_velocity"][:, i],
-                motor_acceleration=joined["motor_acceleration"][:, i],
-                link_acceleration=joined["link_acceleration"][:, i],
-                torque_nm=joined["torque"][:, i],
+                link_rad=joined["link"][i],
+                motor_rad=joined["motor"][i],
+                deflection_rad=joined["deflection"][i],
+                motor_velocity=joined["motor_velocity"][i],
+                link_velocity=joined["link_velocity"][i],
+                motor_acceleration=joined["motor_acceleration"][i],
+                link_acceleration=joined["link_acceleration"][i],
+                torque_nm=joined["torque"][i],
                 predicted_torque_nm=predicted,
                 pointwise_stiffness=pointwise,
                 stiffness=estimate.stiffness,
