@@ -113,20 +113,21 @@ class Pool:
 
     def _ensure(self, needed: Sequence[int], spectral: tuple[int, int, int] | None) -> None:
         """Compute the Gram entries, sums and (for the key) P_k of the pairs in ``needed``;
-        without a key, P_k of the key the last fit used (a fit of these columns follows)."""
+        without a key, P_k of the key the last fit used (a fit of these columns follows).
+
+        Only the pairs not yet known are computed, and the Gram entries of pairs whose
+        block sums are formed for P_k come from those sums (Σ_b of them and the rows
+        past the last block): a new column costs one pass over its products with the
+        others, not two."""
         spectral = spectral or self._last_key
         pick = np.ix_(needed, needed)
-        missing_gram = not self._known[pick].all() or np.isnan(self._sums[list(needed)]).any()
+        gram_known = self._known[pick] & ~np.isnan(self._sums[list(needed)])[:, None]
         missing_spec = spectral is not None and (
             spectral not in self._spectral or not self._spectral[spectral][1][pick].all()
         )
-        if not (missing_gram or missing_spec):
+        if gram_known.all() and not missing_spec:
             return
         z = self._rows(needed)
-        if missing_gram:
-            self._gram[pick] = z @ z.T
-            self._known[pick] = True
-            self._sums[list(needed)] = z.sum(axis=1)
         if spectral is not None and missing_spec:
             frequencies, block, blocks = spectral
             m = self.size
@@ -138,18 +139,34 @@ class Pool:
             fresh = [a for a in range(len(needed)) if not local[a].all()]  # new columns
             pairs = [(a, b) for a in fresh for b in range(len(needed))
                      if not local[a, b] and (b not in fresh or b >= a)]  # fmt: skip
+            tail = z[:, blocks * block :]  # rows past the last whole block
             # A few first columns at a time: the block sums of all pairs at once are
             # (blocks × first × second) and the transforms (pairs × blocks), 1 GB at peak
             # on a 10-minute 7-joint log when a fit brought in many new columns together.
             for start in range(0, len(fresh), SPECTRUM_COLUMNS):
                 group = set(fresh[start : start + SPECTRUM_COLUMNS])
                 chunk = [(a, b) for a, b in pairs if a in group]
-                spectrum = _block_spectrum(z, chunk, frequencies, block, blocks)  # (pairs, K)
-                for (a, b), row in zip(chunk, spectrum, strict=True):
+                spectrum, totals = _block_spectrum(z, chunk, frequencies, block, blocks)
+                for (a, b), row, total in zip(chunk, spectrum, totals, strict=True):
                     i, j = needed[a], needed[b]
                     values[:, i, j] = values[:, j, i] = row  # z_i z_j = z_j z_i
                     known[i, j] = known[j, i] = True
+                    if not gram_known[a, b]:
+                        gram = total + float(tail[a] @ tail[b])
+                        self._gram[i, j] = self._gram[j, i] = gram
+                        self._known[i, j] = self._known[j, i] = True
+                        gram_known[a, b] = gram_known[b, a] = True
             self._spectral[spectral] = (values, known)
+        new = [a for a in range(len(needed)) if not gram_known[a].all()]
+        if new:
+            rows = [needed[a] for a in new]
+            products = z[new] @ z.T  # (new, needed): the pairs with a new column only
+            self._gram[np.ix_(rows, needed)] = products
+            self._gram[np.ix_(needed, rows)] = products.T
+            self._known[np.ix_(rows, needed)] = self._known[np.ix_(needed, rows)] = True
+        unsummed = [a for a in range(len(needed)) if np.isnan(self._sums[needed[a]])]
+        if unsummed:
+            self._sums[[needed[a] for a in unsummed]] = z[unsummed].sum(axis=1)
 
     def finite(self, a: FloatArray, c: FloatArray) -> bool:
         """Whether the columns the design and target use are finite (no NaN or inf)."""
@@ -297,9 +314,10 @@ def _norms(weights: FloatArray, gram: FloatArray) -> FloatArray:
 
 def _block_spectrum(
     rows: FloatArray, pairs: Sequence[tuple[int, int]], frequencies: int, block: int, blocks: int
-) -> FloatArray:
+) -> tuple[FloatArray, FloatArray]:
     """Σ_b e^{−iω_k b} Σ_{t∈b} z_i,t z_j,t at the ``frequencies`` lowest non-zero ω_k for
-    each pair (i, j) of the columns ``rows`` (m, T); (pairs, K).
+    each pair (i, j) of the columns ``rows`` (m, T), (pairs, K); and Σ_b Σ_{t∈b} z_i,t z_j,t,
+    (pairs,), the Gram entries of the rows in whole blocks.
 
     Only the first ``blocks`` blocks enter, as in
     :func:`hgcli.identify.covariance.score_spectrum`. The block sums are one batched
@@ -315,4 +333,6 @@ def _block_spectrum(
     left = np.array([first.index(i) for i, _ in pairs], dtype=np.intp)
     right = np.array([second.index(j) for _, j in pairs], dtype=np.intp)
     picked = np.ascontiguousarray(sums[:, left, right].T)  # (pairs, B)
-    return np.asarray(np.fft.rfft(picked, axis=1)[:, 1 : frequencies + 1])
+    transform = np.fft.rfft(picked, axis=1)
+    # the zero frequency is the sum over blocks: the Gram entries, at no extra cost
+    return np.asarray(transform[:, 1 : frequencies + 1]), np.asarray(transform[:, 0].real)
