@@ -258,12 +258,24 @@ def prefetch() -> None:
     on a second core the import is nearly free, and :func:`write_recording`'s own import
     then finds it done (Python's import lock makes it wait for an unfinished one). A
     failing import is left to that one to report.
+
+    Rerun's Rust logger reads RUST_LOG when the module is imported, so the import runs
+    under :func:`_rerun_quiet`'s setting, set here before the thread starts and undone
+    by the thread when the import is over.
     """
     import threading
 
+    set_here = "RUST_LOG" not in os.environ
+    os.environ.setdefault("RUST_LOG", "off")
+
     def load() -> None:
-        with contextlib.suppress(Exception):
+        try:
             import rerun  # noqa: F401
+        except Exception:  # write_recording's own import says what failed
+            pass
+        finally:
+            if set_here:
+                os.environ.pop("RUST_LOG", None)
 
     threading.Thread(target=load, name="hgobs-import-rerun", daemon=True).start()
 
