@@ -27,6 +27,7 @@ import functools
 import json
 import os
 from collections.abc import Iterator, Sequence
+from concurrent.futures import Future
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -308,15 +309,20 @@ def _write_recording(
     path: Path, report: Report, settings: IdentifySettings, full: bool
 ) -> Recorded:
     import tempfile
+    from concurrent.futures import ThreadPoolExecutor
 
     import rerun as rr
 
-    identifier = recording_id(report.segments)
-    urdf = report.robot.urdf
-    vetted = None if urdf is None else vet(urdf)
-    names = report.robot.joint_names
-    stamps = np.concatenate([s.stamps_ns for s in report.segments])
-    with tempfile.TemporaryDirectory(prefix="hgobs-urdf-") as folder:
+    with ThreadPoolExecutor(max_workers=1) as pool, \
+            tempfile.TemporaryDirectory(prefix="hgobs-urdf-") as folder:  # fmt: skip
+        # The series first: the longest part, while the log's id is hashed (hashlib
+        # releases the GIL), the URDF read and the robot's transforms sent.
+        pending = pool.submit(build, report, settings)
+        identifier = recording_id(report.segments)
+        urdf = report.robot.urdf
+        vetted = None if urdf is None else vet(urdf)
+        names = report.robot.joint_names
+        stamps = np.concatenate([s.stamps_ns for s in report.segments])
         tree = None
         if urdf is not None and vetted is not None:  # rerun reads the vetted copy only
             copy = Path(folder) / urdf.name
@@ -326,7 +332,7 @@ def _write_recording(
             except RuntimeError as err:  # its own parser is stricter than pinocchio's
                 raise RecordingError(urdf, f"Rerun cannot read the URDF: {err}") from None
         try:
-            _send(path, report, settings, identifier, urdf, tree, names, stamps, full)
+            _send(path, report, pending, identifier, urdf, tree, names, stamps, full)
         except RuntimeError as err:  # rerun's file writer stopped: a full disk, a size limit
             said = str(err).lower()
             if "writer" not in said and "flush timed out" not in said:  # not the sink's: a
@@ -339,7 +345,7 @@ def _write_recording(
 def _send(
     path: Path,
     report: Report,
-    settings: IdentifySettings,
+    pending: Future[ReviewSeries],
     identifier: str,
     urdf: Path | None,
     tree: Any,
@@ -347,13 +353,11 @@ def _send(
     stamps: IntArray,
     full: bool,
 ) -> None:
-    """Every entity of the recording, into ``path`` (atomically)."""
-    from concurrent.futures import ThreadPoolExecutor
-
+    """Every entity of the recording, into ``path`` (atomically); the review series from
+    ``pending`` (built in a worker thread meanwhile)."""
     import rerun as rr
 
-    with atomic_path(path) as temporary, ThreadPoolExecutor(max_workers=1) as pool:
-        pending = pool.submit(build, report, settings)
+    with atomic_path(path) as temporary:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=identifier, send_properties=True)
         curves = {e.name: c for e, c in zip(report.result.joints, report.result.spring_curves,
                                             strict=False) if e.identified}  # fmt: skip
