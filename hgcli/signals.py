@@ -15,6 +15,15 @@ ARCMIN_PER_RAD = 180.0 * 60.0 / np.pi  # a catalog's hysteresis loss is in arcmi
 UNIFORM_STEP_TOLERANCE = 0.01  # largest relative deviation of a step from the median step
 
 
+def covered(size: int, starts: IntArray, stops: IntArray) -> BoolArray:
+    """Which of ``size`` rows lie in any of the ranges [start, stop) (clipped to the rows),
+    in one pass: +1 at each start, −1 at each stop, a running sum."""
+    edges = np.zeros(size + 1, dtype=int)
+    np.add.at(edges, np.clip(starts, 0, size), 1)
+    np.add.at(edges, np.clip(stops, 0, size), -1)
+    return np.asarray(np.cumsum(edges[:-1]) > 0)
+
+
 @dataclass(frozen=True)
 class TopicSamples:
     """One JointState topic: stamps [ns] and one column per joint, in ``names`` order."""

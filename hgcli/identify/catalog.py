@@ -41,7 +41,7 @@ from hgcli.identify.friction import unsmoothed_velocity
 from hgcli.identify.result import JointEstimate, NuisanceMove
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
-from hgcli.signals import ARCMIN_PER_RAD, BoolArray, FloatArray, JointSignals
+from hgcli.signals import ARCMIN_PER_RAD, BoolArray, FloatArray, JointSignals, covered
 
 CORNER_GRID = 16  # quantiles of |q_e| tried for each corner
 CORNER_QUANTILES = (0.05, 0.97)  # the grid's range: each segment keeps some samples
@@ -250,10 +250,7 @@ class SpringSignals:
         for rate in self.rate:
             kept = rate[self._keep(rate.size)]
             flips = np.flatnonzero(np.diff(np.sign(kept)) != 0)
-            edges = np.zeros(kept.size + 1, dtype=int)
-            np.add.at(edges, np.maximum(flips - reach, 0), 1)
-            np.add.at(edges, np.minimum(flips + reach + 1, kept.size), -1)
-            near.append(np.cumsum(edges[:-1]) > 0)
+            near.append(covered(kept.size, flips - reach, flips + reach + 1))
         return np.concatenate(near)
 
     def kept(self) -> FloatArray:

@@ -296,17 +296,14 @@ def identify(
             if torque
             else _refused(usable, Method.PAPER_FULL, noise, rotor_inertia, NO_TORQUE)
         )  # fmt: skip
-    if spring and catalog:  # the sensors' relation, its own search: a check of the motor side
-        say("joint torque sensors (catalog spring)")
-        estimates[Method.SPRING] = spring_side.regress_catalog(
-            usable, chain, trim, rotor_inertia, noise, limits
-        )
-        references[joint.Relation.SPRING] = estimates[Method.SPRING]
-    if spring and not catalog:
-        say("joint torque sensors")
-        estimates[Method.SPRING] = spring_side.regress(
-            usable, chain, trim, rotor_inertia, noise, limits, cubic, offsets
-        )
+    if spring:  # (a catalog's relation has its own search: a check of the motor side)
+        say("joint torque sensors (catalog spring)" if catalog else "joint torque sensors")
+        estimates[Method.SPRING] = (
+            spring_side.regress_catalog(usable, chain, trim, rotor_inertia, noise, limits)
+            if catalog
+            else spring_side.regress(usable, chain, trim, rotor_inertia, noise, limits, cubic,
+                                     offsets)
+        )  # fmt: skip
         references[joint.Relation.SPRING] = estimates[Method.SPRING]
     if references:
         estimates[Method.JOINT] = joint.combine(motor, references, catalog)

@@ -881,21 +881,22 @@ def _corners_and_zero(
 
     start = np.array([math.log(corners.phi1_rad), math.log(corners.phi2_rad), zero / unit])
     x, best = start, objective(start)
+    initial = best
     # Nelder-Mead with fatol = 0 runs to maxiter, and from a zero far from the spring's
     # (the linear fit's, 1.25 mrad off on a harmonic drive's log) its simplex had shrunk
     # on the way and stopped 0.49 mrad short, the corners placed about it (T1, T2 at
     # 5-6σ). A fresh simplex from the point reached, until one gains nothing.
     for _ in range(SEARCH_RESTARTS):
+        before = best
         simplex = np.vstack([x, x + np.diag([0.1, 0.1, 0.2])])
         found = minimize(objective, x, method="Nelder-Mead",
                          options={"xatol": ZERO_TOLERANCE, "fatol": 0.0, "maxiter": 400,
                                   "initial_simplex": simplex})  # fmt: skip
-        if not found.fun < best * (1.0 - RESTART_GAIN):
-            if found.fun < best:
-                x, best = found.x, float(found.fun)
+        if found.fun < best:
+            x, best = found.x, float(found.fun)
+        if not best < before * (1.0 - RESTART_GAIN):
             break
-        x, best = found.x, float(found.fun)
-    if x is start:
+    if not best < initial:  # no run improved on the start
         return corners, zero
     return Corners(math.exp(float(x[0])), math.exp(float(x[1]))), float(x[2]) * unit
 

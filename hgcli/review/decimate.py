@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hgcli.signals import BoolArray, FloatArray, IntArray
+from hgcli.signals import BoolArray, FloatArray, IntArray, covered
 
 BINS = 4000  # envelope bins over the whole log: a wide screen's pixels, with room to zoom
 FULL_BELOW = 4 * BINS  # samples: a shorter log is kept whole (16 s at 1 kHz; --rrd-full says it)
@@ -50,16 +50,10 @@ def whole(samples: int) -> bool:
 
 def near(stamps_ns: IntArray, at_ns: IntArray, window_s: float) -> BoolArray:
     """The samples within ``window_s`` [s] of any of the instants ``at_ns``."""
-    mask = np.zeros(stamps_ns.size, dtype=bool)
-    if at_ns.size == 0:
-        return mask
     reach = round(window_s * 1e9)
     starts = np.searchsorted(stamps_ns, at_ns - reach, side="left")
     stops = np.searchsorted(stamps_ns, at_ns + reach, side="right")
-    edges = np.zeros(stamps_ns.size + 1, dtype=int)
-    np.add.at(edges, starts, 1)
-    np.add.at(edges, stops, -1)
-    return np.asarray(np.cumsum(edges[:-1]) > 0)
+    return covered(stamps_ns.size, starts, stops)
 
 
 def large_residual(stamps_ns: IntArray, residual: FloatArray | None) -> BoolArray:

@@ -26,7 +26,7 @@ import contextlib
 import functools
 import json
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -242,13 +242,23 @@ def _rerun_quiet() -> Iterator[None]:
     Could not resolve package URI ...") held back unless the user set RUST_LOG; what they
     would say about the URDF or a failed write, hgobs says itself (:mod:`.meshes`, an
     :class:`OutputError`)."""
-    previous = os.environ.get("RUST_LOG")
-    os.environ.setdefault("RUST_LOG", "off")
+    undo = _quiet_rust_log()
     try:
         yield
     finally:
-        if previous is None:
+        undo()
+
+
+def _quiet_rust_log() -> Callable[[], None]:
+    """RUST_LOG=off unless the user set it; returns what undoes that."""
+    set_here = "RUST_LOG" not in os.environ
+    os.environ.setdefault("RUST_LOG", "off")
+
+    def undo() -> None:
+        if set_here:
             os.environ.pop("RUST_LOG", None)
+
+    return undo
 
 
 def prefetch() -> None:
@@ -266,8 +276,7 @@ def prefetch() -> None:
     """
     import threading
 
-    set_here = "RUST_LOG" not in os.environ
-    os.environ.setdefault("RUST_LOG", "off")
+    undo = _quiet_rust_log()
 
     def load() -> None:
         try:
@@ -275,8 +284,7 @@ def prefetch() -> None:
         except Exception:  # write_recording's own import says what failed
             pass
         finally:
-            if set_here:
-                os.environ.pop("RUST_LOG", None)
+            undo()
 
     threading.Thread(target=load, name="hgobs-import-rerun", daemon=True).start()
 
@@ -393,20 +401,20 @@ def _send(
                         timed(shown))  # fmt: skip
         series = pending.result()
 
-        queued: list[tuple[str, list[str], FloatArray, Future[IntArray | None]]] = []
+        queued: list[tuple[str, list[str], FloatArray, Future[IntArray] | None]] = []
 
         def send(entity: str, values: FloatArray, names: list[str], kept: BoolArray) -> None:
             column = values.reshape(values.shape[0], -1)
-            rows = decimator.submit(lambda: None if bins is None else bins.rows(column, kept))
+            rows = None if bins is None else decimator.submit(bins.rows, column, kept)
             queued.append((entity, names, column, rows))
 
         def sent(upto: int) -> None:
             """Send the first ``upto`` queued series, in order."""
             for entity, names, column, rows in queued[:upto]:
                 rec.log(entity, rr.SeriesLines(names=names), static=True)
-                kept = rows.result()
-                rec.send_columns(entity, indexes=[timed(kept)], columns=rr.Scalars.columns(
-                    scalars=column if kept is None else column[kept]))  # fmt: skip
+                chosen = None if rows is None else rows.result()
+                rec.send_columns(entity, indexes=[timed(chosen)], columns=rr.Scalars.columns(
+                    scalars=column if chosen is None else column[chosen]))  # fmt: skip
             del queued[:upto]
 
         for joint in series.joints:

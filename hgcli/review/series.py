@@ -162,7 +162,7 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
     angles = replace(chain, hold=Hold.FOH)
     # The motor and link chains of a segment on two threads (lfilter releases the GIL):
     # the build is most of what --rrd adds, and the recording's own thread mostly waits.
-    with ThreadPoolExecutor(max_workers=2) as pool:
+    with ThreadPoolExecutor(max_workers=1) as pool:
         for measured in report.segments:
             segment = measured.deflection_corrected(offset)  # q_e less its estimated zero
             motor_run = pool.submit(angles, segment.motor_rad)
@@ -186,7 +186,8 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
                 joined[key][:, start:stop] = part[key].T
             bounds.append((start, stop))
             start = stop
-    stamps_s = np.concatenate([s.stamps_ns for s in report.segments]) * 1e-9
+    stamps = np.concatenate([s.stamps_ns for s in report.segments])
+    stamps_s = stamps * 1e-9
     joints = []
     for i, estimate in enumerate(headline):
         q_hat = joined["q_hat"][i]
@@ -217,5 +218,4 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
                 paper_stiffness_std=paper[1],
             )
         )
-    stamps = np.concatenate([s.stamps_ns for s in report.segments])
     return ReviewSeries(stamps, tuple(bounds), tuple(joints), report.events)
