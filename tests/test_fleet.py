@@ -350,6 +350,30 @@ def _row(robot: str, week: int, stiffness: float, std: float = 0.1) -> dict[str,
             "stiffness_std": std, "recorded_at": when}  # fmt: skip
 
 
+def test_the_options_key_is_stable_across_processes_and_sees_every_field() -> None:
+    """The batch keys results by a digest of its options, not their ``repr``: the same
+    in a fresh interpreter (with hash randomization), different for any option."""
+    from hgcli.fleet.keys import options_digest
+    from hgcli.identify.settings import TorqueHold
+    from hgcli.signals import Window
+    from hgcli.workflow import IdentifyOptions
+
+    code = ("from hgcli.fleet.keys import options_digest; from hgcli.workflow import"
+            " IdentifyOptions; print(options_digest(IdentifyOptions()))")  # fmt: skip
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           env={**os.environ, "PYTHONHASHSEED": "random"}, check=True)  # fmt: skip
+    default = options_digest(IdentifyOptions())
+    assert fresh.stdout.strip() == default
+    changed = [IdentifyOptions(epsilon_s=0.004), IdentifyOptions(torque_hold=TorqueHold.FOH),
+               IdentifyOptions(window=Window(None, 5.0)), IdentifyOptions(window=Window(5.0)),
+               IdentifyOptions(link_topic="/joint_states")]  # fmt: skip
+    digests = {options_digest(o) for o in changed}
+    assert len(digests) == len(changed)
+    assert default not in digests
+    with pytest.raises(TypeError, match="no canonical form"):
+        options_digest(replace(IdentifyOptions(), link_topic=object()))  # type: ignore[arg-type]
+
+
 def test_outliers_account_for_their_own_sigma() -> None:
     from hgcli.fleet.analysis import analyse
 

@@ -2,7 +2,8 @@
 
 A result is keyed by a BLAKE2b hash of the log's bytes (every file of a ROS 2 bag
 directory, by relative path), the robot file and its URDF, the identification options
-and the hgobs version: change any of them and the log is identified again. Hashing a
+(:func:`options_digest`) and the hgobs version: change any of them and the log is
+identified again. Hashing a
 fleet of large logs each run would be slow, so the last key of every log is kept with
 its files' sizes and modification times; an unchanged stat reuses the key. As with
 ``make``, a log whose modification time changed (``touch``) is identified again.
@@ -10,7 +11,10 @@ its files' sizes and modification times; an unchanged stat reuses the key. As wi
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import json
+from enum import Enum
 from pathlib import Path
 
 from hgcli import __version__
@@ -34,9 +38,39 @@ def stat_signature(path: Path) -> str:
     return "|".join(parts)
 
 
+def _canonical(value: object) -> object:
+    """``value`` as JSON data that names every field and type: dataclasses by field,
+    enums by class and value, floats by their shortest round-trip text (nan, inf too).
+    A type not listed is refused rather than keyed by a ``repr`` that may change."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = {f.name: _canonical(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {"type": type(value).__qualname__, "fields": fields}
+    if isinstance(value, Enum):
+        return f"{type(value).__qualname__}.{value.value}"
+    if isinstance(value, bool | int | str) or value is None:
+        return value
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, complex):
+        return [repr(value.real), repr(value.imag)]
+    if isinstance(value, tuple | list):
+        return [_canonical(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"no canonical form for {type(value).__name__} in the batch's options")
+
+
+def options_digest(options: object) -> str:
+    """32 hex digits naming the identification options (a frozen dataclass tree): the
+    same in every process and Python version, unlike ``repr``; any field's change,
+    rename or type changes it."""
+    text = json.dumps(_canonical(options), sort_keys=True, separators=(",", ":"))
+    return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
+
+
 def content_key(log: Path, robot: Path | None, urdf: Path | None, options: str) -> str:
     """32 hex digits naming the result of identifying ``log`` with these inputs (``robot``
-    None: no robot file, the joints the log names)."""
+    None: no robot file, the joints the log names; ``options``: :func:`options_digest`)."""
     digest = hashlib.blake2b(digest_size=16)
     digest.update(f"hgobs {__version__}\n{options}\n".encode())
     inputs = [("log", *f) for f in _files(log)]

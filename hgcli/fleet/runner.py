@@ -64,7 +64,7 @@ class _Planned:
 
 def _slot(entry: FleetEntry, robot: Robot, options: IdentifyOptions) -> str:
     used = "-" if robot.path is None else robot.path.resolve()
-    return f"{entry.log.resolve()}\n{used}\n{options!r}"
+    return f"{entry.log.resolve()}\n{used}\n{keys.options_digest(options)}"
 
 
 def _signature(entry: FleetEntry, robot: Robot) -> str:
@@ -120,7 +120,7 @@ def plan(
         elif (slot, signature) in hashed:
             key = hashed[(slot, signature)]
         else:
-            key = keys.content_key(entry.log, robot.path, robot.urdf, repr(options))
+            key = keys.content_key(entry.log, robot.path, robot.urdf, keys.options_digest(options))
         hashed[(slot, signature)] = key
         stored = store.load_result(store.result_path(config.out_dir, entry, key))
         if stored is not None and stored["batch"].get("signature") == signature:
