@@ -13,8 +13,8 @@ from typing import Any
 
 from hgcli import __version__
 from hgcli.atomic import write_text
+from hgcli.identify.methods import METHODS, Method
 from hgcli.identify.result import JointEstimate
-from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import UNKNOWNS, Unknown
 from hgcli.text import csv_cell
 from hgcli.workflow import Report
@@ -22,6 +22,8 @@ from hgcli.workflow import Report
 UNITS = {
     **{UNKNOWNS[u].key(u): f"{UNKNOWNS[u].unit_ascii} ({UNKNOWNS[u].meaning})" for u in Unknown},
     "stiffness_ci95": "N*m/rad (95% interval)",
+    "stiffness_dof": "1 (degrees of freedom of every sigma of this estimate, its nuisances'"
+    " too: a 95% interval is value +- t(0.975, dof) sigma, Student's t, as stiffness_ci95)",
     "spring_model": "the spring law fitted: linear (stiffness E), cubic (stiffness k1 of"
     " k1 q_e + k3 q_e^3) or catalog (stiffness is catalog_k3, the stiffness above"
     " catalog_t2_nm)",
@@ -117,13 +119,13 @@ def write_json(report: Report, path: Path) -> None:
     write_text(path, json.dumps(report_dict(report), indent=2, allow_nan=False) + "\n")
 
 
-OTHER_METHODS = (Method.PAPER, Method.LINK, Method.PAPER_FULL)  # their E beside the headline
 CSV_COLUMNS = (
     "joint",
     "method",
     *(c for u, info in UNKNOWNS.items() for c in info.csv_columns(u)),
     "stiffness_ci95_low_nm_per_rad",
     "stiffness_ci95_high_nm_per_rad",
+    "stiffness_dof",
     "side_disagreement_sigma",
     "sides_agree",
     "trusted_side",
@@ -133,7 +135,7 @@ CSV_COLUMNS = (
     "r_squared",
     "deflection_std_rad",
     "excitation_snr",
-    *(f"{m.value.replace('-', '_')}_{c}" for m in OTHER_METHODS
+    *(f"{m.value.replace('-', '_')}_{c}" for m in METHODS  # every method's E, where it ran
       for c in UNKNOWNS[Unknown.STIFFNESS].csv_columns(Unknown.STIFFNESS)),
     "warnings",
     "robot_file",
@@ -142,13 +144,14 @@ CSV_COLUMNS = (
 
 
 def csv_text(report: Report) -> str:
-    """One row per joint: the headline method's unknowns, plus other methods' E."""
+    """One row per joint: the headline method's unknowns, plus every method's E (empty
+    where it did not run; the headline's own among them)."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
     estimates = report.result.estimates
 
-    def other(method: Method, i: int) -> tuple[float | None, float | None]:
+    def of(method: Method, i: int) -> tuple[float | None, float | None]:
         found = estimates.get(method)
         return (found[i].stiffness, found[i].stiffness_std) if found else (None, None)
 
@@ -158,10 +161,10 @@ def csv_text(report: Report) -> str:
         row = [
             e.name, e.method.value,
             *(v for q in quantities for v in ((None, None) if q is None else (q.value, q.std))),
-            ci[0], ci[1], e.side_disagreement_sigma, e.sides_agree, e.trusted_side,
+            ci[0], ci[1], e.stiffness_dof, e.side_disagreement_sigma, e.sides_agree, e.trusted_side,
             e.trust_reason, "; ".join(a.value for a in e.unchecked), e.residual_rms_nm,
             e.r_squared, e.excitation.deflection_std_rad, e.excitation.snr,
-            *(v for m in OTHER_METHODS for v in other(m, i)),
+            *(v for m in METHODS for v in of(m, i)),
             "; ".join(e.warnings), None if report.robot.path is None else str(report.robot.path),
             report.robot.origin.value,
         ]  # fmt: skip

@@ -71,6 +71,11 @@ def test_simulate_then_identify_writes_json_and_csv(tmp_path: Path) -> None:
     assert float(rows[0]["stiffness_nm_per_rad"]) == pytest.approx(
         document["joints"][0]["stiffness"]
     )
+    for row, joint in zip(rows, document["joints"], strict=True):  # every method's E where it ran
+        for method in ("joint", "regression", "paper", "link-side", "paper-full"):
+            column = f"{method.replace('-', '_')}_stiffness_nm_per_rad"
+            assert float(row[column]) == joint["methods"][method]["stiffness"]
+        assert row["spring_torque_stiffness_nm_per_rad"] == ""  # no torque sensors: not run
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave nothing behind
 
 
