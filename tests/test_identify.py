@@ -238,6 +238,6 @@ def test_explicit_epsilon_and_forward_pass_are_used() -> None:
     result = identify([measured(simulated(1, False))], config.model.rotor_inertia, settings)
     assert result.observer.epsilon_s == 0.006
     assert not result.observer.epsilon_auto
-    assert result.observer.passes == "forward"
+    assert result.observer.passes is Passes.FORWARD
     # Consistent filtering does not need zero phase: the causal chain is accurate too.
     assert result.joints[0].stiffness == pytest.approx(config.model.stiffness[0], rel=1e-3)

@@ -96,7 +96,7 @@ def test_the_torque_hold_is_found_from_the_log_and_the_delay_follows(
     result = identify([measured(simulate(config, [4]))], config.model.rotor_inertia,
                       IdentifySettings())  # fmt: skip
     observer = result.observer
-    assert observer.torque_hold == (Hold.FOH if sampled else Hold.ZOH).value
+    assert observer.torque_hold is (Hold.FOH if sampled else Hold.ZOH)
     assert observer.torque_hold_basis.startswith("sampled" if sampled else "held")
     assert "from the log" in observer.torque_hold_basis
     for estimate, truth in zip(result.joints, config.model.stiffness, strict=True):

@@ -60,9 +60,9 @@ def print_report(report: Report, console: Console) -> None:
     auto = "auto" if obs.epsilon_auto else "set"
     console.print(
         f"observer: ε = {obs.epsilon_s * 1e3:.3g} ms ({auto}), poles at "
-        f"{-1.0 / obs.epsilon_s:.4g} 1/s, {obs.passes}, torque hold {obs.torque_hold}"
+        f"{-1.0 / obs.epsilon_s:.4g} 1/s, {obs.passes.value}, torque hold {obs.torque_hold.value}"
     )
-    console.print(f"torque hold {obs.torque_hold}: {shown(obs.torque_hold_basis)}")
+    console.print(f"torque hold {obs.torque_hold.value}: {shown(obs.torque_hold_basis)}")
     others = [m for m in Method if m in result.estimates and m is not result.method]
     joints = result.joints
     stiffness: list[Cell] = [

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from hgcli.identify.covariance import Fit, beyond_noise
 from hgcli.identify.settings import ExcitationLimits, Method, Spring
 from hgcli.identify.unknowns import Quantity, Unknown
+from hgcli.observer.chain import Hold, Passes
 
 if TYPE_CHECKING:
     from hgcli.identify.spring_curve import SpringCurve
@@ -413,8 +414,8 @@ class ObserverReport:
     epsilon_auto: bool
     velocity_poles: tuple[complex, ...]  # normalized (× 1/ε)
     immersion_poles: tuple[complex, ...]
-    passes: str
-    torque_hold: str
+    passes: Passes
+    torque_hold: Hold
     torque_hold_basis: str  # set, resampled, or how the log decided (hgcli.identify.hold)
     boundary_layer_s: float
     sample_step_s: float

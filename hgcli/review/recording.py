@@ -75,8 +75,8 @@ def _summary_markdown(report: Report) -> str:
         "",
         f"{report.robot.description}; {log.container}, {log.duration_s:.3f} s, {log.used_samples}"
         f" samples at {1.0 / obs.sample_step_s:.6g} Hz, {log.segments} segment(s); ε ="
-        f" {obs.epsilon_s * 1e3:.3g} ms ({'auto' if obs.epsilon_auto else 'set'}), {obs.passes},"
-        f" torque hold {obs.torque_hold} ({obs.torque_hold_basis}).",
+        f" {obs.epsilon_s * 1e3:.3g} ms ({'auto' if obs.epsilon_auto else 'set'}),"
+        f" {obs.passes.value}, torque hold {obs.torque_hold.value} ({obs.torque_hold_basis}).",
         "",
         f"| method `{result.method.value}` | {names} |",
         rule,
@@ -112,8 +112,8 @@ def _properties(report: Report) -> dict[str, Any]:
         "hgobs_version": __version__,
         "method": report.result.method.value,
         "epsilon_s": obs.epsilon_s,
-        "passes": obs.passes,
-        "torque_hold": obs.torque_hold,
+        "passes": obs.passes.value,
+        "torque_hold": obs.torque_hold.value,
         "torque_hold_basis": obs.torque_hold_basis,
         "sample_step_s": obs.sample_step_s,
         "joint": [e.name for e in joints],

@@ -39,7 +39,7 @@ from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.identify.spring_curve import fitted_law
 from hgcli.identify.unknowns import Unknown
 from hgcli.logs.align import Event
-from hgcli.observer.chain import Chain, Hold, Passes, Realization
+from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.signals import FloatArray, IntArray, JointSignals
 from hgcli.workflow import Report
 
@@ -143,11 +143,11 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
         gains=settings.observer.immersion_gains,
         epsilon_s=obs.epsilon_s,
         step_s=obs.sample_step_s,
-        passes=Passes(obs.passes),
+        passes=obs.passes,
         realization=Realization.OBSERVER,
     )
     informative_share = settings.limits.paper_informative_fraction
-    hold = Hold(obs.torque_hold)
+    hold = obs.torque_hold
     headline = report.result.joints
     inertia = np.array([e.value(Unknown.ROTOR_INERTIA) or np.nan for e in headline])
     offset = np.array([e.value(Unknown.DEFLECTION_OFFSET) or 0.0 for e in headline])
