@@ -16,10 +16,12 @@ from hgcli.atomic import write_text
 from hgcli.identify.methods import METHODS, Method
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.unknowns import UNKNOWNS, Unknown
+from hgcli.schema import SCHEMA_FILE, SCHEMA_VERSION
 from hgcli.text import csv_cell
 from hgcli.workflow import Report
 
 UNITS = {
+    "schema_version": f"1 (the document's JSON Schema: docs/{SCHEMA_FILE}, its version)",
     **{UNKNOWNS[u].key(u): f"{UNKNOWNS[u].unit_ascii} ({UNKNOWNS[u].meaning})" for u in Unknown},
     "stiffness_ci95": "N*m/rad (95% interval)",
     "stiffness_dof": "1 (degrees of freedom of every sigma of this estimate, its nuisances'"
@@ -100,6 +102,7 @@ def report_dict(report: Report) -> dict[str, Any]:
     observer["velocity_poles_per_s"] = [p / obs.epsilon_s for p in obs.velocity_poles]
     observer["immersion_poles_per_s"] = [p / obs.epsilon_s for p in obs.immersion_poles]
     document = {
+        "schema_version": SCHEMA_VERSION,
         "hgobs_version": __version__,
         "robot": report.robot.name,
         "robot_file": report.robot.path,

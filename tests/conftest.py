@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from functools import cache
 from pathlib import Path
 
+import jsonschema
 import pytest
 
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics, load_link_dynamics
+from hgcli.schema import SCHEMA_FILE
 from hgcli.signals import JointSignals
 from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.presets import build_config
@@ -77,3 +80,14 @@ def estimated(estimate: JointEstimate, unknown: Unknown) -> tuple[float, float]:
     assert found is not None, f"{estimate.name}: no {unknown.value}"
     assert found.std is not None, f"{estimate.name}: {unknown.value} has no σ"
     return found.value, found.std
+
+
+COMMITTED_SCHEMA = Path(__file__).parents[1] / "docs" / SCHEMA_FILE
+
+
+def schema_errors(document: object) -> list[str]:
+    """Where a JSON document breaks the committed identify schema (none: [])."""
+    schema = json.loads(COMMITTED_SCHEMA.read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    found = jsonschema.Draft202012Validator(schema).iter_errors(document)
+    return [f"{list(e.absolute_path)}: {e.message[:160]}" for e in found]

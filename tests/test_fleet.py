@@ -25,6 +25,8 @@ from hgcli.cli.app import app
 from hgcli.identify.settings import IdentifySettings
 from hgcli.sim.fleet import FleetSpec, write_fleet
 
+from .conftest import schema_errors
+
 runner = CliRunner()
 SPEC = FleetSpec()
 LOGS = 27  # 4 robots × 4 weeks, r05 × 8 weeks, 2 damaged files, 1 still log
@@ -110,6 +112,8 @@ def test_batch_results_equal_single_identify_runs(batch_run, fleet: Path, tmp_pa
         assert result.exit_code == (1 if kind == "unidentifiable" else 0), result.stderr
         alone = json.loads(single.read_text())
         batched = results[name]
+        assert schema_errors(alone) == [], name
+        assert schema_errors(batched) == [], name  # the stored result: the document + batch
         assert batched["joints"] == alone["joints"], name
         assert batched["observer"] == alone["observer"]
         assert batched["warnings"] == alone["warnings"]
