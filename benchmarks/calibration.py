@@ -25,7 +25,7 @@ import argparse
 import math
 import sys
 import tempfile
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +35,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from compare_methods import configuration, signals_of
 from docs_table import publish
 
+from hgcli.identify.covariance import t_quantile
 from hgcli.identify.pipeline import identify
+from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import load_link_dynamics
@@ -67,16 +69,27 @@ def case_config(links: int, case: str, duration_s: float) -> SimConfig:
     return config
 
 
+Z = tuple[float, float, float]  # z, z of σ less the offset allowance, published half-width / σ
+
+
+def half_width(estimate: JointEstimate) -> float:
+    """The published 95 % interval's half-width in σ: Student's t on the fit's degrees of
+    freedom (``stiffness_dof``, those of every σ the covariance gives), 1.96 without."""
+    dof = estimate.stiffness_dof
+    return 1.96 if dof is None else t_quantile(0.975, dof)
+
+
 def study(
     links: int, case: str, seeds: int, duration_s: float
-) -> tuple[dict[Method, list[tuple[float, float]]], dict[Unknown, list[float]]]:
-    """(z, z of σ less the offset allowance) of every joint and seed, per method; and the
-    z of every nuisance the headline estimates with a σ."""
+) -> tuple[dict[Method, list[Z]], dict[Unknown, list[Z]]]:
+    """(z, z of σ less the offset allowance, the interval's half-width in σ) of every
+    joint and seed, per method; and the same of every nuisance the headline estimates
+    with a σ."""
     config = case_config(links, case, duration_s)
     truth = np.asarray(config.model.stiffness)
     names = tuple(f"joint{i + 1}" for i in range(links))
-    z: dict[Method, list[tuple[float, float]]] = {m: [] for m in METHODS}
-    nuisances: dict[Unknown, list[float]] = {}
+    z: dict[Method, list[Z]] = {m: [] for m in METHODS}
+    nuisances: dict[Unknown, list[Z]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         urdf = Path(tmp) / "arm.urdf"
         urdf.write_text(planar_urdf("arm", config.model.arm, names))
@@ -90,30 +103,47 @@ def study(
                 for m in METHODS:
                     for est, t in zip(result.estimates[m], truth, strict=True):
                         if est.stiffness is None or not est.stiffness_std:
-                            z[m].append((float("nan"), float("nan")))
+                            z[m].append((float("nan"),) * 3)
                             continue
                         own = np.sqrt(est.stiffness_std**2 - est.stiffness_offset_spread**2)
                         error = est.stiffness - t
-                        z[m].append((error / est.stiffness_std, error / own))
+                        low, high = est.stiffness_ci95 or (math.nan, math.nan)
+                        width = (high - low) / (2.0 * est.stiffness_std)
+                        z[m].append((error / est.stiffness_std, error / own, width))
                 for i, est in enumerate(result.estimates[Method.JOINT]):
                     for unknown, value in truths(config, i).items():
                         found = est.get(unknown)
                         if found is not None and found.std:
                             z_i = (found.value - value) / found.std
-                            nuisances.setdefault(unknown, []).append(z_i)
+                            nuisances.setdefault(unknown, []).append((z_i, z_i, half_width(est)))
     return z, nuisances
 
 
-def summary(z: list[tuple[float, float]]) -> tuple[float, float, float, float, int]:
-    """(RMS z, max |z|, share with |z| ≤ 1.96, RMS z without the offset allowance, refused)."""
-    values = np.asarray(z)
+@dataclass(frozen=True)
+class Summary:
+    rms: float  # RMS z
+    worst: float  # max |z|
+    normal: float  # share with |z| ≤ 1.96
+    published: float  # share inside the published 95 % interval (Student's t)
+    own: float  # RMS z without the offset allowance
+    refused: int  # estimates without a number
+
+
+def summary(z: list[Z]) -> Summary:
+    """RMS z, max |z|, and how often the 95 % interval holds the truth, of ``z``."""
+    values = np.asarray(z, dtype=float).reshape(-1, 3)
     ok = values[np.isfinite(values[:, 0])]
     if not ok.size:
-        return float("nan"), float("nan"), float("nan"), float("nan"), len(values)
-    rms = float(np.sqrt(np.mean(ok[:, 0] ** 2)))
-    own = float(np.sqrt(np.mean(ok[:, 1] ** 2)))
-    coverage = float(np.mean(np.abs(ok[:, 0]) <= 1.96))
-    return rms, float(np.abs(ok[:, 0]).max()), coverage, own, len(values) - len(ok)
+        return Summary(*(float("nan"),) * 5, len(values))
+    size = np.abs(ok[:, 0])
+    return Summary(
+        rms=float(np.sqrt(np.mean(ok[:, 0] ** 2))),
+        worst=float(size.max()),
+        normal=float(np.mean(size <= 1.96)),
+        published=float(np.mean(size <= ok[:, 2])),
+        own=float(np.sqrt(np.mean(ok[:, 1] ** 2))),
+        refused=len(values) - len(ok),
+    )
 
 
 def main() -> None:
@@ -125,30 +155,32 @@ def main() -> None:
     parser.add_argument("--docs", action="store_true", help="update docs/identification.md")
     args = parser.parse_args()
     lines = [
-        "| links | noise | method | intervals | RMS z | max abs z | coverage 95 % |"
-        " RMS z without the offset allowance |",
-        "|---|---|---|---|---|---|---|---|",
+        "| links | noise | method | intervals | RMS z | max abs z | within ±1.96σ |"
+        " within the published 95 % interval | RMS z without the offset allowance |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     others = [
-        "| links | noise | nuisance | intervals | RMS z | max abs z | coverage 95 % |",
-        "|---|---|---|---|---|---|---|",
+        "| links | noise | nuisance | intervals | RMS z | max abs z | within ±1.96σ |"
+        " within ±t σ (the fit's degrees of freedom) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for links in (int(n) for n in args.links.split(",")):
         seeds = 2 * math.ceil(args.intervals / (2 * links))  # held and sampled alike
         for case in args.cases.split(","):
             z, nuisances = study(links, case, seeds, args.duration)
             for unknown, values in nuisances.items():
-                rms, worst, coverage, _, _ = summary([(v, v) for v in values])
+                s = summary(values)
                 others.append(
-                    f"| {links} | {case} | {unknown.value} | {len(values)} | {rms:.2f} |"
-                    f" {worst:.1f} | {100 * coverage:.0f} % |"
+                    f"| {links} | {case} | {unknown.value} | {len(values)} | {s.rms:.2f} |"
+                    f" {s.worst:.1f} | {100 * s.normal:.0f} % | {100 * s.published:.0f} % |"
                 )
                 print(others[-1], flush=True)
             for m in METHODS:
-                rms, worst, coverage, own, refused = summary(z[m])
+                s = summary(z[m])
                 lines.append(
-                    f"| {links} | {case} | {m.value} | {len(z[m]) - refused} |"
-                    f" {rms:.2f} | {worst:.1f} | {100 * coverage:.0f} % | {own:.2f} |"
+                    f"| {links} | {case} | {m.value} | {len(z[m]) - s.refused} |"
+                    f" {s.rms:.2f} | {s.worst:.1f} | {100 * s.normal:.0f} % |"
+                    f" {100 * s.published:.0f} % | {s.own:.2f} |"
                 )
                 print(lines[-1], flush=True)
     publish("\n".join(lines), "identification.md", "calibration", args.docs)
