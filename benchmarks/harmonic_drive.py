@@ -8,10 +8,10 @@ torque noise, viscous and Coulomb friction) of an arm whose springs are catalog 
 K1/K2/K3 = 0.55/0.85/1 × the joint's stiffness, T1/T2 at the 20 %/60 % quantiles of a
 linear arm's spring torque, internal friction Fh = 1.5 % of its peak, over v_h =
 ``--hysteresis-velocity`` (the simulator's steps shrink with Fh / v_h: 20 s a 2-link log
-at 1 mrad/s). Per
-method: RMS relative error of K1..K3, T1/T2 and Fh, the RMS z of K1..K3 on the method's
-own σ (calibrated: ≈ 1), how often its 95 % interval holds them, and the time relative to
-hgobs in the same run.
+at 1 mrad/s). Per method: RMS relative error of K1..K3, T1/T2 and Fh, the RMS z of K1..K3
+on the method's own σ (calibrated: ≈ 1), how often ±1.96σ and its published 95 %
+interval (Student's t on the fit's degrees of freedom) hold them, and the time relative
+to hgobs in the same run.
 
 The baseline is the plain fit the issue describes: Savitzky–Golay derivatives (31
 samples, cubic) of θ and q_e, the same window smoothing u and q_e, the three basis
@@ -36,9 +36,10 @@ from compare_methods import signals_of
 from docs_table import publish
 
 from hgcli.identify.catalog import CORNER_GRID, CORNER_QUANTILES, Corners, basis
+from hgcli.identify.covariance import t_quantile
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method, Spring
-from hgcli.identify.unknowns import Unknown
+from hgcli.identify.unknowns import UNKNOWNS, Unknown
 from hgcli.signals import FloatArray, JointSignals
 from hgcli.sim.presets import CatalogOptions, build_config
 from hgcli.sim.simulate import Sensors, SimConfig, simulate
@@ -68,8 +69,9 @@ def configuration(links: int, hysteresis_velocity: float) -> SimConfig:
 
 def savitzky_golay_catalog(
     signals: JointSignals, inertia: FloatArray, window: int = 31
-) -> list[dict[Unknown, tuple[float, float]]]:
-    """The baseline (module docstring): per joint (value, σ) of K1..K3, T1, T2, Fh."""
+) -> list[dict[Unknown, tuple[float, float, float]]]:
+    """The baseline (module docstring): per joint (value, σ, interval half-width / σ) of
+    K1..K3, T1, T2, Fh."""
     h = signals.step_s
 
     def sg(y: FloatArray, deriv: int) -> FloatArray:
@@ -101,11 +103,13 @@ def savitzky_golay_catalog(
         std = np.sqrt(np.diag(cov))
         t1 = coef[0] * corners.phi1_rad
         t2 = t1 + coef[1] * (corners.phi2_rad - corners.phi1_rad)
-        out.append({
+        # (value, σ, the 95 % interval's half-width in σ: a textbook σ with thousands of
+        # degrees of freedom, 1.96)
+        out.append({u: (float(v), float(e), 1.96) for u, (v, e) in {
             Unknown.CATALOG_K1: (coef[0], std[0]), Unknown.CATALOG_K2: (coef[1], std[1]),
             Unknown.CATALOG_K3: (coef[2], std[2]), Unknown.CATALOG_T1: (t1, float("nan")),
             Unknown.CATALOG_T2: (t2, float("nan")), Unknown.HYSTERESIS_TORQUE: (coef[5], std[5]),
-        })  # fmt: skip
+        }.items()})  # fmt: skip
     return out
 
 
@@ -118,7 +122,29 @@ def truths(config: SimConfig, i: int) -> dict[Unknown, float]:
             Unknown.HYSTERESIS_TORQUE: drive.hysteresis_nm[i]}  # fmt: skip
 
 
-def row(links: int, name: str, found: list[dict[Unknown, tuple[float, float]]],
+NUISANCES = (Unknown.TORQUE_DELAY, Unknown.DEFLECTION_OFFSET, Unknown.VISCOUS_FRICTION,
+             Unknown.COULOMB_FRICTION)  # fmt: skip
+SPRING_UNKNOWNS = (Unknown.CATALOG_K1, Unknown.CATALOG_K2, Unknown.CATALOG_K3,
+                    Unknown.CATALOG_T1, Unknown.CATALOG_T2, Unknown.HYSTERESIS_TORQUE)  # fmt: skip
+
+
+def nuisances(config: SimConfig, i: int) -> dict[Unknown, float]:
+    """Joint ``i``'s nuisances as simulated: no delay, no offset, the motor's friction
+    (its Coulomb law f tanh(θ̇ / 0.01 rad/s))."""
+    model = config.model
+    return {Unknown.TORQUE_DELAY: 0.0, Unknown.DEFLECTION_OFFSET: 0.0,
+            Unknown.VISCOUS_FRICTION: model.viscous_friction[i],
+            Unknown.COULOMB_FRICTION: model.coulomb_friction[i]}  # fmt: skip
+
+
+def _z_cell(values: list[float]) -> str:
+    if not values:
+        return "—"
+    z = np.asarray(values)
+    return f"{np.sqrt(np.mean(z**2)):.2f} ({np.abs(z).max():.1f})"
+
+
+def row(links: int, name: str, found: list[dict[Unknown, tuple[float, float, float]]],
         true: list[dict[Unknown, float]], seconds: float, reference: float) -> str:  # fmt: skip
     def rms_error(unknowns: tuple[Unknown, ...]) -> str:
         errors = [(f[u][0] - t[u]) / t[u] for f, t in zip(found, true, strict=True)
@@ -127,11 +153,14 @@ def row(links: int, name: str, found: list[dict[Unknown, tuple[float, float]]],
 
     zs = np.array([(f[u][0] - t[u]) / f[u][1] for f, t in zip(found, true, strict=True)
                    for u in STIFFNESSES if f.get(u) is not None])  # fmt: skip
+    widths = np.array([f[u][2] for f in found for u in STIFFNESSES if f.get(u) is not None])
     rms_z = float(np.sqrt(np.mean(zs**2)))
     covered = float(np.mean(np.abs(zs) <= 1.96))
+    published = float(np.mean(np.abs(zs) <= widths))
     return (f"| {links} | {name} | {rms_error(STIFFNESSES)} |"
             f" {rms_error((Unknown.CATALOG_T1, Unknown.CATALOG_T2))} |"
             f" {rms_error((Unknown.HYSTERESIS_TORQUE,))} | {rms_z:.2f} | {covered:.2f} |"
+            f" {published:.2f} |"
             f" {seconds / reference:.2f}x |")  # fmt: skip
 
 
@@ -148,8 +177,16 @@ def main() -> None:
         f" pools {args.seeds} noisy 8-s logs × N joints.",
         "",
         "| links | method | K1..K3 RMS error | T1/T2 RMS error | Fh RMS error |"
-        " K1..K3 RMS z | 95% coverage | time |",
-        "|---|---|---|---|---|---|---|---|",
+        " K1..K3 RMS z | within ±1.96σ | within the published 95% interval | time |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    shown = (*SPRING_UNKNOWNS, *NUISANCES)
+    per_unknown = [
+        f"RMS z (max |z|) of every unknown on hgobs' own σ, per joint, over the same {args.seeds}"
+        " logs:",
+        "",
+        "| links | joint | " + " | ".join(UNKNOWNS[u].label for u in shown) + " |",
+        "|---|---|" + "---|" * len(shown),
     ]
     settings = IdentifySettings(spring=Spring.CATALOG)
     for links in (int(v) for v in args.links.split(",")):
@@ -158,20 +195,29 @@ def main() -> None:
         inertia = np.asarray(config.model.rotor_inertia, dtype=float)
         true = [truths(config, i) for _ in range(args.seeds) for i in range(links)]
         ours, theirs, spent = [], [], [0.0, 0.0]
+        z: dict[tuple[int, Unknown], list[float]] = {}
         for b in range(args.seeds):
             signals = signals_of(run, b)
             start = time.perf_counter()
             result = identify([signals], config.model.rotor_inertia, settings)
             spent[0] += time.perf_counter() - start
-            for e in result.estimates[Method.REGRESSION]:
-                ours.append({u: (q.value, q.std or float("nan")) for u in truths(config, 0)
+            for i, e in enumerate(result.estimates[Method.REGRESSION]):
+                width = 1.96 if e.stiffness_dof is None else t_quantile(0.975, e.stiffness_dof)
+                ours.append({u: (q.value, q.std or float("nan"), width) for u in truths(config, 0)
                              if (q := e.get(u)) is not None})  # fmt: skip
+                for u, t in {**truths(config, i), **nuisances(config, i)}.items():
+                    if (q := e.get(u)) is not None and q.std:
+                        z.setdefault((i, u), []).append((q.value - t) / q.std)
             start = time.perf_counter()
             theirs += savitzky_golay_catalog(signals, inertia)
             spent[1] += time.perf_counter() - start
         lines.append(row(links, "hgobs --spring catalog", ours, true, spent[0], spent[0]))
         lines.append(row(links, "savitzky-golay + grid", theirs, true, spent[1], spent[0]))
+        for i in range(links):
+            cells = [_z_cell(z.get((i, u), [])) for u in shown]
+            per_unknown.append(f"| {links} | {i + 1} | " + " | ".join(cells) + " |")
     publish("\n".join(lines), "harmonic-drives.md", "benchmark", args.write_docs)
+    publish("\n".join(per_unknown), "harmonic-drives.md", "benchmark-unknowns", args.write_docs)
 
 
 if __name__ == "__main__":
