@@ -32,12 +32,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from compare_methods import configuration, signals_of
+from compare_methods import configuration, half_width, signals_of
 from docs_table import publish
 
-from hgcli.identify.covariance import t_quantile
 from hgcli.identify.pipeline import identify
-from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import load_link_dynamics
@@ -70,13 +68,6 @@ def case_config(links: int, case: str, duration_s: float) -> SimConfig:
 
 
 Z = tuple[float, float, float]  # z, z of σ less the offset allowance, published half-width / σ
-
-
-def half_width(estimate: JointEstimate) -> float:
-    """The published 95 % interval's half-width in σ: Student's t on the fit's degrees of
-    freedom (``stiffness_dof``, those of every σ the covariance gives), 1.96 without."""
-    dof = estimate.stiffness_dof
-    return 1.96 if dof is None else t_quantile(0.975, dof)
 
 
 def study(

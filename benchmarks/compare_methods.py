@@ -24,7 +24,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from baselines import augmented_ekf, savitzky_golay
 
+from hgcli.identify.covariance import t_quantile
 from hgcli.identify.pipeline import identify
+from hgcli.identify.result import JointEstimate
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.signals import JointSignals
 from hgcli.sim.presets import build_config
@@ -50,6 +52,13 @@ def signals_of(run: SimRun, b: int) -> JointSignals:
     names = tuple(f"joint{i + 1}" for i in range(run.link_rad.shape[-1]))
     return JointSignals(names, run.stamps_ns, run.measured_link_rad[b],
                         run.measured_motor_rad[b], run.measured_torque_nm[b])  # fmt: skip
+
+
+def half_width(estimate: JointEstimate) -> float:
+    """The published 95 % interval's half-width in σ: Student's t on the fit's degrees of
+    freedom (``stiffness_dof``, those of every σ the covariance gives), 1.96 without."""
+    dof = estimate.stiffness_dof
+    return 1.96 if dof is None else t_quantile(0.975, dof)
 
 
 def logged_signals(run: SimRun, b: int, config: SimConfig) -> JointSignals:

@@ -32,11 +32,10 @@ from scipy import signal
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from compare_methods import signals_of
+from compare_methods import half_width, signals_of
 from docs_table import publish
 
 from hgcli.identify.catalog import CORNER_GRID, CORNER_QUANTILES, Corners, basis
-from hgcli.identify.covariance import t_quantile
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.identify.unknowns import UNKNOWNS, Unknown
@@ -202,7 +201,7 @@ def main() -> None:
             result = identify([signals], config.model.rotor_inertia, settings)
             spent[0] += time.perf_counter() - start
             for i, e in enumerate(result.estimates[Method.REGRESSION]):
-                width = 1.96 if e.stiffness_dof is None else t_quantile(0.975, e.stiffness_dof)
+                width = half_width(e)
                 ours.append({u: (q.value, q.std or float("nan"), width) for u in truths(config, 0)
                              if (q := e.get(u)) is not None})  # fmt: skip
                 for u, t in {**truths(config, i), **nuisances(config, i)}.items():

@@ -3,10 +3,10 @@
 A result is keyed by a BLAKE2b hash of the log's bytes (every file of a ROS 2 bag
 directory, by relative path), the robot file and its URDF, the identification options
 (:func:`options_digest`) and the hgobs version: change any of them and the log is
-identified again. Hashing a
-fleet of large logs each run would be slow, so the last key of every log is kept with
-its files' sizes and modification times; an unchanged stat reuses the key. As with
-``make``, a log whose modification time changed (``touch``) is identified again.
+identified again. Hashing a fleet of large logs each run would be slow, so the last key
+of every log is kept with its files' sizes and modification times; an unchanged stat
+reuses the key. As with ``make``, a log whose modification time changed (``touch``) is
+identified again.
 """
 
 from __future__ import annotations
