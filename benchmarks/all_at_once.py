@@ -39,7 +39,7 @@ from hgcli.identify.unknowns import Unknown, header
 from hgcli.robot import load_robot
 from hgcli.sim.output import write_simulation
 from hgcli.sim.simulate import SimConfig, simulate
-from hgcli.sim.timing import LogTiming, TopicTiming
+from hgcli.sim.timing import LogTiming, TopicSchedule
 from hgcli.workflow import identify_log
 
 DELAY_S = 0.003
@@ -58,7 +58,7 @@ def scenario(duration_s: float, cubic: bool = False) -> tuple[SimConfig, LogTimi
                       torque_offset_nm=OFFSET_NM, motor_offset_rad=MOTOR_OFFSET_RAD)  # fmt: skip
     config = replace(base, sensors=sensors, torque_delay_s=DELAY_S)
     rate = config.sample_rate_hz
-    timing = LogTiming(TopicTiming(rate), TopicTiming(rate), drop_bursts=2, drop_burst_s=0.1,
+    timing = LogTiming(TopicSchedule(rate), TopicSchedule(rate), drop_bursts=2, drop_burst_s=0.1,
                        drop_fraction=0.005)  # fmt: skip
     return config, timing
 

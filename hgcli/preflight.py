@@ -51,7 +51,7 @@ class SignalFound:
 
 
 @dataclass(frozen=True)
-class JointFit:
+class JointPreflight:
     """One joint's excitation and the predicted uncertainty of its stiffness."""
 
     name: str
@@ -81,7 +81,7 @@ class Preflight:
     """What ``inspect --robot`` reports."""
 
     signals: tuple[SignalFound, ...]  # those with data
-    joints: tuple[JointFit, ...]
+    joints: tuple[JointPreflight, ...]
     duration_s: float
     used_samples: int
     warnings: tuple[str, ...]
@@ -153,7 +153,7 @@ def preflight(
             torque_noise = float(u_noise[k])
             if rms > 0 and torque_noise > 0:  # noise-free torque: nothing to predict from
                 predicted = torque_noise / (rms * math.sqrt(centred.size))
-        joints.append(JointFit(name, rms, float(noise[k]), torque_noise, predicted,
+        joints.append(JointPreflight(name, rms, float(noise[k]), torque_noise, predicted,
                                implausible(segments, k)))  # fmt: skip
     warnings = [*aligned.warnings, *(w for j in joints if (w := j.warning()) is not None)]
     first, last = aligned.segments[0], aligned.segments[-1]

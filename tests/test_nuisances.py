@@ -173,7 +173,7 @@ def test_no_clock_offset_is_found_where_there_is_none(clean) -> None:  # type: i
 
 def _everything(cubic: tuple[float, float] | None = None):  # type: ignore[no-untyped-def]
     """The 2-link arm with every nuisance at once (benchmarks/all_at_once.py, 12 s)."""
-    from hgcli.sim.timing import LogTiming, TopicTiming
+    from hgcli.sim.timing import LogTiming, TopicSchedule
 
     base = arm_config(2, noisy=True, duration_s=12.0)
     if cubic is not None:
@@ -181,7 +181,7 @@ def _everything(cubic: tuple[float, float] | None = None):  # type: ignore[no-un
     sensors = replace(base.sensors, link_encoder_cpr=2**16, motor_encoder_cpr=2**18,
                       torque_noise_fraction=0.02, torque_scale=1.08, torque_offset_nm=0.3,
                       motor_offset_rad=(0.02, -0.01))  # fmt: skip
-    timing = LogTiming(TopicTiming(1000.0), TopicTiming(1000.0), drop_bursts=2,
+    timing = LogTiming(TopicSchedule(1000.0), TopicSchedule(1000.0), drop_bursts=2,
                        drop_burst_s=0.1, drop_fraction=0.005)  # fmt: skip
     return replace(base, sensors=sensors, torque_delay_s=0.003), timing
 

@@ -16,7 +16,7 @@ from hgcli.observer.chain import Hold
 from hgcli.robot import JointSpec, Robot
 from hgcli.signals import TopicSamples
 from hgcli.sim.output import joint_names, topics_of
-from hgcli.sim.timing import LogTiming, TopicTiming, sampled_topics
+from hgcli.sim.timing import LogTiming, TopicSchedule, sampled_topics
 from hgcli.workflow import identify_log
 
 from .conftest import arm_config, simulated
@@ -212,7 +212,7 @@ def test_identify_at_1000_and_400_hz_with_jitter_matches_the_synchronous_log(
     tmp_path: Path,
 ) -> None:
     reference = _identify_topics(tmp_path, "sync", _sync_topics(), Hold.ZOH)
-    timing = LogTiming(TopicTiming(1000.0, 0.2), TopicTiming(400.0, 0.2))
+    timing = LogTiming(TopicSchedule(1000.0, 0.2), TopicSchedule(400.0, 0.2))
     report = _identify_topics(tmp_path, "async", _sampled(timing), Hold.FOH)
     assert report.result.observer.resampled
     assert report.result.observer.sample_step_s == pytest.approx(1 / 400, rel=0.01)
@@ -222,7 +222,7 @@ def test_identify_at_1000_and_400_hz_with_jitter_matches_the_synchronous_log(
 
 def test_identify_with_dropped_bursts_matches_the_complete_log(tmp_path: Path) -> None:
     reference = _identify_topics(tmp_path, "sync", _sync_topics(), Hold.ZOH)
-    timing = LogTiming(TopicTiming(1000.0), TopicTiming(1000.0), drop_bursts=3)
+    timing = LogTiming(TopicSchedule(1000.0), TopicSchedule(1000.0), drop_bursts=3)
     report = _identify_topics(tmp_path, "bursts", _sampled(timing), Hold.ZOH)
     assert report.log.segments >= 4
     assert len(report.log.gaps) == report.log.segments - 1
@@ -233,7 +233,7 @@ def test_identify_with_dropped_bursts_matches_the_complete_log(tmp_path: Path) -
 def test_isolated_lost_messages_are_bridged_and_bursts_still_split(tmp_path: Path) -> None:
     reference = _identify_topics(tmp_path, "sync", _sync_topics(), Hold.ZOH)
     # 0.5 % of single messages lost on each topic, and two 50 ms bursts.
-    timing = LogTiming(TopicTiming(1000.0), TopicTiming(1000.0), drop_bursts=2,
+    timing = LogTiming(TopicSchedule(1000.0), TopicSchedule(1000.0), drop_bursts=2,
                        drop_fraction=0.005)  # fmt: skip
     report = _identify_topics(tmp_path, "lossy", _sampled(timing), Hold.ZOH)
     samples = reference.log.used_samples

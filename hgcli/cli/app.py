@@ -515,7 +515,7 @@ def simulate(
     from hgcli.logs.writers import LogFormat
     from hgcli.sim.output import Layout, prepare_folder, write_simulation
     from hgcli.sim.presets import CatalogOptions, build_config, parse_values
-    from hgcli.sim.timing import LogTiming, TopicTiming
+    from hgcli.sim.timing import LogTiming, TopicSchedule
 
     from .progress import stages
 
@@ -529,8 +529,8 @@ def simulate(
             if not drop_burst > 0:
                 raise UsageError(None, f"--drop-burst must be positive, not {drop_burst}")
             timing = LogTiming(
-                TopicTiming(link_rate or rate, jitter),
-                TopicTiming(motor_rate or rate, jitter),
+                TopicSchedule(link_rate or rate, jitter),
+                TopicSchedule(motor_rate or rate, jitter),
                 drop_bursts=drop_bursts,
                 drop_burst_s=drop_burst,
                 drop_fraction=drop_fraction,

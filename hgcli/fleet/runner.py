@@ -51,7 +51,7 @@ class BatchSummary:
     duplicates: int = 0  # manifest rows repeating an earlier one: identified and counted once
 
 
-ProgressFn = Callable[[Outcome], None]  # called once per finished task
+FinishedFn = Callable[[Outcome], None]  # called once per finished task
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,7 @@ def run_batch(
     entries: Sequence[FleetEntry],
     config: BatchConfig,
     on_plan: Callable[[int, int], None] | None = None,
-    on_result: ProgressFn | None = None,
+    on_result: FinishedFn | None = None,
 ) -> BatchSummary:
     """Identify every entry not done yet; write results, index and fleet tables.
 
@@ -158,7 +158,7 @@ def _run_batch(
     entries: Sequence[FleetEntry],
     config: BatchConfig,
     on_plan: Callable[[int, int], None] | None,
-    on_result: ProgressFn | None,
+    on_result: FinishedFn | None,
 ) -> BatchSummary:
     index = store.load_index(config.out_dir)
     work = plan(entries, config, index)

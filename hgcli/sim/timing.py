@@ -20,7 +20,7 @@ from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, quantize, spring
 
 
 @dataclass(frozen=True)
-class TopicTiming:
+class TopicSchedule:
     """When one topic's messages are stamped."""
 
     rate_hz: float
@@ -31,8 +31,8 @@ class TopicTiming:
 class LogTiming:
     """Timing of both topics, and bursts of dropped messages in each."""
 
-    link: TopicTiming
-    motor: TopicTiming
+    link: TopicSchedule
+    motor: TopicSchedule
     drop_bursts: int = 0  # per topic, at random instants
     drop_burst_s: float = 0.05  # length of each burst [s]
     drop_fraction: float = 0.0  # per topic, of single messages lost at random
