@@ -123,8 +123,8 @@ def truths(config: SimConfig, i: int) -> dict[Unknown, float]:
 
 NUISANCES = (Unknown.TORQUE_DELAY, Unknown.DEFLECTION_OFFSET, Unknown.VISCOUS_FRICTION,
              Unknown.COULOMB_FRICTION)  # fmt: skip
-SPRING_UNKNOWNS = (Unknown.CATALOG_K1, Unknown.CATALOG_K2, Unknown.CATALOG_K3,
-                    Unknown.CATALOG_T1, Unknown.CATALOG_T2, Unknown.HYSTERESIS_TORQUE)  # fmt: skip
+SPRING_UNKNOWNS = (*STIFFNESSES, Unknown.CATALOG_T1, Unknown.CATALOG_T2,
+                   Unknown.HYSTERESIS_TORQUE)  # fmt: skip
 
 
 def nuisances(config: SimConfig, i: int) -> dict[Unknown, float]:

@@ -54,16 +54,16 @@ UNITS = {
 }
 
 
-def _clean(value: Any) -> Any:
+def json_ready(value: Any) -> Any:
     """JSON-safe: non-finite floats become null, tuples lists, complex [re, im]."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, complex):
         return value.real if value.imag == 0 else [value.real, value.imag]
     if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
+        return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
+        return [json_ready(v) for v in value]
     if isinstance(value, Enum):  # a method, an assumption: its JSON name
         return value.value
     if isinstance(value, Path):
@@ -115,7 +115,7 @@ def report_dict(report: Report) -> dict[str, Any]:
         "joints": joints,
         "warnings": list(report.warnings),
     }
-    return dict(_clean(document))
+    return dict(json_ready(document))
 
 
 def write_json(report: Report, path: Path) -> None:

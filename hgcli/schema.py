@@ -51,7 +51,7 @@ def _closed(properties: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 def _of_type(annotation: Any) -> dict[str, Any]:
-    """The schema of a value annotated ``annotation`` as :func:`hgcli.export._clean`
+    """The schema of a value annotated ``annotation`` as :func:`hgcli.export.json_ready`
     writes it (tuples as arrays, complex as a number or [re, im], paths as strings)."""
     origin, args = typing.get_origin(annotation), typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):

@@ -374,7 +374,7 @@ def test_the_options_key_is_stable_across_processes_and_sees_every_field() -> No
     digests = {options_digest(o) for o in changed}
     assert len(digests) == len(changed)
     assert default not in digests
-    with pytest.raises(TypeError, match="no canonical form"):
+    with pytest.raises(TypeError, match="not JSON serializable"):
         options_digest(replace(IdentifyOptions(), link_topic=object()))  # type: ignore[arg-type]
 
 

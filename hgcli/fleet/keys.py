@@ -14,10 +14,11 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from enum import Enum
 from pathlib import Path
+from typing import Any
 
 from hgcli import __version__
+from hgcli.export import json_ready
 
 CHUNK = 1 << 20
 
@@ -38,33 +39,13 @@ def stat_signature(path: Path) -> str:
     return "|".join(parts)
 
 
-def _canonical(value: object) -> object:
-    """``value`` as JSON data that names every field and type: dataclasses by field,
-    enums by class and value, floats by their shortest round-trip text (nan, inf too).
-    A type not listed is refused rather than keyed by a ``repr`` that may change."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        fields = {f.name: _canonical(getattr(value, f.name)) for f in dataclasses.fields(value)}
-        return {"type": type(value).__qualname__, "fields": fields}
-    if isinstance(value, Enum):
-        return f"{type(value).__qualname__}.{value.value}"
-    if isinstance(value, bool | int | str) or value is None:
-        return value
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, complex):
-        return [repr(value.real), repr(value.imag)]
-    if isinstance(value, tuple | list):
-        return [_canonical(v) for v in value]
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"no canonical form for {type(value).__name__} in the batch's options")
-
-
-def options_digest(options: object) -> str:
-    """32 hex digits naming the identification options (a frozen dataclass tree): the
-    same in every process and Python version, unlike ``repr``; any field's change,
-    rename or type changes it."""
-    text = json.dumps(_canonical(options), sort_keys=True, separators=(",", ":"))
+def options_digest(options: Any) -> str:
+    """32 hex digits naming the identification options (a frozen dataclass tree), as the
+    identify document writes values (enums by value, floats by their round-trip text):
+    the same in every process and Python version, unlike ``repr``; a field's change or
+    rename changes it, a value JSON cannot hold is refused (TypeError)."""
+    data = json_ready(dataclasses.asdict(options))
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
 
 

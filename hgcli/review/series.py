@@ -155,9 +155,7 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
     # Joint-major (N, T) and filled segment by segment: each joint's series is one
     # contiguous row, and no concatenation copies them again (0.58 s of 1.56 s on a
     # 10-minute 7-joint log, as a concatenation of (T, N) parts).
-    keys = ("link", "motor", "deflection", "motor_velocity", "link_velocity",
-            "motor_acceleration", "link_acceleration", "torque", "pointwise", "q_hat")  # fmt: skip
-    joined = {key: np.empty((len(headline), total)) for key in keys}
+    joined: dict[str, FloatArray] = {}
     bounds, start = [], 0
     angles = replace(chain, hold=Hold.FOH)
     # The motor and link chains of a segment on two threads (lfilter releases the GIL):
@@ -182,8 +180,10 @@ def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
                 "pointwise": pointwise, "q_hat": q_hat,
             }  # fmt: skip
             stop = start + segment.samples
-            for key in keys:
-                joined[key][:, start:stop] = part[key].T
+            for key, values in part.items():
+                if key not in joined:
+                    joined[key] = np.empty((len(headline), total))
+                joined[key][:, start:stop] = values.T
             bounds.append((start, stop))
             start = stop
     stamps = np.concatenate([s.stamps_ns for s in report.segments])
