@@ -95,7 +95,7 @@ def main() -> None:
             t_identify.append(time.perf_counter() - start)
             for full in (False, True):
                 start = time.perf_counter()
-                write_recording(Path(tmp) / "fit.rrd", report, settings, full=full)
+                write_recording(Path(tmp) / "fit.rrd", report, full=full)
                 t_record[full].append(time.perf_counter() - start)
                 size[full] = (Path(tmp) / "fit.rrd").stat().st_size
     errors = [abs(e.stiffness - s) / s for e, s in zip(report.result.joints, STIFFNESS, strict=True)

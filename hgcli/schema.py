@@ -1,6 +1,6 @@
 """The JSON Schema of ``hgobs identify --out`` (and of a batch's stored results).
 
-Built from the types that write the document (:func:`hgcli.export.report_dict`): each
+Built from the types that write the document (:func:`hgcli.document.document_json`): each
 dataclass by its fields' annotations, every unknown of :data:`~hgcli.identify.unknowns.
 UNKNOWNS` by its keys, enums by their values. Every object lists all its keys as
 required and no others, so a renamed, added or removed field changes the schema; the
@@ -12,6 +12,7 @@ Non-finite floats are written as null, so every number may be null.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import types
 import typing
@@ -21,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from hgcli.identify.methods import Method
-from hgcli.identify.result import JointEstimate, ObserverReport
+from hgcli.identify.result import JointEstimate, ObserverReport, Relation, side_name
 from hgcli.identify.settings import Spring
 from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import UNKNOWNS
@@ -32,8 +33,11 @@ SCHEMA_VERSION = 1
 SCHEMA_FILE = "identify-result.schema.json"  # in docs/
 _NUMBER: dict[str, Any] = {"type": ["number", "null"]}
 _STRING: dict[str, Any] = {"type": "string"}
-# report_dict drops these fields of an estimate (the record carries them its own way)
-_NOT_WRITTEN = frozenset({"name", "method", "quantities"})
+# An estimate's fields the document writes its own way (the joint's name, the record's
+# method, the unknowns flattened by the registry).
+NOT_WRITTEN = frozenset({"name", "method", "quantities"})
+SIDES = sorted({side_name(frozenset(s)) for n in range(len(Relation) + 1)
+                for s in itertools.combinations(Relation, n)})  # fmt: skip
 
 
 def _enum(kind: type[Enum]) -> dict[str, Any]:
@@ -51,7 +55,7 @@ def _closed(properties: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 def _of_type(annotation: Any) -> dict[str, Any]:
-    """The schema of a value annotated ``annotation`` as :func:`hgcli.export.json_ready`
+    """The schema of a value annotated ``annotation`` as :func:`hgcli.document.json_ready`
     writes it (tuples as arrays, complex as a number or [re, im], paths as strings)."""
     origin, args = typing.get_origin(annotation), typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):
@@ -65,6 +69,8 @@ def _of_type(annotation: Any) -> dict[str, Any]:
                 "minItems": len(args), "maxItems": len(args)}  # fmt: skip
     if origin is dict:
         return {"type": "object", "additionalProperties": _of_type(args[1])}
+    if origin is frozenset and args == (Relation,):  # a trusted side, by its name
+        return {"enum": SIDES}
     if isinstance(annotation, type):
         if issubclass(annotation, Enum):
             return _enum(annotation)
@@ -95,12 +101,12 @@ def _dataclass(kind: type) -> dict[str, Any]:
 
 
 def _estimate() -> dict[str, Any]:
-    """One method's estimate of one joint (:func:`hgcli.export._estimate`)."""
+    """One method's estimate of one joint (:func:`hgcli.document._estimate_json`)."""
     record: dict[str, dict[str, Any]] = {"method": _enum(Method), "identified": {"type": "boolean"}}
     for unknown, info in UNKNOWNS.items():
         record[info.key(unknown)] = _NUMBER
         record[info.std_key(unknown)] = _NUMBER
-    return {**record, **_fields(JointEstimate, _NOT_WRITTEN)}
+    return {**record, **_fields(JointEstimate, NOT_WRITTEN)}
 
 
 def identify_schema() -> dict[str, Any]:

@@ -58,7 +58,7 @@ class LogSummary:
 
 @dataclass(frozen=True)
 class Report:
-    """Everything ``hgobs identify`` prints and exports."""
+    """Everything ``hgobs identify`` prints and exports, and the settings it ran with."""
 
     robot: Robot
     log: LogSummary
@@ -66,6 +66,7 @@ class Report:
     warnings: tuple[str, ...]
     segments: tuple[JointSignals, ...]  # what the observer ran over (for the recording)
     events: tuple[Event, ...]  # gaps, dropped samples and data loss on the time axis
+    settings: IdentifySettings
 
     @property
     def unidentified(self) -> tuple[tuple[str, str], ...]:
@@ -212,7 +213,7 @@ def identify_log(
         if loss.start_ns is not None and loss.end_ns is not None
     ]
     events = tuple(sorted([*aligned.events, *lost], key=lambda e: e.start_ns))
-    return Report(robot, summary, result, tuple(warnings), aligned.segments, events)
+    return Report(robot, summary, result, tuple(warnings), aligned.segments, events, settings)
 
 
 def _refuse_implausible(
@@ -386,7 +387,7 @@ def identify_file(
     progress: ProgressFn | None = None,
     outputs: Mapping[str, Path | None] | None = None,
     stage: StageFn | None = None,
-) -> tuple[Report, IdentifySettings]:
+) -> Report:
     """``hgobs identify`` up to the results: the one path of the CLI and the batch runner.
     Without ``robot_path``, the robot file beside the log, else the log's joints
     (:mod:`hgcli.robot_source`).
@@ -403,6 +404,5 @@ def identify_file(
     check_outputs(outputs or {}, [log_path, robot.path, robot.urdf])
     settings = options.settings(robot)
     window = options.checked_window()
-    report = identify_log(log_path, robot, settings, options.contract(robot), progress, window,
-                          stage)  # fmt: skip
-    return report, settings
+    return identify_log(log_path, robot, settings, options.contract(robot), progress, window,
+                        stage)  # fmt: skip

@@ -671,7 +671,7 @@ def test_a_fleet_with_a_suspect_signal_does_not_pass_and_shows_each_robot(tmp_pa
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from hgcli.export import report_dict
+    from hgcli.document import report_dict
     from hgcli.fleet.store import fleet_rows
     from hgcli.robot import load_robot
     from hgcli.sim.output import write_simulation

@@ -68,7 +68,7 @@ def test_torque_scale_and_offset_are_found_and_the_sides_disagree(tmp_path: Path
 
     settings = IdentifySettings()
     report = identify_log(tmp_path / "log.mcap", load_robot(tmp_path / "robot.toml"), settings)
-    for series in build(report, settings).joints:
+    for series in build(report).joints:
         assert series.residual_nm is not None
         inner = slice(500, -500)  # the observer's start-up transients
         assert series.predicted_torque_nm is not None
@@ -141,8 +141,8 @@ def test_linear_springs_raise_no_nonlinearity_warning(planar2_files) -> None:  #
 
 
 def test_joint_solution_trusts_sides_by_their_evidence() -> None:
-    from hgcli.identify.joint import MotorSide, Relation, combine
-    from hgcli.identify.result import Evidence, Excitation, JointEstimate
+    from hgcli.identify.joint import MotorSide, combine
+    from hgcli.identify.result import Evidence, Excitation, JointEstimate, Relation
     from hgcli.identify.unknowns import Quantity
 
     excitation = Excitation.of(np.linspace(-0.01, 0.01, 100), 1e-6)
@@ -164,15 +164,15 @@ def test_joint_solution_trusts_sides_by_their_evidence() -> None:
 
     motor, link = known(Method.REGRESSION, 900.0, 1.0), known(Method.LINK, 901.0, 1.0)
     alone = solve(motor, motor, refused(Method.LINK))
-    assert (alone.stiffness, alone.trusted_side) == (900.0, "motor")
+    assert (alone.stiffness, alone.trusted) == (900.0, "motor")
     assert any("the link side gives no number" in w for w in alone.warnings)
     nothing = refused(Method.REGRESSION)
     neither = solve(nothing, nothing, refused(Method.LINK))
     assert neither.stiffness is None
-    assert neither.trusted_side == "none"
+    assert neither.trusted == "none"
     assert neither.quantities == {Unknown.ROTOR_INERTIA: Quantity(0.1)}  # only what was given
     pooled = solve(motor, motor, link)
-    assert (pooled.sides_agree, pooled.trusted_side) == (True, "both")
+    assert (pooled.sides_agree, pooled.trusted) == (True, "both")
     assert pooled.stiffness == 900.5  # equal σ: the mean
     assert pooled.stiffness_std == pytest.approx(1.0 / np.sqrt(2.0), rel=1e-12)
     # The motor side's E is 0.9 of the link side's. Its J fitted freely is 0.9 of the
@@ -180,23 +180,23 @@ def test_joint_solution_trusts_sides_by_their_evidence() -> None:
     low = known(Method.REGRESSION, 810.0, 0.1)
     exact_link = known(Method.LINK, 900.0, 0.1)
     scaled_torque = solve(motor, free_j(low, 0.09), exact_link)
-    assert (scaled_torque.sides_agree, scaled_torque.trusted_side) == (False, "link")
+    assert (scaled_torque.sides_agree, scaled_torque.trusted) == (False, "link")
     assert scaled_torque.stiffness == 900.0
     assert scaled_torque.value(Unknown.TORQUE_SCALE) == pytest.approx(0.9)
     assert scaled_torque.value(Unknown.ROTOR_INERTIA) == pytest.approx(0.1)  # 0.09 / 0.9
     # ... its J is the robot file's: the torque is right and the URDF is suspect.
     wrong_urdf = solve(low, free_j(low, 0.1), exact_link)
-    assert (wrong_urdf.trusted_side, wrong_urdf.stiffness) == ("motor", 810.0)
+    assert (wrong_urdf.trusted, wrong_urdf.stiffness) == ("motor", 810.0)
     assert any("suspect the URDF" in w for w in wrong_urdf.warnings)
     # ... and with no J in the robot file nothing tells the two apart: no number.
     no_j = known(Method.REGRESSION, 810.0, 0.1, j=None)
     undecided = solve(no_j, free_j(no_j, 0.09), exact_link)
     assert undecided.stiffness is None
-    assert undecided.trusted_side == "none"
+    assert undecided.trusted == "none"
     assert undecided.trust_reason is not None
     assert "add rotor_inertia" in undecided.trust_reason
     # A side whose own model leaves a structured residual is ruled out, whatever the rest.
     poor = replace(exact_link, evidence=Evidence(misfit=0.3, residual_correlation=0.95))
     ruled_out = solve(low, free_j(low, 0.09), poor)
-    assert (ruled_out.trusted_side, ruled_out.stiffness) == ("motor", 810.0)
+    assert (ruled_out.trusted, ruled_out.stiffness) == ("motor", 810.0)
     assert any("does not fit its signal" in w and "URDF" in w for w in ruled_out.warnings)

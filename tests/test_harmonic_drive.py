@@ -164,7 +164,7 @@ def test_joint_torque_sensors_give_the_catalog_with_and_without_motor_torque() -
         sensors = result.estimates[Method.SPRING][0]
         check_drive(sensors, truth, (Unknown.DEFLECTION_OFFSET,))
         headline = result.joints[0]
-        assert headline.trusted_side == ("motor+spring" if torque else "spring")
+        assert headline.trusted == ("motor+spring" if torque else "spring")
         reported = result.estimates[Method.REGRESSION][0] if torque else sensors
         for unknown in (*STIFFNESSES, Unknown.CATALOG_T1, Unknown.CATALOG_T2):
             assert headline.get(unknown) == reported.get(unknown), unknown
@@ -187,7 +187,7 @@ def test_the_link_side_gives_the_catalog_from_the_urdf(tmp_path: Path) -> None:
     motor = result.estimates[Method.REGRESSION][0]
     check_drive(motor, truth)
     headline = result.joints[0]
-    assert headline.trusted_side == "both"
+    assert headline.trusted == "both"
     for unknown in (*STIFFNESSES, Unknown.CATALOG_T1, Unknown.CATALOG_T2,
                     Unknown.HYSTERESIS_TORQUE, Unknown.TORQUE_DELAY):  # fmt: skip
         assert headline.get(unknown) == motor.get(unknown), unknown
@@ -213,7 +213,7 @@ def test_a_scaled_torque_is_told_by_the_rotor_inertia_not_taken_for_the_spring(
     dynamics = planar_dynamics(tmp_path, 1)
     result = identify([logged], config.model.rotor_inertia, CATALOG, dynamics=dynamics)
     headline, link = result.joints[0], result.estimates[Method.LINK][0]
-    assert headline.trusted_side == "link"
+    assert headline.trusted == "link"
     assert "logged torque is scaled" in headline.trust_reason
     check_accuracy(headline, truths(config, 0))
     for unknown in (*STIFFNESSES, Unknown.CATALOG_T1, Unknown.CATALOG_T2):

@@ -120,7 +120,7 @@ def test_a_wrong_model_leaves_the_motor_side_trusted(plain_files, tmp_path: Path
     report = _identify(plain_files, _robot_with(plain_files, tmp_path, gravity, masses))
     for joint, link, truth in zip(report.result.joints, report.result.estimates[Method.LINK],
                                   (900.0, 500.0), strict=True):  # fmt: skip
-        assert joint.trusted_side == "motor"
+        assert joint.trusted == "motor"
         assert joint.stiffness is not None
         assert abs(joint.stiffness - truth) < 0.01 * truth
         assert joint.sides_agree is False
@@ -163,7 +163,7 @@ def test_no_torque_with_a_urdf_uses_the_link_side(tmp_path: Path) -> None:
     files = write_simulation(tmp_path, _config(motor_torque=False), 5, "planar2")
     report = _identify(files)
     for joint, truth in zip(report.result.joints, (900.0, 500.0), strict=True):
-        assert joint.trusted_side == "link"
+        assert joint.trusted == "link"
         assert joint.stiffness is not None
         assert abs(joint.stiffness - truth) < 1e-3 * truth
     for method in (Method.REGRESSION, Method.PAPER, Method.PAPER_FULL):
@@ -184,7 +184,7 @@ def test_each_number_names_the_assumptions_nothing_checked(plain_files, tmp_path
 
     both = _identify(plain_files)
     for joint in both.result.joints:
-        assert joint.trusted_side == "both"
+        assert joint.trusted == "both"
         assert joint.unchecked == ()
     for estimate in both.result.estimates[Method.REGRESSION]:
         assert estimate.unchecked == (Assumption.TORQUE_SCALE,)
@@ -240,14 +240,14 @@ def test_joint_torque_sensors_give_the_stiffness_with_no_model(sensed, tmp_path:
         damping, damping_std = estimated(estimate, Unknown.SPRING_DAMPING)
         assert abs(damping) < 4 * damping_std  # a pure spring
     for joint in report.result.joints:  # the scaled drive torque disagrees: the sensor wins
-        assert joint.trusted_side == "spring"
+        assert joint.trusted == "spring"
         assert any("suspect the torque signal" in w for w in joint.warnings)
 
 
 def test_all_three_relations_are_solved_together(sensed) -> None:  # type: ignore[no-untyped-def]
     report = _identify(sensed)
     for joint, truth in zip(report.result.joints, (900.0, 500.0), strict=True):
-        assert joint.trusted_side == "link+spring"
+        assert joint.trusted == "link+spring"
         assert joint.stiffness is not None
         assert abs(joint.stiffness - truth) < 1e-3 * truth
         scale, scale_std = estimated(joint, Unknown.TORQUE_SCALE)

@@ -262,7 +262,7 @@ def identify(
 
             prefetch()
         with identify_progress(enabled=not quiet) as (progress, stage):
-            report, settings = identify_file(log, robot, options, progress, outputs, stage)
+            report = identify_file(log, robot, options, progress, outputs, stage)
         for warning in report.warnings:  # each names the log, as batch's and inspect's do
             _warn(f"{log}: {warning}")
         if not quiet:  # first, so that a failing write at the end loses no result
@@ -280,7 +280,7 @@ def identify(
             from hgcli.review.recording import write_recording
 
             with working("writing the recording", enabled=not quiet):
-                recorded = write_recording(rrd, report, settings, full=rrd_full)
+                recorded = write_recording(rrd, report, full=rrd_full)
             for warning in recorded.warnings:
                 _warn(warning)
             _wrote(rrd, quiet)

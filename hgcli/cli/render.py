@@ -69,7 +69,7 @@ def print_report(report: Report, console: Console) -> None:
         ("E N·m/rad", lambda e: _num(e.stiffness, ".7g"), True),
         ("±1σ", lambda e: _num(e.stiffness_std, ".2g"), True),
         *_unknown_cells(joints, Group.STIFFNESS),
-        ("trusted", lambda e: e.trusted_side or "—", any(e.trusted_side for e in joints)),
+        ("trusted", lambda e: e.trusted or "—", any(e.trusted for e in joints)),
         ("unchecked", lambda e: Assumption.listed(e.unchecked), any(e.unchecked for e in joints)),
         *((SHORT[m], _other(result.estimates[m]), True) for m in others),
     ]

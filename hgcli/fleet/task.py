@@ -1,7 +1,7 @@
 """One batch task: identify one log exactly as ``hgobs identify`` does, on a worker.
 
 The task returns plain data (picklable, JSON-able): the result document of
-``hgobs identify --out`` (:func:`hgcli.export.report_dict`) or the failure, never an
+``hgobs identify --out`` (:func:`hgcli.document.report_dict`) or the failure, never an
 exception. This and the batch runner are the only places that catch errors besides
 the CLI: a damaged log must not stop the fleet.
 """
@@ -94,7 +94,7 @@ def run_entry(
     this worker cannot see, gives an outcome that is not stored."""
     import time
 
-    from hgcli.export import report_dict
+    from hgcli.document import report_dict
     from hgcli.fleet.keys import stat_signature
 
     start = time.perf_counter()
@@ -102,7 +102,7 @@ def run_entry(
         problem = f"{entry.log}: not found on the worker that ran it"
         return Outcome(entry, key, None, (FailureKind.UNREADABLE_LOG, problem), 0.0, False)
     try:
-        report, settings = identify_file(entry.log, entry.robot, options)
+        report = identify_file(entry.log, entry.robot, options)
         document = report_dict(report)
         recorded = entry.recorded_at or datetime.fromtimestamp(
             report.log.start_ns * 1e-9, tz=timezone.utc
@@ -111,7 +111,7 @@ def run_entry(
         if rrd is not None:
             from hgcli.review.recording import write_recording
 
-            written = write_recording(rrd, report, settings)
+            written = write_recording(rrd, report)
             document["warnings"] = [*document.get("warnings", []), *written.warnings]
         failure = None
         if report.unidentified:

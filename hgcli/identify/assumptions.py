@@ -11,8 +11,7 @@ assumption unchecked, and says so (JSON ``unchecked``, the table, the CSV).
 
 from __future__ import annotations
 
-from hgcli.identify.joint import Relation, trusted_relations
-from hgcli.identify.result import Assumption, JointEstimate
+from hgcli.identify.result import Assumption, JointEstimate, Relation
 from hgcli.identify.settings import Method
 
 RESTS_ON = {  # each relation's own assumption
@@ -35,7 +34,7 @@ def unchecked(estimate: JointEstimate) -> tuple[Assumption, ...]:
     if estimate.method is Method.PAPER_FULL:  # one relation, both sides' assumptions
         return (Assumption.TORQUE_SCALE, Assumption.URDF)
     if estimate.method is Method.JOINT:
-        relations = trusted_relations(estimate.trusted_side or "")
+        relations = estimate.trusted_side or frozenset()
     else:
         relations = ALONE[estimate.method]
     if len(relations) != 1:

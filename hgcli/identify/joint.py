@@ -65,13 +65,12 @@ import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from enum import Enum
 
 import numpy as np
 
 from hgcli.identify.covariance import t_quantile
 from hgcli.identify.regression import NONLINEAR_SPRING
-from hgcli.identify.result import CHECK_ACCURACY, JointEstimate
+from hgcli.identify.result import CHECK_ACCURACY, JointEstimate, Relation, side_name
 from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
 
@@ -91,14 +90,6 @@ SCALED = (  # motor-side coefficients that carry the torque scale s
     Unknown.VISCOUS_FRICTION, Unknown.COULOMB_FRICTION, Unknown.ROTOR_INERTIA,
     Unknown.CUBIC_STIFFNESS,
 )  # fmt: skip
-
-
-class Relation(Enum):
-    """A relation that identifies E; the value is its name in ``trusted_side``."""
-
-    MOTOR = "motor"
-    LINK = "link"
-    SPRING = "spring"
 
 
 # Whose catalog spring the joint solution reports: the motor side's (its σ calibrated,
@@ -208,7 +199,7 @@ def _combine(
     for relation in candidates:
         if relation not in trusted:
             notes.append(
-                f"the {relation.value} side disagrees with the trusted {_side(trusted)} side"
+                f"the {relation.value} side disagrees with the trusted {side_name(trusted)} side"
                 f" ({reason}): suspect {SUSPECT[relation]}"
             )
     return _solution(candidates, trusted, motor, relations, reason, notes, widen, catalog)
@@ -277,7 +268,7 @@ def _tie(
     with_motor = [g for g in groups if Relation.MOTOR in g]
     without = [g for g in groups if Relation.MOTOR not in g]
     if motor is None or len(with_motor) != 1 or not without:
-        listed = " / ".join(_side(g) for g in groups)
+        listed = " / ".join(side_name(g) for g in groups)
         return None, f"the {listed} sides disagree and nothing tells which is right", False
     scaled = candidates[Relation.MOTOR]
     inertia = motor.inertia_scale
@@ -293,7 +284,8 @@ def _tie(
             return (
                 with_motor[0] | g,
                 (
-                    f"the motor side's stiffness is {scale:.4f} times the {_side(g)} side's, beyond"
+                    f"the motor side's stiffness is {scale:.4f} times the {side_name(g)} side's,"
+                    " beyond"
                     f" their σ but within what the rotor inertia resolves (s_J = {s_j:.3f} ±"
                     f" {s_j_std:.2g}): both kept, σ widened to span them"
                 ),
@@ -316,19 +308,20 @@ def _tie(
                 (
                     f"the rotor inertia fitted on the motor side is {s_j:.3f} ± {s_j_std:.2g}"
                     f" times the robot file's, as the stiffness is {scales[g][0]:.3f} times the"
-                    f" {_side(g)} side's: the {SCALED_TORQUE}"
+                    f" {side_name(g)} side's: the {SCALED_TORQUE}"
                 ),
                 False,
             )
         return (
             None,
             (
-                f"the motor side disagrees with the {' / '.join(_side(g) for g in without)} side"
+                "the motor side disagrees with the"
+                f" {' / '.join(side_name(g) for g in without)} side"
                 f" and its rotor inertia (s_J = {s_j:.3f} ± {s_j_std:.2g}) sides with neither"
             ),
             False,
         )
-    listed = " / ".join(_side(g) for g in without)
+    listed = " / ".join(side_name(g) for g in without)
     scale = scales[without[0]][0]
     if len(without) == 1 and abs(scale - 1.0) <= SMALL_DISAGREEMENT:
         return (
@@ -391,24 +384,6 @@ def _consistent(value: float, std: float, expected: float, expected_std: float) 
     return abs(value - expected) <= max(3.0 * spread, INERTIA_TOLERANCE * abs(expected))
 
 
-def trusts_motor(trusted_side: str) -> bool:
-    """Whether a ``trusted_side`` includes the motor side (its torque taken as acting)."""
-    return Relation.MOTOR in trusted_relations(trusted_side)
-
-
-def trusted_relations(trusted_side: str) -> frozenset[Relation]:
-    """The relations a ``trusted_side`` names (:func:`_side`'s inverse)."""
-    if trusted_side == "both":
-        return frozenset({Relation.MOTOR, Relation.LINK})
-    return frozenset(r for r in Relation if r.value in trusted_side.split("+"))
-
-
-def _side(relations: frozenset[Relation]) -> str:
-    if relations == {Relation.MOTOR, Relation.LINK}:
-        return "both"
-    return "+".join(r.value for r in Relation if r in relations) or "none"
-
-
 def _solution(
     candidates: Mapping[Relation, JointEstimate],
     trusted: frozenset[Relation],
@@ -466,7 +441,7 @@ def _solution(
         stiffness_pooling_scale=pooled.stiffness_pooling_scale,
         side_disagreement_sigma=agree_sigma,
         sides_agree=None if len(available) < 2 else set(available) == set(trusted),
-        trusted_side=_side(trusted),
+        trusted_side=trusted,
         trust_reason=reason,
         warnings=(*base.warnings, *notes),
     )
@@ -523,7 +498,7 @@ def _none(
     return replace(
         refused,
         sides_agree=sides_agree,
-        trusted_side="none",
+        trusted_side=frozenset(),
         trust_reason=reason,
         warnings=(*refused.warnings, *(n for n in notes if n not in reason)),
     )

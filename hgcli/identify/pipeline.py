@@ -20,6 +20,7 @@ from hgcli.identify.result import (
     Identification,
     JointEstimate,
     ObserverReport,
+    Relation,
 )
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.identify.spring_curve import SpringCurve
@@ -261,13 +262,13 @@ def identify(
     else:
         for method in (Method.REGRESSION, Method.PAPER):
             estimates[method] = _refused(usable, method, noise, rotor_inertia, NO_TORQUE)
-    references: dict[joint.Relation, tuple[JointEstimate, ...]] = {}
+    references: dict[Relation, tuple[JointEstimate, ...]] = {}
     if catalog and dynamics is not None:  # the URDF's spring torque, its own shape search
         say("link side (URDF dynamics, catalog spring)")
         estimates[Method.LINK] = link_side.regress_catalog(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits
         )
-        references[joint.Relation.LINK] = estimates[Method.LINK]
+        references[Relation.LINK] = estimates[Method.LINK]
         estimates[Method.PAPER_FULL] = _refused(usable, Method.PAPER_FULL, noise, rotor_inertia,
                                                 LINEAR_ONLY)  # fmt: skip
     elif dynamics is not None:
@@ -276,7 +277,7 @@ def identify(
             usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
             None if fine is None else fine.terms,  # taken from the motor side's terms
         )  # fmt: skip
-        references[joint.Relation.LINK] = estimates[Method.LINK]
+        references[Relation.LINK] = estimates[Method.LINK]
         clocks = {} if motor is None else _clock_offsets(estimates[Method.LINK], motor)
         if motor is not None and clocks:
             # The link side resolves a clock offset the motor side cannot (there it shares
@@ -304,7 +305,7 @@ def identify(
             else spring_side.regress(usable, chain, trim, rotor_inertia, noise, limits, cubic,
                                      offsets)
         )  # fmt: skip
-        references[joint.Relation.SPRING] = estimates[Method.SPRING]
+        references[Relation.SPRING] = estimates[Method.SPRING]
     if references:
         estimates[Method.JOINT] = joint.combine(motor, references, catalog)
     if torque and not auto:

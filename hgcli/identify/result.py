@@ -90,6 +90,34 @@ class Evidence:
         )
 
 
+class Relation(Enum):
+    """A relation that identifies E (hgcli.identify.joint); the value is its name."""
+
+    MOTOR = "motor"
+    LINK = "link"
+    SPRING = "spring"
+
+
+def side_name(relations: frozenset[Relation]) -> str:
+    """How the table, JSON and CSV name a set of trusted relations: ``both`` for the motor
+    and link sides, else their names joined by ``+`` (``motor+spring``), ``none``."""
+    if relations == {Relation.MOTOR, Relation.LINK}:
+        return "both"
+    return "+".join(r.value for r in Relation if r in relations) or "none"
+
+
+def parse_side(name: str) -> frozenset[Relation]:
+    """The relations a :func:`side_name` names (ValueError for a name it cannot give)."""
+    relations = (
+        frozenset({Relation.MOTOR, Relation.LINK})
+        if name == "both"
+        else frozenset(Relation(part) for part in name.split("+") if name != "none")
+    )
+    if side_name(relations) != name:
+        raise ValueError(f"not a trusted side: {name!r}")
+    return relations
+
+
 class Assumption(Enum):
     """An assumption a relation's E rests on; the value is its JSON name."""
 
@@ -229,7 +257,7 @@ class JointEstimate:
     side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
     sides_agree: bool | None = None  # joint: the relations agree within their uncertainty
     evidence: Evidence | None = None  # of this method's own fit (regression, link, spring)
-    trusted_side: str | None = None  # joint: motor, link, spring, both, ..., none
+    trusted_side: frozenset[Relation] | None = None  # joint: the relations trusted (none: ∅)
     trust_reason: str | None = None  # joint: one line on why
     unchecked: tuple[Assumption, ...] = ()  # rested on unchecked (identify.assumptions)
     warnings: tuple[str, ...] = ()
@@ -283,6 +311,11 @@ class JointEstimate:
         """A copy with ``changes`` applied (None removes an unknown)."""
         merged = {**self.quantities, **changes}
         return replace(self, quantities={u: q for u, q in merged.items() if q is not None})
+
+    @property
+    def trusted(self) -> str | None:
+        """The trusted relations' name (:func:`side_name`); None for a single method."""
+        return None if self.trusted_side is None else side_name(self.trusted_side)
 
     @property
     def stiffness(self) -> float | None:

@@ -38,7 +38,6 @@ from hgcli import __version__
 from hgcli.atomic import atomic_path
 from hgcli.errors import OutputError, RecordingError
 from hgcli.identify.result import Assumption, JointEstimate
-from hgcli.identify.settings import IdentifySettings
 from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import UNKNOWNS, Unknown, cell, header
 from hgcli.review import decimate
@@ -81,7 +80,7 @@ def _summary_markdown(report: Report) -> str:
         f"| method `{result.method.value}` | {names} |",
         rule,
         "| E ± 1σ [N·m/rad] | " + " | ".join(stiffness(e) for e in joints) + " |",
-        "| trusted side | " + " | ".join(e.trusted_side or "—" for e in joints) + " |",
+        "| trusted side | " + " | ".join(e.trusted or "—" for e in joints) + " |",
         "| sides agree | " + " | ".join(agree(e) for e in joints) + " |",
         "| unchecked | " + " | ".join(Assumption.listed(e.unchecked) for e in joints) + " |",
         "",
@@ -300,9 +299,7 @@ class Recorded:
 FLUSH_TIMEOUT_S = 120.0  # what the file writer may take after the last entity [s]
 
 
-def write_recording(
-    path: Path, report: Report, settings: IdentifySettings, full: bool = False
-) -> Recorded:
+def write_recording(path: Path, report: Report, full: bool = False) -> Recorded:
     """Write the review recording of ``report`` to ``path`` atomically; with ``full``
     every sample of every series, else a long log's envelope (:mod:`~hgcli.review.decimate`).
 
@@ -310,12 +307,10 @@ def write_recording(
     transforms go out, so rerun's encoder (a native thread) works while NumPy does.
     """
     with _rerun_quiet():
-        return _write_recording(path, report, settings, full)
+        return _write_recording(path, report, full)
 
 
-def _write_recording(
-    path: Path, report: Report, settings: IdentifySettings, full: bool
-) -> Recorded:
+def _write_recording(path: Path, report: Report, full: bool) -> Recorded:
     import tempfile
 
     import rerun as rr
@@ -324,7 +319,7 @@ def _write_recording(
             tempfile.TemporaryDirectory(prefix="hgobs-urdf-") as folder:  # fmt: skip
         # The series first: the longest part, while the log's id is hashed (hashlib
         # releases the GIL), the URDF read and the robot's transforms sent.
-        pending = pool.submit(build, report, settings)
+        pending = pool.submit(build, report)
         identifier = recording_id(report.segments)
         urdf = report.robot.urdf
         vetted = None if urdf is None else vet(urdf)

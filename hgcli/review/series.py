@@ -32,10 +32,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hgcli.identify.friction import coulomb_law
-from hgcli.identify.joint import trusts_motor
 from hgcli.identify.paper import pointwise_stiffness
-from hgcli.identify.result import JointEstimate
-from hgcli.identify.settings import IdentifySettings, Method, Spring
+from hgcli.identify.result import JointEstimate, Relation
+from hgcli.identify.settings import Method, Spring
 from hgcli.identify.spring_curve import fitted_law
 from hgcli.identify.unknowns import Unknown
 from hgcli.logs.align import Event
@@ -125,7 +124,7 @@ def _predicted_torque(
     delay = value(Unknown.TORQUE_DELAY)
     if delay:  # logged at t, acting at t + τ_d
         acting = np.interp(stamps_s + delay, stamps_s, acting)
-    rescaled = estimate.trusted_side is not None and not trusts_motor(estimate.trusted_side)
+    rescaled = estimate.trusted_side is not None and Relation.MOTOR not in estimate.trusted_side
     scale = estimate.value(Unknown.TORQUE_SCALE) if rescaled else None
     scale = 1.0 if scale is None else scale
     return np.asarray(scale * acting + value(Unknown.TORQUE_OFFSET))
@@ -136,9 +135,9 @@ def _estimates(report: Report, method: Method, index: int) -> tuple[float | None
     return estimate.stiffness, estimate.stiffness_std
 
 
-def build(report: Report, settings: IdentifySettings) -> ReviewSeries:
+def build(report: Report) -> ReviewSeries:
     """The review series of a finished :func:`~hgcli.workflow.identify_log` run."""
-    obs = report.result.observer
+    obs, settings = report.result.observer, report.settings
     chain = Chain(
         gains=settings.observer.immersion_gains,
         epsilon_s=obs.epsilon_s,
