@@ -10,6 +10,7 @@ which JSON writes as null).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -250,7 +251,7 @@ def _estimate(data: Any, name: str) -> JointEstimate:
 
 
 def _dataclass(
-    kind: type[Any],
+    kind: type,
     data: Any,
     given: Mapping[str, Any] | None = None,
     derived: set[str] | frozenset[str] = frozenset(),
@@ -259,8 +260,8 @@ def _dataclass(
     keys written from other fields, left out). Every field must be there, no other key."""
     record = _mapping(data, kind.__name__)
     given = dict(given or {})
-    hints = typing.get_type_hints(kind)
-    names = {f.name for f in dataclasses.fields(kind)}
+    hints = _hints(kind)
+    names = set(hints)
     extra = set(record) - names - derived
     missing = names - set(record) - set(given)
     if extra or missing:
@@ -269,6 +270,13 @@ def _dataclass(
         )
     values = {n: _typed(hints[n], record[n], n) for n in names - set(given)}
     return kind(**values, **given)
+
+
+@functools.cache
+def _hints(kind: type) -> dict[str, Any]:
+    """Each field's annotation, evaluated once per class (a fleet reads many documents)."""
+    hints = typing.get_type_hints(kind)
+    return {f.name: hints[f.name] for f in dataclasses.fields(kind)}
 
 
 _STRUCTURED = (Excitation, EpsilonCheck, NuisanceMove, Evidence, SpringCurve)

@@ -22,7 +22,11 @@ import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
+from hgcli.fleet.rows import FleetRow
+from hgcli.fleet.store import Tables, read_fleet, write_tables
+from hgcli.identify.result import Relation
 from hgcli.identify.settings import IdentifySettings
+from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.sim.fleet import FleetSpec, write_fleet
 
 from .conftest import schema_errors
@@ -348,10 +352,10 @@ def test_ctrl_c_keeps_what_is_finished(fleet: Path, tmp_path: Path, stop: int) -
     assert f"{LOGS} logs: {kept} already done, {LOGS - kept} identified now" in resumed.stderr
 
 
-def _row(robot: str, week: int, stiffness: float, std: float = 0.1) -> dict[str, object]:
+def _row(robot: str, week: int, stiffness: float, std: float = 0.1) -> FleetRow:
     when = f"2026-01-{5 + 7 * week:02d}T08:00:00+00:00"
-    return {"robot_id": robot, "joint": "joint1", "status": "ok", "stiffness": stiffness,
-            "stiffness_std": std, "recorded_at": when}  # fmt: skip
+    return FleetRow(robot, f"{robot}-{week}.mcap", "joint1", when, stiffness=stiffness,
+                    stiffness_std=std)  # fmt: skip
 
 
 def test_the_options_key_is_stable_across_processes_and_sees_every_field() -> None:
@@ -428,11 +432,10 @@ def test_manifest_rows_resolve_paths_and_robot_files(tmp_path: Path) -> None:
     assert c.robot_id == "r3"
 
 
-def _rows_of(robots: dict[str, list[tuple[str, float]]]) -> list[dict[str, object]]:
-    """fleet.parquet-like rows: per robot, (recorded_at, stiffness) of joint1."""
+def _rows_of(robots: dict[str, list[tuple[str, float]]]) -> list[FleetRow]:
+    """Fleet rows: per robot, (recorded_at, stiffness) of joint1."""
     return [
-        {"robot_id": robot, "joint": "joint1", "status": "ok", "stiffness": e,
-         "stiffness_std": 0.5, "recorded_at": when}
+        FleetRow(robot, f"{robot}-{when}.mcap", "joint1", when, stiffness=e, stiffness_std=0.5)
         for robot, points in robots.items() for when, e in points
     ]  # fmt: skip
 
@@ -470,14 +473,25 @@ def test_a_batch_with_nothing_identified_does_not_pass(tmp_path: Path) -> None:
     assert "FAIL: nothing to report" in (tmp_path / "report.html").read_text()
 
 
-def test_a_skipped_outlier_test_is_said(tmp_path: Path) -> None:
+def test_a_fleet_table_of_other_columns_is_refused_in_one_line(tmp_path: Path) -> None:
+    """A fleet.parquet without the columns the rows are typed by (another version's, or
+    not hgobs') is named as such, not read with columns missing."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    rows = [{"robot_id": "a", "joint": "joint1", "stiffness": 900.0}]
+    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "fleet.parquet")
+    result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
+    assert result.exit_code == 2
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert "fleet.parquet: not a fleet table of this hgobs version" in result.stderr
+
+
+def test_a_skipped_outlier_test_is_said(tmp_path: Path) -> None:
     rows = _rows_of(
         {"a": [("2026-01-01T00:00:00Z", 900.0)], "b": [("2026-01-02T00:00:00Z", 901.0)]}
     )
-    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "fleet.parquet")
+    write_tables(tmp_path, Tables(rows))
     result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
     assert result.exit_code == 0, result.stderr
     assert "joint1: only 2 robots; no outlier test" in result.stderr
@@ -668,9 +682,6 @@ def test_a_fleet_with_a_suspect_signal_does_not_pass_and_shows_each_robot(tmp_pa
     joint trusts the link side and suspects the torque signal. The report fails on it (not
     on an outlier or drift, neither of which two single-log robots can test, and it says
     so), and shows per robot its E, trusted side and warnings."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
     from hgcli.document import report_dict
     from hgcli.fleet.store import fleet_rows
     from hgcli.robot import load_robot
@@ -690,8 +701,9 @@ def test_a_fleet_with_a_suspect_signal_does_not_pass_and_shows_each_robot(tmp_pa
                              "recorded_at": f"2026-03-0{robot[1]}T10:00:00Z"}  # fmt: skip
         documents.append(document)
     rows = fleet_rows(documents)
-    assert {r["trusted_side"] for r in rows} == {"link"}
-    pq.write_table(pa.Table.from_pylist(rows), tmp_path / "fleet.parquet")
+    assert {r.trusted_side for r in rows} == {frozenset({Relation.LINK})}
+    write_tables(tmp_path, Tables(rows))
+    assert [r.columns() for r in read_fleet(tmp_path)] == [r.columns() for r in rows]
     result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
     assert result.exit_code == 0, result.stderr
     verdict = json.loads((tmp_path / "verdict.json").read_text())
@@ -726,8 +738,9 @@ def test_a_worn_segment_of_a_harmonic_drive_is_an_outlier_of_its_own() -> None:
         k1 = 495.0 * (0.9 if i == 0 else 1.0) + i
         for week in range(2):
             row = _row(f"r{i}", week, 900.0 + i)
-            fleet.append({**row, "catalog_k1": k1, "catalog_k1_std": 1.0,
-                          "catalog_k2": 765.0 + i, "catalog_k2_std": 2.0})  # fmt: skip
+            spring = {Unknown.CATALOG_K1: Quantity(k1, 1.0),
+                      Unknown.CATALOG_K2: Quantity(765.0 + i, 2.0)}  # fmt: skip
+            fleet.append(replace(row, quantities=spring))
     verdict = analyse(fleet)
     assert [(o.robot_id, o.joint) for o in verdict.outliers] == [("r0", "joint1 K1")]
     assert {j.joint for j in verdict.joints} == {"joint1", "joint1 K1", "joint1 K2"}

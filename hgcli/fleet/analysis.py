@@ -21,12 +21,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
-from typing import Any
 
 import numpy as np
 from scipy import stats
+
+from hgcli.fleet.rows import OK, FleetRow
+from hgcli.identify.unknowns import Unknown
 
 SECONDS_PER_WEEK = 7 * 24 * 3600.0
 
@@ -164,17 +166,17 @@ def _time(text: str) -> datetime:
     return moment if moment.tzinfo else moment.replace(tzinfo=timezone.utc)
 
 
-def collect(rows: Iterable[dict[str, Any]]) -> tuple[list[Series], int, int]:
+def collect(rows: Iterable[FleetRow]) -> tuple[list[Series], int, int]:
     """Usable rows grouped per robot and joint, sorted by time; (series, used, excluded)."""
     groups: dict[tuple[str, str], list[tuple[datetime, str, float, float]]] = {}
     used = excluded = 0
     for row in rows:
-        e, s, when = row.get("stiffness"), row.get("stiffness_std"), row.get("recorded_at")
-        if row.get("status") != "ok" or e is None or s is None or not when:
+        e, s, when = row.stiffness, row.stiffness_std, row.recorded_at
+        if row.status != OK or e is None or s is None or not when:
             excluded += 1
             continue
         used += 1
-        groups.setdefault((row["robot_id"], row["joint"]), []).append((_time(when), when, e, s))
+        groups.setdefault((row.robot_id, row.joint), []).append((_time(when), when, e, s))
     series = []
     for (robot, joint), points in sorted(groups.items()):
         points.sort()
@@ -228,7 +230,7 @@ def level(series: Series, trend: Drift | None) -> Level:
 
 
 def analyse(
-    rows: Sequence[dict[str, Any]],
+    rows: Sequence[FleetRow],
     thresholds: Thresholds = Thresholds(),
     failures: Sequence[Failure] = (),
 ) -> Verdict:
@@ -271,40 +273,37 @@ def analyse(
                    suspects, tuple(untested))  # fmt: skip
 
 
-CATALOG_SERIES = (("K1", "catalog_k1"), ("K2", "catalog_k2"))  # (label, fleet-row key)
+CATALOG_SERIES = (("K1", Unknown.CATALOG_K1), ("K2", Unknown.CATALOG_K2))  # (label, unknown)
 
 
-def catalog_rows(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
+def catalog_rows(rows: Iterable[FleetRow]) -> list[FleetRow]:
     """The rows of a catalog spring's K1 and K2 as stiffness rows of joints "<joint> K1"
     and "<joint> K2" (none where no row has them)."""
-    out = []
-    for row in rows:
-        for label, key in CATALOG_SERIES:
-            if row.get(key) is not None:
-                out.append({**row, "joint": f"{row['joint']} {label}", "stiffness": row[key],
-                            "stiffness_std": row.get(f"{key}_std")})  # fmt: skip
-    return out
+    return [replace(row, joint=f"{row.joint} {label}", stiffness=found.value,
+                    stiffness_std=found.std)
+            for row in rows for label, unknown in CATALOG_SERIES
+            if (found := row.quantities.get(unknown)) is not None]  # fmt: skip
 
 
-def _robots(rows: Iterable[dict[str, Any]]) -> tuple[tuple[RobotJoint, ...], tuple[Suspect, ...]]:
+def _robots(rows: Iterable[FleetRow]) -> tuple[tuple[RobotJoint, ...], tuple[Suspect, ...]]:
     """Per robot and joint its latest log's number and every log's warnings; and every
     log whose warnings suspect a signal or model."""
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, str], list[FleetRow]] = {}
     suspects = []
     for row in rows:
-        groups.setdefault((row["robot_id"], row["joint"]), []).append(row)
-        if SUSPECTS in (row.get("warnings") or ""):
-            suspects.append(Suspect(row["robot_id"], row["joint"], row["log"], row["warnings"]))
+        groups.setdefault((row.robot_id, row.joint), []).append(row)
+        if SUSPECTS in row.warnings:
+            suspects.append(Suspect(row.robot_id, row.joint, row.log, row.warnings))
     out = []
     for (robot, joint), found in sorted(groups.items()):
-        found.sort(key=lambda r: _time(r["recorded_at"]) if r.get("recorded_at") else _EARLY)
+        found.sort(key=lambda r: _time(r.recorded_at) if r.recorded_at else _EARLY)
         latest = found[-1]
-        said = dict.fromkeys(w for r in found for w in (r.get("warnings") or "").split("; ") if w)
-        ok = latest.get("status") == "ok"
+        said = dict.fromkeys(w for r in found for w in r.warnings.split("; ") if w)
+        ok = latest.status == OK
         out.append(RobotJoint(
-            robot, joint, len(found), latest.get("recorded_at") or "",
-            latest.get("stiffness") if ok else None, latest.get("stiffness_std") if ok else None,
-            latest.get("trusted_side") or "", latest.get("unchecked") or "", tuple(said),
+            robot, joint, len(found), latest.recorded_at or "",
+            latest.stiffness if ok else None, latest.stiffness_std if ok else None,
+            latest.trusted, "; ".join(a.value for a in latest.unchecked), tuple(said),
         ))  # fmt: skip
     return tuple(out), tuple(suspects)
 

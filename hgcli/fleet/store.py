@@ -25,45 +25,16 @@ from pathlib import Path
 from typing import Any
 
 from hgcli.atomic import atomic_path, write_text
+from hgcli.document import DocumentError, read_document
 from hgcli.fleet.analysis import Failure
 from hgcli.fleet.manifest import FleetEntry
+from hgcli.fleet.rows import FLEET_COLUMNS, FleetRow
 from hgcli.fleet.task import Outcome
-from hgcli.identify.unknowns import UNKNOWNS, Unknown
 from hgcli.text import csv_cell
 
 INDEX = "index.json"
 
-# A harmonic drive's segments' stiffnesses: with their σ, for the fleet's outlier tests.
-SPRING_STDS = (Unknown.CATALOG_K1, Unknown.CATALOG_K2)
-FLEET_COLUMNS: tuple[tuple[str, str], ...] = (  # (column, pyarrow type)
-    ("robot_id", "string"),
-    ("log", "string"),
-    ("recorded_at", "string"),
-    ("joint", "string"),
-    ("method", "string"),
-    ("status", "string"),
-    ("stiffness", "float64"),  # N·m/rad
-    ("stiffness_std", "float64"),
-    ("stiffness_ci95_low", "float64"),
-    ("stiffness_ci95_high", "float64"),
-    *((UNKNOWNS[u].key(u), "float64") for u in UNKNOWNS if u is not Unknown.STIFFNESS),
-    *((UNKNOWNS[u].std_key(u), "float64") for u in SPRING_STDS),  # the fleet tests them too
-    ("sides_agree", "bool_"),
-    ("trusted_side", "string"),
-    ("unchecked", "string"),  # assumptions the number rests on unchecked, "; "-joined
-    ("residual_rms_nm", "float64"),
-    ("r_squared", "float64"),
-    ("excitation_snr", "float64"),
-    ("epsilon_s", "float64"),
-    ("key", "string"),
-    ("warnings", "string"),
-)
 FAILURE_COLUMNS = ("robot_id", "log", "kind", "message")
-_FROM_ESTIMATE = (  # fleet columns copied from the estimate under the same name
-    *(UNKNOWNS[u].key(u) for u in UNKNOWNS if u is not Unknown.STIFFNESS),
-    *(UNKNOWNS[u].std_key(u) for u in SPRING_STDS),
-    "sides_agree",
-)  # the units of each are the identify document's (hgcli.identify.unknowns)
 
 
 def result_path(out_dir: Path, entry: FleetEntry, key: str) -> Path:
@@ -149,51 +120,31 @@ def save_index(out_dir: Path, index: dict[str, dict[str, str]]) -> None:
 
 
 def load_result(path: Path) -> dict[str, Any] | None:
-    """A stored result, or None when missing or damaged (it is then re-done)."""
+    """A stored result, or None when missing, damaged or not one the result types read
+    (it is then re-done)."""
     try:
         document = json.loads(path.read_text())
     except (FileNotFoundError, json.JSONDecodeError):
         return None
-    return document if isinstance(document, dict) and "batch" in document else None
+    if not isinstance(document, dict) or "batch" not in document:
+        return None
+    if "joints" in document:
+        try:
+            read_document(document, path)
+        except DocumentError:
+            return None
+    return document
 
 
-def fleet_rows(documents: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """One row per robot × log × joint (logs that failed outright have none)."""
+def fleet_rows(documents: Iterable[dict[str, Any]]) -> list[FleetRow]:
+    """One row per robot × log × joint (logs that failed outright have none), each from
+    the stored result read back into its types."""
     rows = []
     for document in documents:
-        batch = document["batch"]
-        failure = batch.get("failure")
-        for joint in document.get("joints", []):
-            ci = joint.get("stiffness_ci95") or (None, None)
-            if joint.get("stiffness") is None:
-                status = "no-estimate"
-            elif failure is not None:
-                status = failure["kind"]
-            else:
-                status = "ok"
-            rows.append(
-                {
-                    "robot_id": batch["robot_id"],
-                    "log": batch["log"],
-                    "recorded_at": batch.get("recorded_at"),
-                    "joint": joint["name"],
-                    "method": joint["method"],
-                    "status": status,
-                    "stiffness": joint.get("stiffness"),
-                    "stiffness_std": joint.get("stiffness_std"),
-                    "stiffness_ci95_low": ci[0],
-                    "stiffness_ci95_high": ci[1],
-                    **{c: joint.get(c) for c in _FROM_ESTIMATE},
-                    "trusted_side": joint.get("trusted_side"),
-                    "unchecked": "; ".join(joint.get("unchecked", [])),
-                    "residual_rms_nm": joint.get("residual_rms_nm"),
-                    "r_squared": joint.get("r_squared"),
-                    "excitation_snr": (joint.get("excitation") or {}).get("snr"),
-                    "epsilon_s": document.get("observer", {}).get("epsilon_s"),
-                    "key": batch["key"],
-                    "warnings": "; ".join(joint.get("warnings", [])),
-                }
-            )
+        if "joints" not in document:  # failed outright: its batch part alone
+            continue
+        typed = read_document(document, Path(document["batch"]["log"]))
+        rows += [FleetRow.of(e, typed, document["batch"]) for e in typed.result.joints]
     return rows
 
 
@@ -222,7 +173,7 @@ class Tables:
     """The fleet tables' rows, gathered one result document at a time (a document is let
     go once its rows are taken: a batch's memory grows by rows, not by results)."""
 
-    rows: list[dict[str, Any]] = field(default_factory=list)
+    rows: list[FleetRow] = field(default_factory=list)
     failures: list[dict[str, str]] = field(default_factory=list)
 
     def add(self, document: dict[str, Any]) -> None:
@@ -239,7 +190,7 @@ def write_tables(out_dir: Path, tables: Tables) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    rows = tables.rows
+    rows = [row.columns() for row in tables.rows]
     names = [c for c, _ in FLEET_COLUMNS]
     write_text(out_dir / "fleet.csv", _csv(rows, names))
     schema = pa.schema([(c, getattr(pa, t)()) for c, t in FLEET_COLUMNS])
@@ -259,7 +210,7 @@ def read_failures(out_dir: Path) -> list[Failure]:
                 for r in csv.DictReader(stream)]  # fmt: skip
 
 
-def read_fleet(out_dir: Path) -> list[dict[str, Any]]:
+def read_fleet(out_dir: Path) -> list[FleetRow]:
     """The rows of DIR/fleet.parquet (written by ``hgobs batch``)."""
     import pyarrow.parquet as pq
 
@@ -269,6 +220,11 @@ def read_fleet(out_dir: Path) -> list[dict[str, Any]]:
     if not path.is_file():
         raise UsageError(out_dir, "no fleet.parquet here: run `hgobs batch --out-dir` first")
     try:
-        return list(pq.read_table(path).to_pylist())
+        table = pq.read_table(path).to_pylist()
     except (OSError, ValueError) as err:  # pyarrow's ArrowIOError / ArrowInvalid
         raise UsageError(path, f"cannot read the fleet table: {err}") from None
+    try:
+        return [FleetRow.from_columns(row) for row in table]
+    except (KeyError, ValueError) as err:
+        raise UsageError(path, f"not a fleet table of this hgobs version ({err!r}): run"
+                               " `hgobs batch` again") from None  # fmt: skip
