@@ -36,6 +36,7 @@ from hgcli.identify.catalog import (
     unreached,
 )
 from hgcli.identify.catalog import spring_signals as signals_of
+from hgcli.identify.context import FitContext
 from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
 from hgcli.identify.regression import SpringTrial, shape_of
 from hgcli.identify.result import (
@@ -46,7 +47,7 @@ from hgcli.identify.result import (
     JointEstimate,
     NuisanceMove,
 )
-from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.signals import FloatArray, JointSignals
@@ -77,18 +78,14 @@ def deflection_terms(
 
 
 def regress_catalog(
-    segments: Sequence[JointSignals],
-    chain: Chain,
-    trim: int,
-    every: int,
-    torque: SpringTorque,
-    method: Method,
-    rotor_inertia: Sequence[float | None],
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
+    context: FitContext, every: int, torque: SpringTorque, method: Method
 ) -> tuple[JointEstimate, ...]:
     """Per joint the catalog spring from the spring torque ``torque`` (module docstring),
     evaluated on every ``every``-th row; the estimates are ``method``'s."""
+    segments, chain, trim = context.segments, context.chain, context.trim
+    rotor_inertia, deflection_noise, limits = (
+        context.rotor_inertia, context.deflection_noise, context.limits
+    )  # fmt: skip
     deflection, rate = deflection_terms(segments, chain, trim, every)
     target = torque(segments, chain, trim, every)
     step = every * chain.step_s

@@ -34,9 +34,10 @@ from scipy.interpolate import CubicSpline
 
 from hgcli.identify import catalog_relation
 from hgcli.identify.catalog_relation import SpringTorque
+from hgcli.identify.context import FitContext
 from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
-from hgcli.identify.offset import DeflectionOffsets, detected, pull
+from hgcli.identify.offset import detected, pull
 from hgcli.identify.regression import CLOCK_SIGNIFICANCE, MAX_CLOCK_SHIFT_S, MotorSideTerms
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
@@ -46,7 +47,7 @@ from hgcli.identify.result import (
     JointEstimate,
     stiffness_refusal,
 )
-from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
@@ -97,15 +98,7 @@ def spring_torque(dynamics: LinkDynamics, segments: Sequence[JointSignals]) -> S
     return torque
 
 
-def regress_catalog(
-    segments: Sequence[JointSignals],
-    dynamics: LinkDynamics,
-    chain: Chain,
-    trim: int,
-    rotor_inertia: Sequence[float | None],
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
-) -> tuple[JointEstimate, ...]:
+def regress_catalog(context: FitContext, dynamics: LinkDynamics) -> tuple[JointEstimate, ...]:
     """Per joint the catalog spring (``--spring catalog``) from G τ_link,i, the relation
     of the joint torque sensors with the URDF's torque for theirs
     (:mod:`hgcli.identify.catalog_relation`), on every :func:`stride`-th row.
@@ -116,9 +109,8 @@ def regress_catalog(
     it is small. No clock offset is fitted here (the motor side's catalog fit has one).
     """
     return catalog_relation.regress_catalog(
-        segments, chain, trim, stride(chain), spring_torque(dynamics, segments), Method.LINK,
-        rotor_inertia, deflection_noise, limits,
-    )  # fmt: skip
+        context, stride(context.chain), spring_torque(dynamics, context.segments), Method.LINK
+    )
 
 
 @dataclass(frozen=True)
@@ -315,16 +307,7 @@ class FromMotorSide:
 
 
 def regress(
-    segments: Sequence[JointSignals],
-    dynamics: LinkDynamics,
-    chain: Chain,
-    trim: int,
-    rotor_inertia: Sequence[float | None],
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
-    cubic: bool = False,
-    offsets: DeflectionOffsets | None = None,
-    fine: DeflectionTerms | None = None,
+    context: FitContext, dynamics: LinkDynamics, fine: DeflectionTerms | None = None
 ) -> tuple[JointEstimate, ...]:
     """Per joint E from G τ_link,i = −E_i G (q_e,i − c_i), extrapolated to ε → 0.
 
@@ -344,6 +327,11 @@ def regress(
     ``fine``: the deflection terms at ε, when the motor side made them already
     (:class:`FromMotorSide`).
     """
+    segments, chain, trim = context.segments, context.chain, context.trim
+    rotor_inertia, deflection_noise, limits = (
+        context.rotor_inertia, context.deflection_noise, context.limits
+    )  # fmt: skip
+    cubic, offsets = context.cubic, context.found_offsets()
     coarse = replace(chain, epsilon_s=2 * chain.epsilon_s)
     trim = 2 * trim  # the samples the 2ε chain has settled on, for both fits
     usable = [s for s in segments if s.samples > 2 * trim]
@@ -361,8 +349,6 @@ def regress(
     n = dynamics.dof
     shift = np.zeros(n)
     fine = fine or deflection_terms(usable, chain, trim, every, shift)
-    if offsets is None:
-        offsets = DeflectionOffsets.none(np.asarray(deflection_noise))
     applied = offsets.applied_rad
     pools = [fine.pool(torque, i, step, cubic) for i in range(n)]
     trial = [_fit(pools[i], True, cubic, True) for i in range(n)]

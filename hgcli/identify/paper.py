@@ -28,15 +28,15 @@ the torque step there, so u is taken as ``(u[k-1] + u[k]) / 2``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
 
+from hgcli.identify.context import FitContext
 from hgcli.identify.covariance import t_quantile
 from hgcli.identify.methods import Needs
 from hgcli.identify.result import Excitation, JointEstimate
-from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.settings import Method
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Passes, Realization
 from hgcli.observer.gains import ChainGains
@@ -78,39 +78,28 @@ def pointwise_stiffness(
     return np.asarray(stiffness), deflection
 
 
-def aggregate(
-    segments: Sequence[JointSignals],
-    rotor_inertia: Sequence[float | None],
-    chain: Chain,
-    torque_hold: Hold,
-    trim: int,
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
-) -> tuple[JointEstimate, ...]:
+def aggregate(context: FitContext) -> tuple[JointEstimate, ...]:
     """Robust aggregate of the motor-side Ê(t) per joint; joints without J get no estimate."""
+    segments, rotor_inertia, chain, torque_hold, trim = (
+        context.segments, context.rotor_inertia, context.chain, context.hold, context.trim
+    )  # fmt: skip
     inertia = np.array([np.nan if j is None else j for j in rotor_inertia])
     parts = [pointwise_stiffness(s, inertia, chain, torque_hold) for s in segments]
     keeps = [slice(trim, s.samples - trim) for s in segments]
     pointwise = np.concatenate([p[0][k] for p, k in zip(parts, keeps, strict=True)])
     deflection = np.concatenate([p[1][k] for p, k in zip(parts, keeps, strict=True)])
-    return _aggregate(
-        Method.PAPER, segments[0].names, pointwise, deflection, rotor_inertia,
-        deflection_noise, limits,
-    )  # fmt: skip
+    return _aggregate(Method.PAPER, context, pointwise, deflection)
 
 
 def _aggregate(
-    method: Method,
-    names: Sequence[str],
-    pointwise: FloatArray,
-    deflection: FloatArray,
-    rotor_inertia: Sequence[float | None],
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
+    method: Method, context: FitContext, pointwise: FloatArray, deflection: FloatArray
 ) -> tuple[JointEstimate, ...]:
     """Per joint, the median of Ê(t) over the samples with an informative |q̂_e|."""
+    limits, deflection_noise, rotor_inertia = (
+        context.limits, context.deflection_noise, context.rotor_inertia
+    )  # fmt: skip
     estimates = []
-    for i, name in enumerate(names):
+    for i, name in enumerate(context.names):
         e_t, q_e = pointwise[:, i], deflection[:, i]
         threshold = limits.paper_informative_fraction * float(np.percentile(np.abs(q_e), 95))
         informative = (np.abs(q_e) >= threshold) & np.isfinite(e_t)
@@ -184,15 +173,7 @@ def full_pointwise_stiffness(
 
 
 def aggregate_full(
-    segments: Sequence[JointSignals],
-    rotor_inertia: Sequence[float | None],
-    dynamics: LinkDynamics,
-    chain: Chain,
-    velocity_gains: ChainGains,
-    torque_hold: Hold,
-    trim: int,
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
+    context: FitContext, dynamics: LinkDynamics, velocity_gains: ChainGains
 ) -> tuple[JointEstimate, ...]:
     """Robust aggregate of the full-model Ê(t) (``paper-full``); needs every joint's J.
 
@@ -200,11 +181,12 @@ def aggregate_full(
     logs the inverse is evaluated on at most MAX_FULL_ROWS evenly spaced rows: the
     median over 50 000 correlated samples is as good as over all of them.
     """
-    names = segments[0].names
+    segments, rotor_inertia, chain, torque_hold, trim = (
+        context.segments, context.rotor_inertia, context.chain, context.hold, context.trim
+    )  # fmt: skip
     if any(j is None for j in rotor_inertia):
-        nan = np.full((1, len(names)), np.nan)
-        return _aggregate(Method.PAPER_FULL, names, nan, nan, rotor_inertia,
-                          deflection_noise, limits)  # fmt: skip
+        nan = np.full((1, len(context.names)), np.nan)
+        return _aggregate(Method.PAPER_FULL, context, nan, nan)
     inertia = np.array(rotor_inertia, dtype=float)
     total = sum(s.samples - 2 * trim for s in segments)
     every = max(1, -(-total // MAX_FULL_ROWS))
@@ -215,8 +197,7 @@ def aggregate_full(
     ]  # fmt: skip
     pointwise = np.concatenate([p[0] for p in parts])
     deflection = np.concatenate([p[1] for p in parts])
-    return _aggregate(Method.PAPER_FULL, names, pointwise, deflection, rotor_inertia,
-                      deflection_noise, limits)  # fmt: skip
+    return _aggregate(Method.PAPER_FULL, context, pointwise, deflection)
 
 
 def _robust_median(values: FloatArray) -> tuple[float, float]:

@@ -4,31 +4,30 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from hgcli.errors import BadSamplesError, IdentificationError, UsageError
 from hgcli.identify import joint, link_side, paper, regression, spring_side
 from hgcli.identify.assumptions import unchecked
+from hgcli.identify.context import FitContext
 from hgcli.identify.hold import HoldDecision, decided
 from hgcli.identify.methods import Needs, lacking
-from hgcli.identify.offset import DeflectionOffsets
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
-    Excitation,
     Identification,
     JointEstimate,
     ObserverReport,
     Relation,
 )
-from hgcli.identify.settings import IdentifySettings, Method, Spring
+from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon
-from hgcli.signals import UNIFORM_STEP_TOLERANCE, FloatArray, JointSignals
+from hgcli.signals import UNIFORM_STEP_TOLERANCE, JointSignals
 
 
 def check_grid(signals: JointSignals) -> float:
@@ -105,23 +104,6 @@ def _epsilon_warnings(estimates: Sequence[JointEstimate], epsilon: float) -> dic
     return out
 
 
-def _refused(
-    segments: Sequence[JointSignals],
-    method: Method,
-    noise: FloatArray,
-    rotor_inertia: Sequence[float | None],
-    reason: str,
-) -> tuple[JointEstimate, ...]:
-    """Every joint refused for one ``reason``, with its excitation measured."""
-    deflection = np.concatenate([s.deflection_rad for s in segments])
-    return tuple(
-        JointEstimate.refused(
-            name, method, Excitation.of(deflection[:, i], float(noise[i])), reason, j
-        )
-        for i, (name, j) in enumerate(zip(segments[0].names, rotor_inertia, strict=True))
-    )
-
-
 def identify(
     segments: Sequence[JointSignals],
     rotor_inertia: Sequence[float | None],
@@ -140,6 +122,99 @@ def identify(
     With link ``dynamics`` (from the robot file's URDF) the link-side relation is
     identified too (:mod:`hgcli.identify.link_side`).
     """
+    say = stage or (lambda _: None)
+    design = _observer(segments, settings, resampled)
+    context = design.context(rotor_inertia, settings)
+    torque = segments[0].torque_nm is not None
+    sensors = segments[0].spring_nm is not None
+    if not (torque or sensors or dynamics is not None):
+        raise IdentificationError(
+            None,
+            "the log carries no motor torque (empty effort) and no joint torque sensors, and"
+            " the robot file names no URDF: hgobs needs a torque signal or a URDF (the link"
+            " side needs no torque)",
+        )
+    motor = None
+    if torque:
+        say("observer and motor side")
+        motor = _motor_side(context, design, settings, dynamics, sensors, say)
+        context = motor.context
+        estimates = dict(motor.estimates)
+    else:
+        estimates = {m: context.refused(m, NO_TORQUE) for m in (Method.REGRESSION, Method.PAPER)}
+    references: dict[Relation, tuple[JointEstimate, ...]] = {}
+    sides = None if motor is None else motor.sides
+    if dynamics is not None:
+        link, full, sides = _link_side(context, dynamics, motor, settings, say)
+        estimates[Method.LINK] = references[Relation.LINK] = link
+        estimates[Method.PAPER_FULL] = full
+    if sensors:
+        say("joint torque sensors (catalog spring)" if context.catalog else "joint torque sensors")
+        estimates[Method.SPRING] = references[Relation.SPRING] = (
+            spring_side.regress_catalog(context) if context.catalog
+            else spring_side.regress(context)
+        )  # fmt: skip
+    if references:
+        estimates[Method.JOINT] = joint.combine(sides, references, context.catalog)
+    if motor is not None:
+        estimates = _said(estimates, motor.sensitivity)
+    method = _headline(settings.method, estimates, torque, dynamics is not None, sensors)
+    estimates = _misfit_withheld(estimates)
+    estimates = {m: tuple(replace(e, unchecked=unchecked(e)) for e in found)
+                 for m, found in estimates.items()}  # fmt: skip
+    decision = design.decision if motor is None else motor.decision
+    report = design.report(settings, context.hold, decision, len(segments))
+    curves = () if motor is None else motor.curves
+    return Identification(method, report, estimates, settings.spring, curves)
+
+
+@dataclass(frozen=True)
+class _Observer:
+    """The observer designed for one log: ε, its filters, and what their start-up leaves."""
+
+    epsilon_s: float
+    auto: bool  # ε chosen from the data
+    chain: Chain
+    boundary_s: float  # the start-up transient at each end of a segment [s]
+    usable: tuple[JointSignals, ...]  # segments long enough to outlast it
+    decision: HoldDecision  # the torque's hold before the log is asked
+    resampled: bool  # the signals were brought onto a common grid (torque then smooth)
+
+    @property
+    def trim(self) -> int:
+        return math.ceil(self.boundary_s / self.chain.step_s)
+
+    @property
+    def coarse(self) -> Chain:
+        """The chain at 2ε (the ε check's: regression.epsilon_check)."""
+        return replace(self.chain, epsilon_s=2 * self.epsilon_s)
+
+    def context(
+        self, rotor_inertia: Sequence[float | None], settings: IdentifySettings
+    ) -> FitContext:
+        noise = np.median([regression.deflection_noise(s) for s in self.usable], axis=0)
+        return FitContext(self.usable, self.chain, self.trim, tuple(rotor_inertia), noise,
+                          settings.limits, self.decision.hold, settings.spring)  # fmt: skip
+
+    def report(
+        self, settings: IdentifySettings, hold: Hold, decision: HoldDecision, segments: int
+    ) -> ObserverReport:
+        return ObserverReport(
+            epsilon_s=float(self.epsilon_s), epsilon_auto=self.auto,
+            velocity_poles=settings.observer.velocity_gains.poles,
+            immersion_poles=self.chain.gains.poles, passes=settings.observer.passes,
+            torque_hold=hold, torque_hold_basis=decision.basis, boundary_layer_s=self.boundary_s,
+            sample_step_s=self.chain.step_s, segments=segments, segments_used=len(self.usable),
+            resampled=self.resampled,
+        )  # fmt: skip
+
+
+def _observer(
+    segments: Sequence[JointSignals], settings: IdentifySettings, resampled: bool
+) -> _Observer:
+    """The observer for ``segments``: ε (the settings' or chosen from the data), the
+    filter, the segments that outlast its start-up, and the torque's hold as far as the
+    settings decide it."""
     if not segments:
         raise IdentificationError(None, "no samples to identify from")
     steps = [check_grid(s) for s in segments]
@@ -167,10 +242,9 @@ def identify(
             f" automatic choice stays at or above {EPSILON_MIN_STEPS:g} steps)",
         )
     chain = Chain(gains, epsilon, step, passes=obs.passes, realization=Realization.FILTER)
-    coarse = replace(chain, epsilon_s=2 * epsilon)  # the ε check's (regression.epsilon_check)
     boundary = chain.boundary_layer_s()
     trim = math.ceil(boundary / step)
-    usable = [s for s in segments if s.samples > 4 * trim]
+    usable = tuple(s for s in segments if s.samples > 4 * trim)
     if not usable:
         raise IdentificationError(
             None,
@@ -178,170 +252,180 @@ def identify(
             f" ε = {epsilon * 1e3:.4g} ms (the observer's start-up transients take"
             f" {boundary:.3f} s at each end)",
         )
-    noise = np.median([regression.deflection_noise(s) for s in usable], axis=0)
-    names = segments[0].names
-    cubic = settings.spring is Spring.CUBIC
-    catalog = settings.spring is Spring.CATALOG
-    limits = settings.limits
-    torque = segments[0].torque_nm is not None
-    spring = segments[0].spring_nm is not None
-    if not (torque or spring or dynamics is not None):
-        raise IdentificationError(
-            None,
-            "the log carries no motor torque (empty effort) and no joint torque sensors, and"
-            " the robot file names no URDF: hgobs needs a torque signal or a URDF (the link"
-            " side needs no torque)",
+    return _Observer(epsilon, auto, chain, boundary, usable, decision, resampled)
+
+
+@dataclass(frozen=True)
+class _MotorSide:
+    """The motor side's results, and what the relations after it reuse."""
+
+    context: FitContext  # with the torque's hold and the deflection offsets it found
+    decision: HoldDecision
+    estimates: dict[Method, tuple[JointEstimate, ...]]  # regression and paper
+    sides: list[joint.MotorSide] | None  # its fits for the joint solution
+    curves: tuple[SpringCurve | None, ...]
+    sensitivity: dict[str, str]  # joint -> a user's ε moves its E (hgcli's own ε: none)
+    fine: link_side.FromMotorSide | None  # the link side's terms at ε, made from its own
+    refit: Callable[[dict[int, float]], tuple[tuple[JointEstimate, ...], ...]]  # its fits
+    # for the joint solution again, with the terms of these joints taken a clock earlier
+
+
+def _motor_side(
+    context: FitContext,
+    design: _Observer,
+    settings: IdentifySettings,
+    dynamics: LinkDynamics | None,
+    sensors: bool,
+    say: Callable[[str], None],
+) -> _MotorSide:
+    """The motor side's regression (every option set the other relations need, fitted
+    joint by joint on one set of columns), the torque's hold from the log where nothing
+    set it, the deflection offsets, and the paper's estimate."""
+    names, rotor_inertia, limits, catalog = (
+        context.names, context.rotor_inertia, context.limits, context.catalog
+    )  # fmt: skip
+    step, epsilon, coarse = context.chain.step_s, design.epsilon_s, design.coarse
+    joint_solution = dynamics is not None or sensors
+    lag = round(CORRELATION_LAG_EPSILONS * epsilon / step)
+    # The motor side alone; with a URDF or sensors also with a torque offset o, and with J
+    # free (the torque-scale check; the same fit when no J is given).
+    option_sets = [regression.FitOptions(spring=settings.spring)]
+    free_j = any(j is not None for j in rotor_inertia)
+    if joint_solution and not catalog:
+        option_sets.append(regression.FitOptions(spring=settings.spring, constant=True))
+        if free_j:
+            # (its linearity check too: where the torque is scaled, the joint solution
+            # reports from this fit, and a stiffening spring must still be said)
+            option_sets.append(regression.FitOptions(spring=settings.spring, constant=True,
+                                                     free_inertia=True))  # fmt: skip
+    elif free_j:  # the motor side alone (or a catalog's), checked by the robot file's J
+        option_sets.append(regression.FitOptions(spring=settings.spring, free_inertia=True))
+    fine = None
+    if dynamics is not None:  # the link side's deflection terms at ε, from these
+        fine = link_side.FromMotorSide([s.samples for s in context.segments], context.trim,
+                                       link_side.stride(context.chain), len(names))  # fmt: skip
+    source = regression.MotorSideSource(context.segments, context.chain, context.hold,
+                                        context.trim)  # fmt: skip
+
+    def fits(
+        source: regression.MotorSideSource, fine: link_side.FromMotorSide | None
+    ) -> regression.MotorSideFits:
+        return regression.fit_motor_side(source, names, rotor_inertia, context.deflection_noise,
+                                         limits, step, option_sets, lag, context.cubic, fine,
+                                         coarse=coarse)  # fmt: skip
+
+    motor_fits = fits(source, fine)
+    decision = design.decision
+    if settings.observer.torque_hold.fixed() is None and not design.resampled:
+        # (not from a nonlinear spring's linear fit: its delay is the misfit's)
+        decision = decided([e for e in motor_fits.estimates[0] if not _nonlinear(e)], step)
+        # A sampled torque: its fits again, with FOH. (Deciding from a pilot fit first
+        # would filter every joint once more for the held torques of most drives.)
+        if decision.hold is not context.hold:
+            say("motor side of a sampled torque")
+            source = replace(source, hold=decision.hold)
+            motor_fits = fits(source, fine)
+    fitted = motor_fits.estimates
+    # The deflection's zero offset, corrected before every nonlinear use of q_e.
+    offsets = motor_fits.offsets
+    segments = context.segments
+    if np.any(offsets.detected):
+        segments = tuple(s.deflection_corrected(offsets.applied_rad) for s in segments)
+    context = replace(context, segments=segments, hold=source.hold, offsets=offsets)
+    regressed = fitted[0]
+    if free_j and not joint_solution:
+        # (not where the spring is nonlinear: a linear fit's J-free s_J is its misfit's,
+        # 1.049 ± 0.006 on a harmonic drive's log, and no torque scale)
+        regressed = tuple(
+            a if _nonlinear(a) else joint.inertia_checked(joint.MotorSide(a, b))
+            for a, b in zip(fitted[0], fitted[-1], strict=True)
         )
-    offsets = DeflectionOffsets.none(noise)
-    curves: tuple[SpringCurve | None, ...] = ()
-    estimates: dict[Method, tuple[JointEstimate, ...]] = {}
-    motor: list[joint.MotorSide] | None = None
-    joint_solution = dynamics is not None or spring
-    say = stage or (lambda _: None)
-    fine: link_side.FromMotorSide | None = None  # the link side's terms at ε, if made
-    if torque:
-        say("observer and motor side")
-        lag = round(CORRELATION_LAG_EPSILONS * epsilon / step)
-        # Every option set the methods need, fitted joint by joint on one set of columns:
-        # the motor side alone; with a URDF or sensors also with a torque offset o, and
-        # with J free (the torque-scale check; the same fit when no J is given).
-        option_sets = [regression.FitOptions(spring=settings.spring)]
-        free_j = any(j is not None for j in rotor_inertia)
-        if joint_solution and not catalog:
-            option_sets.append(regression.FitOptions(spring=settings.spring, constant=True))
-            if free_j:
-                # (its linearity check too: where the torque is scaled, the joint solution
-                # reports from this fit, and a stiffening spring must still be said)
-                option_sets.append(regression.FitOptions(spring=settings.spring, constant=True,
-                                                         free_inertia=True))  # fmt: skip
-        elif free_j:  # the motor side alone (or a catalog's), checked by the robot file's J
-            option_sets.append(regression.FitOptions(spring=settings.spring, free_inertia=True))
-        if dynamics is not None:  # the link side's deflection terms at ε, from these
-            fine = link_side.FromMotorSide([s.samples for s in usable], trim,
-                                           link_side.stride(chain), len(names))  # fmt: skip
-        source = regression.MotorSideSource(tuple(usable), chain, hold, trim)
-        motor_fits = regression.fit_motor_side(source, names, rotor_inertia, noise, limits,
-                                               step, option_sets, lag, cubic, fine,
-                                               coarse=coarse)  # fmt: skip
-        if fixed is None and not resampled:
-            # (not from a nonlinear spring's linear fit: its delay is the misfit's)
-            decision = decided([e for e in motor_fits.estimates[0] if not _nonlinear(e)], step)
-            # A sampled torque: its fits again, with FOH. (Deciding from a pilot fit first
-            # would filter every joint once more for the held torques of most drives.)
-            if decision.hold is not hold:
-                say("motor side of a sampled torque")
-                hold = decision.hold
-                source = replace(source, hold=hold)
-                motor_fits = regression.fit_motor_side(source, names, rotor_inertia, noise,
-                                                       limits, step, option_sets, lag, cubic,
-                                                       fine, coarse=coarse)  # fmt: skip
-        fitted = motor_fits.estimates
-        curves = motor_fits.curves
-        # The deflection's zero offset, corrected before every nonlinear use of q_e.
-        offsets = motor_fits.offsets
-        if np.any(offsets.detected):
-            usable = [s.deflection_corrected(offsets.applied_rad) for s in usable]
-        estimates[Method.REGRESSION] = fitted[0]
-        if free_j and not joint_solution:
-            # (not where the spring is nonlinear: a linear fit's J-free s_J is its misfit's,
-            # 1.049 ± 0.006 on a harmonic drive's log, and no torque scale)
-            estimates[Method.REGRESSION] = tuple(
-                a if _nonlinear(a) else joint.inertia_checked(joint.MotorSide(a, b))
-                for a, b in zip(fitted[0], fitted[-1], strict=True)
-            )
-        sensitivity = {} if auto else _epsilon_warnings(fitted[0], epsilon)
-        estimates[Method.PAPER] = _against(paper.aggregate(
-            usable, rotor_inertia, chain, hold, trim, noise, limits
-        ), estimates[Method.REGRESSION]) if not catalog else _refused(
-            usable, Method.PAPER, noise, rotor_inertia, LINEAR_ONLY)  # fmt: skip
-        if joint_solution:  # the motor side with a torque offset o, J as given and free
-            # (a catalog's fits no o: its zero holds it, docs/harmonic-drives.md)
-            anchored = fitted[0 if catalog else 1]
-            scaled = fitted[-1] if free_j else anchored
-            motor = [joint.MotorSide(a, b) for a, b in zip(anchored, scaled, strict=True)]
-    else:
-        for method in (Method.REGRESSION, Method.PAPER):
-            estimates[method] = _refused(usable, method, noise, rotor_inertia, NO_TORQUE)
-    references: dict[Relation, tuple[JointEstimate, ...]] = {}
-    if catalog and dynamics is not None:  # the URDF's spring torque, its own shape search
+    estimates = {
+        Method.REGRESSION: regressed,
+        Method.PAPER: context.refused(Method.PAPER, LINEAR_ONLY) if catalog
+        else _against(paper.aggregate(context), regressed),
+    }  # fmt: skip
+    sides = None
+    if joint_solution:  # the motor side with a torque offset o, J as given and free
+        # (a catalog's fits no o: its zero holds it, docs/harmonic-drives.md)
+        anchored = fitted[0 if catalog else 1]
+        scaled = fitted[-1] if free_j else anchored
+        sides = [joint.MotorSide(a, b) for a, b in zip(anchored, scaled, strict=True)]
+
+    def refit(clocks: dict[int, float]) -> tuple[tuple[JointEstimate, ...], ...]:
+        return regression.fit_motor_side(
+            source, names, rotor_inertia, context.deflection_noise, limits, step,
+            option_sets[1:], lag, context.cubic, clock_s=clocks, coarse=coarse,
+        ).estimates  # fmt: skip
+
+    sensitivity = {} if design.auto else _epsilon_warnings(fitted[0], epsilon)
+    return _MotorSide(context, decision, estimates, sides, motor_fits.curves, sensitivity,
+                      fine, refit)  # fmt: skip
+
+
+def _link_side(
+    context: FitContext,
+    dynamics: LinkDynamics,
+    motor: _MotorSide | None,
+    settings: IdentifySettings,
+    say: Callable[[str], None],
+) -> tuple[tuple[JointEstimate, ...], tuple[JointEstimate, ...], list[joint.MotorSide] | None]:
+    """The link side's estimates and the paper's full-model ones; and the motor side's
+    fits for the joint solution, refitted where the link side found a clock offset."""
+    sides = None if motor is None else motor.sides
+    if context.catalog:  # the URDF's spring torque, its own shape search
         say("link side (URDF dynamics, catalog spring)")
-        estimates[Method.LINK] = link_side.regress_catalog(
-            usable, dynamics, chain, trim, rotor_inertia, noise, limits
-        )
-        references[Relation.LINK] = estimates[Method.LINK]
-        estimates[Method.PAPER_FULL] = _refused(usable, Method.PAPER_FULL, noise, rotor_inertia,
-                                                LINEAR_ONLY)  # fmt: skip
-    elif dynamics is not None:
-        say("link side (URDF dynamics)")
-        estimates[Method.LINK] = link_side.regress(
-            usable, dynamics, chain, trim, rotor_inertia, noise, limits, cubic, offsets,
-            None if fine is None else fine.terms,  # taken from the motor side's terms
-        )  # fmt: skip
-        references[Relation.LINK] = estimates[Method.LINK]
-        clocks = {} if motor is None else _clock_offsets(estimates[Method.LINK], motor)
-        if motor is not None and clocks:
-            # The link side resolves a clock offset the motor side cannot (there it shares
-            # the θ̇ direction with b and the delay): the motor side's fits for the joint
-            # solution again, with the terms taken that much earlier.
-            say("motor side with the link side's clock offset")
-            again = regression.fit_motor_side(source, names, rotor_inertia, noise, limits,
-                                              step, option_sets[1:], lag, cubic,
-                                              clock_s=clocks, coarse=coarse).estimates  # fmt: skip
-            for k, i in enumerate(sorted(clocks)):
-                motor[i] = joint.MotorSide(again[0][k], again[-1][k])
-        estimates[Method.PAPER_FULL] = (
-            _against(paper.aggregate_full(
-                usable, rotor_inertia, dynamics, chain, obs.velocity_gains, hold, trim, noise,
-                limits,
-            ), estimates[Method.REGRESSION])
-            if torque
-            else _refused(usable, Method.PAPER_FULL, noise, rotor_inertia, NO_TORQUE)
-        )  # fmt: skip
-    if spring:  # (a catalog's relation has its own search: a check of the motor side)
-        say("joint torque sensors (catalog spring)" if catalog else "joint torque sensors")
-        estimates[Method.SPRING] = (
-            spring_side.regress_catalog(usable, chain, trim, rotor_inertia, noise, limits)
-            if catalog
-            else spring_side.regress(usable, chain, trim, rotor_inertia, noise, limits, cubic,
-                                     offsets)
-        )  # fmt: skip
-        references[Relation.SPRING] = estimates[Method.SPRING]
-    if references:
-        estimates[Method.JOINT] = joint.combine(motor, references, catalog)
-    if torque and not auto:
-        for key in (Method.REGRESSION, Method.JOINT):
-            if key in estimates:
-                estimates[key] = tuple(
-                    replace(e, warnings=(*e.warnings, sensitivity[e.name]))
-                    if e.name in sensitivity else e
-                    for e in estimates[key]
-                )  # fmt: skip
-    method = settings.method
-    if method is Method.JOINT and not references:
-        method = Method.REGRESSION  # the motor side is all the log and robot file support
-    have = {n for n, ok in ((Needs.TORQUE, torque), (Needs.URDF, dynamics is not None),
-                            (Needs.SENSORS, spring)) if ok}  # fmt: skip
+        return (link_side.regress_catalog(context, dynamics),
+                context.refused(Method.PAPER_FULL, LINEAR_ONLY), sides)  # fmt: skip
+    say("link side (URDF dynamics)")
+    fine = None if motor is None or motor.fine is None else motor.fine.terms
+    link = link_side.regress(context, dynamics, fine)  # (fine: from the motor side's terms)
+    if motor is None:
+        return link, context.refused(Method.PAPER_FULL, NO_TORQUE), sides
+    clocks = {} if sides is None else _clock_offsets(link, sides)
+    if sides is not None and clocks:
+        # The link side resolves a clock offset the motor side cannot (there it shares the
+        # θ̇ direction with b and the delay): the motor side's fits for the joint solution
+        # again, with the terms taken that much earlier.
+        say("motor side with the link side's clock offset")
+        again = motor.refit(clocks)
+        sides = list(sides)
+        for k, i in enumerate(sorted(clocks)):
+            sides[i] = joint.MotorSide(again[0][k], again[-1][k])
+    full = paper.aggregate_full(context, dynamics, settings.observer.velocity_gains)
+    return link, _against(full, motor.estimates[Method.REGRESSION]), sides
+
+
+def _said(
+    estimates: dict[Method, tuple[JointEstimate, ...]], sensitivity: dict[str, str]
+) -> dict[Method, tuple[JointEstimate, ...]]:
+    """The regression's and the joint solution's estimates with the warning that a
+    user's ε moves their E, where it does."""
+    out = dict(estimates)
+    for key in (Method.REGRESSION, Method.JOINT):
+        if key in out:
+            out[key] = tuple(replace(e, warnings=(*e.warnings, sensitivity[e.name]))
+                             if e.name in sensitivity else e for e in out[key])  # fmt: skip
+    return out
+
+
+def _headline(
+    asked: Method,
+    estimates: dict[Method, tuple[JointEstimate, ...]],
+    torque: bool,
+    urdf: bool,
+    sensors: bool,
+) -> Method:
+    """The headline method: the one asked for (the joint solution falls back on the
+    regression where the motor side is all the log and robot file support), refused
+    with what it needs where it could not run."""
+    method = Method.REGRESSION if asked is Method.JOINT and Method.JOINT not in estimates else asked
     if method not in estimates:  # (a method that ran refuses its joints with the reason)
+        have = {n for n, ok in ((Needs.TORQUE, torque), (Needs.URDF, urdf),
+                                (Needs.SENSORS, sensors)) if ok}  # fmt: skip
         needs = " and ".join(n.value for n in lacking(method, have))
         raise IdentificationError(None, f"method {method.value} needs {needs}")
-    estimates = _misfit_withheld(estimates)
-    estimates = {m: tuple(replace(e, unchecked=unchecked(e)) for e in found)
-                 for m, found in estimates.items()}  # fmt: skip
-    report = ObserverReport(
-        epsilon_s=float(epsilon),
-        epsilon_auto=auto,
-        velocity_poles=obs.velocity_gains.poles,
-        immersion_poles=gains.poles,
-        passes=obs.passes,
-        torque_hold=hold,
-        torque_hold_basis=decision.basis,
-        boundary_layer_s=boundary,
-        sample_step_s=step,
-        segments=len(segments),
-        segments_used=len(usable),
-        resampled=resampled,
-    )
-    return Identification(method, report, estimates, settings.spring, curves)
+    return method
 
 
 # What a linear fit of a nonlinear spring makes up: its misfit follows the motion, and the

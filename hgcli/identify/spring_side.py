@@ -26,10 +26,11 @@ from dataclasses import replace
 import numpy as np
 
 from hgcli.identify import catalog_relation
+from hgcli.identify.context import FitContext
 from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
-from hgcli.identify.offset import DeflectionOffsets, detected, pull
+from hgcli.identify.offset import detected, pull
 from hgcli.identify.result import CORRELATION_LAG_EPSILONS, Evidence, Excitation, JointEstimate
-from hgcli.identify.settings import ExcitationLimits, Method
+from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.signals import FloatArray, JointSignals
@@ -50,23 +51,17 @@ def _terms(
     return deflection, rate, sensor_torque(segments, chain, trim), cubed
 
 
-def regress(
-    segments: Sequence[JointSignals],
-    chain: Chain,
-    trim: int,
-    rotor_inertia: Sequence[float | None],
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
-    cubic: bool = False,
-    offsets: DeflectionOffsets | None = None,
-) -> tuple[JointEstimate, ...]:
+def regress(context: FitContext) -> tuple[JointEstimate, ...]:
     """Per joint (E, d[, c][, k3]) from the sensors' torque (module docstring); the
-    constant is kept where ``offsets`` or this fit detects an offset
+    constant is kept where the motor side's offsets or this fit detect an offset
     (:mod:`hgcli.identify.offset`)."""
-    deflection, rate, torque, cubed = _terms(segments, chain, trim, cubic)
+    segments, chain, trim = context.segments, context.chain, context.trim
+    rotor_inertia, deflection_noise, limits = (
+        context.rotor_inertia, context.deflection_noise, context.limits
+    )  # fmt: skip
+    deflection, rate, torque, cubed = _terms(segments, chain, trim, context.cubic)
     lag = round(CORRELATION_LAG_EPSILONS * chain.epsilon_s / chain.step_s)
-    if offsets is None:
-        offsets = DeflectionOffsets.none(np.asarray(deflection_noise))
+    offsets = context.found_offsets()
     estimates = []
     for i, name in enumerate(segments[0].names):
         columns = {"stiffness": -deflection[:, i], "damping": -rate[:, i],
@@ -143,17 +138,7 @@ def sensor_torque(
     return np.concatenate(parts)
 
 
-def regress_catalog(
-    segments: Sequence[JointSignals],
-    chain: Chain,
-    trim: int,
-    rotor_inertia: Sequence[float | None],
-    deflection_noise: FloatArray,
-    limits: ExcitationLimits,
-) -> tuple[JointEstimate, ...]:
+def regress_catalog(context: FitContext) -> tuple[JointEstimate, ...]:
     """Per joint the catalog spring (``--spring catalog``, docs/harmonic-drives.md) from
     the sensors' torque (:mod:`hgcli.identify.catalog_relation`)."""
-    return catalog_relation.regress_catalog(
-        segments, chain, trim, 1, sensor_torque, Method.SPRING, rotor_inertia,
-        deflection_noise, limits,
-    )  # fmt: skip
+    return catalog_relation.regress_catalog(context, 1, sensor_torque, Method.SPRING)
