@@ -36,6 +36,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from hgcli.identify.columns import Key, Shape
 from hgcli.identify.covariance import Fit, combined_std
 from hgcli.identify.friction import unsmoothed_velocity
 from hgcli.identify.result import JointEstimate, NuisanceMove
@@ -313,14 +314,15 @@ CORNER_MIN_CHANGE = 0.02  # ... or |K_a − K_b| / K3 below which
 
 
 def catalog_unknowns(
-    fitted: Fit, columns: Mapping[str, int], shape: SpringShape
+    fitted: Fit, columns: Mapping[Key, int], shape: SpringShape
 ) -> dict[Unknown, Quantity | None]:
     """K1, K2, T1, T2, Fh, the loss 2 Fh / K1 [arcmin], v_h and the deflection's zero from
     a fit with the catalog's columns (coefficients K3, K1 − K3, K2 − K3, the corners'
     steps, Fh, the zero's step), σ by the delta method on the fit's covariance. A corner
     between stiffnesses the log does not tell apart (:data:`CORNER_SIGNIFICANCE`) is not
     identified: its torque is left out (None)."""
-    order = ["stiffness", "segment1", "segment2", "corner1", "corner2", "hysteresis"]
+    order = (Unknown.STIFFNESS, Shape.SEGMENT1, Shape.SEGMENT2, Shape.CORNER1, Shape.CORNER2,
+             Unknown.HYSTERESIS_TORQUE)  # fmt: skip
     index = [columns[name] for name in order]
     # (K3, d1, d2, c1, c2, Fh) -> (K1, K2, K3, c1, c2, Fh)
     to_catalog = np.eye(6)
@@ -351,7 +353,7 @@ def catalog_unknowns(
     scale = 2.0 * ARCMIN_PER_RAD
     grad = np.zeros(6)
     grad[0], grad[5] = -scale * fh / k1**2, scale / k1
-    step = columns.get("offset_step")
+    step = columns.get(Shape.OFFSET_STEP)
     zero = (
         Quantity(shape.offset_rad + float(fitted.coef[step]), float(fitted.std[step]))
         if step is not None
@@ -390,12 +392,13 @@ def unreached(estimate: JointEstimate, deflection: FloatArray) -> JointEstimate:
     return replace(estimate, warnings=(*estimate.warnings, said))
 
 
-def segment_moves(fits: tuple[Fit, Fit], names: Sequence[str]) -> list[NuisanceMove]:
+def segment_moves(fits: tuple[Fit, Fit], names: Sequence[Key]) -> list[NuisanceMove]:
     """How K1 and K2 move from the first fit to the second, where the fits' columns
     ``names`` hold their segments: K = K3 + (K − K3), the stiffness column (first) plus
     the segment's, their σ from both fits' scores (an ε check's, :class:`EpsilonCheck`)."""
     moves = []
-    for unknown, column in ((Unknown.CATALOG_K1, "segment1"), (Unknown.CATALOG_K2, "segment2")):
+    for unknown, column in ((Unknown.CATALOG_K1, Shape.SEGMENT1),
+                            (Unknown.CATALOG_K2, Shape.SEGMENT2)):  # fmt: skip
         if column in names:
             weights = np.zeros(len(names))
             weights[[0, list(names).index(column)]] = 1.0

@@ -36,6 +36,7 @@ from hgcli.identify.catalog import (
     unreached,
 )
 from hgcli.identify.catalog import spring_signals as signals_of
+from hgcli.identify.columns import Key, Shape
 from hgcli.identify.context import FitContext
 from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
 from hgcli.identify.regression import SpringTrial, shape_of
@@ -56,11 +57,11 @@ from hgcli.signals import FloatArray, JointSignals
 # segment trimmed by ``trim`` and every ``every``-th row kept, segments stacked.
 SpringTorque = Callable[[Sequence[JointSignals], Chain, int, int], FloatArray]
 
-CHECKED = {
-    "hysteresis": Unknown.HYSTERESIS_TORQUE,
-    "offset_step": Unknown.DEFLECTION_OFFSET,
-    "damping": Unknown.SPRING_DAMPING,
-}  # column -> the nuisance its ε check widens
+CHECKED: dict[Key, Unknown] = {  # column -> the nuisance its ε check widens
+    Unknown.HYSTERESIS_TORQUE: Unknown.HYSTERESIS_TORQUE,
+    Shape.OFFSET_STEP: Unknown.DEFLECTION_OFFSET,
+    Unknown.SPRING_DAMPING: Unknown.SPRING_DAMPING,
+}
 
 
 def deflection_terms(
@@ -108,7 +109,7 @@ def regress_catalog(
         if not estimate.identified:
             estimates.append(estimate)
             continue
-        k = index["damping"]
+        k = index[Unknown.SPRING_DAMPING]
         changes: dict[Unknown, Quantity | None] = {
             Unknown.SPRING_DAMPING: Quantity(float(fitted.coef[k]), float(fitted.std[k])),
             **catalog_unknowns(fitted, index, shape),
@@ -123,19 +124,19 @@ def regress_catalog(
 
 def _catalog_columns(
     signals: SpringSignals, shape: SpringShape, deflection: FloatArray, rate: FloatArray
-) -> dict[str, FloatArray]:
-    """The relation's columns for the catalog spring (:func:`regress_catalog`), named as
+) -> dict[Key, FloatArray]:
+    """The relation's columns for the catalog spring (:func:`regress_catalog`), keyed as
     :func:`~hgcli.identify.catalog.catalog_unknowns` reads them."""
     made = signals.columns(SPRING_COLUMNS, shape.corners, shape.hysteresis_velocity,
                            shape.offset_rad)  # fmt: skip
     k3, d1, d2 = shape.tangent
     return {
-        "stiffness": -(deflection - shape.offset_rad),
-        "segment1": -made["segment1"], "segment2": -made["segment2"],
-        "hysteresis": -made["hysteresis"], "damping": -rate,
-        "corner1": -made["corner1"], "corner2": -made["corner2"],
-        "offset_step": k3 + d1 * made["share1"] + d2 * made["share2"],
-        "hysteresis_step": -made["hysteresis_step"],
+        Unknown.STIFFNESS: -(deflection - shape.offset_rad),
+        Shape.SEGMENT1: -made["segment1"], Shape.SEGMENT2: -made["segment2"],
+        Unknown.HYSTERESIS_TORQUE: -made["hysteresis"], Unknown.SPRING_DAMPING: -rate,
+        Shape.CORNER1: -made["corner1"], Shape.CORNER2: -made["corner2"],
+        Shape.OFFSET_STEP: k3 + d1 * made["share1"] + d2 * made["share2"],
+        Shape.HYSTERESIS_STEP: -made["hysteresis_step"],
     }  # fmt: skip
 
 

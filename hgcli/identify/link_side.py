@@ -34,6 +34,7 @@ from scipy.interpolate import CubicSpline
 
 from hgcli.identify import catalog_relation
 from hgcli.identify.catalog_relation import SpringTorque
+from hgcli.identify.columns import Key
 from hgcli.identify.context import FitContext
 from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.moments import ColumnFn, Pool
@@ -153,9 +154,10 @@ class DeflectionTerms:
         return Pool(count, step_s, columns)
 
 
-REGRESSORS = {  # column of a fit -> (pool column, sign)
-    "stiffness": ("deflection", -1.0), "constant": ("ones", 1.0),
-    "cubic": ("deflection_cubed", -1.0), "clock": ("motor_velocity", -1.0),
+REGRESSORS: dict[Key, tuple[str, float]] = {  # column of a fit -> (pool column, sign)
+    Unknown.STIFFNESS: ("deflection", -1.0), Unknown.DEFLECTION_OFFSET: ("ones", 1.0),
+    Unknown.CUBIC_STIFFNESS: ("deflection_cubed", -1.0),
+    Unknown.LINK_CLOCK_OFFSET: ("motor_velocity", -1.0),
 }  # fmt: skip
 
 
@@ -166,11 +168,12 @@ def _fit(
     constant: bool,
     residual: bool = False,
     frequencies: int = 0,
-) -> tuple[Fit, list[str]]:
+) -> tuple[Fit, list[Key]]:
     """The fit of G τ on −G q_e [, 1] [, −G q_e³] [, −sG θ], and the columns' names
     (``frequencies``: K at least, :meth:`~hgcli.identify.moments.Pool.fit`)."""
-    optional = (("constant", constant), ("cubic", cubic), ("clock", clock))
-    names = ["stiffness"] + [name for name, wanted in optional if wanted]
+    optional = ((Unknown.DEFLECTION_OFFSET, constant), (Unknown.CUBIC_STIFFNESS, cubic),
+                (Unknown.LINK_CLOCK_OFFSET, clock))  # fmt: skip
+    names: list[Key] = [Unknown.STIFFNESS, *(key for key, wanted in optional if wanted)]
     design = np.column_stack([REGRESSORS[n][1] * pool.unit(REGRESSORS[n][0]) for n in names])
     return pool.fit(design, pool.unit("torque"), residual, frequencies), names
 
@@ -446,7 +449,7 @@ def regress(
             Unknown.DEFLECTION_OFFSET: Quantity(float(applied[i] + c_hat.value), c_hat.std),
         }
         if cubic:  # extrapolated to ε → 0 as E is
-            j = names.index("cubic")
+            j = names.index(Unknown.CUBIC_STIFFNESS)
             k3_fix = float(fitted.coef[j] - fitted_2.coef[j]) / 3.0
             k3_std = float(np.hypot(fitted.std[j], k3_fix))
             changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(fitted.coef[j]) + k3_fix, k3_std)

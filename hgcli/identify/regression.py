@@ -45,6 +45,7 @@ from hgcli.identify.catalog import (
     spring_signals,
     unreached,
 )
+from hgcli.identify.columns import Key, Shape
 from hgcli.identify.covariance import Fit, at_one_k, combined_std
 from hgcli.identify.friction import coulomb_law, unsmoothed_velocity
 from hgcli.identify.moments import ColumnFn, Pool
@@ -251,28 +252,32 @@ class FitOptions:
 # The pool of one joint's fits (hgcli.identify.moments): its columns, by the terms they are.
 POOL_COLUMNS = ("deflection", "velocity", "coulomb_sign", "acceleration", "deflection_cubed",
                 "deflection_rate")  # fmt: skip
-REGRESSORS = {  # column of a fit -> (pool column, sign); "delay" is −sG u at the delay
-    "stiffness": ("deflection", 1.0), "viscous": ("velocity", -1.0),
-    "coulomb": ("coulomb_sign", -1.0), "inertia": ("acceleration", -1.0),
-    "cubic": ("deflection_cubed", 1.0), "constant": ("ones", -1.0),
-    "clock": ("deflection_rate", 1.0),
-    # the catalog spring (SpringPart): K1 − K3, K2 − K3, the corners' and offset's steps, Fh
-    "segment1": ("segment1", 1.0), "segment2": ("segment2", 1.0),
-    "corner1": ("corner1", 1.0), "corner2": ("corner2", 1.0), "hysteresis": ("hysteresis", 1.0),
-    "hysteresis_step": ("hysteresis_step", 1.0),
+REGRESSORS: dict[Key, tuple[str, float]] = {  # a fit's column -> (pool column, sign);
+    # the delay's is −sG u at the delay, the offset step's −G K(q_e) (JointPool.design)
+    Unknown.STIFFNESS: ("deflection", 1.0), Unknown.VISCOUS_FRICTION: ("velocity", -1.0),
+    Unknown.COULOMB_FRICTION: ("coulomb_sign", -1.0),
+    Unknown.ROTOR_INERTIA: ("acceleration", -1.0),
+    Unknown.CUBIC_STIFFNESS: ("deflection_cubed", 1.0), Unknown.DEFLECTION_OFFSET: ("ones", -1.0),
+    Unknown.LINK_CLOCK_OFFSET: ("deflection_rate", 1.0),
+    # the catalog spring (SpringPart): K1 − K3, K2 − K3, the corners' steps, Fh, its rate
+    Shape.SEGMENT1: ("segment1", 1.0), Shape.SEGMENT2: ("segment2", 1.0),
+    Shape.CORNER1: ("corner1", 1.0), Shape.CORNER2: ("corner2", 1.0),
+    Unknown.HYSTERESIS_TORQUE: ("hysteresis", 1.0), Shape.HYSTERESIS_STEP: ("hysteresis_step", 1.0),
 }  # fmt: skip
 RATES = {"jerk": "acceleration", "coulomb_rate": "coulomb_sign"}  # pool column -> d/dt of term
 DERIVATIVES = {  # pool column -> the pool column of its rate (the delay's instrument)
     "acceleration": "jerk", "velocity": "acceleration", "coulomb_sign": "coulomb_rate",
     "deflection": "deflection_rate",
 }  # fmt: skip
-CATALOG_COLUMNS = ("segment1", "segment2", "hysteresis", "corner1", "corner2", "offset_step",
-                   "hysteresis_step")  # fmt: skip
-CHECKED_NUISANCES = {  # column of a fit -> the unknown whose σ its ε check widens
-    "viscous": Unknown.VISCOUS_FRICTION, "coulomb": Unknown.COULOMB_FRICTION,
-    "inertia": Unknown.ROTOR_INERTIA, "cubic": Unknown.CUBIC_STIFFNESS,
-    "constant": Unknown.DEFLECTION_OFFSET, "delay": Unknown.TORQUE_DELAY,
-    "hysteresis": Unknown.HYSTERESIS_TORQUE, "offset_step": Unknown.DEFLECTION_OFFSET,
+CATALOG_COLUMNS: tuple[Key, ...] = (Shape.SEGMENT1, Shape.SEGMENT2, Unknown.HYSTERESIS_TORQUE,
+                                    Shape.CORNER1, Shape.CORNER2, Shape.OFFSET_STEP,
+                                    Shape.HYSTERESIS_STEP)  # fmt: skip
+CHECKED_NUISANCES: dict[Key, Unknown] = {  # a fit's column -> the unknown whose σ its ε
+    # check widens (the constant's as c = κ / E)
+    **{u: u for u in (Unknown.VISCOUS_FRICTION, Unknown.COULOMB_FRICTION, Unknown.ROTOR_INERTIA,
+                      Unknown.CUBIC_STIFFNESS, Unknown.DEFLECTION_OFFSET, Unknown.TORQUE_DELAY,
+                      Unknown.HYSTERESIS_TORQUE)},
+    Shape.OFFSET_STEP: Unknown.DEFLECTION_OFFSET,
 }  # fmt: skip
 
 
@@ -342,7 +347,7 @@ class JointPool:
         return self.pool.column(self._torque(delay_s)[0])
 
     def design(
-        self, names: Sequence[str], known_inertia: float, delay_s: float
+        self, names: Sequence[Key], known_inertia: float, delay_s: float
     ) -> tuple[FloatArray, FloatArray]:
         """(A, c): the regressors named ``names`` and the target J s²Gθ − G u(t − τ_d) as
         combinations of the pool's columns."""
@@ -350,9 +355,9 @@ class JointPool:
         target = known_inertia * self.pool.unit("acceleration") - torque
         columns = []
         for name in names:
-            if name == "delay":
+            if name is Unknown.TORQUE_DELAY:
                 columns.append(-rate)
-            elif name == "offset_step":
+            elif name is Shape.OFFSET_STEP:
                 columns.append(-self._tangent())
             else:
                 column, sign = REGRESSORS[name]
@@ -360,7 +365,7 @@ class JointPool:
         return np.column_stack(columns), target
 
     def instrumented(
-        self, names: Sequence[str], known_inertia: float, delay_s: float
+        self, names: Sequence[Key], known_inertia: float, delay_s: float
     ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
         """(A, c, B): :meth:`design` and its instruments, each column its own but the
         delay's, whose instrument is the torque rate the motion predicts; None where the
@@ -390,7 +395,7 @@ class JointPool:
             if derivative is not None and np.isfinite(coef[k]):
                 rate = rate - coef[k] * sign * self.pool.unit(derivative)
         b = a.copy()
-        b[:, list(names).index("delay")] = -rate
+        b[:, list(names).index(Unknown.TORQUE_DELAY)] = -rate
         return a, c, b
 
     def _tangent(self) -> FloatArray:
@@ -434,7 +439,7 @@ class JointFit:
     fit: Fit
     delay_s: float
     design: tuple[FloatArray, FloatArray]  # (A, c) over its pool
-    columns: dict[str, int]  # unknown -> column of fit.coef
+    columns: dict[Key, int]  # unknown -> column of fit.coef
     instruments: FloatArray | None = None  # B over its pool (JointPool.instrumented)
     clock_shift_s: float = 0.0  # the motor-side terms were taken this much earlier
 
@@ -447,11 +452,11 @@ class JointFit:
         """The same fit with its residual samples formed (from the pool it came from)."""
         return replace(self, fit=self.refit(pool, residual=True))
 
-    def coef(self, name: str) -> float | None:
+    def coef(self, name: Key) -> float | None:
         index = self.columns.get(name)
         return None if index is None else float(self.fit.coef[index])
 
-    def std(self, name: str) -> float | None:
+    def std(self, name: Key) -> float | None:
         index = self.columns.get(name)
         return None if index is None else float(self.fit.std[index])
 
@@ -586,7 +591,7 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
         joint = joint if joint is None else replace(joint, clock_shift_s=0.0)
     condition = joint.fit.condition if joint is not None else float("inf")
     excitation = Excitation.of(pool.deflection, context.deflection_noise, condition)
-    e_hat = joint.coef("stiffness") if joint is not None else None
+    e_hat = joint.coef(Unknown.STIFFNESS) if joint is not None else None
     reason = _refusal(excitation, joint, limits, float("nan") if e_hat is None else e_hat)
     if joint is None or clock_fit is None or reason is not None:
         return JointEstimate.refused(
@@ -597,11 +602,15 @@ def _regress_joint(context: _Joint, pool: JointPool, options: FitOptions) -> Joi
     if prior is not None and not options.constant:
         # The offset was not applied: the same fit with its constant, whose E the
         # headline σ must cover too (a stiff joint's E hangs on its mean deflection).
-        with_offset = _fit_joint(used, known_j, replace(options, constant=True),
-                                 "clock" in joint.columns, joint.delay_s, 1)  # fmt: skip
-        if with_offset is not None and (e_with := with_offset.coef("stiffness")):
+        clock = Unknown.LINK_CLOCK_OFFSET in joint.columns
+        with_offset = _fit_joint(used, known_j, replace(options, constant=True), clock,
+                                 joint.delay_s, 1)  # fmt: skip
+        if with_offset is not None and (e_with := with_offset.coef(Unknown.STIFFNESS)):
             spread = _offset_allowance(used, joint, with_offset)
-            kappa, kappa_std = with_offset.coef("constant"), with_offset.std("constant")
+            kappa, kappa_std = (
+                with_offset.coef(Unknown.DEFLECTION_OFFSET),
+                with_offset.std(Unknown.DEFLECTION_OFFSET),
+            )
             if kappa is not None and kappa_std is not None:
                 prior = (prior[0], Quantity(kappa / e_with, kappa_std / abs(e_with)))
     joint = joint.with_residual(used)
@@ -624,7 +633,7 @@ def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
     one, two = at_one_k((a.fit, b.fit), lambda k: (
         a.refit(pool, frequencies=k), b.refit(pool, frequencies=k)
     ))  # fmt: skip
-    i, j = a.columns["stiffness"], b.columns["stiffness"]
+    i, j = a.columns[Unknown.STIFFNESS], b.columns[Unknown.STIFFNESS]
     noise = combined_std([(one, 1.0), (two, -1.0)], i) if i == j else float("inf")
     return pull(float(one.coef[i] - two.coef[j]), noise)
 
@@ -632,9 +641,9 @@ def _offset_allowance(pool: JointPool, a: JointFit, b: JointFit) -> float:
 def _clock_significant(joint: JointFit, shift_s: float = 0.0) -> bool:
     """Whether the clock offset, ``shift_s`` [s] the terms were taken earlier plus the
     column's c/E, is :data:`CLOCK_SIGNIFICANCE` σ from zero."""
-    k = joint.columns["clock"]
+    k = joint.columns[Unknown.LINK_CLOCK_OFFSET]
     c, c_std = float(joint.fit.coef[k]), float(joint.fit.std[k])
-    total = c + shift_s * (joint.coef("stiffness") or 0.0)  # E δ [N·m·s/rad]
+    total = c + shift_s * (joint.coef(Unknown.STIFFNESS) or 0.0)  # E δ [N·m·s/rad]
     return bool(abs(total) >= CLOCK_SIGNIFICANCE * c_std)
 
 
@@ -647,8 +656,12 @@ def _clock_offset(joint: JointFit | None) -> float | None:
     """
     if joint is None or not _clock_significant(joint):
         return None
-    stiffness = joint.coef("stiffness") or 0.0
-    shift = (joint.coef("clock") or 0.0) / stiffness if stiffness > 0 else float("inf")
+    stiffness = joint.coef(Unknown.STIFFNESS) or 0.0
+    shift = (
+        (joint.coef(Unknown.LINK_CLOCK_OFFSET) or 0.0) / stiffness
+        if stiffness > 0
+        else float("inf")
+    )
     return shift if abs(shift) <= MAX_CLOCK_SHIFT_S else None
 
 
@@ -683,7 +696,7 @@ def _fit_joint(
         design = pool.instrumented(names, inertia, delay)
         if design is None:
             return None
-        step = float(pool.pool.solve(*design)[columns["delay"]])
+        step = float(pool.pool.solve(*design)[columns[Unknown.TORQUE_DELAY]])
         if not np.isfinite(step):
             break
         delay += step
@@ -692,20 +705,24 @@ def _fit_joint(
         return None
     a, c, b = design
     joint = JointFit(pool.pool.fit(a, c, instruments=b), delay, (a, c), columns, b)
-    return replace(joint, delay_s=delay + (joint.coef("delay") or 0.0))
+    return replace(joint, delay_s=delay + (joint.coef(Unknown.TORQUE_DELAY) or 0.0))
 
 
 def _columns(
     known_j: float | None, options: FitOptions, clock: bool, steps: bool = True
-) -> tuple[list[str], float]:
+) -> tuple[list[Key], float]:
     """A joint fit's columns, and the J moved to its target (0 where J is a column); the
     catalog spring's with its corners' and offset's steps unless not ``steps``."""
     fit_j = known_j is None or options.free_inertia
-    names = ["stiffness", "viscous", "coulomb"]
-    names += ["inertia"] * fit_j + ["cubic"] * options.cubic
+    names: list[Key] = [Unknown.STIFFNESS, Unknown.VISCOUS_FRICTION, Unknown.COULOMB_FRICTION]
+    names += [Unknown.ROTOR_INERTIA] * fit_j + [Unknown.CUBIC_STIFFNESS] * options.cubic
     if options.catalog:
         names += list(CATALOG_COLUMNS if steps else CATALOG_COLUMNS[:3])
-    names += ["constant"] * options.constant + ["delay"] + ["clock"] * clock
+    names += (
+        [Unknown.DEFLECTION_OFFSET] * options.constant
+        + [Unknown.TORQUE_DELAY]
+        + [Unknown.LINK_CLOCK_OFFSET] * clock
+    )
     return names, 0.0 if fit_j else known_j or 0.0
 
 
@@ -720,8 +737,13 @@ def preliminary_offset(
     would otherwise pass for an offset); the offset is then removed to first order (the
     q_e² term of k3 (q_e − c)³ is left to the final fit's residual).
     """
-    names = ["stiffness", "constant", "viscous", "coulomb"]
-    names += ["inertia"] * (known_j is None) + ["cubic"] * cubic
+    names = [
+        Unknown.STIFFNESS,
+        Unknown.DEFLECTION_OFFSET,
+        Unknown.VISCOUS_FRICTION,
+        Unknown.COULOMB_FRICTION,
+    ]
+    names += [Unknown.ROTOR_INERTIA] * (known_j is None) + [Unknown.CUBIC_STIFFNESS] * cubic
     design = pool.design(names, known_j or 0.0, 0.0)
     if not pool.pool.finite(*design):
         return 0.0, float("nan")
@@ -1049,7 +1071,7 @@ def coulomb_transition(
     speed = float(np.sqrt(np.mean(terms.velocity[:, 0] ** 2)))
     if not speed > 0:
         return 0.0, None
-    k = names.index("coulomb")
+    k = names.index(Unknown.COULOMB_FRICTION)
     tried: dict[float, tuple[float, FloatArray | None]] = {}
 
     def residual(v: float, column: FloatArray | None) -> float:
@@ -1135,7 +1157,7 @@ def epsilon_check(
         if unknown is None:
             continue
         # (the constant as c = κ/E [rad], the deflection offset it reports)
-        scale = 1.0 / abs(e_hat) if name == "constant" else 1.0
+        scale = 1.0 / abs(e_hat) if name is Unknown.DEFLECTION_OFFSET else 1.0
         move = float(fits[0].coef[k] - fits[1].coef[k]) * scale
         noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], k) * scale
         nuisances.append(NuisanceMove(unknown, move, noise))
@@ -1299,7 +1321,7 @@ def _deflection_offset(
 ) -> Quantity | None:
     """c [rad]: the correction already applied plus κ / E where the constant is a column,
     else the first estimate (not applied: not detected)."""
-    kappa, kappa_std = joint.coef("constant"), joint.std("constant")
+    kappa, kappa_std = joint.coef(Unknown.DEFLECTION_OFFSET), joint.std(Unknown.DEFLECTION_OFFSET)
     applied = 0.0 if prior is None else prior[0]
     if kappa is not None and kappa_std is not None:
         return Quantity(applied + kappa / e_hat, kappa_std / e_hat)
@@ -1324,7 +1346,7 @@ def _refusal(
         return (
             f"regression is singular (condition number {cond:.2e}): excitation is not varied enough"
         )
-    std = joint.std("stiffness") or float("nan")
+    std = joint.std(Unknown.STIFFNESS) or float("nan")
     if not estimate > limits.min_significance * std:
         return (
             f"stiffness {estimate:.4g} ± {std:.2g} N·m/rad is not significantly positive:"
@@ -1348,38 +1370,49 @@ def _estimate(
     E's σ widened by ``spread`` [N·m/rad] in quadrature (an offset not applied); the
     catalog spring's unknowns where the fit has its columns (``shape``: their corners)."""
     fitted = joint.fit
-    k = joint.columns["stiffness"]
+    k = joint.columns[Unknown.STIFFNESS]
     e_hat, e_std = float(fitted.coef[k]), float(np.hypot(fitted.std[k], spread))
     half = float(fitted.half_width(0.95)[k]) * e_std / max(float(fitted.std[k]), 1e-300)
-    c, c_std = clock_fit.coef("clock") or 0.0, clock_fit.std("clock") or 0.0
-    e_clock, e_clock_std = clock_fit.coef("stiffness") or 0.0, clock_fit.std("stiffness") or 0.0
+    c, c_std = (
+        clock_fit.coef(Unknown.LINK_CLOCK_OFFSET) or 0.0,
+        clock_fit.std(Unknown.LINK_CLOCK_OFFSET) or 0.0,
+    )
+    e_clock, e_clock_std = (
+        clock_fit.coef(Unknown.STIFFNESS) or 0.0,
+        clock_fit.std(Unknown.STIFFNESS) or 0.0,
+    )
     offset = clock_fit.clock_shift_s + c / e_clock if e_clock else float("nan")
     offset_std: float | None = (
         float(np.hypot(c_std / e_clock, offset * e_clock_std / e_clock))
         if e_clock
         else float("nan")
     )
-    if "clock" not in clock_fit.columns:  # held where the link side gave it: not estimated
+    if (
+        Unknown.LINK_CLOCK_OFFSET not in clock_fit.columns
+    ):  # held where the link side gave it: not estimated
         offset, offset_std = clock_fit.clock_shift_s, None
-    v = joint.columns["viscous"]
+    v = joint.columns[Unknown.VISCOUS_FRICTION]
     viscous, viscous_std = float(fitted.coef[v]), float(fitted.std[v])
-    if "clock" in joint.columns:  # applied: b' = b − Eδ, b = b' + c and σ of the sum
-        c = joint.columns["clock"]
+    if (
+        Unknown.LINK_CLOCK_OFFSET in joint.columns
+    ):  # applied: b' = b − Eδ, b = b' + c and σ of the sum
+        c = joint.columns[Unknown.LINK_CLOCK_OFFSET]
         viscous += float(fitted.coef[c])
         variance = fitted.cov[v, v] + fitted.cov[c, c] + 2.0 * fitted.cov[v, c]
         viscous_std = float(np.sqrt(max(variance, 0.0)))
 
-    def quantity(column: str, value: float | None = None) -> Quantity | None:
+    def quantity(column: Key, value: float | None = None) -> Quantity | None:
         coef, std = joint.coef(column), joint.std(column)
         return None if coef is None else Quantity(coef if value is None else value, std)
 
     quantities = {
         Unknown.STIFFNESS: Quantity(e_hat, e_std),
         Unknown.VISCOUS_FRICTION: Quantity(viscous, viscous_std),
-        Unknown.COULOMB_FRICTION: quantity("coulomb"),
-        Unknown.ROTOR_INERTIA: quantity("inertia") or given(known_j).get(Unknown.ROTOR_INERTIA),
-        Unknown.CUBIC_STIFFNESS: quantity("cubic"),
-        Unknown.TORQUE_DELAY: Quantity(joint.delay_s, joint.std("delay")),
+        Unknown.COULOMB_FRICTION: quantity(Unknown.COULOMB_FRICTION),
+        Unknown.ROTOR_INERTIA: quantity(Unknown.ROTOR_INERTIA)
+        or given(known_j).get(Unknown.ROTOR_INERTIA),
+        Unknown.CUBIC_STIFFNESS: quantity(Unknown.CUBIC_STIFFNESS),
+        Unknown.TORQUE_DELAY: Quantity(joint.delay_s, joint.std(Unknown.TORQUE_DELAY)),
         Unknown.LINK_CLOCK_OFFSET: Quantity(offset, offset_std),
         Unknown.DEFLECTION_OFFSET: _deflection_offset(joint, e_hat, prior),
         **({} if shape is None else catalog_unknowns(fitted, joint.columns, shape)),
@@ -1422,8 +1455,10 @@ def _check_linearity(
     if trial is None:
         return estimate
     columns = trial.columns
-    k1, k3 = (float(trial.fit.coef[columns[c]]) for c in ("stiffness", "cubic"))
-    k3_std = float(trial.fit.std[columns["cubic"]])
+    k1, k3 = (
+        float(trial.fit.coef[columns[c]]) for c in (Unknown.STIFFNESS, Unknown.CUBIC_STIFFNESS)
+    )
+    k3_std = float(trial.fit.std[columns[Unknown.CUBIC_STIFFNESS]])
     change = _stiffening(pool, k1, k3) if k1 > 0 else 0.0
     stiffening = (abs(k3) >= NONLINEARITY_SIGNIFICANCE * k3_std
                   and abs(change) >= NONLINEARITY_MIN_STIFFENING)  # fmt: skip
@@ -1507,7 +1542,7 @@ def _drive_trial(
     speed = float(np.sqrt(np.mean(rate**2)))
     if not 0.0 < low < high or not speed > 0:
         return None
-    made = signals.columns(list(CATALOG_COLUMNS[:3]), Corners(low, high),
+    made = signals.columns([REGRESSORS[k][0] for k in CATALOG_COLUMNS[:3]], Corners(low, high),
                            HYSTERESIS_VELOCITIES[2] * speed)  # fmt: skip
     if not all(np.all(np.isfinite(v)) for v in made.values()):
         return None

@@ -26,6 +26,7 @@ from dataclasses import replace
 import numpy as np
 
 from hgcli.identify import catalog_relation
+from hgcli.identify.columns import Key
 from hgcli.identify.context import FitContext
 from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
 from hgcli.identify.offset import detected, pull
@@ -64,10 +65,12 @@ def regress(context: FitContext) -> tuple[JointEstimate, ...]:
     offsets = context.found_offsets()
     estimates = []
     for i, name in enumerate(segments[0].names):
-        columns = {"stiffness": -deflection[:, i], "damping": -rate[:, i],
-                   "constant": np.ones(deflection.shape[0])}  # fmt: skip
+        columns: dict[Key, FloatArray] = {
+            Unknown.STIFFNESS: -deflection[:, i], Unknown.SPRING_DAMPING: -rate[:, i],
+            Unknown.DEFLECTION_OFFSET: np.ones(deflection.shape[0]),
+        }  # fmt: skip
         if cubed is not None:
-            columns["cubic"] = -cubed[:, i]
+            columns[Unknown.CUBIC_STIFFNESS] = -cubed[:, i]
         trial = fitted = fit(np.column_stack(list(columns.values())), torque[:, i], chain.step_s)
         keep = bool(offsets.detected[i]) or detected(
             float(trial.coef[CONSTANT] / trial.coef[STIFFNESS]),
@@ -75,7 +78,7 @@ def regress(context: FitContext) -> tuple[JointEstimate, ...]:
             float(offsets.floor_rad[i]),
         )
         if not keep:  # refitted without the constant (hgcli.identify.offset)
-            del columns["constant"]
+            del columns[Unknown.DEFLECTION_OFFSET]
             fitted = fit(np.column_stack(list(columns.values())), torque[:, i], chain.step_s)
         index = {column: k for k, column in enumerate(columns)}
         excitation = Excitation.of(deflection[:, i], float(deflection_noise[i]), fitted.condition)
@@ -94,7 +97,7 @@ def regress(context: FitContext) -> tuple[JointEstimate, ...]:
             estimates.append(estimate)
             continue
 
-        coef, sd, k = fitted.coef, fitted.std, index["damping"]
+        coef, sd, k = fitted.coef, fitted.std, index[Unknown.SPRING_DAMPING]
         changes = {
             Unknown.SPRING_DAMPING: Quantity(float(coef[k]), float(sd[k])),
             Unknown.DEFLECTION_OFFSET: Quantity(  # from the fit that carried the constant
@@ -103,7 +106,7 @@ def regress(context: FitContext) -> tuple[JointEstimate, ...]:
             ),
         }
         if cubed is not None:
-            k = index["cubic"]
+            k = index[Unknown.CUBIC_STIFFNESS]
             changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(coef[k]), float(sd[k]))
         evidence = Evidence.of(fitted, e_hat, excitation.deflection_std_rad, lag)
         estimates.append(
