@@ -34,13 +34,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from compare_methods import configuration
 from docs_table import publish
 
+from hgcli.app.workflow import identify_log
 from hgcli.identify.settings import IdentifySettings
 from hgcli.identify.unknowns import Unknown, header
-from hgcli.robot import load_robot
+from hgcli.robot.file import load_robot
 from hgcli.sim.output import write_simulation
 from hgcli.sim.simulate import SimConfig, simulate
 from hgcli.sim.timing import LogTiming, TopicSchedule
-from hgcli.workflow import identify_log
 
 DELAY_S = 0.003
 SCALE, OFFSET_NM = 1.08, 0.3

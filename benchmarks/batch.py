@@ -23,10 +23,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from docs_table import write_table
 
+from hgcli.app.workflow import IdentifyOptions, identify_file
 from hgcli.fleet.manifest import read_manifest
 from hgcli.fleet.runner import BatchConfig, run_batch
 from hgcli.sim.fleet import FleetSpec, write_fleet
-from hgcli.workflow import IdentifyOptions, identify_file
 
 DATA = Path(__file__).resolve().parent / ".data"
 

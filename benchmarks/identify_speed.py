@@ -45,8 +45,7 @@ from ingest import DATA
 from installed import compile_package
 
 from hgcli.logs.contract import TopicContract
-from hgcli.logs.writers import LogFormat, write_log
-from hgcli.robot import JointSpec, robot_toml
+from hgcli.robot.file import JointSpec, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.output import joint_names
@@ -59,6 +58,7 @@ from hgcli.sim.presets import (
 )
 from hgcli.sim.simulate import Sensors, SimConfig, simulate
 from hgcli.sim.urdf import planar_urdf
+from hgcli.sim.writers import LogFormat, write_log
 
 GAP_NS = 1_000_000_000
 BOUND = """\

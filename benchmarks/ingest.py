@@ -32,8 +32,8 @@ import numpy as np
 from docs_table import write_table
 
 from hgcli.logs.reader import read_joint_states
-from hgcli.logs.writers import LogFormat, write_log
 from hgcli.signals import TopicSamples
+from hgcli.sim.writers import LogFormat, write_log
 
 DATA = Path(__file__).parent / ".data"
 TOPICS = ["/joint_states", "/motor_states"]

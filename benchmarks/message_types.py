@@ -27,8 +27,8 @@ from ingest import DATA, JOINTS, best, floor, synthetic
 
 from hgcli.logs.contract import Signal, Source, TopicContract
 from hgcli.logs.reader import read_signals
-from hgcli.logs.writers import LogFormat, write_log
 from hgcli.sim.messages import ARM_STATE, dynamic_joint_states, vendor_state
+from hgcli.sim.writers import LogFormat, write_log
 
 LAYOUTS = ("joint-states", "vendor-state", "dynamic-joint-states")
 
@@ -66,7 +66,7 @@ def reader(sources: dict[Signal, Source]) -> Callable[[Path], int]:
 
 def _one_by_one(sources: dict[Signal, Source]) -> Callable[[Path], int]:
     """read_signals with no layout tried: every message deserialized by rosbags."""
-    from hgcli.logs import messages
+    from hgcli.logs.decode import messages
 
     def read(path: Path) -> int:
         saved, messages.MAX_TEMPLATES = messages.MAX_TEMPLATES, 0
@@ -84,7 +84,7 @@ def rosbags_vendor(path: Path) -> int:
     from mcap.reader import make_reader
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    from hgcli.logs.msgtypes import normalized
+    from hgcli.logs.decode.msgtypes import normalized
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     rows = []

@@ -25,14 +25,14 @@ from pathlib import Path
 import numpy as np
 from docs_table import write_table
 
+from hgcli.app.workflow import identify_log
 from hgcli.identify.settings import IdentifySettings
-from hgcli.logs.writers import write_log
 from hgcli.review.recording import write_recording
-from hgcli.robot import JointSpec, load_robot, robot_toml
+from hgcli.robot.file import JointSpec, load_robot, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.presets import build_config
 from hgcli.sim.urdf import planar_urdf
-from hgcli.workflow import identify_log
+from hgcli.sim.writers import write_log
 
 DATA = Path(__file__).parent / ".data"
 JOINTS = tuple(f"joint{i + 1}" for i in range(7))

@@ -21,8 +21,8 @@ import numpy as np
 from docs_table import publish
 from installed import compile_package
 
-from hgcli.logs.writers import LogFormat, write_log
 from hgcli.signals import TopicSamples
+from hgcli.sim.writers import LogFormat, write_log
 
 FLOOR = """\
 from pathlib import Path

@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
+UInt8Array = NDArray[np.uint8]  # bytes as NumPy sees them
 
 ARCMIN_PER_RAD = 180.0 * 60.0 / np.pi  # a catalog's hysteresis loss is in arcmin
 UNIFORM_STEP_TOLERANCE = 0.01  # largest relative deviation of a step from the median step

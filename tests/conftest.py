@@ -10,10 +10,10 @@ from pathlib import Path
 import jsonschema
 import pytest
 
+from hgcli.app.schema import SCHEMA_FILE
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics, load_link_dynamics
-from hgcli.schema import SCHEMA_FILE
 from hgcli.signals import JointSignals
 from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.presets import build_config

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from hgcli.cli.app import app
 from hgcli.logs.reader import read_joint_states
-from hgcli.logs.writers import write_log
+from hgcli.sim.writers import write_log
 
 runner = CliRunner()
 

@@ -25,10 +25,10 @@ import pytest
 from mcap.reader import make_reader
 
 from hgcli.logs.contract import TopicContract
-from hgcli.logs.writers import LogFormat, write_log
-from hgcli.robot import JointSpec, robot_toml
+from hgcli.robot.file import JointSpec, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.output import topics_of
+from hgcli.sim.writers import LogFormat, write_log
 
 from .conftest import arm_config, simulated
 
@@ -172,9 +172,9 @@ def flip_unchunked(base: Base) -> Path:
     """Messages outside chunks are covered only by the data section's CRC."""
     from mcap.writer import Writer
 
-    from hgcli.logs.jointstate import Encoding
-    from hgcli.logs.ros2_msgs import JOINT_STATE, joint_state_schema
-    from hgcli.logs.writers import payloads
+    from hgcli.logs.decode.jointstate import Encoding
+    from hgcli.logs.decode.ros2_msgs import JOINT_STATE, joint_state_schema
+    from hgcli.sim.writers import payloads
 
     path = _fresh(base.dir / "flip-unchunked.mcap")
     with open(path, "wb") as handle:
@@ -264,9 +264,9 @@ def _write_as_received(path: Path, topics: list[TopicSamples]) -> None:
     """Each topic's messages in the given order, log (receive) time increasing in that order."""
     from mcap.writer import Writer
 
-    from hgcli.logs.jointstate import Encoding
-    from hgcli.logs.ros2_msgs import JOINT_STATE, joint_state_schema
-    from hgcli.logs.writers import payloads
+    from hgcli.logs.decode.jointstate import Encoding
+    from hgcli.logs.decode.ros2_msgs import JOINT_STATE, joint_state_schema
+    from hgcli.sim.writers import payloads
 
     with open(path, "wb") as handle:
         writer = Writer(handle, chunk_size=32 * 1024)
@@ -310,8 +310,8 @@ def reordered_names(base: Base) -> Path:
 def no_schema(base: Base) -> Path:
     from mcap.writer import Writer
 
-    from hgcli.logs.jointstate import Encoding
-    from hgcli.logs.writers import payloads
+    from hgcli.logs.decode.jointstate import Encoding
+    from hgcli.sim.writers import payloads
 
     path = base.dir / "noschema.mcap"
     with open(path, "wb") as handle:

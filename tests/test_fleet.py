@@ -361,12 +361,12 @@ def _row(robot: str, week: int, stiffness: float, std: float = 0.1) -> FleetRow:
 def test_the_options_key_is_stable_across_processes_and_sees_every_field() -> None:
     """The batch keys results by a digest of its options, not their ``repr``: the same
     in a fresh interpreter (with hash randomization), different for any option."""
+    from hgcli.app.workflow import IdentifyOptions
     from hgcli.fleet.keys import options_digest
     from hgcli.identify.settings import TorqueHold
     from hgcli.signals import Window
-    from hgcli.workflow import IdentifyOptions
 
-    code = ("from hgcli.fleet.keys import options_digest; from hgcli.workflow import"
+    code = ("from hgcli.fleet.keys import options_digest; from hgcli.app.workflow import"
             " IdentifyOptions; print(options_digest(IdentifyOptions()))")  # fmt: skip
     fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            env={**os.environ, "PYTHONHASHSEED": "random"}, check=True)  # fmt: skip
@@ -483,7 +483,8 @@ def test_a_fleet_table_of_other_columns_is_refused_in_one_line(tmp_path: Path) -
     pq.write_table(pa.Table.from_pylist(rows), tmp_path / "fleet.parquet")
     result = runner.invoke(app, ["fleet", "report", str(tmp_path)])
     assert result.exit_code == 2
-    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert "Traceback" not in result.stderr
     assert "fleet.parquet: not a fleet table of this hgobs version" in result.stderr
 
 
@@ -523,9 +524,9 @@ def test_robot_ids_that_sanitize_alike_keep_apart(tmp_path: Path) -> None:
 
 
 def test_outcomes_the_environment_decided_are_not_stored(fleet: Path, tmp_path: Path) -> None:
+    from hgcli.app.workflow import IdentifyOptions
     from hgcli.fleet.manifest import FleetEntry
     from hgcli.fleet.task import FailureKind, run_entry
-    from hgcli.workflow import IdentifyOptions
 
     robot = fleet / "robot.toml"
     gone = run_entry(FleetEntry(tmp_path / "elsewhere.mcap", "r9", robot, None), "k",
@@ -547,10 +548,10 @@ def test_outcomes_the_environment_decided_are_not_stored(fleet: Path, tmp_path: 
 
 
 def test_manifest_edits_are_honoured_on_resume(fleet: Path, batch_run, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from hgcli.app.workflow import IdentifyOptions
     from hgcli.fleet import store
     from hgcli.fleet.manifest import read_manifest
     from hgcli.fleet.runner import BatchConfig, plan
-    from hgcli.workflow import IdentifyOptions
 
     out, _ = batch_run
     rows = list(csv.DictReader((fleet / "manifest.csv").open()))
@@ -572,10 +573,10 @@ def test_manifest_edits_are_honoured_on_resume(fleet: Path, batch_run, tmp_path:
 
 
 def test_a_scheduler_without_workers_ends_the_batch(fleet: Path, tmp_path: Path) -> None:
+    from hgcli.app.workflow import IdentifyOptions
     from hgcli.errors import ClusterError
     from hgcli.fleet.manifest import from_paths
     from hgcli.fleet.runner import BatchConfig, run_batch
-    from hgcli.workflow import IdentifyOptions
 
     dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
     address_file = tmp_path / "scheduler.json"
@@ -682,11 +683,11 @@ def test_a_fleet_with_a_suspect_signal_does_not_pass_and_shows_each_robot(tmp_pa
     joint trusts the link side and suspects the torque signal. The report fails on it (not
     on an outlier or drift, neither of which two single-log robots can test, and it says
     so), and shows per robot its E, trusted side and warnings."""
-    from hgcli.document import report_dict
+    from hgcli.app.document import report_dict
+    from hgcli.app.workflow import identify_log
     from hgcli.fleet.store import fleet_rows
-    from hgcli.robot import load_robot
+    from hgcli.robot.file import load_robot
     from hgcli.sim.output import write_simulation
-    from hgcli.workflow import identify_log
 
     from .conftest import arm_config
 

@@ -10,17 +10,17 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from hgcli.app.workflow import identify_log
 from hgcli.errors import LogError, MissingJointError, MissingTopicError
 from hgcli.identify.settings import IdentifySettings
 from hgcli.logs.align import align, signals_of
 from hgcli.logs.contract import TimeSource
-from hgcli.logs.jointstate import Encoding, RawBatch, decode
+from hgcli.logs.decode.jointstate import Encoding, RawBatch, decode
+from hgcli.logs.decode.ros2_msgs import JOINT_STATE
 from hgcli.logs.reader import read_joint_states
-from hgcli.logs.ros2_msgs import JOINT_STATE
-from hgcli.logs.writers import LogFormat, payloads, write_log
-from hgcli.robot import load_robot
+from hgcli.robot.file import load_robot
 from hgcli.signals import TopicSamples
-from hgcli.workflow import identify_log
+from hgcli.sim.writers import LogFormat, payloads, write_log
 
 TOPICS = ["/joint_states", "/motor_states"]
 
@@ -86,7 +86,7 @@ def test_vectorized_payloads_equal_the_libraries_serializers() -> None:
     from mcap_ros2._dynamic import serialize_dynamic
     from rosbags.typesys import Stores, get_typestore
 
-    from hgcli.logs.ros2_msgs import joint_state_schema
+    from hgcli.logs.decode.ros2_msgs import joint_state_schema
 
     _link, motor = _topics(20)
     cdr = payloads(motor, Encoding.CDR)
@@ -259,7 +259,7 @@ def test_names_that_change_order_or_grow_midway_are_matched_by_name(tmp_path: Pa
     """The reader's preallocated arrays give way when a message's names differ."""
     from mcap.writer import Writer
 
-    from hgcli.logs.ros2_msgs import joint_state_schema
+    from hgcli.logs.decode.ros2_msgs import joint_state_schema
 
     _link, motor = _topics(400)
     first = TopicSamples(motor.topic, motor.names, motor.stamps_ns[:150], motor.position[:150],

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from hgcli.app.workflow import identify_log
 from hgcli.cli.app import app
 from hgcli.identify.joint import MIN_SCALE_ERROR
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.identify.unknowns import Unknown
-from hgcli.robot import load_robot
+from hgcli.robot.file import load_robot
 from hgcli.sim.simulate import simulate
-from hgcli.workflow import identify_log
 
 from .conftest import arm_config, estimated, measured, planar_dynamics
 

@@ -329,7 +329,7 @@ def robot_files(draw: st.DrawFn) -> str:
 @given(robot_files())
 def test_robot_files(text: str) -> None:
     from hgcli.errors import RobotFileError
-    from hgcli.robot import load_robot
+    from hgcli.robot.file import load_robot
 
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "robot.toml"
@@ -379,23 +379,23 @@ def urdfs(draw: st.DrawFn) -> str:
 def test_urdfs(text: str) -> None:
     """The URDF checks, the draft, the mesh vetting and pinocchio's model of the joints
     the draft finds: each fails with an hgobs error, never otherwise."""
-    from hgcli.draft import urdf_joints
     from hgcli.errors import HgobsError
     from hgcli.model.dynamics import load_link_dynamics
     from hgcli.review.meshes import vet
+    from hgcli.robot.urdf import movable_joints
 
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "robot.urdf"
         path.write_text(text)
         (Path(folder) / "meshes").mkdir()
         (Path(folder) / "meshes" / "x.stl").write_bytes(b"solid x\nendsolid\n")
-        steps: list[Callable[[], object]] = [lambda: urdf_joints(path), lambda: vet(path)]
+        steps: list[Callable[[], object]] = [lambda: movable_joints(path), lambda: vet(path)]
         with bounded():
             for step in steps:
                 with suppress(HgobsError):
                     step()
             try:
-                _, joints = urdf_joints(path)
+                _, joints = movable_joints(path)
                 if joints:
                     load_link_dynamics(path, tuple(dict.fromkeys(joints)))
             except HgobsError:

@@ -11,9 +11,9 @@ import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
-from hgcli.logs.writers import write_log
 from hgcli.signals import TopicSamples
-from hgcli.text import printable, spreadsheet_safe
+from hgcli.sim.writers import write_log
+from hgcli.util.text import printable, spreadsheet_safe
 
 runner = CliRunner()
 HUGE = "9" * 400  # a TOML integer no float holds

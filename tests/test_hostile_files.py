@@ -566,8 +566,8 @@ def test_a_log_of_a_hundred_thousand_joints_is_one_short_line(planar2_files,  # 
     """The robot file's joints are not among 100 000 logged ones: the line that lists the
     log's joints is cut, not megabytes long, and comes in seconds (the names' union was a
     list search per name: 40 000 names took 57 s); a draft refuses so many names."""
-    from hgcli.logs.writers import write_log
     from hgcli.signals import TopicSamples
+    from hgcli.sim.writers import write_log
 
     n, count = 100_000, 3
     stamps = 1_700_000_000_000_000_000 + np.arange(count, dtype=np.int64) * 1_000_000

@@ -10,8 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
-from hgcli.logs.writers import LogFormat, write_log
 from hgcli.signals import TopicSamples
+from hgcli.sim.writers import LogFormat, write_log
 
 runner = CliRunner()
 CONFORMANCE = Path(__file__).parent / "conformance" / "mcap"
@@ -69,9 +69,9 @@ def test_inspect_table_names_gaps_and_order(tmp_path: Path) -> None:
     path = tmp_path / "log.mcap"
     from mcap.writer import Writer
 
-    from hgcli.logs.jointstate import Encoding
-    from hgcli.logs.ros2_msgs import JOINT_STATE, joint_state_schema
-    from hgcli.logs.writers import payloads
+    from hgcli.logs.decode.jointstate import Encoding
+    from hgcli.logs.decode.ros2_msgs import JOINT_STATE, joint_state_schema
+    from hgcli.sim.writers import payloads
 
     with open(path, "wb") as handle:  # file order = receive order, stamps shuffled
         writer = Writer(handle)

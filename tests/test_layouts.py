@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from hgcli.app.workflow import identify_log
 from hgcli.cli.app import app
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
 from hgcli.logs.contract import Signal, Source, TopicContract
-from hgcli.logs.writers import LogFormat
-from hgcli.robot import load_robot
+from hgcli.robot.file import load_robot
 from hgcli.sim.output import Layout, SimFiles, write_simulation
-from hgcli.workflow import identify_log
+from hgcli.sim.writers import LogFormat
 
 from .conftest import arm_config, estimated
 
@@ -112,12 +112,12 @@ def test_layouts_in_every_container(  # type: ignore[no-untyped-def]
 
 def test_signals_spread_over_topics(tmp_path: Path, contract) -> None:  # type: ignore[no-untyped-def]
     """Link and motor angles from a vendor state topic, the torque from a JointState."""
-    from hgcli.logs.writers import write_log
-    from hgcli.robot import JointSpec, robot_toml
+    from hgcli.robot.file import JointSpec, robot_toml
     from hgcli.sim.messages import vendor_state
     from hgcli.sim.output import joint_names, topics_of
     from hgcli.sim.simulate import simulate
     from hgcli.sim.urdf import planar_urdf
+    from hgcli.sim.writers import write_log
 
     run = simulate(LAYOUT_CONFIG, [4])
     names = joint_names(2)
@@ -183,9 +183,9 @@ def test_start_and_end_pick_the_part_of_the_log_to_use(both) -> None:  # type: i
 
 
 def test_manifest_start_and_end_columns(tmp_path: Path) -> None:
+    from hgcli.app.workflow import IdentifyOptions
     from hgcli.fleet.manifest import read_manifest
     from hgcli.signals import Window
-    from hgcli.workflow import IdentifyOptions
 
     manifest = tmp_path / "fleet.csv"
     manifest.write_text("log,robot_id,start_s,end_s\na.mcap,r1,2,8.5\nb.mcap,r2,,\n")
@@ -378,12 +378,12 @@ def test_a_standard_type_without_a_stored_definition(tmp_path: Path, contract) -
     from mcap.writer import Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from hgcli.logs.jointstate import Encoding
-    from hgcli.logs.writers import payloads
-    from hgcli.robot import JointSpec, robot_toml
+    from hgcli.logs.decode.jointstate import Encoding
+    from hgcli.robot.file import JointSpec, robot_toml
     from hgcli.sim.output import joint_names, topics_of
     from hgcli.sim.simulate import simulate
     from hgcli.sim.urdf import planar_urdf
+    from hgcli.sim.writers import payloads
 
     run = simulate(LAYOUT_CONFIG, [4])
     names = joint_names(2)
@@ -435,7 +435,7 @@ def test_layouts_that_cannot_be_written_are_refused(tmp_path: Path) -> None:
 
 
 def test_topic_options_move_the_signals_of_the_robot_file(both) -> None:  # type: ignore[no-untyped-def]
-    from hgcli.workflow import IdentifyOptions
+    from hgcli.app.workflow import IdentifyOptions
 
     robot = load_robot(both[Layout.VENDOR_STATE].robot)
     moved = IdentifyOptions(link_topic="/left/state", motor_topic="/left/state").contract(robot)

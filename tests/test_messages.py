@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hgcli.logs import messages
-from hgcli.logs.container import Connection
-from hgcli.logs.jointstate import RawBatch
-from hgcli.logs.messages import Pick, decoder
-from hgcli.logs.msgtypes import message_type
+from hgcli.logs.containers.base import Connection
+from hgcli.logs.decode import messages
+from hgcli.logs.decode.jointstate import RawBatch
+from hgcli.logs.decode.messages import Pick, decoder
+from hgcli.logs.decode.msgtypes import message_type
 
 STATE = "test_msgs/msg/State"
 DEFINITION = """std_msgs/Header header

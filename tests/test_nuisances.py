@@ -137,9 +137,9 @@ def test_no_delay_is_found_where_there_is_none(clean) -> None:  # type: ignore[n
 
 def test_clock_offset_between_the_topics_is_estimated(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """The link driver's clock runs 1.5 ms ahead: E within 1%, the offset within 3σ."""
-    from hgcli.robot import load_robot
+    from hgcli.app.workflow import identify_log
+    from hgcli.robot.file import load_robot
     from hgcli.sim.output import write_simulation
-    from hgcli.workflow import identify_log
 
     config = arm_config(2, noisy=True)
     files = write_simulation(tmp_path, config, 3, "planar2", clock_offset_s=0.0015)
@@ -187,9 +187,9 @@ def _everything(cubic: tuple[float, float] | None = None):  # type: ignore[no-un
 
 
 def _identify_everything(tmp_path: Path, cubic: tuple[float, float] | None = None):  # type: ignore[no-untyped-def]
-    from hgcli.robot import load_robot
+    from hgcli.app.workflow import identify_log
+    from hgcli.robot.file import load_robot
     from hgcli.sim.output import write_simulation
-    from hgcli.workflow import identify_log
 
     config, timing = _everything(cubic)
     files = write_simulation(tmp_path, config, 3001, "planar2", timing=timing,

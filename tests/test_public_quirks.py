@@ -13,10 +13,10 @@ import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
-from hgcli.logs.jointstate import Encoding
+from hgcli.logs.decode.jointstate import Encoding
 from hgcli.logs.reader import read_joint_states
-from hgcli.logs.writers import LogFormat, payloads, write_log
 from hgcli.signals import TopicSamples
+from hgcli.sim.writers import LogFormat, payloads, write_log
 
 runner = CliRunner()
 TOPICS = ["/joint_states", "/motor_states"]
@@ -170,7 +170,7 @@ def test_ros1_topic_names_come_from_the_connection_record(tmp_path: Path) -> Non
 
 
 def test_the_kept_joint_state_md5_is_rosbags_own() -> None:
-    from hgcli.logs.definitions import JOINT_STATE_MD5, TYPENAME
-    from hgcli.logs.msgtypes import standard_md5
+    from hgcli.logs.decode.definitions import JOINT_STATE_MD5, TYPENAME
+    from hgcli.logs.decode.msgtypes import standard_md5
 
     assert standard_md5(TYPENAME) == JOINT_STATE_MD5

@@ -11,15 +11,15 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from hgcli.app.workflow import Report, identify_log
 from hgcli.cli.app import app
 from hgcli.identify.result import Assumption
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
-from hgcli.robot import load_robot
+from hgcli.robot.file import load_robot
 from hgcli.sim.output import SimFiles, write_simulation
 from hgcli.sim.simulate import SimConfig
 from hgcli.sim.urdf import planar_urdf
-from hgcli.workflow import Report, identify_log
 
 from .conftest import arm_config, estimated
 

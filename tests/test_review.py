@@ -16,8 +16,8 @@ from typer.testing import CliRunner
 
 from hgcli.cli.app import app
 from hgcli.logs.reader import read_joint_states
-from hgcli.logs.writers import write_log
 from hgcli.signals import TopicSamples
+from hgcli.sim.writers import write_log
 
 runner = CliRunner()
 JOINTS = ("joint1", "joint2")
@@ -257,11 +257,11 @@ def test_pointwise_stiffness_from_shared_observer_runs_is_the_same(planar2_files
     """The review reuses the motor and link observer runs (the chain is linear)."""
     from dataclasses import replace
 
+    from hgcli.app.workflow import identify_log
     from hgcli.identify.paper import pointwise_stiffness
     from hgcli.identify.settings import IdentifySettings
     from hgcli.observer.chain import Chain, Hold, Realization
-    from hgcli.robot import load_robot
-    from hgcli.workflow import identify_log
+    from hgcli.robot.file import load_robot
 
     robot = load_robot(planar2_files.robot)
     report = identify_log(planar2_files.log, robot, IdentifySettings())

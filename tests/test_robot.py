@@ -10,7 +10,7 @@ import pytest
 from hgcli.errors import RobotFileError
 from hgcli.identify.settings import TorqueHold
 from hgcli.logs.contract import TimeSource
-from hgcli.robot import JointSpec, load_robot, robot_toml
+from hgcli.robot.file import JointSpec, load_robot, robot_toml
 
 GOOD = """
 name = "planar2"

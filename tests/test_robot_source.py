@@ -134,7 +134,7 @@ def test_a_log_without_joint_states_and_no_robot_file_points_at_robot_init(
 
 
 def test_a_bag_folder_looks_inside_itself_then_beside_itself(tmp_path: Path) -> None:
-    from hgcli.robot_source import beside
+    from hgcli.robot.source import beside
 
     bag = tmp_path / "run1"
     bag.mkdir()

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from hgcli.app.document import DocumentError, document_json, read_document
+from hgcli.app.schema import SCHEMA_VERSION, schema_text
 from hgcli.cli.app import app
-from hgcli.document import DocumentError, document_json, read_document
-from hgcli.schema import SCHEMA_VERSION, schema_text
 
 from .conftest import COMMITTED_SCHEMA, schema_errors
 
@@ -20,7 +20,7 @@ runner = CliRunner()
 
 def test_the_committed_schema_is_the_one_the_types_make() -> None:
     """A renamed, added or removed field changes the schema: regenerate it with
-    ``python -m hgcli.schema > docs/identify-result.schema.json`` and raise
+    ``python -m hgcli.app.schema > docs/identify-result.schema.json`` and raise
     SCHEMA_VERSION, so a reader of the JSON (the fleet too) learns of it."""
     assert COMMITTED_SCHEMA.read_text() == schema_text()
     assert json.loads(COMMITTED_SCHEMA.read_text())["properties"]["schema_version"] == {

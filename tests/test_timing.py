@@ -8,16 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hgcli.app.workflow import identify_log
 from hgcli.identify.settings import IdentifySettings
 from hgcli.logs.align import align, signals_of
 from hgcli.logs.contract import TopicContract
-from hgcli.logs.writers import write_log
 from hgcli.observer.chain import Hold
-from hgcli.robot import JointSpec, Robot
+from hgcli.robot.file import JointSpec, Robot
 from hgcli.signals import TopicSamples
 from hgcli.sim.output import joint_names, topics_of
 from hgcli.sim.timing import LogTiming, TopicSchedule, sampled_topics
-from hgcli.workflow import identify_log
+from hgcli.sim.writers import write_log
 
 from .conftest import arm_config, simulated
 

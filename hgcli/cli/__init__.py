@@ -1,0 +1,1 @@
+"""The ``hgobs`` command line: options in, the application called, results shown."""

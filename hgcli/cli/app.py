@@ -19,7 +19,7 @@ import typer
 from hgcli import __version__
 from hgcli.errors import HgobsError, UsageError
 from hgcli.identify.methods import Method, described  # pure Python: --help stays quick
-from hgcli.text import clipped, printable, shown
+from hgcli.util.text import clipped, printable, shown
 
 EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
 
@@ -86,7 +86,7 @@ def _error(message: str) -> None:
 
 def _wrote(path: Path, quiet: bool) -> None:
     """Say where an output went (on stderr: stdout holds the results, or is the output)."""
-    from hgcli.atomic import STDOUT
+    from hgcli.util.atomic import STDOUT
 
     if not quiet and str(path) != STDOUT:
         sys.stderr.write(f"hgobs: wrote {printable(str(path))}\n")
@@ -229,13 +229,13 @@ def identify(
     """Estimate every joint's stiffness [N·m/rad] with its uncertainty from a log."""
     from rich.console import Console
 
-    from hgcli.export import write_csv, write_json
+    from hgcli.app.export import write_csv, write_json
+    from hgcli.app.outputs import writes_stdout
+    from hgcli.app.workflow import IdentifyOptions, identify_file
     from hgcli.identify.settings import Spring, TorqueHold
     from hgcli.logs.contract import TimeSource
     from hgcli.observer.chain import Passes
-    from hgcli.outputs import writes_stdout
     from hgcli.signals import Window
-    from hgcli.workflow import IdentifyOptions, identify_file
 
     from .progress import identify_progress, working
     from .render import print_report
@@ -330,7 +330,7 @@ def inspect(
     from rich.console import Console
 
     from hgcli.logs.inventory import inventory
-    from hgcli.robot_source import beside
+    from hgcli.robot.source import beside
 
     from .progress import reading_progress
     from .render_log import inventory_json, print_inventory, print_preflight
@@ -340,8 +340,8 @@ def inspect(
             raise UsageError(log, "no such log file or directory")
         checked = None
         if robot is not None:
-            from hgcli.preflight import preflight
-            from hgcli.robot import load_robot
+            from hgcli.app.preflight import preflight
+            from hgcli.robot.file import load_robot
 
             checked = preflight(log, load_robot(robot))
         with reading_progress(enabled=not as_json) as progress:
@@ -512,10 +512,10 @@ def simulate(
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from dataclasses import replace
 
-    from hgcli.logs.writers import LogFormat
     from hgcli.sim.output import Layout, prepare_folder, write_simulation
     from hgcli.sim.presets import CatalogOptions, build_config, parse_values
     from hgcli.sim.timing import LogTiming, TopicSchedule
+    from hgcli.sim.writers import LogFormat
 
     from .progress import stages
 
@@ -609,10 +609,10 @@ def batch(
 
     Exit code 3 when any log failed (see failures.csv), 0 when none did.
     """
+    from hgcli.app.workflow import IdentifyOptions
     from hgcli.fleet.manifest import from_paths, read_manifest
     from hgcli.fleet.runner import BatchConfig, run_batch
     from hgcli.identify.settings import Spring
-    from hgcli.workflow import IdentifyOptions
 
     from .progress import batch_progress
 
@@ -677,9 +677,9 @@ def robot_init(
     ] = None,
 ) -> None:
     """Print a commented draft robot file: joints, and each signal's candidate sources."""
-    from hgcli.atomic import write_text
-    from hgcli.draft import draft
-    from hgcli.outputs import check_outputs
+    from hgcli.app.outputs import check_outputs
+    from hgcli.robot.draft import draft
+    from hgcli.util.atomic import write_text
 
     with _reporting_errors():
         if out is not None:

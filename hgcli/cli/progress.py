@@ -8,7 +8,7 @@ from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING
 
 from hgcli.logs.reader import ProgressFn
-from hgcli.text import printable
+from hgcli.util.text import printable
 
 if TYPE_CHECKING:
     from hgcli.fleet.task import Outcome

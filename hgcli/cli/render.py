@@ -8,11 +8,11 @@ from collections.abc import Callable
 from rich.console import Console
 from rich.table import Table
 
+from hgcli.app.workflow import Report
 from hgcli.identify.methods import METHODS, Method
 from hgcli.identify.result import Assumption, JointEstimate
 from hgcli.identify.unknowns import UNKNOWNS, Group, Unknown, cell, header
-from hgcli.text import shown
-from hgcli.workflow import Report
+from hgcli.util.text import shown
 
 
 def _num(value: float | None, fmt: str = ".5g") -> str:

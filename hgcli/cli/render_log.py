@@ -13,10 +13,10 @@ from rich.table import Table
 
 from hgcli.logs.align import BRIDGE_MAX_SAMPLES, TopicTiming
 from hgcli.logs.inventory import Inventory
-from hgcli.text import shown
+from hgcli.util.text import shown
 
 if TYPE_CHECKING:  # imported by `inspect --robot` only
-    from hgcli.preflight import Preflight
+    from hgcli.app.preflight import Preflight
 
 
 def _rate(timing: TopicTiming | None) -> tuple[str, str]:

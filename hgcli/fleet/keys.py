@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from hgcli import __version__
-from hgcli.document import json_ready
+from hgcli.app.document import json_ready
 
 CHUNK = 1 << 20
 

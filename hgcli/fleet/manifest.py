@@ -20,9 +20,9 @@ from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
+from hgcli.app.workflow import IdentifyOptions
 from hgcli.errors import UsageError
 from hgcli.signals import Window
-from hgcli.workflow import IdentifyOptions
 
 REQUIRED = ("log", "robot_id")
 OPTIONAL = ("robot", "recorded_at", "start_s", "end_s")

@@ -12,8 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from hgcli import __version__
-from hgcli.atomic import write_text
 from hgcli.fleet.analysis import Verdict
+from hgcli.util.atomic import write_text
 
 
 def verdict_dict(verdict: Verdict, provenance: dict[str, str] | None = None) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """One row of the fleet tables (fleet.csv, fleet.parquet): a robot's log's joint, typed.
 
 A row is made from a stored result read back into its types
-(:func:`hgcli.document.read_document`), never from the JSON's keys, and the fleet's
+(:func:`hgcli.app.document.read_document`), never from the JSON's keys, and the fleet's
 analysis reads the table back into rows: renaming a field of the result is a type error
 here, not a column gone quiet.
 """
@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from hgcli.document import ResultDocument
+from hgcli.app.document import ResultDocument
 from hgcli.identify.methods import Method
 from hgcli.identify.result import Assumption, JointEstimate, Relation, parse_side, side_name
 from hgcli.identify.unknowns import UNKNOWNS, Quantity, Unknown

@@ -18,13 +18,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from hgcli.app.workflow import IdentifyOptions
 from hgcli.errors import ClusterError, HgobsError, LogError, UsageError
 from hgcli.fleet import keys, store
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.task import FailureKind, Outcome, kind_of, run_entry
-from hgcli.robot import Robot
-from hgcli.robot_source import robot_file_for, robot_for
-from hgcli.workflow import IdentifyOptions
+from hgcli.robot.file import Robot
+from hgcli.robot.source import robot_file_for, robot_for
 
 
 @dataclass(frozen=True)

@@ -24,13 +24,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hgcli.atomic import atomic_path, write_text
-from hgcli.document import DocumentError, read_document
+from hgcli.app.document import DocumentError, read_document
 from hgcli.fleet.analysis import Failure
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.rows import FLEET_COLUMNS, FleetRow
 from hgcli.fleet.task import Outcome
-from hgcli.text import csv_cell
+from hgcli.util.atomic import atomic_path, write_text
+from hgcli.util.text import csv_cell
 
 INDEX = "index.json"
 

@@ -1,7 +1,7 @@
 """One batch task: identify one log exactly as ``hgobs identify`` does, on a worker.
 
 The task returns plain data (picklable, JSON-able): the result document of
-``hgobs identify --out`` (:func:`hgcli.document.report_dict`) or the failure, never an
+``hgobs identify --out`` (:func:`hgcli.app.document.report_dict`) or the failure, never an
 exception. This and the batch runner are the only places that catch errors besides
 the CLI: a damaged log must not stop the fleet.
 """
@@ -15,6 +15,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+from hgcli.app.workflow import IdentifyOptions, identify_file
 from hgcli.errors import (
     BadSamplesError,
     DamagedLogError,
@@ -29,8 +30,7 @@ from hgcli.errors import (
     UsageError,
 )
 from hgcli.fleet.manifest import FleetEntry
-from hgcli.text import clipped
-from hgcli.workflow import IdentifyOptions, identify_file
+from hgcli.util.text import clipped
 
 
 class FailureKind(Enum):
@@ -94,7 +94,7 @@ def run_entry(
     this worker cannot see, gives an outcome that is not stored."""
     import time
 
-    from hgcli.document import report_dict
+    from hgcli.app.document import report_dict
     from hgcli.fleet.keys import stat_signature
 
     start = time.perf_counter()

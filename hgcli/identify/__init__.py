@@ -1,0 +1,2 @@
+"""Identification: every relation that gives the stiffness, fitted on observer-filtered
+signals (pure NumPy/SciPy: no files, no Rerun, no Dask)."""

@@ -1,1 +1,1 @@
-"""Log ingestion and writing: files in, arrays out (and back)."""
+"""Log ingestion: any container in, each signal out as arrays (reader is the front door)."""

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from hgcli.logs.align import TopicTiming
-from hgcli.logs.container import Connection, Scan
-from hgcli.logs.definitions import Decoder, decoder_for, is_joint_state
-from hgcli.logs.jointstate import MalformedMessageError
+from hgcli.logs.containers.base import Connection, Scan
+from hgcli.logs.decode.definitions import Decoder, decoder_for, is_joint_state
+from hgcli.logs.decode.jointstate import MalformedMessageError
 from hgcli.logs.reader import ProgressFn, open_log
 from hgcli.signals import IntArray
 

@@ -3,11 +3,11 @@
 :func:`read_signals` recognises the container (MCAP file, ROS 2 bag directory or
 its sqlite3 / MCAP storage file, ROS 1 bag) by its magic bytes, streams the
 wanted topics' messages through a batch decoder (the JointState one of
-:mod:`hgcli.logs.jointstate` for JointState position and effort, the decoder of
-any type of :mod:`hgcli.logs.messages` for the rest) and returns one
+:mod:`hgcli.logs.decode.jointstate` for JointState position and effort, the decoder of
+any type of :mod:`hgcli.logs.decode.messages` for the rest) and returns one
 :class:`~hgcli.signals.SignalSamples` per signal, in the order the file holds
 them (sorting, de-duplication and gaps are :mod:`hgcli.logs.align`'s job), with
-the container's :class:`~hgcli.logs.container.Scan` (data loss, notes).
+the container's :class:`~hgcli.logs.containers.base.Scan` (data loss, notes).
 :func:`read_joint_states` reads whole JointState topics (``hgobs inspect``).
 """
 
@@ -23,14 +23,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hgcli.errors import DamagedLogError, LogError, MissingTopicError
-from hgcli.logs.container import Connection, Scan
+from hgcli.logs.containers.base import Connection, RawBatch, Scan
 from hgcli.logs.contract import Signal, Source, TimeSource
-from hgcli.logs.definitions import Decoder, decoder_for, is_joint_state
-from hgcli.logs.jointstate import JointStateBlock, MalformedMessageError, RawBatch
+from hgcli.logs.decode.definitions import Decoder, decoder_for, is_joint_state
+from hgcli.logs.decode.jointstate import JointStateBlock, MalformedMessageError
 from hgcli.signals import FloatArray, IntArray, SignalSamples, TopicSamples
 
 if TYPE_CHECKING:  # the decoder of any type is imported where used: `inspect` needs none
-    from hgcli.logs.messages import FieldBlock, MessageDecoder, Pick
+    from hgcli.logs.decode.messages import FieldBlock, MessageDecoder, Pick
 
 ProgressFn = Callable[[int, int], None]  # (bytes read, bytes in total)
 
@@ -67,10 +67,10 @@ def open_log(
 def _container(
     path: Path, scan: Scan, want: Callable[[Connection], bool]
 ) -> Iterator[tuple[Connection, RawBatch]]:
-    from hgcli.logs import ros2_bag  # the others when the magic bytes ask for them
+    from hgcli.logs.containers import ros2  # the others when the magic bytes ask for them
 
     if path.is_dir():
-        return ros2_bag.read_directory(path, scan, want)
+        return ros2.read_directory(path, scan, want)
     if not path.exists():
         raise LogError(path, "no such file or directory")
     if not path.is_file():  # a FIFO or a device (/dev/zero) would block or never end
@@ -83,15 +83,15 @@ def _container(
     if not head:
         raise LogError(path, "is empty (0 bytes); not a log")
     if head.startswith(_MCAP_MAGIC):
-        from hgcli.logs import mcap_file
+        from hgcli.logs.containers import mcap
 
-        return ros2_bag.read_storage_file(path, scan, want, mcap_file.read)
+        return ros2.read_storage_file(path, scan, want, mcap.read)
     if head.startswith(_ROS1_MAGIC):
-        from hgcli.logs import ros1_bag
+        from hgcli.logs.containers import ros1
 
-        return ros1_bag.read(path, scan, want)
+        return ros1.read(path, scan, want)
     if head.startswith(_SQLITE_MAGIC):
-        return ros2_bag.read_storage_file(path, scan, want, ros2_bag.read_sqlite)
+        return ros2.read_storage_file(path, scan, want, ros2.read_sqlite)
     if head.startswith(_MCAP_MAGIC[:5]) or head.startswith(b"#ROSBAG"):
         raise LogError(path, f"unsupported format version {head[:13]!r}")
     raise LogError(
@@ -360,7 +360,7 @@ def read_signals(
 ) -> SignalRead:
     """Every sample of each signal's source in the log at ``path``; an ``optional``
     signal whose topic is not in the log is left out."""
-    from hgcli.logs.messages import Pick, PickError
+    from hgcli.logs.decode.messages import Pick, PickError
 
     scan = Scan(path, "")
     picks: dict[str, list[Pick]] = {}
@@ -424,7 +424,7 @@ def read_signals(
 
 
 def _one_field_row(block: FieldBlock, i: int) -> FieldBlock:
-    from hgcli.logs.messages import FieldBlock
+    from hgcli.logs.decode.messages import FieldBlock
 
     return FieldBlock(np.array([i]), block.header_ns, block.picks)
 
@@ -461,8 +461,8 @@ def _signal_decoder(
     path: Path, conn: Connection, scan: Scan, picks: list[Pick], sources: dict[Signal, Source]
 ) -> Decoder | MessageDecoder:
     """The JointState decoder where it serves, else the decoder of the connection's type."""
-    from hgcli.logs.messages import PickError, check, decoder
-    from hgcli.logs.msgtypes import MessageTypeError, message_type
+    from hgcli.logs.decode.messages import PickError, check, decoder
+    from hgcli.logs.decode.msgtypes import MessageTypeError, message_type
 
     if conn.encoding == "json" and not all(
         p.field in ("position", "effort") and p.names is None for p in picks

@@ -102,7 +102,7 @@ def load_link_dynamics(
     """The link dynamics of ``urdf`` for the robot file's ``joints`` (raises RobotFileError)."""
     import pinocchio as pin
 
-    from hgcli.native import captured_stderr
+    from hgcli.util.native import captured_stderr
 
     with captured_stderr() as said:  # urdfdom prints its reasons past Python
         try:

@@ -1,0 +1,1 @@
+"""The high-gain observers of Nicosia & Tornambè (1989): gains, ε, exact discretization."""

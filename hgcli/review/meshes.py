@@ -24,6 +24,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from hgcli.robot.urdf import parse
+
 MAX_MESH_BYTES = 64 << 20  # a detailed robot link's mesh: a few MB
 MAX_TOTAL_BYTES = 256 << 20
 
@@ -48,7 +50,7 @@ def vet(urdf: Path, roots: Sequence[Path] | None = None) -> VettedUrdf:
     """Check every mesh of ``urdf`` (read and bounded already by the robot file's
     checks); ``roots``: package folders (default :func:`package_roots`)."""
     roots = package_roots() if roots is None else tuple(roots)
-    tree = ElementTree.fromstring(urdf.read_bytes())
+    tree = parse(urdf)
     allowed = [Path(os.path.realpath(urdf.parent)), *(Path(os.path.realpath(r)) for r in roots)]
     warnings: list[str] = []
     total = 0

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from hgcli import __version__
-from hgcli.atomic import atomic_path
+from hgcli.app.workflow import Report
 from hgcli.errors import OutputError, RecordingError
 from hgcli.identify.result import Assumption, JointEstimate
 from hgcli.identify.spring_curve import SpringCurve
@@ -44,7 +44,7 @@ from hgcli.review import decimate
 from hgcli.review.meshes import vet
 from hgcli.review.series import ReviewSeries, build, recording_id
 from hgcli.signals import BoolArray, FloatArray, IntArray
-from hgcli.workflow import Report
+from hgcli.util.atomic import atomic_path
 
 TIMELINE = "stamp"
 APPLICATION_ID = "hgobs"

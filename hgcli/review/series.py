@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from hgcli.app.workflow import Report
 from hgcli.identify.friction import coulomb_law
 from hgcli.identify.paper import pointwise_stiffness
 from hgcli.identify.result import JointEstimate, Relation
@@ -40,7 +41,6 @@ from hgcli.identify.unknowns import Unknown
 from hgcli.logs.align import Event
 from hgcli.observer.chain import Chain, Hold, Realization
 from hgcli.signals import FloatArray, IntArray, JointSignals
-from hgcli.workflow import Report
 
 
 @dataclass(frozen=True)
@@ -136,7 +136,7 @@ def _estimates(report: Report, method: Method, index: int) -> tuple[float | None
 
 
 def build(report: Report) -> ReviewSeries:
-    """The review series of a finished :func:`~hgcli.workflow.identify_log` run."""
+    """The review series of a finished :func:`~hgcli.app.workflow.identify_log` run."""
     obs, settings = report.result.observer, report.settings
     chain = Chain(
         gains=settings.observer.immersion_gains,

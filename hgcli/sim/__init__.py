@@ -1,0 +1,1 @@
+"""A simulated elastic-joint arm logged as real stacks log it (``hgobs simulate``)."""

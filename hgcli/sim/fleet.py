@@ -19,14 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hgcli.atomic import write_text
 from hgcli.logs.contract import TopicContract
-from hgcli.logs.writers import LogFormat, write_log
-from hgcli.robot import JointSpec, robot_toml
+from hgcli.robot.file import JointSpec, robot_toml
 from hgcli.sim.output import joint_names, topics_of
 from hgcli.sim.presets import build_config
 from hgcli.sim.simulate import Sensors, SimConfig, simulate
 from hgcli.sim.urdf import planar_urdf
+from hgcli.sim.writers import LogFormat, write_log
+from hgcli.util.atomic import write_text
 
 FIRST_WEEK = datetime(2026, 1, 5, 8, 0, tzinfo=timezone.utc)
 NOISY = Sensors(link_encoder_cpr=2**19, motor_encoder_cpr=2**20, torque_noise_fraction=0.003)

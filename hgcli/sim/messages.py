@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from hgcli.logs.contract import Signal, Source
-from hgcli.logs.message_topics import MessageTopic
 from hgcli.signals import FloatArray, TopicSamples
+from hgcli.sim.message_topics import MessageTopic
 
 VENDOR_TOPIC = "/robot_state"
 DYNAMIC_TOPIC = "/dynamic_joint_states"

@@ -13,19 +13,19 @@ from pathlib import Path
 import numpy as np
 
 from hgcli import __version__
-from hgcli.atomic import write_text
 from hgcli.errors import UsageError
 from hgcli.identify.settings import TorqueHold
 from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, Signal, Source, TopicContract
-from hgcli.logs.message_topics import MessageTopic
-from hgcli.logs.writers import LogFormat, write_log
-from hgcli.robot import JointSpec, MotorUnits, robot_toml
+from hgcli.robot.file import JointSpec, MotorUnits, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.elastic import ElasticArm
+from hgcli.sim.message_topics import MessageTopic
 from hgcli.sim.messages import dynamic_joint_states, vendor_state
 from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, simulate
 from hgcli.sim.timing import LogTiming, sampled_topics, spring_topic
 from hgcli.sim.urdf import planar_urdf
+from hgcli.sim.writers import LogFormat, write_log
+from hgcli.util.atomic import write_text
 
 
 @dataclass(frozen=True)
@@ -191,7 +191,7 @@ TORQUE_CONSTANT = (0.11, 0.08, 0.11, 0.08, 0.05, 0.05, 0.03)  # N·m/A
 
 def rotor_units(topics: list[TopicSamples], names: tuple[str, ...]) -> list[TopicSamples]:
     """The motor topic as the motors log it: entries ``<joint>_motor``, the rotor's angle
-    σ N θ [rad] and the current τ / (σ N k_t) [A] (:mod:`hgcli.logs.units` inverts it)."""
+    σ N θ [rad] and the current τ / (σ N k_t) [A] (:mod:`hgcli.robot.units` inverts it)."""
     link, motor, *rest = topics
     order = [names.index(n) for n in motor.names]
     gear = np.array([GEAR_RATIO[i] for i in order])

@@ -31,10 +31,11 @@ from pathlib import Path
 from typing import Any
 
 from hgcli.errors import RobotFileError
-from hgcli.files import regular_file
 from hgcli.identify.settings import TorqueHold
 from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
-from hgcli.text import printable
+from hgcli.robot import urdf as urdf_file
+from hgcli.util.files import regular_file
+from hgcli.util.text import printable
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -146,22 +147,6 @@ def _check_keys(table: dict[str, Any], allowed: set[str], where: str, path: Path
 
 
 MAX_ROBOT_FILE_BYTES = 1 << 20  # a robot file is a page of TOML
-MAX_URDF_BYTES = 16 * 2**20  # a robot's URDF is kilobytes; meshes live in other files
-MAX_URDF_JOINTS = 512  # robots have tens; pinocchio's parser recurses once per link
-
-
-def _check_urdf(urdf: Path) -> None:
-    """Bound what the URDF parsers are given: its size, its joints, no DTD (an entity
-    expansion would multiply it in memory); one line each."""
-    regular_file(urdf, RobotFileError, "a URDF", MAX_URDF_BYTES)
-    text = urdf.read_bytes()
-    if b"<!DOCTYPE" in text.upper() or b"<!ENTITY" in text.upper():
-        raise RobotFileError(urdf, "has a DTD (<!DOCTYPE/<!ENTITY>); a URDF needs none")
-    joints = text.count(b"<joint ") + text.count(b"<joint\n") + text.count(b"<joint\t")
-    if joints > MAX_URDF_JOINTS:
-        raise RobotFileError(
-            urdf, f"has {joints} joints; more than {MAX_URDF_JOINTS} are refused (a robot has tens)"
-        )
 
 
 def _finite(value: Any, where: str, path: Path, what: str = "a number") -> float:
@@ -289,11 +274,11 @@ def load_robot(path: Path, origin: RobotOrigin = RobotOrigin.OPTION) -> Robot:
         given = path.parent / _string(raw["urdf"], "urdf", path)
         urdf = Path(os.path.realpath(given))  # never raises, unlike resolve() on a loop
         try:
-            regular_file(given, RobotFileError, "a URDF")  # its size: _check_urdf, of itself
+            regular_file(given, RobotFileError, "a URDF")  # its size: urdf_file.check, of itself
         except RobotFileError as err:  # said of the key that names it
             raise RobotFileError(path, f"urdf {_shown(raw['urdf'])} {err.problem}"
                                        f" (looked for {urdf})") from None  # fmt: skip
-        _check_urdf(urdf)
+        urdf_file.check(urdf)
     gravity = raw.get("gravity", [0.0, 0.0, -9.81])
     if not isinstance(gravity, list) or len(gravity) != 3:
         raise RobotFileError(path, f"gravity must be 3 numbers [m/s²], not {_shown(gravity)}")

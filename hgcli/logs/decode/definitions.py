@@ -1,6 +1,6 @@
 """Which decoder fits a connection: check its stored definition against the standard one.
 
-The fast decoder (:mod:`hgcli.logs.jointstate`) knows the standard
+The fast decoder (:mod:`hgcli.logs.decode.jointstate`) knows the standard
 sensor_msgs/JointState layout. A connection whose stored definition (MCAP
 schema, rosbag2 message_definitions, ROS 1 connection header) parses (rosbags
 typesys) to the same fields as the standard ROS 2 Humble or ROS 1 Noetic type
@@ -17,16 +17,15 @@ from typing import Any
 
 import numpy as np
 
-from hgcli.logs.container import Connection
-from hgcli.logs.jointstate import (
+from hgcli.logs.containers.base import Connection, RawBatch
+from hgcli.logs.decode.jointstate import (
     Encoding,
     JointStateBlock,
     MalformedMessageError,
-    RawBatch,
     decode,
 )
-from hgcli.logs.msgtypes import FieldDefs, MessageTypeError, message_type
-from hgcli.logs.ros2_msgs import joint_state_schema
+from hgcli.logs.decode.msgtypes import FieldDefs, MessageTypeError, message_type
+from hgcli.logs.decode.ros2_msgs import joint_state_schema
 
 JOINT_STATE_TYPES = {"sensor_msgs/msg/JointState", "sensor_msgs/JointState"}
 _STANDARD = {Encoding.CDR: "ros2_humble", Encoding.ROS1: "ros1_noetic"}
@@ -121,7 +120,7 @@ _STANDARD_ROS2_TEXT = _fields_only(joint_state_schema())
 
 def _fields(conn: Connection) -> FieldDefs:
     """The stored definition's types, checked against the bounds every definition meets
-    (:func:`hgcli.logs.msgtypes.message_type`: no recursion, bounded depth and size)."""
+    (:func:`hgcli.logs.decode.msgtypes.message_type`: no recursion, bounded depth and size)."""
     try:
         return message_type(conn).fields
     except MessageTypeError as err:

@@ -20,7 +20,7 @@ import numpy as np
 
 from hgcli.errors import MissingJointError
 from hgcli.logs.contract import Signal
-from hgcli.robot import JointSpec
+from hgcli.robot.file import JointSpec
 from hgcli.signals import SignalSamples
 
 

@@ -1,4 +1,4 @@
-"""Write a :class:`~hgcli.workflow.Report`'s result document as JSON and CSV, atomically."""
+"""Write a :class:`~hgcli.app.workflow.Report`'s result document as JSON and CSV, atomically."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import io
 import json
 from pathlib import Path
 
-from hgcli.atomic import write_text
-from hgcli.document import ResultDocument, document_json
+from hgcli.app.document import ResultDocument, document_json
+from hgcli.app.workflow import Report
 from hgcli.identify.methods import METHODS, Method
 from hgcli.identify.unknowns import UNKNOWNS, Unknown
-from hgcli.text import csv_cell
-from hgcli.workflow import Report
+from hgcli.util.atomic import write_text
+from hgcli.util.text import csv_cell
 
 
 def write_json(report: Report, path: Path) -> None:

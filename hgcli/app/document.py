@@ -2,7 +2,7 @@
 
 :class:`ResultDocument` is what every written output is made from (the JSON, the CSV,
 a batch's stored result and its fleet rows); :func:`document_json` writes it as the JSON
-Schema of :mod:`hgcli.schema` describes, and :func:`read_document` reads such a JSON back
+Schema of :mod:`hgcli.app.schema` describes, and :func:`read_document` reads such a JSON back
 into the same types (``read_document(document_json(d)) == d`` up to non-finite floats,
 which JSON writes as null).
 """
@@ -21,6 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from hgcli import __version__
+from hgcli.app.schema import NOT_WRITTEN, SCHEMA_FILE, SCHEMA_VERSION
+from hgcli.app.workflow import LogSummary, Report
 from hgcli.errors import HgobsError
 from hgcli.identify.methods import Method
 from hgcli.identify.result import (
@@ -37,9 +39,7 @@ from hgcli.identify.result import (
 from hgcli.identify.settings import Spring
 from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import UNKNOWNS, Quantity, Unknown
-from hgcli.robot import RobotOrigin
-from hgcli.schema import NOT_WRITTEN, SCHEMA_FILE, SCHEMA_VERSION
-from hgcli.workflow import LogSummary, Report
+from hgcli.robot.file import RobotOrigin
 
 UNITS = {
     "schema_version": f"1 (the document's JSON Schema: docs/{SCHEMA_FILE}, its version)",
@@ -87,7 +87,7 @@ class DocumentError(HgobsError):
 @dataclass(frozen=True)
 class ResultDocument:
     """What ``hgobs identify`` writes: the robot it used, what was read, every method's
-    estimates and the warnings (a :class:`~hgcli.workflow.Report` without its signals)."""
+    estimates and the warnings (a :class:`~hgcli.app.workflow.Report` without its signals)."""
 
     robot: str
     robot_file: Path | None
@@ -284,7 +284,7 @@ _STRUCTURED = (Excitation, EpsilonCheck, NuisanceMove, Evidence, SpringCurve)
 
 def _typed(annotation: Any, value: Any, where: str) -> Any:
     """``value`` (as :func:`json_ready` wrote it) as the type ``annotation`` names; the
-    inverse of that walk, as :mod:`hgcli.schema` is its description."""
+    inverse of that walk, as :mod:`hgcli.app.schema` is its description."""
     origin, args = typing.get_origin(annotation), typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):
         kinds = [a for a in args if a is not type(None)]

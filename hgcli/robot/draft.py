@@ -23,19 +23,18 @@ from __future__ import annotations
 import json
 import os
 import re
-import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from hgcli.errors import HgobsError, LogError, RobotFileError, UsageError
+from hgcli.errors import HgobsError, LogError, UsageError
 from hgcli.identify.plausibility import GEARED, MIN_CORRELATION, MotionRatio
-from hgcli.logs.container import Connection, Scan
+from hgcli.logs.containers.base import Connection, RawBatch, Scan
 from hgcli.logs.contract import Signal, Source
-from hgcli.logs.jointstate import MalformedMessageError, RawBatch
-from hgcli.logs.messages import Walk, walk
-from hgcli.logs.msgtypes import (
+from hgcli.logs.decode.jointstate import MalformedMessageError
+from hgcli.logs.decode.messages import Walk, walk
+from hgcli.logs.decode.msgtypes import (
     DYNAMIC_JOINT_STATE,
     JOINT_STATE,
     DefinitionRefusedError,
@@ -44,7 +43,8 @@ from hgcli.logs.msgtypes import (
     normalized,
 )
 from hgcli.logs.reader import open_log
-from hgcli.text import printable
+from hgcli.robot.urdf import movable_joints
+from hgcli.util.text import printable
 
 # Field (or interface) names per signal, best first; matched case-insensitively.
 _NAMES: dict[Signal, tuple[str, ...]] = {
@@ -112,22 +112,6 @@ def _escape(char: str) -> str:
 def _key(text: str) -> str:
     """A TOML key: bare where it may be, else quoted."""
     return text if re.fullmatch(r"[A-Za-z0-9_-]+", text) else _quoted(text)
-
-
-def urdf_joints(urdf: Path) -> tuple[str, tuple[str, ...]]:
-    """(robot name, movable joints in file order) of a URDF (checked like the robot file's)."""
-    from hgcli.robot import _check_urdf
-
-    if not os.path.lexists(urdf):
-        raise UsageError(urdf, "no such URDF")
-    _check_urdf(urdf)  # a regular file within the bounds, else one line
-    try:
-        root = ElementTree.fromstring(urdf.read_bytes())
-    except ElementTree.ParseError as err:
-        raise RobotFileError(urdf, f"is not XML: {err}") from err
-    movable = ("revolute", "continuous", "prismatic")
-    joints = tuple(j.get("name", "") for j in root.iter("joint") if j.get("type") in movable)
-    return root.get("name", urdf.stem), joints
 
 
 def _first_messages(log: Path) -> tuple[Scan, dict[str, tuple[Connection, bytes]]]:
@@ -225,7 +209,7 @@ def candidates(log: Path, joints: int | None) -> tuple[dict[Signal, list[Candida
 def _bounded(log: Path, topic: str, names: tuple[str, ...]) -> None:
     """Refuse a name array no robot has: the draft matches joints to motor entries by
     prefix, pairwise (100 000 names would take minutes), and a robot has tens."""
-    from hgcli.robot import MAX_URDF_JOINTS
+    from hgcli.robot.urdf import MAX_URDF_JOINTS
 
     if len(names) > MAX_URDF_JOINTS:
         raise LogError(log, f"topic {printable(topic)} names {len(names)} joints; a draft takes"
@@ -258,7 +242,7 @@ def draft(urdf: Path | None, log: Path | None, written_to: Path | None = None) -
         raise UsageError(None, "give --urdf, --log or both")
     name, joints = "robot", tuple[str, ...]()
     if urdf is not None:
-        name, joints = urdf_joints(urdf)
+        name, joints = movable_joints(urdf)
     found: dict[Signal, list[Candidate]] = {s: [] for s in Signal}
     if log is not None:
         if not log.exists():

@@ -28,7 +28,8 @@ from enum import Enum
 
 import numpy as np
 
-from hgcli.logs.rows import Rows, UInt8Array, matches, rows_of
+from hgcli.logs.containers.base import RawBatch
+from hgcli.logs.decode.rows import Rows, matches, rows_of
 from hgcli.signals import FloatArray, IntArray
 
 
@@ -38,26 +39,6 @@ class Encoding(Enum):
     CDR = "cdr"  # ROS 2 (XCDR1, little or big endian)
     ROS1 = "ros1"
     JSON = "json"
-
-
-@dataclass(frozen=True)
-class RawBatch:
-    """Serialized messages of one topic: message i is
-    ``data[offsets[i] : offsets[i] + lengths[i]]``; ``log_time_ns`` is the container's
-    receive time of each."""
-
-    data: UInt8Array
-    offsets: IntArray
-    lengths: IntArray
-    log_time_ns: IntArray
-
-    @property
-    def count(self) -> int:
-        return int(self.offsets.shape[0])
-
-    def payload(self, i: int) -> bytes:
-        start = int(self.offsets[i])
-        return self.data[start : start + int(self.lengths[i])].tobytes()
 
 
 @dataclass(frozen=True)
@@ -102,7 +83,7 @@ class Cursor:
         self.base = base
         self.endian = endian
         self.aligned = aligned
-        self.counts: list[int] = []  # offsets of every count read (hgcli.logs.messages)
+        self.counts: list[int] = []  # offsets of every count read (hgcli.logs.decode.messages)
 
     def align(self, size: int) -> None:
         if self.aligned:

@@ -1,6 +1,6 @@
 """ROS 1 bags (format 2.0): chunks of connection and message records, optionally compressed.
 
-Hand-written for the same reason as :mod:`hgcli.logs.mcap_file`: rosbags'
+Hand-written for the same reason as :mod:`hgcli.logs.containers.mcap`: rosbags'
 reader yields one message at a time. The file is scanned linearly (chunks are
 large, so top-level records are few); each chunk is decompressed within its
 claimed size and its messages located from the index-data records that follow
@@ -14,23 +14,26 @@ from __future__ import annotations
 
 import bz2
 import struct
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 
-from hgcli.logs.container import MAX_CHUNK_BYTES, MAX_RECORD_BYTES, Connection, Scan
-from hgcli.logs.jointstate import RawBatch
-from hgcli.logs.rows import UInt8Array
-from hgcli.signals import IntArray
+from hgcli.logs.containers.base import (
+    MAX_CHUNK_BYTES,
+    MAX_RECORD_BYTES,
+    Connection,
+    RawBatch,
+    Scan,
+    Wanted,
+)
+from hgcli.signals import IntArray, UInt8Array
 
 MAGIC = b"#ROSBAG V2.0\n"
 REMEDY = "`rosbag reindex FILE` repairs a truncated or unindexed bag"
 OP_MESSAGE, OP_BAG_HEADER, OP_INDEX, OP_CHUNK, OP_CHUNK_INFO, OP_CONNECTION = 2, 3, 4, 5, 6, 7
-
-Wanted = Callable[[Connection], bool]
 
 
 class _MalformedRecordError(ValueError):

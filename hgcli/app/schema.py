@@ -1,6 +1,6 @@
 """The JSON Schema of ``hgobs identify --out`` (and of a batch's stored results).
 
-Built from the types that write the document (:func:`hgcli.document.document_json`): each
+Built from the types that write the document (:func:`hgcli.app.document.document_json`): each
 dataclass by its fields' annotations, every unknown of :data:`~hgcli.identify.unknowns.
 UNKNOWNS` by its keys, enums by their values. Every object lists all its keys as
 required and no others, so a renamed, added or removed field changes the schema; the
@@ -21,13 +21,13 @@ from enum import Enum
 from pathlib import Path
 from typing import Any
 
+from hgcli.app.workflow import LogSummary
 from hgcli.identify.methods import Method
 from hgcli.identify.result import JointEstimate, ObserverReport, Relation, side_name
 from hgcli.identify.settings import Spring
 from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import UNKNOWNS
-from hgcli.robot import RobotOrigin
-from hgcli.workflow import LogSummary
+from hgcli.robot.file import RobotOrigin
 
 SCHEMA_VERSION = 1
 SCHEMA_FILE = "identify-result.schema.json"  # in docs/
@@ -55,7 +55,7 @@ def _closed(properties: Mapping[str, dict[str, Any]]) -> dict[str, Any]:
 
 
 def _of_type(annotation: Any) -> dict[str, Any]:
-    """The schema of a value annotated ``annotation`` as :func:`hgcli.document.json_ready`
+    """The schema of a value annotated ``annotation`` as :func:`hgcli.app.document.json_ready`
     writes it (tuples as arrays, complex as a number or [re, im], paths as strings)."""
     origin, args = typing.get_origin(annotation), typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):
@@ -101,7 +101,7 @@ def _dataclass(kind: type) -> dict[str, Any]:
 
 
 def _estimate() -> dict[str, Any]:
-    """One method's estimate of one joint (:func:`hgcli.document._estimate_json`)."""
+    """One method's estimate of one joint (:func:`hgcli.app.document._estimate_json`)."""
     record: dict[str, dict[str, Any]] = {"method": _enum(Method), "identified": {"type": "boolean"}}
     for unknown, info in UNKNOWNS.items():
         record[info.key(unknown)] = _NUMBER
@@ -157,7 +157,7 @@ def identify_schema() -> dict[str, Any]:
 
 
 def schema_text() -> str:
-    """The schema as committed in docs/ (``python -m hgcli.schema > docs/...``)."""
+    """The schema as committed in docs/ (``python -m hgcli.app.schema > docs/...``)."""
     return json.dumps(identify_schema(), indent=1, ensure_ascii=False) + "\n"
 
 

@@ -8,6 +8,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from hgcli.app.outputs import check_outputs
 from hgcli.errors import (
     DamagedLogError,
     HgobsError,
@@ -25,16 +26,15 @@ from hgcli.identify.settings import (
     TorqueHold,
 )
 from hgcli.logs.align import Event, align
-from hgcli.logs.container import Scan
+from hgcli.logs.containers.base import Scan
 from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
 from hgcli.logs.reader import ProgressFn, read_signals
-from hgcli.logs.units import to_link_side
 from hgcli.observer.chain import Passes
-from hgcli.outputs import check_outputs
-from hgcli.robot import Robot, RobotOrigin
-from hgcli.robot_source import WHAT_A_ROBOT_FILE_ADDS, joints_from_log, robot_for
+from hgcli.robot.file import Robot, RobotOrigin
+from hgcli.robot.source import WHAT_A_ROBOT_FILE_ADDS, joints_from_log, robot_for
+from hgcli.robot.units import to_link_side
 from hgcli.signals import JointSignals, SignalSamples, Window
-from hgcli.text import printable
+from hgcli.util.text import printable
 
 StageFn = Callable[[str], None]  # told the name of each step as it starts
 
@@ -105,7 +105,7 @@ def robot_signals(
     window: Window | None = None,
 ) -> RobotSignals:
     """The robot's signals from the log (the part in ``window``, seconds from its start);
-    a robot without a file (:mod:`hgcli.robot_source`) gets the joints the log names."""
+    a robot without a file (:mod:`hgcli.robot.source`) gets the joints the log names."""
     contract = contract or robot.topics
     sources = contract.sources()
     _check_sources(sources, robot)
@@ -390,10 +390,10 @@ def identify_file(
 ) -> Report:
     """``hgobs identify`` up to the results: the one path of the CLI and the batch runner.
     Without ``robot_path``, the robot file beside the log, else the log's joints
-    (:mod:`hgcli.robot_source`).
+    (:mod:`hgcli.robot.source`).
 
     ``outputs`` (option -> path) are checked against the inputs before any work
-    (:func:`hgcli.outputs.check_outputs`)."""
+    (:func:`hgcli.app.outputs.check_outputs`)."""
     if not Path(log_path).exists():
         raise UsageError(log_path, "no such log file or directory")
     if robot_path is not None and Path(robot_path).is_dir():

@@ -5,7 +5,7 @@ file of a bag folder, the robot file, its URDF), that is a directory, a block de
 a socket, or whose folder cannot be written is refused up front (a usage error, exit
 2), before a long run whose results would then be lost. A write that still fails at
 the end (a full disk) is an :class:`~hgcli.errors.OutputError` (exit 1); the CLI has
-printed the results by then. How each kind of path is written: :mod:`hgcli.atomic`.
+printed the results by then. How each kind of path is written: :mod:`hgcli.util.atomic`.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
-from hgcli.atomic import STDOUT, Kind, target
 from hgcli.errors import UsageError
+from hgcli.util.atomic import STDOUT, Kind, target
 
 MAX_INPUT_FILES = 100_000  # files of a bag folder compared against (a folder is small)
 
@@ -38,7 +38,7 @@ def input_files(paths: Iterable[Path | None]) -> set[Path]:
 
 def check_outputs(outputs: Mapping[str, Path | None], inputs: Iterable[Path | None]) -> None:
     """Refuse (UsageError) output paths onto an input, onto each other, onto what is
-    not a file, FIFO or character device (:func:`hgcli.atomic.target`), under a file or
+    not a file, FIFO or character device (:func:`hgcli.util.atomic.target`), under a file or
     in a folder that cannot be written; ``outputs``: option -> path."""
     protected = input_files(inputs)
     seen: dict[Path, str] = {}

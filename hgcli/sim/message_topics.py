@@ -1,7 +1,7 @@
 """Topics of any message type, serialized fast for writing (``hgobs simulate --layout``).
 
 One message is built and serialized by rosbags (CDR or ROS 1) from the type's
-``.msg`` definition; :func:`hgcli.logs.messages.walk` finds where its fields
+``.msg`` definition; :func:`hgcli.logs.decode.messages.walk` finds where its fields
 lie, and every other message is that template with its stamp and numeric fields
 written at those offsets, which is exact for a topic whose strings and array
 sizes do not change (always so here). The same walker reads them back, so the
@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from hgcli.logs.container import Connection
-from hgcli.logs.messages import walk
-from hgcli.logs.msgtypes import message_type
+from hgcli.logs.containers.base import Connection
+from hgcli.logs.decode.messages import walk
+from hgcli.logs.decode.msgtypes import message_type
 from hgcli.signals import FloatArray, IntArray
 
 Build = Callable[[Any, bool], Any]  # (rosbags types namespace, ros1) -> one message

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from hgcli.errors import LogError
 from hgcli.logs.contract import Signal
-from hgcli.robot import JointSpec, Robot, RobotOrigin, load_robot
+from hgcli.robot.file import JointSpec, Robot, RobotOrigin, load_robot
 from hgcli.signals import SignalSamples
 
 ROBOT_FILE_NAME = "robot.toml"

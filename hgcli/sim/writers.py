@@ -3,7 +3,7 @@
 The first message of each topic is serialized by the ecosystem's own library
 (mcap-ros2-support for CDR, rosbags for ROS 1, :mod:`json`); the rest are made
 by writing each message's stamp and float64 values into a copy of that template
-at the offsets :mod:`hgcli.logs.jointstate` finds, which is exact for a topic
+at the offsets :mod:`hgcli.logs.decode.jointstate` finds, which is exact for a topic
 whose joint names and array sizes do not change (always so here). Containers
 are written by their libraries: mcap's Writer, rosbags' rosbag2 Writer (sqlite3
 or MCAP storage) and rosbag1 Writer (chunks uncompressed, bz2 or lz4).
@@ -24,11 +24,11 @@ from typing import Any
 import numpy as np
 
 from hgcli import __version__
-from hgcli.atomic import atomic_output
-from hgcli.logs.jointstate import Encoding, _layout
-from hgcli.logs.message_topics import MessageTopic
-from hgcli.logs.ros2_msgs import DEFAULT_QOS_YAML, JOINT_STATE, joint_state_schema
+from hgcli.logs.decode.jointstate import Encoding, _layout
+from hgcli.logs.decode.ros2_msgs import DEFAULT_QOS_YAML, JOINT_STATE, joint_state_schema
 from hgcli.signals import FloatArray, TopicSamples
+from hgcli.sim.message_topics import MessageTopic
+from hgcli.util.atomic import atomic_output
 
 CHUNK_SIZE = 768 * 1024  # rosbag2's default MCAP chunk size [bytes]
 

@@ -1,7 +1,7 @@
 """ROS 2 bags: a directory with metadata.yaml and sqlite3 (.db3) or MCAP storage files.
 
 The storage files are read directly (sqlite3 from the standard library, MCAP by
-:mod:`hgcli.logs.mcap_file`) rather than through rosbags' reader, which yields
+:mod:`hgcli.logs.containers.mcap`) rather than through rosbags' reader, which yields
 one message at a time. sqlite3 files are opened read-only and immutable, so
 nothing is ever written next to the input; a ``-wal`` journal left by a crash
 is applied by copying the database and journal to a temporary directory first.
@@ -14,18 +14,15 @@ from __future__ import annotations
 import shutil
 import sqlite3
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hgcli.logs.container import Connection, Scan
-from hgcli.logs.jointstate import RawBatch
-from hgcli.text import printable
+from hgcli.logs.containers.base import Connection, ContainerReader, RawBatch, Scan, Wanted
+from hgcli.util.text import printable
 
-Wanted = Callable[[Connection], bool]
-FileReader = Callable[[Path, Scan, Wanted], Iterator[tuple[Connection, RawBatch]]]
 SQLITE_REMEDY = "`sqlite3 FILE .recover | sqlite3 NEW.db3` salvages the readable rows"
 REINDEX = "`ros2 bag reindex DIR` recreates metadata.yaml"
 FETCH_ROWS = 20_000  # rows per sqlite fetch; bounds memory
@@ -83,7 +80,7 @@ def read_directory(
     directory: Path, scan: Scan, want: Wanted
 ) -> Iterator[tuple[Connection, RawBatch]]:
     """Every storage file of the bag in ``directory``, in the order metadata.yaml lists them."""
-    from hgcli.logs import mcap_file
+    from hgcli.logs.containers import mcap
 
     scan.container = "ROS 2 bag"
     info = _metadata(directory, scan)
@@ -125,7 +122,7 @@ def read_directory(
         if not files:
             raise scan.fail("metadata.yaml lists no storage file that exists")
     for file in files:
-        reader: FileReader = mcap_file.read if file.suffix == ".mcap" else read_sqlite
+        reader: ContainerReader = mcap.read if file.suffix == ".mcap" else read_sqlite
         yield from reader(file, scan, want)
     scan.container = f"ROS 2 bag ({len(files)} {'file' if len(files) == 1 else 'files'})"
 
@@ -141,7 +138,7 @@ def _listed(directory: Path, name: str) -> Path:
 
 
 def read_storage_file(
-    path: Path, scan: Scan, want: Wanted, reader: FileReader
+    path: Path, scan: Scan, want: Wanted, reader: ContainerReader
 ) -> Iterator[tuple[Connection, RawBatch]]:
     """One storage file given directly; notes when it is part of a larger bag."""
     info = _metadata(path.parent, scan)

@@ -1,7 +1,7 @@
 """Payloads of equal length as a 2-D byte table, read as strided columns.
 
-Shared by the JointState decoder (:mod:`hgcli.logs.jointstate`) and the decoder
-of any message type (:mod:`hgcli.logs.messages`): messages of one topic and one
+Shared by the JointState decoder (:mod:`hgcli.logs.decode.jointstate`) and the decoder
+of any message type (:mod:`hgcli.logs.decode.messages`): messages of one topic and one
 byte length almost always share a layout, so their fields are columns.
 """
 
@@ -12,10 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from hgcli.signals import IntArray
-
-UInt8Array = NDArray[np.uint8]
-BoolArray = NDArray[np.bool_]
+from hgcli.signals import BoolArray, IntArray, UInt8Array
 
 
 @dataclass(frozen=True)

@@ -29,17 +29,17 @@ from typing import BinaryIO
 import numpy as np
 from numpy.typing import NDArray
 
-from hgcli.logs.container import (
+from hgcli.logs.containers.base import (
     MAX_CHUNK_BYTES,
     MAX_RECORD_BYTES,
     Connection,
     DataLoss,
+    RawBatch,
     Scan,
+    Wanted,
     gather_u64,
 )
-from hgcli.logs.jointstate import RawBatch
-from hgcli.logs.rows import UInt8Array
-from hgcli.signals import IntArray
+from hgcli.signals import IntArray, UInt8Array
 
 MAGIC = b"\x89MCAP0\r\n"
 REMEDY = "`mcap recover FILE -o OUT.mcap` (mcap CLI) rewrites what is readable"
@@ -51,8 +51,6 @@ _NAMES = {1: "header", 2: "footer", 3: "schema", 4: "channel", 5: "message", 6: 
 _RECORD = struct.Struct("<BQ")
 _MESSAGE_HEAD = 22  # channel u16, sequence u32, log_time u64, publish_time u64
 BATCH_BYTES = 8 << 20  # decompressed chunk bytes decoded together (bounds memory, amortizes)
-
-Wanted = Callable[[Connection], bool]
 
 
 class _MalformedRecordError(ValueError):

@@ -28,7 +28,7 @@ import numpy as np
 from hgcli.identify.settings import ExcitationLimits
 from hgcli.logs.align import align
 from hgcli.logs.contract import Signal, TopicContract
-from hgcli.robot import Robot
+from hgcli.robot.file import Robot
 from hgcli.signals import SignalSamples, Window
 
 _UNITS = {
@@ -125,10 +125,10 @@ def preflight(
     log: Path, robot: Robot, contract: TopicContract | None = None, window: Window | None = None
 ) -> Preflight:
     """Read the robot's signals from ``log`` and size up each joint (module docstring)."""
+    from hgcli.app.workflow import robot_signals
     from hgcli.identify.plausibility import implausible
     from hgcli.identify.regression import deflection_noise
     from hgcli.observer.epsilon import noise_level
-    from hgcli.workflow import robot_signals
 
     read = robot_signals(log, robot, contract, window=window)
     signals, robot = read.signals, read.robot

@@ -1,22 +1,25 @@
-"""What every container reader (MCAP, ROS 2 bag, ROS 1 bag) reports besides messages.
+"""The contract of every container reader (MCAP, ROS 2 bag, ROS 1 bag).
 
-A reader is a generator of ``(Connection, RawBatch)`` pairs; while it runs it
-fills a :class:`Scan` with the connections it found, every loss of data (with
-the time range lost where known) and notes for the user. Readers never raise
-for damage they can step over; they raise :class:`~hgcli.errors.LogError` for
-files they cannot read at all.
+A reader (:class:`ContainerReader`) is a generator of ``(Connection, RawBatch)``
+pairs for the connections ``want`` accepts; while it runs it fills a :class:`Scan`
+with the connections it found, every loss of data (with the time range lost where
+known) and notes for the user. Readers never raise for damage they can step over;
+they raise :class:`~hgcli.errors.LogError` for files they cannot read at all.
+:func:`hgcli.logs.reader.open_log` is the one front door that picks the reader.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hgcli.errors import LogError
+from hgcli.signals import IntArray, UInt8Array
 
 MAX_RECORD_BYTES = 1 << 30  # refuse to allocate more than this for one record [bytes]
 # A chunk that decompresses to more is skipped as data loss before it is decompressed: a
@@ -37,6 +40,38 @@ class Connection:
     definition: str = ""  # message definition stored in the file, "" if none
     definition_format: str = ""  # ros2msg, ros1msg, ros2idl, jsonschema, ...
     md5: str = ""  # ROS 1: the connection's md5sum of its type ("" if not given)
+
+
+@dataclass(frozen=True)
+class RawBatch:
+    """Serialized messages of one topic: message i is
+    ``data[offsets[i] : offsets[i] + lengths[i]]``; ``log_time_ns`` is the container's
+    receive time of each."""
+
+    data: UInt8Array
+    offsets: IntArray
+    lengths: IntArray
+    log_time_ns: IntArray
+
+    @property
+    def count(self) -> int:
+        return int(self.offsets.shape[0])
+
+    def payload(self, i: int) -> bytes:
+        start = int(self.offsets[i])
+        return self.data[start : start + int(self.lengths[i])].tobytes()
+
+
+Wanted = Callable[[Connection], bool]  # whether a reader yields a connection's messages
+
+
+class ContainerReader(Protocol):
+    """Batches of the wanted connections' messages of the log at ``path``, in file order
+    (module docs); ``scan`` is filled while the generator is consumed."""
+
+    def __call__(
+        self, path: Path, scan: Scan, want: Wanted, /
+    ) -> Iterator[tuple[Connection, RawBatch]]: ...
 
 
 @dataclass(frozen=True)

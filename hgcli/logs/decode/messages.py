@@ -3,7 +3,7 @@
 A robot's state message (a vendor's, ros2_control's DynamicJointState, a
 JointState) is read for a few fields: a link angle array, a motor angle array,
 a torque. :func:`walk` follows the encoding's rules over one payload using the
-type's definition (:mod:`hgcli.logs.msgtypes`) and finds the byte offset of
+type's definition (:mod:`hgcli.logs.decode.msgtypes`) and finds the byte offset of
 every field:
 
 * CDR (XCDR1): after the 4-byte encapsulation header, every primitive aligned to
@@ -16,8 +16,8 @@ Every message whose length fields (sequence counts, string lengths) and the
 strings a pick depends on (name arrays, interface names) equal a template's has
 its fields at the template's offsets: the batch is grouped by payload length,
 each group compared with its template on those bytes only, and the picked fields
-read as strided columns (:mod:`hgcli.logs.rows`): the same hand-written path as
-:mod:`hgcli.logs.jointstate`, for the same measured reason (benchmarks/ingest.py).
+read as strided columns (:mod:`hgcli.logs.decode.rows`): the same hand-written path as
+:mod:`hgcli.logs.decode.jointstate`, for the same measured reason (benchmarks/ingest.py).
 Messages that match no template are walked one by one.
 
 A pick is a dotted field path to a number or an array of numbers; its entries are
@@ -38,8 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from hgcli.logs.jointstate import Cursor, MalformedMessageError, RawBatch, cdr_endian
-from hgcli.logs.msgtypes import (
+from hgcli.logs.containers.base import RawBatch
+from hgcli.logs.decode.jointstate import Cursor, MalformedMessageError, cdr_endian
+from hgcli.logs.decode.msgtypes import (
     ARRAY,
     BASE,
     DYNAMIC_JOINT_STATE,
@@ -54,9 +55,9 @@ from hgcli.logs.msgtypes import (
     is_string_array,
     normalized,
 )
-from hgcli.logs.rows import Rows, matches, rows_of
+from hgcli.logs.decode.rows import Rows, matches, rows_of
 from hgcli.signals import FloatArray, IntArray
-from hgcli.text import printable
+from hgcli.util.text import printable
 
 Key = tuple[str | int, ...]  # a field's place: names of fields, indices of array elements
 MAX_TEMPLATES = 8  # layouts tried per payload length before walking messages one by one

@@ -6,7 +6,7 @@ A log says what its messages are: an MCAP schema (``ros2msg``, ``ros1msg`` or
 it refers to but does not define (and connections without a definition) come
 from rosbags' standard typestore for the encoding (ROS 2 Humble, ROS 1
 Noetic). The result is a plain table of field definitions that the decoder of
-:mod:`hgcli.logs.messages` walks; nothing here reads payloads.
+:mod:`hgcli.logs.decode.messages` walks; nothing here reads payloads.
 
 A definition is the log's word, not ours, so it is bounded before anything decodes by
 it (docs/security.md): at most ``MAX_DEFINITION_BYTES`` of text and ``MAX_TYPES``
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from dataclasses import field as dataclass_field
 from typing import Any
 
-from hgcli.logs.container import Connection
-from hgcli.text import clipped
+from hgcli.logs.containers.base import Connection
+from hgcli.util.text import clipped
 
 # rosbags' Nodetype values (rosbags.typesys.base.Nodetype): BASE, NAME, ARRAY, SEQUENCE
 BASE, NAME, ARRAY, SEQUENCE = 1, 2, 3, 4

@@ -1,0 +1,1 @@
+"""The application: one log identified end to end, checked first, written out."""

@@ -1,0 +1,1 @@
+"""Log containers: MCAP, ROS 2 bags, ROS 1 bags, each read behind one protocol (base)."""

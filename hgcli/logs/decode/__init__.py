@@ -1,0 +1,1 @@
+"""Message decoding: JointState and any other type, whole batches at a time."""

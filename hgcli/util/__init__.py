@@ -1,0 +1,1 @@
+"""Utilities every layer uses: atomic writes, checked inputs, safe text, native stderr."""
