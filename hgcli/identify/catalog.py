@@ -189,13 +189,9 @@ class SpringShape:
 # Where q̇_e reverses, the internal friction flips while the joint sticks (q̇_e ≈ 0 for a
 # while, the friction ramping from −Fh to Fh), and the column tanh(q̇_e / v_h) takes that
 # instant from a rate the filter has smoothed over ε: the spring torque's relations leave
-# the rows this many ε either side of each reversal out. Measured on 8 noisy 1-link logs
-# (the link side; with the simulator's own q̇_e instead the error is gone, K within
-# 0.002 %): K1..K3 read 0.10/0.16/0.09 % low, RMS z 1.55/1.21/1.43 with every row; with
-# ±3ε (19 % of the rows; the search, the fit and its ε check) 0.03/0.05/0.02 %, RMS z
-# 1.02/0.44/0.94; with ±6ε (36 %) σ grew wider than the errors. (A column for a common
-# shift of the reversals, and one shift per reversal, were tried before: both left K1
-# 0.1 % off. On the motor side the same rows out made K1 worse: 2-link RMS z 1.37.)
+# the rows this many ε either side of each reversal out (on 8 noisy 1-link logs K1..K3's
+# bias falls from 0.10/0.16/0.09 % to 0.03/0.05/0.02 % on the link side; at ±6ε σ grows
+# past the errors; the motor side keeps every row: docs/harmonic-drives.md).
 REVERSAL_WIDTH_EPSILONS = 3.0
 
 # The catalog's raw columns, each filtered by G: the basis b1, b2 (coefficients K1 − K3 and

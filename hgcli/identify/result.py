@@ -177,13 +177,9 @@ class EpsilonCheck:
 
     def nuisance_systematic(self) -> dict[Unknown, float]:
         """Each nuisance's error at ε beyond noise, by the same law as E's (one
-        discretization error moves every coefficient of the fit), in its unit.
-
-        Not every nuisance follows it: the torque delay's error *grows* as ε² on noisy
-        logs (−0.020, −0.032, −0.050, −0.116 ms at ε = 3, 4, 6, 8 ms, mean of 8 1-link
-        logs), which this reads 3.2 times too large (its RMS z 0.4-0.5 on 1-link logs).
-        A third fit at 4ε to tell the two laws apart was tried: its noise left the
-        delay's bias mostly uncounted (RMS z 1.9), so the wider reading is kept."""
+        discretization error moves every coefficient of the fit), in its unit. A nuisance
+        whose error grows with ε is read wider than it is; a fit at 4ε to tell the laws
+        apart costs more in noise than it gains (docs/identification.md)."""
         return {m.unknown: 16.0 / 15.0 * beyond_noise(m.moved, m.noise) for m in self.nuisances}
 
     @property
