@@ -48,6 +48,7 @@ from hgcli.logs.contract import TopicContract
 from hgcli.robot.file import JointSpec, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.elastic import ElasticArm
+from hgcli.sim.formats import LogFormat
 from hgcli.sim.output import joint_names
 from hgcli.sim.planar import PlanarArm
 from hgcli.sim.presets import (
@@ -58,7 +59,7 @@ from hgcli.sim.presets import (
 )
 from hgcli.sim.simulate import Sensors, SimConfig, simulate
 from hgcli.sim.urdf import planar_urdf
-from hgcli.sim.writers import LogFormat, write_log
+from hgcli.sim.writers import write_log
 
 GAP_NS = 1_000_000_000
 BOUND = """\

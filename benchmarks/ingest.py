@@ -33,7 +33,8 @@ from docs_table import write_table
 
 from hgcli.logs.reader import read_joint_states
 from hgcli.signals import TopicSamples
-from hgcli.sim.writers import LogFormat, write_log
+from hgcli.sim.formats import LogFormat
+from hgcli.sim.writers import write_log
 
 DATA = Path(__file__).parent / ".data"
 TOPICS = ["/joint_states", "/motor_states"]

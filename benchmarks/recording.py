@@ -65,7 +65,7 @@ def make_log(minutes: float, out: Path) -> tuple[Path, Path]:
     arm = build_config(7, 2.0, 1000.0).model.arm
     (out / "arm7.urdf").write_text(planar_urdf("arm7", arm, JOINTS))
     specs = tuple(JointSpec(j, float(i)) for j, i in zip(JOINTS, INERTIA, strict=True))
-    from hgcli.observer.chain import Hold
+    from hgcli.observer.modes import Hold
 
     robot = out / "robot.toml"
     robot.write_text(robot_toml("arm7", specs, "arm7.urdf", Hold.FOH))

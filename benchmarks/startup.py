@@ -22,7 +22,8 @@ from docs_table import publish
 from installed import compile_package
 
 from hgcli.signals import TopicSamples
-from hgcli.sim.writers import LogFormat, write_log
+from hgcli.sim.formats import LogFormat
+from hgcli.sim.writers import write_log
 
 FLOOR = """\
 from pathlib import Path

@@ -14,7 +14,8 @@ from hgcli.logs.containers import mcap, ros1, ros2
 from hgcli.logs.containers.base import Connection, ContainerReader, RawBatch, Scan
 from hgcli.logs.decode.jointstate import Encoding
 from hgcli.signals import TopicSamples
-from hgcli.sim.writers import LogFormat, payloads, write_log
+from hgcli.sim.formats import LogFormat
+from hgcli.sim.writers import payloads, write_log
 
 DELAY_NS = 200_000  # write_log's receive delay: log time = stamp + this
 COUNT = 60

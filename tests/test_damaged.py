@@ -27,8 +27,9 @@ from mcap.reader import make_reader
 from hgcli.logs.contract import TopicContract
 from hgcli.robot.file import JointSpec, robot_toml
 from hgcli.signals import TopicSamples
+from hgcli.sim.formats import LogFormat
 from hgcli.sim.output import topics_of
-from hgcli.sim.writers import LogFormat, write_log
+from hgcli.sim.writers import write_log
 
 from .conftest import arm_config, simulated
 

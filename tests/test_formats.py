@@ -20,7 +20,8 @@ from hgcli.logs.decode.ros2_msgs import JOINT_STATE
 from hgcli.logs.reader import read_joint_states
 from hgcli.robot.file import load_robot
 from hgcli.signals import TopicSamples
-from hgcli.sim.writers import LogFormat, payloads, write_log
+from hgcli.sim.formats import LogFormat
+from hgcli.sim.writers import payloads, write_log
 
 TOPICS = ["/joint_states", "/motor_states"]
 

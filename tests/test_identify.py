@@ -13,8 +13,9 @@ from hgcli.identify.pipeline import identify
 from hgcli.identify.regression import filtered_terms, naive_terms, regress
 from hgcli.identify.settings import ExcitationLimits, IdentifySettings, Method, ObserverSettings
 from hgcli.identify.unknowns import Unknown
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.gains import default_gains
+from hgcli.observer.modes import Hold
 from hgcli.sim.presets import build_config
 from hgcli.sim.simulate import simulate
 
@@ -231,7 +232,7 @@ def test_nan_samples_are_refused_with_their_time_range() -> None:
 
 
 def test_explicit_epsilon_and_forward_pass_are_used() -> None:
-    from hgcli.observer.chain import Passes
+    from hgcli.observer.modes import Passes
 
     config = arm_config(1, noisy=False)
     settings = IdentifySettings(observer=ObserverSettings(epsilon_s=0.006, passes=Passes.FORWARD))

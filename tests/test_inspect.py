@@ -11,7 +11,8 @@ from typer.testing import CliRunner
 
 from hgcli.cli.app import app
 from hgcli.signals import TopicSamples
-from hgcli.sim.writers import LogFormat, write_log
+from hgcli.sim.formats import LogFormat
+from hgcli.sim.writers import write_log
 
 runner = CliRunner()
 CONFORMANCE = Path(__file__).parent / "conformance" / "mcap"

@@ -18,8 +18,8 @@ from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
 from hgcli.logs.contract import Signal, Source, TopicContract
 from hgcli.robot.file import load_robot
-from hgcli.sim.output import Layout, SimFiles, write_simulation
-from hgcli.sim.writers import LogFormat
+from hgcli.sim.formats import Layout, LogFormat
+from hgcli.sim.output import SimFiles, write_simulation
 
 from .conftest import arm_config, estimated
 

@@ -27,8 +27,9 @@ from hgcli.identify.regression import (
 )
 from hgcli.identify.settings import ExcitationLimits
 from hgcli.identify.unknowns import UNKNOWNS
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.gains import default_gains
+from hgcli.observer.modes import Hold
 
 from .conftest import arm_config, measured, simulated
 

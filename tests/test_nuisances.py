@@ -89,7 +89,7 @@ def test_the_torque_hold_is_found_from_the_log_and_the_delay_follows(
     """A held command 3 ms late and a sampled torque (a measured current) with none: the
     default (``--torque-hold auto``) tells them apart, each delay within 3σ. (What no log
     tells apart, a sampled torque logged late from a held one, is in docs/nuisances.md.)"""
-    from hgcli.observer.chain import Hold
+    from hgcli.observer.modes import Hold
 
     config = replace(arm_config(2, noisy=True, duration_s=6.0), torque_delay_s=delay_s,
                      torque_sampled=sampled)  # fmt: skip

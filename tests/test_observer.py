@@ -9,16 +9,10 @@ import pytest
 from scipy import integrate, signal
 
 from hgcli.errors import UsageError
-from hgcli.observer.chain import (
-    Chain,
-    DiscreteChain,
-    Hold,
-    Passes,
-    Realization,
-    continuous_matrices,
-)
+from hgcli.observer.chain import Chain, DiscreteChain, Realization, continuous_matrices
 from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon
 from hgcli.observer.gains import default_gains, gains_from_poles
+from hgcli.observer.modes import Hold, Passes
 
 H = 1e-3
 

@@ -16,7 +16,8 @@ from hgcli.cli.app import app
 from hgcli.logs.decode.jointstate import Encoding
 from hgcli.logs.reader import read_joint_states
 from hgcli.signals import TopicSamples
-from hgcli.sim.writers import LogFormat, payloads, write_log
+from hgcli.sim.formats import LogFormat
+from hgcli.sim.writers import payloads, write_log
 
 runner = CliRunner()
 TOPICS = ["/joint_states", "/motor_states"]

@@ -260,7 +260,8 @@ def test_pointwise_stiffness_from_shared_observer_runs_is_the_same(planar2_files
     from hgcli.app.workflow import identify_log
     from hgcli.identify.paper import pointwise_stiffness
     from hgcli.identify.settings import IdentifySettings
-    from hgcli.observer.chain import Chain, Hold, Realization
+    from hgcli.observer.chain import Chain, Realization
+    from hgcli.observer.modes import Hold
     from hgcli.robot.file import load_robot
 
     robot = load_robot(planar2_files.robot)

@@ -11,7 +11,8 @@ from pathlib import Path
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
-from hgcli.sim.output import Layout, write_simulation
+from hgcli.sim.formats import Layout
+from hgcli.sim.output import write_simulation
 
 from .conftest import arm_config
 

@@ -12,7 +12,7 @@ from hgcli.app.workflow import identify_log
 from hgcli.identify.settings import IdentifySettings
 from hgcli.logs.align import align, signals_of
 from hgcli.logs.contract import TopicContract
-from hgcli.observer.chain import Hold
+from hgcli.observer.modes import Hold
 from hgcli.robot.file import JointSpec, Robot
 from hgcli.signals import TopicSamples
 from hgcli.sim.output import joint_names, topics_of

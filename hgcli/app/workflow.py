@@ -29,7 +29,7 @@ from hgcli.logs.align import Event, align
 from hgcli.logs.containers.base import Scan
 from hgcli.logs.contract import Signal, Source, TimeSource, TopicContract
 from hgcli.logs.reader import ProgressFn, read_signals
-from hgcli.observer.chain import Passes
+from hgcli.observer.modes import Passes
 from hgcli.robot.file import Robot, RobotOrigin
 from hgcli.robot.source import WHAT_A_ROBOT_FILE_ADDS, joints_from_log, robot_for
 from hgcli.robot.units import to_link_side

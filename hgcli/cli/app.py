@@ -10,7 +10,6 @@ import contextlib
 import math
 import sys
 from collections.abc import Iterator
-from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
@@ -18,7 +17,11 @@ import typer
 
 from hgcli import __version__
 from hgcli.errors import HgobsError, UsageError
-from hgcli.identify.methods import Method, described  # pure Python: --help stays quick
+from hgcli.identify.choices import Spring, TorqueHold  # pure Python: --help stays quick
+from hgcli.identify.methods import Method, described
+from hgcli.logs.contract import TimeSource
+from hgcli.observer.modes import Passes
+from hgcli.sim.formats import Layout, LogFormat, SpringLaw
 from hgcli.util.text import clipped, printable, shown
 
 EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
@@ -33,51 +36,6 @@ app = typer.Typer(
     rich_markup_mode=None,  # help texts are plain: "[s]", "[kg·m²]" are units, not markup
     context_settings={"help_option_names": ["-h", "--help"]},
 )
-
-
-class SpringChoice(str, Enum):
-    linear = "linear"
-    cubic = "cubic"
-    catalog = "catalog"
-
-
-class SimSpringChoice(str, Enum):
-    linear = "linear"
-    catalog = "catalog"
-
-
-class PassesChoice(str, Enum):
-    forward = "forward"
-    forward_backward = "forward-backward"
-
-
-class HoldChoice(str, Enum):
-    auto = "auto"
-    zoh = "zoh"
-    foh = "foh"
-
-
-class LayoutChoice(str, Enum):
-    joint_states = "joint-states"
-    rotor_units = "rotor-units"
-    vendor_state = "vendor-state"
-    dynamic_joint_states = "dynamic-joint-states"
-
-
-class FormatChoice(str, Enum):
-    mcap = "mcap"
-    mcap_json = "mcap-json"
-    mcap_ros1 = "mcap-ros1"
-    ros2_sqlite3 = "ros2-sqlite3"
-    ros2_mcap = "ros2-mcap"
-    ros1 = "ros1"
-    ros1_bz2 = "ros1-bz2"
-    ros1_lz4 = "ros1-lz4"
-
-
-class TimeChoice(str, Enum):
-    header = "header"
-    log = "log"
 
 
 def _error(message: str) -> None:
@@ -176,21 +134,21 @@ def identify(
         ),
     ] = Method.JOINT,
     spring: Annotated[
-        SpringChoice,
+        Spring,
         typer.Option(
             help="Spring law: linear; cubic τ = k1 q_e + k3 q_e³; or catalog, a harmonic"
             " drive's K1/K2/K3 with corners T1/T2 and internal friction."
         ),
-    ] = SpringChoice.linear,
+    ] = Spring.LINEAR,
     epsilon: Annotated[
         float | None,
         typer.Option(help="Observer high gain ε [s]; default: robot file, else chosen from data."),
     ] = None,
     passes: Annotated[
-        PassesChoice, typer.Option(help="Causal (forward) or zero-phase (forward-backward).")
-    ] = PassesChoice.forward_backward,
+        Passes, typer.Option(help="Causal (forward) or zero-phase (forward-backward).")
+    ] = Passes.FORWARD_BACKWARD,
     torque_hold: Annotated[
-        HoldChoice | None,
+        TorqueHold | None,
         typer.Option(
             help="How the logged torque acted between samples: zoh (a held command), foh (a"
             " sampled measurement), auto (decided from the log); default: robot file, else auto."
@@ -201,7 +159,7 @@ def identify(
         str | None, typer.Option(help="Motor angle/torque JointState topic.")
     ] = None,
     time_source: Annotated[
-        TimeChoice | None, typer.Option(help="Sample time: header.stamp or MCAP log time.")
+        TimeSource | None, typer.Option(help="Sample time: header.stamp or MCAP log time.")
     ] = None,
     start: Annotated[
         float | None, typer.Option(help="Use the log from this time on [s from its start].")
@@ -232,9 +190,6 @@ def identify(
     from hgcli.app.export import write_csv, write_json
     from hgcli.app.outputs import writes_stdout
     from hgcli.app.workflow import IdentifyOptions, identify_file
-    from hgcli.identify.settings import Spring, TorqueHold
-    from hgcli.logs.contract import TimeSource
-    from hgcli.observer.chain import Passes
     from hgcli.signals import Window
 
     from .progress import identify_progress, working
@@ -243,13 +198,13 @@ def identify(
     with _reporting_errors():
         options = IdentifyOptions(
             method=method,
-            spring=Spring(spring.value),
-            passes=Passes(passes.value),
+            spring=spring,
+            passes=passes,
             epsilon_s=epsilon,
-            torque_hold=TorqueHold(torque_hold.value) if torque_hold else None,
+            torque_hold=torque_hold,
             link_topic=link_topic,
             motor_topic=motor_topic,
-            time_source=TimeSource(time_source.value) if time_source else None,
+            time_source=time_source,
             window=Window(start, end),
         )
         if spawn and rrd is None:
@@ -407,8 +362,8 @@ def simulate(
         bool, typer.Option(help="Leave rotor_inertia out of robot.toml (J is then identified).")
     ] = False,
     log_format: Annotated[
-        FormatChoice, typer.Option("--format", help="Container and encoding of the log.")
-    ] = FormatChoice.mcap,
+        LogFormat, typer.Option("--format", help="Container and encoding of the log.")
+    ] = LogFormat.MCAP,
     link_rate: Annotated[
         float | None, typer.Option(help="Publish the link topic at this rate [Hz] instead.")
     ] = None,
@@ -452,13 +407,13 @@ def simulate(
         typer.Option(help="k3 of a stiffening spring τ = E q_e + k3 q_e³ [N·m/rad³], per joint."),
     ] = None,
     spring: Annotated[
-        SimSpringChoice,
+        SpringLaw,
         typer.Option(
             help="Spring law: linear (τ = E q_e, with --cubic-stiffness E q_e + k3 q_e³), or a"
             " harmonic drive's catalog spring: K1 below T1, K2 to T2, K3 = --stiffness above,"
             " plus internal friction Fh tanh(q̇_e / 1e-3 rad/s)."
         ),
-    ] = SimSpringChoice.linear,
+    ] = SpringLaw.LINEAR,
     catalog_t1: Annotated[
         str | None, typer.Option(help="Catalog spring: the torque T1 [N·m], per joint.")
     ] = None,
@@ -501,21 +456,20 @@ def simulate(
         bool, typer.Option("--force", help="Replace a simulation already in the folder.")
     ] = False,
     layout: Annotated[
-        LayoutChoice,
+        Layout,
         typer.Option(
             help="How the stack logs: the JointState contract, the motors' own"
             " JointState in rotor units (gear, sign, current), one vendor state message"
             " per sample, or ros2_control's DynamicJointState."
         ),
-    ] = LayoutChoice.joint_states,
+    ] = Layout.JOINT_STATES,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from dataclasses import replace
 
-    from hgcli.sim.output import Layout, prepare_folder, write_simulation
+    from hgcli.sim.output import prepare_folder, write_simulation
     from hgcli.sim.presets import CatalogOptions, build_config, parse_values
     from hgcli.sim.timing import LogTiming, TopicSchedule
-    from hgcli.sim.writers import LogFormat
 
     from .progress import stages
 
@@ -542,7 +496,7 @@ def simulate(
             torque_noise=torque_noise, amplitude=amplitude, cubic_stiffness=cubic_stiffness,
             catalog=CatalogOptions(catalog_t1, catalog_t2, catalog_k1, catalog_k2, hysteresis,
                                    hysteresis_velocity)
-            if spring is SimSpringChoice.catalog else None,
+            if spring is SpringLaw.CATALOG else None,
         )  # fmt: skip
         if not torque_scale > 0:
             raise UsageError(None, f"--torque-scale must be positive, not {torque_scale}")
@@ -558,7 +512,7 @@ def simulate(
         with stages() as stage:
             files = write_simulation(
                 out_dir, config, seed, name or f"planar{links}", not omit_rotor_inertia,
-                LogFormat(log_format.value), timing, clock_offset, Layout(layout.value), stage,
+                log_format, timing, clock_offset, layout, stage,
             )  # fmt: skip
         typer.echo(f"wrote {files.log}, {files.robot}, {files.urdf}, {files.truth}")
 
@@ -597,7 +551,7 @@ def batch(
     method: Annotated[Method, typer.Option(help="Headline method, as for identify.")] = (
         Method.JOINT
     ),
-    spring: Annotated[SpringChoice, typer.Option(help="Spring law.")] = SpringChoice.linear,
+    spring: Annotated[Spring, typer.Option(help="Spring law.")] = Spring.LINEAR,
     rrd: Annotated[bool, typer.Option(help="Also write each log's Rerun recording.")] = False,
     timeout: Annotated[
         float | None,
@@ -612,7 +566,6 @@ def batch(
     from hgcli.app.workflow import IdentifyOptions
     from hgcli.fleet.manifest import from_paths, read_manifest
     from hgcli.fleet.runner import BatchConfig, run_batch
-    from hgcli.identify.settings import Spring
 
     from .progress import batch_progress
 
@@ -624,7 +577,7 @@ def batch(
         if workers < 1:
             raise UsageError(None, f"--workers must be at least 1, not {workers}")
         entries = read_manifest(manifest, robot) if manifest else from_paths(logs or [], robot)
-        options = IdentifyOptions(method=method, spring=Spring(spring.value))
+        options = IdentifyOptions(method=method, spring=spring)
         if timeout is not None and not 0 < timeout < math.inf:
             raise UsageError(None, f"--timeout must be a positive number of seconds, not {timeout}")
 

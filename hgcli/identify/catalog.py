@@ -41,7 +41,8 @@ from hgcli.identify.covariance import Fit, combined_std
 from hgcli.identify.friction import unsmoothed_velocity
 from hgcli.identify.result import JointEstimate, NuisanceMove
 from hgcli.identify.unknowns import Quantity, Unknown
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
+from hgcli.observer.modes import Hold
 from hgcli.signals import ARCMIN_PER_RAD, BoolArray, FloatArray, JointSignals, covered
 
 CORNER_GRID = 16  # quantiles of |q_e| tried for each corner

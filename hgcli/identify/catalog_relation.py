@@ -50,7 +50,8 @@ from hgcli.identify.result import (
 )
 from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
+from hgcli.observer.modes import Hold
 from hgcli.signals import FloatArray, JointSignals
 
 # G τ_s [N·m], (rows, N): the spring torque of ``segments`` through ``chain``, each

@@ -15,7 +15,8 @@ import numpy as np
 from hgcli.identify.offset import DeflectionOffsets
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import ExcitationLimits, Method, Spring
-from hgcli.observer.chain import Chain, Hold
+from hgcli.observer.chain import Chain
+from hgcli.observer.modes import Hold
 from hgcli.signals import FloatArray, JointSignals
 
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 from hgcli.identify.result import JointEstimate
 from hgcli.identify.unknowns import Unknown
-from hgcli.observer.chain import Hold
+from hgcli.observer.modes import Hold
 
 DECISION_SIGMAS = 3.0
 

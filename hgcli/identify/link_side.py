@@ -51,7 +51,8 @@ from hgcli.identify.result import (
 from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.model.dynamics import LinkDynamics
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
+from hgcli.observer.modes import Hold
 from hgcli.signals import BoolArray, FloatArray, JointSignals
 
 

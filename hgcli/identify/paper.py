@@ -38,8 +38,9 @@ from hgcli.identify.methods import Needs
 from hgcli.identify.result import Excitation, JointEstimate
 from hgcli.identify.settings import Method
 from hgcli.model.dynamics import LinkDynamics
-from hgcli.observer.chain import Chain, Hold, Passes, Realization
+from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.gains import ChainGains
+from hgcli.observer.modes import Hold, Passes
 from hgcli.signals import FloatArray, JointSignals
 
 BLOCKS = 20

@@ -25,8 +25,9 @@ from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.epsilon import EPSILON_MIN_STEPS, choose_epsilon
+from hgcli.observer.modes import Hold
 from hgcli.signals import UNIFORM_STEP_TOLERANCE, JointSignals
 
 

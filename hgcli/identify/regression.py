@@ -61,8 +61,9 @@ from hgcli.identify.result import (
 from hgcli.identify.settings import ExcitationLimits, Method, Spring
 from hgcli.identify.spring_curve import SpringCurve, fitted_law, measured_curve
 from hgcli.identify.unknowns import Quantity, Unknown
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.epsilon import noise_level
+from hgcli.observer.modes import Hold
 from hgcli.signals import FloatArray, JointSignals
 
 

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from hgcli.identify.covariance import Fit, beyond_noise
 from hgcli.identify.settings import ExcitationLimits, Method, Spring
 from hgcli.identify.unknowns import Quantity, Unknown
-from hgcli.observer.chain import Hold, Passes
+from hgcli.observer.modes import Hold, Passes
 
 if TYPE_CHECKING:
     from hgcli.identify.spring_curve import SpringCurve

@@ -1,38 +1,18 @@
 """Settings of an identification run: passed explicitly, picklable, immutable.
 
-``Method`` is defined in :mod:`hgcli.identify.methods` (its registry) and re-exported.
+``Method`` (:mod:`hgcli.identify.methods`, its registry), ``Spring`` and ``TorqueHold``
+(:mod:`hgcli.identify.choices`) are defined where ``hgobs --help`` imports them cheaply,
+and re-exported.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
 
+from hgcli.identify.choices import Spring, TorqueHold
 from hgcli.identify.methods import Method
-from hgcli.observer.chain import Hold, Passes
 from hgcli.observer.gains import ChainGains, default_gains
-
-
-class TorqueHold(Enum):
-    """How the logged torque is taken to act between samples."""
-
-    AUTO = "auto"  # decided from the log (:mod:`hgcli.identify.hold`)
-    ZOH = "zoh"  # held: a drive's command
-    FOH = "foh"  # sampled: a measured current or torque sensor, linear between samples
-
-    def fixed(self) -> Hold | None:
-        """The filter's hold, None when the log decides."""
-        return None if self is TorqueHold.AUTO else Hold(self.value)
-
-
-class Spring(Enum):
-    """The spring law fitted: τ = E q_e; τ = k1 q_e + k3 q_e³ (E = k1); or a harmonic
-    drive's catalog spring, three segments K1, K2, K3 with corners T1 < T2 and internal
-    friction (E = K3: docs/harmonic-drives.md)."""
-
-    LINEAR = "linear"
-    CUBIC = "cubic"
-    CATALOG = "catalog"
+from hgcli.observer.modes import Passes
 
 
 @dataclass(frozen=True)

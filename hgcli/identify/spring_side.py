@@ -33,7 +33,8 @@ from hgcli.identify.offset import detected, pull
 from hgcli.identify.result import CORRELATION_LAG_EPSILONS, Evidence, Excitation, JointEstimate
 from hgcli.identify.settings import Method
 from hgcli.identify.unknowns import Quantity, Unknown
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
+from hgcli.observer.modes import Hold
 from hgcli.signals import FloatArray, JointSignals
 
 STIFFNESS, CONSTANT = 0, 2  # columns of the trial fit

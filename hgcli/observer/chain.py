@@ -38,21 +38,8 @@ from enum import Enum
 import numpy as np
 
 from hgcli.observer.gains import ChainGains
+from hgcli.observer.modes import Hold, Passes
 from hgcli.signals import FloatArray
-
-
-class Hold(Enum):
-    """How a sampled signal is taken to vary between samples."""
-
-    ZOH = "zoh"  # constant until the next sample (a digital drive's torque command)
-    FOH = "foh"  # linear between samples (a smooth, sampled measurement)
-
-
-class Passes(Enum):
-    """Causal (the paper's) or forward-backward (offline, zero-phase) estimation."""
-
-    FORWARD = "forward"
-    FORWARD_BACKWARD = "forward-backward"
 
 
 class Realization(Enum):

@@ -39,7 +39,8 @@ from hgcli.identify.settings import Method, Spring
 from hgcli.identify.spring_curve import fitted_law
 from hgcli.identify.unknowns import Unknown
 from hgcli.logs.align import Event
-from hgcli.observer.chain import Chain, Hold, Realization
+from hgcli.observer.chain import Chain, Realization
+from hgcli.observer.modes import Hold
 from hgcli.signals import FloatArray, IntArray, JointSignals
 
 

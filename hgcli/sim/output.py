@@ -7,7 +7,6 @@ import json
 import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
-from enum import Enum
 from pathlib import Path
 
 import numpy as np
@@ -19,12 +18,13 @@ from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, Signal, Source, TopicContr
 from hgcli.robot.file import JointSpec, MotorUnits, robot_toml
 from hgcli.signals import TopicSamples
 from hgcli.sim.elastic import ElasticArm
+from hgcli.sim.formats import Layout, LogFormat
 from hgcli.sim.message_topics import MessageTopic
 from hgcli.sim.messages import dynamic_joint_states, vendor_state
 from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, simulate
 from hgcli.sim.timing import LogTiming, sampled_topics, spring_topic
 from hgcli.sim.urdf import planar_urdf
-from hgcli.sim.writers import LogFormat, write_log
+from hgcli.sim.writers import write_log
 from hgcli.util.atomic import write_text
 
 
@@ -150,37 +150,6 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
         "torque_sampled": config.torque_sampled,  # samples of a continuous torque, not held
         "hgobs_version": __version__,
     }
-
-
-class Layout(Enum):
-    """How the simulated robot's stack logs its signals."""
-
-    JOINT_STATES = "joint-states"  # the JointState contract: everything on the link side
-    ROTOR_UNITS = "rotor-units"  # the motors' own JointState: rotor angles, currents [A]
-    VENDOR_STATE = "vendor-state"  # one state message per sample with unnamed arrays
-    DYNAMIC_JOINT_STATES = "dynamic-joint-states"  # ros2_control's DynamicJointState
-
-    @property
-    def one_message(self) -> bool:
-        """Every signal in one message per sample (hgcli.sim.messages)."""
-        return self in (Layout.VENDOR_STATE, Layout.DYNAMIC_JOINT_STATES)
-
-    def check(self, fmt: LogFormat, timing: LogTiming | None, clock_offset_s: float) -> None:
-        """Refuse what this layout cannot be written as (UsageError)."""
-        if not self.one_message:
-            return
-        if timing is not None or clock_offset_s:
-            raise UsageError(
-                None,
-                f"--layout {self.value} logs every signal in one message per sample:"
-                " no separate rates, jitter or clock offset",
-            )
-        if fmt is LogFormat.MCAP_JSON:
-            raise UsageError(None, f"--layout {self.value} is written in CDR or ROS 1, not JSON")
-        ros1 = fmt.value.startswith("ros1") or fmt is LogFormat.MCAP_ROS1
-        if self is Layout.DYNAMIC_JOINT_STATES and ros1:
-            raise UsageError(None, "DynamicJointState is a ROS 2 (ros2_control) message;"
-                                   f" --format {fmt.value} is ROS 1")  # fmt: skip
 
 
 # Per joint, proximal first, for the rotor-units layout: a gear, a wiring sign, a motor.

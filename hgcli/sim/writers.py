@@ -16,7 +16,6 @@ import json
 import shutil
 import tempfile
 from collections.abc import Callable, Sequence
-from enum import Enum
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -27,33 +26,11 @@ from hgcli import __version__
 from hgcli.logs.decode.jointstate import Encoding, _layout
 from hgcli.logs.decode.ros2_msgs import DEFAULT_QOS_YAML, JOINT_STATE, joint_state_schema
 from hgcli.signals import FloatArray, TopicSamples
+from hgcli.sim.formats import LogFormat
 from hgcli.sim.message_topics import MessageTopic
 from hgcli.util.atomic import atomic_output
 
 CHUNK_SIZE = 768 * 1024  # rosbag2's default MCAP chunk size [bytes]
-
-
-class LogFormat(Enum):
-    """Container and message encoding of a written log."""
-
-    MCAP = "mcap"  # bare MCAP, cdr (what ros2 bag record writes)
-    MCAP_JSON = "mcap-json"
-    MCAP_ROS1 = "mcap-ros1"
-    ROS2_SQLITE = "ros2-sqlite3"  # rosbag2 directory, sqlite3 storage
-    ROS2_MCAP = "ros2-mcap"  # rosbag2 directory, MCAP storage
-    ROS1 = "ros1"  # ROS 1 bag, uncompressed chunks
-    ROS1_BZ2 = "ros1-bz2"
-    ROS1_LZ4 = "ros1-lz4"
-
-    @property
-    def is_directory(self) -> bool:
-        return self in (LogFormat.ROS2_SQLITE, LogFormat.ROS2_MCAP)
-
-    @property
-    def suffix(self) -> str:
-        if self.is_directory:
-            return ""
-        return ".bag" if self.value.startswith("ros1") else ".mcap"
 
 
 def _message(topic: TopicSamples, k: int) -> SimpleNamespace:
