@@ -79,3 +79,56 @@ def _assert_same_log(got: Path, want: Path) -> None:
             peak = float(np.nanmax(np.abs(reference)))
             assert np.array_equal(np.isnan(effort), np.isnan(reference)), topic
             assert np.nanmax(np.abs(effort - reference)) <= 1e-9 * peak, topic
+
+
+def _same(got: object, want: object, where: str = "") -> None:
+    """Equal documents: the same keys, strings and flags; numbers to 1e-9 of their size
+    (the last bits may differ on another CPU, as the log's torques do)."""
+    if isinstance(want, dict):
+        assert isinstance(got, dict), where
+        assert sorted(got) == sorted(want), where
+        for key in want:
+            _same(got[key], want[key], f"{where}.{key}")
+    elif isinstance(want, list):
+        assert isinstance(got, list), where
+        assert len(got) == len(want), where
+        for i, (a, b) in enumerate(zip(got, want, strict=True)):
+            _same(a, b, f"{where}[{i}]")
+    elif isinstance(want, float) and not isinstance(got, bool):
+        assert isinstance(got, (int, float)), where
+        assert abs(got - want) <= 1e-9 * max(abs(want), 1e-300) + 1e-300, where
+    else:
+        assert got == want, where
+
+
+def test_identify_gives_the_committed_result_of_the_fixture(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """The fixture's JSON and CSV as fixtures/results holds them: a change of any output
+    (a key, a warning, a number beyond round-off) fails here until it is meant and the
+    results regenerated (python fixtures/regenerate.py), its diff the change."""
+    import csv
+    import json
+
+    from typer.testing import CliRunner
+
+    from hgcli.cli.app import app
+
+    monkeypatch.chdir(FIXTURES.parent)  # the paths the results hold are the root's
+    out, table = tmp_path / "result.json", tmp_path / "result.csv"
+    result = CliRunner().invoke(app, ["identify", "fixtures/planar2/log.mcap", "-q", "--out",
+                                      str(out), "--csv", str(table)])  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    committed = FIXTURES / "results"
+    _same(json.loads(out.read_text()), json.loads((committed / "planar2.json").read_text()))
+
+    def rows(path: Path) -> list[dict[str, object]]:
+        with path.open(newline="") as stream:
+            return [{k: _number(v) for k, v in row.items()} for row in csv.DictReader(stream)]
+
+    _same(rows(table), rows(committed / "planar2.csv"))
+
+
+def _number(cell: str) -> object:
+    try:
+        return float(cell)
+    except ValueError:
+        return cell
