@@ -3,7 +3,9 @@
 Every error a user can cause (a bad file, a missing topic, a malformed robot
 description) is a :class:`HgobsError`. Its message is one line that names the
 file and what is wrong with it. The CLI catches these, and only these, and
-prints them; anything else is a bug and keeps its traceback.
+prints them; anything else is a bug and keeps its traceback. (The decoders' own
+``ValueError`` subclasses, a malformed message or definition, never leave the reader:
+it reports them as data loss or a :class:`LogError`.)
 """
 
 from __future__ import annotations
@@ -67,6 +69,11 @@ class OutputError(HgobsError):
 
 class RecordingError(HgobsError):
     """The review recording cannot be made (e.g. the URDF does not match the robot file)."""
+
+
+class DocumentError(HgobsError):
+    """A JSON document is not an identify result of this schema version (a result read
+    back: a batch's stored one)."""
 
 
 class ClusterError(HgobsError):

@@ -9,9 +9,10 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from hgcli.app.document import DocumentError, document_json, read_document
+from hgcli.app.document import document_json, read_document
 from hgcli.app.schema import SCHEMA_VERSION, schema_text
 from hgcli.cli.app import app
+from hgcli.errors import DocumentError
 
 from .conftest import COMMITTED_SCHEMA, schema_errors
 

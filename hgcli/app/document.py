@@ -23,7 +23,7 @@ from typing import Any
 from hgcli import __version__
 from hgcli.app.schema import NOT_WRITTEN, SCHEMA_FILE, SCHEMA_VERSION
 from hgcli.app.workflow import LogSummary, Report
-from hgcli.errors import HgobsError
+from hgcli.errors import DocumentError
 from hgcli.identify.methods import Method
 from hgcli.identify.result import (
     EpsilonCheck,
@@ -78,10 +78,6 @@ _KEYS = frozenset({
     "method", "units", "log", "observer", "joints", "warnings",
 })  # fmt: skip
 _JOINT_KEYS = frozenset({"name", "spring_model", "methods", "spring_curve"})  # besides its record
-
-
-class DocumentError(HgobsError):
-    """A JSON document is not an identify result of this schema version."""
 
 
 @dataclass(frozen=True)

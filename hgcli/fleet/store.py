@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hgcli.app.document import DocumentError, read_document
+from hgcli.app.document import read_document
+from hgcli.errors import DocumentError
 from hgcli.fleet.analysis import Failure
 from hgcli.fleet.manifest import FleetEntry
 from hgcli.fleet.rows import FLEET_COLUMNS, FleetRow
