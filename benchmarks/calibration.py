@@ -39,8 +39,8 @@ from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import load_link_dynamics
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.simulate import SimConfig, simulate
-from hgcli.sim.urdf import planar_urdf
 
 METHODS = (Method.JOINT, Method.REGRESSION, Method.LINK)
 CASES = ("noise-free", "acceptance noise", "1 % torque noise")

@@ -27,8 +27,8 @@ from docs_table import write_table
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.model.dynamics import load_link_dynamics
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.simulate import simulate
-from hgcli.sim.urdf import planar_urdf
 
 METHODS = (Method.JOINT, Method.REGRESSION, Method.LINK)
 

@@ -47,6 +47,7 @@ from installed import compile_package
 from hgcli.logs.contract import TopicContract
 from hgcli.robot.file import JointSpec, robot_toml
 from hgcli.signals import TopicSamples
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.formats import LogFormat
 from hgcli.sim.output import joint_names
@@ -58,7 +59,6 @@ from hgcli.sim.presets import (
     DEFAULT_STIFFNESS,
 )
 from hgcli.sim.simulate import Sensors, SimConfig, simulate
-from hgcli.sim.urdf import planar_urdf
 from hgcli.sim.writers import write_log
 
 GAP_NS = 1_000_000_000

@@ -28,7 +28,7 @@ from ingest import DATA, JOINTS, best, floor, synthetic
 from hgcli.logs.contract import Signal, Source, TopicContract
 from hgcli.logs.reader import read_signals
 from hgcli.sim.formats import LogFormat
-from hgcli.sim.messages import ARM_STATE, dynamic_joint_states, vendor_state
+from hgcli.sim.vendor_messages import ARM_STATE, dynamic_joint_states, vendor_state
 from hgcli.sim.writers import write_log
 
 LAYOUTS = ("joint-states", "vendor-state", "dynamic-joint-states")

@@ -33,8 +33,8 @@ from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method, Spring
 from hgcli.model.dynamics import load_link_dynamics
 from hgcli.signals import JointSignals
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.simulate import SimConfig, simulate
-from hgcli.sim.urdf import planar_urdf
 
 HGOBS = (Method.JOINT, Method.REGRESSION, Method.LINK, Method.SPRING, Method.PAPER_FULL,
          Method.PAPER)  # fmt: skip

@@ -30,8 +30,8 @@ from hgcli.identify.settings import IdentifySettings
 from hgcli.review.recording import write_recording
 from hgcli.robot.file import JointSpec, load_robot, robot_toml
 from hgcli.signals import TopicSamples
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.presets import build_config
-from hgcli.sim.urdf import planar_urdf
 from hgcli.sim.writers import write_log
 
 DATA = Path(__file__).parent / ".data"

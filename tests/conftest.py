@@ -15,10 +15,10 @@ from hgcli.identify.result import JointEstimate
 from hgcli.identify.unknowns import Unknown
 from hgcli.model.dynamics import LinkDynamics, load_link_dynamics
 from hgcli.signals import JointSignals
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.presets import build_config
 from hgcli.sim.simulate import Sensors, SimConfig, SimRun, simulate
-from hgcli.sim.urdf import planar_urdf
 
 # The acceptance noise: link/motor encoders of 2^19/2^20 counts/rev, torque noise
 # 0.3% of peak, viscous and Coulomb motor friction.

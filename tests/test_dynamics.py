@@ -9,9 +9,9 @@ import pytest
 
 from hgcli.errors import RobotFileError
 from hgcli.model.dynamics import load_link_dynamics
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.planar import PlanarDynamics
 from hgcli.sim.presets import build_config
-from hgcli.sim.urdf import planar_urdf
 
 
 @pytest.mark.parametrize("links", [1, 2, 3, 7])

@@ -22,8 +22,8 @@ import pytest
 from typer.testing import CliRunner
 
 from hgcli.cli.app import app
-from hgcli.fleet.rows import FleetRow
 from hgcli.fleet.store import Tables, read_fleet, write_tables
+from hgcli.fleet.table import FleetRow
 from hgcli.identify.result import Relation
 from hgcli.identify.settings import IdentifySettings
 from hgcli.identify.unknowns import Quantity, Unknown

@@ -113,10 +113,10 @@ def test_layouts_in_every_container(  # type: ignore[no-untyped-def]
 def test_signals_spread_over_topics(tmp_path: Path, contract) -> None:  # type: ignore[no-untyped-def]
     """Link and motor angles from a vendor state topic, the torque from a JointState."""
     from hgcli.robot.file import JointSpec, robot_toml
-    from hgcli.sim.messages import vendor_state
+    from hgcli.sim.arm_urdf import planar_urdf
     from hgcli.sim.output import joint_names, topics_of
     from hgcli.sim.simulate import simulate
-    from hgcli.sim.urdf import planar_urdf
+    from hgcli.sim.vendor_messages import vendor_state
     from hgcli.sim.writers import write_log
 
     run = simulate(LAYOUT_CONFIG, [4])
@@ -380,9 +380,9 @@ def test_a_standard_type_without_a_stored_definition(tmp_path: Path, contract) -
 
     from hgcli.logs.decode.jointstate import Encoding
     from hgcli.robot.file import JointSpec, robot_toml
+    from hgcli.sim.arm_urdf import planar_urdf
     from hgcli.sim.output import joint_names, topics_of
     from hgcli.sim.simulate import simulate
-    from hgcli.sim.urdf import planar_urdf
     from hgcli.sim.writers import payloads
 
     run = simulate(LAYOUT_CONFIG, [4])

@@ -17,9 +17,9 @@ from hgcli.identify.result import Assumption
 from hgcli.identify.settings import IdentifySettings, Method
 from hgcli.identify.unknowns import Unknown
 from hgcli.robot.file import load_robot
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.output import SimFiles, write_simulation
 from hgcli.sim.simulate import SimConfig
-from hgcli.sim.urdf import planar_urdf
 
 from .conftest import arm_config, estimated
 

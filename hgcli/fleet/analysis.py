@@ -27,7 +27,7 @@ from datetime import datetime, timezone
 import numpy as np
 from scipy import stats
 
-from hgcli.fleet.rows import OK, FleetRow
+from hgcli.fleet.table import OK, FleetRow
 from hgcli.identify.unknowns import Unknown
 
 SECONDS_PER_WEEK = 7 * 24 * 3600.0

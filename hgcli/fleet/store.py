@@ -28,7 +28,7 @@ from hgcli.app.document import read_document
 from hgcli.errors import DocumentError
 from hgcli.fleet.analysis import Failure
 from hgcli.fleet.manifest import FleetEntry
-from hgcli.fleet.rows import FLEET_COLUMNS, FleetRow
+from hgcli.fleet.table import FLEET_COLUMNS, FleetRow
 from hgcli.fleet.task import Outcome
 from hgcli.util.atomic import atomic_path, write_text
 from hgcli.util.text import csv_cell

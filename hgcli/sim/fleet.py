@@ -21,11 +21,11 @@ import numpy as np
 
 from hgcli.logs.contract import TopicContract
 from hgcli.robot.file import JointSpec, robot_toml
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.formats import LogFormat
 from hgcli.sim.output import joint_names, topics_of
 from hgcli.sim.presets import build_config
 from hgcli.sim.simulate import Sensors, SimConfig, simulate
-from hgcli.sim.urdf import planar_urdf
 from hgcli.sim.writers import write_log
 from hgcli.util.atomic import write_text
 

@@ -45,7 +45,7 @@ class Layout(Enum):
 
     @property
     def one_message(self) -> bool:
-        """Every signal in one message per sample (hgcli.sim.messages)."""
+        """Every signal in one message per sample (hgcli.sim.vendor_messages)."""
         return self in (Layout.VENDOR_STATE, Layout.DYNAMIC_JOINT_STATES)
 
     def check(self, fmt: LogFormat, timing: LogTiming | None, clock_offset_s: float) -> None:

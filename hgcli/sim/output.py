@@ -17,13 +17,13 @@ from hgcli.identify.settings import TorqueHold
 from hgcli.logs.contract import DEFAULT_SPRING_TOPIC, Signal, Source, TopicContract
 from hgcli.robot.file import JointSpec, MotorUnits, robot_toml
 from hgcli.signals import TopicSamples
+from hgcli.sim.arm_urdf import planar_urdf
 from hgcli.sim.elastic import ElasticArm
 from hgcli.sim.formats import Layout, LogFormat
 from hgcli.sim.message_topics import MessageTopic
-from hgcli.sim.messages import dynamic_joint_states, vendor_state
 from hgcli.sim.simulate import SimConfig, SimRun, motor_offset, simulate
 from hgcli.sim.timing import LogTiming, sampled_topics, spring_topic
-from hgcli.sim.urdf import planar_urdf
+from hgcli.sim.vendor_messages import dynamic_joint_states, vendor_state
 from hgcli.sim.writers import write_log
 from hgcli.util.atomic import write_text
 
