@@ -318,3 +318,34 @@ def test_simulate_takes_the_internal_frictions_rate_scale(tmp_path: Path) -> Non
     assert made.exit_code == 0, made.stderr
     truth = json.loads((tmp_path / "arm" / "truth.json").read_text())["joints"][0]
     assert truth["hysteresis_velocity_rad_per_s"] == 0.03
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_clock_offset_is_told_from_the_catalog_springs_shape(tmp_path: Path, seed: int) -> None:
+    """The link topic's clock 1 ms ahead on a harmonic drive, no URDF (the motor side
+    alone): it moves the spring torque by K(q_e) δ q̇, which a linear spring's clock
+    column (the deflection rate) cannot hold where K changes along the segments; the
+    clock, b and K1..K3 come out within 3σ (with that column the clock read −1.4 … −2.1
+    ms, b −0.28 for 0.5 at 24σ, K2 14σ off). And no clock where there is none."""
+    from hgcli.app.workflow import identify_log
+    from hgcli.robot.file import load_robot
+    from hgcli.sim.output import write_simulation
+
+    config = drive_config(1)
+    truth = truths(config, 0)
+    for offset in (0.001, 0.0):
+        files = write_simulation(tmp_path / f"{offset}", config, seed, "planar1",
+                                 clock_offset_s=offset)  # fmt: skip
+        robot = replace(load_robot(files.robot), urdf=None)  # the motor side alone
+        report = identify_log(files.log, robot, CATALOG)
+        (estimate,) = report.result.joints
+        assert estimate.method is Method.REGRESSION
+        for unknown, value in ((Unknown.LINK_CLOCK_OFFSET, offset),
+                               (Unknown.VISCOUS_FRICTION, truth[Unknown.VISCOUS_FRICTION]),
+                               (Unknown.CATALOG_K1, truth[Unknown.CATALOG_K1]),
+                               (Unknown.CATALOG_K2, truth[Unknown.CATALOG_K2]),
+                               (Unknown.CATALOG_K3, truth[Unknown.CATALOG_K3])):  # fmt: skip
+            found = estimate.get(unknown)
+            assert found is not None
+            assert found.std is not None
+            assert abs(found.value - value) < 3 * found.std, (offset, unknown, found)

@@ -315,6 +315,9 @@ class JointPool:
         if spring is not None:
             made = spring.columns()
             columns.update({name: functools.partial(made.__getitem__, name) for name in made})
+            k3, d1, d2 = spring.shape.tangent
+            if k3 > 0:
+                columns[CLOCK_RATE] = functools.partial(_clock_rate, terms, i, made, k3, d1, d2)
         self.pool = Pool(rows, step_s, columns)
 
     def clock_shifted(self, offset_s: float) -> JointPool:
@@ -360,6 +363,8 @@ class JointPool:
                 columns.append(-rate)
             elif name is Shape.OFFSET_STEP:
                 columns.append(-self._tangent())
+            elif name is Unknown.LINK_CLOCK_OFFSET and CLOCK_RATE in self.pool.index:
+                columns.append(self.pool.unit(CLOCK_RATE))
             else:
                 column, sign = REGRESSORS[name]
                 columns.append(sign * self.pool.unit(column))
@@ -408,6 +413,26 @@ class JointPool:
         k3, d1, d2 = self.spring.shape.tangent
         unit = self.pool.unit
         return np.asarray(k3 * unit("ones") + d1 * unit("share1") + d2 * unit("share2"))
+
+
+CLOCK_RATE = "clock_rate"  # the catalog spring's clock column (:func:`_clock_rate`)
+
+
+def _clock_rate(
+    terms: MotorSideTerms, i: int, made: dict[str, FloatArray], k3: float, d1: float, d2: float
+) -> FloatArray:
+    """The clock column of a catalog spring: r sG q_e + (r − 1) sGθ with r = K(q_e) / K3.
+
+    A link clock δ ahead makes the measured deflection q_e − δ q̇ (q_e = q − θ, so
+    q̇ = θ̇ + q̇_e) and moves the spring torque by K(q_e) δ q̇ = K3 δ [sGθ + r sG q_e +
+    (r − 1) sGθ]: the first part the viscous column takes (b' = b − K3 δ, as for a
+    linear spring, where r = 1 and this column is the deflection rate), the rest this
+    column with coefficient K3 δ. r is the shape's tangent at the filtered shares (its
+    product with the rates taken of the filtered signals: a second-order inconsistency,
+    in a column whose coefficient is the clock's)."""
+    ratio = 1.0 + (d1 * made["share1"] + d2 * made["share2"]) / k3
+    rate, velocity = terms.deflection_rate[:, i], terms.velocity[:, i]
+    return np.asarray(ratio * rate + (ratio - 1.0) * velocity)
 
 
 @dataclass(frozen=True)
@@ -1256,17 +1281,9 @@ def fit_motor_side(
         if catalog:
             # The spring's zero is part of its shape (search_spring): applied, never a column.
             shape = search_spring(source, i, taken(), known or 0.0)
+            transition, terms, pool = _catalog_pool(source, i, shape, known, late,
+                                                    rotor_inertia[i])  # fmt: skip
             applied = shape.offset_rad
-            spring = SpringPart(shape, source, i, known or 0.0)
-            # The friction's transition again, now against the spring's shape.
-            again = source.joint(i, applied)
-            transition, column = coulomb_transition(source, i, late(again), rotor_inertia[i],
-                                                    spring)  # fmt: skip
-            if column is not None:
-                again = replace(again, coulomb_sign=column[:, None],
-                                coulomb_velocity=(transition,))  # fmt: skip
-            terms = late(again)
-            pool = JointPool(terms, 0, step_s, spring)
         else:
             terms = taken()
             pool = JointPool(terms, 0, step_s)
@@ -1282,6 +1299,18 @@ def fit_motor_side(
         context = _Joint(pool, name, rotor_inertia[i], float(deflection_noise[i]), limits,
                          offsets, correlation_lag, known, drive)  # fmt: skip
         joint = _each(context, option_sets, offsets is not None and bool(offsets.detected[0]))
+        clock = None if known is not None or shape is None else _found_clock(joint[0])
+        if shape is not None and clock is not None:
+            # A link clock offset the catalog fit found: the shape searched again with the
+            # terms taken that much earlier (searched without it, the misfit of K(q_e) δ q̇
+            # placed the corners and v_h: T1 25 % low, K2 14σ off on a 1-link log with a
+            # 1 ms offset), and every fit again with it.
+            shape = search_spring(source, i, taken().clock_shifted(clock, step_s), clock)
+            transition, terms, pool = _catalog_pool(source, i, shape, known, late,
+                                                    rotor_inertia[i])  # fmt: skip
+            applied = shape.offset_rad
+            context = replace(context, pool=pool)
+            joint = _each(context, option_sets, False)
         checks = (
             None
             if coarse is None
@@ -1302,6 +1331,37 @@ def fit_motor_side(
             keep(i, terms)
     estimates = tuple(tuple(e) for e in out)
     return MotorSideFits(estimates, DeflectionOffsets(value, std, deflection_noise), tuple(curves))
+
+
+def _catalog_pool(
+    source: MotorSideSource,
+    i: int,
+    shape: SpringShape,
+    known: float | None,
+    late: Callable[[MotorSideTerms], MotorSideTerms],
+    rotor_inertia: float | None,
+) -> tuple[float, MotorSideTerms, JointPool]:
+    """Joint ``i``'s terms and pool for the catalog spring ``shape`` (its zero applied to
+    the deflection; the terms taken the ``known`` clock offset earlier by ``late``), and
+    the Coulomb friction's transition velocity [rad/s], found again against the shape."""
+    spring = SpringPart(shape, source, i, known or 0.0)
+    again = source.joint(i, shape.offset_rad)
+    transition, column = coulomb_transition(source, i, late(again), rotor_inertia, spring)
+    if column is not None:
+        again = replace(again, coulomb_sign=column[:, None], coulomb_velocity=(transition,))
+    terms = late(again)
+    return transition, terms, JointPool(terms, 0, source.chain.step_s, spring)
+
+
+def _found_clock(estimate: JointEstimate) -> float | None:
+    """The link clock offset [s] a motor-side fit estimated and applied, or None (none
+    found, or held)."""
+    found = estimate.get(Unknown.LINK_CLOCK_OFFSET)
+    if found is None or found.std is None or not math.isfinite(found.value):
+        return None
+    if not found.value or abs(found.value) > MAX_CLOCK_SHIFT_S:
+        return None
+    return found.value if abs(found.value) >= CLOCK_SIGNIFICANCE * found.std else None
 
 
 def _one(offsets: DeflectionOffsets, i: int) -> DeflectionOffsets:
