@@ -187,18 +187,22 @@ class Tables:
 
 
 def write_tables(out_dir: Path, tables: Tables) -> None:
-    """fleet.csv, fleet.parquet and failures.csv from the current entries' results."""
+    """fleet.csv, fleet.parquet and failures.csv from the current entries' results, in the
+    same order whatever order the workers finished in: by robot, then time, then log (a
+    log's joints in the robot's order)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    rows = [row.columns() for row in tables.rows]
+    ordered = sorted(tables.rows, key=lambda r: (r.robot_id, r.recorded_at or "", r.log))
+    rows = [row.columns() for row in ordered]
     names = [c for c, _ in FLEET_COLUMNS]
     write_text(out_dir / "fleet.csv", _csv(rows, names))
     schema = pa.schema([(c, getattr(pa, t)()) for c, t in FLEET_COLUMNS])
     table = pa.Table.from_pylist(rows, schema=schema)
     with atomic_path(out_dir / "fleet.parquet") as tmp:
         pq.write_table(table, tmp)
-    write_text(out_dir / "failures.csv", _csv(tables.failures, FAILURE_COLUMNS))
+    failures = sorted(tables.failures, key=lambda f: (f["robot_id"], f["log"]))
+    write_text(out_dir / "failures.csv", _csv(failures, FAILURE_COLUMNS))
 
 
 def read_failures(out_dir: Path) -> list[Failure]:
