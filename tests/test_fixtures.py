@@ -132,3 +132,43 @@ def _number(cell: str) -> object:
         return float(cell)
     except ValueError:
         return cell
+
+
+def test_the_fleet_row_of_the_fixture_is_its_committed_result(tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """``hgobs batch`` on the fixture (a real LocalCluster): each joint's row of fleet.csv
+    holds the committed result's headline numbers (fixtures/results), value for value (to
+    round-off: a Dask worker's BLAS runs one thread, which sums in another order, 1e-13)."""
+    import csv
+    import json
+
+    from typer.testing import CliRunner
+
+    from hgcli.cli.app import app
+    from hgcli.fleet.table import FLEET_COLUMNS
+
+    monkeypatch.chdir(FIXTURES.parent)
+    out = tmp_path / "fleet"
+    result = CliRunner().invoke(app, ["batch", "fixtures/planar2/log.mcap", "--out-dir", str(out),
+                                      "--workers", "1", "-q"])  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    with (out / "fleet.csv").open(newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    committed = json.loads((FIXTURES / "results" / "planar2.json").read_text())
+    assert [r["joint"] for r in rows] == [j["name"] for j in committed["joints"]]
+    numbers = {c for c, kind in FLEET_COLUMNS if kind == "float64"} - {
+        "epsilon_s", "excitation_snr", "stiffness_ci95_low", "stiffness_ci95_high"}  # fmt: skip
+    for row, joint in zip(rows, committed["joints"], strict=True):
+        assert row["status"] == "ok"
+        assert row["method"] == joint["method"]
+        assert row["trusted_side"] == joint["trusted_side"]
+        assert row["unchecked"] == "; ".join(joint["unchecked"])
+        low, high = joint["stiffness_ci95"]
+        wanted = {column: joint[column] for column in numbers}
+        wanted.update(epsilon_s=committed["observer"]["epsilon_s"], stiffness_ci95_low=low,
+                      stiffness_ci95_high=high,
+                      excitation_snr=joint["excitation"]["snr"])  # fmt: skip
+        for column, want in wanted.items():
+            if want is None:
+                assert row[column] == "", column
+            else:
+                _same(float(row[column]), float(want), column)
