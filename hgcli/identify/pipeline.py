@@ -1,4 +1,5 @@
-"""Run the observer and both identification methods on one log's segments."""
+"""One log's identification as named steps: the observer designed (ε, its filters), the
+motor side, the link side, the joint torque sensors, the joint solution and the headline."""
 
 from __future__ import annotations
 
