@@ -349,3 +349,26 @@ def test_a_clock_offset_is_told_from_the_catalog_springs_shape(tmp_path: Path, s
             assert found is not None
             assert found.std is not None
             assert abs(found.value - value) < 3 * found.std, (offset, unknown, found)
+
+
+def test_an_internal_friction_a_third_of_the_rate_wide_is_found() -> None:
+    """v_h = 10 mrad/s on a 1-link drive, a third of its RMS deflection rate: v_h, Fh and
+    the delay (none) within their σ on the motor side (a v_h grid ending at a tenth of
+    that rate fitted 3.1 mrad/s, Fh 13 % low and a 0.10 ms delay at 4σ)."""
+    config = drive_config(1)
+    assert config.model.catalog is not None
+    drive = replace(config.model.catalog, hysteresis_velocity=FAST_HYSTERESIS)
+    config = replace(config, model=replace(config.model, catalog=drive))
+    run = simulate(config, [1, 2])
+    for b in range(2):
+        result = identify([measured(run, b)], config.model.rotor_inertia, CATALOG)
+        (estimate,) = result.estimates[Method.REGRESSION]
+        velocity = estimate.value(Unknown.HYSTERESIS_VELOCITY)
+        assert velocity is not None
+        assert abs(velocity / FAST_HYSTERESIS - 1.0) < 0.2
+        for unknown, value in ((Unknown.HYSTERESIS_TORQUE, drive.hysteresis_nm[0]),
+                               (Unknown.TORQUE_DELAY, 0.0)):  # fmt: skip
+            found = estimate.get(unknown)
+            assert found is not None
+            assert found.std is not None
+            assert abs(found.value - value) < 3 * found.std, (unknown, found)

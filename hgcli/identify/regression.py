@@ -847,6 +847,12 @@ class MotorSideSource:
 
 
 HYSTERESIS_VELOCITIES = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)  # × the RMS deflection rate: v_h tried
+# ... and these, in turn, while the grid's widest is the best: up to the RMS rate itself,
+# past which tanh is a damping. A grid ending at 0.1 of the rate could not reach a drive
+# whose v_h is wider: a 1-link drive at 10 mrad/s (0.32 of its rate) was fitted 3.1
+# mrad/s, Fh 13 % low, a 0.10 ms delay at 4σ; a 3-link arm's distal joint at 30 mrad/s
+# 18-21 mrad/s (now 34-36; docs/harmonic-drives.md).
+HYSTERESIS_WIDER = (3e-1, 1.0)
 HYSTERESIS_TOLERANCE = 0.03  # of log v_h: v_h to 3 %
 
 
@@ -956,8 +962,18 @@ def _hysteresis_velocity(trial: SpringTrial, corners: Corners, zero: float, rms:
     sharp in v_h (×2.8 from the true 1 mrad/s to 3 mrad/s on a 1-link log); the grid's
     best alone left Fh 5-13 % low at 3-6σ, and the torque delay 3σ off, which takes up
     the friction's lag."""
+
+    def residual(v: float) -> float:
+        return trial.residual(corners, v, zero)
+
     grid = [rms * g for g in HYSTERESIS_VELOCITIES]
-    return refined_minimum(lambda v: trial.residual(corners, v, zero), grid, HYSTERESIS_TOLERANCE)
+    tried = {v: residual(v) for v in grid}
+    for wider in HYSTERESIS_WIDER:  # (while the widest is the best: see the constants)
+        if min(tried, key=tried.__getitem__) != grid[-1]:
+            break
+        grid.append(rms * wider)
+        tried[grid[-1]] = residual(grid[-1])
+    return refined_minimum(residual, grid, HYSTERESIS_TOLERANCE, tried=tried)
 
 
 def refined_minimum(
@@ -965,13 +981,15 @@ def refined_minimum(
     grid: Sequence[float],
     tolerance: float,
     ends: bool = True,
+    tried: Mapping[float, float] | None = None,
 ) -> float:
     """The value (> 0) with the least ``residual``: of ``grid``, and of a bounded search
     in its log between the best one's neighbours to ``tolerance`` (where the best is at an
-    end of the grid, between it and its neighbour; not at all unless ``ends``)."""
+    end of the grid, between it and its neighbour; not at all unless ``ends``); ``tried``:
+    residuals of grid points known already."""
     from scipy.optimize import minimize_scalar
 
-    tried = {v: residual(v) for v in grid}
+    tried = {v: tried[v] if tried is not None and v in tried else residual(v) for v in grid}
     best = min(range(len(grid)), key=lambda k: tried[grid[k]])
     if ends or 0 < best < len(grid) - 1:
         low, high = grid[max(best - 1, 0)], grid[min(best + 1, len(grid) - 1)]
