@@ -8,8 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hgcli.identify.link_side import fine_torque, torque_terms
 from hgcli.identify.pipeline import identify
 from hgcli.identify.settings import IdentifySettings, Method
+from hgcli.observer.chain import Chain, Realization
+from hgcli.observer.gains import default_gains
+from hgcli.observer.modes import Hold
+from hgcli.sim.simulate import Sensors, simulate
 
 from .conftest import arm_config, measured, planar_dynamics, simulated
 
@@ -34,6 +39,27 @@ def test_noise_free_full_model_methods_meet_their_accuracy(tmp_path: Path, links
             # No noise: σ covers what limits the estimate (|z| was up to 16 for paper-full).
             assert estimate.stiffness_std is not None
             assert abs(estimate.stiffness - truth) <= 4.0 * estimate.stiffness_std, method
+
+
+def test_the_rigid_body_terms_carry_the_filters_commutator(tmp_path: Path) -> None:
+    """G τ of a noise-free 3-link log equals G applied to the simulated spring torque
+    (the link side's truth, −E q_e) but for the discretization's (h/ε)⁴ part: under
+    3e-5 of its RMS at ε = 4 ms, 16 times less at 2ε. Without the commutator term,
+    τ(Gq, sGq, s²Gq) alone, the error was 5e-4-1.5e-3 and grew as ε²."""
+    config = replace(arm_config(3, noisy=False), duration_s=4.0, sensors=Sensors())
+    run = simulate(config, [0])
+    signals, dynamics = measured(run), planar_dynamics(tmp_path, 3)
+    fine = [fine_torque(dynamics, signals)]
+    errors = []
+    for epsilon_s in (0.004, 0.008):
+        chain = Chain(default_gains(3), epsilon_s, 1e-3, realization=Realization.FILTER)
+        trim, every = 200, 2
+        terms = torque_terms([signals], dynamics, chain, trim, every, fine)
+        bank = replace(chain, hold=Hold.FOH)
+        truth = bank(run.measured_spring_torque_nm[0], 1)[0][trim : signals.samples - trim : every]
+        errors.append(np.sqrt(np.mean((terms - truth) ** 2, axis=0) / np.mean(truth**2, axis=0)))
+    assert np.all(errors[0] < 3e-5), errors
+    assert np.all(errors[1] < errors[0] / 10.0), errors
 
 
 def test_link_side_ignores_the_torque_signal(tmp_path: Path) -> None:

@@ -6,18 +6,26 @@ Link side of the reduced model (paper eq. (2b); docs/math.md §1), per joint i:
 
 Consistent filtering, as for the motor side (paper §4 eq. (25); docs/math.md §4): every
 term passes through the same low-pass G of the chain (filter realization). The
-deflection as G q_e; gravity exactly as G g(q), g evaluated on the measured angles;
-the inertial and velocity terms as M(Gq) s²Gq + c(Gq, sGq), which equals
-G[M(q) q̈ + c(q, q̇)] up to the variation of M and c over the chain's pass band.
-(The observer's own estimates would not do: the high-gain chain attenuates its
-acceleration state differently from its position state, which biased E by −1.7% at
-ε = 4 ms and −6.8% at 8 ms on noise-free logs.)
+deflection as G q_e; the rigid-body torque τ(q, q̇, q̈) = M(q) q̈ + c(q, q̇) + g(q) as
 
-That remaining error grows as ε² (measured: −1.6e-4, −6.2e-4, −2.5e-3 of E at 4, 8
-and 16 ms), so E is fitted at ε and at 2ε on the same samples and extrapolated to
-ε → 0 (Richardson): E = E_ε + (E_ε − E_2ε)/3, its noise σ from both fits' scores
-together (:func:`hgcli.identify.covariance.combined_std`). What the extrapolation leaves
-is measured on the log and added to σ (:class:`hgcli.identify.result.EpsilonCheck`): the
+    G τ ≈ τ(Gq, sGq, s²Gq) + { G[τ(q, v, a)] − τ(Gq, Gv, Ga) },
+
+v, a the log's own central-difference rates of q. The first term is exact where M and c
+are constant (its linear part is s²Gq, the deflection's own filter); the braces are G's
+commutator with the rigid-body terms, which the first term misses (M and c vary over the
+pass band), evaluated on v, a: what their error leaves is that commutator applied to
+it, second order. Gravity comes out exactly G g(q). (The observer's own estimates would
+not do: the high-gain chain attenuates its acceleration state differently from its
+position state, which biased E by −1.7% at ε = 4 ms and −6.8% at 8 ms on noise-free
+logs. Without the braces the error grew as ε², −1.6e-4, −6.2e-4, −2.5e-3 of E at 4, 8
+and 16 ms, and on a wrist joint whose resonance lies near 1/ε its series converged too
+slowly for an extrapolation in ε² to remove it: a 10-minute 7-joint log's distal link
+clocks read +3.0σ and +3.7σ.)
+
+E is still fitted at ε and at 2ε on the same samples and extrapolated to ε → 0
+(Richardson): E = E_ε + (E_ε − E_2ε)/3, its noise σ from both fits' scores together
+(:func:`hgcli.identify.covariance.combined_std`). What the extrapolation leaves is
+measured on the log and added to σ (:class:`hgcli.identify.result.EpsilonCheck`): the
 discretization's (h/ε)⁴ part from the same fits at half the sample rate, the part that
 grows with ε from the extrapolated E at ε against the one at 2ε (fits at ε, 2ε and 4ε on
 the rows the 4ε chain has settled on).
@@ -72,30 +80,47 @@ def torque_terms(
     chain: Chain,
     trim: int,
     every: int,
-    gravity: Sequence[FloatArray],
+    fine: Sequence[FloatArray],
 ) -> FloatArray:
-    """G[M q̈ + c + g] [N·m] on every ``every``-th row, trimmed, segments stacked.
+    """G τ of the module docstring [N·m] on every ``every``-th row, trimmed, segments
+    stacked.
 
-    ``gravity``: g(q) of each segment's measured link angles, (T, N).
+    ``fine``: τ(q, v, a) of each segment (:func:`fine_torque`), (T, N).
     """
     bank = replace(chain, hold=Hold.FOH, realization=Realization.FILTER)
     parts = []
-    for segment, g in zip(segments, gravity, strict=True):
+    for segment, full in zip(segments, fine, strict=True):
         keep = slice(trim, segment.samples - trim, every)
         q, dq, ddq = (x[keep] for x in bank(segment.link_rad))
-        parts.append(dynamics.inertial_torque(q, dq, ddq) + bank(g, 1)[0][keep])
+        v, a = (bank(x, 1)[0][keep] for x in _rates(segment))
+        commutator = bank(full, 1)[0][keep] - dynamics.inertial_torque(q, v, a)
+        parts.append(dynamics.inertial_torque(q, dq, ddq) + commutator)
     return np.concatenate(parts)
 
 
+def _rates(segment: JointSignals) -> tuple[FloatArray, FloatArray]:
+    """v, a: the link angles' rates [rad/s, rad/s²] by central differences (``np.gradient``;
+    a cubic spline's took 8 times as long, and only G's commutator sees their error)."""
+    step_s = (segment.stamps_ns[-1] - segment.stamps_ns[0]) * 1e-9 / max(segment.samples - 1, 1)
+    v = np.gradient(segment.link_rad, step_s, axis=0)
+    return v, np.gradient(v, step_s, axis=0)
+
+
+def fine_torque(dynamics: LinkDynamics, segment: JointSignals) -> FloatArray:
+    """τ(q, v, a) of every sample of ``segment`` [N·m], (T, N): M q̈ + c + g on the log's
+    angles and their rates (:func:`_rates`), filtered by each chain in :func:`torque_terms`."""
+    return dynamics.inverse_dynamics(segment.link_rad, *_rates(segment))
+
+
 def spring_torque(dynamics: LinkDynamics, segments: Sequence[JointSignals]) -> SpringTorque:
-    """The link side's spring torque G[M q̈ + c + g] as the catalog relation reads it
+    """The link side's spring torque G τ as the catalog relation reads it
     (:data:`~hgcli.identify.catalog_relation.SpringTorque`), for ``segments`` or some of
-    them: g(q) of each is evaluated once (the relation asks at ε and for its check at ε
-    and 2ε; only the filters differ)."""
-    gravity = {id(s): dynamics.gravity_torque(s.link_rad) for s in segments}
+    them: τ(q, v, a) of each is evaluated once (the relation asks at ε and for its check at
+    ε and 2ε; only the filters differ)."""
+    fine = {id(s): fine_torque(dynamics, s) for s in segments}
 
     def torque(parts: Sequence[JointSignals], chain: Chain, trim: int, every: int) -> FloatArray:
-        return torque_terms(parts, dynamics, chain, trim, every, [gravity[id(s)] for s in parts])
+        return torque_terms(parts, dynamics, chain, trim, every, [fine[id(s)] for s in parts])
 
     return torque
 
@@ -105,10 +130,10 @@ def regress_catalog(context: FitContext, dynamics: LinkDynamics) -> tuple[JointE
     of the joint torque sensors with the URDF's torque for theirs
     (:mod:`hgcli.identify.catalog_relation`), on every :func:`stride`-th row.
 
-    Not extrapolated to ε → 0 as the linear link side is: its error that grows as ε²
-    (1.6e-4 of E at 4 ms) is read by the ε check into σ, by the law of an error that
-    falls with ε, 3.2 times too wide; against the σ of K1..K3 on a noisy log (0.2-1 %)
-    it is small. No clock offset is fitted here (the motor side's catalog fit has one).
+    Not extrapolated to ε → 0 as the linear link side is: with G's commutator in its
+    torque (:func:`torque_terms`) what it leaves at ε is the discretization's (h/ε)⁴
+    part, the law its ε check reads (docs/harmonic-drives.md). No clock offset is fitted
+    here (the motor side's catalog fit has one).
     """
     return catalog_relation.regress_catalog(
         context, stride(context.chain), spring_torque(dynamics, context.segments), Method.LINK
@@ -341,15 +366,15 @@ def regress(
     usable = [s for s in segments if s.samples > 2 * trim]
     every = stride(chain)
     step = every * chain.step_s
-    gravity = [dynamics.gravity_torque(s.link_rad) for s in usable]
-    torque = torque_terms(usable, dynamics, chain, trim, every, gravity)
-    torque_2 = torque_terms(usable, dynamics, coarse, trim, every, gravity)
+    rigid = [fine_torque(dynamics, s) for s in usable]
+    torque = torque_terms(usable, dynamics, chain, trim, every, rigid)
+    torque_2 = torque_terms(usable, dynamics, coarse, trim, every, rigid)
     # The ε check (module docs): the rows the 4ε chain has settled on, and its terms there.
     inner = np.concatenate([_settled(s.samples, trim, every, 2 * trim) for s in usable])
     quad = replace(chain, epsilon_s=4 * chain.epsilon_s)
-    torque_4 = torque_terms(usable, dynamics, quad, trim, every, gravity)
+    torque_4 = torque_terms(usable, dynamics, quad, trim, every, rigid)
     halved = _HalfRate.of(usable, dynamics, chain, trim, every)
-    del gravity  # (every sample's g(q): 200 MB on a 60-minute 7-joint log)
+    del rigid  # (every sample's τ: 200 MB on a 60-minute 7-joint log)
     n = dynamics.dof
     shift = np.zeros(n)
     fine = fine or deflection_terms(usable, chain, trim, every, shift)
@@ -488,11 +513,11 @@ class _HalfRate:
         decimated = tuple(_every_other(s) for s in segments if s.samples > 4 * trim)
         if not decimated:
             return None
-        gravity = [dynamics.gravity_torque(s.link_rad) for s in decimated]
+        rigid = [fine_torque(dynamics, s) for s in decimated]
         coarse = replace(half, epsilon_s=2 * chain.epsilon_s)
         return cls(decimated, half, trim, every,
-                   torque_terms(decimated, dynamics, half, trim, every, gravity),
-                   torque_terms(decimated, dynamics, coarse, trim, every, gravity))  # fmt: skip
+                   torque_terms(decimated, dynamics, half, trim, every, rigid),
+                   torque_terms(decimated, dynamics, coarse, trim, every, rigid))  # fmt: skip
 
     def pools(self, i: int, shift: FloatArray, cubic: bool) -> tuple[Pool, Pool]:
         """Joint ``i``'s pools at ε and 2ε at half the rate."""
