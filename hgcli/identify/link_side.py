@@ -263,11 +263,13 @@ def _spread(full: _Extrapolated, half: _Extrapolated | None) -> float:
     far the constant moves E as it is reported (extrapolated to ε → 0), with the hold
     error taken out (:func:`_without_hold`).
 
-    Not of the fits at ε alone: there the constant takes the part of the relation's ε²
-    error that a constant can hold (it grows 4-fold from ε to 2ε, as that error does),
-    which moved E by 10-50 times its noise σ on offset-free 3-link logs; and the
-    extrapolated constant still held 0.5 µrad of the hold error (16-fold at half the
-    rate), 5σ from zero, moving E by 3-6 σ. A real offset is the same at every ε and rate.
+    Not of the fits at ε alone: there the constant took the part of the relation's ε²
+    error that a constant can hold (it grew 4-fold from ε to 2ε, as that error did),
+    which moved E by 10-50 times its noise σ on offset-free 3-link logs (measured before
+    the torque carried G's commutator, :func:`torque_terms`, which removed most of that
+    error); and the extrapolated constant still held 0.5 µrad of the hold error (16-fold
+    at half the rate), 5σ from zero, moving E by 3-6 σ. A real offset is the same at
+    every ε and rate.
     """
     moved = _without_hold(full.constant_move(), None if half is None else half.constant_move())
     return pull(*moved)
@@ -454,8 +456,9 @@ def regress(
         # The clock's δ = Eδ/E and c = κ/E, each from the design that carries its column
         # (the final fit's, else the trial's: clock and constant), extrapolated to ε → 0
         # as E is and checked as E is: on a 10-minute 7-joint log, from the fits at ε
-        # alone, c was up to 12σ and δ 13σ from their truth (c's bias grows as ε²: 2.7 µrad
-        # at ε = 4 ms, 10 µrad at 8 ms on a simulated joint with σ 0.3 µrad).
+        # alone, c was up to 12σ and δ 13σ from their truth (c's bias grew as ε²: 2.7 µrad
+        # at ε = 4 ms, 10 µrad at 8 ms on a simulated joint with σ 0.3 µrad, before the
+        # torque carried G's commutator; the hold error's part remains).
         # (the final fits where they carry the clock column, else the trial's design)
         pair: Sequence[Fit]
         half_fits: Sequence[Fit] | None

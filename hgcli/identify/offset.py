@@ -30,7 +30,9 @@ that fit's constant is the model's mean mismatch. Each relation takes the differ
 of E as it reports it: the link side of its ε-extrapolated E with the hold error taken
 out (:func:`hgcli.identify.link_side._spread`), since at ε alone the constant held the
 relation's ε² error and made gravity-loaded joints' σ 5-20 times their error (3-link
-arms, acceptance noise). The offset is reported with its σ either way.
+arms, acceptance noise; before the link side's torque carried G's commutator, which
+removed most of that error, but not the hold error's part). The offset is reported
+with its σ either way.
 """
 
 from __future__ import annotations

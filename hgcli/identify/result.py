@@ -164,11 +164,12 @@ class EpsilonCheck:
     the discretization leaves: the torque held while the angles are interpolated, an
     error H that falls as (h/ε)⁴ (docs/identification.md). E at 2ε then carries 1/16 of
     H, so the move is 15/16 H, plus noise of σ ``noise``. The link side's extrapolated E
-    also keeps an error A that grows with ε (the rigid-body terms' variation over the
-    pass band, beyond the ε² its extrapolation removes), which can cancel H in that move;
-    there H is read from the fit at half the sample rate (every other sample, same ε),
-    which carries 16 H: ``half_rate_moved`` = 15 H, its noise a fifteenth of the fits'.
-    The rest of the ε move is A's, A(ε) = −(that rest)/15 for an ε⁴ term."""
+    can also keep an error A that grows with ε (what its torque's commutator term and
+    extrapolation leave of the rigid-body terms' variation over the pass band), which
+    can cancel H in that move; there H is read from the fit at half the sample rate
+    (every other sample, same ε), which carries 16 H: ``half_rate_moved`` = 15 H, its
+    noise a fifteenth of the fits'. The rest of the ε move is A's, A(ε) = −(that
+    rest)/15 for an ε⁴ term."""
 
     moved: float  # E at ε minus E at 2ε (link side: both extrapolated)
     noise: float  # σ of that move from the noise alone (the fits' scores together)
