@@ -493,18 +493,15 @@ def _clock_offsets(
     left b and the delay 3-5σ off)."""
     out = {}
     for i, e in enumerate(link):
-        found = e.get(Unknown.LINK_CLOCK_OFFSET)
-        if found is None or found.std is None or not math.isfinite(found.value):
+        found = regression.ClockEstimate.of(e)
+        if found is None:
             continue
-        if abs(found.value) > regression.MAX_CLOCK_SHIFT_S:
-            continue
-        significant = abs(found.value) >= regression.CLOCK_SIGNIFICANCE * found.std
         own = motor[i].anchored.get(Unknown.LINK_CLOCK_OFFSET)
         suspect = False  # the motor side's own clock column holds something else
         if own is not None and own.std is not None and math.isfinite(own.value):
-            apart = abs(own.value - found.value)
-            suspect = (apart > CLOCK_DISAGREEMENT * math.hypot(own.std, found.std)
+            apart = abs(own.value - found.value_s)
+            suspect = (apart > CLOCK_DISAGREEMENT * math.hypot(own.std, found.std_s)
                        or abs(own.value) >= regression.CLOCK_SIGNIFICANCE * own.std)  # fmt: skip
-        if significant or suspect:
-            out[i] = found.value if significant else 0.0
+        if found.significant or suspect:
+            out[i] = found.value_s if found.significant else 0.0
     return out

@@ -1371,15 +1371,34 @@ def _catalog_pool(
     return transition, terms, JointPool(terms, 0, source.chain.step_s, spring)
 
 
+@dataclass(frozen=True)
+class ClockEstimate:
+    """A fitted link clock offset δ that could be applied: finite, with σ, within
+    :data:`MAX_CLOCK_SHIFT_S`."""
+
+    value_s: float
+    std_s: float
+
+    @property
+    def significant(self) -> bool:
+        """δ is :data:`CLOCK_SIGNIFICANCE` σ from zero."""
+        return abs(self.value_s) >= CLOCK_SIGNIFICANCE * self.std_s
+
+    @classmethod
+    def of(cls, estimate: JointEstimate) -> ClockEstimate | None:
+        """The clock offset ``estimate`` fitted, or None: not fitted, no σ, not finite,
+        or beyond :data:`MAX_CLOCK_SHIFT_S`."""
+        found = estimate.get(Unknown.LINK_CLOCK_OFFSET)
+        if found is None or found.std is None or not math.isfinite(found.value):
+            return None
+        return cls(found.value, found.std) if abs(found.value) <= MAX_CLOCK_SHIFT_S else None
+
+
 def _found_clock(estimate: JointEstimate) -> float | None:
     """The link clock offset [s] a motor-side fit estimated and applied, or None (none
     found, or held)."""
-    found = estimate.get(Unknown.LINK_CLOCK_OFFSET)
-    if found is None or found.std is None or not math.isfinite(found.value):
-        return None
-    if not found.value or abs(found.value) > MAX_CLOCK_SHIFT_S:
-        return None
-    return found.value if abs(found.value) >= CLOCK_SIGNIFICANCE * found.std else None
+    found = ClockEstimate.of(estimate)
+    return found.value_s if found is not None and found.value_s and found.significant else None
 
 
 def _one(offsets: DeflectionOffsets, i: int) -> DeflectionOffsets:
