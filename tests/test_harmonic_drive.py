@@ -352,9 +352,9 @@ def test_a_clock_offset_is_told_from_the_catalog_springs_shape(tmp_path: Path, s
 
 
 def test_an_internal_friction_a_third_of_the_rate_wide_is_found() -> None:
-    """v_h = 10 mrad/s on a 1-link drive, a third of its RMS deflection rate: v_h, Fh and
-    the delay (none) within their σ on the motor side (a v_h grid ending at a tenth of
-    that rate fitted 3.1 mrad/s, Fh 13 % low and a 0.10 ms delay at 4σ)."""
+    """v_h = 10 mrad/s on a 1-link drive, a third of its RMS deflection rate: on the motor
+    side v_h within 20 %, Fh and the delay (none) within 3σ (a v_h grid ending at a tenth
+    of that rate fitted 3.1 mrad/s, Fh 13 % low and a 0.10 ms delay at 4σ)."""
     config = drive_config(1)
     assert config.model.catalog is not None
     drive = replace(config.model.catalog, hysteresis_velocity=FAST_HYSTERESIS)
