@@ -176,7 +176,10 @@ def test_noise_free_pooled_sigma_and_nuisances_are_calibrated(links: int, tmp_pa
     pooled E's error is their weighted difference, and so must its σ be: RMS z in
     0.75-1.3 (it was 0.44 and 0.65 on 1 and 2 links with their σ pooled in quadrature).
     Every nuisance within 3σ of the truth (on 3 links the motor side's clock column took
-    up the discretization error as a "significant" −0.34 µs, which left b 4.7σ off)."""
+    up the discretization error as a "significant" −0.34 µs, which left b 4.7σ off). The
+    torque offset o = E (c_motor − c_link) calibrated too: the two c err oppositely, so
+    their checks' readings enter its σ with their signs (in quadrature: RMS z 1.31 and
+    1.22 on 1 and 2 links)."""
     from .conftest import planar_dynamics
 
     config = arm_config(links, noisy=False, duration_s=6.0)
@@ -185,7 +188,7 @@ def test_noise_free_pooled_sigma_and_nuisances_are_calibrated(links: int, tmp_pa
             simulate(replace(config, torque_sampled=True), list(seeds[1::2])))  # fmt: skip
     dynamics = planar_dynamics(tmp_path, links)
     model = config.model
-    z = []
+    z, z_offset = [], []
     for run in runs:
         for b in range(run.link_rad.shape[0]):
             result = identify([measured(run, b)], model.rotor_inertia, IdentifySettings(),
@@ -203,8 +206,13 @@ def test_noise_free_pooled_sigma_and_nuisances_are_calibrated(links: int, tmp_pa
                     found = e.get(unknown)
                     if found is not None and found.std:
                         assert abs(found.value - truth) <= 3.0 * found.std, (e.name, unknown)
-    rms = float(np.sqrt(np.mean(np.square(z))))
-    assert 0.75 <= rms <= 1.3, rms
+                offset = e.get(Unknown.TORQUE_OFFSET)
+                assert offset is not None
+                assert offset.std
+                z_offset.append(offset.value / offset.std)
+    for values in (z, z_offset):
+        rms = float(np.sqrt(np.mean(np.square(values))))
+        assert 0.75 <= rms <= 1.3, (rms, values is z)
 
 
 def test_no_excitation_gives_a_warning_and_no_number() -> None:

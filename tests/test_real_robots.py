@@ -322,7 +322,8 @@ def test_an_undecidable_joint_gets_no_number_and_exit_1(plain_files, tmp_path: P
     assert all("add rotor_inertia" in line for line in errors)
     document = json.loads(out.read_text())
     kept = {"name", "method", "identified", "excitation", "warnings", "trusted_side",
-            "trust_reason", "sides_agree", "methods", "unchecked", "spring_model"}  # fmt: skip
+            "trust_reason", "sides_agree", "methods", "unchecked", "spring_model",
+            "checked_errors"}  # fmt: skip
     for joint in document["joints"]:
         assert joint["trusted_side"] == "none"
         for record in (joint, *joint["methods"].values()):
@@ -330,6 +331,7 @@ def test_an_undecidable_joint_gets_no_number_and_exit_1(plain_files, tmp_path: P
             numbers = {k: v for k, v in record.items() if k not in kept and v is not None}
             assert numbers == {}, (joint["name"], record["method"])
             assert record["unchecked"] == []  # nothing is said to rest on anything
+            assert record["checked_errors"] == []  # nor any check's reading of an error
         assert joint["excitation"]["deflection_std_rad"] > 0  # the log's, not an estimate
         assert joint["warnings"]
     csv_out = tmp_path / "r.csv"

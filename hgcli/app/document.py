@@ -26,6 +26,7 @@ from hgcli.app.workflow import LogSummary, Report
 from hgcli.errors import DocumentError
 from hgcli.identify.methods import Method
 from hgcli.identify.result import (
+    CheckedError,
     EpsilonCheck,
     Evidence,
     Excitation,
@@ -42,7 +43,8 @@ from hgcli.identify.unknowns import UNKNOWNS, Quantity, Unknown
 from hgcli.robot.file import RobotOrigin
 
 UNITS = {
-    "schema_version": f"1 (the document's JSON Schema: docs/{SCHEMA_FILE}, its version)",
+    "schema_version": f"{SCHEMA_VERSION} (the document's JSON Schema: docs/{SCHEMA_FILE},"
+    " its version)",
     **{UNKNOWNS[u].key(u): f"{UNKNOWNS[u].unit_ascii} ({UNKNOWNS[u].meaning})" for u in Unknown},
     "stiffness_ci95": "N*m/rad (95% interval)",
     "stiffness_dof": "1 (degrees of freedom of every sigma of this estimate, its nuisances'"
@@ -60,7 +62,9 @@ UNITS = {
     " epsilon check shows the discretization leaves)",
     "epsilon_check": "N*m/rad (moved: E at epsilon minus E at 2 epsilon on the same rows;"
     " noise: the sigma of that move; half_rate_moved, link side: E at half the sample rate"
-    " minus E)",
+    " minus E; nuisances: the same of each other coefficient, in its unit)",
+    "checked_errors": "each nuisance's error at epsilon as its epsilon check reads it, signed,"
+    " and the part of its sigma (in quadrature) that reading accounts for, in its unit",
     "stiffness_pooling_scale": "1 (joint: S = sqrt(chi2 / (N - 1)) >= 1 that the pooled"
     " relations' sigma was scaled by where they differ beyond their sigma)",
     "residual_rms_nm": "N*m",
@@ -275,7 +279,7 @@ def _hints(kind: type) -> dict[str, Any]:
     return {f.name: hints[f.name] for f in dataclasses.fields(kind)}
 
 
-_STRUCTURED = (Excitation, EpsilonCheck, NuisanceMove, Evidence, SpringCurve)
+_STRUCTURED = (Excitation, EpsilonCheck, NuisanceMove, CheckedError, Evidence, SpringCurve)
 
 
 def _typed(annotation: Any, value: Any, where: str) -> Any:

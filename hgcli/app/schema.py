@@ -29,7 +29,7 @@ from hgcli.identify.spring_curve import SpringCurve
 from hgcli.identify.unknowns import UNKNOWNS
 from hgcli.robot.file import RobotOrigin
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 SCHEMA_FILE = "identify-result.schema.json"  # in docs/
 _NUMBER: dict[str, Any] = {"type": ["number", "null"]}
 _STRING: dict[str, Any] = {"type": "string"}

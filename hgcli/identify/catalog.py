@@ -37,7 +37,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hgcli.identify.columns import Key, Shape
-from hgcli.identify.covariance import Fit, combined_std
+from hgcli.identify.covariance import Fit
 from hgcli.identify.friction import unsmoothed_velocity
 from hgcli.identify.result import JointEstimate, NuisanceMove
 from hgcli.identify.unknowns import Quantity, Unknown
@@ -399,7 +399,5 @@ def segment_moves(fits: tuple[Fit, Fit], names: Sequence[Key]) -> list[NuisanceM
         if column in names:
             weights = np.zeros(len(names))
             weights[[0, list(names).index(column)]] = 1.0
-            move = float((fits[0].coef - fits[1].coef) @ weights)
-            noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], weights)
-            moves.append(NuisanceMove(unknown, move, noise))
+            moves.append(NuisanceMove.between(unknown, fits, weights))
     return moves

@@ -192,7 +192,7 @@ class _CheckTerms:
             return (float(first.coef[k] - second.coef[k]),
                     combined_std([(first, 1.0), (second, -1.0)], k))  # fmt: skip
 
-        nuisances = [NuisanceMove(unknown, *move(order.index(column)))
+        nuisances = [NuisanceMove.between(unknown, (first, second), order.index(column))
                      for column, unknown in CHECKED.items()]  # fmt: skip
         nuisances += segment_moves((first, second), order)
         return EpsilonCheck(*move(0), nuisances=tuple(nuisances))

@@ -438,6 +438,7 @@ def _solution(
         stiffness_offset_spread=pooled.stiffness_offset_spread,
         stiffness_systematic=pooled.stiffness_systematic,
         epsilon_check=pooled.epsilon_check,
+        checked_errors=(),  # (the relations' readings are theirs: their own records)
         stiffness_pooling_scale=pooled.stiffness_pooling_scale,
         side_disagreement_sigma=agree_sigma,
         sides_agree=None if len(available) < 2 else set(available) == set(trusted),
@@ -469,7 +470,10 @@ def _clock_offset(
 
 
 def _torque_offset(motor: JointEstimate, link: JointEstimate) -> Quantity | None:
-    """o = (sE)(c_motor − c_link) [N·m]: the motor side's constant less the link side's c."""
+    """o = (sE)(c_motor − c_link) [N·m]: the motor side's constant less the link side's c.
+    Its σ: each c's σ less what its ε check reads, in quadrature, and the readings'
+    difference with their signs, a :data:`CHECK_ACCURACY` of each in quadrature (the
+    sides err oppositely on noise-free logs: :class:`~hgcli.identify.result.CheckedError`)."""
     motor_c, link_c, motor_e = (
         motor.get(Unknown.DEFLECTION_OFFSET), link.get(Unknown.DEFLECTION_OFFSET), motor.stiffness
     )  # fmt: skip
@@ -477,9 +481,14 @@ def _torque_offset(motor: JointEstimate, link: JointEstimate) -> Quantity | None
         return None
     if motor_c.std is None or link_c.std is None:
         return None
-    return Quantity(
-        motor_e * (motor_c.value - link_c.value), abs(motor_e) * math.hypot(motor_c.std, link_c.std)
-    )
+    readings = [motor.checked_error(Unknown.DEFLECTION_OFFSET),
+                link.checked_error(Unknown.DEFLECTION_OFFSET)]  # fmt: skip
+    noise = [max(std**2 - r.allowance**2, 0.0)
+             for std, r in zip((motor_c.std, link_c.std), readings, strict=True)]  # fmt: skip
+    errors = [r.error for r in readings]
+    variance = sum(noise) + (errors[0] - errors[1]) ** 2 + CHECK_ACCURACY**2 * (
+        errors[0] ** 2 + errors[1] ** 2)  # fmt: skip
+    return Quantity(motor_e * (motor_c.value - link_c.value), abs(motor_e) * math.sqrt(variance))
 
 
 def _none(

@@ -50,6 +50,7 @@ from hgcli.identify.offset import detected, pull
 from hgcli.identify.regression import CLOCK_SIGNIFICANCE, MAX_CLOCK_SHIFT_S, MotorSideTerms
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
+    CheckedError,
     EpsilonCheck,
     Evidence,
     Excitation,
@@ -469,9 +470,11 @@ def regress(
             carrier = (True, True)
             pair = _at_one_k((pools[i], coarse_pool), True, cubic, True)
             half_fits = None if at_half is None else _at_one_k(at_half, True, cubic, True)
-        delta = _nuisance(pair, check_pools, half_fits, carrier, cubic, -1, e_hat)
-        c_hat = _nuisance(full.held, check_pools, None if slow is None else slow.held,
-                          (clock[i], True), cubic, 1, e_hat)  # fmt: skip
+        delta, delta_error = _nuisance(pair, check_pools, half_fits, carrier, cubic, -1, e_hat,
+                                       Unknown.LINK_CLOCK_OFFSET)  # fmt: skip
+        c_hat, c_error = _nuisance(full.held, check_pools, None if slow is None else slow.held,
+                                   (clock[i], True), cubic, 1, e_hat,
+                                   Unknown.DEFLECTION_OFFSET)  # fmt: skip
         offset_std = math.hypot(delta.std or 0.0, delta.value * std / e_hat)
         changes = {
             Unknown.LINK_CLOCK_OFFSET: Quantity(shift[i] + delta.value, offset_std),
@@ -486,7 +489,9 @@ def regress(
         evidence = Evidence.of(fitted, e_fine, excitation.deflection_std_rad, lag)
         estimate = replace(estimate.updated(changes), evidence=evidence,
                            stiffness_offset_spread=spread, stiffness_systematic=systematic,
-                           epsilon_check=check)  # fmt: skip
+                           epsilon_check=check,
+                           checked_errors=tuple(e for e in (delta_error, c_error) if e),
+                           )  # fmt: skip
         estimates.append(estimate)
     return tuple(estimates)
 
@@ -567,19 +572,21 @@ def _nuisance(
     cubic: bool,
     k: int,
     e_hat: float,
-) -> Quantity:
+    unknown: Unknown,
+) -> tuple[Quantity, CheckedError | None]:
     """Coefficient ``k`` of a design (clock, constant) over E [its unit: rad for the
     constant, s for the clock's], extrapolated to ε → 0 as E is from its fits at ε and 2ε
     (``pair``, at one K), its σ the noise and what the same checks as E's find
     (:class:`EpsilonCheck`): the ε move of the extrapolation (fits of ``check_pools``, at
-    ε, 2ε and 4ε on the rows the 4ε chain has settled on) and the half rate (``half``)."""
+    ε, 2ε and 4ε on the rows the 4ε chain has settled on) and the half rate (``half``);
+    and that error as the checks read it, ``unknown``'s."""
     scale = 1.0 / e_hat
     terms = list(zip(pair, (4.0 / 3.0, -1.0 / 3.0), strict=True))
     value = sum(w * float(f.coef[k]) for f, w in terms) * scale
     noise = combined_std(terms, k) * abs(scale)
     check = _at_one_k(check_pools, design[0], cubic, design[1])
     if not all(np.all(np.isfinite(f.coef)) for f in check):
-        return Quantity(value, noise)
+        return Quantity(value, noise), None
     weights = list(zip(check, (4.0 / 3.0, -5.0 / 3.0, 1.0 / 3.0), strict=True))
     moved = sum(w * float(f.coef[k]) for f, w in weights) * scale
     half_moved = None
@@ -587,7 +594,9 @@ def _nuisance(
         fine, rough = (float(f.coef[k]) for f in half)
         half_moved = (4.0 * fine - rough) / 3.0 * scale - value
     found = EpsilonCheck(moved, combined_std(weights, k) * abs(scale), half_moved)
-    return Quantity(value, math.hypot(noise, found.signed_systematic))
+    allowance = found.signed_systematic
+    return (Quantity(value, math.hypot(noise, allowance)),
+            CheckedError(unknown, found.error, allowance))  # fmt: skip
 
 
 def _epsilon_check(pools: Sequence[Pool], clock: bool, cubic: bool,

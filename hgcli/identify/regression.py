@@ -1202,9 +1202,7 @@ def epsilon_check(
             continue
         # (the constant as c = κ/E [rad], the deflection offset it reports)
         scale = 1.0 / abs(e_hat) if name is Unknown.DEFLECTION_OFFSET else 1.0
-        move = float(fits[0].coef[k] - fits[1].coef[k]) * scale
-        noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)], k) * scale
-        nuisances.append(NuisanceMove(unknown, move, noise))
+        nuisances.append(NuisanceMove.between(unknown, (fits[0], fits[1]), k, scale))
     nuisances += segment_moves((fits[0], fits[1]), names)
     noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)])
     return EpsilonCheck(moved, noise, nuisances=tuple(nuisances))

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from hgcli.identify.covariance import Fit, beyond_noise
+from hgcli.identify.covariance import Fit, beyond_noise, combined_std
 from hgcli.identify.settings import ExcitationLimits, Method, Spring
 from hgcli.identify.unknowns import Quantity, Unknown
 from hgcli.observer.modes import Hold, Passes
@@ -145,6 +145,43 @@ class NuisanceMove:
     moved: float  # at ε minus at 2ε
     noise: float  # σ of that move from the noise alone
 
+    @classmethod
+    def between(
+        cls,
+        unknown: Unknown,
+        fits: tuple[Fit, Fit],
+        coefficient: int | NDArray[np.float64],
+        scale: float = 1.0,
+    ) -> NuisanceMove:
+        """The move of ``coefficient`` (an index, or weights of the coefficients) from the
+        fit at ε to the fit at 2ε (same rows, same K), times ``scale`` (to its unit)."""
+        at, twice = fits
+        if isinstance(coefficient, int):
+            moved = float(at.coef[coefficient] - twice.coef[coefficient])
+        else:
+            moved = float((at.coef - twice.coef) @ coefficient)
+        return cls(unknown, moved * scale,
+                   combined_std([(at, 1.0), (twice, -1.0)], coefficient) * abs(scale))  # fmt: skip
+
+    @property
+    def error(self) -> float:
+        """Its error at ε beyond noise, signed, by E's law: 16/15 of the move beyond its
+        noise (:meth:`EpsilonCheck.nuisance_systematic`)."""
+        return 16.0 / 15.0 * _signed_beyond_noise(self.moved, self.noise)
+
+
+@dataclass(frozen=True)
+class CheckedError:
+    """A nuisance's error at ε as its ε check reads it, with its sign, and the part of its
+    σ (in quadrature) that reading accounts for [the nuisance's unit]: where two
+    estimates are combined (the torque offset o = E (c_motor − c_link)), errors of
+    opposite sign add, and the sum's σ must carry them with their signs (on noise-free
+    1-link logs c_motor erred −0.14 µrad, c_link +0.06, each at 1σ: o at 1.31σ)."""
+
+    unknown: Unknown
+    error: float
+    allowance: float  # ≥ |error|
+
 
 def _signed_beyond_noise(difference: float, noise_std: float) -> float:
     return math.copysign(beyond_noise(difference, noise_std), difference)
@@ -181,7 +218,7 @@ class EpsilonCheck:
         discretization error moves every coefficient of the fit), in its unit. A nuisance
         whose error grows with ε is read wider than it is; a fit at 4ε to tell the laws
         apart costs more in noise than it gains (docs/identification.md)."""
-        return {m.unknown: 16.0 / 15.0 * beyond_noise(m.moved, m.noise) for m in self.nuisances}
+        return {m.unknown: abs(m.error) for m in self.nuisances}
 
     @property
     def systematic(self) -> float:
@@ -249,6 +286,7 @@ class JointEstimate:
     stiffness_systematic: float = 0.0  # part of stiffness_std (in quadrature) [N·m/rad]:
     # the discretization's error at ε that the ε check shows (EpsilonCheck.systematic)
     epsilon_check: EpsilonCheck | None = None  # where the relation was fitted at 2ε too
+    checked_errors: tuple[CheckedError, ...] = ()  # its nuisances' errors as their checks read
     stiffness_pooling_scale: float = 1.0  # joint: S ≥ 1 its pooled σ was scaled by, where
     # the relations differ beyond their σ (hgcli.identify.joint)
     side_disagreement_sigma: float | None = None  # |scale − 1| / σ: motor vs link side (joint)
@@ -261,6 +299,11 @@ class JointEstimate:
 
     def get(self, unknown: Unknown) -> Quantity | None:
         return self.quantities.get(unknown)
+
+    def checked_error(self, unknown: Unknown) -> CheckedError:
+        """``unknown``'s error as its ε check reads it (0 where none does)."""
+        return next((e for e in self.checked_errors if e.unknown is unknown),
+                    CheckedError(unknown, 0.0, 0.0))  # fmt: skip
 
     def value(self, unknown: Unknown) -> float | None:
         found = self.quantities.get(unknown)
@@ -297,12 +340,15 @@ class JointEstimate:
         })  # fmt: skip
 
     def checked(self, check: EpsilonCheck | None) -> JointEstimate:
-        """A copy carrying ``check``, E's σ widened by its systematic part."""
+        """A copy carrying ``check``, E's σ and each checked nuisance's widened by its
+        systematic part (the readings kept, signed, as ``checked_errors``)."""
         if check is None:
             return self
         part = check.systematic
         extra = {Unknown.STIFFNESS: part, **check.nuisance_systematic()}
-        return replace(self.allowing(extra), epsilon_check=check, stiffness_systematic=part)
+        errors = tuple(CheckedError(m.unknown, m.error, abs(m.error)) for m in check.nuisances)
+        return replace(self.allowing(extra), epsilon_check=check, stiffness_systematic=part,
+                       checked_errors=errors)  # fmt: skip
 
     def updated(self, changes: Mapping[Unknown, Quantity | None]) -> JointEstimate:
         """A copy with ``changes`` applied (None removes an unknown)."""
@@ -385,7 +431,8 @@ class JointEstimate:
             quantities=given(_given_inertia(self)),
             residual_rms_nm=nan, r_squared=nan, stiffness_ci95=None,
             stiffness_std_textbook=None, stiffness_dof=None, stiffness_offset_spread=nan,
-            stiffness_systematic=nan, epsilon_check=None, side_disagreement_sigma=None,
+            stiffness_systematic=nan, epsilon_check=None, checked_errors=(),
+            side_disagreement_sigma=None,
             evidence=None, unchecked=(), stiffness_pooling_scale=nan,
         )  # fmt: skip
 
