@@ -78,3 +78,7 @@ class DocumentError(HgobsError):
 
 class ClusterError(HgobsError):
     """The Dask cluster a batch was pointed at cannot be used."""
+
+
+class PlanError(HgobsError):
+    """An excitation cannot be planned as asked (limits, duration, stiffness)."""

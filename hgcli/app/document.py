@@ -63,6 +63,8 @@ UNITS = {
     "epsilon_check": "N*m/rad (moved: E at epsilon minus E at 2 epsilon on the same rows;"
     " noise: the sigma of that move; half_rate_moved, link side: E at half the sample rate"
     " minus E; nuisances: the same of each other coefficient, in its unit)",
+    "predicted_stiffness_std": "N*m/rad (the sigma of E hgobs plan predicted for this joint,"
+    " identify --plan; null without)",
     "checked_errors": "each nuisance's error at epsilon as its epsilon check reads it, signed,"
     " and the part of its sigma (in quadrature) that reading accounts for, in its unit",
     "stiffness_pooling_scale": "1 (joint: S = sqrt(chi2 / (N - 1)) >= 1 that the pooled"
@@ -81,7 +83,9 @@ _KEYS = frozenset({
     "schema_version", "hgobs_version", "robot", "robot_file", "robot_source", "joints_from",
     "method", "units", "log", "observer", "joints", "warnings",
 })  # fmt: skip
-_JOINT_KEYS = frozenset({"name", "spring_model", "methods", "spring_curve"})  # besides its record
+_JOINT_KEYS = frozenset(
+    {"name", "spring_model", "methods", "spring_curve", "predicted_stiffness_std"}
+)  # besides its record
 
 
 @dataclass(frozen=True)
@@ -96,12 +100,14 @@ class ResultDocument:
     result: Identification
     warnings: tuple[str, ...]
     hgobs_version: str = __version__
+    predicted_stiffness_std: tuple[float | None, ...] = ()  # per joint (--plan); () without
 
     @classmethod
     def of(cls, report: Report) -> ResultDocument:
         robot = report.robot
         return cls(robot.name, robot.path, robot.origin, report.log, report.result,
-                   report.warnings)  # fmt: skip
+                   report.warnings,
+                   predicted_stiffness_std=report.predicted_stiffness_std)  # fmt: skip
 
 
 def json_ready(value: Any) -> Any:
@@ -148,6 +154,8 @@ def document_json(document: ResultDocument) -> dict[str, Any]:
         # (an unidentified joint gets no numbers, and a curve is numbers)
         curve = result.spring_curves[i] if i < len(result.spring_curves) else None
         record["spring_curve"] = asdict(curve) if curve and headline.identified else None
+        predicted = document.predicted_stiffness_std
+        record["predicted_stiffness_std"] = predicted[i] if predicted else None
         joints.append(record)
     observer = asdict(obs)
     observer["velocity_poles_per_s"] = [p / obs.epsilon_s for p in obs.velocity_poles]
@@ -209,6 +217,8 @@ def _read(data: Any) -> ResultDocument:
                              f" {method.value}'s in {differ}")  # fmt: skip
     curves = tuple(None if j["spring_curve"] is None else _dataclass(SpringCurve,
                    j["spring_curve"]) for j in joints)  # fmt: skip
+    predicted = tuple(_typed(float | None, j["predicted_stiffness_std"], "predicted_stiffness_std")
+                      for j in joints)  # fmt: skip
     result = Identification(method, observer, estimates, spring, curves)
     return ResultDocument(
         robot=_typed(str, document["robot"], "robot"),
@@ -218,6 +228,7 @@ def _read(data: Any) -> ResultDocument:
         result=result,
         warnings=_typed(tuple[str, ...], document["warnings"], "warnings"),
         hgobs_version=_typed(str, document["hgobs_version"], "hgobs_version"),
+        predicted_stiffness_std=predicted if any(p is not None for p in predicted) else (),
     )
 
 

@@ -123,6 +123,7 @@ def identify_schema() -> dict[str, Any]:
                 "additionalProperties": _closed(estimate),
             },
             "spring_curve": _nullable(_dataclass(SpringCurve)),
+            "predicted_stiffness_std": _NUMBER,
         }
     )
     observer = _fields(ObserverReport)

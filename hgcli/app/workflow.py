@@ -67,6 +67,7 @@ class Report:
     segments: tuple[JointSignals, ...]  # what the observer ran over (for the recording)
     events: tuple[Event, ...]  # gaps, dropped samples and data loss on the time axis
     settings: IdentifySettings
+    predicted_stiffness_std: tuple[float | None, ...] = ()  # per joint, from --plan (hgobs plan)
 
     @property
     def unidentified(self) -> tuple[tuple[str, str], ...]:

@@ -183,6 +183,14 @@ def identify(
     spawn: Annotated[
         bool, typer.Option(help="Open the recording in the Rerun viewer, if one can run here.")
     ] = False,
+    plan_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--plan",
+            help="The plan.json this log followed (hgobs plan): its"
+            " predicted σ beside the achieved, a warning where over 2x.",
+        ),
+    ] = None,
 ) -> None:
     """Estimate every joint's stiffness [N·m/rad] with its uncertainty from a log."""
     from rich.console import Console
@@ -216,8 +224,15 @@ def identify(
             from hgcli.review.recording import prefetch
 
             prefetch()
+        predicted = None
+        if plan_file is not None:  # read first: a bad plan costs no identification
+            from hgcli.app.plan import against_plan, predicted_std
+
+            predicted = predicted_std(plan_file)
         with identify_progress(enabled=not quiet) as (progress, stage):
             report = identify_file(log, robot, options, progress, outputs, stage)
+        if plan_file is not None and predicted is not None:
+            report = against_plan(report, predicted, plan_file)
         for warning in report.warnings:  # each names the log, as batch's and inspect's do
             _warn(f"{log}: {warning}")
         if not quiet:  # first, so that a failing write at the end loses no result
@@ -463,6 +478,14 @@ def simulate(
             " per sample, or ros2_control's DynamicJointState."
         ),
     ] = Layout.JOINT_STATES,
+    plan_file: Annotated[
+        Path | None,
+        typer.Option(
+            "--plan",
+            help="Follow this plan.json's reference (hgobs plan) instead;"
+            " its duration and offsets replace --duration's and the default's.",
+        ),
+    ] = None,
 ) -> None:
     """Simulate an N-link planar elastic-joint arm; write log.mcap, robot.toml, URDF, truth.json."""
     from dataclasses import replace
@@ -508,6 +531,17 @@ def simulate(
                           motor_torque=not no_torque, spring_torque=spring_torque)  # fmt: skip
         config = replace(config, torque_delay_s=torque_delay, sensors=sensors,
                          torque_sampled=sampled_torque)  # fmt: skip
+        if plan_file is not None:
+            from hgcli.app.plan import read_plan
+            from hgcli.errors import PlanError
+
+            planned = read_plan(plan_file)
+            if len(planned.joints) != links:
+                raise PlanError(plan_file, f"plans {len(planned.joints)} joints, not the"
+                                           f" {links} of --links")  # fmt: skip
+            offsets = tuple(j.offset_rad for j in planned.joints)
+            config = replace(config, excitation=planned, duration_s=planned.duration_s,
+                             start_offset_rad=offsets)  # fmt: skip
         prepare_folder(out_dir, force)
         with stages() as stage:
             files = write_simulation(
@@ -601,6 +635,124 @@ def batch(
             raise typer.Exit(EXIT_INTERRUPTED)
         if summary.failed:
             raise typer.Exit(EXIT_DATA_LOSS)
+
+
+@app.command()
+def plan(
+    robot: Annotated[
+        Path, typer.Option("--robot", help="Robot file (its URDF and rotor inertias).")
+    ],
+    duration: Annotated[float, typer.Option(help="Length of the experiment [s].")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for plan.json and plan.csv.")],
+    stiffness: Annotated[
+        str | None, typer.Option(help="Nominal E per joint [N·m/rad], comma-separated.")
+    ] = None,
+    from_result: Annotated[
+        Path | None,
+        typer.Option("--from", help="An earlier result.json: E, b, f from it."),
+    ] = None,
+    rate: Annotated[float, typer.Option(help="Sample rate of the log to record [Hz].")] = 1000.0,
+    max_velocity: Annotated[
+        str | None, typer.Option(help="Peak |q̇| per joint [rad/s] (default: the URDF's).")
+    ] = None,
+    max_torque: Annotated[
+        str | None, typer.Option(help="Peak motor |u| per joint [N·m] (default: the URDF's).")
+    ] = None,
+    max_deflection: Annotated[
+        str | None, typer.Option(help="Peak |q_e| per joint [rad] (default: unlimited).")
+    ] = None,
+    offset: Annotated[
+        str | None,
+        typer.Option(help="Mean link angle per joint [rad] (default: mid-range, else 0)."),
+    ] = None,
+    link_cpr: Annotated[int, typer.Option(help="Link encoder counts/rev (0: ideal).")] = 2**19,
+    motor_cpr: Annotated[
+        int, typer.Option(help="Motor encoder counts/rev, link side (0: ideal).")
+    ] = 2**20,
+    torque_noise: Annotated[
+        float, typer.Option(help="Torque noise σ as a fraction of peak |u|.")
+    ] = 0.003,
+    epsilon: Annotated[
+        float | None, typer.Option(help="Observer ε [s] (default: 4 samples).")
+    ] = None,
+    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="Only errors.")] = False,
+) -> None:
+    """Design an excitation that identifies every joint's stiffness, and predict its σ."""
+    from hgcli.app.plan import Request, make_plan, write_plan
+    from hgcli.robot.file import load_robot
+    from hgcli.sim.presets import parse_values
+    from hgcli.sim.simulate import Sensors
+
+    with _reporting_errors():
+        names = load_robot(robot).joint_names
+        n = len(names)
+        nominal, viscous, coulomb = _nominal(stiffness, from_result, names)
+
+        def values(text: str | None, option: str) -> tuple[float, ...] | None:
+            return None if text is None else parse_values(text, n, (), option)
+
+        if duration <= 0 or rate <= 0:
+            raise UsageError(None, "--duration and --rate must be positive")
+        request = Request(
+            duration_s=duration, rate_hz=rate, stiffness=nominal, viscous_friction=viscous,
+            coulomb_friction=coulomb, max_velocity=values(max_velocity, "max-velocity"),
+            max_torque=values(max_torque, "max-torque"),
+            max_deflection=values(max_deflection, "max-deflection"),
+            offsets=values(offset, "offset"),
+            sensors=Sensors(link_cpr or None, motor_cpr or None, torque_noise),
+            epsilon_s=epsilon if epsilon is not None else 4.0 / rate,
+        )  # fmt: skip
+        planned = make_plan(robot, request)
+        inputs = [robot] + ([from_result] if from_result else [])
+        written = write_plan(planned, out, inputs)
+        if not quiet:
+            peaks = planned.design.peaks
+            typer.echo(f"plan: {duration:g} s at {rate:g} Hz, ε = {request.epsilon_s * 1e3:g} ms")
+            typer.echo(f"{'joint':<12} {'E N·m/rad':>11} {'predicted σ':>12} {'peak q̇ rad/s':>14}"
+                       f" {'peak u N·m':>11} {'peak q_e mrad':>14}")  # fmt: skip
+            for j, name in enumerate(names):
+                typer.echo(f"{name:<12} {nominal[j]:>11.5g} {planned.predicted_std[j]:>12.3g}"
+                           f" {peaks.velocity[j]:>14.3g} {peaks.torque[j]:>11.3g}"
+                           f" {peaks.deflection[j] * 1e3:>14.3g}")  # fmt: skip
+        for path in written:
+            _wrote(path, quiet)
+
+
+def _nominal(
+    stiffness: str | None, result: Path | None, names: tuple[str, ...]
+) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """E, b, f per joint: from --stiffness (no friction), or an earlier result's headline."""
+    from hgcli.sim.presets import parse_values
+
+    if (stiffness is None) == (result is None):
+        raise UsageError(None, "give the nominal stiffness: --stiffness K1,K2,... or --from"
+                               " result.json")  # fmt: skip
+    zero = (0.0,) * len(names)
+    if stiffness is not None:
+        values = parse_values(stiffness, len(names), (), "stiffness")
+        if not all(v > 0 and math.isfinite(v) for v in values):
+            raise UsageError(None, f"--stiffness must be positive, not {stiffness}")
+        return values, zero, zero
+    import json
+
+    from hgcli.app.document import read_document
+    from hgcli.errors import PlanError
+    from hgcli.identify.unknowns import Unknown
+
+    assert result is not None
+    try:
+        document = read_document(json.loads(result.read_text()), result)
+    except (OSError, ValueError) as err:
+        raise PlanError(result, f"cannot be read as a result: {err}") from None
+    found = {e.name: e for e in document.result.joints}
+    missing = [n for n in names if n not in found or found[n].stiffness is None]
+    if missing:
+        raise PlanError(result, f"no stiffness for {', '.join(missing)}: give --stiffness")
+
+    def of(unknown: Unknown) -> tuple[float, ...]:
+        return tuple(found[n].value(unknown) or 0.0 for n in names)
+
+    return of(Unknown.STIFFNESS), of(Unknown.VISCOUS_FRICTION), of(Unknown.COULOMB_FRICTION)
 
 
 fleet_app = typer.Typer(

@@ -65,9 +65,11 @@ def print_report(report: Report, console: Console) -> None:
     console.print(f"torque hold {obs.torque_hold.value}: {shown(obs.torque_hold_basis)}")
     others = [m for m in Method if m in result.estimates and m is not result.method]
     joints = result.joints
+    planned = dict(zip((e.name for e in joints), report.predicted_stiffness_std, strict=False))
     stiffness: list[Cell] = [
         ("E N·m/rad", lambda e: _num(e.stiffness, ".7g"), True),
         ("±1σ", lambda e: _num(e.stiffness_std, ".2g"), True),
+        ("plan σ", lambda e: _num(planned.get(e.name), ".2g"), bool(planned)),
         *_unknown_cells(joints, Group.STIFFNESS),
         ("trusted", lambda e: e.trusted or "—", any(e.trusted for e in joints)),
         ("unchecked", lambda e: Assumption.listed(e.unchecked), any(e.unchecked for e in joints)),

@@ -14,10 +14,21 @@ deflection, plus gravity feed-forward.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from hgcli.signals import FloatArray
+
+
+class Reference(Protocol):
+    """What the simulated arm follows: the link reference q_ref [rad], (T, joints), at
+    ``t_s`` about ``offset_rad``, its random choices from ``rng`` (a :class:`MultiSine`,
+    or a plan of ``hgobs plan``, :class:`hgcli.plan.reference.Plan`)."""
+
+    def reference(
+        self, t_s: FloatArray, offset_rad: FloatArray, rng: np.random.Generator
+    ) -> FloatArray: ...
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ import numpy as np
 from hgcli.logs.contract import TopicContract
 from hgcli.robot.file import JointSpec, robot_toml
 from hgcli.sim.arm_urdf import planar_urdf
+from hgcli.sim.excitation import MultiSine
 from hgcli.sim.formats import LogFormat
 from hgcli.sim.output import joint_names, topics_of
 from hgcli.sim.presets import build_config
@@ -100,6 +101,7 @@ def write_fleet(out_dir: Path, spec: FleetSpec = FleetSpec()) -> Path:
                 write(robot, [week], model(robot, spec.drift[1] * week))
         else:
             write(robot, list(range(spec.weeks)), model(robot, 0.0))
+    assert isinstance(base.excitation, MultiSine)  # (a fleet is simulated, never planned)
     still = replace(base, excitation=replace(base.excitation, amplitude_rad=0.0))
     for k in range(spec.unexcited):
         write(k % spec.robots, [spec.weeks + k], still, "-still")

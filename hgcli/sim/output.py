@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import shutil
 from collections.abc import Callable
@@ -143,7 +144,9 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
         "coulomb_velocity_scale_rad_s": model.coulomb_velocity_scale,
         "sensors": asdict(config.sensors),
         "deflection_offset_rad": [-float(c) for c in motor_offset(config)],
-        "excitation": asdict(config.excitation),
+        "excitation": asdict(config.excitation)  # (a MultiSine, or a plan's reference)
+        if dataclasses.is_dataclass(config.excitation) and not isinstance(config.excitation, type)
+        else repr(config.excitation),
         "controller": asdict(config.controller),
         "integrator": {"method": "rk4", "substeps_per_sample": run.substeps},
         "torque_delay_s": config.torque_delay_s,

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from hgcli.signals import FloatArray
 from hgcli.sim.elastic import ElasticArm, ElasticDynamics
-from hgcli.sim.excitation import MotorPD, MultiSine
+from hgcli.sim.excitation import MotorPD, MultiSine, Reference
 
 DEFAULT_START_NS = 1_767_225_600_000_000_000  # 2026-01-01T00:00:00Z
 
@@ -48,7 +48,7 @@ class SimConfig:
     model: ElasticArm
     sample_rate_hz: float = 1000.0
     duration_s: float = 10.0
-    excitation: MultiSine = field(default_factory=MultiSine)
+    excitation: Reference = field(default_factory=MultiSine)  # (or hgobs plan's Plan)
     controller: MotorPD = field(default_factory=MotorPD)
     sensors: Sensors = field(default_factory=Sensors)
     start_offset_rad: tuple[float, ...] | None = None  # mean link angles; default below

@@ -1,0 +1,275 @@
+"""``hgobs plan``: a robot file and what the user asks for in, a designed excitation and
+the σ it predicts out (plan.json, plan.csv); the design is :mod:`hgcli.plan.design`'s."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hgcli.errors import PlanError, RobotFileError
+from hgcli.plan.design import Design, Limits, Robot, design
+from hgcli.plan.reference import Plan
+from hgcli.plan.synthesis import Drive, logged
+from hgcli.robot.file import load_robot
+from hgcli.sim.simulate import Sensors
+from hgcli.util.atomic import write_text
+
+if TYPE_CHECKING:
+    from hgcli.app.workflow import Report
+
+PREDICTION_SEEDS = (101, 102)  # noise draws the predicted σ is the RMS over
+RAMP_S = 1.0  # ramp in and out [s]
+PLAN_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Request:
+    """What the user asks of a plan (each per joint, robot-file order)."""
+
+    duration_s: float
+    rate_hz: float
+    stiffness: tuple[float, ...]  # nominal E [N·m/rad]
+    viscous_friction: tuple[float, ...]
+    coulomb_friction: tuple[float, ...]
+    max_velocity: tuple[float, ...] | None  # None: the URDF's
+    max_torque: tuple[float, ...] | None
+    max_deflection: tuple[float, ...] | None  # None: unlimited
+    offsets: tuple[float, ...] | None  # None: the middle of the position bounds (or 0)
+    sensors: Sensors
+    epsilon_s: float
+
+
+@dataclass(frozen=True)
+class Planned:
+    """A design and the σ of E it predicts per joint [N·m/rad] (and their draws)."""
+
+    robot_file: Path
+    names: tuple[str, ...]
+    request: Request
+    limits: Limits
+    design: Design
+    predicted_std: tuple[float, ...]
+
+
+def make_plan(robot_file: Path, request: Request) -> Planned:
+    """Design the excitation for the robot of ``robot_file`` (its URDF and rotor inertias
+    are needed) and predict its σ by identifying the logs it would give."""
+    from hgcli.identify.pipeline import identify
+    from hgcli.identify.settings import IdentifySettings, ObserverSettings
+    from hgcli.model.dynamics import load_link_dynamics
+
+    robot = load_robot(robot_file)
+    if robot.urdf is None:
+        why = "a plan needs the robot's URDF (`urdf = ...`): a motion's torque comes from it"
+        raise RobotFileError(robot_file, why)
+    names = robot.joint_names
+    inertia = [j.rotor_inertia for j in robot.joints]
+    if any(j is None for j in inertia):
+        missing = ", ".join(n for n, j in zip(names, inertia, strict=True) if j is None)
+        raise RobotFileError(robot_file, f"add rotor_inertia for {missing}: a plan needs"
+                                         " the motor torque its motion asks for")  # fmt: skip
+    rotor = tuple(float(j) for j in inertia if j is not None)
+    dynamics = load_link_dynamics(robot.urdf, names, robot.gravity_mps2)
+    limits = _limits(dynamics, request, len(names))
+    offsets = request.offsets or tuple(
+        0.0 if not (math.isfinite(lo) and math.isfinite(hi)) else 0.5 * (lo + hi)
+        for lo, hi in limits.position)  # fmt: skip
+    drive = Drive(rotor, request.stiffness, request.viscous_friction, request.coulomb_friction)
+    model = Robot(names, dynamics, drive, request.rate_hz, request.sensors, request.epsilon_s)
+    chosen = design(model, request.duration_s, RAMP_S, offsets, limits)
+    settings = IdentifySettings(observer=ObserverSettings(epsilon_s=request.epsilon_s))
+    draws = []
+    for seed in PREDICTION_SEEDS:
+        signals = logged(chosen.motion, names, request.sensors, seed)
+        result = identify([signals], rotor, settings, dynamics=dynamics)
+        draws.append([e.stiffness_std if e.stiffness_std else math.nan for e in result.joints])
+    predicted = np.sqrt(np.mean(np.square(draws), axis=0))
+    for name, std in zip(names, predicted, strict=True):
+        if not math.isfinite(std):
+            raise PlanError(robot_file, f"{name}: the planned motion identifies no stiffness"
+                                        " (too little deflection under these limits):"
+                                        " allow more torque or velocity")  # fmt: skip
+    return Planned(robot_file, names, request, limits, chosen, tuple(float(s) for s in predicted))
+
+
+def _limits(dynamics: Any, request: Request, n: int) -> Limits:
+    """The request's limits, the URDF's where the request gives none."""
+    model, order = dynamics.model, dynamics.order
+    velocity = request.max_velocity or tuple(float(model.velocityLimit[i]) for i in order)
+    torque = request.max_torque or tuple(float(model.effortLimit[i]) for i in order)
+    position = tuple((float(model.lowerPositionLimit[i]), float(model.upperPositionLimit[i]))
+                     for i in order)  # fmt: skip
+    deflection = request.max_deflection or (math.inf,) * n
+    for what, values in (("velocity", velocity), ("torque", torque)):
+        if not all(v > 0 and math.isfinite(v) for v in values):
+            raise PlanError(dynamics.urdf, f"no positive {what} limit for every joint: give"
+                                           f" --max-{what}")  # fmt: skip
+    return Limits(velocity, torque, deflection, position)
+
+
+def plan_json(planned: Planned) -> dict[str, Any]:
+    """plan.json: the reference per joint, what it predicts and the limits it keeps."""
+    plan, peaks, limits = planned.design.plan, planned.design.peaks, planned.limits
+    joints = []
+    for j, joint in enumerate(plan.joints):
+        joints.append({
+            "name": joint.name,
+            "reference": {"offset_rad": joint.offset_rad,
+                          "sines": [asdict(s) for s in joint.sines]},
+            "nominal_stiffness": planned.request.stiffness[j],
+            "predicted": {"stiffness_std": planned.predicted_std[j]},
+            "limits": {"max_velocity_rad_per_s": limits.max_velocity[j],
+                       "max_torque_nm": limits.max_torque[j],
+                       "max_deflection_rad": _finite(limits.max_deflection[j]),
+                       "position_rad": [_finite(v) for v in limits.position[j]]},
+            "peaks": {"velocity_rad_per_s": peaks.velocity[j], "torque_nm": peaks.torque[j],
+                      "deflection_rad": peaks.deflection[j],
+                      "position_rad": [peaks.position_low[j], peaks.position_high[j]]},
+        })  # fmt: skip
+    return {
+        "plan_version": PLAN_VERSION,
+        "robot_file": str(planned.robot_file),
+        "duration_s": plan.duration_s,
+        "ramp_s": plan.ramp_s,
+        "sample_rate_hz": planned.request.rate_hz,
+        "epsilon_s": planned.request.epsilon_s,
+        "sensors": {"link_encoder_cpr": planned.request.sensors.link_encoder_cpr,
+                    "motor_encoder_cpr": planned.request.sensors.motor_encoder_cpr,
+                    "torque_noise_fraction": planned.request.sensors.torque_noise_fraction},
+        "joints": joints,
+    }  # fmt: skip
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def read_plan(path: Path) -> Plan:
+    """The reference of a plan.json (PlanError naming ``path`` where it is not one)."""
+    from hgcli.plan.reference import JointReference, Sine
+
+    try:
+        data = json.loads(path.read_text())
+        if data.get("plan_version") != PLAN_VERSION:
+            raise ValueError(f"plan_version {data.get('plan_version')!r}")
+        joints = tuple(
+            JointReference(str(j["name"]), float(j["reference"]["offset_rad"]),
+                           tuple(Sine(float(s["frequency_hz"]), float(s["amplitude_rad"]),
+                                      float(s["phase_rad"])) for s in j["reference"]["sines"]))
+            for j in data["joints"])  # fmt: skip
+        return Plan(float(data["duration_s"]), float(data["ramp_s"]), joints)
+    except FileNotFoundError:
+        raise PlanError(path, "no such plan file") from None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
+        raise PlanError(path, f"not an hgobs plan (version {PLAN_VERSION}): {err}") from None
+
+
+def plan_csv(planned: Planned) -> str:
+    """plan.csv: time and each joint's position, velocity, acceleration at the log's rate."""
+    m = planned.design.motion
+    acceleration = m.link_acceleration
+    quantities = ("position_rad", "velocity_rad_per_s", "acceleration_rad_per_s2")
+    header = ["time_s", *(f"{n}_{what}" for n in planned.names for what in quantities)]
+    columns = [m.t_s[:, None], *(np.stack([m.link_rad[:, j], m.link_rate[:, j],
+                                          acceleration[:, j]], axis=1)
+                                 for j in range(len(planned.names)))]  # fmt: skip
+    out = io.StringIO()
+    np.savetxt(out, np.hstack(columns), fmt="%.17g", delimiter=",",
+               header=",".join(header), comments="")  # fmt: skip
+    return out.getvalue()
+
+
+TRAJECTORY_TOPIC = "/joint_trajectory"
+TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
+
+
+def write_trajectory(planned: Planned, path: Path) -> None:
+    """plan.mcap: the planned motion as one ``trajectory_msgs/msg/JointTrajectory`` on
+    :data:`TRAJECTORY_TOPIC` (CDR, rosbag2's layout), a point per sample of the log's
+    rate with positions, velocities and accelerations, so a ROS 2 controller (a
+    joint_trajectory_controller's action or topic) can play it."""
+    from mcap.writer import CompressionType, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from hgcli import __version__
+    from hgcli.util.atomic import atomic_output
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    types = store.types
+    m = planned.design.motion
+    acceleration = m.link_acceleration
+    empty = np.zeros(0)
+    points = []
+    for k, t in enumerate(m.t_s):
+        ns = round(float(t) * 1e9)
+        duration = types["builtin_interfaces/msg/Duration"](sec=ns // 10**9, nanosec=ns % 10**9)
+        point = types["trajectory_msgs/msg/JointTrajectoryPoint"]
+        points.append(point(positions=m.link_rad[k].copy(), velocities=m.link_rate[k].copy(),
+                            accelerations=acceleration[k].copy(), effort=empty,
+                            time_from_start=duration))  # fmt: skip
+    stamp = types["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
+    header = types["std_msgs/msg/Header"](stamp=stamp, frame_id="")
+    message = types[TRAJECTORY_TYPE](header=header, joint_names=list(planned.names), points=points)
+    data = bytes(store.serialize_cdr(message, TRAJECTORY_TYPE))
+    schema_text, _ = store.generate_msgdef(TRAJECTORY_TYPE, ros_version=2)
+    with atomic_output(path) as handle:
+        writer = Writer(handle, compression=CompressionType.ZSTD)
+        writer.start(profile="ros2", library=f"hgobs {__version__} plan")
+        schema = writer.register_schema(TRAJECTORY_TYPE, "ros2msg", schema_text.encode())
+        channel = writer.register_channel(TRAJECTORY_TOPIC, "cdr", schema)
+        writer.add_message(channel, 0, data, 0, 1)
+        writer.finish()  # type: ignore[no-untyped-call]
+
+
+def write_plan(planned: Planned, out_dir: Path, inputs: Sequence[Path]) -> tuple[Path, ...]:
+    """Write plan.json, plan.csv and plan.mcap into ``out_dir`` (each atomically; never
+    onto an input)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = (out_dir / "plan.json", out_dir / "plan.csv", out_dir / "plan.mcap")
+    for path in paths:
+        for given in inputs:
+            if path.resolve() == given.resolve():
+                raise PlanError(path, "is an input of this plan: choose another --out")
+    write_text(paths[0], json.dumps(plan_json(planned), indent=2) + "\n")
+    write_text(paths[1], plan_csv(planned))
+    write_trajectory(planned, paths[2])
+    return paths
+
+
+PLAN_MISMATCH = 2.0  # achieved σ over predicted beyond which identify --plan warns
+
+
+def predicted_std(path: Path) -> dict[str, float]:
+    """Each joint's predicted σ of E [N·m/rad] in a plan.json (PlanError naming ``path``)."""
+    read_plan(path)  # (the plan itself is checked, as simulate --plan reads it)
+    try:
+        data = json.loads(path.read_text())
+        return {str(j["name"]): float(j["predicted"]["stiffness_std"]) for j in data["joints"]}
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise PlanError(path, f"no predicted stiffness_std per joint: {err}") from None
+
+
+def against_plan(report: Report, predicted: dict[str, float], path: Path) -> Report:
+    """``report`` with each joint's predicted σ beside it, and a warning per joint whose
+    achieved σ is over :data:`PLAN_MISMATCH` times the prediction."""
+    values: list[float | None] = []
+    warnings = list(report.warnings)
+    for estimate in report.result.joints:
+        planned = predicted.get(estimate.name)
+        values.append(planned if estimate.identified else None)
+        achieved = estimate.stiffness_std
+        if planned is None:
+            warnings.append(f"{estimate.name}: not in the plan {path}")
+        elif achieved is not None and achieved > PLAN_MISMATCH * planned:
+            warnings.append(
+                f"{estimate.name}: σ of E {achieved:.3g} N·m/rad is {achieved / planned:.1f}"
+                f" times what the plan {path} predicted ({planned:.3g}): the robot did not"
+                " follow the plan, or the noise is worse than planned")  # fmt: skip
+    return replace(report, predicted_stiffness_std=tuple(values), warnings=tuple(warnings))

@@ -1,0 +1,267 @@
+"""The excitation design: a periodic multisine per joint, scaled to the robot's limits,
+its spectrum chosen for the smallest predicted σ of every joint's E.
+
+**Parameterization.** Per joint, harmonics k f₀ of the steady part's fundamental
+f₀ = 1 / (T − 2 T_r) (so the data between the ramps hold whole periods), log-spaced over
+a band [f_lo, f_hi]; joint j of n takes the harmonics n k + j, so no two joints share a
+frequency and their columns stay apart; amplitudes a_k ∝ f_k^(−p) (p = 0: equal
+position, 1: equal velocity, 2: equal acceleration per component) and Schroeder's phases
+φ_k = −π k (k − 1) / K, whose crest factor is low (more signal under the same peak).
+
+**Limits.** Each joint's amplitudes are scaled by one factor until the first of its
+limits binds: peak |q̇|, peak |u| (the motor torque the model needs along the motion,
+gravity included), peak |q_e|, the position bounds; checked on the sample grid of the
+log the plan is for. Torque is not linear in the amplitude (gravity stays, Coriolis
+grows as its square), so the factor is found by bisection on the motion itself.
+
+**Criterion.** The motor side's relation u = J θ̈ + b θ̇ + f tanh(θ̇/v) − E q_e + o
+(paper (2a)) along the motion, least squares with white noise of the torque's and the
+encoders' variance: Σ_j log(σ_Ej / E_j), the D-criterion of the stiffnesses with every
+nuisance the fit carries profiled out. It ranks spectra (band and p, over a grid); the
+σ a plan states is then read from ``hgobs identify`` on the log the plan would give
+(:mod:`hgcli.plan.synthesis`), with its own noise, filters and checks.
+
+**The band.** Below the resonance √(E (1/J + 1/M_jj)) and the observer's reach 1/ε by
+a factor (:data:`BAND_MARGIN`): there the motor and link sides no longer move as one
+spring, and the filtered relation loses what the observer cannot follow.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from hgcli.errors import PlanError
+from hgcli.model.dynamics import LinkDynamics
+from hgcli.plan.reference import JointReference, Plan, Sine
+from hgcli.plan.synthesis import COULOMB_TRANSITION_RAD_S, Drive, Motion, along, sample_times
+from hgcli.signals import BoolArray, FloatArray
+from hgcli.sim.simulate import Sensors
+
+BAND_MARGIN = 4.0  # f_hi at most this far below the resonance and 1/(2π ε)
+COMPONENTS = 8  # sines per joint
+SLOPES = (0.0, 1.0, 2.0)  # p of a_k ∝ f_k^(−p) tried
+TOPS = (0.25, 0.5, 1.0)  # f_hi tried, as shares of the largest the band allows
+LOWEST_HZ = 0.2  # f_lo: a slow component for gravity's and the offset's variation
+BISECTIONS = 14  # the factor to 2^-14 of its bracket
+SAFETY = 0.999  # the factor found, times this: the limits hold on the grid, not at them
+COARSE = 4  # the bisection's samples: every this many of the log's
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Per joint: peak |q̇| [rad/s], |u| [N·m], |q_e| [rad], and the position bounds [rad]
+    (inf where not limited)."""
+
+    max_velocity: tuple[float, ...]
+    max_torque: tuple[float, ...]
+    max_deflection: tuple[float, ...]
+    position: tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True)
+class Peaks:
+    """What a motion reaches per joint (the quantities :class:`Limits` bound)."""
+
+    velocity: tuple[float, ...]  # [rad/s]
+    torque: tuple[float, ...]  # [N·m]
+    deflection: tuple[float, ...]  # [rad]
+    position_low: tuple[float, ...]  # [rad]
+    position_high: tuple[float, ...]  # [rad]
+
+    @classmethod
+    def of(cls, m: Motion) -> Peaks:
+        def peak(x: np.ndarray) -> tuple[float, ...]:
+            return tuple(float(v) for v in np.abs(x).max(axis=0))
+
+        return cls(peak(m.link_rate), peak(m.torque_nm), peak(m.deflection_rad),
+                   tuple(float(v) for v in m.link_rad.min(axis=0)),
+                   tuple(float(v) for v in m.link_rad.max(axis=0)))  # fmt: skip
+
+    def excess(self, limits: Limits, j: int, offset_rad: float) -> float:
+        """The largest of joint ``j``'s peaks over its limit (> 1: a limit broken), the
+        position's as its excursion from ``offset_rad`` over the bound's (each grows about
+        in proportion to the amplitude near a bound)."""
+        low, high = limits.position[j]
+        return max(self.velocity[j] / limits.max_velocity[j],
+                   self.torque[j] / limits.max_torque[j],
+                   self.deflection[j] / limits.max_deflection[j],
+                   (self.position_high[j] - offset_rad) / (high - offset_rad),
+                   (offset_rad - self.position_low[j]) / (offset_rad - low))  # fmt: skip
+
+    def within(self, limits: Limits, j: int) -> bool:
+        """Whether joint ``j`` keeps every limit."""
+        low, high = limits.position[j]
+        return (self.velocity[j] <= limits.max_velocity[j]
+                and self.torque[j] <= limits.max_torque[j]
+                and self.deflection[j] <= limits.max_deflection[j]
+                and low <= self.position_low[j] and self.position_high[j] <= high)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Robot:
+    """What the design needs of the robot: its joints, link dynamics, drives and the
+    log it will be recorded in (rate, sensors, observer ε)."""
+
+    names: tuple[str, ...]
+    dynamics: LinkDynamics
+    drive: Drive
+    rate_hz: float
+    sensors: Sensors
+    epsilon_s: float
+
+    def band_top_hz(self, offsets: Sequence[float]) -> float:
+        """The highest frequency a plan may use [Hz] (module docstring)."""
+        mass = np.diag(self.dynamics.mass_matrix(np.asarray(offsets, dtype=float)[None, :])[0])
+        e, j = np.asarray(self.drive.stiffness), np.asarray(self.drive.rotor_inertia)
+        resonance = float(np.min(np.sqrt(e * (1.0 / j + 1.0 / mass)))) / (2.0 * math.pi)
+        return min(resonance, 1.0 / (2.0 * math.pi * self.epsilon_s)) / BAND_MARGIN
+
+
+def candidate(
+    names: Sequence[str], offsets: Sequence[float], duration_s: float, ramp_s: float,
+    band_hz: tuple[float, float], slope: float,
+) -> Plan:  # fmt: skip
+    """The multisine of the module docstring, unit peak amplitude per joint before scaling."""
+    n = len(names)
+    f0 = 1.0 / (duration_s - 2.0 * ramp_s)
+    lowest, highest = max(band_hz[0] / (n * f0), 1.0), max(band_hz[1] / (n * f0), 2.0)
+    base = np.unique(np.round(np.geomspace(lowest, highest, COMPONENTS)).astype(int))
+    joints = []
+    for j, name in enumerate(names):
+        harmonics = n * base + j
+        freqs = harmonics * f0
+        weights = freqs ** (-slope)
+        weights /= weights.sum()
+        count = len(harmonics)
+        phases = [-math.pi * k * (k - 1) / count for k in range(1, count + 1)]
+        joints.append(JointReference(name, float(offsets[j]), tuple(
+            Sine(float(f), float(a), float(p) % (2 * math.pi))
+            for f, a, p in zip(freqs, weights, phases, strict=True))))  # fmt: skip
+    return Plan(duration_s, ramp_s, tuple(joints))
+
+
+def scaled(plan: Plan, robot: Robot, limits: Limits) -> tuple[Plan, Motion]:
+    """``plan`` with each joint's amplitudes scaled until its first limit binds (module
+    docstring); PlanError where a joint cannot keep its limits even at rest.
+
+    The bisection reads the peaks on every :data:`COARSE`-th sample (the recursive
+    Newton–Euler pass over every row was 60 % of a 3-link 60-s plan's time); the factors
+    it finds are then checked, and where needed shrunk, on every sample of the log."""
+    fine = sample_times(plan, robot.rate_hz)
+    offsets = np.array([j.offset_rad for j in plan.joints])
+
+    def on(t: FloatArray) -> Callable[[FloatArray], Motion]:
+        unit = plan.derivatives(t)[:3]
+        unit[0] -= offsets  # the sines alone: the motion at factors f is offsets + f × these
+
+        def at(factors: FloatArray) -> Motion:
+            link = unit * factors
+            link[0] += offsets
+            return along(t, link, robot.dynamics, robot.drive)
+
+        return at
+
+    def kept(at: Callable[[FloatArray], Motion], factors: FloatArray) -> BoolArray:
+        peaks = Peaks.of(at(factors))
+        return np.array([peaks.within(limits, j) for j in range(len(factors))])
+
+    coarse, exact = on(fine[::COARSE]), on(fine)
+    n = len(plan.joints)
+    rest = Peaks.of(exact(np.zeros(n)))
+    for j, name in enumerate(robot.names):
+        low_rad, high_rad = limits.position[j]
+        if not low_rad < offsets[j] < high_rad:
+            raise PlanError(None, f"{name}: its offset {offsets[j]:g} rad is not inside its"
+                            f" position bounds [{low_rad:g}, {high_rad:g}] rad: move"
+                            " --offset")  # fmt: skip
+        if not rest.within(limits, j):
+            raise PlanError(None, f"{name}: holding its offset already breaks a limit"
+                            f" (torque {rest.torque[j]:.3g} N·m, deflection"
+                            f" {rest.deflection[j]:.3g} rad): raise --max-torque /"
+                            " --max-deflection or move the offset")  # fmt: skip
+    low, high = np.zeros(n), np.ones(n)
+    while True:  # an upper bracket: every joint past a limit (or far out)
+        grow = kept(coarse, high) & (high < 1e3)
+        if not grow.any():
+            break
+        high = np.where(grow, 2.0 * high, high)
+    for _ in range(BISECTIONS):  # every joint at once: the others' motion loads each
+        mid = 0.5 * (low + high)
+        ok = kept(coarse, mid)
+        low, high = np.where(ok, mid, low), np.where(ok, high, mid)
+    factors = low * SAFETY
+    while True:  # between the coarse samples, or by the joints' coupling, a limit may break
+        peaks = Peaks.of(exact(factors))
+        over = np.array([peaks.excess(limits, j, offsets[j]) for j in range(n)])
+        if not (over > 1.0).any():
+            break
+        # (a peak grows about linearly with its factor near the bound: one or two steps)
+        factors = np.where(over > 1.0, factors * SAFETY / over, factors)
+    joints = tuple(j.scaled(float(f)) for j, f in zip(plan.joints, factors, strict=True))
+    return replace(plan, joints=joints), exact(factors)
+
+
+def criterion(m: Motion, robot: Robot) -> float:
+    """Σ_j log(σ_Ej / E_j) of the motor side's least squares along ``m`` (module docstring)."""
+    step = 1.0 / robot.rate_hz
+    dtheta = np.gradient(m.motor_rad, step, axis=0)
+    ddtheta = np.gradient(dtheta, step, axis=0)
+    sensors = robot.sensors
+    quanta = [2.0 * math.pi / c for c in (sensors.link_encoder_cpr, sensors.motor_encoder_cpr) if c]
+    deflection_var = sum(q**2 / 12.0 for q in quanta)
+    total = 0.0
+    for j, e in enumerate(robot.drive.stiffness):
+        torque_sigma = sensors.torque_noise_fraction * float(np.abs(m.torque_nm[:, j]).max())
+        noise = torque_sigma**2 + e**2 * deflection_var + 1e-30
+        x = np.column_stack([ddtheta[:, j], dtheta[:, j],
+                             np.tanh(dtheta[:, j] / COULOMB_TRANSITION_RAD_S),
+                             m.deflection_rad[:, j], np.ones(len(m.t_s))])  # fmt: skip
+        scale = np.linalg.norm(x, axis=0)
+        scale[scale == 0] = 1.0
+        cov = np.linalg.pinv((x / scale).T @ (x / scale)) * noise
+        total += 0.5 * math.log(max(cov[3, 3] / scale[3] ** 2, 1e-300)) - math.log(e)
+    return total
+
+
+@dataclass(frozen=True)
+class Design:
+    """The chosen plan, its motion and peaks, and the candidates' criteria (band, p, J)."""
+
+    plan: Plan
+    motion: Motion
+    peaks: Peaks
+    tried: tuple[tuple[tuple[float, float], float, float], ...]
+
+
+def design(
+    robot: Robot, duration_s: float, ramp_s: float, offsets: Sequence[float], limits: Limits
+) -> Design:
+    """The plan of the grid of bands and slopes (:data:`TOPS`, :data:`SLOPES`) whose
+    motion, scaled to ``limits``, has the smallest :func:`criterion`."""
+    top = robot.band_top_hz(offsets)
+    steady = duration_s - 2.0 * ramp_s
+    if steady * LOWEST_HZ < 2.0:
+        raise PlanError(None, f"{duration_s:g} s leaves {steady:g} s between the ramps: under two"
+                        f" periods of {LOWEST_HZ:g} Hz, the slowest useful frequency;"
+                        " plan a longer --duration")  # fmt: skip
+    if top <= LOWEST_HZ * 2.0:
+        raise PlanError(None, f"the band below the resonance and the observer's reach ends at"
+                        f" {top:.3g} Hz, no band above {LOWEST_HZ:g} Hz is left: check"
+                        " --stiffness (too soft for these rotor inertias?)")  # fmt: skip
+    best: tuple[float, Plan, Motion] | None = None
+    tried = []
+    for share in TOPS:
+        band = (LOWEST_HZ, max(share * top, 2.0 * LOWEST_HZ))
+        for slope in SLOPES:
+            plan, m = scaled(candidate(robot.names, offsets, duration_s, ramp_s, band, slope),
+                             robot, limits)  # fmt: skip
+            value = criterion(m, robot)
+            tried.append((band, slope, value))
+            if best is None or value < best[0]:
+                best = (value, plan, m)
+    assert best is not None
+    return Design(best[1], best[2], Peaks.of(best[2]), tuple(tried))
