@@ -643,7 +643,9 @@ def plan(
         Path, typer.Option("--robot", help="Robot file (its URDF and rotor inertias).")
     ],
     duration: Annotated[float, typer.Option(help="Length of the experiment [s].")],
-    out: Annotated[Path, typer.Option("--out", help="Folder for plan.json and plan.csv.")],
+    out: Annotated[
+        Path, typer.Option("--out", help="Folder for plan.json, plan.csv and plan.mcap.")
+    ],
     stiffness: Annotated[
         str | None, typer.Option(help="Nominal E per joint [N·m/rad], comma-separated.")
     ] = None,
