@@ -197,3 +197,29 @@ def test_simulate_refuses_a_plan_for_another_arm(planned, tmp_path: Path) -> Non
                                  str(plan)])  # fmt: skip
     assert result.exit_code == 1
     assert result.stderr.strip() == f"hgobs: error: {plan}: plans 2 joints, not the 3 of --links"
+
+
+def test_like_takes_the_noise_and_rate_of_an_earlier_log(tmp_path: Path) -> None:
+    """``--like LOG``: the deflection's and torque's noise per joint and the sample rate are
+    the log's, as ``hgobs inspect --robot`` measures them (the fixture: its 1 kHz and its
+    encoders' and drive's noise), and the plan's σ is predicted with them."""
+    from hgcli.app.preflight import preflight
+    from hgcli.robot.file import load_robot
+
+    fixture = Path(__file__).parents[1] / "fixtures" / "planar2"
+    out = tmp_path / "plan"
+    like = ["--like", str(fixture / "log.mcap")]
+    result = runner.invoke(app, ["plan", "--robot", str(fixture / "robot.toml"), "--duration",
+                                 "12", "--out", str(out), "--stiffness", "900,500",
+                                 "--max-velocity", "2", "--max-torque", "40,12",
+                                 "--offset=-1.05,0.4", *like])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    document = json.loads((out / "plan.json").read_text())
+    found = preflight(fixture / "log.mcap", load_robot(fixture / "robot.toml"))
+    assert document["sample_rate_hz"] == pytest.approx(1000.0)
+    assert document["noise"] == {
+        "measured": True,
+        "deflection_std_rad": [j.deflection_noise_rad for j in found.joints],
+        "torque_std_nm": [j.torque_noise_nm for j in found.joints],
+    }
+    assert all(j["predicted"]["stiffness_std"] > 0 for j in document["joints"])

@@ -16,9 +16,8 @@ import numpy as np
 from hgcli.errors import PlanError, RobotFileError
 from hgcli.plan.design import Design, Limits, Robot, design
 from hgcli.plan.reference import Plan
-from hgcli.plan.synthesis import Drive, logged
+from hgcli.plan.synthesis import Drive, Noise, logged
 from hgcli.robot.file import load_robot
-from hgcli.sim.simulate import Sensors
 from hgcli.util.atomic import write_text
 
 if TYPE_CHECKING:
@@ -42,7 +41,7 @@ class Request:
     max_torque: tuple[float, ...] | None
     max_deflection: tuple[float, ...] | None  # None: unlimited
     offsets: tuple[float, ...] | None  # None: the middle of the position bounds (or 0)
-    sensors: Sensors
+    noise: Noise
     epsilon_s: float
 
 
@@ -82,12 +81,12 @@ def make_plan(robot_file: Path, request: Request) -> Planned:
         0.0 if not (math.isfinite(lo) and math.isfinite(hi)) else 0.5 * (lo + hi)
         for lo, hi in limits.position)  # fmt: skip
     drive = Drive(rotor, request.stiffness, request.viscous_friction, request.coulomb_friction)
-    model = Robot(names, dynamics, drive, request.rate_hz, request.sensors, request.epsilon_s)
+    model = Robot(names, dynamics, drive, request.rate_hz, request.noise, request.epsilon_s)
     chosen = design(model, request.duration_s, RAMP_S, offsets, limits)
     settings = IdentifySettings(observer=ObserverSettings(epsilon_s=request.epsilon_s))
     draws = []
     for seed in PREDICTION_SEEDS:
-        signals = logged(chosen.motion, names, request.sensors, seed)
+        signals = logged(chosen.motion, names, request.noise, seed)
         result = identify([signals], rotor, settings, dynamics=dynamics)
         draws.append([e.stiffness_std if e.stiffness_std else math.nan for e in result.joints])
     predicted = np.sqrt(np.mean(np.square(draws), axis=0))
@@ -140,11 +139,37 @@ def plan_json(planned: Planned) -> dict[str, Any]:
         "ramp_s": plan.ramp_s,
         "sample_rate_hz": planned.request.rate_hz,
         "epsilon_s": planned.request.epsilon_s,
-        "sensors": {"link_encoder_cpr": planned.request.sensors.link_encoder_cpr,
-                    "motor_encoder_cpr": planned.request.sensors.motor_encoder_cpr,
-                    "torque_noise_fraction": planned.request.sensors.torque_noise_fraction},
+        "noise": _noise_json(planned.request.noise),
         "joints": joints,
     }  # fmt: skip
+
+
+def _noise_json(noise: Noise) -> dict[str, Any]:
+    """The noise the prediction assumed: measured on a log (--like), or the sensors'."""
+    if noise.measured:
+        return {"measured": True, "deflection_std_rad": list(noise.deflection_std_rad),
+                "torque_std_nm": list(noise.torque_std_nm)}  # fmt: skip
+    sensors = noise.sensors
+    return {"measured": False, "link_encoder_cpr": sensors.link_encoder_cpr,
+            "motor_encoder_cpr": sensors.motor_encoder_cpr,
+            "torque_noise_fraction": sensors.torque_noise_fraction}  # fmt: skip
+
+
+def measured_noise(log: Path, robot_file: Path) -> tuple[Noise, float]:
+    """The noise and sample rate [Hz] of an earlier log of the robot (``--like``), as
+    ``hgobs inspect --robot`` measures them (:mod:`hgcli.app.preflight`)."""
+    from hgcli.app.preflight import preflight
+    from hgcli.logs.contract import Signal
+
+    found = preflight(log, load_robot(robot_file))
+    torque = [j.torque_noise_nm for j in found.joints]
+    if any(t is None for t in torque):
+        raise PlanError(log, "holds no motor torque to measure its noise from: plan with"
+                             " --torque-noise instead of --like")  # fmt: skip
+    rate = next(s.rate_hz for s in found.signals if s.signal is Signal.LINK_ANGLE)
+    noise = Noise(deflection_std_rad=tuple(j.deflection_noise_rad for j in found.joints),
+                  torque_std_nm=tuple(float(t) for t in torque if t is not None))  # fmt: skip
+    return noise, rate
 
 
 def _finite(value: float) -> float | None:

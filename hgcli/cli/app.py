@@ -653,7 +653,17 @@ def plan(
         Path | None,
         typer.Option("--from", help="An earlier result.json: E, b, f from it."),
     ] = None,
-    rate: Annotated[float, typer.Option(help="Sample rate of the log to record [Hz].")] = 1000.0,
+    like: Annotated[
+        Path | None,
+        typer.Option(
+            help="An earlier log of the robot: its noise and sample rate are assumed"
+            " (as inspect --robot measures them) instead of the sensor options."
+        ),
+    ] = None,
+    rate: Annotated[
+        float | None,
+        typer.Option(help="Sample rate of the log to record [Hz] (default: --like's, or 1000)."),
+    ] = None,
     max_velocity: Annotated[
         str | None, typer.Option(help="Peak |q̇| per joint [rad/s] (default: the URDF's).")
     ] = None,
@@ -680,7 +690,8 @@ def plan(
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="Only errors.")] = False,
 ) -> None:
     """Design an excitation that identifies every joint's stiffness, and predict its σ."""
-    from hgcli.app.plan import Request, make_plan, write_plan
+    from hgcli.app.plan import Request, make_plan, measured_noise, write_plan
+    from hgcli.plan.synthesis import Noise
     from hgcli.robot.file import load_robot
     from hgcli.sim.presets import parse_values
     from hgcli.sim.simulate import Sensors
@@ -689,6 +700,11 @@ def plan(
         names = load_robot(robot).joint_names
         n = len(names)
         nominal, viscous, coulomb = _nominal(stiffness, from_result, names)
+        noise = Noise(Sensors(link_cpr or None, motor_cpr or None, torque_noise))
+        if like is not None:
+            noise, like_rate = measured_noise(like, robot)
+            rate = rate or like_rate
+        rate = rate or 1000.0
 
         def values(text: str | None, option: str) -> tuple[float, ...] | None:
             return None if text is None else parse_values(text, n, (), option)
@@ -701,11 +717,11 @@ def plan(
             max_torque=values(max_torque, "max-torque"),
             max_deflection=values(max_deflection, "max-deflection"),
             offsets=values(offset, "offset"),
-            sensors=Sensors(link_cpr or None, motor_cpr or None, torque_noise),
+            noise=noise,
             epsilon_s=epsilon if epsilon is not None else 4.0 / rate,
         )  # fmt: skip
         planned = make_plan(robot, request)
-        inputs = [robot] + ([from_result] if from_result else [])
+        inputs = [robot, *(p for p in (from_result, like) if p is not None)]
         written = write_plan(planned, out, inputs)
         if not quiet:
             peaks = planned.design.peaks

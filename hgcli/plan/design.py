@@ -37,9 +37,15 @@ import numpy as np
 from hgcli.errors import PlanError
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.plan.reference import JointReference, Plan, Sine
-from hgcli.plan.synthesis import COULOMB_TRANSITION_RAD_S, Drive, Motion, along, sample_times
+from hgcli.plan.synthesis import (
+    COULOMB_TRANSITION_RAD_S,
+    Drive,
+    Motion,
+    Noise,
+    along,
+    sample_times,
+)
 from hgcli.signals import BoolArray, FloatArray
-from hgcli.sim.simulate import Sensors
 
 BAND_MARGIN = 4.0  # f_hi at most this far below the resonance and 1/(2π ε)
 COMPONENTS = 8  # sines per joint
@@ -104,13 +110,13 @@ class Peaks:
 @dataclass(frozen=True)
 class Robot:
     """What the design needs of the robot: its joints, link dynamics, drives and the
-    log it will be recorded in (rate, sensors, observer ε)."""
+    log it will be recorded in (rate, its sensors' noise, observer ε)."""
 
     names: tuple[str, ...]
     dynamics: LinkDynamics
     drive: Drive
     rate_hz: float
-    sensors: Sensors
+    noise: Noise
     epsilon_s: float
 
     def band_top_hz(self, offsets: Sequence[float]) -> float:
@@ -210,13 +216,10 @@ def criterion(m: Motion, robot: Robot) -> float:
     step = 1.0 / robot.rate_hz
     dtheta = np.gradient(m.motor_rad, step, axis=0)
     ddtheta = np.gradient(dtheta, step, axis=0)
-    sensors = robot.sensors
-    quanta = [2.0 * math.pi / c for c in (sensors.link_encoder_cpr, sensors.motor_encoder_cpr) if c]
-    deflection_var = sum(q**2 / 12.0 for q in quanta)
-    total = 0.0
+    total, peak = 0.0, float(np.abs(m.torque_nm).max())
     for j, e in enumerate(robot.drive.stiffness):
-        torque_sigma = sensors.torque_noise_fraction * float(np.abs(m.torque_nm[:, j]).max())
-        noise = torque_sigma**2 + e**2 * deflection_var + 1e-30
+        torque_sigma = robot.noise.torque_std(j, peak)
+        noise = torque_sigma**2 + e**2 * robot.noise.deflection_variance(j) + 1e-30
         x = np.column_stack([ddtheta[:, j], dtheta[:, j],
                              np.tanh(dtheta[:, j] / COULOMB_TRANSITION_RAD_S),
                              m.deflection_rad[:, j], np.ones(len(m.t_s))])  # fmt: skip

@@ -10,14 +10,16 @@ motor angle θ = q + τ/E, and the motor torque
 θ̇ and θ̈ take τ's rates by central differences on the sample grid (the motion is smooth:
 a relative error of (hω)²/6, 7e-4 at 10 Hz and 1 kHz, in a term that is a small part of
 θ̈). The sensors then quantize the angles and add the torque's noise as the simulator's
-do (:class:`hgcli.sim.simulate.Sensors`): what ``hgobs identify`` reads from such a log
-is the σ a plan predicts.
+do (:class:`hgcli.sim.simulate.Sensors`), or add the noise an earlier log of the robot
+measured (:class:`Noise`): what ``hgobs identify`` reads from such a log is the σ a
+plan predicts.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -43,12 +45,12 @@ class Drive:
 class Motion:
     """The planned motion and what it asks of the robot, on the sample grid (T, joints)."""
 
-    t_s: FloatArray
-    link_rad: FloatArray
-    link_rate: FloatArray
-    link_acceleration: FloatArray
-    motor_rad: FloatArray
-    torque_nm: FloatArray  # the motor torque u
+    t_s: FloatArray  # (T,) [s]
+    link_rad: FloatArray  # q
+    link_rate: FloatArray  # q̇ [rad/s]
+    link_acceleration: FloatArray  # q̈ [rad/s²]
+    motor_rad: FloatArray  # θ, link side
+    torque_nm: FloatArray  # the motor torque u, link side
 
     @property
     def deflection_rad(self) -> FloatArray:
@@ -81,13 +83,50 @@ def along(t_s: FloatArray, link: FloatArray, dynamics: LinkDynamics, drive: Driv
     return Motion(t_s, q, dq, ddq, theta, u)
 
 
-def logged(motion: Motion, names: Sequence[str], sensors: Sensors, seed: int) -> JointSignals:
-    """The log the motion gives through ``sensors`` (noise drawn from ``seed``)."""
+@dataclass(frozen=True)
+class Noise:
+    """What the sensors of the log to be recorded add: the simulator's model (encoders of
+    ``sensors``' counts per revolution quantize, the torque's σ a fraction of the largest
+    peak |u|),
+    or, measured on an earlier log of the robot (``hgobs plan --like``), white noise of
+    the deflection's and the torque's σ per joint [rad, N·m] (the deflection's split
+    evenly over the two encoders)."""
+
+    sensors: Sensors = field(default_factory=Sensors)
+    deflection_std_rad: tuple[float, ...] = ()  # measured: per joint (then no quantization)
+    torque_std_nm: tuple[float, ...] = ()
+
+    @property
+    def measured(self) -> bool:
+        return bool(self.deflection_std_rad)
+
+    def deflection_variance(self, j: int) -> float:
+        """σ² of joint ``j``'s deflection reading [rad²]."""
+        if self.measured:
+            return self.deflection_std_rad[j] ** 2
+        counts = (self.sensors.link_encoder_cpr, self.sensors.motor_encoder_cpr)
+        return sum((2.0 * math.pi / c) ** 2 / 12.0 for c in counts if c)
+
+    def torque_std(self, j: int, peak_nm: float) -> float:
+        """σ of joint ``j``'s torque reading [N·m] where the largest peak |u| of any joint
+        is ``peak_nm`` (the simulator's model takes its fraction of that one peak)."""
+        if self.measured:
+            return self.torque_std_nm[j]
+        return self.sensors.torque_noise_fraction * peak_nm
+
+
+def logged(motion: Motion, names: Sequence[str], noise: Noise, seed: int) -> JointSignals:
+    """The log the motion gives through ``noise``'s sensors (drawn from ``seed``)."""
     rng = np.random.default_rng(seed)
-    torque = motion.torque_nm.copy()
-    if sensors.torque_noise_fraction > 0:
-        sigma = sensors.torque_noise_fraction * np.abs(motion.torque_nm).max()
-        torque += rng.normal(0.0, sigma, size=torque.shape)
+    peak = float(np.abs(motion.torque_nm).max())
+    sigma = np.array([noise.torque_std(j, peak) for j in range(motion.torque_nm.shape[1])])
+    torque = motion.torque_nm + rng.normal(0.0, 1.0, size=motion.torque_nm.shape) * sigma
+    if noise.measured:
+        each = np.sqrt(np.asarray(noise.deflection_std_rad) ** 2 / 2.0)
+        link = motion.link_rad + rng.normal(0.0, 1.0, size=motion.link_rad.shape) * each
+        motor = motion.motor_rad + rng.normal(0.0, 1.0, size=motion.motor_rad.shape) * each
+    else:
+        link = quantize(motion.link_rad, noise.sensors.link_encoder_cpr)
+        motor = quantize(motion.motor_rad, noise.sensors.motor_encoder_cpr)
     stamps = np.round(motion.t_s * 1e9).astype(np.int64)
-    return JointSignals(tuple(names), stamps, quantize(motion.link_rad, sensors.link_encoder_cpr),
-                        quantize(motion.motor_rad, sensors.motor_encoder_cpr), torque)  # fmt: skip
+    return JointSignals(tuple(names), stamps, link, motor, torque)
