@@ -66,7 +66,7 @@ def test_the_plan_keeps_every_limit_it_was_given_at_the_logs_rate(planned) -> No
     gravity included, recomputed here, not the plan's own peaks) and within the URDF's
     position bounds; plan.csv holds the same motion."""
     folder, _, velocity, torque = planned
-    plan = read_plan(folder / "plan" / "plan.json")
+    plan = read_plan(folder / "plan" / "plan.json").reference
     document = json.loads((folder / "plan" / "plan.json").read_text())
     config = build_config(2, DURATION_S, 1000.0)
     drive = Drive(config.model.rotor_inertia, (900.0, 500.0), (0.0, 0.0), (0.0, 0.0))
@@ -223,3 +223,24 @@ def test_like_takes_the_noise_and_rate_of_an_earlier_log(tmp_path: Path) -> None
         "torque_std_nm": [j.torque_noise_nm for j in found.joints],
     }
     assert all(j["predicted"]["stiffness_std"] > 0 for j in document["joints"])
+
+
+def test_a_plan_never_overwrites_an_input(tmp_path: Path) -> None:
+    """An output onto an input (here the --like log, named as the trajectory the plan would
+    write) is refused before any work, exit 2, the input untouched."""
+    import shutil
+
+    fixture = Path(__file__).parents[1] / "fixtures" / "planar2"
+    out = tmp_path / "plan"
+    out.mkdir()
+    log = out / "plan.mcap"
+    shutil.copy(fixture / "log.mcap", log)
+    before = log.read_bytes()
+    result = runner.invoke(app, ["plan", "--robot", str(fixture / "robot.toml"), "--duration",
+                                 "12", "--out", str(out), "--stiffness", "900,500",
+                                 "--max-velocity", "2", "--like", str(log)])  # fmt: skip
+    assert result.exit_code == 2
+    assert result.stderr.strip() == (f"hgobs: error: {log}: --out (plan.mcap) would overwrite"
+                                     " an input; choose another path")  # fmt: skip
+    assert log.read_bytes() == before
+    assert not (out / "plan.json").exists()

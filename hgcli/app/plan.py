@@ -6,7 +6,6 @@ from __future__ import annotations
 import io
 import json
 import math
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -47,7 +46,7 @@ class Request:
 
 @dataclass(frozen=True)
 class Planned:
-    """A design and the σ of E it predicts per joint [N·m/rad] (and their draws)."""
+    """A design and the σ of E it predicts per joint [N·m/rad]."""
 
     robot_file: Path
     names: tuple[str, ...]
@@ -110,6 +109,8 @@ def _limits(dynamics: Any, request: Request, n: int) -> Limits:
         if not all(v > 0 and math.isfinite(v) for v in values):
             raise PlanError(dynamics.urdf, f"no positive {what} limit for every joint: give"
                                            f" --max-{what}")  # fmt: skip
+    if not all(v > 0 for v in deflection):
+        raise PlanError(None, f"--max-deflection must be positive, not {deflection}")
     return Limits(velocity, torque, deflection, position)
 
 
@@ -176,8 +177,16 @@ def _finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def read_plan(path: Path) -> Plan:
-    """The reference of a plan.json (PlanError naming ``path`` where it is not one)."""
+@dataclass(frozen=True)
+class PlanFile:
+    """A plan.json read back: the reference and each joint's predicted σ of E [N·m/rad]."""
+
+    reference: Plan
+    predicted_std: dict[str, float]
+
+
+def read_plan(path: Path) -> PlanFile:
+    """A plan.json (PlanError naming ``path`` where it is not one)."""
     from hgcli.plan.reference import JointReference, Sine
 
     try:
@@ -189,7 +198,8 @@ def read_plan(path: Path) -> Plan:
                            tuple(Sine(float(s["frequency_hz"]), float(s["amplitude_rad"]),
                                       float(s["phase_rad"])) for s in j["reference"]["sines"]))
             for j in data["joints"])  # fmt: skip
-        return Plan(float(data["duration_s"]), float(data["ramp_s"]), joints)
+        predicted = {str(j["name"]): float(j["predicted"]["stiffness_std"]) for j in data["joints"]}
+        return PlanFile(Plan(float(data["duration_s"]), float(data["ramp_s"]), joints), predicted)
     except FileNotFoundError:
         raise PlanError(path, "no such plan file") from None
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
@@ -232,10 +242,11 @@ def write_trajectory(planned: Planned, path: Path) -> None:
     acceleration = m.link_acceleration
     empty = np.zeros(0)
     points = []
+    point, duration_of = (types["trajectory_msgs/msg/JointTrajectoryPoint"],
+                          types["builtin_interfaces/msg/Duration"])  # fmt: skip
     for k, t in enumerate(m.t_s):
         ns = round(float(t) * 1e9)
-        duration = types["builtin_interfaces/msg/Duration"](sec=ns // 10**9, nanosec=ns % 10**9)
-        point = types["trajectory_msgs/msg/JointTrajectoryPoint"]
+        duration = duration_of(sec=ns // 10**9, nanosec=ns % 10**9)
         points.append(point(positions=m.link_rad[k].copy(), velocities=m.link_rate[k].copy(),
                             accelerations=acceleration[k].copy(), effort=empty,
                             time_from_start=duration))  # fmt: skip
@@ -253,15 +264,16 @@ def write_trajectory(planned: Planned, path: Path) -> None:
         writer.finish()  # type: ignore[no-untyped-call]
 
 
-def write_plan(planned: Planned, out_dir: Path, inputs: Sequence[Path]) -> tuple[Path, ...]:
-    """Write plan.json, plan.csv and plan.mcap into ``out_dir`` (each atomically; never
-    onto an input)."""
+def plan_paths(out_dir: Path) -> dict[str, Path]:
+    """What ``hgobs plan --out`` writes, as :func:`hgcli.app.outputs.check_outputs` takes
+    outputs (option → path)."""
+    return {f"--out ({name})": out_dir / name for name in ("plan.json", "plan.csv", "plan.mcap")}
+
+
+def write_plan(planned: Planned, out_dir: Path) -> tuple[Path, ...]:
+    """Write :func:`plan_paths` (each atomically; checked beforehand by the caller)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = (out_dir / "plan.json", out_dir / "plan.csv", out_dir / "plan.mcap")
-    for path in paths:
-        for given in inputs:
-            if path.resolve() == given.resolve():
-                raise PlanError(path, "is an input of this plan: choose another --out")
+    paths = tuple(plan_paths(out_dir).values())
     write_text(paths[0], json.dumps(plan_json(planned), indent=2) + "\n")
     write_text(paths[1], plan_csv(planned))
     write_trajectory(planned, paths[2])
@@ -269,16 +281,6 @@ def write_plan(planned: Planned, out_dir: Path, inputs: Sequence[Path]) -> tuple
 
 
 PLAN_MISMATCH = 2.0  # achieved σ over predicted beyond which identify --plan warns
-
-
-def predicted_std(path: Path) -> dict[str, float]:
-    """Each joint's predicted σ of E [N·m/rad] in a plan.json (PlanError naming ``path``)."""
-    read_plan(path)  # (the plan itself is checked, as simulate --plan reads it)
-    try:
-        data = json.loads(path.read_text())
-        return {str(j["name"]): float(j["predicted"]["stiffness_std"]) for j in data["joints"]}
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise PlanError(path, f"no predicted stiffness_std per joint: {err}") from None
 
 
 def against_plan(report: Report, predicted: dict[str, float], path: Path) -> Report:

@@ -226,9 +226,9 @@ def identify(
             prefetch()
         predicted = None
         if plan_file is not None:  # read first: a bad plan costs no identification
-            from hgcli.app.plan import against_plan, predicted_std
+            from hgcli.app.plan import against_plan, read_plan
 
-            predicted = predicted_std(plan_file)
+            predicted = read_plan(plan_file).predicted_std
         with identify_progress(enabled=not quiet) as (progress, stage):
             report = identify_file(log, robot, options, progress, outputs, stage)
         if plan_file is not None and predicted is not None:
@@ -535,7 +535,7 @@ def simulate(
             from hgcli.app.plan import read_plan
             from hgcli.errors import PlanError
 
-            planned = read_plan(plan_file)
+            planned = read_plan(plan_file).reference
             if len(planned.joints) != links:
                 raise PlanError(plan_file, f"plans {len(planned.joints)} joints, not the"
                                            f" {links} of --links")  # fmt: skip
@@ -690,14 +690,17 @@ def plan(
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="Only errors.")] = False,
 ) -> None:
     """Design an excitation that identifies every joint's stiffness, and predict its σ."""
-    from hgcli.app.plan import Request, make_plan, measured_noise, write_plan
+    from hgcli.app.outputs import check_outputs
+    from hgcli.app.plan import Request, make_plan, measured_noise, plan_paths, write_plan
     from hgcli.plan.synthesis import Noise
     from hgcli.robot.file import load_robot
     from hgcli.sim.presets import parse_values
     from hgcli.sim.simulate import Sensors
 
     with _reporting_errors():
-        names = load_robot(robot).joint_names
+        described = load_robot(robot)
+        names = described.joint_names
+        check_outputs(plan_paths(out), [robot, described.urdf, from_result, like])
         n = len(names)
         nominal, viscous, coulomb = _nominal(stiffness, from_result, names)
         noise = Noise(Sensors(link_cpr or None, motor_cpr or None, torque_noise))
@@ -721,8 +724,7 @@ def plan(
             epsilon_s=epsilon if epsilon is not None else 4.0 / rate,
         )  # fmt: skip
         planned = make_plan(robot, request)
-        inputs = [robot, *(p for p in (from_result, like) if p is not None)]
-        written = write_plan(planned, out, inputs)
+        written = write_plan(planned, out)
         if not quiet:
             peaks = planned.design.peaks
             typer.echo(f"plan: {duration:g} s at {rate:g} Hz, ε = {request.epsilon_s * 1e3:g} ms")

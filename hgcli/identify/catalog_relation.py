@@ -38,7 +38,7 @@ from hgcli.identify.catalog import (
 from hgcli.identify.catalog import spring_signals as signals_of
 from hgcli.identify.columns import Key, Shape
 from hgcli.identify.context import FitContext
-from hgcli.identify.covariance import Fit, at_one_k, combined_std, fit
+from hgcli.identify.covariance import Fit, at_one_k, fit
 from hgcli.identify.regression import SpringTrial, shape_of
 from hgcli.identify.result import (
     CORRELATION_LAG_EPSILONS,
@@ -188,11 +188,8 @@ class _CheckTerms:
 
         first, second = at_one_k(again(0), again)
 
-        def move(k: int) -> tuple[float, float]:
-            return (float(first.coef[k] - second.coef[k]),
-                    combined_std([(first, 1.0), (second, -1.0)], k))  # fmt: skip
-
         nuisances = [NuisanceMove.between(unknown, (first, second), order.index(column))
                      for column, unknown in CHECKED.items()]  # fmt: skip
         nuisances += segment_moves((first, second), order)
-        return EpsilonCheck(*move(0), nuisances=tuple(nuisances))
+        own = NuisanceMove.between(Unknown.STIFFNESS, (first, second), 0)
+        return EpsilonCheck(own.moved, own.noise, nuisances=tuple(nuisances))

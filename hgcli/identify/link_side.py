@@ -490,7 +490,7 @@ def regress(
         estimate = replace(estimate.updated(changes), evidence=evidence,
                            stiffness_offset_spread=spread, stiffness_systematic=systematic,
                            epsilon_check=check,
-                           checked_errors=tuple(e for e in (delta_error, c_error) if e),
+                           checked_errors=tuple(e for e in (delta_error, c_error) if e is not None),
                            )  # fmt: skip
         estimates.append(estimate)
     return tuple(estimates)

@@ -1193,7 +1193,7 @@ def epsilon_check(
             return None
         a, c, b = design
         fits.append(pool.pool.fit(a, c, instruments=b))
-    moved = float(fits[0].coef[0] - fits[1].coef[0])
+    pair = (fits[0], fits[1])
     e_hat = float(fits[0].coef[0])
     nuisances = []
     for k, name in enumerate(names):
@@ -1202,10 +1202,10 @@ def epsilon_check(
             continue
         # (the constant as c = κ/E [rad], the deflection offset it reports)
         scale = 1.0 / abs(e_hat) if name is Unknown.DEFLECTION_OFFSET else 1.0
-        nuisances.append(NuisanceMove.between(unknown, (fits[0], fits[1]), k, scale))
-    nuisances += segment_moves((fits[0], fits[1]), names)
-    noise = combined_std([(fits[0], 1.0), (fits[1], -1.0)])
-    return EpsilonCheck(moved, noise, nuisances=tuple(nuisances))
+        nuisances.append(NuisanceMove.between(unknown, pair, k, scale))
+    nuisances += segment_moves(pair, names)
+    own = NuisanceMove.between(Unknown.STIFFNESS, pair, 0)
+    return EpsilonCheck(own.moved, own.noise, nuisances=tuple(nuisances))
 
 
 @dataclass(frozen=True)

@@ -165,8 +165,11 @@ class NuisanceMove:
 
     @property
     def error(self) -> float:
-        """Its error at ε beyond noise, signed, by E's law: 16/15 of the move beyond its
-        noise (:meth:`EpsilonCheck.nuisance_systematic`)."""
+        """Its error at ε beyond noise, signed, in its unit, by the same law as E's (one
+        discretization error moves every coefficient of the fit): 16/15 of the move beyond
+        its noise. A nuisance whose error grows with ε is read wider than it is; a fit at
+        4ε to tell the laws apart costs more in noise than it gains
+        (docs/identification.md)."""
         return 16.0 / 15.0 * _signed_beyond_noise(self.moved, self.noise)
 
 
@@ -212,13 +215,6 @@ class EpsilonCheck:
     noise: float  # σ of that move from the noise alone (the fits' scores together)
     half_rate_moved: float | None = None  # link side: E at half the rate minus E
     nuisances: tuple[NuisanceMove, ...] = ()  # motor side: every other fitted unknown's
-
-    def nuisance_systematic(self) -> dict[Unknown, float]:
-        """Each nuisance's error at ε beyond noise, by the same law as E's (one
-        discretization error moves every coefficient of the fit), in its unit. A nuisance
-        whose error grows with ε is read wider than it is; a fit at 4ε to tell the laws
-        apart costs more in noise than it gains (docs/identification.md)."""
-        return {m.unknown: abs(m.error) for m in self.nuisances}
 
     @property
     def systematic(self) -> float:
@@ -345,8 +341,8 @@ class JointEstimate:
         if check is None:
             return self
         part = check.systematic
-        extra = {Unknown.STIFFNESS: part, **check.nuisance_systematic()}
         errors = tuple(CheckedError(m.unknown, m.error, abs(m.error)) for m in check.nuisances)
+        extra = {Unknown.STIFFNESS: part, **{e.unknown: e.allowance for e in errors}}
         return replace(self.allowing(extra), epsilon_check=check, stiffness_systematic=part,
                        checked_errors=errors)  # fmt: skip
 

@@ -98,14 +98,6 @@ class Peaks:
                    (self.position_high[j] - offset_rad) / (high - offset_rad),
                    (offset_rad - self.position_low[j]) / (offset_rad - low))  # fmt: skip
 
-    def within(self, limits: Limits, j: int) -> bool:
-        """Whether joint ``j`` keeps every limit."""
-        low, high = limits.position[j]
-        return (self.velocity[j] <= limits.max_velocity[j]
-                and self.torque[j] <= limits.max_torque[j]
-                and self.deflection[j] <= limits.max_deflection[j]
-                and low <= self.position_low[j] and self.position_high[j] <= high)  # fmt: skip
-
 
 @dataclass(frozen=True)
 class Robot:
@@ -171,20 +163,24 @@ def scaled(plan: Plan, robot: Robot, limits: Limits) -> tuple[Plan, Motion]:
 
         return at
 
-    def kept(at: Callable[[FloatArray], Motion], factors: FloatArray) -> BoolArray:
+    def excess(at: Callable[[FloatArray], Motion], factors: FloatArray) -> FloatArray:
         peaks = Peaks.of(at(factors))
-        return np.array([peaks.within(limits, j) for j in range(len(factors))])
+        return np.array([peaks.excess(limits, j, offsets[j]) for j in range(len(factors))])
+
+    def kept(at: Callable[[FloatArray], Motion], factors: FloatArray) -> BoolArray:
+        return np.asarray(excess(at, factors) <= 1.0)
 
     coarse, exact = on(fine[::COARSE]), on(fine)
     n = len(plan.joints)
-    rest = Peaks.of(exact(np.zeros(n)))
-    for j, name in enumerate(robot.names):
+    for j, name in enumerate(robot.names):  # (before any peak is read against its bounds)
         low_rad, high_rad = limits.position[j]
         if not low_rad < offsets[j] < high_rad:
             raise PlanError(None, f"{name}: its offset {offsets[j]:g} rad is not inside its"
                             f" position bounds [{low_rad:g}, {high_rad:g}] rad: move"
                             " --offset")  # fmt: skip
-        if not rest.within(limits, j):
+    rest = Peaks.of(exact(np.zeros(n)))
+    for j, name in enumerate(robot.names):
+        if rest.excess(limits, j, offsets[j]) > 1.0:
             raise PlanError(None, f"{name}: holding its offset already breaks a limit"
                             f" (torque {rest.torque[j]:.3g} N·m, deflection"
                             f" {rest.deflection[j]:.3g} rad): raise --max-torque /"
@@ -201,8 +197,7 @@ def scaled(plan: Plan, robot: Robot, limits: Limits) -> tuple[Plan, Motion]:
         low, high = np.where(ok, mid, low), np.where(ok, high, mid)
     factors = low * SAFETY
     while True:  # between the coarse samples, or by the joints' coupling, a limit may break
-        peaks = Peaks.of(exact(factors))
-        over = np.array([peaks.excess(limits, j, offsets[j]) for j in range(n)])
+        over = excess(exact, factors)
         if not (over > 1.0).any():
             break
         # (a peak grows about linearly with its factor near the bound: one or two steps)
@@ -213,9 +208,7 @@ def scaled(plan: Plan, robot: Robot, limits: Limits) -> tuple[Plan, Motion]:
 
 def criterion(m: Motion, robot: Robot) -> float:
     """Σ_j log(σ_Ej / E_j) of the motor side's least squares along ``m`` (module docstring)."""
-    step = 1.0 / robot.rate_hz
-    dtheta = np.gradient(m.motor_rad, step, axis=0)
-    ddtheta = np.gradient(dtheta, step, axis=0)
+    dtheta, ddtheta = m.motor_rate, m.motor_acceleration
     total, peak = 0.0, float(np.abs(m.torque_nm).max())
     for j, e in enumerate(robot.drive.stiffness):
         torque_sigma = robot.noise.torque_std(j, peak)
@@ -232,12 +225,11 @@ def criterion(m: Motion, robot: Robot) -> float:
 
 @dataclass(frozen=True)
 class Design:
-    """The chosen plan, its motion and peaks, and the candidates' criteria (band, p, J)."""
+    """The chosen plan, its motion and peaks."""
 
     plan: Plan
     motion: Motion
     peaks: Peaks
-    tried: tuple[tuple[tuple[float, float], float, float], ...]
 
 
 def design(
@@ -256,15 +248,13 @@ def design(
                         f" {top:.3g} Hz, no band above {LOWEST_HZ:g} Hz is left: check"
                         " --stiffness (too soft for these rotor inertias?)")  # fmt: skip
     best: tuple[float, Plan, Motion] | None = None
-    tried = []
     for share in TOPS:
         band = (LOWEST_HZ, max(share * top, 2.0 * LOWEST_HZ))
         for slope in SLOPES:
             plan, m = scaled(candidate(robot.names, offsets, duration_s, ramp_s, band, slope),
                              robot, limits)  # fmt: skip
             value = criterion(m, robot)
-            tried.append((band, slope, value))
             if best is None or value < best[0]:
                 best = (value, plan, m)
     assert best is not None
-    return Design(best[1], best[2], Peaks.of(best[2]), tuple(tried))
+    return Design(best[1], best[2], Peaks.of(best[2]))

@@ -50,6 +50,8 @@ class Motion:
     link_rate: FloatArray  # q̇ [rad/s]
     link_acceleration: FloatArray  # q̈ [rad/s²]
     motor_rad: FloatArray  # θ, link side
+    motor_rate: FloatArray  # θ̇ [rad/s]
+    motor_acceleration: FloatArray  # θ̈ [rad/s²]
     torque_nm: FloatArray  # the motor torque u, link side
 
     @property
@@ -80,7 +82,7 @@ def along(t_s: FloatArray, link: FloatArray, dynamics: LinkDynamics, drive: Driv
     u = (np.asarray(drive.rotor_inertia) * ddtheta + np.asarray(drive.viscous_friction) * dtheta
          + np.asarray(drive.coulomb_friction) * np.tanh(dtheta / COULOMB_TRANSITION_RAD_S)
          + link)  # fmt: skip
-    return Motion(t_s, q, dq, ddq, theta, u)
+    return Motion(t_s, q, dq, ddq, theta, dtheta, ddtheta, u)
 
 
 @dataclass(frozen=True)

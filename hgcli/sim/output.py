@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import shutil
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -144,9 +144,7 @@ def truth_record(config: SimConfig, seed: int, name: str, run: SimRun) -> dict[s
         "coulomb_velocity_scale_rad_s": model.coulomb_velocity_scale,
         "sensors": asdict(config.sensors),
         "deflection_offset_rad": [-float(c) for c in motor_offset(config)],
-        "excitation": asdict(config.excitation)  # (a MultiSine, or a plan's reference)
-        if dataclasses.is_dataclass(config.excitation) and not isinstance(config.excitation, type)
-        else repr(config.excitation),
+        "excitation": asdict(cast(Any, config.excitation)),  # a MultiSine or a plan's Plan
         "controller": asdict(config.controller),
         "integrator": {"method": "rk4", "substeps_per_sample": run.substeps},
         "torque_delay_s": config.torque_delay_s,
