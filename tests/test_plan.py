@@ -164,6 +164,12 @@ def test_a_log_that_did_not_follow_the_plan_is_told(planned, tmp_path: Path) -> 
         (["--duration", "2"], r"under two periods of 0\.2 Hz"),
         (["--stiffness", "0.001,0.001"], r"no band above 0\.2 Hz is left"),
         (["--stiffness", "900,500,300"], r"--stiffness has 3 values for 2 joints"),
+        (
+            ["--spring", "catalog", "--catalog-t1", "2", "--catalog-t2", "400"],
+            r"joint1: within these limits its spring torque stays within \S+ to \S+ N·m \(T1 = 2,"
+            r" T2 = 400 N·m\), so no plan loads it beyond T2 on both sides",
+        ),
+        (["--catalog-t1", "2"], r"--catalog-\* options need --spring catalog"),
     ],
 )
 def test_a_plan_that_cannot_be_made_is_one_line(planned, tmp_path: Path, options, message) -> None:  # type: ignore[no-untyped-def]
@@ -244,3 +250,51 @@ def test_a_plan_never_overwrites_an_input(tmp_path: Path) -> None:
                                      " an input; choose another path")  # fmt: skip
     assert log.read_bytes() == before
     assert not (out / "plan.json").exists()
+
+
+def test_a_catalog_plan_loads_every_segment_on_both_sides(tmp_path: Path) -> None:
+    """``--spring catalog``: the plan read back and run through the URDF's dynamics at the
+    log's rate loads the spring beyond T2 and between T1 and T2 on both sides and below T1,
+    each on 4 % of the samples or more, with reversals of its torque in each outer region;
+    plan.json says so and predicts σ of K1, K2, K3 (= E), T1 and T2."""
+    from hgcli.plan.design import REVERSALS, SEGMENT_SHARE
+
+    result = runner.invoke(app, ["simulate", str(tmp_path / "robot"), "--links", "1",
+                                 "--duration", "2"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "plan"
+    t1, t2 = 2.0, 5.0
+    result = runner.invoke(app, [
+        "plan", "--robot", str(tmp_path / "robot" / "robot.toml"), "--duration", "14",
+        "--out", str(out), "--stiffness", "900", "--max-velocity", "3", "--max-torque", "20",
+        "--offset=-1.5708", "--spring", "catalog", "--catalog-t1", str(t1),
+        "--catalog-t2", str(t2), *NOISE,
+    ])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    document = json.loads((out / "plan.json").read_text())
+    (joint,) = document["joints"]
+    assert joint["spring_model"] == "catalog"
+    assert joint["nominal_catalog"] == {"catalog_k1": 495.00000000000006, "catalog_k2": 765.0,
+                                        "catalog_k3": 900.0, "catalog_t1_nm": t1,
+                                        "catalog_t2_nm": t2}  # fmt: skip
+    for key in ("catalog_k1_std", "catalog_k2_std", "catalog_k3_std", "catalog_t1_std_nm",
+                "catalog_t2_std_nm"):  # fmt: skip
+        assert joint["predicted"][key] > 0, key
+    assert joint["predicted"]["catalog_k3_std"] == joint["predicted"]["stiffness_std"]
+    plan = read_plan(out / "plan.json").reference
+    t = np.arange(round(plan.duration_s * document["sample_rate_hz"]) + 1) / 1000.0
+    q, dq, ddq = plan.derivatives(t)[:3]
+    spring = -planar_dynamics(tmp_path, 1).inverse_dynamics(q, dq, ddq)[:, 0]
+    regions = {"beyond -T2": spring < -t2, "between -T2, -T1": (spring >= -t2) & (spring < -t1),
+               "below T1": np.abs(spring) <= t1, "between T1, T2": (spring > t1) & (spring <= t2),
+               "beyond T2": spring > t2}  # fmt: skip
+    rate = np.diff(spring)
+    turns = np.flatnonzero(rate[1:] * rate[:-1] < 0) + 1
+    for name, inside in regions.items():
+        assert np.mean(inside) >= SEGMENT_SHARE, (name, np.mean(inside))
+        if name != "below T1":
+            assert np.count_nonzero(inside[turns]) >= REVERSALS, name
+    cover = joint["coverage"]
+    assert cover["share_beyond_t2"] == pytest.approx(
+        [np.mean(regions["beyond -T2"]), np.mean(regions["beyond T2"])], abs=1e-3
+    )

@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -13,10 +14,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hgcli.errors import PlanError, RobotFileError
-from hgcli.plan.design import Design, Limits, Robot, design
+from hgcli.identify.unknowns import UNKNOWNS, Unknown
+from hgcli.plan.design import Coverage, Design, Limits, Robot, design
 from hgcli.plan.reference import Plan
 from hgcli.plan.synthesis import Drive, Noise, logged
 from hgcli.robot.file import load_robot
+from hgcli.sim.spring import CatalogSpring, SegmentLaw
 from hgcli.util.atomic import write_text
 
 if TYPE_CHECKING:
@@ -42,23 +45,61 @@ class Request:
     offsets: tuple[float, ...] | None  # None: the middle of the position bounds (or 0)
     noise: Noise
     epsilon_s: float
+    catalog: CatalogSpring | None = None  # a harmonic drive's spring (K3 = stiffness)
+
+    @property
+    def law(self) -> SegmentLaw | None:
+        """The catalog spring as arrays (None: linear)."""
+        return None if self.catalog is None else SegmentLaw.of(self.catalog, self.stiffness)
+
+    def drive(self, rotor_inertia: tuple[float, ...]) -> Drive:
+        """The drives the plan is for."""
+        return Drive(rotor_inertia, self.stiffness, self.viscous_friction,
+                     self.coulomb_friction, self.law)  # fmt: skip
 
 
 @dataclass(frozen=True)
 class Planned:
-    """A design and the σ of E it predicts per joint [N·m/rad]."""
+    """A design and the σ it predicts per joint of every unknown ``hgobs identify`` gives
+    one for (in the unknown's unit)."""
 
     robot_file: Path
     names: tuple[str, ...]
     request: Request
     limits: Limits
     design: Design
-    predicted_std: tuple[float, ...]
+    predicted: tuple[Mapping[Unknown, float], ...]
+
+    @property
+    def predicted_std(self) -> tuple[float, ...]:
+        """The predicted σ of E per joint [N·m/rad] (K3 for a catalog spring)."""
+        return tuple(p[Unknown.STIFFNESS] for p in self.predicted)
+
+    def catalog_lines(self) -> list[str]:
+        """Per joint of a catalog plan, the segments' predicted σ and the spring torque range
+        the plan covers (none for a linear spring)."""
+        law = self.request.law
+        if law is None:
+            return []
+        out = []
+        for j, name in enumerate(self.names):
+            low, high = Coverage.of(self.design.motion, law, j).range_nm
+            stds = ", ".join(
+                f"{label} {self.predicted[j][u]:.3g}{unit}"
+                for label, u, unit in (("K1", Unknown.CATALOG_K1, ""),
+                                       ("K2", Unknown.CATALOG_K2, ""),
+                                       ("T1", Unknown.CATALOG_T1, " N·m"),
+                                       ("T2", Unknown.CATALOG_T2, " N·m"))
+                if u in self.predicted[j])  # fmt: skip
+            out.append(f"{name}: catalog spring, predicted σ {stds} (K in N·m/rad);"
+                       f" its torque spans {low:.3g} to {high:.3g} N·m")  # fmt: skip
+        return out
 
 
 def make_plan(robot_file: Path, request: Request) -> Planned:
     """Design the excitation for the robot of ``robot_file`` (its URDF and rotor inertias
     are needed) and predict its σ by identifying the logs it would give."""
+    from hgcli.identify.choices import Spring
     from hgcli.identify.pipeline import identify
     from hgcli.identify.settings import IdentifySettings, ObserverSettings
     from hgcli.model.dynamics import load_link_dynamics
@@ -79,22 +120,27 @@ def make_plan(robot_file: Path, request: Request) -> Planned:
     offsets = request.offsets or tuple(
         0.0 if not (math.isfinite(lo) and math.isfinite(hi)) else 0.5 * (lo + hi)
         for lo, hi in limits.position)  # fmt: skip
-    drive = Drive(rotor, request.stiffness, request.viscous_friction, request.coulomb_friction)
-    model = Robot(names, dynamics, drive, request.rate_hz, request.noise, request.epsilon_s)
+    model = Robot(names, dynamics, request.drive(rotor), request.rate_hz, request.noise,
+                  request.epsilon_s)  # fmt: skip
     chosen = design(model, request.duration_s, RAMP_S, offsets, limits)
-    settings = IdentifySettings(observer=ObserverSettings(epsilon_s=request.epsilon_s))
-    draws = []
-    for seed in PREDICTION_SEEDS:
-        signals = logged(chosen.motion, names, request.noise, seed)
-        result = identify([signals], rotor, settings, dynamics=dynamics)
-        draws.append([e.stiffness_std if e.stiffness_std else math.nan for e in result.joints])
-    predicted = np.sqrt(np.mean(np.square(draws), axis=0))
-    for name, std in zip(names, predicted, strict=True):
-        if not math.isfinite(std):
+    spring = Spring.CATALOG if request.catalog else Spring.LINEAR
+    settings = IdentifySettings(observer=ObserverSettings(epsilon_s=request.epsilon_s),
+                                spring=spring)  # fmt: skip
+    draws = [identify([logged(chosen.motion, names, request.noise, seed)], rotor, settings,
+                      dynamics=dynamics).joints for seed in PREDICTION_SEEDS]  # fmt: skip
+    predicted = []
+    for j, name in enumerate(names):
+        stds: dict[Unknown, float] = {}
+        for unknown in UNKNOWNS:  # those every draw gives a σ for, the RMS of the draws
+            found = [s for d in draws if (s := d[j].std(unknown)) is not None and math.isfinite(s)]
+            if len(found) == len(draws):
+                stds[unknown] = math.sqrt(float(np.mean(np.square(found))))
+        if Unknown.STIFFNESS not in stds:
             raise PlanError(robot_file, f"{name}: the planned motion identifies no stiffness"
                                         " (too little deflection under these limits):"
                                         " allow more torque or velocity")  # fmt: skip
-    return Planned(robot_file, names, request, limits, chosen, tuple(float(s) for s in predicted))
+        predicted.append(stds)
+    return Planned(robot_file, names, request, limits, chosen, tuple(predicted))
 
 
 def _limits(dynamics: Any, request: Request, n: int) -> Limits:
@@ -124,7 +170,8 @@ def plan_json(planned: Planned) -> dict[str, Any]:
             "reference": {"offset_rad": joint.offset_rad,
                           "sines": [asdict(s) for s in joint.sines]},
             "nominal_stiffness": planned.request.stiffness[j],
-            "predicted": {"stiffness_std": planned.predicted_std[j]},
+            **_spring_json(planned, j),
+            "predicted": {UNKNOWNS[u].std_key(u): std for u, std in planned.predicted[j].items()},
             "limits": {"max_velocity_rad_per_s": limits.max_velocity[j],
                        "max_torque_nm": limits.max_torque[j],
                        "max_deflection_rad": _finite(limits.max_deflection[j]),
@@ -142,6 +189,27 @@ def plan_json(planned: Planned) -> dict[str, Any]:
         "epsilon_s": planned.request.epsilon_s,
         "noise": _noise_json(planned.request.noise),
         "joints": joints,
+    }  # fmt: skip
+
+
+def _spring_json(planned: Planned, j: int) -> dict[str, Any]:
+    """Joint ``j``'s catalog spring as planned for and where the plan loads it (nothing
+    for a linear spring)."""
+    catalog, law = planned.request.catalog, planned.request.law
+    if catalog is None or law is None:
+        return {}
+    cover = Coverage.of(planned.design.motion, law, j)
+    return {
+        "spring_model": "catalog",
+        "nominal_catalog": {"catalog_k1": catalog.k1[j], "catalog_k2": catalog.k2[j],
+                            "catalog_k3": planned.request.stiffness[j],
+                            "catalog_t1_nm": catalog.t1_nm[j], "catalog_t2_nm": catalog.t2_nm[j]},
+        "coverage": {"spring_torque_range_nm": list(cover.range_nm),
+                     "share_below_t1": cover.below_t1,
+                     "share_between_t1_t2": list(cover.between),
+                     "share_beyond_t2": list(cover.beyond),
+                     "reversals_between_t1_t2": list(cover.reversals_between),
+                     "reversals_beyond_t2": list(cover.reversals_beyond)},
     }  # fmt: skip
 
 

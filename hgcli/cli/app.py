@@ -11,7 +11,7 @@ import math
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -23,6 +23,9 @@ from hgcli.logs.contract import TimeSource
 from hgcli.observer.modes import Passes
 from hgcli.sim.formats import Layout, LogFormat, SpringLaw
 from hgcli.util.text import clipped, printable, shown
+
+if TYPE_CHECKING:
+    from hgcli.sim.presets import CatalogOptions
 
 EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
 
@@ -687,6 +690,36 @@ def plan(
     epsilon: Annotated[
         float | None, typer.Option(help="Observer ε [s] (default: 4 samples).")
     ] = None,
+    spring: Annotated[
+        SpringLaw,
+        typer.Option(
+            help="Spring law to plan for: linear, or a harmonic drive's catalog spring (K1 below"
+            " T1, K2 to T2, K3 = the stiffness above): the plan then loads every segment on"
+            " both sides, and predicts K1..K3, T1, T2."
+        ),
+    ] = SpringLaw.LINEAR,
+    catalog_t1: Annotated[
+        str | None,
+        typer.Option(help="Catalog spring: T1 [N·m], per joint (default: --from's)."),
+    ] = None,
+    catalog_t2: Annotated[
+        str | None,
+        typer.Option(help="Catalog spring: T2 > T1 [N·m], per joint (default: --from's)."),
+    ] = None,
+    catalog_k1: Annotated[
+        str | None,
+        typer.Option(
+            help="Catalog spring: K1 [N·m/rad], per joint (default: --from's, else"
+            " 0.55 × stiffness)."
+        ),
+    ] = None,
+    catalog_k2: Annotated[
+        str | None,
+        typer.Option(
+            help="Catalog spring: K2 [N·m/rad], per joint (default: --from's, else"
+            " 0.85 × stiffness)."
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="Only errors.")] = False,
 ) -> None:
     """Design an excitation that identifies every joint's stiffness, and predict its σ."""
@@ -694,7 +727,7 @@ def plan(
     from hgcli.app.plan import Request, make_plan, measured_noise, plan_paths, write_plan
     from hgcli.plan.synthesis import Noise
     from hgcli.robot.file import load_robot
-    from hgcli.sim.presets import parse_values
+    from hgcli.sim.presets import CatalogOptions, catalog_spring, parse_values
     from hgcli.sim.simulate import Sensors
 
     with _reporting_errors():
@@ -703,6 +736,16 @@ def plan(
         check_outputs(plan_paths(out), [robot, described.urdf, from_result, like])
         n = len(names)
         nominal, viscous, coulomb = _nominal(stiffness, from_result, names)
+        catalog = None
+        if spring is SpringLaw.CATALOG:
+            given = CatalogOptions(catalog_t1, catalog_t2, catalog_k1, catalog_k2)
+            catalog = catalog_spring(_catalog_from(given, from_result, names), nominal)
+            try:
+                catalog.check(nominal)
+            except ValueError as err:
+                raise UsageError(None, f"--spring catalog: {err}") from None
+        elif any(v is not None for v in (catalog_t1, catalog_t2, catalog_k1, catalog_k2)):
+            raise UsageError(None, "--catalog-* options need --spring catalog")
         noise = Noise(Sensors(link_cpr or None, motor_cpr or None, torque_noise))
         if like is not None:
             noise, like_rate = measured_noise(like, robot)
@@ -722,6 +765,7 @@ def plan(
             offsets=values(offset, "offset"),
             noise=noise,
             epsilon_s=epsilon if epsilon is not None else 4.0 / rate,
+            catalog=catalog,
         )  # fmt: skip
         planned = make_plan(robot, request)
         written = write_plan(planned, out)
@@ -734,6 +778,8 @@ def plan(
                 typer.echo(f"{name:<12} {nominal[j]:>11.5g} {planned.predicted_std[j]:>12.3g}"
                            f" {peaks.velocity[j]:>14.3g} {peaks.torque[j]:>11.3g}"
                            f" {peaks.deflection[j] * 1e3:>14.3g}")  # fmt: skip
+            for line in planned.catalog_lines():
+                typer.echo(line)
         for path in written:
             _wrote(path, quiet)
 
@@ -773,6 +819,45 @@ def _nominal(
         return tuple(found[n].value(unknown) or 0.0 for n in names)
 
     return of(Unknown.STIFFNESS), of(Unknown.VISCOUS_FRICTION), of(Unknown.COULOMB_FRICTION)
+
+
+def _catalog_from(
+    given: CatalogOptions, result: Path | None, names: tuple[str, ...]
+) -> CatalogOptions:
+    """The catalog options, each not given taken from an earlier catalog result (``--from``)."""
+    import json
+
+    from hgcli.app.document import read_document
+    from hgcli.errors import PlanError
+    from hgcli.identify.unknowns import Unknown
+    from hgcli.sim.presets import CatalogOptions
+
+    if result is None:
+        return given
+    try:
+        joints = {
+            e.name: e for e in read_document(json.loads(result.read_text()), result).result.joints
+        }
+    except (OSError, ValueError) as err:
+        raise PlanError(result, f"cannot be read as a result: {err}") from None
+    fields = {"t1_nm": Unknown.CATALOG_T1, "t2_nm": Unknown.CATALOG_T2, "k1": Unknown.CATALOG_K1,
+              "k2": Unknown.CATALOG_K2}  # fmt: skip
+    taken: dict[str, str] = {}
+    for field, unknown in fields.items():
+        if getattr(given, field) is not None:
+            continue
+        values = [joints[n].value(unknown) if n in joints else None for n in names]
+        if any(v is None for v in values):
+            if field in ("k1", "k2"):
+                continue  # the defaults' fractions of the stiffness
+            raise PlanError(result, f"no {unknown.value} for every joint (not a catalog result?):"
+                                    f" give --catalog-{field.removesuffix('_nm')}")  # fmt: skip
+        taken[field] = ",".join(f"{v:.17g}" for v in values if v is not None)
+
+    def pick(field: str) -> str | None:
+        return taken.get(field, getattr(given, field))
+
+    return CatalogOptions(pick("t1_nm"), pick("t2_nm"), pick("k1"), pick("k2"))
 
 
 fleet_app = typer.Typer(

@@ -17,9 +17,19 @@ grows as its square), so the factor is found by bisection on the motion itself.
 **Criterion.** The motor side's relation u = J θ̈ + b θ̇ + f tanh(θ̇/v) − E q_e + o
 (paper (2a)) along the motion, least squares with white noise of the torque's and the
 encoders' variance: Σ_j log(σ_Ej / E_j), the D-criterion of the stiffnesses with every
-nuisance the fit carries profiled out. It ranks spectra (band and p, over a grid); the
-σ a plan states is then read from ``hgobs identify`` on the log the plan would give
-(:mod:`hgcli.plan.synthesis`), with its own noise, filters and checks.
+nuisance the fit carries profiled out. A harmonic drive's catalog spring has three
+stiffness columns, the segments' (K1, K2, K3 over |q_e| below φ1, between, above φ2),
+and the joint's term is the mean of their log(σ_K / K). It ranks spectra (band and p,
+over a grid); the σ a plan states is then read from ``hgobs identify`` on the log the
+plan would give (:mod:`hgcli.plan.synthesis`), with its own noise, filters and checks.
+
+**Coverage** (catalog spring). A segment the log does not reach is not identified, so a
+plan must load each joint beyond T2 in both directions and between T1 and T2 on both
+sides, each on :data:`SEGMENT_SHARE` of the samples at least (twice the share the fit
+needs per segment, on either side), with :data:`REVERSALS` reversals of the spring
+torque or more beyond T2 on each side and between T1 and T2: reversals at several
+amplitudes are what the internal friction's loop is read from. Spectra that do not
+cover are not ranked; where none does, the limits do not allow it.
 
 **The band.** Below the resonance √(E (1/J + 1/M_jj)) and the observer's reach 1/ε by
 a factor (:data:`BAND_MARGIN`): there the motor and link sides no longer move as one
@@ -35,6 +45,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from hgcli.errors import PlanError
+from hgcli.identify.catalog import Corners, basis
 from hgcli.model.dynamics import LinkDynamics
 from hgcli.plan.reference import JointReference, Plan, Sine
 from hgcli.plan.synthesis import (
@@ -46,6 +57,7 @@ from hgcli.plan.synthesis import (
     sample_times,
 )
 from hgcli.signals import BoolArray, FloatArray
+from hgcli.sim.spring import SegmentLaw
 
 BAND_MARGIN = 4.0  # f_hi at most this far below the resonance and 1/(2π ε)
 COMPONENTS = 8  # sines per joint
@@ -55,6 +67,8 @@ LOWEST_HZ = 0.2  # f_lo: a slow component for gravity's and the offset's variati
 BISECTIONS = 14  # the factor to 2^-14 of its bracket
 SAFETY = 0.999  # the factor found, times this: the limits hold on the grid, not at them
 COARSE = 4  # the bisection's samples: every this many of the log's
+SEGMENT_SHARE = 0.04  # catalog spring: of the samples on each segment, on each side
+REVERSALS = 3  # catalog spring: reversals of the spring torque per outer region, at least
 
 
 @dataclass(frozen=True)
@@ -206,6 +220,14 @@ def scaled(plan: Plan, robot: Robot, limits: Limits) -> tuple[Plan, Motion]:
     return replace(plan, joints=joints), exact(factors)
 
 
+def corners(drive: Drive, j: int) -> Corners | None:
+    """Joint ``j``'s catalog corners (φ1, φ2) [rad]; None for a linear spring."""
+    if drive.catalog is None:
+        return None
+    phi1, phi2 = drive.catalog.corners_rad
+    return Corners(float(phi1[j]), float(phi2[j]))
+
+
 def criterion(m: Motion, robot: Robot) -> float:
     """Σ_j log(σ_Ej / E_j) of the motor side's least squares along ``m`` (module docstring)."""
     dtheta, ddtheta = m.motor_rate, m.motor_acceleration
@@ -213,14 +235,81 @@ def criterion(m: Motion, robot: Robot) -> float:
     for j, e in enumerate(robot.drive.stiffness):
         torque_sigma = robot.noise.torque_std(j, peak)
         noise = torque_sigma**2 + e**2 * robot.noise.deflection_variance(j) + 1e-30
+        found = corners(robot.drive, j)
+        law = robot.drive.catalog
+        if found is None or law is None:
+            spring, nominal = m.deflection_rad[:, j : j + 1], np.array([e])
+        else:
+            spring = basis(m.deflection_rad[:, j], found)
+            nominal = np.array([law.k1[j], law.k2[j], e])
         x = np.column_stack([ddtheta[:, j], dtheta[:, j],
                              np.tanh(dtheta[:, j] / COULOMB_TRANSITION_RAD_S),
-                             m.deflection_rad[:, j], np.ones(len(m.t_s))])  # fmt: skip
+                             spring, np.ones(len(m.t_s))])  # fmt: skip
         scale = np.linalg.norm(x, axis=0)
         scale[scale == 0] = 1.0
         cov = np.linalg.pinv((x / scale).T @ (x / scale)) * noise
-        total += 0.5 * math.log(max(cov[3, 3] / scale[3] ** 2, 1e-300)) - math.log(e)
+        k = np.arange(3, 3 + len(nominal))
+        variances = np.maximum(cov[k, k] / scale[k] ** 2, 1e-300)
+        total += float(np.mean(0.5 * np.log(variances) - np.log(nominal)))
     return total
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """Where one joint's spring torque goes over a plan (catalog spring): the shares of
+    the samples below T1, between T1 and T2 on the negative and positive sides, beyond
+    T2 on either side, and the reversals (turning points) of the torque in each of those
+    four outer regions."""
+
+    below_t1: float
+    between: tuple[float, float]  # (negative, positive)
+    beyond: tuple[float, float]
+    reversals_between: tuple[int, int]
+    reversals_beyond: tuple[int, int]
+    range_nm: tuple[float, float]  # the spring torque's least and greatest [N·m]
+
+    @classmethod
+    def of(cls, m: Motion, law: SegmentLaw, j: int) -> Coverage:
+        # the torque the spring carries, τ_K(q_e) = −τ_link, sign as the deflection's
+        torque = law.elastic(m.deflection_rad[:, j : j + 1])[:, 0]
+        t1, t2 = float(law.t1[j]), float(law.t2[j])
+        regions = (torque < -t2, (torque >= -t2) & (torque < -t1),
+                   (torque > t1) & (torque <= t2), torque > t2)  # fmt: skip
+        rate = np.diff(torque)
+        turns = np.flatnonzero(np.sign(rate[1:]) * np.sign(rate[:-1]) < 0) + 1
+        counts = [int(np.count_nonzero(r[turns])) for r in regions]
+        shares = [float(np.mean(r)) for r in regions]
+        return cls(float(np.mean(np.abs(torque) <= t1)), (shares[1], shares[2]),
+                   (shares[0], shares[3]), (counts[1], counts[2]), (counts[0], counts[3]),
+                   (float(torque.min()), float(torque.max())))  # fmt: skip
+
+    def missing(self) -> list[str]:
+        """What the joint's plan lacks (module docstring), each as a phrase; [] if none."""
+        out = []
+        for what, shares in (("beyond T2", self.beyond), ("between T1 and T2", self.between)):
+            if min(shares) < SEGMENT_SHARE:
+                out.append(f"{what} on both sides {100 * SEGMENT_SHARE:g} % of the time"
+                           f" (reached: {100 * shares[0]:.2g} % negative,"
+                           f" {100 * shares[1]:.2g} % positive)")  # fmt: skip
+        if self.below_t1 < SEGMENT_SHARE:
+            out.append(f"below T1 {100 * SEGMENT_SHARE:g} % of the time"
+                       f" (reached: {100 * self.below_t1:.2g} %)")  # fmt: skip
+        turns = (*self.reversals_between, *self.reversals_beyond)
+        if not out and min(turns) < REVERSALS:
+            out.append(f"{REVERSALS} reversals beyond T2 and between T1 and T2 on each side"
+                       f" (reached: {', '.join(map(str, turns))})")  # fmt: skip
+        return out
+
+    @property
+    def complete(self) -> bool:
+        """Whether every segment is loaded enough on both sides (module docstring)."""
+        return not self.missing()
+
+
+def covered(m: Motion, drive: Drive) -> bool:
+    """Whether ``m`` covers every joint's catalog segments (True for a linear spring)."""
+    law = drive.catalog
+    return law is None or all(Coverage.of(m, law, j).complete for j in range(len(drive.stiffness)))
 
 
 @dataclass(frozen=True)
@@ -248,13 +337,36 @@ def design(
                         f" {top:.3g} Hz, no band above {LOWEST_HZ:g} Hz is left: check"
                         " --stiffness (too soft for these rotor inertias?)")  # fmt: skip
     best: tuple[float, Plan, Motion] | None = None
+    tried: list[Motion] = []
     for share in TOPS:
         band = (LOWEST_HZ, max(share * top, 2.0 * LOWEST_HZ))
         for slope in SLOPES:
             plan, m = scaled(candidate(robot.names, offsets, duration_s, ramp_s, band, slope),
                              robot, limits)  # fmt: skip
+            tried.append(m)
+            if not covered(m, robot.drive):
+                continue
             value = criterion(m, robot)
             if best is None or value < best[0]:
                 best = (value, plan, m)
-    assert best is not None
+    if best is None:
+        raise _uncovered(robot, tried)
     return Design(best[1], best[2], Peaks.of(best[2]))
+
+
+def _uncovered(robot: Robot, tried: Sequence[Motion]) -> PlanError:
+    """The error where no spectrum covers the catalog segments: the joint that fell
+    short on most, the spring torque range its widest plan reached and what to change."""
+    law = robot.drive.catalog
+    assert law is not None
+    n = len(robot.names)
+    short = [sum(not Coverage.of(m, law, j).complete for m in tried) for j in range(n)]
+    j = int(np.argmax(short))
+    reach = max((Coverage.of(m, law, j) for m in tried),
+                key=lambda c: min(-c.range_nm[0], c.range_nm[1]))  # fmt: skip
+    low, high = reach.range_nm
+    return PlanError(None, f"{robot.names[j]}: within these limits its spring torque stays"
+                     f" within {low:.3g} to {high:.3g} N·m (T1 = {law.t1[j]:.3g}, T2 ="
+                     f" {law.t2[j]:.3g} N·m), so no plan loads it {'; '.join(reach.missing())}:"
+                     " raise --max-torque / --max-velocity, or move --offset to where"
+                     " gravity loads it less")  # fmt: skip

@@ -2,17 +2,21 @@
 
 Along a link motion q(t) the reduced model (docs/math.md §1, paper (2a), (2b)) fixes
 everything else: the spring carries the link's rigid-body torque τ = M(q) q̈ + c(q, q̇)
-+ g(q) (the URDF's, by recursive Newton–Euler), so the deflection is q_e = −τ/E, the
-motor angle θ = q + τ/E, and the motor torque
++ g(q) (the URDF's, by recursive Newton–Euler), so the deflection is q_e = −τ/E (a
+harmonic drive's catalog spring: q_e = −τ_K⁻¹(τ), its three segments inverted), the
+motor angle θ = q − q_e, and the motor torque
 
     u = J θ̈ + b θ̇ + f tanh(θ̇ / v) + τ.
 
 θ̇ and θ̈ take τ's rates by central differences on the sample grid (the motion is smooth:
 a relative error of (hω)²/6, 7e-4 at 10 Hz and 1 kHz, in a term that is a small part of
-θ̈). The sensors then quantize the angles and add the torque's noise as the simulator's
-do (:class:`hgcli.sim.simulate.Sensors`), or add the noise an earlier log of the robot
-measured (:class:`Noise`): what ``hgobs identify`` reads from such a log is the σ a
-plan predicts.
+θ̈). The catalog spring's internal friction is left out: along a prescribed link motion
+it would make the deflection stick at every reversal of τ and the rotor's acceleration
+jump, which only the rotor's own dynamics (not this inverse model) can say; so the
+plan predicts the segments' σ, not the friction's. The sensors then quantize the angles
+and add the torque's noise as the simulator's do (:class:`hgcli.sim.simulate.Sensors`),
+or add the noise an earlier log of the robot measured (:class:`Noise`): what ``hgobs
+identify`` reads from such a log is the σ a plan predicts.
 """
 
 from __future__ import annotations
@@ -27,18 +31,27 @@ from hgcli.model.dynamics import LinkDynamics
 from hgcli.plan.reference import Plan
 from hgcli.signals import FloatArray, JointSignals
 from hgcli.sim.simulate import Sensors, quantize
+from hgcli.sim.spring import SegmentLaw
 
 COULOMB_TRANSITION_RAD_S = 0.01  # the simulator's friction law, f tanh(θ̇ / 0.01 rad/s)
 
 
 @dataclass(frozen=True)
 class Drive:
-    """What the motor side adds, per joint: J [kg·m²], E [N·m/rad], b [N·m·s/rad], f [N·m]."""
+    """What the motor side adds, per joint: J [kg·m²], E [N·m/rad], b [N·m·s/rad], f [N·m];
+    ``catalog``: a harmonic drive's spring instead of E q_e (its K3 is E)."""
 
     rotor_inertia: tuple[float, ...]
     stiffness: tuple[float, ...]
     viscous_friction: tuple[float, ...]
     coulomb_friction: tuple[float, ...]
+    catalog: SegmentLaw | None = None
+
+    def deflection(self, link_torque_nm: FloatArray) -> FloatArray:
+        """q_e [rad] where the spring carries ``link_torque_nm`` (module docstring)."""
+        if self.catalog is not None:
+            return -self.catalog.deflection(link_torque_nm)
+        return np.asarray(-link_torque_nm / np.asarray(self.stiffness))
 
 
 @dataclass(frozen=True)
@@ -75,7 +88,7 @@ def along(t_s: FloatArray, link: FloatArray, dynamics: LinkDynamics, drive: Driv
     """The model along the link motion ``link`` = (q, q̇, q̈), each (T, joints), at ``t_s``."""
     q, dq, ddq = link
     link = dynamics.inverse_dynamics(q, dq, ddq)
-    theta = q + link / np.asarray(drive.stiffness)
+    theta = q - drive.deflection(link)
     step = float(t_s[1] - t_s[0])
     dtheta = np.gradient(theta, step, axis=0)
     ddtheta = np.gradient(dtheta, step, axis=0)
