@@ -87,6 +87,37 @@ def test_the_plan_keeps_every_limit_it_was_given_at_the_logs_rate(planned) -> No
         assert joint["peaks"]["velocity_rad_per_s"] <= limit
 
 
+def test_acceleration_and_position_limits_hold_at_the_logs_rate(planned, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """--max-acceleration and --min/--max-position (tighter than the URDF's ±2π): the
+    motion read back from plan.json stays within them at every sample of the log's rate,
+    and each joint's binding limit is used to within 1 %."""
+    folder, *_ = planned
+    out = tmp_path / "plan"
+    low, high, acceleration = (-1.6, -0.2), (-0.5, 1.0), (3.0, 6.0)
+    result = runner.invoke(app, [
+        "plan", "--robot", str(folder / "robot" / "robot.toml"), "--duration", "12", "--out",
+        str(out), "--stiffness", "900,500", "--max-velocity", "5", "--max-torque", "100",
+        "--max-acceleration", "3,6", "--min-position=-1.6,-0.2", "--max-position=-0.5,1.0",
+        "--offset=-1.05,0.4", *NOISE,
+    ])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    plan = read_plan(out / "plan.json").reference
+    t = np.arange(round(plan.duration_s * 1000.0) + 1) / 1000.0
+    q, dq, ddq = plan.derivatives(t)[:3]
+    assert np.all(q.min(axis=0) >= low)
+    assert np.all(q.max(axis=0) <= high)
+    assert np.all(np.abs(ddq).max(axis=0) <= acceleration)
+    assert np.all(np.abs(dq).max(axis=0) <= 5.0)
+    offsets = np.array([-1.05, 0.4])
+    used = np.maximum.reduce([np.abs(ddq).max(axis=0) / acceleration,
+                              (q.max(axis=0) - offsets) / (np.array(high) - offsets),
+                              (offsets - q.min(axis=0)) / (offsets - np.array(low))])  # fmt: skip
+    assert np.all(used > 0.99), used
+    limits = json.loads((out / "plan.json").read_text())["joints"][0]["limits"]
+    assert limits["max_acceleration_rad_per_s2"] == 3.0
+    assert limits["position_rad"] == [-1.6, -0.5]
+
+
 def test_the_trajectory_is_a_ros2_joint_trajectory_of_the_plan(planned) -> None:  # type: ignore[no-untyped-def]
     """plan.mcap, read with mcap's reader and its ROS 2 decoder: one JointTrajectory with
     the joints' names and a point per sample, positions and velocities those of plan.csv,
@@ -170,6 +201,8 @@ def test_a_log_that_did_not_follow_the_plan_is_told(planned, tmp_path: Path) -> 
             r" T2 = 400 N·m\), so no plan loads it beyond T2 on both sides",
         ),
         (["--catalog-t1", "2"], r"--catalog-\* options need --spring catalog"),
+        (["--min-position", "1", "--max-position", "0"], r"the position bounds need min < max"),
+        (["--max-acceleration", "0"], r"--max-acceleration must be positive"),
     ],
 )
 def test_a_plan_that_cannot_be_made_is_one_line(planned, tmp_path: Path, options, message) -> None:  # type: ignore[no-untyped-def]

@@ -46,6 +46,9 @@ class Request:
     noise: Noise
     epsilon_s: float
     catalog: CatalogSpring | None = None  # a harmonic drive's spring (K3 = stiffness)
+    max_acceleration: tuple[float, ...] | None = None  # [rad/s²] None: unlimited
+    min_position: tuple[float, ...] | None = None  # [rad] None: the URDF's
+    max_position: tuple[float, ...] | None = None
 
     @property
     def law(self) -> SegmentLaw | None:
@@ -148,16 +151,21 @@ def _limits(dynamics: Any, request: Request, n: int) -> Limits:
     model, order = dynamics.model, dynamics.order
     velocity = request.max_velocity or tuple(float(model.velocityLimit[i]) for i in order)
     torque = request.max_torque or tuple(float(model.effortLimit[i]) for i in order)
-    position = tuple((float(model.lowerPositionLimit[i]), float(model.upperPositionLimit[i]))
-                     for i in order)  # fmt: skip
+    low = request.min_position or tuple(float(model.lowerPositionLimit[i]) for i in order)
+    high = request.max_position or tuple(float(model.upperPositionLimit[i]) for i in order)
     deflection = request.max_deflection or (math.inf,) * n
+    acceleration = request.max_acceleration or (math.inf,) * n
     for what, values in (("velocity", velocity), ("torque", torque)):
         if not all(v > 0 and math.isfinite(v) for v in values):
             raise PlanError(dynamics.urdf, f"no positive {what} limit for every joint: give"
                                            f" --max-{what}")  # fmt: skip
-    if not all(v > 0 for v in deflection):
-        raise PlanError(None, f"--max-deflection must be positive, not {deflection}")
-    return Limits(velocity, torque, deflection, position)
+    for what, values in (("deflection", deflection), ("acceleration", acceleration)):
+        if not all(v > 0 for v in values):
+            raise PlanError(None, f"--max-{what} must be positive, not {values}")
+    if not all(a < b for a, b in zip(low, high, strict=True)):
+        why = f"the position bounds need min < max per joint, not {low} and {high}"
+        raise PlanError(None, f"{why} (--min-position, --max-position or the URDF's)")
+    return Limits(velocity, torque, deflection, tuple(zip(low, high, strict=True)), acceleration)
 
 
 def plan_json(planned: Planned) -> dict[str, Any]:
@@ -173,10 +181,13 @@ def plan_json(planned: Planned) -> dict[str, Any]:
             **_spring_json(planned, j),
             "predicted": {UNKNOWNS[u].std_key(u): std for u, std in planned.predicted[j].items()},
             "limits": {"max_velocity_rad_per_s": limits.max_velocity[j],
+                       "max_acceleration_rad_per_s2": _finite(limits.max_acceleration[j]),
                        "max_torque_nm": limits.max_torque[j],
                        "max_deflection_rad": _finite(limits.max_deflection[j]),
                        "position_rad": [_finite(v) for v in limits.position[j]]},
-            "peaks": {"velocity_rad_per_s": peaks.velocity[j], "torque_nm": peaks.torque[j],
+            "peaks": {"velocity_rad_per_s": peaks.velocity[j],
+                      "acceleration_rad_per_s2": peaks.acceleration[j],
+                      "torque_nm": peaks.torque[j],
                       "deflection_rad": peaks.deflection[j],
                       "position_rad": [peaks.position_low[j], peaks.position_high[j]]},
         })  # fmt: skip

@@ -673,8 +673,17 @@ def plan(
     max_torque: Annotated[
         str | None, typer.Option(help="Peak motor |u| per joint [N·m] (default: the URDF's).")
     ] = None,
+    max_acceleration: Annotated[
+        str | None, typer.Option(help="Peak |q̈| per joint [rad/s²] (default: unlimited).")
+    ] = None,
     max_deflection: Annotated[
         str | None, typer.Option(help="Peak |q_e| per joint [rad] (default: unlimited).")
+    ] = None,
+    min_position: Annotated[
+        str | None, typer.Option(help="Lowest link angle per joint [rad] (default: the URDF's).")
+    ] = None,
+    max_position: Annotated[
+        str | None, typer.Option(help="Highest link angle per joint [rad] (default: the URDF's).")
     ] = None,
     offset: Annotated[
         str | None,
@@ -766,6 +775,9 @@ def plan(
             noise=noise,
             epsilon_s=epsilon if epsilon is not None else 4.0 / rate,
             catalog=catalog,
+            max_acceleration=values(max_acceleration, "max-acceleration"),
+            min_position=values(min_position, "min-position"),
+            max_position=values(max_position, "max-position"),
         )  # fmt: skip
         planned = make_plan(robot, request)
         written = write_plan(planned, out)

@@ -9,7 +9,7 @@ position, 1: equal velocity, 2: equal acceleration per component) and Schroeder'
 φ_k = −π k (k − 1) / K, whose crest factor is low (more signal under the same peak).
 
 **Limits.** Each joint's amplitudes are scaled by one factor until the first of its
-limits binds: peak |q̇|, peak |u| (the motor torque the model needs along the motion,
+limits binds: peak |q̇|, peak |q̈|, peak |u| (the motor torque the model needs along the motion,
 gravity included), peak |q_e|, the position bounds; checked on the sample grid of the
 log the plan is for. Torque is not linear in the amplitude (gravity stays, Coriolis
 grows as its square), so the factor is found by bisection on the motion itself.
@@ -73,13 +73,14 @@ REVERSALS = 3  # catalog spring: reversals of the spring torque per outer region
 
 @dataclass(frozen=True)
 class Limits:
-    """Per joint: peak |q̇| [rad/s], |u| [N·m], |q_e| [rad], and the position bounds [rad]
-    (inf where not limited)."""
+    """Per joint: peak |q̇| [rad/s], |u| [N·m], |q_e| [rad], the position bounds [rad] and
+    peak |q̈| [rad/s²] (inf where not limited)."""
 
     max_velocity: tuple[float, ...]
     max_torque: tuple[float, ...]
     max_deflection: tuple[float, ...]
     position: tuple[tuple[float, float], ...]
+    max_acceleration: tuple[float, ...] = ()  # () or inf: not limited
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,7 @@ class Peaks:
     deflection: tuple[float, ...]  # [rad]
     position_low: tuple[float, ...]  # [rad]
     position_high: tuple[float, ...]  # [rad]
+    acceleration: tuple[float, ...]  # [rad/s²]
 
     @classmethod
     def of(cls, m: Motion) -> Peaks:
@@ -99,14 +101,17 @@ class Peaks:
 
         return cls(peak(m.link_rate), peak(m.torque_nm), peak(m.deflection_rad),
                    tuple(float(v) for v in m.link_rad.min(axis=0)),
-                   tuple(float(v) for v in m.link_rad.max(axis=0)))  # fmt: skip
+                   tuple(float(v) for v in m.link_rad.max(axis=0)),
+                   peak(m.link_acceleration))  # fmt: skip
 
     def excess(self, limits: Limits, j: int, offset_rad: float) -> float:
         """The largest of joint ``j``'s peaks over its limit (> 1: a limit broken), the
         position's as its excursion from ``offset_rad`` over the bound's (each grows about
         in proportion to the amplitude near a bound)."""
         low, high = limits.position[j]
+        acceleration = limits.max_acceleration[j] if limits.max_acceleration else math.inf
         return max(self.velocity[j] / limits.max_velocity[j],
+                   self.acceleration[j] / acceleration,
                    self.torque[j] / limits.max_torque[j],
                    self.deflection[j] / limits.max_deflection[j],
                    (self.position_high[j] - offset_rad) / (high - offset_rad),
