@@ -132,15 +132,12 @@ def catalog_arm(links: int, duration_s: float, folder: Path) -> list[str]:
         for key, label in CATALOG_KEYS:
             std_key = key.replace("_nm", "_std_nm") if key.endswith("_nm") else f"{key}_std"
             predicted, std = ahead["predicted"][std_key], joint.get(std_key)
-            if std is None:
-                rows.append(f"| {links} | {joint['name']} | {label} | {predicted:.3g} | not"
-                            f" identified | | | {planning:.0f} |")  # fmt: skip
-                continue
-            rows.append(
-                f"| {links} | {joint['name']} | {label} | {predicted:.3g} | {std:.3g} |"
-                f" {std / predicted:.2f} | {(joint[key] - true[key]) / std:+.2f} |"
-                f" {planning:.0f} |"
-            )  # fmt: skip
+            cells = "not identified | |"
+            if std is not None:
+                z = (joint[key] - true[key]) / std
+                cells = f"{std:.3g} | {std / predicted:.2f} | {z:+.2f}"
+            rows.append(f"| {links} | {joint['name']} | {label} | {predicted:.3g} | {cells} |"
+                        f" {planning:.0f} |")  # fmt: skip
             print(rows[-1], flush=True)
     return rows
 

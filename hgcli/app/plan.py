@@ -6,7 +6,7 @@ from __future__ import annotations
 import io
 import json
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,6 +24,8 @@ from hgcli.util.atomic import write_text
 
 if TYPE_CHECKING:
     from hgcli.app.workflow import Report
+    from hgcli.identify.result import JointEstimate
+    from hgcli.sim.presets import CatalogOptions
 
 PREDICTION_SEEDS = (101, 102)  # noise draws the predicted σ is the RMS over
 RAMP_S = 1.0  # ramp in and out [s]
@@ -144,6 +146,82 @@ def make_plan(robot_file: Path, request: Request) -> Planned:
                                         " allow more torque or velocity")  # fmt: skip
         predicted.append(stds)
     return Planned(robot_file, names, request, limits, chosen, tuple(predicted))
+
+
+@dataclass(frozen=True)
+class Earlier:
+    """An earlier identification (``--from result.json``): its headline per joint."""
+
+    path: Path
+    joints: Mapping[str, JointEstimate]
+
+    def values(self, unknown: Unknown, names: Sequence[str]) -> tuple[float | None, ...]:
+        """``unknown``'s value per joint of ``names`` (None where the result has none)."""
+        return tuple(e.value(unknown) if (e := self.joints.get(n)) else None for n in names)
+
+
+def earlier_result(path: Path) -> Earlier:
+    """The result.json of an earlier identification (PlanError where it is not one)."""
+    from hgcli.app.document import read_document
+
+    try:
+        document = read_document(json.loads(path.read_text()), path)
+    except (OSError, ValueError) as err:
+        raise PlanError(path, f"cannot be read as a result: {err}") from None
+    return Earlier(path, {e.name: e for e in document.result.joints})
+
+
+def nominal_drive(
+    stiffness: str | None, earlier: Earlier | None, names: tuple[str, ...]
+) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+    """E, b, f per joint: from ``--stiffness`` (no friction), or an earlier result's
+    headline."""
+    from hgcli.errors import UsageError
+    from hgcli.sim.presets import parse_values
+
+    if (stiffness is None) == (earlier is None):
+        raise UsageError(None, "give the nominal stiffness: --stiffness K1,K2,... or --from"
+                               " result.json")  # fmt: skip
+    if stiffness is not None:
+        values = parse_values(stiffness, len(names), (), "stiffness")
+        if not all(v > 0 and math.isfinite(v) for v in values):
+            raise UsageError(None, f"--stiffness must be positive, not {stiffness}")
+        zero = (0.0,) * len(names)
+        return values, zero, zero
+    assert earlier is not None
+    found = earlier.values(Unknown.STIFFNESS, names)
+    missing = [n for n, v in zip(names, found, strict=True) if v is None]
+    if missing:
+        raise PlanError(earlier.path, f"no stiffness for {', '.join(missing)}: give --stiffness")
+
+    def of(unknown: Unknown) -> tuple[float, ...]:
+        return tuple(v or 0.0 for v in earlier.values(unknown, names))
+
+    return of(Unknown.STIFFNESS), of(Unknown.VISCOUS_FRICTION), of(Unknown.COULOMB_FRICTION)
+
+
+def catalog_options(
+    given: CatalogOptions, earlier: Earlier | None, names: Sequence[str]
+) -> CatalogOptions:
+    """The catalog options, each not given taken from an earlier catalog result
+    (``--from``); K1, K2 keep the defaults' fractions of E where it has none."""
+    from hgcli.sim.presets import CatalogOptions
+
+    if earlier is None:
+        return given
+    taken = {}
+    for field, unknown in (("t1_nm", Unknown.CATALOG_T1), ("t2_nm", Unknown.CATALOG_T2),
+                           ("k1", Unknown.CATALOG_K1), ("k2", Unknown.CATALOG_K2)):  # fmt: skip
+        values = earlier.values(unknown, names)
+        if getattr(given, field) is not None:
+            taken[field] = getattr(given, field)
+        elif all(v is not None for v in values):
+            taken[field] = ",".join(f"{v:.17g}" for v in values if v is not None)
+        elif field in ("t1_nm", "t2_nm"):
+            raise PlanError(earlier.path, f"no {unknown.value} for every joint (not a catalog"
+                                          f" result?): give --catalog-{field[:2]}")  # fmt: skip
+    return CatalogOptions(taken.get("t1_nm"), taken.get("t2_nm"), taken.get("k1"),
+                          taken.get("k2"))  # fmt: skip
 
 
 def _limits(dynamics: Any, request: Request, n: int) -> Limits:

@@ -147,7 +147,10 @@ def identify_log(
     """Identify every joint of ``robot`` from the log at ``log_path`` (the part of it in
     ``window``, seconds from its first stamp); ``stage`` is told each step's name."""
     read = robot_signals(log_path, robot, contract, progress, window)
-    signals, scan, origin, robot = read.signals, read.scan, read.origin_ns, read.robot
+    signals, scan, origin, robot, notes = (
+        read.signals, read.scan, read.origin_ns, read.robot, read.notes
+    )  # fmt: skip
+    del read  # (it holds the samples as read: ``del signals`` below must free them)
     window = window or Window()
     losses = tuple(loss.describe(origin) for loss in scan.losses)
     # (bridged and resampled as a held command unless it is said to be sampled)
@@ -186,7 +189,7 @@ def identify_log(
         )
         if scan.remedy:
             warnings.append(f"to repair the file: {scan.remedy}")
-    warnings += read.notes
+    warnings += notes
     warnings += scan.notes
     warnings += dynamics.notes if dynamics is not None else ()
     warnings += aligned.warnings

@@ -11,7 +11,7 @@ import math
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
@@ -23,9 +23,6 @@ from hgcli.logs.contract import TimeSource
 from hgcli.observer.modes import Passes
 from hgcli.sim.formats import Layout, LogFormat, SpringLaw
 from hgcli.util.text import clipped, printable, shown
-
-if TYPE_CHECKING:
-    from hgcli.sim.presets import CatalogOptions
 
 EXIT_DATA_LOSS = 3  # finished, but part of the input was unreadable (as the mcap CLI)
 
@@ -733,7 +730,16 @@ def plan(
 ) -> None:
     """Design an excitation that identifies every joint's stiffness, and predict its σ."""
     from hgcli.app.outputs import check_outputs
-    from hgcli.app.plan import Request, make_plan, measured_noise, plan_paths, write_plan
+    from hgcli.app.plan import (
+        Request,
+        catalog_options,
+        earlier_result,
+        make_plan,
+        measured_noise,
+        nominal_drive,
+        plan_paths,
+        write_plan,
+    )
     from hgcli.plan.synthesis import Noise
     from hgcli.robot.file import load_robot
     from hgcli.sim.presets import CatalogOptions, catalog_spring, parse_values
@@ -744,11 +750,12 @@ def plan(
         names = described.joint_names
         check_outputs(plan_paths(out), [robot, described.urdf, from_result, like])
         n = len(names)
-        nominal, viscous, coulomb = _nominal(stiffness, from_result, names)
+        earlier = None if from_result is None else earlier_result(from_result)
+        nominal, viscous, coulomb = nominal_drive(stiffness, earlier, names)
         catalog = None
         if spring is SpringLaw.CATALOG:
             given = CatalogOptions(catalog_t1, catalog_t2, catalog_k1, catalog_k2)
-            catalog = catalog_spring(_catalog_from(given, from_result, names), nominal)
+            catalog = catalog_spring(catalog_options(given, earlier, names), nominal)
             try:
                 catalog.check(nominal)
             except ValueError as err:
@@ -794,82 +801,6 @@ def plan(
                 typer.echo(line)
         for path in written:
             _wrote(path, quiet)
-
-
-def _nominal(
-    stiffness: str | None, result: Path | None, names: tuple[str, ...]
-) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
-    """E, b, f per joint: from --stiffness (no friction), or an earlier result's headline."""
-    from hgcli.sim.presets import parse_values
-
-    if (stiffness is None) == (result is None):
-        raise UsageError(None, "give the nominal stiffness: --stiffness K1,K2,... or --from"
-                               " result.json")  # fmt: skip
-    zero = (0.0,) * len(names)
-    if stiffness is not None:
-        values = parse_values(stiffness, len(names), (), "stiffness")
-        if not all(v > 0 and math.isfinite(v) for v in values):
-            raise UsageError(None, f"--stiffness must be positive, not {stiffness}")
-        return values, zero, zero
-    import json
-
-    from hgcli.app.document import read_document
-    from hgcli.errors import PlanError
-    from hgcli.identify.unknowns import Unknown
-
-    assert result is not None
-    try:
-        document = read_document(json.loads(result.read_text()), result)
-    except (OSError, ValueError) as err:
-        raise PlanError(result, f"cannot be read as a result: {err}") from None
-    found = {e.name: e for e in document.result.joints}
-    missing = [n for n in names if n not in found or found[n].stiffness is None]
-    if missing:
-        raise PlanError(result, f"no stiffness for {', '.join(missing)}: give --stiffness")
-
-    def of(unknown: Unknown) -> tuple[float, ...]:
-        return tuple(found[n].value(unknown) or 0.0 for n in names)
-
-    return of(Unknown.STIFFNESS), of(Unknown.VISCOUS_FRICTION), of(Unknown.COULOMB_FRICTION)
-
-
-def _catalog_from(
-    given: CatalogOptions, result: Path | None, names: tuple[str, ...]
-) -> CatalogOptions:
-    """The catalog options, each not given taken from an earlier catalog result (``--from``)."""
-    import json
-
-    from hgcli.app.document import read_document
-    from hgcli.errors import PlanError
-    from hgcli.identify.unknowns import Unknown
-    from hgcli.sim.presets import CatalogOptions
-
-    if result is None:
-        return given
-    try:
-        joints = {
-            e.name: e for e in read_document(json.loads(result.read_text()), result).result.joints
-        }
-    except (OSError, ValueError) as err:
-        raise PlanError(result, f"cannot be read as a result: {err}") from None
-    fields = {"t1_nm": Unknown.CATALOG_T1, "t2_nm": Unknown.CATALOG_T2, "k1": Unknown.CATALOG_K1,
-              "k2": Unknown.CATALOG_K2}  # fmt: skip
-    taken: dict[str, str] = {}
-    for field, unknown in fields.items():
-        if getattr(given, field) is not None:
-            continue
-        values = [joints[n].value(unknown) if n in joints else None for n in names]
-        if any(v is None for v in values):
-            if field in ("k1", "k2"):
-                continue  # the defaults' fractions of the stiffness
-            raise PlanError(result, f"no {unknown.value} for every joint (not a catalog result?):"
-                                    f" give --catalog-{field.removesuffix('_nm')}")  # fmt: skip
-        taken[field] = ",".join(f"{v:.17g}" for v in values if v is not None)
-
-    def pick(field: str) -> str | None:
-        return taken.get(field, getattr(given, field))
-
-    return CatalogOptions(pick("t1_nm"), pick("t2_nm"), pick("k1"), pick("k2"))
 
 
 fleet_app = typer.Typer(
