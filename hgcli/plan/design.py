@@ -62,7 +62,7 @@ from hgcli.sim.spring import SegmentLaw
 BAND_MARGIN = 4.0  # f_hi at most this far below the resonance and 1/(2π ε)
 COMPONENTS = 8  # sines per joint
 SLOPES = (0.0, 1.0, 2.0)  # p of a_k ∝ f_k^(−p) tried
-TOPS = (0.25, 0.5, 1.0)  # f_hi tried, as shares of the largest the band allows
+TOPS = (0.1, 0.25, 0.5, 1.0)  # f_hi tried, as shares of the largest the band allows
 LOWEST_HZ = 0.2  # f_lo: a slow component for gravity's and the offset's variation
 BISECTIONS = 14  # the factor to 2^-14 of its bracket
 SAFETY = 0.999  # the factor found, times this: the limits hold on the grid, not at them
@@ -215,12 +215,23 @@ def scaled(plan: Plan, robot: Robot, limits: Limits) -> tuple[Plan, Motion]:
         ok = kept(coarse, mid)
         low, high = np.where(ok, mid, low), np.where(ok, high, mid)
     factors = low * SAFETY
-    while True:  # between the coarse samples, or by the joints' coupling, a limit may break
+    # Between the coarse samples, or by the joints' coupling, a limit may still break on
+    # the log's grid: shrink those joints. A peak is about linear in its factor near the
+    # bound but not proportional to it (the torque holding gravity stays), so the step is
+    # the secant's through the last two readings; a plain factor/excess step crawled where
+    # gravity held most of the torque (45 full-rate passes per candidate, a 3-link 60-s plan).
+    over = excess(exact, factors)
+    before: tuple[FloatArray, FloatArray] | None = None
+    while (over > 1.0).any():
+        step = factors * SAFETY / over
+        if before is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                slope = (over - before[1]) / (factors - before[0])
+                secant = factors + (SAFETY - over) / slope
+            step = np.where((slope > 0) & (secant > 0) & (secant < factors), secant, step)
+        before = (factors, over)
+        factors = np.where(over > 1.0, step, factors)
         over = excess(exact, factors)
-        if not (over > 1.0).any():
-            break
-        # (a peak grows about linearly with its factor near the bound: one or two steps)
-        factors = np.where(over > 1.0, factors * SAFETY / over, factors)
     joints = tuple(j.scaled(float(f)) for j, f in zip(plan.joints, factors, strict=True))
     return replace(plan, joints=joints), exact(factors)
 
