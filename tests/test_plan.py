@@ -38,9 +38,12 @@ def _default_run(links: int):  # type: ignore[no-untyped-def]
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
     """A 2-link plan at the default excitation's duration and peak velocity and torque,
-    the default's σ of E, and the folder (robot file, URDF, plan)."""
+    the default's σ of E, and the folder (robot file, URDF, plan, the default's log)."""
+    from hgcli.sim.output import write_simulation
+
     folder = tmp_path_factory.mktemp("plan")
     config, run = _default_run(2)
+    write_simulation(folder / "default", config, 5, "planar2", simulated=(run, 0))
     dynamics = planar_dynamics(folder, 2)
     default = identify([measured(run, 0)], config.model.rotor_inertia, IdentifySettings(),
                        dynamics=dynamics)  # fmt: skip
@@ -172,14 +175,11 @@ def test_the_achieved_sigma_is_the_predicted_and_half_the_defaults(planned) -> N
             3.0 * joint["stiffness_std"])  # fmt: skip
 
 
-def test_a_log_that_did_not_follow_the_plan_is_told(planned, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_a_log_that_did_not_follow_the_plan_is_told(planned) -> None:  # type: ignore[no-untyped-def]
     """The default excitation's log against the plan: its σ is over twice the plan's on
     joint 1, and identify says so (the robot did not follow the plan)."""
     folder, *_ = planned
-    log = tmp_path / "default"
-    result = runner.invoke(app, ["simulate", str(log), "--links", "2", "--duration",
-                                 str(DURATION_S), "--seed", "5", *NOISE, *FRICTION])  # fmt: skip
-    assert result.exit_code == 0, result.output
+    log = folder / "default"
     result = runner.invoke(app, ["identify", str(log / "log.mcap"), "--plan",
                                  str(folder / "plan" / "plan.json"), "-q"])  # fmt: skip
     assert result.exit_code == 0, result.output
