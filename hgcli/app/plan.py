@@ -15,7 +15,7 @@ import numpy as np
 
 from hgcli.errors import PlanError, RobotFileError
 from hgcli.identify.unknowns import UNKNOWNS, Unknown
-from hgcli.plan.design import Coverage, Design, Limits, Robot, design
+from hgcli.plan.design import Design, Limits, Robot, design
 from hgcli.plan.reference import Plan
 from hgcli.plan.synthesis import Drive, Noise, logged
 from hgcli.robot.file import load_robot
@@ -52,15 +52,11 @@ class Request:
     min_position: tuple[float, ...] | None = None  # [rad] None: the URDF's
     max_position: tuple[float, ...] | None = None
 
-    @property
-    def law(self) -> SegmentLaw | None:
-        """The catalog spring as arrays (None: linear)."""
-        return None if self.catalog is None else SegmentLaw.of(self.catalog, self.stiffness)
-
     def drive(self, rotor_inertia: tuple[float, ...]) -> Drive:
         """The drives the plan is for."""
+        law = None if self.catalog is None else SegmentLaw.of(self.catalog, self.stiffness)
         return Drive(rotor_inertia, self.stiffness, self.viscous_friction,
-                     self.coulomb_friction, self.law)  # fmt: skip
+                     self.coulomb_friction, law)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -83,12 +79,9 @@ class Planned:
     def catalog_lines(self) -> list[str]:
         """Per joint of a catalog plan, the segments' predicted σ and the spring torque range
         the plan covers (none for a linear spring)."""
-        law = self.request.law
-        if law is None:
-            return []
         out = []
-        for j, name in enumerate(self.names):
-            low, high = Coverage.of(self.design.motion, law, j).range_nm
+        for j, (name, cover) in enumerate(zip(self.names, self.design.coverage, strict=False)):
+            low, high = cover.range_nm
             stds = ", ".join(
                 f"{label} {self.predicted[j][u]:.3g}{unit}"
                 for label, u, unit in (("K1", Unknown.CATALOG_K1, ""),
@@ -284,10 +277,10 @@ def plan_json(planned: Planned) -> dict[str, Any]:
 def _spring_json(planned: Planned, j: int) -> dict[str, Any]:
     """Joint ``j``'s catalog spring as planned for and where the plan loads it (nothing
     for a linear spring)."""
-    catalog, law = planned.request.catalog, planned.request.law
-    if catalog is None or law is None:
+    catalog = planned.request.catalog
+    if catalog is None:
         return {}
-    cover = Coverage.of(planned.design.motion, law, j)
+    cover = planned.design.coverage[j]
     return {
         "spring_model": "catalog",
         "nominal_catalog": {"catalog_k1": catalog.k1[j], "catalog_k2": catalog.k2[j],

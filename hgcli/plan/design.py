@@ -80,7 +80,7 @@ class Limits:
     max_torque: tuple[float, ...]
     max_deflection: tuple[float, ...]
     position: tuple[tuple[float, float], ...]
-    max_acceleration: tuple[float, ...] = ()  # () or inf: not limited
+    max_acceleration: tuple[float, ...]
 
 
 @dataclass(frozen=True)
@@ -109,9 +109,8 @@ class Peaks:
         position's as its excursion from ``offset_rad`` over the bound's (each grows about
         in proportion to the amplitude near a bound)."""
         low, high = limits.position[j]
-        acceleration = limits.max_acceleration[j] if limits.max_acceleration else math.inf
         return max(self.velocity[j] / limits.max_velocity[j],
-                   self.acceleration[j] / acceleration,
+                   self.acceleration[j] / limits.max_acceleration[j],
                    self.torque[j] / limits.max_torque[j],
                    self.deflection[j] / limits.max_deflection[j],
                    (self.position_high[j] - offset_rad) / (high - offset_rad),
@@ -236,27 +235,19 @@ def scaled(plan: Plan, robot: Robot, limits: Limits) -> tuple[Plan, Motion]:
     return replace(plan, joints=joints), exact(factors)
 
 
-def corners(drive: Drive, j: int) -> Corners | None:
-    """Joint ``j``'s catalog corners (φ1, φ2) [rad]; None for a linear spring."""
-    if drive.catalog is None:
-        return None
-    phi1, phi2 = drive.catalog.corners_rad
-    return Corners(float(phi1[j]), float(phi2[j]))
-
-
 def criterion(m: Motion, robot: Robot) -> float:
     """Σ_j log(σ_Ej / E_j) of the motor side's least squares along ``m`` (module docstring)."""
-    dtheta, ddtheta = m.motor_rate, m.motor_acceleration
+    dtheta, ddtheta, deflection = m.motor_rate, m.motor_acceleration, m.deflection_rad
     total, peak = 0.0, float(np.abs(m.torque_nm).max())
+    law = robot.drive.catalog
     for j, e in enumerate(robot.drive.stiffness):
         torque_sigma = robot.noise.torque_std(j, peak)
         noise = torque_sigma**2 + e**2 * robot.noise.deflection_variance(j) + 1e-30
-        found = corners(robot.drive, j)
-        law = robot.drive.catalog
-        if found is None or law is None:
-            spring, nominal = m.deflection_rad[:, j : j + 1], np.array([e])
+        if law is None:
+            spring, nominal = deflection[:, j : j + 1], np.array([e])
         else:
-            spring = basis(m.deflection_rad[:, j], found)
+            phi1, phi2 = law.corners_rad
+            spring = basis(deflection[:, j], Corners(float(phi1[j]), float(phi2[j])))
             nominal = np.array([law.k1[j], law.k2[j], e])
         x = np.column_stack([ddtheta[:, j], dtheta[:, j],
                              np.tanh(dtheta[:, j] / COULOMB_TRANSITION_RAD_S),
@@ -285,10 +276,15 @@ class Coverage:
     range_nm: tuple[float, float]  # the spring torque's least and greatest [N·m]
 
     @classmethod
-    def of(cls, m: Motion, law: SegmentLaw, j: int) -> Coverage:
+    def of(cls, m: Motion, law: SegmentLaw) -> tuple[Coverage, ...]:
+        """Every joint's coverage along ``m``."""
         # the torque the spring carries, τ_K(q_e) = −τ_link, sign as the deflection's
-        torque = law.elastic(m.deflection_rad[:, j : j + 1])[:, 0]
-        t1, t2 = float(law.t1[j]), float(law.t2[j])
+        torques = law.elastic(m.deflection_rad)
+        return tuple(cls._joint(torques[:, j], float(law.t1[j]), float(law.t2[j]))
+                     for j in range(torques.shape[1]))  # fmt: skip
+
+    @classmethod
+    def _joint(cls, torque: FloatArray, t1: float, t2: float) -> Coverage:
         regions = (torque < -t2, (torque >= -t2) & (torque < -t1),
                    (torque > t1) & (torque <= t2), torque > t2)  # fmt: skip
         rate = np.diff(torque)
@@ -322,19 +318,15 @@ class Coverage:
         return not self.missing()
 
 
-def covered(m: Motion, drive: Drive) -> bool:
-    """Whether ``m`` covers every joint's catalog segments (True for a linear spring)."""
-    law = drive.catalog
-    return law is None or all(Coverage.of(m, law, j).complete for j in range(len(drive.stiffness)))
-
-
 @dataclass(frozen=True)
 class Design:
-    """The chosen plan, its motion and peaks."""
+    """The chosen plan, its motion and peaks, and per joint its catalog spring's
+    coverage (() for a linear spring)."""
 
     plan: Plan
     motion: Motion
     peaks: Peaks
+    coverage: tuple[Coverage, ...] = ()
 
 
 def design(
@@ -352,34 +344,35 @@ def design(
         raise PlanError(None, f"the band below the resonance and the observer's reach ends at"
                         f" {top:.3g} Hz, no band above {LOWEST_HZ:g} Hz is left: check"
                         " --stiffness (too soft for these rotor inertias?)")  # fmt: skip
-    best: tuple[float, Plan, Motion] | None = None
-    tried: list[Motion] = []
+    best: tuple[float, Design] | None = None
+    tried: list[tuple[Coverage, ...]] = []
+    law = robot.drive.catalog
     for share in TOPS:
         band = (LOWEST_HZ, max(share * top, 2.0 * LOWEST_HZ))
         for slope in SLOPES:
             plan, m = scaled(candidate(robot.names, offsets, duration_s, ramp_s, band, slope),
                              robot, limits)  # fmt: skip
-            tried.append(m)
-            if not covered(m, robot.drive):
+            coverage = () if law is None else Coverage.of(m, law)
+            tried.append(coverage)
+            if not all(c.complete for c in coverage):
                 continue
             value = criterion(m, robot)
             if best is None or value < best[0]:
-                best = (value, plan, m)
+                best = (value, Design(plan, m, Peaks.of(m), coverage))
     if best is None:
         raise _uncovered(robot, tried)
-    return Design(best[1], best[2], Peaks.of(best[2]))
+    return best[1]
 
 
-def _uncovered(robot: Robot, tried: Sequence[Motion]) -> PlanError:
-    """The error where no spectrum covers the catalog segments: the joint that fell
-    short on most, the spring torque range its widest plan reached and what to change."""
+def _uncovered(robot: Robot, tried: Sequence[tuple[Coverage, ...]]) -> PlanError:
+    """The error where no spectrum covers the catalog segments (``tried``: each
+    candidate's coverage per joint): the joint that fell short on most, the spring torque
+    range its widest plan reached and what to change."""
     law = robot.drive.catalog
     assert law is not None
-    n = len(robot.names)
-    short = [sum(not Coverage.of(m, law, j).complete for m in tried) for j in range(n)]
+    short = [sum(not c[j].complete for c in tried) for j in range(len(robot.names))]
     j = int(np.argmax(short))
-    reach = max((Coverage.of(m, law, j) for m in tried),
-                key=lambda c: min(-c.range_nm[0], c.range_nm[1]))  # fmt: skip
+    reach = max((c[j] for c in tried), key=lambda c: min(-c.range_nm[0], c.range_nm[1]))
     low, high = reach.range_nm
     return PlanError(None, f"{robot.names[j]}: within these limits its spring torque stays"
                      f" within {low:.3g} to {high:.3g} N·m (T1 = {law.t1[j]:.3g}, T2 ="
