@@ -7,6 +7,9 @@ benchmarks/.data/), ``--copies`` links to it under other names (each a log of it
 to the batch), and timed, each a fresh process: ``hgobs identify LOG --robot R`` once,
 and ``hgobs batch`` over the copies on a LocalCluster of ``--workers`` (its start and
 imports included). Target (issue 27): 4 copies on 2 workers within 2.4x one identify.
+identify runs its joints on the machine's cores (hgcli.util.threads), a Dask worker on
+one thread (``OMP_NUM_THREADS=1``): one identify is timed that way too, the batch's
+per-worker speed.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ def main() -> int:
     log, robot = folder / "log.mcap", folder / "robot.toml"
     identify = ["hgobs", "identify", str(log), "--robot", str(robot), "-q"]
     one = min(timed(identify) for _ in range(args.repeat))
+    alone = min(timed(identify, {"OMP_NUM_THREADS": "1"}) for _ in range(args.repeat))
     batch_times = []
     with tempfile.TemporaryDirectory() as tmp:
         logs = []
@@ -51,11 +55,13 @@ def main() -> int:
         f" {args.workers} --repeat {args.repeat}`: the 10-minute 7-joint log"
         " (benchmarks/identify_speed.py's), each a fresh process.",
         "",
-        "| run | wall time [s] | ratio to one identify |",
-        "|---|---:|---:|",
-        f"| hgobs identify, one log | {one:.1f} | 1.00x |",
+        "| run | wall time [s] | ratio to one identify | ratio to one identify on one thread |",
+        "|---|---:|---:|---:|",
+        f"| hgobs identify, one log | {one:.1f} | 1.00x | {one / alone:.2f}x |",
+        f"| hgobs identify, one log, one thread (as a worker: `OMP_NUM_THREADS=1`) |"
+        f" {alone:.1f} | {alone / one:.2f}x | 1.00x |",
         f"| hgobs batch, {args.copies} logs on {args.workers} workers | {batch:.1f} |"
-        f" {batch / one:.2f}x |",
+        f" {batch / one:.2f}x | {batch / alone:.2f}x |",
     ]
     publish("\n".join(lines), "fleet.md", "fleet-speed", args.write_docs)
     return 0

@@ -33,6 +33,7 @@ docs/benchmarks.md between the speed markers.
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -149,10 +150,15 @@ def case_folder(joints: int, minutes: int) -> Path:
     return folder
 
 
-def timed(command: list[str]) -> float:
-    """Wall time [s] of a fresh process running ``command``."""
+def timed(command: list[str], environment: dict[str, str] | None = None) -> float:
+    """Wall time [s] of a fresh process running ``command`` (with ``environment`` added)."""
     start = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True)
+    done = subprocess.run(
+        command,
+        capture_output=True,
+        text=True,
+        env=None if environment is None else {**os.environ, **environment},
+    )
     elapsed = time.perf_counter() - start
     if done.returncode not in (0, 1):
         raise SystemExit(f"{' '.join(command)} failed ({done.returncode}): {done.stderr[-2000:]}")

@@ -63,6 +63,7 @@ from hgcli.model.dynamics import LinkDynamics
 from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.modes import Hold
 from hgcli.signals import BoolArray, FloatArray, JointSignals
+from hgcli.util.threads import mapped
 
 
 def stride(chain: Chain) -> int:
@@ -370,14 +371,21 @@ def regress(
     every = stride(chain)
     step = every * chain.step_s
     rigid = [fine_torque(dynamics, s) for s in usable]
-    torque = torque_terms(usable, dynamics, chain, trim, every, rigid)
-    torque_2 = torque_terms(usable, dynamics, coarse, trim, every, rigid)
     # The ε check (module docs): the rows the 4ε chain has settled on, and its terms there.
     inner = np.concatenate([_settled(s.samples, trim, every, 2 * trim) for s in usable])
     quad = replace(chain, epsilon_s=4 * chain.epsilon_s)
-    torque_4 = torque_terms(usable, dynamics, quad, trim, every, rigid)
-    halved = _HalfRate.of(usable, dynamics, chain, trim, every)
-    del rigid  # (every sample's τ: 200 MB on a 60-minute 7-joint log)
+    plan = _HalfRate.planned(usable, dynamics, chain, trim, every)
+    jobs: list[tuple[Sequence[JointSignals], Chain, int, int, list[FloatArray]]]
+    jobs = [(usable, c, trim, every, rigid) for c in (chain, coarse, quad)]
+    if plan is not None:
+        jobs += [(plan.segments, c, plan.trim, plan.every, plan.rigid) for c in plan.chains]
+    # (on worker threads, as the joints below: each filters and evaluates the RNEA alone)
+    torque, torque_2, torque_4, *at_half = mapped(
+        lambda job: torque_terms(job[0], dynamics, *job[1:]), jobs
+    )
+    halved = None if plan is None else _HalfRate(plan.segments, plan.chains[0], plan.trim,
+                                                 plan.every, *at_half)  # fmt: skip
+    del rigid, plan  # (every sample's τ: 200 MB on a 60-minute 7-joint log)
     n = dynamics.dof
     shift = np.zeros(n)
     fine = fine or deflection_terms(usable, chain, trim, every, shift)
@@ -401,8 +409,9 @@ def regress(
         again = deflection_terms(usable, chain, trim, every, shift, moved)
         fine = fine.replaced(moved, again)
         pools = [fine.pool(torque, i, step, cubic) if shift[i] else pools[i] for i in range(n)]
-    estimates = []
-    for i, name in enumerate(dynamics.joints):
+
+    def one(i: int, name: str) -> JointEstimate:
+        """Joint ``i``'s estimate (every joint's terms at ε are ``fine``'s)."""
         fitted, names = _fit(pools[i], clock[i], cubic, constant[i], residual=True)
         # The terms at 2ε joint by joint: only one joint's are held at a time.
         coarse_terms = deflection_terms(usable, coarse, trim, every, shift, [i])
@@ -444,10 +453,7 @@ def regress(
         std = float(np.hypot(np.hypot(noise, spread), systematic))
         reason = stiffness_refusal(excitation, e_hat, std, limits)
         if reason is not None:
-            estimates.append(
-                JointEstimate.refused(name, Method.LINK, excitation, reason, rotor_inertia[i])
-            )
-            continue
+            return JointEstimate.refused(name, Method.LINK, excitation, reason, rotor_inertia[i])
         half = float(fitted.half_width(0.95)[0] / fitted.std[0]) * std
         estimate = JointEstimate.stiffness_only(
             name, Method.LINK, e_hat, std, half, rotor_inertia[i], fitted.residual_rms,
@@ -487,13 +493,28 @@ def regress(
             changes[Unknown.CUBIC_STIFFNESS] = Quantity(float(fitted.coef[j]) + k3_fix, k3_std)
         lag = round(CORRELATION_LAG_EPSILONS * chain.epsilon_s / step)
         evidence = Evidence.of(fitted, e_fine, excitation.deflection_std_rad, lag)
-        estimate = replace(estimate.updated(changes), evidence=evidence,
-                           stiffness_offset_spread=spread, stiffness_systematic=systematic,
-                           epsilon_check=check,
-                           checked_errors=tuple(e for e in (delta_error, c_error) if e is not None),
-                           )  # fmt: skip
-        estimates.append(estimate)
-    return tuple(estimates)
+        return replace(estimate.updated(changes), evidence=evidence,
+                       stiffness_offset_spread=spread, stiffness_systematic=systematic,
+                       epsilon_check=check,
+                       checked_errors=tuple(e for e in (delta_error, c_error) if e is not None),
+                       )  # fmt: skip
+
+    # Joints on worker threads: each holds its own terms at 2ε and 4ε, of every few rows
+    # only (the motor side's, of every row, are one joint's at a time: two at once held
+    # 1.4 times the peak memory of a 60-minute 7-joint log, docs/benchmarks.md)
+    return tuple(mapped(lambda i: one(i, dynamics.joints[i]), range(n)))
+
+
+@dataclass(frozen=True)
+class _HalfRatePlan:
+    """The half-rate segments, chains at ε and 2ε, trim, stride and τ(q, v, a) of every
+    sample (:func:`fine_torque`) that :class:`_HalfRate`'s torque terms are made from."""
+
+    segments: tuple[JointSignals, ...]
+    chains: tuple[Chain, Chain]
+    trim: int
+    every: int
+    rigid: list[FloatArray]
 
 
 @dataclass(frozen=True)
@@ -508,12 +529,13 @@ class _HalfRate:
     torque: FloatArray  # at ε, every joint
     torque_2: FloatArray  # at 2ε
 
-    @classmethod
-    def of(
-        cls, segments: Sequence[JointSignals], dynamics: LinkDynamics, chain: Chain, trim: int,
+    @staticmethod
+    def planned(
+        segments: Sequence[JointSignals], dynamics: LinkDynamics, chain: Chain, trim: int,
         every: int,
-    ) -> _HalfRate | None:  # fmt: skip
-        """None where ε is below two steps of the halved rate or no segment is long enough."""
+    ) -> _HalfRatePlan | None:  # fmt: skip
+        """What its torque terms are made of; None where ε is below two steps of the
+        halved rate or no segment is long enough."""
         half = replace(chain, step_s=2 * chain.step_s)
         if chain.epsilon_s < 2 * half.step_s:
             return None
@@ -523,9 +545,7 @@ class _HalfRate:
             return None
         rigid = [fine_torque(dynamics, s) for s in decimated]
         coarse = replace(half, epsilon_s=2 * chain.epsilon_s)
-        return cls(decimated, half, trim, every,
-                   torque_terms(decimated, dynamics, half, trim, every, rigid),
-                   torque_terms(decimated, dynamics, coarse, trim, every, rigid))  # fmt: skip
+        return _HalfRatePlan(decimated, (half, coarse), trim, every, rigid)
 
     def pools(self, i: int, shift: FloatArray, cubic: bool) -> tuple[Pool, Pool]:
         """Joint ``i``'s pools at ε and 2ε at half the rate."""

@@ -34,6 +34,7 @@ import numpy as np
 
 from hgcli.identify.covariance import Fit, blocking, frequencies_for, sandwich
 from hgcli.signals import FloatArray
+from hgcli.util.threads import mapped
 
 ColumnFn = Callable[[], FloatArray]  # makes one column (T,) again when needed
 SPECTRUM_COLUMNS = 4  # new columns whose block spectra are formed together
@@ -143,19 +144,23 @@ class Pool:
             # A few first columns at a time: the block sums of all pairs at once are
             # (blocks × first × second) and the transforms (pairs × blocks), 1 GB at peak
             # on a 10-minute 7-joint log when a fit brought in many new columns together.
-            for start in range(0, len(fresh), SPECTRUM_COLUMNS):
-                group = set(fresh[start : start + SPECTRUM_COLUMNS])
-                chunk = [(a, b) for a, b in pairs if a in group]
-                spectrum, totals = _block_spectrum(z, chunk, frequencies, block, blocks)
-                for (a, b), row, total in zip(chunk, spectrum, totals, strict=True):
-                    i, j = needed[a], needed[b]
-                    values[:, i, j] = values[:, j, i] = row  # z_i z_j = z_j z_i
-                    known[i, j] = known[j, i] = True
-                    if not gram_known[a, b]:
-                        gram = total + float(tail[a] @ tail[b])
-                        self._gram[i, j] = self._gram[j, i] = gram
-                        self._known[i, j] = self._known[j, i] = True
-                        gram_known[a, b] = gram_known[b, a] = True
+            groups = [set(fresh[start : start + SPECTRUM_COLUMNS])
+                      for start in range(0, len(fresh), SPECTRUM_COLUMNS)]  # fmt: skip
+            chunks = [[(a, b) for a, b in pairs if a in group] for group in groups]
+            # (on worker threads, two groups at a time: the products and FFTs release the GIL)
+            spectra = mapped(lambda c: _block_spectrum(z, c, frequencies, block, blocks), chunks)
+            done = [(pair, row, total)
+                    for chunk, (spectrum, totals) in zip(chunks, spectra, strict=True)
+                    for pair, row, total in zip(chunk, spectrum, totals, strict=True)]  # fmt: skip
+            for (a, b), row, total in done:
+                i, j = needed[a], needed[b]
+                values[:, i, j] = values[:, j, i] = row  # z_i z_j = z_j z_i
+                known[i, j] = known[j, i] = True
+                if not gram_known[a, b]:
+                    gram = total + float(tail[a] @ tail[b])
+                    self._gram[i, j] = self._gram[j, i] = gram
+                    self._known[i, j] = self._known[j, i] = True
+                    gram_known[a, b] = gram_known[b, a] = True
             self._spectral[spectral] = (values, known)
         new = [a for a in range(len(needed)) if not gram_known[a].all()]
         if new:

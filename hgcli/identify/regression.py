@@ -65,6 +65,7 @@ from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.epsilon import noise_level
 from hgcli.observer.modes import Hold
 from hgcli.signals import FloatArray, JointSignals
+from hgcli.util.threads import mapped
 
 
 @dataclass(frozen=True)
@@ -806,8 +807,9 @@ class MotorSideSource:
         parts = self._parts(i, trim)
         if offset_rad:
             parts = [s.deflection_corrected(np.array([offset_rad])) for s in parts]
+        # (the segments on worker threads: lfilter runs without the GIL)
         return MotorSideTerms.concatenate(
-            [filtered_terms(s, chain, self.hold, trim, coulomb_velocity) for s in parts]
+            mapped(lambda s: filtered_terms(s, chain, self.hold, trim, coulomb_velocity), parts)
         )
 
     def _parts(self, i: int, trim: int) -> list[JointSignals]:
@@ -840,10 +842,12 @@ class MotorSideSource:
         :meth:`velocities` (made once: each column is then one filter pass)."""
         bank = replace(self.chain, hold=Hold.FOH, realization=Realization.FILTER)
         keep = slice(self.trim, -self.trim or None)
-        return [
-            np.concatenate([bank(coulomb_law(v, t), 1)[0][keep, 0] for v in velocities])
-            for t in transitions
-        ]
+
+        def column(t: float) -> FloatArray:  # (the segments on worker threads, as in joint())
+            return np.concatenate(mapped(lambda v: bank(coulomb_law(v, t), 1)[0][keep, 0],
+                                         velocities))  # fmt: skip
+
+        return [column(t) for t in transitions]
 
 
 HYSTERESIS_VELOCITIES = (1e-3, 3e-3, 1e-2, 3e-2, 1e-1)  # × the RMS deflection rate: v_h tried

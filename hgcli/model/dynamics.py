@@ -25,6 +25,7 @@ import numpy as np
 
 from hgcli.errors import RobotFileError
 from hgcli.signals import FloatArray, IntArray
+from hgcli.util.threads import worker_threads
 
 DEFAULT_GRAVITY_MPS2 = (0.0, 0.0, -9.81)
 _REVOLUTE = ("JointModelR", "JointModelRevoluteUnaligned", "JointModelRUB")
@@ -61,9 +62,9 @@ class LinkDynamics:
 
     def _rnea(self, model: Any, q: FloatArray, dq: FloatArray, ddq: FloatArray) -> FloatArray:
         """pinocchio's batched RNEA over the rows (``rneaInParallel``: the loop in C++ on
-        :func:`_threads` threads; 600 000 rows of 7 joints 0.86 s on one, 0.46 s on two,
-        a Python loop over ``rnea`` twice one thread's time). The rows are independent,
-        so the torques do not depend on the threads.
+        :func:`~hgcli.util.threads.worker_threads` threads; 600 000 rows of 7 joints 0.86 s
+        on one, 0.46 s on two, a Python loop over ``rnea`` twice one thread's time). The
+        rows are independent, so the torques do not depend on the threads.
 
         A model of one joint goes through ``rnea`` row by row: pinocchio 3's batched call
         takes its 1 × T arrays for vectors (tested: wrong torques past the first row, and
@@ -77,7 +78,7 @@ class LinkDynamics:
             out = np.array([pin.rnea(model, data, *row) for row in columns]).reshape(len(q), -1)
             return np.asarray(out[:, self.order])
         batch = np.asfortranarray(np.zeros((model.nv, len(q))))
-        threads = _threads()
+        threads = worker_threads()
         pin.rneaInParallel(threads, pin.ModelPool(model, threads), *rows, batch)
         return np.asarray(batch.T[:, self.order])
 
@@ -97,20 +98,6 @@ class LinkDynamics:
         """g(q) [N·m], (T, N): the RNEA at rest."""
         zero = np.zeros((len(q), self.dof))
         return self.inverse_dynamics(q, zero, zero)
-
-
-def _threads() -> int:
-    """Threads for pinocchio's OpenMP loops: the machine's cores, or ``OMP_NUM_THREADS``
-    where it is set (a Dask worker sets it to 1, so a batch's workers do not crowd the
-    cores that each already uses)."""
-    import os
-
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    try:
-        asked = int(os.environ.get("OMP_NUM_THREADS", ""))
-    except ValueError:
-        asked = 0
-    return max(1, min(asked, cores or 1) if asked > 0 else (cores or 1))
 
 
 def load_link_dynamics(
