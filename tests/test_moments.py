@@ -118,7 +118,7 @@ def test_an_instrumented_fit_equals_the_one_of_the_samples_and_drops_the_noise()
     np.testing.assert_allclose(instrumented.coef, coef, rtol=1e-9)
     frequencies = frequencies_for(rows, STEP_S, 2)
     scores = score_spectrum(w * (y - x @ coef)[:, None], frequencies,
-                            *blocking(rows, STEP_S, frequencies))  # fmt: skip
+                            *blocking(rows, frequencies))  # fmt: skip
     bread = np.linalg.inv(w.T @ x)
     cov = bread @ (np.real(scores.T @ np.conj(scores)) / frequencies) @ bread.T
     np.testing.assert_allclose(instrumented.cov, cov, rtol=1e-7)

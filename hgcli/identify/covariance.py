@@ -33,7 +33,10 @@ from hgcli.signals import FloatArray
 BAND_HZ = 1.0
 MIN_FREQUENCIES = 8
 FREQUENCIES_PER_COEFFICIENT = 3
-BLOCK_S = 0.01  # scores are summed over blocks this long before their periodogram [s]
+# Scores are summed over blocks before their periodogram, this many blocks or more to a
+# period of the band's highest frequency (20 ms blocks for the 1 Hz band of a long log):
+# there the block sum's gain sinc(π/50) is 0.9993 (score_spectrum).
+BLOCKS_PER_PERIOD = 50
 
 
 @dataclass(frozen=True)
@@ -167,10 +170,11 @@ def fast_length(n: int) -> int:
     return n
 
 
-def blocking(rows: int, step_s: float, frequencies: int) -> tuple[int, int]:
-    """(block length [rows], blocks) of :func:`score_spectrum` for ``rows`` scores:
-    blocks of at most BLOCK_S and at least 4 per frequency, a fast FFT length of them."""
-    block = max(1, min(int(BLOCK_S / step_s), rows // (4 * frequencies)))
+def blocking(rows: int, frequencies: int) -> tuple[int, int]:
+    """(block length [rows], blocks) of :func:`score_spectrum` for ``rows`` scores at the
+    ``frequencies`` lowest: :data:`BLOCKS_PER_PERIOD` blocks or more to a period of the
+    highest (whose period is ``rows / frequencies`` rows), a fast FFT length of them."""
+    block = max(1, rows // (BLOCKS_PER_PERIOD * frequencies))
     return block, fast_length(rows // block)
 
 
@@ -180,13 +184,16 @@ def score_spectrum(
     """The scores' transform at the ``frequencies`` lowest non-zero frequencies, (K, p)
     complex: S of the module docstring is Re(ΦᴴΦ)/K of it, the mean periodogram.
 
-    Only frequencies up to ``BAND_HZ`` are needed, so the scores are first summed over
-    blocks of ``block`` consecutive samples (at most ``BLOCK_S`` long): at frequency ω
-    the block sum is the samples' DFT times a common phase and sinc(ωL/2), which is
-    above 0.9998 up to 1 Hz for L = 10 ms. The FFT then runs on 1/block of the rows
-    (measured: a 10-minute 1 kHz fit went from 0.1-0.75 s, depending on how the length
-    factors, to 0.01 s). Only the first ``blocks`` blocks enter (default: every whole
-    block; :func:`blocking` leaves out the few that make the FFT length slow).
+    Only the lowest frequencies are needed, so the scores are first summed over blocks of
+    ``block`` consecutive samples (:func:`blocking`): at frequency ω the block sum is the
+    samples' DFT times a common phase and sinc(ωL/2), above 0.9993 up to the highest
+    frequency for blocks of 1/50 of its period (20 ms for 1 Hz; of a score's broadband
+    part, aliasing returns what the sinc takes). The FFT then runs on 1/block of the
+    rows (measured: a 10-minute 1 kHz fit went from 0.1-0.75 s, depending on how the
+    length factors, to 0.01 s at 10 ms blocks; the block products of the pools'
+    statistics, :mod:`hgcli.identify.moments`, took 2.4 times as long at 10 ms as at 20).
+    Only the first ``blocks`` blocks enter (default: every whole block; :func:`blocking`
+    leaves out the few that make the FFT length slow).
     """
     count = scores.shape[0] // block if blocks is None else blocks
     scores = scores[: count * block]
@@ -245,7 +252,7 @@ def fit(x: FloatArray, y: FloatArray, step_s: float, frequencies: int = 0) -> Fi
     condition = float(singular[0] / singular[-1]) if singular[-1] > 0 else float("inf")
     gram_inv = np.linalg.pinv(xs.T @ xs)
     frequencies = frequencies_for(x.shape[0], step_s, x.shape[1], frequencies)
-    block, blocks = blocking(x.shape[0], step_s, frequencies)
+    block, blocks = blocking(x.shape[0], frequencies)
     spectrum = score_spectrum(xs * residual[:, None], frequencies, block, blocks)
     centred = y - y.mean()
     return sandwich(np.asarray(coef_s, dtype=float), scale, gram_inv, spectrum, condition,

@@ -257,7 +257,7 @@ class Pool:
         a, c = self._padded(a, c)
         b = None if instruments is None else self._padded(instruments, c)[0]
         frequencies = frequencies_for(self.rows, self.step_s, a.shape[1], frequencies)
-        key = (frequencies, *blocking(self.rows, self.step_s, frequencies))
+        key = (frequencies, *blocking(self.rows, frequencies))
         used = self._both_used(a, c, b)
         self._last_key = key
         self._ensure(used, key)
