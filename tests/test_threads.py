@@ -30,9 +30,11 @@ def test_mapped_keeps_the_order_and_runs_inline_on_one_thread(
     assert mapped(lambda k: (k * k, threading.get_ident()), range(5)) == [
         (k * k, here) for k in range(5)
     ]
-    if len(os.sched_getaffinity(0)) < 2:
-        pytest.skip("one core: mapped has no second thread to run on")
+    # Two cores, as this machine has (and whatever the one running the test has: threads
+    # run side by side on one core too, by turns).
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     monkeypatch.setenv("OMP_NUM_THREADS", "2")
+    assert worker_threads() == 2
     barrier = threading.Barrier(2, timeout=10)  # both items at once: two threads, or a hang
 
     def square(k: int) -> tuple[int, int]:

@@ -79,8 +79,10 @@ class Planned:
     def catalog_lines(self) -> list[str]:
         """Per joint of a catalog plan, the segments' predicted σ and the spring torque range
         the plan covers (none for a linear spring)."""
+        if not self.design.coverage:  # a linear spring
+            return []
         out = []
-        for j, (name, cover) in enumerate(zip(self.names, self.design.coverage, strict=False)):
+        for j, (name, cover) in enumerate(zip(self.names, self.design.coverage, strict=True)):
             low, high = cover.range_nm
             stds = ", ".join(
                 f"{label} {self.predicted[j][u]:.3g}{unit}"

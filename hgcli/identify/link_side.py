@@ -100,6 +100,20 @@ def torque_terms(
     return np.concatenate(parts)
 
 
+def torque_terms_at(
+    segments: Sequence[JointSignals],
+    dynamics: LinkDynamics,
+    chains: Sequence[Chain],
+    trim: int,
+    every: int,
+    fine: Sequence[FloatArray],
+) -> list[FloatArray]:
+    """:func:`torque_terms` through each of ``chains``, on worker threads (each filters
+    and evaluates the RNEA alone: lfilter and pinocchio's batched call release the GIL)."""
+    return mapped(lambda chain: torque_terms(segments, dynamics, chain, trim, every, fine),
+                  chains)  # fmt: skip
+
+
 def _rates(segment: JointSignals) -> tuple[FloatArray, FloatArray]:
     """v, a: the link angles' rates [rad/s, rad/s²] by central differences (``np.gradient``;
     a cubic spline's took 8 times as long, and only G's commutator sees their error)."""
@@ -374,18 +388,10 @@ def regress(
     # The ε check (module docs): the rows the 4ε chain has settled on, and its terms there.
     inner = np.concatenate([_settled(s.samples, trim, every, 2 * trim) for s in usable])
     quad = replace(chain, epsilon_s=4 * chain.epsilon_s)
-    plan = _HalfRate.planned(usable, dynamics, chain, trim, every)
-    jobs: list[tuple[Sequence[JointSignals], Chain, int, int, list[FloatArray]]]
-    jobs = [(usable, c, trim, every, rigid) for c in (chain, coarse, quad)]
-    if plan is not None:
-        jobs += [(plan.segments, c, plan.trim, plan.every, plan.rigid) for c in plan.chains]
-    # (on worker threads, as the joints below: each filters and evaluates the RNEA alone)
-    torque, torque_2, torque_4, *at_half = mapped(
-        lambda job: torque_terms(job[0], dynamics, *job[1:]), jobs
-    )
-    halved = None if plan is None else _HalfRate(plan.segments, plan.chains[0], plan.trim,
-                                                 plan.every, *at_half)  # fmt: skip
-    del rigid, plan  # (every sample's τ: 200 MB on a 60-minute 7-joint log)
+    torque, torque_2, torque_4 = torque_terms_at(usable, dynamics, (chain, coarse, quad), trim,
+                                                 every, rigid)  # fmt: skip
+    del rigid  # (every sample's τ: 200 MB on a 60-minute 7-joint log)
+    halved = _HalfRate.of(usable, dynamics, chain, trim, every)
     n = dynamics.dof
     shift = np.zeros(n)
     fine = fine or deflection_terms(usable, chain, trim, every, shift)
@@ -410,10 +416,11 @@ def regress(
         fine = fine.replaced(moved, again)
         pools = [fine.pool(torque, i, step, cubic) if shift[i] else pools[i] for i in range(n)]
 
-    def one(i: int, name: str) -> JointEstimate:
+    def one(i: int) -> JointEstimate:
         """Joint ``i``'s estimate (every joint's terms at ε are ``fine``'s)."""
+        name = dynamics.joints[i]
         fitted, names = _fit(pools[i], clock[i], cubic, constant[i], residual=True)
-        # The terms at 2ε joint by joint: only one joint's are held at a time.
+        # The terms at 2ε joint by joint: only one joint's are held on each thread.
         coarse_terms = deflection_terms(usable, coarse, trim, every, shift, [i])
         coarse_pool = coarse_terms.pool(torque_2[:, i : i + 1], 0, step, cubic)
         fitted_2 = _fit(coarse_pool, clock[i], cubic, constant[i])[0]
@@ -502,19 +509,7 @@ def regress(
     # Joints on worker threads: each holds its own terms at 2ε and 4ε, of every few rows
     # only (the motor side's, of every row, are one joint's at a time: two at once held
     # 1.4 times the peak memory of a 60-minute 7-joint log, docs/benchmarks.md)
-    return tuple(mapped(lambda i: one(i, dynamics.joints[i]), range(n)))
-
-
-@dataclass(frozen=True)
-class _HalfRatePlan:
-    """The half-rate segments, chains at ε and 2ε, trim, stride and τ(q, v, a) of every
-    sample (:func:`fine_torque`) that :class:`_HalfRate`'s torque terms are made from."""
-
-    segments: tuple[JointSignals, ...]
-    chains: tuple[Chain, Chain]
-    trim: int
-    every: int
-    rigid: list[FloatArray]
+    return tuple(mapped(one, range(n)))
 
 
 @dataclass(frozen=True)
@@ -529,13 +524,12 @@ class _HalfRate:
     torque: FloatArray  # at ε, every joint
     torque_2: FloatArray  # at 2ε
 
-    @staticmethod
-    def planned(
-        segments: Sequence[JointSignals], dynamics: LinkDynamics, chain: Chain, trim: int,
+    @classmethod
+    def of(
+        cls, segments: Sequence[JointSignals], dynamics: LinkDynamics, chain: Chain, trim: int,
         every: int,
-    ) -> _HalfRatePlan | None:  # fmt: skip
-        """What its torque terms are made of; None where ε is below two steps of the
-        halved rate or no segment is long enough."""
+    ) -> _HalfRate | None:  # fmt: skip
+        """None where ε is below two steps of the halved rate or no segment is long enough."""
         half = replace(chain, step_s=2 * chain.step_s)
         if chain.epsilon_s < 2 * half.step_s:
             return None
@@ -545,7 +539,8 @@ class _HalfRate:
             return None
         rigid = [fine_torque(dynamics, s) for s in decimated]
         coarse = replace(half, epsilon_s=2 * chain.epsilon_s)
-        return _HalfRatePlan(decimated, (half, coarse), trim, every, rigid)
+        at, twice = torque_terms_at(decimated, dynamics, (half, coarse), trim, every, rigid)
+        return cls(decimated, half, trim, every, at, twice)
 
     def pools(self, i: int, shift: FloatArray, cubic: bool) -> tuple[Pool, Pool]:
         """Joint ``i``'s pools at ε and 2ε at half the rate."""

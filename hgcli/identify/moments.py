@@ -147,7 +147,8 @@ class Pool:
             groups = [set(fresh[start : start + SPECTRUM_COLUMNS])
                       for start in range(0, len(fresh), SPECTRUM_COLUMNS)]  # fmt: skip
             chunks = [[(a, b) for a, b in pairs if a in group] for group in groups]
-            # (on worker threads, two groups at a time: the products and FFTs release the GIL)
+            # (on worker threads, a group on each: the products and FFTs release the GIL;
+            # a group's block sums are blocks × 4 × columns, held once per thread)
             spectra = mapped(lambda c: _block_spectrum(z, c, frequencies, block, blocks), chunks)
             done = [(pair, row, total)
                     for chunk, (spectrum, totals) in zip(chunks, spectra, strict=True)
