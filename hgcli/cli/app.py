@@ -4,8 +4,9 @@ Errors of the :class:`~hgcli.errors.HgobsError` family are caught here and only
 here: one line on stderr, exit code 1 (2 for usage errors), no traceback.
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: typer would then evaluate every command's
+# annotations (their typer.Option calls) from strings each time it builds the command
+# line, 68 against 12 ms per process and per test invocation.
 import contextlib
 import math
 import sys
