@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -45,12 +46,19 @@ from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.modes import Hold
 from hgcli.signals import ARCMIN_PER_RAD, BoolArray, FloatArray, JointSignals, covered
 
+if TYPE_CHECKING:
+    from scipy.optimize import OptimizeResult
+
 CORNER_GRID = 16  # quantiles of |q_e| tried for each corner
 CORNER_QUANTILES = (0.05, 0.97)  # the grid's range: each segment keeps some samples
 CORNER_TOLERANCE = 1e-3  # of log φ: the refined corners to 0.1 %
 MIN_SEGMENT_SHARE = 0.02  # of the samples, on each segment, for a place of the corners
 OUTSIDE = 1e300  # a search's value where corners cannot be (finite: Nelder-Mead's simplex
 # arithmetic turns inf into NaN)
+SEARCH_PRECISION = 1e-3  # of the residual's rise at 1σ (its minimum over the rows): where a
+# search stops, every parameter within about √1e-3 = 0.03σ of the residual's minimum
+SEARCH_RUNS = 4  # Nelder-Mead runs at most, each from where the last stopped
+STALL_ITERATIONS = 20  # a shrunk run's iterations without a gain of that precision
 
 
 @dataclass(frozen=True)
@@ -94,8 +102,6 @@ def search_corners(
     of a grid of :data:`CORNER_GRID` quantiles of |q_e| (or ``start`` where given), then
     Nelder-Mead in log φ from the best pair. A corner outside the range the log covers
     cannot be placed: its segment then has too few samples, which :func:`reach` tells."""
-    from scipy.optimize import minimize
-
     if start is None:
         size = np.abs(np.asarray(deflection_rad, dtype=float)).ravel()
         quantiles = np.linspace(*CORNER_QUANTILES, CORNER_GRID)
@@ -116,11 +122,80 @@ def search_corners(
             return OUTSIDE
         return min(residual(Corners(phi1, phi2)), OUTSIDE)
 
-    found = minimize(objective, np.log(best), method="Nelder-Mead",
-                     options={"xatol": CORNER_TOLERANCE, "fatol": 0.0, "maxiter": 200})  # fmt: skip
-    if not found.fun < tried[best]:
+    # One run: the corners and the zero are refined together after this.
+    origin = np.log(np.array(best))
+    x, _ = descend(objective, origin, None, CORNER_TOLERANCE, deflection_rad.size, 200, runs=1)
+    if x is origin:  # the run did not improve on it
         return Corners(*best)
-    return Corners(math.exp(float(found.x[0])), math.exp(float(found.x[1])))
+    return Corners(math.exp(float(x[0])), math.exp(float(x[1])))
+
+
+@dataclass
+class _Run:
+    """One Nelder-Mead run of :func:`descend`: its objective, watched for a stall."""
+
+    objective: Callable[[FloatArray], float]
+    precision: float
+    tolerance: float
+    probes: list[FloatArray] = field(default_factory=list)  # the points evaluated
+    bests: list[float] = field(default_factory=list)  # the best value, per iteration
+
+    def value(self, x: FloatArray) -> float:
+        self.probes.append(np.array(x))
+        return self.objective(x)
+
+    def stalled(self, intermediate_result: OptimizeResult) -> None:
+        """Ends the run where its simplex has shrunk within the tolerance and its best
+        gained less than the precision over :data:`STALL_ITERATIONS` iterations. (On a
+        nearly noise-free log the residual is resolved no finer than its rounding:
+        vertices a few ulps apart differed by 1 % of it, no simplex met fatol, and
+        runs went on to maxiter.)"""
+        self.bests.append(float(intermediate_result.fun))
+        if len(self.bests) <= STALL_ITERATIONS:
+            return
+        recent = np.array(self.probes[-STALL_ITERATIONS:])
+        spread = float(np.max(np.abs(recent - np.asarray(intermediate_result.x))))
+        if (
+            spread <= self.tolerance
+            and self.bests[-STALL_ITERATIONS - 1] - self.bests[-1] <= self.precision
+        ):
+            raise StopIteration
+
+
+def descend(
+    objective: Callable[[FloatArray], float],
+    x: FloatArray,
+    steps: FloatArray | None,
+    tolerance: float,
+    rows: int,
+    maxiter: int,
+    runs: int = SEARCH_RUNS,
+) -> tuple[FloatArray, float]:
+    """The point of least ``objective`` (a residual sum of squares over ``rows`` rows) and
+    its value, ``x`` itself where no run improves on it. Nelder-Mead from ``x``, its
+    first simplex ``x`` and ``x`` + ``steps`` along each axis (None: SciPy's), then again
+    from a fresh one where a run stopped, until a run gains less than
+    :data:`SEARCH_PRECISION` of the residual's rise at 1σ. A run ends where its vertices
+    lie within ``tolerance`` and their values within that precision. (With fatol = 0 runs
+    took 150-400 iterations where 30-60 do: 4 138 residuals against 564 on a noisy
+    1-link log, both sides' searches. A fresh simplex, because one that shrank on the
+    way from a zero far from the spring's, the linear fit's 1.25 mrad off, stopped
+    0.49 mrad short, the corners placed about it: T1, T2 at 5-6σ.)"""
+    from scipy.optimize import minimize
+
+    best = objective(x)
+    for _ in range(runs):
+        run = _Run(objective, SEARCH_PRECISION * best / max(rows, 1), tolerance)
+        simplex = None if steps is None else np.vstack([x, x + np.diag(steps)])
+        found = minimize(run.value, x, method="Nelder-Mead", callback=run.stalled,
+                         options={"xatol": tolerance, "fatol": run.precision,
+                                  "maxiter": maxiter, "initial_simplex": simplex})  # fmt: skip
+        gained = best - float(found.fun)
+        if gained > 0:
+            x, best = np.asarray(found.x), float(found.fun)
+        if not gained > run.precision:
+            break
+    return x, best
 
 
 def placeable(deflection_rad: FloatArray, corners: Corners) -> bool:

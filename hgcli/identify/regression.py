@@ -39,6 +39,7 @@ from hgcli.identify.catalog import (
     SpringShape,
     SpringSignals,
     catalog_unknowns,
+    descend,
     placeable,
     search_corners,
     segment_moves,
@@ -916,8 +917,6 @@ def shape_of(trial: SpringTrial, zero: float) -> SpringShape:
 
 
 ZERO_TOLERANCE = 1e-3  # of the deflection's spread: the zero's precision in the search
-SEARCH_RESTARTS = 4  # Nelder-Mead runs at most, each from where the last stopped
-RESTART_GAIN = 1e-6  # of the residual: a run that gains less ends the search
 
 
 def _corners_and_zero(
@@ -926,8 +925,6 @@ def _corners_and_zero(
     """The corners and the zero [rad] that leave the least residual, from ``corners`` and
     ``zero``: Nelder-Mead in (log φ1, log φ2, c / σ_q) (c in units of the deflection's
     spread, so one tolerance serves all three)."""
-    from scipy.optimize import minimize
-
     deflection = trial.signals.samples()
     unit = float(np.std(deflection)) or corners.phi1_rad
 
@@ -938,23 +935,9 @@ def _corners_and_zero(
         return min(trial.residual(Corners(phi1, phi2), velocity, c), OUTSIDE)
 
     start = np.array([math.log(corners.phi1_rad), math.log(corners.phi2_rad), zero / unit])
-    x, best = start, objective(start)
-    initial = best
-    # Nelder-Mead with fatol = 0 runs to maxiter, and from a zero far from the spring's
-    # (the linear fit's, 1.25 mrad off on a harmonic drive's log) its simplex had shrunk
-    # on the way and stopped 0.49 mrad short, the corners placed about it (T1, T2 at
-    # 5-6σ). A fresh simplex from the point reached, until one gains nothing.
-    for _ in range(SEARCH_RESTARTS):
-        before = best
-        simplex = np.vstack([x, x + np.diag([0.1, 0.1, 0.2])])
-        found = minimize(objective, x, method="Nelder-Mead",
-                         options={"xatol": ZERO_TOLERANCE, "fatol": 0.0, "maxiter": 400,
-                                  "initial_simplex": simplex})  # fmt: skip
-        if found.fun < best:
-            x, best = found.x, float(found.fun)
-        if not best < before * (1.0 - RESTART_GAIN):
-            break
-    if not best < initial:  # no run improved on the start
+    x, _ = descend(objective, start, np.array([0.1, 0.1, 0.2]), ZERO_TOLERANCE,
+                   trial.samples.shape[0], 400)  # fmt: skip
+    if x is start:  # no run improved on it
         return corners, zero
     return Corners(math.exp(float(x[0])), math.exp(float(x[1]))), float(x[2]) * unit
 
