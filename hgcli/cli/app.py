@@ -6,7 +6,7 @@ here: one line on stderr, exit code 1 (2 for usage errors), no traceback.
 
 # No `from __future__ import annotations`: typer would then evaluate every command's
 # annotations (their typer.Option calls) from strings each time it builds the command
-# line, 68 against 12 ms per process and per test invocation.
+# line, 68 against 11 ms per process and per test invocation.
 import contextlib
 import math
 import sys
