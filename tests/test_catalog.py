@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ from hgcli.identify.catalog import (
     basis,
     catalog_torques,
     corner_steps,
+    descend,
     reach,
     search_corners,
 )
@@ -88,3 +91,23 @@ def test_reach_says_which_segments_the_log_covered() -> None:
     assert between > 0
     with pytest.raises(ValueError, match="0 < φ1 < φ2"):
         Corners(2e-3, 1e-3)
+
+
+def test_a_search_ends_where_the_residual_is_resolved_no_finer_than_its_rounding() -> None:
+    """A residual whose value jitters by 1 % of its minimum from one point to the next
+    (a nearly noise-free log's normal equations): no simplex meets the values' precision,
+    and the search still ends near the minimum, not at each run's iteration limit."""
+    target = np.array([0.3, -0.2, 0.1])
+    minimum = 2.6e-6
+    evaluated: list[float] = []
+
+    def residual(x: np.ndarray) -> float:
+        jitter = (zlib.crc32(np.asarray(x).tobytes()) % 1000) / 1000  # the same at the same x
+        value = minimum * (1.0 + 0.01 * jitter) + float(np.sum((x - target) ** 2))
+        evaluated.append(value)
+        return value
+
+    x, best = descend(residual, np.zeros(3), np.full(3, 0.1), 1e-3, 10_000, 400)
+    assert np.max(np.abs(x - target)) < 1e-3
+    assert best < 1.02 * minimum
+    assert len(evaluated) < 1000  # 4 runs to their limit of 400 iterations take ~6000
