@@ -110,12 +110,15 @@ class ElasticDynamics:
     def derivative(self, state: FloatArray, u: FloatArray) -> FloatArray:
         """d/dt of ``state = [θ, q, θ̇, q̇]`` (shape ``(batch, 4N)``) under torque u [N·m]."""
         n = self.links.dof
-        theta, q, dtheta, dq = (state[..., i * n : (i + 1) * n] for i in range(4))
+        theta, q = state[..., :n], state[..., n : 2 * n]
+        dtheta, dq = state[..., 2 * n : 3 * n], state[..., 3 * n :]
         spring = self.spring(q - theta, dq - dtheta)
         friction = self.b * dtheta + self.f * np.tanh(dtheta / self.v_s)
-        ddtheta = (u + spring - friction) / self.J
-        ddq = self.links.link_acceleration(q, dq, -spring)
-        return np.concatenate([dtheta, dq, ddtheta, ddq], axis=-1)
+        out = np.empty_like(state)
+        out[..., : 2 * n] = state[..., 2 * n :]  # [θ̇, q̇]
+        out[..., 2 * n : 3 * n] = (u + spring - friction) / self.J
+        out[..., 3 * n :] = self.links.link_acceleration(q, dq, -spring)
+        return out
 
     def energy(self, state: FloatArray) -> FloatArray:
         """Total mechanical energy [J]: kinetic (rotors, links) + gravity + springs."""

@@ -97,15 +97,21 @@ class PlanarDynamics:
 
     def link_acceleration(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> FloatArray:
         """``q̈`` [rad/s²] from ``M q̈ + c + g = τ``; arrays are ``(batch, N)``."""
-        phi = np.cumsum(q, axis=-1)
-        dphi = np.cumsum(dq, axis=-1)
+        phi = q.cumsum(axis=-1)  # (the methods: np.cumsum's dispatch is a fifth of it)
+        dphi = dq.cumsum(axis=-1)
         diff = phi[..., :, None] - phi[..., None, :]
         mass_phi = self.weights * np.cos(diff)
         bias = np.einsum("...ab,...b->...a", self.weights * np.sin(diff), dphi**2)
         bias += self.gravity_torque_scale * np.cos(phi)
-        tau_phi = tau - np.concatenate([tau[..., 1:], np.zeros_like(tau[..., :1])], axis=-1)
+        # The differences in place, not np.concatenate / np.diff(prepend=): the same
+        # arithmetic (x − 0 = x at the ends), a third less of this call's time, which
+        # the simulator makes four times per integrator step.
+        tau_phi = np.array(tau, dtype=float)
+        tau_phi[..., :-1] -= tau[..., 1:]
         ddphi = np.linalg.solve(mass_phi, (tau_phi - bias)[..., None])[..., 0]
-        return np.asarray(np.diff(ddphi, axis=-1, prepend=0.0))
+        ddq = ddphi.copy()
+        ddq[..., 1:] -= ddphi[..., :-1]
+        return np.asarray(ddq)
 
     def mass_matrix(self, q: FloatArray) -> FloatArray:
         """``M(q)`` [kg·m²], shape ``(..., N, N)``."""
