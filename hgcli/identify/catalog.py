@@ -31,6 +31,7 @@ motor side's (:func:`hgcli.identify.regression.search_spring`).
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -137,8 +138,9 @@ class _Run:
     objective: Callable[[FloatArray], float]
     precision: float
     tolerance: float
-    probes: list[FloatArray] = field(default_factory=list)  # the points evaluated
-    bests: list[float] = field(default_factory=list)  # the best value, per iteration
+    # the last points evaluated, and the best value of the last iterations
+    probes: deque[FloatArray] = field(default_factory=lambda: deque(maxlen=STALL_ITERATIONS))
+    bests: deque[float] = field(default_factory=lambda: deque(maxlen=STALL_ITERATIONS + 1))
 
     def value(self, x: FloatArray) -> float:
         self.probes.append(np.array(x))
@@ -153,12 +155,8 @@ class _Run:
         self.bests.append(float(intermediate_result.fun))
         if len(self.bests) <= STALL_ITERATIONS:
             return
-        recent = np.array(self.probes[-STALL_ITERATIONS:])
-        spread = float(np.max(np.abs(recent - np.asarray(intermediate_result.x))))
-        if (
-            spread <= self.tolerance
-            and self.bests[-STALL_ITERATIONS - 1] - self.bests[-1] <= self.precision
-        ):
+        spread = float(np.max(np.abs(np.array(self.probes) - np.asarray(intermediate_result.x))))
+        if spread <= self.tolerance and self.bests[0] - self.bests[-1] <= self.precision:
             raise StopIteration
 
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 import hashlib
 import uuid
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -42,6 +41,7 @@ from hgcli.logs.align import Event
 from hgcli.observer.chain import Chain, Realization
 from hgcli.observer.modes import Hold
 from hgcli.signals import FloatArray, IntArray, JointSignals
+from hgcli.util.threads import mapped
 
 
 @dataclass(frozen=True)
@@ -158,34 +158,32 @@ def build(report: Report) -> ReviewSeries:
     joined: dict[str, FloatArray] = {}
     bounds, start = [], 0
     angles = replace(chain, hold=Hold.FOH)
-    # The motor and link chains of a segment on two threads (lfilter releases the GIL):
-    # the build is most of what --rrd adds, and the recording's own thread mostly waits.
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        for measured in report.segments:
-            segment = measured.deflection_corrected(offset)  # q_e less its estimated zero
-            motor_run = pool.submit(angles, segment.motor_rad)
-            link = angles(segment.link_rad)
-            motor = motor_run.result()
-            if segment.torque_nm is None:  # no torque logged: no pointwise inverse either
-                torque = np.full(segment.link_rad.shape, np.nan)
-                pointwise, q_hat = torque, np.asarray(link[0] - motor[0])
-            else:
-                torque = segment.torque_nm
-                pointwise, q_hat = pointwise_stiffness(segment, inertia, chain, hold, motor, link)
-            part = {
-                "link": measured.link_rad, "motor": measured.motor_rad,
-                "deflection": segment.deflection_rad, "motor_velocity": motor[1],
-                "link_velocity": link[1], "motor_acceleration": motor[2],
-                "link_acceleration": link[2], "torque": torque,
-                "pointwise": pointwise, "q_hat": q_hat,
-            }  # fmt: skip
-            stop = start + segment.samples
-            for key, values in part.items():
-                if key not in joined:
-                    joined[key] = np.empty((len(headline), total))
-                joined[key][:, start:stop] = values.T
-            bounds.append((start, stop))
-            start = stop
+    # The motor and link chains of a segment on worker threads (lfilter releases the
+    # GIL): the build is most of what --rrd adds, and the recording's own thread mostly
+    # waits.
+    for measured in report.segments:
+        segment = measured.deflection_corrected(offset)  # q_e less its estimated zero
+        motor, link = mapped(angles, (segment.motor_rad, segment.link_rad))
+        if segment.torque_nm is None:  # no torque logged: no pointwise inverse either
+            torque = np.full(segment.link_rad.shape, np.nan)
+            pointwise, q_hat = torque, np.asarray(link[0] - motor[0])
+        else:
+            torque = segment.torque_nm
+            pointwise, q_hat = pointwise_stiffness(segment, inertia, chain, hold, motor, link)
+        part = {
+            "link": measured.link_rad, "motor": measured.motor_rad,
+            "deflection": segment.deflection_rad, "motor_velocity": motor[1],
+            "link_velocity": link[1], "motor_acceleration": motor[2],
+            "link_acceleration": link[2], "torque": torque,
+            "pointwise": pointwise, "q_hat": q_hat,
+        }  # fmt: skip
+        stop = start + segment.samples
+        for key, values in part.items():
+            if key not in joined:
+                joined[key] = np.empty((len(headline), total))
+            joined[key][:, start:stop] = values.T
+        bounds.append((start, stop))
+        start = stop
     stamps = np.concatenate([s.stamps_ns for s in report.segments])
     stamps_s = stamps * 1e-9
     joints = []

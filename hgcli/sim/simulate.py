@@ -105,10 +105,14 @@ def _held(u: FloatArray) -> TorqueLaw:
 
 
 def _rk4(dyn: ElasticDynamics, x: FloatArray, u: TorqueLaw, t: float, h: float) -> FloatArray:
+    # (each stage's state once, for the torque law and the derivative alike)
     k1 = dyn.derivative(x, u(x, t))
-    k2 = dyn.derivative(x + 0.5 * h * k1, u(x + 0.5 * h * k1, t + 0.5 * h))
-    k3 = dyn.derivative(x + 0.5 * h * k2, u(x + 0.5 * h * k2, t + 0.5 * h))
-    k4 = dyn.derivative(x + h * k3, u(x + h * k3, t + h))
+    x2 = x + 0.5 * h * k1
+    k2 = dyn.derivative(x2, u(x2, t + 0.5 * h))
+    x3 = x + 0.5 * h * k2
+    k3 = dyn.derivative(x3, u(x3, t + 0.5 * h))
+    x4 = x + h * k3
+    k4 = dyn.derivative(x4, u(x4, t + h))
     return np.asarray(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
 
 
